@@ -1,0 +1,83 @@
+/*---------------------------------------------------------------------------*\
+Class
+    entrain::UniformLattice
+
+Description
+    The uniform Cartesian part of the mesh as an integer lattice: cell
+    (i, j, k) has its centre at origin + (i + 1/2, j + 1/2, k + 1/2) h and
+    0 <= i < n[0] etc. Cells are registered once (O(cells)); a lookup by
+    index is a hash probe, so kernel stencils never scan the mesh. Axes
+    flagged periodic wrap their indices, so stencils cross cyclic boundaries.
+    A lattice point absent from this processor returns -1.
+
+SourceFiles
+    UniformLattice.C
+\*---------------------------------------------------------------------------*/
+#ifndef entrain_UniformLattice_H
+#define entrain_UniformLattice_H
+
+#include "Vec3.H"
+
+#include <array>
+#include <cstdint>
+#include <unordered_map>
+
+namespace entrain
+{
+
+class UniformLattice
+{
+public:
+    //- Box [boxMin, boxMax] of uniform cells of size h; periodic axes wrap
+    UniformLattice
+    (
+        const Vec3& boxMin,
+        const Vec3& boxMax,
+        double h,
+        const std::array<bool, 3>& periodic
+    );
+
+    //- Register a local cell; returns false when the cell is not a cube of
+    //  size h centred on a lattice point inside the box (tolerance 1e-6 h)
+    bool insert(int cellLabel, const Vec3& centre, const Vec3& extent);
+
+    //- Local cell label at lattice index (wrapped on periodic axes), or -1
+    int cell(long i, long j, long k) const;
+
+    //- Lattice index of the cell containing x (not wrapped)
+    std::array<long, 3> indexOf(const Vec3& x) const;
+
+    //- Centre of lattice cell (i, j, k) (not wrapped)
+    Vec3 centre(long i, long j, long k) const;
+
+    //- Number of lattice points per axis
+    const std::array<long, 3>& shape() const { return n_; }
+
+    long total() const { return n_[0]*n_[1]*n_[2]; }
+
+    double h() const { return h_; }
+    const Vec3& origin() const { return origin_; }
+    bool periodic(int axis) const { return periodic_[axis]; }
+
+    //- Length of the box along an axis
+    double length(int axis) const { return n_[axis]*h_; }
+
+    //- Whether index (i, j, k) lies in the box (after periodic wrapping)
+    bool contains(long i, long j, long k) const;
+
+    long localCells() const { return static_cast<long>(cells_.size()); }
+
+private:
+    bool wrap(long& i, int axis) const;
+    std::int64_t key(long i, long j, long k) const;
+
+    Vec3 origin_;
+    double h_;
+    std::array<long, 3> n_;
+    std::array<bool, 3> periodic_;
+    std::unordered_map<std::int64_t, int> cells_;
+};
+
+} // namespace entrain
+
+#endif

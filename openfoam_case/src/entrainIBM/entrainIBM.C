@@ -1,0 +1,637 @@
+/*---------------------------------------------------------------------------*\
+  entrain: particle-resolved sediment transport
+\*---------------------------------------------------------------------------*/
+
+#include "entrainIBM.H"
+#include "fvMatrices.H"
+#include "addToRunTimeSelectionTable.H"
+#include "boundBox.H"
+
+#include <cmath>
+
+static_assert
+(
+    sizeof(Foam::vector) == sizeof(entrain::Vec3),
+    "Foam::vector and entrain::Vec3 must share their layout"
+);
+
+// * * * * * * * * * * * * * Static Member Functions * * * * * * * * * * * * //
+
+namespace Foam
+{
+namespace fv
+{
+    defineTypeNameAndDebug(entrainIBM, 0);
+    addToRunTimeSelectionTable(option, entrainIBM, dictionary);
+}
+}
+
+namespace
+{
+
+inline const entrain::Vec3* asVec3(const Foam::vector* p)
+{
+    return reinterpret_cast<const entrain::Vec3*>(p);
+}
+
+inline entrain::Vec3* asVec3(Foam::vector* p)
+{
+    return reinterpret_cast<entrain::Vec3*>(p);
+}
+
+inline entrain::Vec3 toVec3(const Foam::vector& v)
+{
+    return {v.x(), v.y(), v.z()};
+}
+
+inline Foam::vector toVector(const entrain::Vec3& v)
+{
+    return Foam::vector(v.x, v.y, v.z);
+}
+
+// Doubles per particle when states are broadcast to all processors
+const int stateWidth = 14;
+
+} // namespace
+
+
+// * * * * * * * * * * * * Private Member Functions  * * * * * * * * * * * * //
+
+void Foam::fv::entrainIBM::fail(const std::string& reason) const
+{
+    FatalErrorInFunction
+        << "entrainIBM: " << reason.c_str() << exit(FatalError);
+    std::abort();   // not reached
+}
+
+
+void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
+{
+    rhoFluid_ = dict.get<scalar>("rhoFluid");
+    try
+    {
+        kernel_ = entrain::DeltaKernel::fromName(dict.get<word>("kernel"));
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+    forcingIterations_ = dict.lookupOrDefault<label>("forcingIterations", 2);
+    retraction_ = dict.lookupOrDefault<scalar>("retraction", 0.3);
+    cellSize_ = dict.get<scalar>("cellSize");
+    boxMin_ = dict.get<vector>("uniformBoxMin");
+    boxMax_ = dict.get<vector>("uniformBoxMax");
+    domainMin_ = dict.get<vector>("domainMin");
+    domainMax_ = dict.get<vector>("domainMax");
+    timeout_ = dict.lookupOrDefault<scalar>("exchangeTimeout", 120);
+
+    periodic_ = {{false, false, false}};
+    for (const word& axis : dict.lookupOrDefault<wordList>("periodicAxes", wordList()))
+    {
+        if (axis == "x") periodic_[0] = true;
+        else if (axis == "y") periodic_[1] = true;
+        else if (axis == "z") periodic_[2] = true;
+        else fail("periodicAxes: got '" + axis + "'; accepted: x, y, z");
+    }
+    if (forcingIterations_ < 1)
+    {
+        fail("forcingIterations: must be >= 1");
+    }
+    if (rhoFluid_ <= 0 || cellSize_ <= 0)
+    {
+        fail("rhoFluid and cellSize must be positive");
+    }
+
+    const dictionary& pimple = mesh_.solutionDict().subDict("PIMPLE");
+    nCorrectors_ = pimple.lookupOrDefault<label>("nCorrectors", 1);
+    momentumPredictor_ = pimple.lookupOrDefault<bool>("momentumPredictor", true);
+}
+
+
+void Foam::fv::entrainIBM::buildLattice()
+{
+    try
+    {
+        lattice_.reset
+        (
+            new entrain::UniformLattice
+            (
+                toVec3(boxMin_), toVec3(boxMax_), cellSize_, periodic_
+            )
+        );
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+
+    // One pass over the local cells: register those of the uniform box
+    const pointField& points = mesh_.points();
+    const cellList& cells = mesh_.cells();
+    const faceList& faces = mesh_.faces();
+    const vectorField& C = mesh_.C().primitiveField();
+    const boundBox box(boxMin_, boxMax_);
+    const scalar tol = 1e-6*cellSize_;
+    label rejected = 0;
+
+    forAll(cells, celli)
+    {
+        const point& c = C[celli];
+        if
+        (
+            c.x() < boxMin_.x() || c.x() > boxMax_.x()
+         || c.y() < boxMin_.y() || c.y() > boxMax_.y()
+         || c.z() < boxMin_.z() || c.z() > boxMax_.z()
+        )
+        {
+            continue;
+        }
+        const boundBox bb(cells[celli].points(faces, points), false);
+        const vector span = bb.span();
+        const bool hex = cells[celli].size() == 6;
+        const bool ok = hex && lattice_->insert(celli, toVec3(c), toVec3(span));
+        if (!ok && bb.min() > (boxMin_ - vector::one*tol) && bb.max() < (boxMax_ + vector::one*tol))
+        {
+            ++rejected;
+        }
+    }
+
+    label found = lattice_->localCells();
+    reduce(found, sumOp<label>());
+    reduce(rejected, sumOp<label>());
+    if (found != lattice_->total() || rejected)
+    {
+        fail
+        (
+            "the mesh is not uniform in uniformBoxMin/uniformBoxMax: found "
+          + std::to_string(found) + " cubes of size cellSize out of "
+          + std::to_string(lattice_->total()) + " (" + std::to_string(rejected)
+          + " other cells inside the box). The markers need uniform cells:"
+            " render the case with entrain case."
+        );
+    }
+    Info<< "entrainIBM: uniform box " << boxMin_ << " to " << boxMax_
+        << ", " << found << " cells of " << cellSize_ << " m, kernel "
+        << kernel_.name().c_str() << ", " << forcingIterations_
+        << " forcing iterations per corrector" << endl;
+}
+
+
+void Foam::fv::entrainIBM::receiveStates
+(
+    std::vector<entrain::wire::ParticleState>& states
+)
+{
+    List<scalar> packed;
+    if (Pstream::master())
+    {
+        try
+        {
+            const entrain::Message m =
+                exchange_->receive(entrain::wire::Kind::states, step_);
+            states = entrain::wire::decodeStates(m.header, m.payload.data());
+            finalStep_ = m.header.flags & entrain::wire::flagFinal;
+        }
+        catch (const std::exception& e)
+        {
+            fail(e.what());
+        }
+        packed.setSize(1 + stateWidth*states.size());
+        packed[0] = finalStep_ ? 1 : 0;
+        label k = 1;
+        for (const auto& s : states)
+        {
+            packed[k++] = scalar(s.id);
+            packed[k++] = scalar(s.flags);
+            packed[k++] = s.radius;
+            for (int a = 0; a < 3; ++a) packed[k++] = s.position[a];
+            for (int a = 0; a < 3; ++a) packed[k++] = s.velocity[a];
+            for (int a = 0; a < 3; ++a) packed[k++] = s.angularVelocity[a];
+        }
+    }
+    Pstream::scatter(packed);
+    if (!Pstream::master())
+    {
+        finalStep_ = packed[0] > 0.5;
+        states.resize((packed.size() - 1)/stateWidth);
+        label k = 1;
+        for (auto& s : states)
+        {
+            s.id = static_cast<std::int64_t>(packed[k++]);
+            s.flags = static_cast<std::uint32_t>(packed[k++]);
+            s.radius = packed[k++];
+            for (int a = 0; a < 3; ++a) s.position[a] = packed[k++];
+            for (int a = 0; a < 3; ++a) s.velocity[a] = packed[k++];
+            for (int a = 0; a < 3; ++a) s.angularVelocity[a] = packed[k++];
+        }
+    }
+}
+
+
+void Foam::fv::entrainIBM::beginStep()
+{
+    if (timeIndex_ >= 0 && !forcesSent_)
+    {
+        fail
+        (
+            "step " + std::to_string(step_) + " ended before its forces were "
+            "sent: the PIMPLE dictionary (nCorrectors, momentumPredictor) "
+            "changed during the run or the solver is not pimpleFoam"
+        );
+    }
+    timeIndex_ = mesh_.time().timeIndex();
+    ++step_;
+    finalCorrects_ = 0;
+    forcesSent_ = false;
+
+    std::vector<entrain::wire::ParticleState> states;
+    receiveStates(states);
+
+    if (particles_.empty())
+    {
+        for (const auto& s : states)
+        {
+            auto& shape = shapes_[s.radius];
+            if (!shape)
+            {
+                try
+                {
+                    shape = std::make_shared<const entrain::SphereMarkers>
+                    (
+                        s.radius, cellSize_, retraction_
+                    );
+                }
+                catch (const std::exception& e)
+                {
+                    fail(e.what());
+                }
+            }
+            particles_.emplace_back(s, shape);
+        }
+        Info<< "entrainIBM: " << label(particles_.size()) << " particles, "
+            << totalMarkers() << " markers" << endl;
+    }
+    else if (states.size() != particles_.size())
+    {
+        fail
+        (
+            "count: STATES of step " + std::to_string(step_) + " has "
+          + std::to_string(states.size()) + " particles; expected "
+          + std::to_string(particles_.size())
+        );
+    }
+
+    bool rebuilt = false;
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        if (states[p].id != particles_[p].state().id)
+        {
+            fail("id: particle order changed in STATES of step " + std::to_string(step_));
+        }
+        rebuilt = particles_[p].update(states[p], *lattice_, kernel_) || rebuilt;
+    }
+    if (rebuilt)
+    {
+        checkStencils();
+    }
+
+    // Solid momentum at the start of the first step
+    const volVectorField& U = mesh_.lookupObject<volVectorField>("U");
+    const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
+    List<vector> momentum(2*particles_.size(), Zero);
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        if (particles_[p].hasPrevious) continue;
+        entrain::Vec3 lin, ang;
+        particles_[p].solidMomentum(u, lin, ang);
+        momentum[2*p] = toVector(lin);
+        momentum[2*p + 1] = toVector(ang);
+    }
+    Pstream::listCombineGather(momentum, plusEqOp<vector>());
+    Pstream::listCombineScatter(momentum);
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        if (particles_[p].hasPrevious) continue;
+        particles_[p].previousLinear = toVec3(momentum[2*p]);
+        particles_[p].previousAngular = toVec3(momentum[2*p + 1]);
+        particles_[p].hasPrevious = true;
+    }
+}
+
+
+void Foam::fv::entrainIBM::checkStencils() const
+{
+    List<scalar> sums(2*particles_.size(), Zero);
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        sums[2*p] = particles_[p].localWeightSum();
+        sums[2*p + 1] = particles_[p].localSolidVolume();
+    }
+    Pstream::listCombineGather(sums, plusEqOp<scalar>());
+    Pstream::listCombineScatter(sums);
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        const auto& s = particles_[p].state();
+        const scalar expected = particles_[p].markerCount();
+        const scalar volume = 4.0/3.0*constant::mathematical::pi*pow3(s.radius);
+        if
+        (
+            mag(sums[2*p] - expected) > 1e-8*expected
+         || mag(sums[2*p + 1] - volume) > 0.1*volume
+        )
+        {
+            fail
+            (
+                "particle " + std::to_string(s.id) + " at ("
+              + std::to_string(s.position.x) + ", " + std::to_string(s.position.y)
+              + ", " + std::to_string(s.position.z) + "): its markers' kernel "
+                "stencils reach cells outside the uniform box (refined_box); "
+                "enlarge mesh.refinement_margin or mesh.refined_box"
+            );
+        }
+    }
+}
+
+
+Foam::label Foam::fv::entrainIBM::totalMarkers() const
+{
+    label n = 0;
+    for (const auto& p : particles_) n += p.markerCount();
+    return n;
+}
+
+
+void Foam::fv::entrainIBM::interpolateAll
+(
+    const entrain::Vec3* field,
+    List<vector>& out
+) const
+{
+    out = Zero;
+    label offset = 0;
+    for (const auto& p : particles_)
+    {
+        p.interpolate(field, asVec3(out.data() + offset));
+        offset += p.markerCount();
+    }
+    Pstream::listCombineGather(out, plusEqOp<vector>());
+    Pstream::listCombineScatter(out);
+}
+
+
+void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
+{
+    const scalar dt = mesh_.time().deltaTValue();
+    const label nm = totalMarkers();
+    const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
+
+    // Velocity at the markers from the latest iterate of U
+    List<vector> uBase(nm);
+    interpolateAll(u, uBase);
+
+    // Forcing increments of this corrector, refined by sweeps in which the
+    // effect of the increment on u is taken as dt*spread(dF)
+    List<vector> dF(nm, Zero);
+    List<vector> uCorr(nm, Zero);
+    entrain::Vec3* scratch = scratch_.data();
+
+    for (label sweep = 0; sweep < forcingIterations_; ++sweep)
+    {
+        if (sweep > 0)
+        {
+            for (const auto& p : particles_) p.clear(scratch);
+            label offset = 0;
+            for (const auto& p : particles_)
+            {
+                p.spread(asVec3(dF.cdata() + offset), dt, scratch);
+                offset += p.markerCount();
+            }
+            interpolateAll(scratch, uCorr);
+        }
+        label offset = 0;
+        for (const auto& p : particles_)
+        {
+            for (int l = 0; l < p.markerCount(); ++l)
+            {
+                const vector ud = toVector(p.desiredVelocity(l));
+                dF[offset + l] += (ud - uBase[offset + l] - uCorr[offset + l])/dt;
+            }
+            offset += p.markerCount();
+        }
+    }
+
+    label offset = 0;
+    for (auto& p : particles_)
+    {
+        auto& F = p.forcing();
+        for (int l = 0; l < p.markerCount(); ++l)
+        {
+            F[l] += toVec3(dF[offset + l]);
+        }
+        offset += p.markerCount();
+    }
+    for (const auto& p : particles_) p.clear(scratch);
+}
+
+
+void Foam::fv::entrainIBM::endStep(const volVectorField& U)
+{
+    const scalar dt = mesh_.time().deltaTValue();
+    const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
+
+    // Slip left at the markers
+    List<vector> uMarkers(totalMarkers());
+    interpolateAll(u, uMarkers);
+
+    // Solid momentum now
+    List<vector> momentum(2*particles_.size(), Zero);
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        entrain::Vec3 lin, ang;
+        particles_[p].solidMomentum(u, lin, ang);
+        momentum[2*p] = toVector(lin);
+        momentum[2*p + 1] = toVector(ang);
+    }
+    Pstream::listCombineGather(momentum, plusEqOp<vector>());
+    Pstream::listCombineScatter(momentum);
+
+    std::vector<entrain::wire::ParticleForce> forces(particles_.size());
+    label offset = 0;
+    scalar maxSlip = 0;
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        auto& P = particles_[p];
+        entrain::Vec3 fSum, tSum;
+        P.forcingSums(fSum, tSum);
+        const entrain::Vec3 lin = toVec3(momentum[2*p]);
+        const entrain::Vec3 ang = toVec3(momentum[2*p + 1]);
+
+        scalar slip2 = 0;
+        for (int l = 0; l < P.markerCount(); ++l)
+        {
+            slip2 += magSqr(toVector(P.desiredVelocity(l)) - uMarkers[offset + l]);
+        }
+        offset += P.markerCount();
+
+        auto& f = forces[p];
+        f.id = P.state().id;
+        f.force = rhoFluid_*(-1.0*fSum + (1.0/dt)*(lin - P.previousLinear));
+        f.torque = rhoFluid_*(-1.0*tSum + (1.0/dt)*(ang - P.previousAngular));
+        f.slipRms = std::sqrt(slip2/P.markerCount());
+        maxSlip = max(maxSlip, f.slipRms);
+
+        P.previousLinear = lin;
+        P.previousAngular = ang;
+    }
+
+    if (Pstream::master())
+    {
+        try
+        {
+            exchange_->send
+            (
+                entrain::wire::encodeForces(step_, mesh_.time().value(), forces)
+            );
+        }
+        catch (const std::exception& e)
+        {
+            fail(e.what());
+        }
+    }
+    forcesSent_ = true;
+
+    if (!forces.empty())
+    {
+        Info<< "entrainIBM: step " << step_ << " F[0] = "
+            << toVector(forces[0].force) << " N, max slip " << maxSlip
+            << " m/s" << endl;
+    }
+}
+
+
+// * * * * * * * * * * * * * * * * Constructors  * * * * * * * * * * * * * * //
+
+Foam::fv::entrainIBM::entrainIBM
+(
+    const word& name,
+    const word& modelType,
+    const dictionary& dict,
+    const fvMesh& mesh
+)
+:
+    option(name, modelType, dict, mesh),
+    rhoFluid_(0),
+    kernel_(entrain::DeltaKernel::Type::roma3),
+    forcingIterations_(2),
+    retraction_(0.3),
+    cellSize_(0),
+    boxMin_(Zero),
+    boxMax_(Zero),
+    domainMin_(Zero),
+    domainMax_(Zero),
+    periodic_{{false, false, false}},
+    timeout_(120),
+    nCorrectors_(1),
+    momentumPredictor_(true),
+    timeIndex_(-1),
+    step_(0),
+    finalCorrects_(0),
+    forcesSent_(false),
+    finalStep_(false),
+    scratch_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
+    ibmForce_
+    (
+        IOobject
+        (
+            "ibmForce",
+            mesh.time().timeName(),
+            mesh,
+            IOobject::NO_READ,
+            IOobject::AUTO_WRITE
+        ),
+        mesh,
+        dimensionedVector(dimAcceleration, Zero)
+    )
+{
+    coeffs_.readEntry("fields", fieldNames_);
+    applied_.setSize(fieldNames_.size(), false);
+    readSettings(coeffs_);
+    buildLattice();
+
+    if (Pstream::master())
+    {
+        try
+        {
+            exchange_ = entrain::ExchangeClient::fromEnvironment(timeout_);
+        }
+        catch (const std::exception& e)
+        {
+            fail(e.what());
+        }
+        Info<< "entrainIBM: connected to the coupler at "
+            << exchange_->address().c_str() << endl;
+    }
+}
+
+
+// * * * * * * * * * * * * * * * Member Functions  * * * * * * * * * * * * * //
+
+void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
+{
+    if (mesh_.time().timeIndex() != timeIndex_)
+    {
+        beginStep();
+    }
+
+    const volVectorField& U = eqn.psi();
+    refineForcing(U);
+
+    DimensionedField<vector, volMesh> Su
+    (
+        IOobject
+        (
+            name_ + fieldNames_[fieldi] + "Sup",
+            mesh_.time().timeName(),
+            mesh_,
+            IOobject::NO_READ,
+            IOobject::NO_WRITE
+        ),
+        mesh_,
+        dimensionedVector(eqn.dimensions()/dimVolume, Zero)
+    );
+    entrain::Vec3* su = asVec3(Su.field().data());
+    for (const auto& p : particles_)
+    {
+        p.spread(p.forcing().data(), 1.0, su);
+    }
+    ibmForce_.primitiveFieldRef() = Su.field();
+    eqn += Su;
+}
+
+
+void Foam::fv::entrainIBM::correct(volVectorField& U)
+{
+    if (!mesh_.data::template lookupOrDefault<bool>("finalIteration", false))
+    {
+        return;
+    }
+    ++finalCorrects_;
+    if (finalCorrects_ == nCorrectors_ + (momentumPredictor_ ? 1 : 0))
+    {
+        endStep(U);
+    }
+}
+
+
+bool Foam::fv::entrainIBM::read(const dictionary& dict)
+{
+    if (option::read(dict))
+    {
+        readSettings(coeffs_);
+        return true;
+    }
+    return false;
+}
+
+
+// ************************************************************************* //

@@ -1,0 +1,170 @@
+/*---------------------------------------------------------------------------*\
+  entrain: particle-resolved sediment transport
+-------------------------------------------------------------------------------
+Class
+    Foam::fv::entrainIBM
+
+Group
+    grpFvOptionsSources
+
+Description
+    Immersed-boundary direct forcing of spheres for incompressible
+    pimpleFoam, coupled every time step to the entrain coupler.
+
+    Each time step the coupler's STATES message gives the spheres' positions,
+    velocities and angular velocities. In every PIMPLE outer corrector the
+    Lagrangian forcing at the markers is refined by `forcingIterations`
+    sweeps of interpolate -> correct -> spread (multi-direct forcing, Luo et
+    al. 2007) and added to the momentum equation as an explicit source, so it
+    enters UEqn.H() and the pressure flux. After the last pressure corrector
+    of the final outer corrector the hydrodynamic force and torque of each
+    sphere are summed,
+
+        F = -rho sum_l F_l dV_l + rho d/dt int_Vp u dV,
+
+    the second term from the Eulerian velocity inside the sphere (stable
+    for light particles), and sent back as FORCES.
+
+    This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
+    parallel reductions) and forwards to plain C++ classes: DeltaKernel,
+    SphereMarkers, UniformLattice, ParticleForcing, ExchangeClient.
+
+Usage
+    \verbatim
+    entrainIBM
+    {
+        type              entrainIBM;
+        fields            (U);
+        rhoFluid          1000;        // kg/m^3
+        kernel            roma3;       // roma3 | peskin4
+        forcingIterations 2;
+        retraction        0.3;         // cells
+        cellSize          6.25e-4;     // m
+        uniformBoxMin     (-0.01 -0.01 -0.01);
+        uniformBoxMax     ( 0.01  0.01  0.01);
+        domainMin         (-0.1 -0.1 -0.1);
+        domainMax         ( 0.2  0.1  0.1);
+        periodicAxes      ();          // subset of (x y z)
+        exchangeTimeout   120;         // s
+    }
+    \endverbatim
+
+SourceFiles
+    entrainIBM.C
+
+\*---------------------------------------------------------------------------*/
+
+#ifndef entrainIBM_H
+#define entrainIBM_H
+
+#include "fvOption.H"
+#include "volFields.H"
+
+#include "core/DeltaKernel.H"
+#include "core/ParticleForcing.H"
+#include "core/SphereMarkers.H"
+#include "core/UniformLattice.H"
+#include "exchange/ExchangeClient.H"
+
+#include <map>
+#include <memory>
+#include <vector>
+
+namespace Foam
+{
+namespace fv
+{
+
+class entrainIBM
+:
+    public option
+{
+    // Settings
+
+        scalar rhoFluid_;
+        entrain::DeltaKernel kernel_;
+        label forcingIterations_;
+        scalar retraction_;
+        scalar cellSize_;
+        vector boxMin_;
+        vector boxMax_;
+        vector domainMin_;
+        vector domainMax_;
+        std::array<bool, 3> periodic_;
+        scalar timeout_;
+
+    // PIMPLE structure (from system/fvSolution)
+
+        label nCorrectors_;
+        bool momentumPredictor_;
+
+    // State
+
+        std::unique_ptr<entrain::UniformLattice> lattice_;
+        std::unique_ptr<entrain::ExchangeClient> exchange_;
+        std::map<scalar, std::shared_ptr<const entrain::SphereMarkers>> shapes_;
+        std::vector<entrain::ParticleForcing> particles_;
+
+        //- Time index of the step in progress (-1 before the first)
+        label timeIndex_;
+        label step_;
+        label finalCorrects_;
+        bool forcesSent_;
+        bool finalStep_;
+
+        //- Scratch field of forcing corrections (size nCells)
+        std::vector<entrain::Vec3> scratch_;
+
+        //- The spread forcing, written for viewing (kinematic, m/s^2)
+        volVectorField ibmForce_;
+
+
+    // Private Member Functions
+
+        void readSettings(const dictionary& dict);
+        void buildLattice();
+        void beginStep();
+        void receiveStates(std::vector<entrain::wire::ParticleState>& states);
+        void checkStencils() const;
+        label totalMarkers() const;
+        void refineForcing(const volVectorField& U);
+        void endStep(const volVectorField& U);
+
+        //- Interpolate a field at all markers, summed over processors
+        void interpolateAll(const entrain::Vec3* field, List<vector>& out) const;
+
+        [[noreturn]] void fail(const std::string& reason) const;
+
+        entrainIBM(const entrainIBM&) = delete;
+        void operator=(const entrainIBM&) = delete;
+
+public:
+
+    TypeName("entrainIBM");
+
+    entrainIBM
+    (
+        const word& name,
+        const word& modelType,
+        const dictionary& dict,
+        const fvMesh& mesh
+    );
+
+    virtual ~entrainIBM() = default;
+
+    using option::addSup;
+    using option::correct;
+
+    //- Add the forcing (every outer corrector)
+    virtual void addSup(fvMatrix<vector>& eqn, const label fieldi);
+
+    //- Count corrections; after the last one of the step, send the forces
+    virtual void correct(volVectorField& U);
+
+    virtual bool read(const dictionary& dict);
+};
+
+} // namespace fv
+} // namespace Foam
+
+#endif
