@@ -1,0 +1,175 @@
+"""The fluid participant: stock ``pimpleFoam`` with the ``entrainIBM`` fv::option.
+
+``prepare(run_dir)`` writes ``run_dir/case`` from the scene and meshes it
+(``blockMesh``, and ``decomposePar`` when ``n_procs`` > 1), logs in
+``run_dir/logs/``. ``start(transport)`` launches the solver with the
+transport's address and token in its environment (``ENTRAIN_EXCHANGE``,
+``ENTRAIN_TOKEN``) and completes the HELLO handshake. ``exchange`` sends the
+states of one step and returns its forces. ``finish`` waits for the solver to
+exit after the final step; ``stop`` ends it whatever its state.
+
+A solver that dies surfaces as ``ProgramFailed`` with the tail of
+``logs/pimpleFoam.log``, not as a broken connection.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from adapters.base import HydroForces, ParticleStates
+from workflow import processes
+from workflow.errors import CouplingError, PeerTimeout, ProgramFailed
+from workflow.transport import Transport
+from workflow.wire import WireError
+
+__all__ = ["OpenFOAMFluid"]
+
+_EXIT_AFTER_CLOSE_S = 2.0
+"""How long a solver that dropped the connection is given to report its exit code."""
+_STOP_GRACE_S = 1.0
+"""How long a solver that was sent STOP is given to exit by itself before SIGTERM."""
+_MESHING_TIMEOUT_S = 3600.0
+
+
+class OpenFOAMFluid:
+    """``OpenFOAMFluid(scene, derived, n_procs=1, command=None)``.
+
+    ``command`` replaces the solver's argv (the coupler's tests put a fake
+    fluid there); by default it is ``pimpleFoam``, or
+    ``mpirun -np N --oversubscribe pimpleFoam -parallel`` when ``n_procs`` > 1.
+    """
+
+    name = "pimpleFoam"
+
+    def __init__(
+        self,
+        scene: object,
+        derived: object,
+        n_procs: int = 1,
+        command: Sequence[str] | None = None,
+    ) -> None:
+        if n_procs < 1:
+            raise ValueError(f"n_procs: got {n_procs}; accepted: an integer >= 1")
+        self.scene = scene
+        self.derived = derived
+        self.n_procs = n_procs
+        self.command = list(command) if command is not None else None
+        self.run_dir: Path | None = None
+        self.program: processes.Program | None = None
+        self._transport: Transport | None = None
+
+    @property
+    def case_dir(self) -> Path:
+        return self.run_dir / "case"
+
+    @property
+    def log_dir(self) -> Path:
+        return self.run_dir / "logs"
+
+    def argv(self) -> list[str]:
+        if self.command is not None:
+            return self.command
+        if self.n_procs > 1:
+            return ["mpirun", "-np", str(self.n_procs), "--oversubscribe", "pimpleFoam", "-parallel"]
+        return ["pimpleFoam"]
+
+    def environment(self, transport: Transport) -> dict[str, str]:
+        from workflow.paths import openfoam_env
+
+        return {
+            **openfoam_env(),
+            "ENTRAIN_EXCHANGE": transport.address,
+            "ENTRAIN_TOKEN": transport.token,
+        }
+
+    def prepare(self, run_dir: Path) -> None:
+        """Write ``run_dir/case`` and mesh it; raises ``ProgramFailed`` if meshing fails."""
+        from workflow.case import write_case
+        from workflow.paths import openfoam_env, require_library
+
+        self.run_dir = Path(run_dir).resolve()
+        write_case(self.scene, self.derived, self.case_dir, require_library(), n_procs=self.n_procs)
+        env = openfoam_env()
+        processes.run_to_completion(
+            "blockMesh", ["blockMesh"], self.case_dir, self.log_dir, env, _MESHING_TIMEOUT_S
+        )
+        if self.n_procs > 1:
+            processes.run_to_completion(
+                "decomposePar", ["decomposePar", "-force"], self.case_dir, self.log_dir, env,
+                _MESHING_TIMEOUT_S,
+            )
+
+    def start(self, transport: Transport) -> None:
+        """Launch the solver and wait (``coupling.timeout``) for its HELLO."""
+        if self.run_dir is None:
+            raise RuntimeError(f"{self.name}: prepare(run_dir) must come before start()")
+        self._transport = transport
+        self.program = processes.Program(
+            self.name,
+            self.argv(),
+            self.case_dir,
+            self.log_dir / f"{self.name}.log",
+            self.environment(transport),
+        ).start()
+        try:
+            transport.accept(alive=self.program.alive)
+        except CouplingError as error:
+            self._raise_if_exited(error)
+            raise
+
+    def exchange(
+        self, step: int, time: float, states: ParticleStates, final: bool
+    ) -> HydroForces:
+        """Send ``STATES(step)`` and return ``FORCES(step)``, checked against the states' ids."""
+        transport = self._transport
+        try:
+            transport.send_states(step, time, states, final)
+            forces = transport.receive_forces(step, alive=self.program.alive)
+        except CouplingError as error:
+            self._raise_if_exited(error)
+            raise
+        if not np.array_equal(forces.id, states.id):
+            raise CouplingError(
+                f"{self.name}: FORCES({step}) id: got {forces.id[:5].tolist()}...; "
+                f"expected the ids of STATES({step}) in the same order"
+            )
+        return forces
+
+    def finish(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the solver to exit after the final step."""
+        if self.program.wait(timeout) is None:
+            raise CouplingError(
+                f"{self.name} did not exit within {timeout:g} s after the final step"
+            )
+        self.program.check()
+
+    def stop(self) -> None:
+        """Ask the solver to stop (STOP), give it a moment, then end its process group."""
+        if self.program is None:
+            return
+        if self.program.alive() and self._transport is not None:
+            self._transport.send_stop()
+            self.program.wait(_STOP_GRACE_S)
+        self.program.stop(reason="the coupler stopped the run")
+
+    def log_tail(self, lines: int = 20) -> str:
+        return self.program.log_tail(lines) if self.program is not None else ""
+
+    def _raise_if_exited(self, error: CouplingError) -> None:
+        """A broken exchange with a solver that died is the solver's failure: say so.
+
+        Unless it is merely silent (a timeout) or wrong (a malformed message),
+        a solver that broke the exchange is given a moment to exit; a non-zero
+        exit raises ``ProgramFailed`` with its log tail.
+        """
+        if self.program is None:
+            return
+        if not isinstance(error, (PeerTimeout, WireError)):
+            self.program.wait(_EXIT_AFTER_CLOSE_S)
+        try:
+            self.program.check()
+        except ProgramFailed as failed:
+            raise failed from error

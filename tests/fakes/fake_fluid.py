@@ -1,0 +1,185 @@
+"""A fake fluid: the library's side of docs/wire-format.md in plain Python.
+
+Started by the coupler in place of pimpleFoam (tests only). It reads
+ENTRAIN_EXCHANGE and ENTRAIN_TOKEN, sends HELLO, and answers every STATES(n)
+with FORCES(n) of a linear drag, force = −c·v and torque = −c·ω, so tests can
+check the numbers; slip_rms is the step number × 1e-6. It exits 0 after the
+FINAL step or on STOP.
+
+Modes (to test the coupler's failure handling):
+  --crash-at K    print a reason to stderr and exit 3 on receiving STATES(K)
+  --hang-at K     sleep forever on receiving STATES(K)
+  --bad-token     send HELLO with a wrong token (exit 2 once it is refused)
+  --retry         with --bad-token: after the refusal, try again with the right one
+  --garbage       answer STATES(1) with bytes that are not a message
+  --grandchild    start a long-sleeping child first (to test group killing)
+  --pid-file P    append this process's pid (and the grandchild's) to P
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from adapters.base import HydroForces
+from workflow import wire
+
+PATIENCE_S = 30.0  # the fake's own receive timeout: it never waits forever either
+
+
+class SocketEnd:
+    def __init__(self, address: str) -> None:
+        scheme, _, rest = address.partition(":")
+        if scheme == "unix":
+            self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.sock.connect(rest)
+        else:
+            host, _, port = rest.rpartition(":")
+            self.sock = socket.create_connection((host, int(port)))
+        self.sock.settimeout(PATIENCE_S)
+
+    def send(self, name: str, message: bytes) -> None:
+        self.sock.sendall(message)
+
+    def _exact(self, size: int) -> bytes:
+        chunks, got = [], 0
+        while got < size:
+            chunk = self.sock.recv(size - got)
+            if not chunk:
+                raise EOFError("the coupler closed the connection")
+            chunks.append(chunk)
+            got += len(chunk)
+        return b"".join(chunks)
+
+    def receive(self, names: list[str], patience: float = PATIENCE_S) -> wire.Message:
+        self.sock.settimeout(patience)
+        header = self._exact(wire.HEADER_SIZE)
+        return wire.decode(header + self._exact(wire.read_header(header).payload_bytes))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class FileEnd:
+    def __init__(self, directory: str) -> None:
+        self.directory = Path(directory)
+
+    def send(self, name: str, message: bytes) -> None:
+        temporary = self.directory / f".{name}.tmp"
+        temporary.write_bytes(message)
+        os.replace(temporary, self.directory / name)
+
+    def receive(self, names: list[str], patience: float = PATIENCE_S) -> wire.Message:
+        deadline = time.monotonic() + patience
+        while time.monotonic() < deadline:
+            for name in names:
+                path = self.directory / name
+                if path.exists():
+                    data = path.read_bytes()
+                    path.unlink()
+                    return wire.decode(data)
+            time.sleep(0.002)
+        raise EOFError(f"no {names[0]} within {patience} s")
+
+    def close(self) -> None:
+        pass
+
+
+def connect(address: str) -> SocketEnd | FileEnd:
+    if address.startswith("file:"):
+        return FileEnd(address[len("file:"):])
+    return SocketEnd(address)
+
+
+def handshake(address: str, token: str, patience: float) -> SocketEnd | FileEnd | None:
+    """HELLO both ways; None if the coupler refused the token."""
+    end = connect(address)
+    end.send("hello-library.bin", wire.encode_hello(token))
+    try:
+        reply = end.receive(["hello-coupler.bin"], patience)
+    except (EOFError, OSError):
+        end.close()
+        return None
+    if reply.kind is not wire.Kind.HELLO or reply.text != token:
+        sys.exit(f"fake fluid: bad HELLO reply {reply}")
+    return end
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--drag", type=float, default=0.5, help="c in force = -c v, N s/m")
+    parser.add_argument("--crash-at", type=int)
+    parser.add_argument("--hang-at", type=int)
+    parser.add_argument("--bad-token", action="store_true")
+    parser.add_argument("--retry", action="store_true")
+    parser.add_argument("--garbage", action="store_true")
+    parser.add_argument("--grandchild", action="store_true")
+    parser.add_argument("--pid-file", type=Path)
+    options = parser.parse_args()
+
+    pids = [os.getpid()]
+    if options.grandchild:
+        pids.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"]).pid)
+    if options.pid_file:
+        with open(options.pid_file, "a") as pid_file:
+            pid_file.write("".join(f"{pid}\n" for pid in pids))
+
+    address, token = os.environ["ENTRAIN_EXCHANGE"], os.environ["ENTRAIN_TOKEN"]
+    print(f"fake fluid: connecting to {address}", flush=True)
+    if options.bad_token:
+        if handshake(address, "f" * 32 if token != "f" * 32 else "e" * 32, patience=1.0):
+            print("fake fluid: a wrong token was accepted", file=sys.stderr)
+            return 4
+        print("fake fluid: HELLO with a wrong token refused", flush=True)
+        if not options.retry:
+            print("fake fluid: giving up after the refused HELLO", file=sys.stderr)
+            return 2
+    end = handshake(address, token, PATIENCE_S)
+    if end is None:
+        print("fake fluid: HELLO with the right token refused", file=sys.stderr)
+        return 2
+
+    step = 0
+    while True:
+        step += 1
+        message = end.receive([f"states-{step:08d}.bin", "stop-coupler.bin"])
+        if message.kind is wire.Kind.STOP:
+            print(f"fake fluid: STOP received before step {step}", flush=True)
+            return 0
+        if message.kind is not wire.Kind.STATES or message.step != step:
+            print(f"fake fluid: expected STATES({step}), got {message.kind.name}({message.step})",
+                  file=sys.stderr)
+            return 5
+        print(f"fake fluid: step {step} t = {message.time:.6e}", flush=True)
+        if step == options.crash_at:
+            print(f"fake fluid: floating point exception at step {step} (asked to crash)",
+                  file=sys.stderr, flush=True)
+            return 3
+        if step == options.hang_at:
+            while True:
+                time.sleep(60)
+        if options.garbage:
+            end.send(f"forces-{step:08d}.bin", b"NOT A MESSAGE, just 40 bytes of garbage!")
+            time.sleep(PATIENCE_S)
+            return 0
+        states = message.states
+        forces = HydroForces(
+            id=states.id,
+            force=-options.drag * states.velocity,
+            torque=-options.drag * states.angular_velocity,
+            slip_rms=[step * 1e-6] * len(states),
+        )
+        end.send(f"forces-{step:08d}.bin", wire.encode_forces(step, message.time, forces))
+        if message.header.final:
+            print("fake fluid: final step done", flush=True)
+            end.close()
+            return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

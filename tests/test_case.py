@@ -1,0 +1,278 @@
+"""The rendered OpenFOAM case: files, values, golden fvOptions, and the real blockMesh.
+
+Unit tier reads the files back with foamlib; the ``system`` tests run Debian's
+``foamDictionary``, ``blockMesh`` and ``checkMesh`` (skipped without them).
+Regenerate the golden files with ``ENTRAIN_UPDATE_GOLDEN=1``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foamlib import FoamFile
+
+from workflow.case import PATCHES, patch_kinds, write_case
+from workflow.derived import derive
+from workflow.paths import openfoam_env
+from workflow.scene import builtin_scenes, load_scene
+
+GOLDEN = Path(__file__).parent / "golden"
+LIBRARY = Path("/opt/entrain/lib/libentrainIBM.so")  # need not exist to render a case
+HAVE_OPENFOAM = Path("/usr/bin/blockMesh").exists()
+
+
+def render(tmp_path: Path, name: str, *overrides: str, n_procs: int = 1) -> Path:
+    scene = load_scene(name, overrides)
+    case_dir = tmp_path / name
+    write_case(scene, derive(scene), case_dir, LIBRARY, n_procs)
+    return case_dir
+
+
+def read(case_dir: Path, relative: str) -> dict:
+    return FoamFile(case_dir / relative).as_dict()
+
+
+EXPECTED_FILES = [
+    "case.foam",
+    "0/U",
+    "0/p",
+    "constant/fvOptions",
+    "constant/transportProperties",
+    "constant/turbulenceProperties",
+    "system/blockMeshDict",
+    "system/controlDict",
+    "system/fvSchemes",
+    "system/fvSolution",
+]
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenes()))
+def test_every_file_is_written(tmp_path, name):
+    case_dir = render(tmp_path, name)
+    written = sorted(str(p.relative_to(case_dir)) for p in case_dir.rglob("*") if p.is_file())
+    assert written == sorted(EXPECTED_FILES)
+    assert (case_dir / "case.foam").read_bytes() == b""
+
+
+@pytest.mark.parametrize("name", ["fixed-sphere-re20", "moving-sphere"])
+def test_fv_options_matches_golden(tmp_path, name):
+    text = (render(tmp_path, name) / "constant/fvOptions").read_text()
+    golden = GOLDEN / f"{name}.fvOptions"
+    if os.environ.get("ENTRAIN_UPDATE_GOLDEN"):
+        golden.write_text(text)
+    assert text == golden.read_text()
+
+
+def test_fv_options_values_come_from_scene_and_derived(tmp_path):
+    scene = load_scene("fixed-sphere-re20", ["domain.periodic=[false, true, true]", "ibm.kernel=peskin4",
+                                             "coupling.timeout=30", "fluid.density=998"])
+    derived = derive(scene)
+    write_case(scene, derived, tmp_path, LIBRARY)
+    ibm = read(tmp_path, "constant/fvOptions")["entrainIBM"]
+    assert ibm["type"] == "entrainIBM" and ibm["active"] is True and ibm["fields"] == ["U"]
+    assert ibm["rhoFluid"] == 998 and ibm["kernel"] == "peskin4" and ibm["exchangeTimeout"] == 30
+    assert ibm["cellSize"] == derived.cell_size
+    np.testing.assert_array_equal(ibm["uniformBoxMin"], derived.refined_box[0])
+    np.testing.assert_array_equal(ibm["uniformBoxMax"], derived.refined_box[1])
+    assert list(ibm["domainMin"]) == [-0.05, -0.07, -0.07]
+    assert ibm["periodicAxes"] == ["y", "z"]
+    assert list(ibm) == [
+        "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction",
+        "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
+        "exchangeTimeout",
+    ]
+
+
+def test_control_dict(tmp_path):
+    scene = load_scene("moving-sphere")
+    derived = derive(scene)
+    control = read(render(tmp_path, "moving-sphere"), "system/controlDict")
+    assert control["application"] == "pimpleFoam"
+    assert control["deltaT"] == derived.time_step == 0.0125
+    assert control["endTime"] == pytest.approx(0.1)
+    assert control["writeControl"] == "timeStep"
+    assert control["writeInterval"] == 8  # only at the end
+    assert control["runTimeModifiable"] is False
+    assert control["writeFormat"] == "ascii"
+    assert control["writePrecision"] == 12 and control["timePrecision"] == 12
+    assert control["libs"] == [f'"{LIBRARY}"']
+
+
+def test_write_interval_in_steps(tmp_path):
+    control = read(render(tmp_path, "moving-sphere", "run.write_interval=0.05"), "system/controlDict")
+    assert control["writeInterval"] == 4  # 0.05 s / 12.5 ms
+
+
+def test_schemes(tmp_path):
+    schemes = read(render(tmp_path, "moving-sphere"), "system/fvSchemes")
+    assert schemes["ddtSchemes"]["default"] == "Euler"
+    assert schemes["divSchemes"]["div(phi,U)"] == ("Gauss", "linearUpwind", "grad(U)")
+    assert schemes["laplacianSchemes"]["default"] == ("Gauss", "linear", "corrected")
+
+
+def test_solution_closed_box_has_a_pressure_reference(tmp_path):
+    solution = read(render(tmp_path, "sphere-at-rest", "solver.momentum_predictor=false",
+                           "solver.n_outer_correctors=3"), "system/fvSolution")
+    pimple = solution["PIMPLE"]
+    assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 2
+    assert pimple["nNonOrthogonalCorrectors"] == 0
+    assert pimple["momentumPredictor"] is False
+    assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
+    solvers = solution["solvers"]
+    assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.01
+    assert solvers["pFinal"]["relTol"] == 0
+    assert solvers["U"]["solver"] == "smoothSolver" and solvers["U"]["smoother"] == "symGaussSeidel"
+    assert solvers["U"]["tolerance"] == 1e-8
+
+
+def test_solution_with_outlet_has_no_pressure_reference(tmp_path):
+    pimple = read(render(tmp_path, "fixed-sphere-re20"), "system/fvSolution")["PIMPLE"]
+    assert "pRefCell" not in pimple and pimple["momentumPredictor"] is True
+
+
+def test_inflow_boundaries(tmp_path):
+    case_dir = render(tmp_path, "fixed-sphere-re20")
+    u = read(case_dir, "0/U")
+    p = read(case_dir, "0/p")
+    np.testing.assert_array_equal(u["internalField"], [0.1, 0, 0])
+    assert u["boundaryField"]["xmin"]["type"] == "fixedValue"
+    np.testing.assert_array_equal(u["boundaryField"]["xmin"]["value"], [0.1, 0, 0])
+    assert u["boundaryField"]["xmax"]["type"] == "inletOutlet"
+    assert p["boundaryField"]["xmax"] == {"type": "fixedValue", "value": 0}
+    assert p["boundaryField"]["xmin"]["type"] == "zeroGradient"
+    for patch in ("ymin", "ymax", "zmin", "zmax"):
+        assert u["boundaryField"][patch]["type"] == "slip"
+        assert p["boundaryField"][patch]["type"] == "zeroGradient"
+
+
+def test_closed_box_boundaries(tmp_path):
+    case_dir = render(tmp_path, "moving-sphere")
+    u = read(case_dir, "0/U")
+    for patch in PATCHES:
+        assert u["boundaryField"][patch]["type"] == "noSlip"
+        assert read(case_dir, "0/p")["boundaryField"][patch]["type"] == "zeroGradient"
+    np.testing.assert_array_equal(u["internalField"], [0, 0, 0])
+    mesh = read(case_dir, "system/blockMeshDict")
+    assert {entry["type"] for _, entry in mesh["boundary"]} == {"wall"}
+
+
+def test_periodic_axes_become_cyclic_pairs(tmp_path):
+    case_dir = render(tmp_path, "fixed-sphere-re20", "domain.periodic=[false, false, true]")
+    boundary = dict(read(case_dir, "system/blockMeshDict")["boundary"])
+    assert boundary["zmin"]["type"] == "cyclic" and boundary["zmin"]["neighbourPatch"] == "zmax"
+    assert boundary["zmax"]["neighbourPatch"] == "zmin"
+    assert read(case_dir, "0/U")["boundaryField"]["zmin"]["type"] == "cyclic"
+    assert patch_kinds(load_scene("fixed-sphere-re20"))["ymin"] == "slip"
+
+
+def test_block_mesh_grading_and_counts(tmp_path):
+    scene = load_scene("fixed-sphere-re20")
+    derived = derive(scene)
+    mesh = read(render(tmp_path, "fixed-sphere-re20"), "system/blockMeshDict")
+    hex_word, vertices, counts, grading_word, grading = mesh["blocks"]
+    assert hex_word == "hex" and grading_word == "simpleGrading"
+    assert list(vertices) == list(range(8))
+    assert list(counts) == list(derived.cells_per_axis)
+    for axis, sections in enumerate(grading):
+        expected = derived.grading[axis].blockmesh_sections()
+        np.testing.assert_allclose(np.array(sections, dtype=float), np.array(expected))
+    assert [list(v) for v in mesh["vertices"]][6] == [0.12, 0.07, 0.07]
+
+
+def test_transport_and_turbulence(tmp_path):
+    case_dir = render(tmp_path, "fixed-sphere-re100")
+    transport = read(case_dir, "constant/transportProperties")
+    assert transport["transportModel"] == "Newtonian"
+    assert transport["nu"].value == 1e-5
+    assert read(case_dir, "constant/turbulenceProperties") == {"simulationType": "laminar"}
+
+
+def test_decompose_par_dict_only_in_parallel(tmp_path):
+    case_dir = render(tmp_path, "moving-sphere", n_procs=2)
+    decompose = read(case_dir, "system/decomposeParDict")
+    assert decompose["numberOfSubdomains"] == 2 and decompose["method"] == "simple"
+    assert list(decompose["simpleCoeffs"]["n"]) == [2, 1, 1]
+    scene = load_scene("moving-sphere")
+    write_case(scene, derive(scene), case_dir, LIBRARY, 1)
+    assert not (case_dir / "system/decomposeParDict").exists()
+
+
+def test_too_many_procs_is_refused(tmp_path):
+    scene = load_scene("moving-sphere")
+    derived = derive(scene)
+    with pytest.raises(ValueError, match="n_procs: got 100"):
+        write_case(scene, derived, tmp_path, LIBRARY, 100)
+    assert not any(tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------- real OpenFOAM
+
+
+def run_tool(case_dir: Path, *command: str) -> str:
+    env = openfoam_env()
+    env["PWD"] = str(case_dir)  # else OpenFOAM warns that PWD is not the cwd
+    result = subprocess.run(command, cwd=case_dir, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, f"{command[0]} failed:\n{result.stdout[-2000:]}\n{result.stderr[-2000:]}"
+    return result.stdout
+
+
+@pytest.mark.system
+@pytest.mark.skipif(not HAVE_OPENFOAM, reason="Debian's OpenFOAM (/usr/bin/blockMesh) is not installed")
+def test_foam_dictionary_parses_every_file(tmp_path):
+    case_dir = render(tmp_path, "fixed-sphere-re20", "domain.periodic=[false, true, false]", n_procs=2)
+    for relative in EXPECTED_FILES[1:] + ["system/decomposeParDict"]:
+        run_tool(case_dir, "foamDictionary", relative)
+    value = run_tool(case_dir, "foamDictionary", "-entry", "entrainIBM/cellSize", "-value", "constant/fvOptions")
+    assert float(value.split()[-1]) == pytest.approx(0.01 / 12, rel=1e-5)  # printed to 6 digits
+
+
+def read_points(case_dir: Path) -> np.ndarray:
+    text = (case_dir / "constant/polyMesh/points").read_text()
+    body = text[text.index("(\n") + 2:]
+    return np.array(re.findall(r"\(([-0-9.e+]+) ([-0-9.e+]+) ([-0-9.e+]+)\)", body), dtype=float)
+
+
+@pytest.mark.system
+@pytest.mark.skipif(not HAVE_OPENFOAM, reason="Debian's OpenFOAM (/usr/bin/blockMesh) is not installed")
+@pytest.mark.parametrize("name", sorted(builtin_scenes()))
+def test_block_mesh_and_check_mesh(tmp_path, name):
+    scene = load_scene(name)
+    derived = derive(scene)
+    case_dir = render(tmp_path, name)
+    run_tool(case_dir, "blockMesh")
+    report = run_tool(case_dir, "checkMesh")
+    assert "Mesh OK." in report
+    cells = int(re.search(r"^\s+cells:\s+(\d+)", report, re.MULTILINE).group(1))
+    assert cells == derived.cells
+    # The uniform box nodes sit on box_lo + i h (to the 12 digits blockMesh writes).
+    points = read_points(case_dir)
+    lo, hi = derived.refined_box
+    h = derived.cell_size
+    for axis in range(3):
+        coordinates = np.unique(np.round(points[:, axis], 12))
+        inside = coordinates[(coordinates >= lo[axis] - 1e-9) & (coordinates <= hi[axis] + 1e-9)]
+        lattice = lo[axis] + h * np.arange(len(inside))
+        assert len(inside) == derived.refined_cells_per_axis[axis] + 1
+        np.testing.assert_allclose(inside, lattice, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(coordinates, derived.grading[axis].nodes(), rtol=0, atol=1e-11)
+
+
+@pytest.mark.system
+@pytest.mark.skipif(not shutil.which("pimpleFoam"), reason="pimpleFoam is not installed")
+def test_pimple_foam_runs_two_steps_without_the_ibm(tmp_path):
+    """The case parses and runs in stock pimpleFoam (fvOptions removed, library absent)."""
+    case_dir = render(tmp_path, "moving-sphere")
+    (case_dir / "constant/fvOptions").unlink()
+    control = FoamFile(case_dir / "system/controlDict")
+    control["endTime"] = 2 * control["deltaT"]
+    control["writeInterval"] = 2
+    run_tool(case_dir, "blockMesh")
+    log = run_tool(case_dir, "pimpleFoam")
+    assert "End" in log
+    assert (case_dir / "0.025" / "U").is_file()

@@ -1,0 +1,236 @@
+"""The entrain command line, through click's CliRunner (unit tier; nothing is launched)."""
+
+from __future__ import annotations
+
+import sys
+import types
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from workflow.cli import cli
+from workflow.derived import derive
+from workflow.errors import ProgramFailed
+from workflow.scene import builtin_scenes, load_scene
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+def one_error_line(result, exit_code: int = 2) -> str:
+    assert result.exit_code == exit_code, (result.stdout, result.stderr)
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("entrain: error: ")
+    return lines[0][len("entrain: error: "):]
+
+
+@pytest.fixture
+def fake_coupler(monkeypatch):
+    """A stand-in for workflow.coupler that records its calls and returns a set summary."""
+    module = types.ModuleType("workflow.coupler")
+    module.calls = []
+    module.summary = {"status": "completed", "steps": 8, "results": {"drag_coefficient": 2.7}}
+    module.error = None
+
+    def run_scene(scene, run_dir, n_procs=1):
+        module.calls.append((scene, Path(run_dir), n_procs))
+        if module.error is not None:
+            raise module.error
+        return module.summary
+
+    module.run_scene = run_scene
+    monkeypatch.setitem(sys.modules, "workflow.coupler", module)
+    return module
+
+
+# --------------------------------------------------------------------------- scenes, check
+
+
+def test_scenes_lists_every_builtin_with_its_description(runner):
+    result = runner.invoke(cli, ["scenes"])
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert len(lines) == len(builtin_scenes())
+    for name, path in builtin_scenes().items():
+        (line,) = [line for line in lines if line.split()[0] == name]
+        assert load_scene(path).description in line
+
+
+def test_check_prints_the_derived_numbers(runner):
+    result = runner.invoke(cli, ["check", "fixed-sphere-re20"])
+    assert result.exit_code == 0, result.stderr
+    derived = derive(load_scene("fixed-sphere-re20"))
+    out = result.stdout
+    assert "Reynolds number     20 " in out
+    assert "cell size h         0.000833333 m" in out
+    nx, ny, nz = derived.cells_per_axis
+    assert f"cells per axis      {nx} x {ny} x {nz}" in out
+    assert f"cells               {derived.cells}" in out
+    assert "refined box         (-0.0125, -0.0125, -0.0125) to (0.0125, 0.0125, 0.0125) m" in out
+    assert "markers / particle  408" in out
+    assert "time step           0.00416667 s" in out
+    assert "steps               360" in out
+    assert "estimated cost" in out and "rough" in out
+    assert "reference           drag_coefficient 2.715  (Clift, Grace & Weber (1978)" in out
+
+
+def test_bare_entrain_shows_the_help_and_exits_2(runner):
+    result = runner.invoke(cli, [])
+    assert result.exit_code == 2
+    assert "Commands:" in result.stderr and "check" in result.stderr
+
+
+def test_check_applies_overrides(runner):
+    result = runner.invoke(cli, ["check", "fixed-sphere-re20", "--set", "fluid.kinematic_viscosity=1e-5"])
+    assert result.exit_code == 0, result.stderr
+    assert "Reynolds number     100 " in result.stdout
+
+
+def test_check_accepts_a_yaml_path(runner, tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text(load_scene("moving-sphere", ["name=mine"]).to_yaml())
+    result = runner.invoke(cli, ["check", str(path)])
+    assert result.exit_code == 0, result.stderr
+    assert "scene               mine" in result.stdout
+
+
+# --------------------------------------------------------------------------- bad input: exit 2, one line
+
+BAD_INPUT = [
+    (["check", "no-such-scene"], "scene: got 'no-such-scene'"),
+    (["check", "moving-sphere", "--set", "mesh.cells_per_diameter=4"], "mesh.cells_per_diameter: got 4"),
+    (["check", "moving-sphere", "--set", "dem.backend=yade"], "dem.backend: got 'yade'"),
+    (["check", "moving-sphere", "--set", "particle.colour=red"], "--set particle.colour:"),
+    (["check", "moving-sphere", "--set", "nonsense"], "--set: got 'nonsense'"),
+    (["check", "moving-sphere", "--set", "particle.position=[0,0,1]"], "particle.position: got [0, 0, 1]"),
+    (["check", "sphere-at-rest", "--set", "run.time_step=null"], "run.time_step: got null"),
+    (["check"], "Missing argument 'SCENE'"),
+    (["check", "moving-sphere", "--bogus"], "No such option '--bogus'"),
+    (["frobnicate"], "No such command 'frobnicate'"),
+    (["case", "moving-sphere"], "Missing option '--out'"),
+    (["run", "moving-sphere", "--np", "x"], "'x' is not a valid integer"),
+]
+
+
+@pytest.mark.parametrize("args, start", BAD_INPUT, ids=[" ".join(a) for a, _ in BAD_INPUT])
+def test_bad_input_is_one_line_and_exit_2(runner, args, start, tmp_path, monkeypatch, fake_coupler):
+    monkeypatch.chdir(tmp_path)
+    message = one_error_line(runner.invoke(cli, args))
+    assert start in message
+    assert not any(tmp_path.iterdir()), "nothing written"
+    assert fake_coupler.calls == [], "nothing launched"
+
+
+@pytest.mark.parametrize("command", ["case", "run"])
+def test_np_below_one_is_refused(runner, tmp_path, command, fake_coupler):
+    out = tmp_path / "out"
+    message = one_error_line(runner.invoke(cli, [command, "moving-sphere", "--out", str(out), "--np", "0"]))
+    assert message.startswith("--np: got 0; accepted: 1 to ")
+    assert not out.exists() and fake_coupler.calls == []
+
+
+@pytest.mark.parametrize("command", ["case", "run"])
+def test_bad_scene_writes_nothing(runner, tmp_path, command, fake_coupler):
+    out = tmp_path / "out"
+    args = [command, "moving-sphere", "--out", str(out), "--set", "run.cfl=3"]
+    assert one_error_line(runner.invoke(cli, args)).startswith("run.cfl: got 3;")
+    assert not out.exists() and fake_coupler.calls == []
+
+
+@pytest.mark.parametrize("command", ["case", "run"])
+def test_non_empty_out_is_refused_without_overwrite(runner, tmp_path, command, fake_coupler):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    message = one_error_line(runner.invoke(cli, [command, "moving-sphere", "--out", str(out)]))
+    assert message.startswith(f"--out: got '{out}', which is not empty")
+    assert (out / "keep.txt").read_text() == "mine" and fake_coupler.calls == []
+
+
+def test_overwrite_refuses_a_directory_that_is_not_ours(runner, tmp_path):
+    out = tmp_path / "home"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    message = one_error_line(runner.invoke(cli, ["case", "moving-sphere", "--out", str(out), "--overwrite"]))
+    assert "holds no scene.yaml" in message
+    assert (out / "thesis.tex").exists()
+
+
+def test_out_that_is_a_file_is_refused(runner, tmp_path):
+    out = tmp_path / "file"
+    out.write_text("")
+    assert one_error_line(runner.invoke(cli, ["case", "moving-sphere", "--out", str(out)])).startswith("--out: got")
+
+
+# --------------------------------------------------------------------------- case
+
+
+def test_case_writes_scene_and_case(runner, tmp_path):
+    out = tmp_path / "out"
+    result = runner.invoke(cli, ["case", "moving-sphere", "--out", str(out), "--set", "run.end_time=0.05", "--np", "2"])
+    assert result.exit_code == 0, result.stderr
+    scene = load_scene(out / "scene.yaml")
+    assert scene == load_scene("moving-sphere", ["run.end_time=0.05"])
+    assert (out / "case/system/blockMeshDict").is_file()
+    assert (out / "case/system/decomposeParDict").is_file()
+    assert (out / "case/constant/fvOptions").is_file()
+    assert yaml.safe_load((out / "scene.yaml").read_text())["run"]["end_time"] == 0.05
+
+
+def test_case_overwrite_replaces_our_own_directory(runner, tmp_path):
+    out = tmp_path / "out"
+    assert runner.invoke(cli, ["case", "moving-sphere", "--out", str(out), "--np", "2"]).exit_code == 0
+    result = runner.invoke(cli, ["case", "sphere-at-rest", "--out", str(out), "--overwrite"])
+    assert result.exit_code == 0, result.stderr
+    assert load_scene(out / "scene.yaml").name == "sphere-at-rest"
+    assert not (out / "case/system/decomposeParDict").exists()
+
+
+# --------------------------------------------------------------------------- run
+
+
+def test_run_calls_the_coupler_and_prints_the_summary(runner, tmp_path, fake_coupler):
+    out = tmp_path / "run"
+    result = runner.invoke(cli, ["run", "moving-sphere", "--out", str(out), "--np", "2", "--set", "run.end_time=0.05"])
+    assert result.exit_code == 0, result.stderr
+    (scene, run_dir, n_procs), = fake_coupler.calls
+    assert run_dir == out and n_procs == 2 and scene.run.end_time == 0.05
+    assert load_scene(out / "scene.yaml") == scene
+    assert "status: completed" in result.stdout
+    assert "drag_coefficient: 2.7" in result.stdout
+
+
+def test_run_default_out_is_runs_scene_name(runner, tmp_path, monkeypatch, fake_coupler):
+    monkeypatch.chdir(tmp_path)
+    assert runner.invoke(cli, ["run", "sphere-at-rest"]).exit_code == 0
+    assert fake_coupler.calls[0][1] == Path("runs/sphere-at-rest")
+    assert (tmp_path / "runs/sphere-at-rest/scene.yaml").is_file()
+
+
+def test_run_not_completed_exits_1(runner, tmp_path, fake_coupler):
+    fake_coupler.summary = {"status": "failed", "reason": "peer stopped"}
+    result = runner.invoke(cli, ["run", "moving-sphere", "--out", str(tmp_path / "run")])
+    assert result.exit_code == 1
+    assert "status: failed" in result.stdout
+
+
+def test_run_program_failure_is_one_line_exit_1(runner, tmp_path, fake_coupler):
+    fake_coupler.error = ProgramFailed(
+        "pimpleFoam", 1, ["pimpleFoam"], tmp_path / "logs/pimpleFoam.log", "Time = 1\n--> FOAM FATAL ERROR: boom\n"
+    )
+    message = one_error_line(runner.invoke(cli, ["run", "moving-sphere", "--out", str(tmp_path / "run")]), 1)
+    assert message == "pimpleFoam failed (exit 1): --> FOAM FATAL ERROR: boom"
+
+
+def test_run_overwrite(runner, tmp_path, fake_coupler):
+    out = tmp_path / "run"
+    assert runner.invoke(cli, ["run", "moving-sphere", "--out", str(out)]).exit_code == 0
+    (out / "stale.h5").write_text("old")
+    assert runner.invoke(cli, ["run", "moving-sphere", "--out", str(out)]).exit_code == 2
+    assert runner.invoke(cli, ["run", "moving-sphere", "--out", str(out), "--overwrite"]).exit_code == 0
+    assert not (out / "stale.h5").exists()

@@ -1,0 +1,213 @@
+"""Integration tests of workflow/coupler.py: the real loop, a fake fluid over real transports.
+
+The fake fluid (tests/fakes/fake_fluid.py) answers FORCES = −c·v, so every
+recorded force is known exactly; the particles follow prescribed constant
+velocities, so every recorded position is x0 + v t(n).
+"""
+
+import json
+import os
+import signal
+import time
+import xml.etree.ElementTree as ElementTree
+
+import h5py
+import numpy as np
+import pytest
+from fakes.participants import FakeFluid, stand_in_scene
+from test_processes import gone_soon
+
+from adapters.prescribed import PrescribedMotion
+from workflow import metrics
+from workflow.coupler import run_scene
+
+DRAG = 0.5  # N s/m, the fake's default c
+
+
+def run(tmp_path, *options, particles=None, **scene_options):
+    scene, derived = stand_in_scene(**scene_options)
+    pid_file = tmp_path / "pids"
+    fluid = FakeFluid(scene, derived, "--pid-file", str(pid_file), *options)
+    run_dir = tmp_path / "run"
+    started = time.monotonic()
+    summary = run_scene(
+        scene, run_dir, fluid=fluid, particles=particles, progress=False, derived=derived
+    )
+    elapsed = time.monotonic() - started
+    return summary, run_dir, elapsed, pid_file
+
+
+def recorded_pids(pid_file):
+    return [int(line) for line in pid_file.read_text().split()] if pid_file.exists() else []
+
+
+def assert_nothing_left(pid_file):
+    pids = recorded_pids(pid_file)
+    assert pids, "the fake fluid recorded no pid"
+    for pid in pids:
+        assert gone_soon(pid, within=1.0), f"process {pid} outlived the coupler"
+
+
+def read_history(run_dir):
+    with h5py.File(run_dir / "particles.h5", "r") as history:
+        return {
+            "step": history["step"][:],
+            "time": history["time"][:],
+            "position": history["particles/position"][:],
+            "velocity": history["particles/velocity"][:],
+            "hydro_force": history["particles/hydro_force"][:],
+            "hydro_torque": history["particles/hydro_torque"][:],
+            "slip_rms": history["particles/slip_rms"][:],
+        }
+
+
+def test_full_run_gives_the_same_numbers_over_every_transport(tmp_path):
+    histories = {}
+    for transport, family in [("socket", "unix"), ("socket", "tcp"), ("file", "unix")]:
+        where = tmp_path / f"{transport}-{family}"
+        where.mkdir()
+        summary, run_dir, _, pid_file = run(where, transport=transport, socket=family)
+        assert summary["status"] == "completed", summary["reason"]
+        assert summary["reason"] is None
+        assert_nothing_left(pid_file)
+        histories[transport, family] = read_history(run_dir)
+
+    scene, derived = stand_in_scene()
+    history = histories["socket", "unix"]
+    steps = np.arange(1, 13)
+    np.testing.assert_array_equal(history["step"], steps)
+    np.testing.assert_allclose(history["time"], steps * 1e-3, rtol=1e-15)
+    # prescribed constant velocity: x(t(n)) = x0 + v t(n), recorded with the forces of step n
+    for index, particle in enumerate(scene.particle_list()):
+        velocity = np.zeros(3) if particle.fixed else np.asarray(particle.motion.velocity)
+        expected = particle.position + velocity * (steps * 1e-3)[:, None]
+        np.testing.assert_allclose(history["position"][:, index], expected, rtol=1e-14, atol=1e-17)
+    # the fake's linear drag, exactly
+    np.testing.assert_allclose(history["hydro_force"], -DRAG * history["velocity"], rtol=1e-15)
+    np.testing.assert_allclose(history["hydro_torque"][:, 0], [[0.0, -DRAG * 2.0, 0.0]] * 12)
+    np.testing.assert_allclose(history["slip_rms"][:, 0], steps * 1e-6)
+    for other in histories.values():
+        for name, values in history.items():
+            np.testing.assert_array_equal(other[name], values)
+
+
+def test_run_directory_and_summary(tmp_path):
+    summary, run_dir, _, _ = run(tmp_path)
+    for name in ("scene.yaml", "case", "logs/fake_fluid.log", "logs/coupler.log",
+                 "particles.h5", "particles.pvd", "summary.json"):
+        assert (run_dir / name).exists(), name
+    on_disk = json.loads((run_dir / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
+    assert on_disk["scene"] == "stand-in"
+    assert (on_disk["steps"], on_disk["particles"], on_disk["cells"]) == (12, 3, 1000)
+    assert on_disk["sim_time"] == pytest.approx(0.012)
+    wall = on_disk["wall_s"]
+    assert set(wall) == {"total", "cfd", "dem", "exchange"}
+    assert all(value >= 0 for value in wall.values())
+    assert wall["total"] >= wall["cfd"] + wall["dem"] + wall["exchange"]
+    assert "results" not in on_disk
+    # a .vtp every output_every = 5 steps and at the last one
+    collection = ElementTree.parse(run_dir / "particles.pvd").getroot()
+    files = [dataset.get("file") for dataset in collection.iter("DataSet")]
+    assert files == [f"particles/particles_{n:08d}.vtp" for n in (5, 10, 12)]
+    assert not (run_dir / "entrain.sock").exists()
+
+
+def test_crash_fails_fast_naming_the_program_with_its_log_tail(tmp_path):
+    summary, run_dir, elapsed, pid_file = run(tmp_path, "--crash-at", "4", "--grandchild")
+    assert elapsed < 5
+    assert summary["status"] == "failed"
+    assert summary["reason"] == (
+        "fake_fluid failed (exit 3): fake fluid: floating point exception at step 4 (asked to crash)"
+    )
+    assert "fake fluid: step 3 t = 3.000000e-03" in summary["log_tail"]
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "failed"
+    assert_nothing_left(pid_file)
+    history = read_history(run_dir)  # readable, with the completed steps
+    np.testing.assert_array_equal(history["step"], [1, 2, 3])
+
+
+def test_hang_fails_after_the_coupling_timeout(tmp_path):
+    summary, run_dir, elapsed, pid_file = run(tmp_path, "--hang-at", "5", "--grandchild", timeout=1.0)
+    assert summary["status"] == "failed"
+    assert summary["reason"].startswith("fake_fluid sent no FORCES(5) within 1 s")
+    assert 1.0 <= elapsed < 6
+    assert_nothing_left(pid_file)
+    np.testing.assert_array_equal(read_history(run_dir)["step"], [1, 2, 3, 4])
+
+
+@pytest.mark.parametrize("transport", ["socket", "file"])
+def test_bad_token_is_refused(tmp_path, transport):
+    summary, run_dir, elapsed, pid_file = run(tmp_path, "--bad-token", transport=transport)
+    assert summary["status"] == "failed"
+    assert summary["reason"].startswith("fake_fluid failed (exit 2)")
+    assert "wrong token" in (run_dir / "logs" / "coupler.log").read_text()
+    assert elapsed < 6
+    assert_nothing_left(pid_file)
+
+
+def test_garbage_is_reported_naming_the_field(tmp_path):
+    summary, _, elapsed, pid_file = run(tmp_path, "--garbage")
+    assert summary["status"] == "failed"
+    assert summary["reason"].startswith("wire format: magic: got b'NOT ")
+    assert elapsed < 6
+    assert_nothing_left(pid_file)
+
+
+class InterruptedAt(PrescribedMotion):
+    """Prescribed motion that, at one step, behaves as if the user pressed Ctrl-C (or kill)."""
+
+    def __init__(self, scene, time_step, step, signum=None):
+        super().__init__(scene, time_step)
+        self.at, self.signum = step, signum
+
+    def advance(self, step, t, dt, forces):
+        if step == self.at:
+            if self.signum is None:
+                raise KeyboardInterrupt
+            os.kill(os.getpid(), self.signum)
+            time.sleep(5)  # the SIGTERM handler raises before this ends
+        return super().advance(step, t, dt, forces)
+
+
+@pytest.mark.parametrize("signum", [None, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_interrupt_stops_the_fluid_with_stop_and_is_reraised(tmp_path, signum):
+    scene, _ = stand_in_scene()
+    particles = InterruptedAt(scene, 1e-3, step=3, signum=signum)
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, particles=particles)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    expected = "SIGINT (Ctrl-C)" if signum is None else "SIGTERM"
+    assert summary["reason"] == f"interrupted by {expected} at step 3"
+    assert_nothing_left(tmp_path / "pids")
+    log = (tmp_path / "run" / "logs" / "fake_fluid.log").read_text()
+    assert "STOP received before step 4" in log  # interrupted while advancing step 3
+
+
+def test_reference_scene_gets_results(tmp_path):
+    reference = {"name": "test", "quantity": "drag_coefficient", "value": 1.0, "source": "none"}
+    summary, run_dir, _, _ = run(tmp_path, reference=reference, inflow_velocity=0.2)
+    assert summary["status"] == "completed", summary["reason"]
+    results = summary["results"]
+    scene, _ = stand_in_scene(inflow_velocity=0.2)
+    value = metrics.drag_coefficient(run_dir / "particles.h5", scene)
+    assert results["value"] == pytest.approx(value)
+    assert results["relative_error"] == pytest.approx(value - 1.0)
+    assert results["averaging_window"]["steps"] == 2  # ceil(10 % of 12)
+
+
+def test_a_real_scene_runs_with_the_fake_fluid(tmp_path):
+    from workflow.derived import derive
+    from workflow.scene import load_scene
+
+    scene = load_scene("moving-sphere", ["coupling.transport=file", "coupling.timeout=10"])
+    derived = derive(scene)
+    summary = run_scene(scene, tmp_path / "run", fluid=FakeFluid(scene, derived), progress=False)
+    assert summary["status"] == "completed", summary["reason"]
+    assert summary["steps"] == derived.steps and summary["cells"] == derived.cells
+    with h5py.File(tmp_path / "run" / "particles.h5", "r") as history:
+        assert history.attrs["scene"] == scene.to_yaml()
+        velocity = np.asarray(scene.particle.motion.velocity)
+        np.testing.assert_allclose(history["particles/hydro_force"][:, 0], [-DRAG * velocity] * derived.steps)
+    assert (tmp_path / "run" / "scene.yaml").read_text() == scene.to_yaml()

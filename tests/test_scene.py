@@ -1,0 +1,407 @@
+"""Scene schema, overrides, one-line errors, and derived numbers (unit tier)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from workflow.derived import derive, stencil_reach
+from workflow.errors import SceneError
+from workflow.scene import (
+    ConstantMotion,
+    FixedMotion,
+    Scene,
+    SineMotion,
+    TableMotion,
+    builtin_scenes,
+    load_scene,
+)
+
+BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere"]
+
+
+def refused(source: str, *overrides: str) -> str:
+    with pytest.raises(SceneError) as caught:
+        load_scene(source, overrides)
+    message = str(caught.value)
+    assert "\n" not in message
+    return message
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def test_builtin_scenes_are_the_four_and_named_after_their_files():
+    scenes = builtin_scenes()
+    assert sorted(scenes) == sorted(BUILTINS)
+    for name, path in scenes.items():
+        scene = load_scene(path)
+        assert scene.name == name
+        assert scene.description
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_resolved_yaml_round_trips(name, tmp_path):
+    scene = load_scene(name)
+    path = tmp_path / "scene.yaml"
+    path.write_text(scene.to_yaml())
+    assert load_scene(path) == scene
+    resolved = yaml.safe_load(path.read_text())
+    # every default is filled in
+    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.3}
+    assert resolved["mesh"]["max_expansion"] == 1.2
+    assert resolved["run"]["cfl"] == 0.5
+
+
+def test_exponent_without_dot_is_a_number(tmp_path):
+    text = Path(builtin_scenes()["fixed-sphere-re100"]).read_text()
+    path = tmp_path / "s.yaml"
+    path.write_text(text.replace("kinematic_viscosity: 1.0e-5", "kinematic_viscosity: 1e-5"))
+    assert load_scene(path).fluid.kinematic_viscosity == 1e-5
+
+
+def test_overrides_are_yaml_values():
+    scene = load_scene(
+        "moving-sphere",
+        ["particle.position=[0,0,0.001]", "run.time_step=1e-3", "flow.inflow_velocity=0.01"],
+    )
+    assert scene.particle.position == (0.0, 0.0, 0.001)
+    assert scene.run.time_step == 1e-3
+    assert scene.flow.inflow_velocity == 0.01
+
+
+def test_override_into_absent_optional_section():
+    scene = load_scene(
+        "sphere-at-rest",
+        ["mesh.refined_box={min: [-0.02, -0.02, -0.02], max: [0.02, 0.02, 0.02]}"],
+    )
+    assert scene.mesh.refined_box is not None
+    assert scene.mesh.refined_box.max == (0.02, 0.02, 0.02)
+
+
+def test_override_switches_motion_kind():
+    scene = load_scene(
+        "sphere-at-rest", ["particle.motion.kind=sine", "particle.motion.amplitude=[0.001,0,0]",
+                           "particle.motion.frequency=2"]
+    )
+    assert isinstance(scene.particle.motion, SineMotion)
+
+
+def test_unknown_override_key_is_named():
+    message = refused("moving-sphere", "particle.colour=red")
+    assert message.startswith("--set particle.colour:")
+    assert "diameter, density, position, motion" in message
+
+
+def test_override_without_equals_sign():
+    assert refused("moving-sphere", "run.end_time").startswith("--set: got 'run.end_time'")
+
+
+def test_unknown_scene_lists_builtins():
+    message = refused("no-such-scene")
+    assert message.startswith("scene: got 'no-such-scene'")
+    assert "fixed-sphere-re20" in message
+
+
+def test_yaml_syntax_error_is_one_line(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: [unclosed\n")
+    assert "not YAML" in refused(str(path))
+
+
+def test_yaml_that_is_not_a_mapping(tmp_path):
+    path = tmp_path / "list.yaml"
+    path.write_text("- 1\n- 2\n")
+    assert "accepted: a YAML mapping" in refused(str(path))
+
+
+# --------------------------------------------------------------------------- messages
+
+# (override, the exact start of the message, something the 'accepted' part says)
+BAD_VALUES = [
+    ("mesh.cells_per_diameter=4", "mesh.cells_per_diameter: got 4; accepted: an integer >= 6",
+     "at least 6 cells per diameter"),
+    ("mesh.cells_per_diameter=12.5", "mesh.cells_per_diameter: got 12.5;", "integer"),
+    ("dem.backend=foo", "dem.backend: got 'foo'; accepted: prescribed", "prescribed"),
+    ("dem.backend=yade", "dem.backend: got 'yade'; accepted: prescribed", "yade is not available yet"),
+    ("dem.backend=liggghts", "dem.backend: got 'liggghts';", "liggghts is not available yet"),
+    ("fluid.density=-1", "fluid.density: got -1;", "> 0"),
+    ("fluid.density=abc", "fluid.density: got 'abc';", "> 0"),
+    ("fluid.kinematic_viscosity=true", "fluid.kinematic_viscosity: got true;", "> 0"),
+    ("particle.position=[0,0]", "particle.position: got [0, 0];", "three numbers"),
+    ("particle.position=[0,x,0]", "particle.position: got [0, 'x', 0];", "three numbers"),
+    ("mesh.max_expansion=1.5", "mesh.max_expansion: got 1.5;", "1 < r <= 1.3"),
+    ("mesh.refinement_margin=-1", "mesh.refinement_margin: got -1;", ">= 0"),
+    ("ibm.kernel=peskin", "ibm.kernel: got 'peskin';", "roma3 or peskin4"),
+    ("ibm.forcing_iterations=21", "ibm.forcing_iterations: got 21;", "1..20"),
+    ("ibm.retraction=1.5", "ibm.retraction: got 1.5;", "0..1"),
+    ("coupling.transport=pipe", "coupling.transport: got 'pipe';", "socket or file"),
+    ("coupling.socket=udp", "coupling.socket: got 'udp';", "unix or tcp"),
+    ("coupling.timeout=0", "coupling.timeout: got 0;", "> 0"),
+    ("run.cfl=2", "run.cfl: got 2;", "0 < c <= 1"),
+    ("run.end_time=0", "run.end_time: got 0;", "> 0"),
+    ("run.output_every=0", "run.output_every: got 0;", ">= 1"),
+    ("solver.momentum_predictor=maybe", "solver.momentum_predictor: got 'maybe';", "true or false"),
+    ("solver.turbulence=kOmegaSST", "solver.turbulence: got 'kOmegaSST';", "laminar"),
+    ("solver.n_correctors=0", "solver.n_correctors: got 0;", ">= 1"),
+    ("name=a/b", "name: got 'a/b';", "letters"),
+    ("particle.motion.kind=spin", "particle.motion.kind: got 'spin';", "fixed, constant, sine or table"),
+    ("particle.motion.velocity=[1,0,0]", "particle.motion.velocity: got [1, 0, 0];",
+     "no such key (particle.motion of kind fixed takes kind)"),
+    ("particle.motion={kind: constant, amplitude: [1, 0, 0]}", "particle.motion.amplitude: got [1, 0, 0];",
+     "no such key (particle.motion of kind constant takes kind, velocity, angular_velocity)"),
+    ("particle.motion={kind: sine, amplitude: [0.001, 0, 0]}",
+     "particle.motion.frequency: got nothing (the key is required);", "Hz"),
+    ("particle.motion={kind: table, table: [[0, 0, 0, 0], [0, 1, 0, 0]]}",
+     "particle.motion.table: got [[0, 0, 0, 0], [0, 1, 0, 0]];", "t strictly increasing"),
+    ("reference={name: a, quantity: lift, value: 1, source: b}", "reference.quantity: got 'lift';",
+     "drag_coefficient"),
+    ("run=5", "run: got 5;", "end_time"),
+]
+
+
+@pytest.mark.parametrize("override, start, accepted", BAD_VALUES, ids=[b[0] for b in BAD_VALUES])
+def test_bad_value_is_one_line_naming_key_value_and_accepted(override, start, accepted):
+    message = refused("sphere-at-rest", override)
+    assert message.startswith(start), message
+    assert "accepted: " in message
+    assert accepted in message.split("accepted: ", 1)[1], message
+
+
+def test_missing_required_key(tmp_path):
+    raw = yaml.safe_load(Path(builtin_scenes()["sphere-at-rest"]).read_text())
+    del raw["particle"]["diameter"]
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert refused(str(path)).startswith("particle.diameter: got nothing (the key is required); accepted:")
+
+
+def test_unknown_key_in_file(tmp_path):
+    raw = yaml.safe_load(Path(builtin_scenes()["sphere-at-rest"]).read_text())
+    raw["fluid"]["colour"] = "blue"
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    message = refused(str(path))
+    assert message.startswith("fluid.colour: got 'blue'; accepted: no such key")
+    assert "density, kinematic_viscosity" in message
+
+
+# --------------------------------------------------------------------------- cross-checks
+
+
+def test_domain_max_must_exceed_min():
+    message = refused("sphere-at-rest", "domain.max=[0.03, 0.03, -0.04]")
+    assert message.startswith("domain.max: got [0.03, 0.03, -0.04]; accepted: above domain.min")
+    assert "(not on z)" in message
+
+
+def test_particle_cutting_a_wall():
+    message = refused("sphere-at-rest", "particle.position=[0, 0, 0.028]")
+    assert message.startswith("particle.position: got [0, 0, 0.028]; accepted:")
+    assert "radius 0.005 m" in message
+
+
+def test_particle_outside_domain():
+    assert refused("sphere-at-rest", "particle.position=[1, 0, 0]").startswith("particle.position: got [1, 0, 0]")
+
+
+def test_marker_stencil_must_stay_inside():
+    # 8 cells per diameter, h = 1.25 mm: reach = 5 mm + 2.5 h = 8.125 mm; 30 - 24 = 6 mm.
+    message = refused("sphere-at-rest", "particle.position=[0, 0, 0.024]")
+    assert message.startswith("particle.position: got [0, 0, 0.024]; accepted:")
+    assert "0.008125 m" in message
+
+
+def test_motion_path_must_stay_inside():
+    # 0.05 m/s for 1 s takes the centre 50 mm along x; the wall is 35 mm away.
+    message = refused("moving-sphere", "run.end_time=1.0")
+    assert message.startswith("particle.motion: got a path reaching x = ")
+    assert "run.end_time" in message
+
+
+def test_given_refined_box_must_cover_the_stencils():
+    message = refused("sphere-at-rest", "mesh.refined_box={min: [-0.007, -0.02, -0.02], max: [0.02, 0.02, 0.02]}")
+    assert message.startswith("mesh.refined_box: got x from -0.007 to 0.02 m; accepted: a box covering")
+
+
+def test_given_refined_box_must_be_inside_the_domain():
+    message = refused("sphere-at-rest", "mesh.refined_box={min: [-0.02, -0.02, -0.02], max: [0.02, 0.02, 0.04]}")
+    assert message.startswith("mesh.refined_box: got z from -0.02 to 0.04 m; accepted: a box inside the domain")
+
+
+def test_refined_box_max_above_min():
+    assert refused(
+        "sphere-at-rest", "mesh.refined_box={min: [0.02, -0.02, -0.02], max: [-0.02, 0.02, 0.02]}"
+    ).startswith("mesh.refined_box.max: got [-0.02, 0.02, 0.02]; accepted: above")
+
+
+def test_periodic_axis_must_hold_whole_cells():
+    # 0.061 m / 1.25 mm = 48.8 cells
+    message = refused("sphere-at-rest", "domain.max=[0.031, 0.03, 0.03]", "domain.periodic=[true, false, false]")
+    assert message.startswith("domain: got a periodic x length of 0.061 m")
+    assert "whole number of cells" in message
+
+
+def test_inflow_needs_a_non_periodic_x():
+    message = refused("fixed-sphere-re20", "domain.periodic=[true, false, false]")
+    assert message.startswith("flow.inflow_velocity: got 0.1; accepted: null when domain.periodic[0] is true")
+
+
+def test_nothing_moving_needs_a_time_step():
+    message = refused("sphere-at-rest", "run.time_step=null")
+    assert message.startswith("run.time_step: got null; accepted: a time step > 0")
+
+
+def test_max_cell_size_at_least_one_cell():
+    assert refused("sphere-at-rest", "mesh.max_cell_size=0.1").startswith(
+        "mesh.max_cell_size: got 0.1; accepted: >= 1/mesh.cells_per_diameter = 0.125"
+    )
+
+
+# --------------------------------------------------------------------------- particles and motion
+
+
+def test_particle_list():
+    (particle,) = load_scene("moving-sphere").particle_list()
+    assert particle.id == 0
+    assert particle.diameter == 0.01 and particle.radius == 0.005 and particle.density == 2650.0
+    np.testing.assert_array_equal(particle.position, [0.0, 0.0, 0.0])
+    assert particle.fixed is False
+    assert isinstance(particle.motion, ConstantMotion)
+    (at_rest,) = load_scene("sphere-at-rest").particle_list()
+    assert at_rest.fixed is True and isinstance(at_rest.motion, FixedMotion)
+
+
+def test_constant_motion():
+    motion = ConstantMotion(kind="constant", velocity=(0.05, 0.0, -0.01))
+    np.testing.assert_allclose(motion.position_at((1.0, 0.0, 0.0), 2.0), [1.1, 0.0, -0.02])
+    lo, hi = motion.path_bounds((0, 0, 0), 2.0)
+    np.testing.assert_allclose(lo, [0, 0, -0.02])
+    np.testing.assert_allclose(hi, [0.1, 0, 0])
+
+
+def test_sine_motion_and_its_bounds():
+    motion = SineMotion(kind="sine", amplitude=(0.002, 0.0, -0.001), frequency=5.0)
+    # quarter period 0.05 s: x peaks at +A
+    np.testing.assert_allclose(motion.position_at((0, 0, 0), 0.05), [0.002, 0, -0.001], atol=1e-15)
+    np.testing.assert_allclose(motion.velocity_at(0.0), [0.002 * 2 * math.pi * 5, 0, -0.001 * 2 * math.pi * 5])
+    lo, hi = motion.path_bounds((0, 0, 0), 0.06)  # past the first peak, not the trough
+    np.testing.assert_allclose(lo, [0, 0, -0.001], atol=1e-15)
+    np.testing.assert_allclose(hi, [0.002, 0, 0], atol=1e-15)
+    lo, hi = motion.path_bounds((0, 0, 0), 1.0)
+    np.testing.assert_allclose(lo, [-0.002, 0, -0.001], atol=1e-15)
+    assert motion.peak_speed(1.0, 0.005) == pytest.approx(2 * math.pi * 5 * math.hypot(0.002, 0.001))
+
+
+def test_table_motion_integrates_exactly():
+    # v_x: 0 at t=0 rising to 1 at t=1, then falling to -1 at t=3; held after.
+    motion = TableMotion(kind="table", table=((0, 0, 0, 0), (1, 1, 0, 0), (3, -1, 0, 0)))
+    assert motion.velocity_at(2.0)[0] == pytest.approx(0.0)
+    # x(1) = 0.5; x(2) = 0.5 + 0.5 = 1.0; x(3) = 1.0 - 0.5 = 0.5; x(4) = 0.5 - 1 = -0.5
+    for t, x in [(1.0, 0.5), (2.0, 1.0), (3.0, 0.5), (4.0, -0.5)]:
+        assert motion.position_at((0, 0, 0), t)[0] == pytest.approx(x)
+    lo, hi = motion.path_bounds((0, 0, 0), 2.5)
+    assert hi[0] == pytest.approx(1.0)  # the turning point at t = 2
+    assert lo[0] == pytest.approx(0.0)
+    assert motion.peak_speed(4.0, 0.0) == pytest.approx(1.0)
+
+
+# --------------------------------------------------------------------------- derived numbers
+
+
+def test_reynolds_numbers_by_hand():
+    assert derive(load_scene("fixed-sphere-re20")).reynolds == pytest.approx(0.1 * 0.01 / 5e-5)  # 20
+    assert derive(load_scene("fixed-sphere-re100")).reynolds == pytest.approx(100.0)
+    assert derive(load_scene("moving-sphere")).reynolds == pytest.approx(0.05 * 0.01 / 1e-5)  # 50
+    assert derive(load_scene("sphere-at-rest")).reynolds == 0.0
+
+
+def test_markers_by_hand():
+    # 12 cells per diameter, retraction 0.3: pi * (12 - 0.6)^2 = 408.28 -> 408
+    assert derive(load_scene("fixed-sphere-re20")).markers_per_particle == 408
+    # 8 cells per diameter: pi * 7.4^2 = 172.03 -> 172
+    assert derive(load_scene("sphere-at-rest")).markers_per_particle == 172
+    # no retraction: pi * 12^2 = 452.39 -> 452
+    assert derive(load_scene("fixed-sphere-re20", ["ibm.retraction=0"])).markers_per_particle == 452
+
+
+def test_time_step_from_cfl():
+    derived = derive(load_scene("moving-sphere"))
+    # h = 1.25 mm; dt = 0.5 * 1.25e-3 / 0.05 = 12.5 ms; 0.1 s / 12.5 ms = 8 steps
+    assert derived.cell_size == pytest.approx(1.25e-3)
+    assert derived.time_step == pytest.approx(0.0125)
+    assert derived.steps == 8
+    assert derived.courant == pytest.approx(0.5)
+
+
+def test_given_time_step_is_reduced_to_whole_steps():
+    derived = derive(load_scene("sphere-at-rest", ["run.time_step=0.0011"]))
+    # 0.005 / 0.0011 = 4.55 -> 5 steps of 1 ms
+    assert derived.steps == 5
+    assert derived.time_step == pytest.approx(0.001)
+    assert derived.end_time == pytest.approx(0.005)
+
+
+def test_cfl_time_step_is_reduced_not_enlarged():
+    derived = derive(load_scene("fixed-sphere-re20"))
+    assert derived.time_step <= 0.5 * derived.cell_size / 0.1 * (1 + 1e-12)
+    assert derived.steps * derived.time_step == pytest.approx(1.5)
+
+
+def test_refined_box_is_snapped_and_covers_the_path():
+    scene = load_scene("moving-sphere")
+    derived = derive(scene)
+    lo, hi = derived.refined_box
+    h = derived.cell_size
+    cells = (hi - lo) / h
+    np.testing.assert_allclose(cells, np.round(cells), atol=1e-9)
+    assert np.all(lo >= np.array(scene.domain.min)) and np.all(hi <= np.array(scene.domain.max))
+    path_lo, path_hi = np.array([0.0, 0, 0]), np.array([0.005, 0, 0])  # 0.05 m/s for 0.1 s
+    margin = 0.005 + 0.75 * 0.01
+    assert np.all(lo <= path_lo - margin + 1e-12) and np.all(hi >= path_hi + margin - 1e-12)
+    assert derived.cells_refined == math.prod(int(round(c)) for c in cells)
+
+
+def test_stencil_reach():
+    scene = load_scene("fixed-sphere-re20")
+    h = 0.01 / 12
+    assert stencil_reach(scene, h) == pytest.approx(0.005 + 2.5 * h)
+    peskin = load_scene("fixed-sphere-re20", ["ibm.kernel=peskin4"])
+    assert stencil_reach(peskin, h) == pytest.approx(0.005 + 3.0 * h)
+
+
+def test_zero_margin_still_covers_the_stencil():
+    derived = derive(load_scene("sphere-at-rest", ["mesh.refinement_margin=0"]))
+    lo, hi = derived.refined_box
+    reach = 0.005 + 2.5 * 1.25e-3
+    assert np.all(lo <= -reach) and np.all(hi >= reach)
+
+
+def test_periodic_axis_is_uniform_end_to_end():
+    scene = load_scene("fixed-sphere-re20", ["domain.periodic=[false, true, false]"])
+    derived = derive(scene)
+    lo, hi = derived.refined_box
+    assert lo[1] == -0.07 and hi[1] == 0.07
+    assert derived.cells_per_axis[1] == 168  # 0.14 m / (0.01 m / 12)
+
+
+def test_cost_estimate_formula():
+    scene = load_scene("moving-sphere", ["solver.n_outer_correctors=3"])
+    derived = derive(scene)
+    assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * 3)
+
+
+def test_builtin_fixed_spheres_stay_near_200k_cells():
+    for name in ("fixed-sphere-re20", "fixed-sphere-re100"):
+        assert derive(load_scene(name)).cells <= 210_000
+
+
+def test_scene_is_frozen():
+    scene = load_scene("moving-sphere")
+    with pytest.raises(Exception):
+        scene.name = "other"  # type: ignore[misc]
+    assert isinstance(scene, Scene)

@@ -1,0 +1,153 @@
+"""Unit tests of workflow/wire.py against the example bytes of tests/data/wire/.
+
+The expected values are the ones listed in tests/data/wire/README.md (written
+by make_examples.py with plain ``struct``, independent of workflow/wire.py).
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adapters.base import FLAG_FIXED, HydroForces, ParticleStates
+from workflow import wire
+from workflow.errors import CouplingError
+
+EXAMPLES = Path(__file__).parent / "data" / "wire"
+
+
+def example(name: str) -> bytes:
+    return (EXAMPLES / name).read_bytes()
+
+
+def test_record_sizes_match_the_document():
+    assert wire.HEADER_SIZE == 40
+    assert wire.STATE_DTYPE.itemsize == 96
+    assert wire.FORCE_DTYPE.itemsize == 64
+
+
+def test_hello_example():
+    message = wire.decode(example("hello.bin"))
+    assert message.kind is wire.Kind.HELLO
+    assert (message.step, message.time, message.header.flags) == (0, 0.0, 0)
+    assert message.header.count == 32
+    assert message.text == "0123456789abcdef0123456789abcdef"
+    assert wire.encode_hello(message.text) == example("hello.bin")
+
+
+def example_states() -> ParticleStates:
+    return ParticleStates(
+        id=[7, 42],
+        flags=[0, FLAG_FIXED],
+        radius=[0.0075, 0.0005],
+        position=[[0.01, -0.02, 0.03], [-1.5, 2.25, 0.001]],
+        velocity=[[0.1, 0.0, -0.25], [0.0, 0.0, 0.0]],
+        angular_velocity=[[0.0, 5.0, 0.0], [0.0, 0.0, 0.0]],
+    )
+
+
+def test_states_example():
+    message = wire.decode(example("states.bin"))
+    expected = example_states()
+    assert message.kind is wire.Kind.STATES
+    assert (message.step, message.time) == (12, 0.006)
+    assert message.header.final
+    states = message.states
+    np.testing.assert_array_equal(states.id, expected.id)
+    np.testing.assert_array_equal(states.flags, expected.flags)
+    np.testing.assert_array_equal(states.fixed, [False, True])
+    for field in ("radius", "position", "velocity", "angular_velocity"):
+        np.testing.assert_array_equal(getattr(states, field), getattr(expected, field))
+    assert wire.encode_states(12, 0.006, expected, final=True) == example("states.bin")
+
+
+def test_forces_example():
+    message = wire.decode(example("forces.bin"))
+    assert message.kind is wire.Kind.FORCES
+    assert (message.step, message.time, message.header.flags) == (12, 0.006, 0)
+    forces = message.forces
+    np.testing.assert_array_equal(forces.id, [7, 42])
+    np.testing.assert_array_equal(forces.force, [[1.25e-3, -2.5e-4, 3.0], [0.0, 0.0, -9.80665]])
+    np.testing.assert_array_equal(forces.torque, [[1e-7, -2e-7, 0.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(forces.slip_rms, [1.5e-4, 0.0])
+    assert wire.encode_forces(12, 0.006, forces) == example("forces.bin")
+
+
+def test_stop_and_error_examples():
+    stop = wire.decode(example("stop.bin"))
+    assert (stop.kind, stop.step, stop.time, stop.header.count) == (wire.Kind.STOP, 13, 0.0065, 0)
+    assert wire.encode_stop(13, 0.0065) == example("stop.bin")
+
+    error = wire.decode(example("error.bin"))
+    assert (error.kind, error.step, error.time) == (wire.Kind.ERROR, 13, 0.0065)
+    assert error.text == "DEM: particle 7 left the domain"
+    assert wire.encode_error(13, 0.0065, error.text) == example("error.bin")
+
+
+def test_many_particles_round_trip():
+    count = 6355
+    rng = np.random.default_rng(1)
+    states = ParticleStates(
+        id=np.arange(count),
+        flags=rng.integers(0, 2, count),
+        radius=rng.random(count),
+        position=rng.random((count, 3)),
+        velocity=rng.random((count, 3)),
+        angular_velocity=rng.random((count, 3)),
+    )
+    buffer = wire.encode_states(3, 1.5e-3, states)
+    assert len(buffer) == 40 + 96 * count
+    decoded = wire.decode(buffer).states
+    np.testing.assert_array_equal(decoded.position, states.position)
+    np.testing.assert_array_equal(decoded.flags, states.flags)
+
+    forces = HydroForces(states.id, states.velocity, states.angular_velocity, states.radius)
+    decoded_forces = wire.decode(wire.encode_forces(3, 1.5e-3, forces)).forces
+    np.testing.assert_array_equal(decoded_forces.torque, forces.torque)
+
+
+def patched(buffer: bytes, field: str, value) -> bytes:
+    header = np.frombuffer(buffer[:40], wire.HEADER_DTYPE).copy()
+    header[field] = value
+    return header.tobytes() + buffer[40:]
+
+
+@pytest.mark.parametrize(
+    "field, value, named",
+    [
+        ("magic", b"ENTX", "magic"),
+        ("version", 2, "version"),
+        ("kind", 9, "kind"),
+        ("count", 3, "payload_bytes"),
+        ("payload_bytes", 100, "payload_bytes"),
+        ("payload_bytes", (1 << 30) + 96, "payload_bytes"),
+    ],
+)
+def test_malformed_header_is_refused_naming_the_field(field, value, named):
+    buffer = patched(example("states.bin"), field, value)
+    with pytest.raises(wire.WireError) as caught:
+        wire.decode(buffer)
+    assert caught.value.field == named
+    assert named in str(caught.value)
+    assert isinstance(caught.value, CouplingError)
+
+
+def test_oversize_is_named_as_such():
+    buffer = patched(example("stop.bin"), "payload_bytes", (1 << 30) + 1)
+    with pytest.raises(wire.WireError, match="1 GiB"):
+        wire.read_header(buffer)
+
+
+def test_short_buffers_are_refused():
+    with pytest.raises(wire.WireError) as caught:
+        wire.read_header(example("states.bin")[:20])
+    assert caught.value.field == "header"
+    with pytest.raises(wire.WireError) as caught:
+        wire.decode(example("states.bin")[:-8])
+    assert caught.value.field == "payload_bytes"
+
+
+def test_stop_with_a_count_is_refused():
+    with pytest.raises(wire.WireError) as caught:
+        wire.decode(patched(example("stop.bin"), "count", 1))
+    assert caught.value.field == "payload_bytes"

@@ -1,0 +1,303 @@
+"""The OpenFOAM v1912 case for ``pimpleFoam`` + ``libentrainIBM.so``.
+
+:func:`render_case` turns a scene and its derived numbers into plain
+dictionaries, one per case file; :func:`write_case` writes them with foamlib.
+foamlib's ``FoamFile`` serialises nested dictionaries, lists, vectors,
+booleans (``yes``/``no``), dimensions and ``uniform`` fields into OpenFOAM's
+syntax, and quotes nothing it should not, so no dictionary here is assembled
+from text templates; ``tests/test_case.py`` checks that Debian's
+``foamDictionary`` parses every file it writes.
+
+Choices made here, for every scene:
+
+- ``ddt Euler``: the IBM library's direct forcing, f = (U_target - U*) / dt,
+  is the Euler form, and its force sum uses d/dt of the velocity inside the
+  particle over one step; backward would need a 1.5/dt factor in both and is
+  less forgiving of the impulsive start. At CFL 0.5 the first-order time
+  error stays below the O(h) error of the immersed boundary.
+- ``div(phi,U) Gauss linearUpwind grad(U)``: second order, bounded enough for
+  the coarse graded far field.
+- Pressure by GAMG (faster than PCG at 1e5 cells), 1e-8 absolute, 0.01
+  relative in intermediate correctors and 0 in the final one; velocity by
+  symmetric Gauss-Seidel, 1e-8, at most 50 sweeps (see ``_fv_solution``).
+
+The case layout::
+
+    case/
+      case.foam                      empty, for ParaView
+      0/U, 0/p
+      constant/transportProperties   Newtonian, nu
+      constant/turbulenceProperties  laminar
+      constant/fvOptions             the entrainIBM dictionary (docs/architecture.md)
+      system/blockMeshDict           one graded hex block
+      system/controlDict, fvSchemes, fvSolution
+      system/decomposeParDict        only with n_procs > 1
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
+
+if TYPE_CHECKING:
+    from .derived import Derived
+    from .scene import Scene
+
+__all__ = ["render_case", "write_case", "patch_kinds", "PATCHES"]
+
+PATCHES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
+_AXES = "xyz"
+
+# Hex vertex order of blockMesh: bottom face (z min) 0-1-2-3, top 4-5-6-7.
+_CORNERS = ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1))
+# Faces ordered so that their normals point out of the block.
+_FACES = {
+    "xmin": (0, 4, 7, 3),
+    "xmax": (1, 2, 6, 5),
+    "ymin": (0, 1, 5, 4),
+    "ymax": (3, 7, 6, 2),
+    "zmin": (0, 3, 2, 1),
+    "zmax": (4, 5, 6, 7),
+}
+
+_VELOCITY = DimensionSet(length=1, time=-1)
+_KINEMATIC_PRESSURE = DimensionSet(length=2, time=-2)
+_KINEMATIC_VISCOSITY = DimensionSet(length=2, time=-1)
+
+CaseFiles = dict[str, dict[str, Any]]
+
+_INDENTED_BLANK = re.compile(r"^[ \t]+\n", re.MULTILINE)
+
+
+def patch_kinds(scene: Scene) -> dict[str, str]:
+    """What each boundary face is: ``inlet``, ``outlet``, ``slip``, ``wall`` or ``cyclic``."""
+    kinds = {}
+    inflow = scene.flow.inflow_velocity is not None
+    for axis, name in enumerate(_AXES):
+        for side in ("min", "max"):
+            if scene.domain.periodic[axis]:
+                kind = "cyclic"
+            elif not inflow:
+                kind = "wall"
+            elif axis == 0:
+                kind = "inlet" if side == "min" else "outlet"
+            else:
+                kind = "slip"
+            kinds[f"{name}{side}"] = kind
+    return kinds
+
+
+def _block_mesh(scene: Scene, derived: Derived) -> dict[str, Any]:
+    lo, hi = np.array(scene.domain.min), np.array(scene.domain.max)
+    vertices = [[float(lo[a] if c[a] == 0 else hi[a]) for a in range(3)] for c in _CORNERS]
+    grading = [
+        [list(section) for section in axis.blockmesh_sections()] for axis in derived.grading
+    ]
+    boundary = []
+    kinds = patch_kinds(scene)
+    for patch in PATCHES:
+        entry: dict[str, Any] = {}
+        if kinds[patch] == "cyclic":
+            partner = patch[0] + ("max" if patch.endswith("min") else "min")
+            entry = {"type": "cyclic", "neighbourPatch": partner}
+        elif kinds[patch] == "wall":
+            entry = {"type": "wall"}
+        else:
+            entry = {"type": "patch"}
+        entry["faces"] = [list(_FACES[patch])]
+        boundary.append((patch, entry))
+    return {
+        "scale": 1,
+        "vertices": vertices,
+        "blocks": [
+            "hex", list(range(8)), list(derived.cells_per_axis), "simpleGrading", grading,
+        ],
+        "edges": [],
+        "boundary": boundary,
+        "mergePatchPairs": [],
+    }
+
+
+def _control_dict(scene: Scene, derived: Derived, library: Path) -> dict[str, Any]:
+    if scene.run.write_interval is None:
+        write_every = derived.steps
+    else:
+        write_every = max(1, round(scene.run.write_interval / derived.time_step))
+    return {
+        "application": "pimpleFoam",
+        "startFrom": "startTime",
+        "startTime": 0,
+        "stopAt": "endTime",
+        "endTime": derived.steps * derived.time_step,
+        "deltaT": derived.time_step,
+        "writeControl": "timeStep",
+        "writeInterval": int(write_every),
+        "purgeWrite": 0,
+        "writeFormat": "ascii",
+        "writePrecision": 12,
+        "writeCompression": False,
+        "timeFormat": "general",
+        "timePrecision": 12,
+        "adjustTimeStep": False,
+        "runTimeModifiable": False,
+        "libs": [f'"{Path(library).resolve()}"'],
+    }
+
+
+def _fv_schemes() -> dict[str, Any]:
+    return {
+        "ddtSchemes": {"default": "Euler"},
+        "gradSchemes": {"default": ("Gauss", "linear")},
+        "divSchemes": {
+            "default": "none",
+            "div(phi,U)": ("Gauss", "linearUpwind", "grad(U)"),
+            "div((nuEff*dev2(T(grad(U)))))": ("Gauss", "linear"),
+        },
+        "laplacianSchemes": {"default": ("Gauss", "linear", "corrected")},
+        "interpolationSchemes": {"default": "linear"},
+        "snGradSchemes": {"default": "corrected"},
+    }
+
+
+def _fv_solution(scene: Scene) -> dict[str, Any]:
+    def pressure(rel_tol: float) -> dict[str, Any]:
+        return {"solver": "GAMG", "smoother": "GaussSeidel", "tolerance": 1e-8, "relTol": rel_tol}
+
+    # maxIter: on a nearly uniform velocity field (the far field of every
+    # drag case) the normalised Ux residual floors near 1e-4 by round-off,
+    # and the default 1000 sweeps would run in every solve (measured: the
+    # same residual after 20 and 1000 sweeps, four times the step time).
+    # Converging solves need about 10 sweeps.
+    velocity = {
+        "solver": "smoothSolver", "smoother": "symGaussSeidel",
+        "tolerance": 1e-8, "relTol": 0, "maxIter": 50,
+    }
+    pimple: dict[str, Any] = {
+        "nOuterCorrectors": scene.solver.n_outer_correctors,
+        "nCorrectors": scene.solver.n_correctors,
+        "nNonOrthogonalCorrectors": 0,
+        "momentumPredictor": scene.solver.momentum_predictor,
+    }
+    if "outlet" not in patch_kinds(scene).values():  # no fixed pressure anywhere
+        pimple.update({"pRefCell": 0, "pRefValue": 0})
+    return {
+        "solvers": {"p": pressure(0.01), "pFinal": pressure(0), "U": velocity, "UFinal": dict(velocity)},
+        "PIMPLE": pimple,
+    }
+
+
+def _decompose(n_procs: int) -> dict[str, Any]:
+    return {
+        "numberOfSubdomains": n_procs,
+        "method": "simple",
+        "simpleCoeffs": {"n": [n_procs, 1, 1], "delta": 0.001},
+    }
+
+
+def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
+    box_lo, box_hi = derived.refined_box
+    return {
+        "entrainIBM": {
+            "type": "entrainIBM",
+            "active": True,
+            "fields": ["U"],
+            "rhoFluid": scene.fluid.density,
+            "kernel": scene.ibm.kernel,
+            "forcingIterations": scene.ibm.forcing_iterations,
+            "retraction": scene.ibm.retraction,
+            "cellSize": derived.cell_size,
+            "uniformBoxMin": [float(v) for v in box_lo],
+            "uniformBoxMax": [float(v) for v in box_hi],
+            "domainMin": [float(v) for v in scene.domain.min],
+            "domainMax": [float(v) for v in scene.domain.max],
+            "periodicAxes": [a for a, p in zip(_AXES, scene.domain.periodic) if p],
+            "exchangeTimeout": scene.coupling.timeout,
+        }
+    }
+
+
+def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
+    inflow = scene.flow.inflow_velocity or 0.0
+    velocity = np.array([inflow, 0.0, 0.0])
+    u_patches: dict[str, Any] = {}
+    p_patches: dict[str, Any] = {}
+    for patch, kind in patch_kinds(scene).items():
+        if kind == "cyclic":
+            u_patches[patch] = {"type": "cyclic"}
+            p_patches[patch] = {"type": "cyclic"}
+        elif kind == "inlet":
+            u_patches[patch] = {"type": "fixedValue", "value": velocity}
+            p_patches[patch] = {"type": "zeroGradient"}
+        elif kind == "outlet":
+            u_patches[patch] = {"type": "inletOutlet", "inletValue": np.zeros(3), "value": velocity}
+            p_patches[patch] = {"type": "fixedValue", "value": 0.0}
+        elif kind == "slip":
+            u_patches[patch] = {"type": "slip"}
+            p_patches[patch] = {"type": "zeroGradient"}
+        else:
+            u_patches[patch] = {"type": "noSlip"}
+            p_patches[patch] = {"type": "zeroGradient"}
+    u = {"dimensions": _VELOCITY, "internalField": velocity, "boundaryField": u_patches}
+    p = {"dimensions": _KINEMATIC_PRESSURE, "internalField": 0.0, "boundaryField": p_patches}
+    return u, p
+
+
+def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
+    """Every case file as a plain mapping, keyed by its path inside the case."""
+    if n_procs < 1 or n_procs > derived.cells_per_axis[0]:
+        raise ValueError(
+            f"n_procs: got {n_procs}; accepted: 1 to {derived.cells_per_axis[0]} "
+            f"(the case splits into slabs along x)"
+        )
+    u, p = _initial_fields(scene)
+    files: CaseFiles = {
+        "system/blockMeshDict": _block_mesh(scene, derived),
+        "system/controlDict": _control_dict(scene, derived, library),
+        "system/fvSchemes": _fv_schemes(),
+        "system/fvSolution": _fv_solution(scene),
+        "constant/transportProperties": {
+            "transportModel": "Newtonian",
+            "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
+        },
+        "constant/turbulenceProperties": {"simulationType": "laminar"},
+        "constant/fvOptions": _fv_options(scene, derived),
+        "0/U": u,
+        "0/p": p,
+    }
+    if n_procs > 1:
+        files["system/decomposeParDict"] = _decompose(n_procs)
+    return files
+
+
+def _write(path: Path, entries: Mapping[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)
+    field = path.parent.name == "0"
+    with (FoamFieldFile(path) if field else FoamFile(path)) as foam_file:
+        for keyword, value in entries.items():
+            foam_file[keyword] = value
+    # foamlib 1.7 puts an indented blank line before each entry of a
+    # dictionary nested three deep; drop those lines (layout only).
+    text = path.read_text(encoding="ascii")
+    path.write_text(_INDENTED_BLANK.sub("", text), encoding="ascii")
+
+
+def write_case(scene: Scene, derived: Derived, case_dir: Path, library: Path, n_procs: int = 1) -> None:
+    """Write the OpenFOAM case of ``scene`` into ``case_dir`` (created if needed).
+
+    ``library`` is the IBM library, loaded by absolute path from controlDict;
+    it need not exist yet. Raises ``ValueError`` for an ``n_procs`` the mesh
+    cannot be split into.
+    """
+    case_dir = Path(case_dir)
+    files = render_case(scene, derived, library, n_procs)
+    for relative, entries in files.items():
+        _write(case_dir / relative, entries)
+    if n_procs == 1:
+        (case_dir / "system/decomposeParDict").unlink(missing_ok=True)
+    (case_dir / "case.foam").touch()

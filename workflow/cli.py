@@ -1,0 +1,229 @@
+"""The ``entrain`` command line: scenes, check, case, run.
+
+Bad input of any kind (scene, ``--set``, ``--np``, ``--out``, click's own
+usage errors) prints ONE line, ``entrain: error: <message>``, on stderr and
+exits with status 2 before anything is written or launched. A run that
+starts but does not complete exits with status 1.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import click
+import yaml
+
+from .case import write_case
+from .derived import Derived, derive
+from .errors import CouplingError, ProgramFailed, SceneError
+from .paths import library_path
+from .scene import Scene, builtin_scenes, load_scene
+
+__all__ = ["main", "cli"]
+
+BAD_INPUT = 2
+RUN_FAILED = 1
+
+
+# click >= 8.2 raises this for a group called without a command.
+_NO_ARGS_IS_HELP: type[Exception] = getattr(click.exceptions, "NoArgsIsHelpError", type("_Never", (Exception,), {}))
+
+
+class _BadInput(click.ClickException):
+    exit_code = BAD_INPUT
+
+
+class _RunFailed(click.ClickException):
+    exit_code = RUN_FAILED
+
+
+class _EntrainGroup(click.Group):
+    """A click group whose every error is one ``entrain: error:`` line."""
+
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, **extra: Any) -> NoReturn:
+        extra.pop("standalone_mode", None)
+        try:
+            code = super().main(args=args, prog_name=prog_name or "entrain", standalone_mode=False, **extra)
+        except _NO_ARGS_IS_HELP as error:  # bare `entrain`: the help, as click does
+            click.echo(error.ctx.get_help() if error.ctx else error.format_message(), err=True)
+            sys.exit(BAD_INPUT)
+        except click.ClickException as error:  # usage errors included
+            _say_error(error.format_message())
+            sys.exit(error.exit_code)
+        except click.exceptions.Abort:
+            _say_error("interrupted")
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _say_error(message: str) -> None:
+    line = " ".join(str(message).split())
+    click.echo(f"entrain: error: {line}", err=True)
+
+
+def _scene(source: str, overrides: Sequence[str]) -> tuple[Scene, Derived]:
+    try:
+        scene = load_scene(source, overrides)
+        return scene, derive(scene)
+    except SceneError as error:
+        raise _BadInput(str(error)) from None
+
+
+def _fresh_dir(out: Path, overwrite: bool) -> None:
+    """Refuse a non-empty ``--out`` unless ``--overwrite`` (and then only our own)."""
+    if out.exists() and not out.is_dir():
+        raise _BadInput(f"--out: got {str(out)!r}; accepted: a directory path (this is a file)")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise _BadInput(
+                f"--out: got {str(out)!r}, which is not empty; accepted: a new or empty "
+                f"directory, or --overwrite"
+            )
+        if not (out / "scene.yaml").is_file():
+            raise _BadInput(
+                f"--out: got {str(out)!r}, which is not empty and holds no scene.yaml; "
+                f"accepted: an entrain output directory (only those are overwritten)"
+            )
+
+
+def _prepare_dir(out: Path, overwrite: bool) -> None:
+    if out.is_dir() and any(out.iterdir()) and overwrite:
+        shutil.rmtree(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise _BadInput(f"--out: got {str(out)!r}; accepted: a directory that can be created ({error.strerror})") from None
+
+
+def _check_n_procs(n_procs: int, derived: Derived) -> None:
+    if not 1 <= n_procs <= derived.cells_per_axis[0]:
+        raise _BadInput(
+            f"--np: got {n_procs}; accepted: 1 to {derived.cells_per_axis[0]} "
+            f"(the mesh splits into slabs along x)"
+        )
+
+
+_SET = click.option(
+    "--set", "overrides", multiple=True, metavar="KEY=VALUE",
+    help="Override a scene key, e.g. --set particle.position=[0,0,0.01] (repeatable).",
+)
+_NP = click.option("--np", "n_procs", type=int, default=1, show_default=True, help="MPI ranks for pimpleFoam.")
+_SCENE = click.argument("scene", metavar="SCENE")
+
+
+@click.group(cls=_EntrainGroup, context_settings={"help_option_names": ["-h", "--help"]})
+def cli() -> None:
+    """Particle-resolved sediment transport: pimpleFoam + immersed boundaries + DEM.
+
+    SCENE is a built-in scene name (see `entrain scenes`) or a YAML file.
+    """
+
+
+@cli.command()
+def scenes() -> None:
+    """List the built-in scenes."""
+    for name, path in builtin_scenes().items():
+        scene = load_scene(path)
+        click.echo(f"{name:24s} {scene.description}")
+
+
+def _describe(scene: Scene, derived: Derived) -> list[str]:
+    lo, hi = derived.refined_box
+    nx, ny, nz = derived.cells_per_axis
+    rx, ry, rz = derived.refined_cells_per_axis
+
+    def vec(values: Any) -> str:
+        return "(" + ", ".join(f"{v:.6g}" for v in values) + ")"
+
+    return [
+        f"scene               {scene.name}",
+        f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)",
+        f"cell size h         {derived.cell_size:.6g} m  ({scene.mesh.cells_per_diameter} per diameter)",
+        f"cells per axis      {nx} x {ny} x {nz}",
+        f"cells               {derived.cells}",
+        f"refined box         {vec(lo)} to {vec(hi)} m  ({rx} x {ry} x {rz} = {derived.cells_refined} cells)",
+        f"markers / particle  {derived.markers_per_particle}",
+        f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})",
+        f"steps               {derived.steps}  (end time {derived.end_time:.6g} s)",
+        f"estimated cost      {derived.estimated_cost_s:.3g} s  (rough: ~10 us per cell per "
+        f"outer corrector, serial)",
+    ] + (
+        [f"reference           {scene.reference.quantity} {scene.reference.value:g}  "
+         f"({scene.reference.source})"]
+        if scene.reference is not None else []
+    )
+
+
+@cli.command()
+@_SCENE
+@_SET
+def check(scene: str, overrides: tuple[str, ...]) -> None:
+    """Validate SCENE and print its derived numbers."""
+    resolved, derived = _scene(scene, overrides)
+    click.echo("\n".join(_describe(resolved, derived)))
+
+
+@cli.command()
+@_SCENE
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Directory to write into.")
+@_SET
+@_NP
+@click.option("--overwrite", is_flag=True, help="Replace an existing entrain output directory.")
+def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> None:
+    """Write the resolved scene.yaml and the OpenFOAM case/ into --out; run nothing."""
+    resolved, derived = _scene(scene, overrides)
+    _check_n_procs(n_procs, derived)
+    _fresh_dir(out, overwrite)
+    library = library_path()
+    _prepare_dir(out, overwrite)
+    (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
+    write_case(resolved, derived, out / "case", library, n_procs)
+    click.echo(f"wrote {out / 'scene.yaml'} and {out / 'case'}")
+    if not library.is_file():
+        click.echo(f"note: the IBM library {library} does not exist yet (run `make setup`)")
+
+
+def _plain(value: Any) -> Any:
+    """JSON-able form of a summary value (numpy numbers, paths...)."""
+    return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
+
+
+@cli.command()
+@_SCENE
+@click.option("--out", "out", type=click.Path(path_type=Path), default=None, help="Run directory [default: runs/<scene name>].")
+@_SET
+@_NP
+@click.option("--overwrite", is_flag=True, help="Replace an existing entrain run directory.")
+def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> int:
+    """Validate SCENE, then run the coupled simulation in --out."""
+    resolved, derived = _scene(scene, overrides)
+    _check_n_procs(n_procs, derived)
+    run_dir = out if out is not None else Path("runs") / resolved.name
+    _fresh_dir(run_dir, overwrite)
+    from .coupler import run_scene  # heavy, and only needed here
+
+    _prepare_dir(run_dir, overwrite)
+    (run_dir / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
+    try:
+        summary = run_scene(resolved, run_dir, n_procs=n_procs)
+    except SceneError as error:
+        raise _BadInput(str(error)) from None
+    except (ProgramFailed, CouplingError, FileNotFoundError) as error:
+        raise _RunFailed(str(error)) from None
+    summary = _plain(summary)
+    results = summary.pop("results", None) if isinstance(summary, dict) else None
+    click.echo(yaml.safe_dump(summary, sort_keys=False, default_flow_style=None).rstrip())
+    if results:
+        click.echo(yaml.safe_dump({"results": results}, sort_keys=False, default_flow_style=None).rstrip())
+    status = summary.get("status") if isinstance(summary, dict) else None
+    return 0 if status == "completed" else RUN_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> NoReturn:
+    """Entry point of the ``entrain`` script."""
+    cli.main(args=list(argv) if argv is not None else None, prog_name="entrain")

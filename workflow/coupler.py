@@ -1,0 +1,278 @@
+"""The coupling loop: one fluid participant, one particle participant, one step at a time.
+
+    init      write scene.yaml, make logs/; prepare both participants; open the
+              transport and start the fluid (HELLO); open the outputs
+    per fluid step n = 1 … N, t(n) = n dt:
+      exchange  send STATES(n) (FINAL on step N), receive FORCES(n)
+      advance   the particle participant to t(n) under FORCES(n)
+      output    append step n to particles.h5 (flushed); a .vtp every
+                run.output_every steps and at step N
+    finish    wait for the fluid to exit; close the outputs; summary.json
+
+On any error (a participant exits or hangs past ``coupling.timeout``, a
+malformed message, Ctrl-C, SIGTERM) the peers are told to stop, every program
+is stopped, and ``summary.json`` records ``status: failed`` with a one-line
+``reason`` and the fluid's log tail; ``particles.h5`` keeps every completed
+step. The wall time is split into ``cfd`` (waiting for the fluid), ``dem``
+(inside the particle participant) and ``exchange`` (encoding, decoding and
+moving messages).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from adapters.base import FluidParticipant, ParticleParticipant
+from workflow import processes
+from workflow.errors import ProgramFailed
+from workflow.metrics import results_for
+from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
+from workflow.transport import open_transport
+
+__all__ = ["run_scene"]
+
+log = logging.getLogger(__name__)
+
+_LOGGERS = ("workflow", "adapters")
+
+
+def run_scene(
+    scene: object,
+    run_dir: Path,
+    n_procs: int = 1,
+    fluid: FluidParticipant | None = None,
+    particles: ParticleParticipant | None = None,
+    progress: bool = True,
+    derived: object | None = None,
+) -> dict:
+    """Run ``scene`` in ``run_dir`` and return its summary (also in ``summary.json``).
+
+    ``fluid`` defaults to ``OpenFOAMFluid(scene, derived, n_procs)``,
+    ``particles`` to the participant of ``scene.dem.backend``, ``derived`` to
+    ``derive(scene)``. A failed run returns its summary with ``status``
+    ``"failed"``; Ctrl-C and SIGTERM are re-raised after the clean-up.
+    """
+    started = time.perf_counter()
+    run_dir = Path(run_dir).resolve()
+    if derived is None:
+        from workflow.derived import derive
+
+        derived = derive(scene)
+    if fluid is None:
+        from adapters.openfoam import OpenFOAMFluid
+
+        fluid = OpenFOAMFluid(scene, derived, n_procs)
+    if particles is None:
+        particles = _particle_participant(scene, derived)
+
+    dt, steps = float(derived.time_step), int(derived.steps)
+    clock = _Clock()
+    summary: dict = {
+        "status": "running",
+        "reason": None,
+        "scene": scene.name,
+        "run_dir": str(run_dir),
+        "steps": 0,
+        "steps_planned": steps,
+        "sim_time": 0.0,
+        "time_step": dt,
+        "cells": int(derived.cells),
+        "particles": len(scene.particle_list()),
+        "n_procs": n_procs,
+        "transport": _transport_name(scene),
+        "fluid": fluid.name,
+        "particle_participant": particles.name,
+        "wall_s": clock.seconds,
+    }
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    write_summary(run_dir / "summary.json", summary)  # no stale summary while it runs
+    transport = history = None
+    interrupted: BaseException | None = None
+
+    with processes.supervised(), _coupler_log(run_dir / "logs" / "coupler.log"):
+        try:
+            # ---- init ----------------------------------------------------------------
+            (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
+            with clock.phase("cfd"):
+                fluid.prepare(run_dir)
+            with clock.phase("dem"):
+                particles.prepare(run_dir)
+                particles.start()
+            coupling = scene.coupling
+            transport = open_transport(
+                coupling.transport, run_dir, coupling.socket, coupling.timeout, peer=fluid.name
+            )
+            with clock.phase("cfd"):
+                fluid.start(transport)
+            history = ParticleHistory(run_dir / "particles.h5", scene)
+            series = ParticleSeries(run_dir)
+            with clock.phase("dem"):
+                states = particles.initial_states()
+            bar = _ProgressLine(steps, dt, enabled=progress and sys.stderr.isatty())
+            log.info("running %s: %d steps of %g s over %s", scene.name, steps, dt, transport.address)
+
+            for step in range(1, steps + 1):
+                t = step * dt
+                # ---- exchange --------------------------------------------------------
+                with clock.exchange(transport):
+                    forces = fluid.exchange(step, t, states, final=step == steps)
+                # ---- advance ---------------------------------------------------------
+                with clock.phase("dem"):
+                    next_states = particles.advance(step, t, dt, forces)
+                # ---- output ----------------------------------------------------------
+                history.append(step, t, states, forces)
+                if step % scene.run.output_every == 0 or step == steps:
+                    series.write(step, t, states, forces)
+                summary.update(steps=step, sim_time=t)
+                states = next_states
+                bar.update(step, t)
+            bar.close()
+
+            # ---- finish --------------------------------------------------------------
+            with clock.phase("cfd"):
+                fluid.finish(scene.coupling.timeout)
+            history.close()
+            summary.update(status="completed")
+            if scene.reference is not None:
+                summary["results"] = _results(scene, run_dir)
+            log.info("completed %d steps", steps)
+        except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
+            summary.update(status="failed", reason=_reason(error, summary["steps"] + 1))
+            summary["log_tail"] = getattr(error, "log_tail", None) or fluid.log_tail()
+            log.error("run failed: %s", summary["reason"], exc_info=not _expected(error))
+            if not isinstance(error, Exception):
+                interrupted = error
+        finally:
+            for stop in (fluid.stop, particles.stop):
+                try:
+                    stop()
+                except Exception:  # noqa: BLE001 - stopping the other one matters more
+                    log.exception("while stopping the participants")
+            if history is not None:
+                history.close()
+            if transport is not None:
+                transport.close()
+            clock.seconds["total"] = time.perf_counter() - started
+            write_summary(run_dir / "summary.json", summary)
+
+    if interrupted is not None:
+        raise interrupted
+    return summary
+
+
+def _particle_participant(scene: object, derived: object) -> ParticleParticipant:
+    backend = scene.dem.backend
+    if backend == "prescribed":
+        from adapters.prescribed import PrescribedMotion
+
+        return PrescribedMotion(scene, time_step=float(derived.time_step))
+    raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed")
+
+
+def _results(scene: object, run_dir: Path) -> dict:
+    """The reference comparison; a run that completed stays completed if it cannot be made."""
+    try:
+        return results_for(scene, run_dir)
+    except (ValueError, KeyError, OSError) as error:
+        log.warning("no results: %s", error)
+        return {"error": str(error)}
+
+
+def _transport_name(scene: object) -> str:
+    coupling = scene.coupling
+    return f"socket/{coupling.socket}" if coupling.transport == "socket" else coupling.transport
+
+
+def _expected(error: BaseException) -> bool:
+    """Failures whose one-line reason says it all (no traceback in coupler.log)."""
+    from workflow.errors import CouplingError
+
+    return isinstance(error, (ProgramFailed, CouplingError, KeyboardInterrupt))
+
+
+def _reason(error: BaseException, step: int) -> str:
+    if isinstance(error, processes.Interrupted):
+        text = f"{error} at step {step}"
+    elif isinstance(error, KeyboardInterrupt):
+        text = f"interrupted by SIGINT (Ctrl-C) at step {step}"
+    elif _expected(error):
+        text = str(error)
+    else:
+        text = f"{type(error).__name__}: {error}"
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[0] if lines else type(error).__name__
+
+
+class _Clock:
+    """Wall seconds per phase: ``cfd``, ``dem``, ``exchange`` (and ``total`` at the end)."""
+
+    def __init__(self) -> None:
+        self.seconds = {"total": 0.0, "cfd": 0.0, "dem": 0.0, "exchange": 0.0}
+
+    @contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] += time.perf_counter() - started
+
+    @contextmanager
+    def exchange(self, transport: object) -> Iterator[None]:
+        """An exchange: the wait for the fluid counts as cfd, the rest as exchange."""
+        started, waited = time.perf_counter(), transport.waiting_s
+        try:
+            yield
+        finally:
+            waiting = transport.waiting_s - waited
+            self.seconds["cfd"] += waiting
+            self.seconds["exchange"] += time.perf_counter() - started - waiting
+
+
+@contextmanager
+def _coupler_log(path: Path) -> Iterator[None]:
+    """Send the workflow's and the adapters' log records to ``logs/coupler.log``."""
+    handler = logging.FileHandler(path, encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    loggers = [logging.getLogger(name) for name in _LOGGERS]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.addHandler(handler)
+        if logger.getEffectiveLevel() > logging.INFO:
+            logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.removeHandler(handler)
+            logger.setLevel(level)
+        handler.close()
+
+
+class _ProgressLine:
+    """``step 12/400  t = 6.000e-03 s  ETA 1m20s`` on stderr, redrawn twice a second."""
+
+    def __init__(self, steps: int, dt: float, enabled: bool) -> None:
+        self.steps, self.dt, self.enabled = steps, dt, enabled
+        self.started = self.drawn = time.monotonic()
+
+    def update(self, step: int, t: float) -> None:
+        now = time.monotonic()
+        if not self.enabled or (now - self.drawn < 0.5 and step < self.steps):
+            return
+        self.drawn = now
+        remaining = (now - self.started) / step * (self.steps - step)
+        minutes, seconds = divmod(int(remaining), 60)
+        sys.stderr.write(
+            f"\rstep {step}/{self.steps}  t = {t:.3e} s  ETA {minutes}m{seconds:02d}s  "
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")

@@ -1,0 +1,191 @@
+"""Numbers that follow from a scene: Reynolds number, mesh, markers, time step.
+
+:func:`derive` is the one place these are computed; the CLI prints them, the
+case writer renders them, and the scene validator calls it so that a scene
+whose refined box cannot be placed is refused at load time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import SceneError
+from .mesh import AxisGrading, grade_axis, place_refined_box
+
+if TYPE_CHECKING:
+    from .scene import Scene
+
+__all__ = ["Derived", "derive", "stencil_reach", "COST_PER_CELL_STEP_S"]
+
+_AXES = "xyz"
+
+# Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
+# about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
+COST_PER_CELL_STEP_S = 1e-5
+
+
+@dataclass(frozen=True, eq=False)
+class Derived:
+    """Derived numbers of one scene (SI units)."""
+
+    velocity_scale: float  # m/s: max(inflow, peak surface speed of the particle)
+    reynolds: float  # velocity_scale D / nu
+    cell_size: float  # h = D / cells_per_diameter, m
+    refined_box: tuple[np.ndarray, np.ndarray]  # (min, max), nodes at min + i h
+    cells_per_axis: tuple[int, int, int]
+    cells: int
+    cells_refined: int
+    markers_per_particle: int
+    time_step: float  # s
+    steps: int
+    courant: float  # velocity_scale time_step / h
+    estimated_cost_s: float  # rough: cells x steps x 10 us x outer correctors
+    grading: tuple[AxisGrading, AxisGrading, AxisGrading]
+
+    @property
+    def end_time(self) -> float:
+        return self.steps * self.time_step
+
+    @property
+    def refined_cells_per_axis(self) -> tuple[int, int, int]:
+        lo, hi = self.refined_box
+        return tuple(int(round(n)) for n in (hi - lo) / self.cell_size)  # type: ignore[return-value]
+
+
+def _fmt_vector(values) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def stencil_reach(scene: Scene, h: float) -> float:
+    """How far from a particle centre its marker stencils reach, m.
+
+    The radius, plus the kernel half-width (1.5 cells roma3, 2 peskin4), plus
+    one cell; the inward marker retraction is ignored (conservative).
+    """
+    return scene.particle.radius + (scene.ibm.kernel_half_width + 1.0) * h
+
+
+def _markers(diameter: float, h: float, retraction: float) -> int:
+    # The C++ library uses exactly this count (Fibonacci points on the
+    # retracted shell, spacing about h).
+    return int(round(math.pi * ((diameter - 2.0 * retraction * h) / h) ** 2))
+
+
+def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
+    domain, mesh = scene.domain, scene.mesh
+    path_lo, path_hi = scene.particle.motion.path_bounds(scene.particle.position, scene.run.end_time)
+    reach = stencil_reach(scene, h)
+    stencil_lo, stencil_hi = path_lo - reach, path_hi + reach
+    # Uniform cells beyond the particle surface: the margin, never less than the stencil.
+    beyond_surface = max(mesh.refinement_margin * scene.particle.diameter, reach - scene.particle.radius)
+    half_width = scene.particle.radius + beyond_surface
+    max_cell = mesh.max_cell_size * scene.particle.diameter
+
+    given = mesh.refined_box
+    box_lo, box_hi = np.zeros(3), np.zeros(3)
+    for axis in range(3):
+        lo, hi = domain.min[axis], domain.max[axis]
+        name = _AXES[axis]
+        if domain.periodic[axis]:
+            cells = (hi - lo) / h
+            if abs(cells - round(cells)) > 1e-6:
+                raise SceneError(
+                    f"domain: got a periodic {name} length of {hi - lo:.6g} m = {cells:.6g} cells "
+                    f"of h = {h:.6g} m; accepted: a whole number of cells on a periodic axis "
+                    f"(change domain or mesh.cells_per_diameter)"
+                )
+            box_lo[axis], box_hi[axis] = lo, hi
+            continue
+        if stencil_lo[axis] < lo or stencil_hi[axis] > hi:
+            centre = scene.particle.position[axis]
+            stencil = f"radius + {scene.ibm.kernel_half_width + 1:g} cells of marker stencil"
+            if centre - reach < lo or centre + reach > hi:
+                got = f"particle.position: got {_fmt_vector(scene.particle.position)}"
+            else:
+                got = (
+                    f"particle.motion: got a path reaching {name} = "
+                    f"{path_lo[axis] if stencil_lo[axis] < lo else path_hi[axis]:.6g} m"
+                )
+            raise SceneError(
+                f"{got}; accepted: a centre that stays {reach:.6g} m ({stencil}) from the "
+                f"{name} walls at {lo:.6g} and {hi:.6g} m"
+            )
+        if given is not None:
+            if not (lo <= given.min[axis] and given.max[axis] <= hi):
+                raise SceneError(
+                    f"mesh.refined_box: got {name} from {given.min[axis]:.6g} to "
+                    f"{given.max[axis]:.6g} m; accepted: a box inside the domain "
+                    f"({name} from {lo:.6g} to {hi:.6g} m)"
+                )
+            if given.min[axis] > stencil_lo[axis] or given.max[axis] < stencil_hi[axis]:
+                raise SceneError(
+                    f"mesh.refined_box: got {name} from {given.min[axis]:.6g} to "
+                    f"{given.max[axis]:.6g} m; accepted: a box covering the particle path and "
+                    f"its marker stencils ({name} from {stencil_lo[axis]:.6g} to "
+                    f"{stencil_hi[axis]:.6g} m at least)"
+                )
+            need_lo, need_hi, anchor = given.min[axis], given.max[axis], given.min[axis]
+        else:
+            need_lo = max(lo, path_lo[axis] - half_width)
+            need_hi = min(hi, path_hi[axis] + half_width)
+            anchor = None
+        try:
+            box_lo[axis], box_hi[axis] = place_refined_box(
+                lo, hi, need_lo, need_hi, h, mesh.max_expansion, max_cell, anchor
+            )
+        except ValueError as error:
+            key = "mesh.refined_box" if given is not None else "domain"
+            raise SceneError(
+                f"{key}: got {name} from {lo:.6g} to {hi:.6g} m; accepted: room for the "
+                f"refined box and graded cells along {name} ({error})"
+            ) from None
+    return box_lo, box_hi
+
+
+def derive(scene: Scene) -> Derived:
+    """Every derived number of ``scene``; :class:`SceneError` if the mesh cannot be built."""
+    particle, mesh, run = scene.particle, scene.mesh, scene.run
+    h = particle.diameter / mesh.cells_per_diameter
+    inflow = scene.flow.inflow_velocity or 0.0
+    speed = particle.motion.peak_speed(run.end_time, particle.radius)
+    velocity_scale = max(inflow, speed)
+
+    box_lo, box_hi = _refined_box(scene, h)
+    max_cell = mesh.max_cell_size * particle.diameter
+    grading = tuple(
+        grade_axis(
+            scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
+            h, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
+        )
+        for axis in range(3)
+    )
+    cells_per_axis = tuple(g.cells for g in grading)
+    refined = [g.uniform.cells for g in grading]
+
+    if run.time_step is not None:
+        first_guess = run.time_step
+    else:
+        first_guess = run.cfl * h / velocity_scale  # velocity_scale > 0: checked by Scene
+    steps = max(1, math.ceil(run.end_time / first_guess - 1e-9))
+    time_step = run.end_time / steps
+
+    cells = math.prod(cells_per_axis)
+    return Derived(
+        velocity_scale=velocity_scale,
+        reynolds=velocity_scale * particle.diameter / scene.fluid.kinematic_viscosity,
+        cell_size=h,
+        refined_box=(box_lo, box_hi),
+        cells_per_axis=cells_per_axis,  # type: ignore[arg-type]
+        cells=cells,
+        cells_refined=math.prod(refined),
+        markers_per_particle=_markers(particle.diameter, h, scene.ibm.retraction),
+        time_step=time_step,
+        steps=steps,
+        courant=velocity_scale * time_step / h,
+        estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * scene.solver.n_outer_correctors,
+        grading=grading,  # type: ignore[arg-type]
+    )

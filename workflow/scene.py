@@ -1,0 +1,690 @@
+"""The scene: one YAML file that describes a whole entrain run.
+
+A scene is loaded once (:func:`load_scene`) into frozen, validated pydantic
+models; the OpenFOAM case and the particle participant's input are both
+rendered from these objects. Every key is documented in
+``docs/scene-schema.md``; the ``description`` of each field below is the
+"accepted" half of the one-line error a bad value produces:
+
+    mesh.cells_per_diameter: got 4; accepted: an integer >= 6 (...)
+
+SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import SceneError
+
+__all__ = [
+    "Scene",
+    "Particle",
+    "FixedMotion",
+    "ConstantMotion",
+    "SineMotion",
+    "TableMotion",
+    "load_scene",
+    "validate_scene",
+    "builtin_scenes",
+]
+
+_SCENES_DIR = Path(__file__).resolve().parent / "scenes"
+_AXES = "xyz"
+
+# Strict numbers: YAML ``true`` or ``"0.1"`` is not a number; ints are fine.
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Count = Annotated[int, Field(strict=True)]
+Flag = Annotated[bool, Field(strict=True)]
+Vector = tuple[Number, Number, Number]
+
+_VECTOR = "three numbers [x, y, z]"
+_ZERO = (0.0, 0.0, 0.0)
+
+
+class _Refused(ValueError):
+    """Raised by a field validator; its message is the 'accepted' text."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _fmt(value: Any) -> str:
+    """A value as it would read in YAML, cut to one short line."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, tuple):
+        value = list(value)
+    if isinstance(value, str):
+        text = repr(value)
+    elif value is None:
+        text = "null"
+    elif isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, float):
+        text = f"{value:.6g}"
+    elif isinstance(value, list):
+        text = "[" + ", ".join(_fmt(v) for v in value) + "]"
+    elif isinstance(value, dict):
+        text = "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) + "}"
+    else:
+        text = str(value)
+    text = " ".join(text.split())
+    return text if len(text) <= 100 else text[:97] + "..."
+
+
+# --------------------------------------------------------------------------- models
+
+
+class Domain(_Model):
+    min: Vector = Field(description=f"{_VECTOR}, m")
+    max: Vector = Field(description=f"{_VECTOR}, m, each above domain.min")
+    periodic: tuple[Flag, Flag, Flag] = Field(
+        (False, False, False), description="three booleans [x, y, z]"
+    )
+
+    @model_validator(mode="after")
+    def _max_above_min(self) -> Domain:
+        for axis in range(3):
+            if self.max[axis] <= self.min[axis]:
+                raise SceneError(
+                    f"domain.max: got {_fmt(self.max)}; accepted: above domain.min "
+                    f"{_fmt(self.min)} on every axis (not on {_AXES[axis]})"
+                )
+        return self
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.subtract(self.max, self.min)
+
+
+class Box(_Model):
+    min: Vector = Field(description=f"{_VECTOR}, m")
+    max: Vector = Field(description=f"{_VECTOR}, m, each above min")
+
+    @model_validator(mode="after")
+    def _max_above_min(self) -> Box:
+        for axis in range(3):
+            if self.max[axis] <= self.min[axis]:
+                raise SceneError(
+                    f"mesh.refined_box.max: got {_fmt(self.max)}; accepted: above "
+                    f"mesh.refined_box.min {_fmt(self.min)} on every axis (not on {_AXES[axis]})"
+                )
+        return self
+
+
+class Fluid(_Model):
+    density: Number = Field(gt=0, description="a density > 0, kg/m3")
+    kinematic_viscosity: Number = Field(gt=0, description="a kinematic viscosity > 0, m2/s")
+
+
+class Flow(_Model):
+    inflow_velocity: Number | None = Field(
+        None, ge=0, description="a speed >= 0 along +x, m/s, or null for a closed box"
+    )
+
+
+class _Motion(_Model):
+    """What every prescribed motion answers; positions are relative to ``origin``."""
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        return np.zeros(3)
+
+    def angular_velocity_at(self, t: float) -> np.ndarray:
+        return np.zeros(3)
+
+    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
+        return np.asarray(origin, dtype=float).copy()
+
+    def _extreme_times(self, end_time: float) -> list[float]:
+        """Times in [0, end_time] among which every coordinate has its extremes."""
+        return [0.0, end_time]
+
+    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest and largest centre coordinates over ``[0, end_time]``."""
+        points = np.array([self.position_at(origin, t) for t in self._extreme_times(end_time)])
+        return points.min(axis=0), points.max(axis=0)
+
+    def peak_speed(self, end_time: float, radius: float) -> float:
+        """Largest surface speed ``|v| + |omega| R`` over ``[0, end_time]``, m/s."""
+        times = self._extreme_times(end_time)
+        return max(
+            float(np.linalg.norm(self.velocity_at(t)) + np.linalg.norm(self.angular_velocity_at(t)) * radius)
+            for t in times
+        )
+
+
+class FixedMotion(_Motion):
+    """The particle never moves."""
+
+    kind: Literal["fixed"] = Field("fixed", description="fixed, constant, sine or table")
+
+
+class ConstantMotion(_Motion):
+    """Constant translation and rotation: x(t) = position + velocity t."""
+
+    kind: Literal["constant"] = Field(description="fixed, constant, sine or table")
+    velocity: Vector = Field(_ZERO, description=f"{_VECTOR}, m/s")
+    angular_velocity: Vector = Field(_ZERO, description=f"{_VECTOR}, rad/s")
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        return np.array(self.velocity)
+
+    def angular_velocity_at(self, t: float) -> np.ndarray:
+        return np.array(self.angular_velocity)
+
+    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
+        return np.asarray(origin, dtype=float) + np.array(self.velocity) * t
+
+
+class SineMotion(_Motion):
+    """Oscillation: x(t) = position + amplitude sin(2 pi f t)."""
+
+    kind: Literal["sine"] = Field(description="fixed, constant, sine or table")
+    amplitude: Vector = Field(description=f"{_VECTOR}, m")
+    frequency: Number = Field(gt=0, description="a frequency > 0, Hz")
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        omega = 2 * math.pi * self.frequency
+        return np.array(self.amplitude) * omega * math.cos(omega * t)
+
+    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
+        omega = 2 * math.pi * self.frequency
+        return np.asarray(origin, dtype=float) + np.array(self.amplitude) * math.sin(omega * t)
+
+    def _extreme_times(self, end_time: float) -> list[float]:
+        quarter = 1.0 / (4 * self.frequency)  # sin and cos peak at odd/even quarters
+        count = int(end_time / quarter)
+        return [0.0, end_time, *(k * quarter for k in range(1, count + 1))]
+
+
+class TableMotion(_Motion):
+    """Piecewise-linear velocity through rows [t, vx, vy, vz], held outside the table."""
+
+    kind: Literal["table"] = Field(description="fixed, constant, sine or table")
+    table: tuple[tuple[Number, Number, Number, Number], ...] = Field(
+        description="rows [t, vx, vy, vz] (s, m/s), at least two, t increasing"
+    )
+
+    @field_validator("table")
+    @classmethod
+    def _times_increase(cls, table: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
+        times = [row[0] for row in table]
+        if len(table) < 2 or any(b <= a for a, b in zip(times, times[1:])):
+            raise _Refused("rows [t, vx, vy, vz] (s, m/s), at least two, t strictly increasing")
+        return table
+
+    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.array(self.table)
+        return rows[:, 0], rows[:, 1:]
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        times, velocities = self._columns()
+        return np.array([np.interp(t, times, velocities[:, axis]) for axis in range(3)])
+
+    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
+        # The velocity is linear between the knots, so the trapezoid rule on
+        # [0, knots inside, t] integrates it exactly.
+        times, _ = self._columns()
+        knots = np.unique(np.concatenate(([0.0, t], times[(times > 0.0) & (times < t)])))
+        velocity = np.array([self.velocity_at(k) for k in knots])
+        steps = np.diff(knots)[:, None]
+        travelled = (0.5 * (velocity[1:] + velocity[:-1]) * steps).sum(axis=0)
+        return np.asarray(origin, dtype=float) + travelled
+
+    def _extreme_times(self, end_time: float) -> list[float]:
+        times, velocities = self._columns()
+        candidates = [0.0, end_time, *times]
+        for k in range(len(times) - 1):  # where a velocity component crosses zero
+            v0, v1 = velocities[k], velocities[k + 1]
+            crossing = (v0 * v1) < 0
+            fractions = v0[crossing] / (v0[crossing] - v1[crossing])
+            candidates += list(times[k] + fractions * (times[k + 1] - times[k]))
+        return sorted(t for t in candidates if 0.0 <= t <= end_time)
+
+
+Motion = Annotated[
+    Union[FixedMotion, ConstantMotion, SineMotion, TableMotion], Field(discriminator="kind")
+]
+_MOTION_KINDS = {"fixed": FixedMotion, "constant": ConstantMotion, "sine": SineMotion, "table": TableMotion}
+
+
+class ParticleSpec(_Model):
+    diameter: Number = Field(gt=0, description="a diameter > 0, m")
+    density: Number = Field(gt=0, description="a density > 0, kg/m3")
+    position: Vector = Field(description=f"{_VECTOR}, m: the centre at t = 0")
+    motion: Motion = Field(default_factory=FixedMotion, description="kind fixed, constant, sine or table")
+
+    @field_validator("motion", mode="before")
+    @classmethod
+    def _fixed_by_default(cls, motion: Any) -> Any:
+        if isinstance(motion, Mapping) and "kind" not in motion:
+            return {"kind": "fixed", **motion}
+        return motion
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * self.diameter
+
+
+class MeshSpec(_Model):
+    cells_per_diameter: Count = Field(
+        ge=6, description="an integer >= 6 (the IBM kernel needs at least 6 cells per diameter)"
+    )
+    refinement_margin: Number = Field(
+        0.75, ge=0, description="a number >= 0 of diameters of uniform cells around the particle path"
+    )
+    max_expansion: Number = Field(1.2, gt=1, le=1.3, description="a growth ratio 1 < r <= 1.3")
+    max_cell_size: Number = Field(2.0, gt=0, description="a cell size > 0, in diameters")
+    refined_box: Box | None = Field(
+        None, description="null or {min: [x, y, z], max: [x, y, z]}, m"
+    )
+
+
+class IBMSpec(_Model):
+    kernel: Literal["roma3", "peskin4"] = Field("roma3", description="roma3 or peskin4")
+    forcing_iterations: Count = Field(2, ge=1, le=20, description="an integer 1..20")
+    retraction: Number = Field(0.3, ge=0, le=1, description="a number 0..1, in cells")
+
+    @property
+    def kernel_half_width(self) -> float:
+        """Support half-width of the delta kernel, in cells."""
+        return {"roma3": 1.5, "peskin4": 2.0}[self.kernel]
+
+
+class CouplingSpec(_Model):
+    transport: Literal["socket", "file"] = Field("socket", description="socket or file")
+    socket: Literal["unix", "tcp"] = Field("unix", description="unix or tcp")
+    timeout: Number = Field(120.0, gt=0, description="a timeout > 0, s")
+
+
+_DEM_LATER = ("yade", "liggghts")
+
+
+class DEMSpec(_Model):
+    backend: Literal["prescribed"] = Field("prescribed", description="prescribed")
+
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _not_yet(cls, backend: Any) -> Any:
+        if backend in _DEM_LATER:
+            raise _Refused(f"prescribed ({backend} is not available yet)")
+        return backend
+
+
+class RunSpec(_Model):
+    end_time: Number = Field(gt=0, description="a time > 0, s")
+    cfl: Number = Field(0.5, gt=0, le=1, description="a Courant number 0 < c <= 1")
+    time_step: Number | None = Field(None, gt=0, description="null or a time step > 0, s")
+    write_interval: Number | None = Field(
+        None, gt=0, description="null (fields only at the end) or an interval > 0, s"
+    )
+    output_every: Count = Field(1, ge=1, description="an integer >= 1, time steps")
+
+
+class SolverSpec(_Model):
+    n_outer_correctors: Count = Field(2, ge=1, description="an integer >= 1")
+    n_correctors: Count = Field(2, ge=1, description="an integer >= 1")
+    momentum_predictor: Flag = Field(True, description="true or false")
+    turbulence: Literal["laminar"] = Field("laminar", description="laminar")
+
+
+class Reference(_Model):
+    name: str = Field(description="a name")
+    quantity: Literal["drag_coefficient"] = Field(description="drag_coefficient")
+    value: Number = Field(description="a number")
+    source: str = Field(description="a citation")
+
+
+@dataclass(frozen=True, eq=False)
+class Particle:
+    """One particle as the coupler and the prescribed adapter see it."""
+
+    id: int
+    diameter: float
+    radius: float
+    density: float
+    position: np.ndarray
+    fixed: bool
+    motion: FixedMotion | ConstantMotion | SineMotion | TableMotion
+
+
+class Scene(_Model):
+    name: str = Field(
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$",
+        description="a name of letters, digits, '.', '_', '-' (it names the run directory)",
+    )
+    description: str = Field("", description="a line of text")
+    domain: Domain = Field(description="{min: [x, y, z], max: [x, y, z], periodic: [x, y, z]}")
+    gravity: Vector = Field(description=f"{_VECTOR}, m/s2")
+    fluid: Fluid = Field(description="{density, kinematic_viscosity}")
+    flow: Flow = Field(default_factory=Flow, description="{inflow_velocity}")
+    particle: ParticleSpec = Field(description="{diameter, density, position, motion}")
+    mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
+    ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction}")
+    coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
+    dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend}")
+    run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every}")
+    solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
+    reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scene:
+        self._check_inflow()
+        self._check_particle_inside()
+        self._check_mesh()
+        self._check_time_step()
+        # The refined box and the periodic lattice are checked where they are
+        # computed, so that a Scene is always derivable.
+        from .derived import derive
+
+        derive(self)
+        return self
+
+    def _check_inflow(self) -> None:
+        if self.flow.inflow_velocity is not None and self.domain.periodic[0]:
+            raise SceneError(
+                f"flow.inflow_velocity: got {_fmt(self.flow.inflow_velocity)}; accepted: null "
+                f"when domain.periodic[0] is true (a periodic x axis has no inlet)"
+            )
+
+    def _check_particle_inside(self) -> None:
+        radius = self.particle.radius
+        position = self.particle.position
+        lo, hi = self.particle.motion.path_bounds(position, self.run.end_time)
+        for axis in range(3):
+            if self.domain.periodic[axis]:
+                if not self.domain.min[axis] <= position[axis] <= self.domain.max[axis]:
+                    raise SceneError(
+                        f"particle.position: got {_fmt(position)}; accepted: a centre inside "
+                        f"the domain ({_AXES[axis]} from {self.domain.min[axis]:.6g} to "
+                        f"{self.domain.max[axis]:.6g} m)"
+                    )
+                continue
+            low, high = self.domain.min[axis] + radius, self.domain.max[axis] - radius
+            if not low <= position[axis] <= high:
+                raise SceneError(
+                    f"particle.position: got {_fmt(position)}; accepted: a centre at least the "
+                    f"radius {radius:.6g} m from every wall ({_AXES[axis]} from {low:.6g} to {high:.6g} m)"
+                )
+            if lo[axis] < low or hi[axis] > high:
+                reach = lo[axis] if lo[axis] < low else hi[axis]
+                raise SceneError(
+                    f"particle.motion: got a path reaching {_AXES[axis]} = {reach:.6g} m before "
+                    f"run.end_time; accepted: a path whose centre stays in {_AXES[axis]} from "
+                    f"{low:.6g} to {high:.6g} m (one radius from the walls)"
+                )
+
+    def _check_mesh(self) -> None:
+        smallest = 1.0 / self.mesh.cells_per_diameter
+        if self.mesh.max_cell_size < smallest:
+            raise SceneError(
+                f"mesh.max_cell_size: got {_fmt(self.mesh.max_cell_size)}; accepted: >= "
+                f"1/mesh.cells_per_diameter = {smallest:.6g} diameters (one uniform cell)"
+            )
+
+    def _check_time_step(self) -> None:
+        if self.run.time_step is not None:
+            return
+        inflow = self.flow.inflow_velocity or 0.0
+        speed = self.particle.motion.peak_speed(self.run.end_time, self.particle.radius)
+        if max(inflow, speed) <= 0.0:
+            raise SceneError(
+                "run.time_step: got null; accepted: a time step > 0 in s (nothing moves, "
+                "so the CFL number cannot set one)"
+            )
+
+    def particle_list(self) -> list[Particle]:
+        """The particles of the scene (one, id 0, for now)."""
+        spec = self.particle
+        return [
+            Particle(
+                id=0,
+                diameter=spec.diameter,
+                radius=spec.radius,
+                density=spec.density,
+                position=np.array(spec.position, dtype=float),
+                fixed=spec.motion.kind == "fixed",
+                motion=spec.motion,
+            )
+        ]
+
+    def to_yaml(self) -> str:
+        """The resolved scene, every default filled in, as YAML that loads back to it."""
+        header = f"# entrain scene {self.name!r}, resolved: every default filled in\n"
+        body = yaml.safe_dump(
+            self.model_dump(mode="json"), sort_keys=False, default_flow_style=None, width=100
+        )
+        return header + body
+
+
+# --------------------------------------------------------------------------- YAML
+
+
+class _SceneLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e-5`` as a number (YAML 1.2), not a string."""
+
+
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+_SceneLoader.yaml_implicit_resolvers = {
+    key: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
+    for key, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def _parse_yaml(text: str, what: str) -> Any:
+    try:
+        return yaml.load(text, Loader=_SceneLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise SceneError(f"{what}: got text that is not YAML ({problem}{where}); accepted: a YAML mapping") from None
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def _unwrap(annotation: Any) -> list[Any]:
+    """The model classes an annotation may hold (through Optional, Union, Annotated)."""
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _unwrap(typing.get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        return [m for arg in typing.get_args(annotation) for m in _unwrap(arg)]
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return []
+
+
+def _field_info(loc: Sequence[Any]) -> tuple[list[str], Any, type[BaseModel] | None]:
+    """Follow a pydantic error location through the models.
+
+    Returns the dotted key parts (list indices and union tags dropped), the
+    FieldInfo of the deepest field reached, and the model that holds it.
+    """
+    models: list[type[BaseModel]] = [Scene]
+    keys: list[str] = []
+    info, owner = None, None
+    for part in loc:
+        if not isinstance(part, str):
+            break  # an index into a list: the field itself is what is reported
+        at_union = len(models) > 1 and all(m in _MOTION_KINDS.values() for m in models)
+        if at_union and part in _MOTION_KINDS:
+            models = [_MOTION_KINDS[part]]
+            continue
+        holders = [m for m in models if part in m.model_fields]
+        if not holders:
+            keys.append(part)
+            info, owner = None, models[0] if models else None
+            break
+        owner = holders[0]
+        info = owner.model_fields[part]
+        keys.append(part)
+        models = [m for holder in holders for m in _unwrap(holder.model_fields[part].annotation)]
+    return keys, info, owner
+
+
+def _lookup(raw: Any, keys: Sequence[str]) -> tuple[bool, Any]:
+    for key in keys:
+        if not isinstance(raw, Mapping) or key not in raw:
+            return False, None
+        raw = raw[key]
+    return True, raw
+
+
+def _scene_error(error: ValidationError, raw: Any) -> SceneError:
+    """The first problem of a pydantic ValidationError, as one SceneError line."""
+    first = error.errors(include_url=False)[0]
+    context = first.get("ctx") or {}
+    if isinstance(context.get("error"), SceneError):
+        return context["error"]
+    keys, info, owner = _field_info(first["loc"])
+    found, value = _lookup(raw, keys)
+    key = ".".join(keys) or "scene"
+    kind = first["type"]
+    if kind == "union_tag_invalid" or kind == "union_tag_not_found":
+        _, tag = _lookup(raw, [*keys, "kind"])
+        return SceneError(f"{key}.kind: got {_fmt(tag)}; accepted: fixed, constant, sine or table")
+    if kind == "extra_forbidden":
+        parent = key.rpartition(".")[0] or "the scene"
+        allowed = ", ".join(owner.model_fields) if owner else "none"
+        where = parent
+        if owner in _MOTION_KINDS.values():
+            where = f"{parent} of kind {typing.get_args(owner.model_fields['kind'].annotation)[0]}"
+            allowed = ", ".join(owner.model_fields)
+        return SceneError(f"{key}: got {_fmt(value)}; accepted: no such key ({where} takes {allowed})")
+    if kind == "missing":
+        accepted = info.description if info is not None and info.description else "a value"
+        if found:  # a list too short, for example
+            return SceneError(f"{key}: got {_fmt(value)}; accepted: {accepted}")
+        return SceneError(f"{key}: got nothing (the key is required); accepted: {accepted}")
+    if isinstance(context.get("error"), _Refused):
+        accepted = str(context["error"])
+    elif info is not None and info.description:
+        accepted = info.description
+    else:
+        accepted = first["msg"].lower()
+    if not found:
+        value = first.get("input")
+    return SceneError(f"{key}: got {_fmt(value)}; accepted: {accepted}")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def builtin_scenes() -> dict[str, Path]:
+    """The built-in scenes, by name (the file stem)."""
+    return {path.stem: path for path in sorted(_SCENES_DIR.glob("*.yaml"))}
+
+
+def _source_text(source: str | Path) -> tuple[str, str]:
+    """The YAML text of a scene and how to name it in messages."""
+    builtins = builtin_scenes()
+    path = Path(source)
+    if isinstance(source, str) and source in builtins and not path.is_file():
+        path = builtins[source]
+    if not path.is_file():
+        names = ", ".join(builtins)
+        raise SceneError(
+            f"scene: got {_fmt(str(source))}; accepted: a built-in scene ({names}) or the path "
+            f"of a YAML file"
+        )
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except (OSError, UnicodeDecodeError) as error:
+        raise SceneError(f"scene: got {_fmt(str(source))}; accepted: a readable UTF-8 file ({error})") from None
+
+
+def _is_schema_key(keys: Sequence[str]) -> bool:
+    """Whether a dotted key names a field of the schema."""
+    models: list[type[BaseModel]] = [Scene]
+    for index, key in enumerate(keys):
+        holders = [m for m in models if key in m.model_fields]
+        if not holders:
+            return False
+        models = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
+        if index < len(keys) - 1 and not models:
+            return False
+    return True
+
+
+def _known_keys(keys: Sequence[str]) -> str:
+    """The keys accepted next to the last valid prefix of ``keys``, for a message."""
+    models: list[type[BaseModel]] = [Scene]
+    prefix: list[str] = []
+    for key in keys:
+        holders = [m for m in models if key in m.model_fields]
+        nested = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
+        if not holders or not nested:
+            break
+        prefix.append(key)
+        models = nested
+    names = list(dict.fromkeys(name for m in models for name in m.model_fields))
+    where = ".".join(prefix) or "the scene"
+    return f"{where} takes {', '.join(names)}"
+
+
+def _apply_override(raw: dict[str, Any], override: str) -> None:
+    key, sep, text = override.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise SceneError(
+            f"--set: got {_fmt(override)}; accepted: KEY=VALUE with a dotted key, "
+            f"e.g. particle.position=[0,0,0.01]"
+        )
+    keys = key.split(".")
+    if not all(keys) or not _is_schema_key(keys):
+        raise SceneError(f"--set {key}: got an unknown key; accepted: a key of the scene schema ({_known_keys(keys)})")
+    value = _parse_yaml(text, f"--set {key}")
+    node = raw
+    for part in keys[:-1]:
+        if not isinstance(node.get(part), dict):
+            node[part] = {}
+        node = node[part]
+    node[keys[-1]] = value
+
+
+def load_scene(source: str | Path, overrides: Sequence[str] = ()) -> Scene:
+    """Load, override and validate a scene.
+
+    ``source`` is a built-in scene name or a YAML path; ``overrides`` are
+    ``"dotted.key=VALUE"`` strings whose VALUE is read as YAML, so
+    ``particle.position=[0,0,0.01]`` sets a vector. Raises :class:`SceneError`
+    (one line) on any problem.
+    """
+    text, where = _source_text(source)
+    raw = _parse_yaml(text, f"scene {where}")
+    if not isinstance(raw, dict):
+        raise SceneError(f"scene {where}: got {_fmt(raw)}; accepted: a YAML mapping of scene keys")
+    for override in overrides:
+        _apply_override(raw, override)
+    return validate_scene(raw)
+
+
+def validate_scene(raw: Mapping[str, Any]) -> Scene:
+    """A Scene from plain data (as read from YAML); :class:`SceneError` if invalid."""
+    try:
+        return Scene.model_validate(raw)
+    except ValidationError as error:
+        raise _scene_error(error, raw) from None

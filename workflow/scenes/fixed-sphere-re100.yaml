@@ -1,0 +1,41 @@
+# A fixed sphere in uniform flow at Re = U D / nu = 0.1 * 0.01 / 1e-5 = 100.
+# Validation: the drag coefficient against the Clift-Grace-Weber curve (Johnson
+# & Patel 1999 give the same 1.087; the wake is steady and axisymmetric).
+name: fixed-sphere-re100
+description: Fixed sphere D = 10 mm in uniform flow at Re 100; drag coefficient vs Clift, Grace & Weber
+domain:
+  # Sphere centre at the origin. 5 D upstream, 12 D downstream (the
+  # recirculation is 0.88 D long; the outlet sits far behind it), half-width
+  # 6 D laterally: the free-slip faces act as mirrors, i.e. a square array of
+  # spheres 12 D apart (blockage pi/4 / 12^2 = 0.5 %). At Re 100 the
+  # disturbance decays faster than at Re 20, so 6 D is meant to keep the
+  # confinement effect on drag under 2 %; that is checked by the domain-size
+  # benchmark (benchmarks/: the drag here against the drag in a wider domain).
+  min: [-0.05, -0.06, -0.06]
+  max: [0.12, 0.06, 0.06]
+  periodic: [false, false, false]
+gravity: [0.0, 0.0, 0.0]
+fluid:
+  density: 1000.0
+  kinematic_viscosity: 1.0e-5
+flow:
+  inflow_velocity: 0.1
+particle:
+  diameter: 0.01
+  density: 2650.0
+  position: [0.0, 0.0, 0.0]
+  motion: {kind: fixed}
+mesh:
+  cells_per_diameter: 12
+dem:
+  backend: prescribed
+run:
+  end_time: 2.5            # 25 D / U: the wake has settled and the drag is steady
+solver:
+  n_outer_correctors: 2
+  n_correctors: 2
+reference:
+  name: Clift-Grace-Weber standard drag curve at Re 100
+  quantity: drag_coefficient
+  value: 1.087
+  source: Clift, Grace & Weber (1978), standard drag curve
