@@ -71,7 +71,8 @@ def test_check_prints_the_derived_numbers(runner):
     nx, ny, nz = derived.cells_per_axis
     assert f"cells per axis      {nx} x {ny} x {nz}" in out
     assert f"cells               {derived.cells}" in out
-    assert "refined box         (-0.0125, -0.0125, -0.0125) to (0.0125, 0.0125, 0.0125) m" in out
+    # D/2 + 0.3 D = 8 mm beyond the centre, snapped outward to 10 cells of D/12
+    assert "refined box         (-0.00833333, -0.00833333, -0.00833333) to (0.00833333, 0.00833333, 0.00833333) m" in out
     assert "markers / particle  408" in out
     assert "time step           0.00416667 s" in out
     assert "steps               360" in out

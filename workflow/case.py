@@ -166,7 +166,10 @@ def _fv_schemes() -> dict[str, Any]:
 
 def _fv_solution(scene: Scene) -> dict[str, Any]:
     def pressure(rel_tol: float) -> dict[str, Any]:
-        return {"solver": "GAMG", "smoother": "GaussSeidel", "tolerance": 1e-8, "relTol": rel_tol}
+        return {
+            "solver": "GAMG", "smoother": "GaussSeidel",
+            "tolerance": scene.solver.tolerance, "relTol": rel_tol,
+        }
 
     # maxIter: on a nearly uniform velocity field (the far field of every
     # drag case) the normalised Ux residual floors near 1e-4 by round-off,
@@ -175,7 +178,7 @@ def _fv_solution(scene: Scene) -> dict[str, Any]:
     # Converging solves need about 10 sweeps.
     velocity = {
         "solver": "smoothSolver", "smoother": "symGaussSeidel",
-        "tolerance": 1e-8, "relTol": 0, "maxIter": 50,
+        "tolerance": scene.solver.tolerance, "relTol": 0, "maxIter": 50,
     }
     pimple: dict[str, Any] = {
         "nOuterCorrectors": scene.solver.n_outer_correctors,

@@ -339,6 +339,10 @@ class SolverSpec(_Model):
     n_correctors: Count = Field(2, ge=1, description="an integer >= 1")
     momentum_predictor: Flag = Field(True, description="true or false")
     turbulence: Literal["laminar"] = Field("laminar", description="laminar")
+    tolerance: Number = Field(
+        1e-8, gt=0, lt=1e-2,
+        description="a number between 0 and 0.01 (absolute tolerance of the p and U solvers)",
+    )
 
 
 class Reference(_Model):

@@ -25,12 +25,19 @@ particle:
   motion: {kind: fixed}
 mesh:
   cells_per_diameter: 12
+  # Uniform cells 0.3 D beyond the surface, graded outside. Measured at 8
+  # cells per diameter, Re 20: Cd 2.8645 with 0.3 D against 2.8663 with 0.75 D
+  # (0.06 %), at half the cells at 16 cells per diameter.
+  refinement_margin: 0.3
 dem:
   backend: prescribed
 run:
   end_time: 1.5            # 15 D / U: the drag is steady to well under 1 % by then at Re 20
 solver:
-  n_outer_correctors: 2
+  # One PIMPLE outer corrector: the forcing persists between steps, so the
+  # steady drag needs no more. Measured at 8 cells per diameter, Re 20:
+  # Cd 2.8712 with 1 against 2.8663 with 2 (0.2 %), at half the cost.
+  n_outer_correctors: 1
   n_correctors: 2
 reference:
   name: Clift-Grace-Weber standard drag curve at Re 20
