@@ -50,7 +50,7 @@ def test_run_to_completion_logs_stdout_and_stderr(tmp_path):
 
 
 def test_failure_raises_program_failed_with_the_log_tail(tmp_path):
-    code = "import sys\nfor i in range(30): print('line', i)\nsys.exit('boom: mesh is inverted')"
+    code = "import sys\nfor i in range(50): print('line', i)\nsys.exit('boom: mesh is inverted')"
     with pytest.raises(ProgramFailed) as caught:
         processes.run_to_completion("blockMesh", python(code), tmp_path, tmp_path / "logs")
     failed = caught.value
@@ -58,7 +58,7 @@ def test_failure_raises_program_failed_with_the_log_tail(tmp_path):
     assert failed.program == "blockMesh" and failed.returncode == 1
     assert failed.log_path == tmp_path / "logs" / "blockMesh.log"
     assert "boom: mesh is inverted" in failed.log_tail
-    assert "line 29" in failed.log_tail and "line 5" not in failed.log_tail  # 20 lines
+    assert "line 49" in failed.log_tail and "line 5\n" not in failed.log_tail  # 40 lines
     assert str(failed) == "blockMesh failed (exit 1): boom: mesh is inverted"
 
 

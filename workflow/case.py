@@ -189,7 +189,7 @@ def _fv_solution(scene: Scene) -> dict[str, Any]:
     if "outlet" not in patch_kinds(scene).values():  # no fixed pressure anywhere
         pimple.update({"pRefCell": 0, "pRefValue": 0})
     return {
-        "solvers": {"p": pressure(0.01), "pFinal": pressure(0), "U": velocity, "UFinal": dict(velocity)},
+        "solvers": {"p": pressure(scene.solver.relative_tolerance), "pFinal": pressure(0), "U": velocity, "UFinal": dict(velocity)},
         "PIMPLE": pimple,
     }
 

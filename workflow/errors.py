@@ -41,9 +41,20 @@ class ProgramFailed(subprocess.CalledProcessError):
         self.log_tail = log_tail
 
     def __str__(self) -> str:
+        return f"{self.program} failed (exit {self.returncode}): {self.why()}"
+
+    def why(self) -> str:
+        """The log line that says why: the message under an error banner
+        (OpenFOAM's ``--> FOAM FATAL ERROR``, ``ERROR:``), else the last line."""
         lines = [line.strip() for line in self.log_tail.splitlines() if line.strip()]
-        last = lines[-1] if lines else f"no output; see {self.log_path}"
-        return f"{self.program} failed (exit {self.returncode}): {last}"
+        if not lines:
+            return f"no output; see {self.log_path}"
+        for i, line in enumerate(lines):
+            if "FATAL" in line and i + 1 < len(lines):
+                return lines[i + 1]
+            if line.startswith(("ERROR", "Error:")):
+                return line
+        return lines[-1]
 
 
 class CouplingError(RuntimeError):

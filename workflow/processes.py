@@ -121,7 +121,7 @@ class Program:
         self._signal_group(signal.SIGKILL)
         _unregister(self)
 
-    def log_tail(self, lines: int = 20) -> str:
+    def log_tail(self, lines: int = 40) -> str:
         """The last ``lines`` lines of the log ("" if there is none yet)."""
         try:
             with open(self.log_path, "rb") as log:

@@ -343,6 +343,10 @@ class SolverSpec(_Model):
         1e-8, gt=0, lt=1e-2,
         description="a number between 0 and 0.01 (absolute tolerance of the p and U solvers)",
     )
+    relative_tolerance: Number = Field(
+        0.01, ge=0, lt=1,
+        description="a number in [0, 1) (relTol of the pressure solves before the final one)",
+    )
 
 
 class Reference(_Model):

@@ -1,0 +1,122 @@
+"""System tests: Debian's real pimpleFoam with our IBM library, on tiny meshes.
+
+Each run goes through the real coupler (workflow.coupler.run_scene), the real
+OpenFOAM participant and the prescribed-motion participant. They need
+`make setup` (the library in build/lib); they do not skip without it.
+"""
+
+import re
+
+import h5py
+import numpy as np
+import pytest
+
+from adapters.openfoam import OpenFOAMFluid
+from workflow.coupler import run_scene
+from workflow.derived import derive
+from workflow.scene import load_scene
+
+pytestmark = pytest.mark.system
+
+
+def run(tmp_path, name, *overrides, n_procs=1, fluid_class=OpenFOAMFluid, label="run"):
+    scene = load_scene(name, overrides=list(overrides))
+    derived = derive(scene)
+    run_dir = tmp_path / label
+    fluid = fluid_class(scene, derived, n_procs)
+    summary = run_scene(scene, run_dir, n_procs=n_procs, fluid=fluid, progress=False, derived=derived)
+    return summary, run_dir, scene, derived
+
+
+def history(run_dir):
+    with h5py.File(run_dir / "particles.h5", "r") as f:
+        return {
+            "force": f["particles/hydro_force"][:, 0, :],
+            "torque": f["particles/hydro_torque"][:, 0, :],
+            "slip": f["particles/slip_rms"][:, 0],
+            "position": f["particles/position"][:, 0, :],
+        }
+
+
+def test_sphere_at_rest_in_fluid_at_rest_feels_no_force(tmp_path):
+    summary, run_dir, scene, derived = run(tmp_path, "sphere-at-rest")
+    assert summary["status"] == "completed", summary.get("reason")
+    h = history(run_dir)
+    assert h["force"].shape == (derived.steps, 3)
+    # Reference: no flow and no hydrostatic part in pimpleFoam's kinematic
+    # pressure (buoyancy is the particle side's), so F = 0 and T = 0; the
+    # tolerance is round-off against the sphere's weight (~1e-2 N).
+    assert np.abs(h["force"]).max() < 1e-12
+    assert np.abs(h["torque"]).max() < 1e-15
+
+
+def test_moving_sphere_feels_a_drag_opposed_to_its_motion(tmp_path):
+    summary, run_dir, scene, derived = run(tmp_path, "moving-sphere")
+    assert summary["status"] == "completed", summary.get("reason")
+    h = history(run_dir)
+    fx = h["force"][:, 0]
+    # Moving along +x: the drag points along -x at every step, and the
+    # lateral components are small (the motion is symmetric about the x axis).
+    assert (fx < 0).all(), fx
+    assert np.abs(h["force"][:, 1:]).max() < 0.05 * np.abs(fx).max()
+    # Reference: an impulsively started sphere feels at least its steady drag
+    # (the history force adds to it). Clift-Grace-Weber at Re = U D / nu = 50:
+    # Cd = 1.574, F = Cd rho U^2 pi R^2 / 2. Lower bound 0.9 F for the
+    # discretisation; upper bound 5 F (early times and the closed box).
+    p = scene.particle_list()[0]
+    u = 0.05
+    steady = 1.574 * 0.5 * scene.fluid.density * u**2 * np.pi * p.radius**2
+    assert 0.9 * steady < -fx[-1] < 5 * steady, (-fx[-1], steady)
+    # The forcing imposes the rigid-body velocity at the markers: slip under
+    # 5 % of the speed by the end of the run.
+    assert h["slip"][-1] < 0.05 * u
+
+
+def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
+    # The sphere (centre x = 0, radius 5 mm) straddles the plane x = 2.5 mm
+    # where `simple` decomposition splits the box between the two ranks.
+    # Every solve converged to round-off, so that only the order of the
+    # parallel sums differs.
+    tight = ["solver.tolerance=1e-13", "solver.relative_tolerance=0"]
+    serial, serial_dir, scene, derived = run(tmp_path, "moving-sphere", *tight, label="np1")
+    parallel, parallel_dir, _, _ = run(tmp_path, "moving-sphere", *tight, n_procs=2, label="np2")
+    assert serial["status"] == "completed", serial.get("reason")
+    assert parallel["status"] == "completed", parallel.get("reason")
+    log = (parallel_dir / "logs" / "pimpleFoam.log").read_text()
+    assert re.search(r"nProcs\s*:\s*2", log)
+    a, b = history(serial_dir), history(parallel_dir)
+    scale = np.abs(a["force"]).max()
+    # Same forces to 1e-8 relative (round-off of the solvers' parallel sums)
+    assert np.abs(a["force"] - b["force"]).max() < 1e-8 * scale
+    assert np.abs(a["torque"] - b["torque"]).max() < 1e-8 * scale * 0.005 + 1e-15
+
+
+def test_socket_and_file_transports_give_the_same_forces(tmp_path):
+    by_socket, socket_dir, _, _ = run(tmp_path, "moving-sphere", "coupling.transport=socket", label="socket")
+    by_file, file_dir, _, _ = run(tmp_path, "moving-sphere", "coupling.transport=file", label="file")
+    assert by_socket["status"] == by_file["status"] == "completed"
+    # Binary float64 on both transports: identical to the last bit
+    np.testing.assert_array_equal(history(socket_dir)["force"], history(file_dir)["force"])
+
+
+class _WrongBoxFluid(OpenFOAMFluid):
+    """Renders the case, then claims a uniform box larger than the mesh has."""
+
+    def prepare(self, run_dir):
+        super().prepare(run_dir)
+        fv_options = self.case_dir / "constant" / "fvOptions"
+        text = fv_options.read_text()
+        h = self.derived.cell_size
+        lo, hi = self.derived.refined_box
+        wider = f"uniformBoxMax ({float(hi[0] + 4 * h)!r} {float(hi[1])!r} {float(hi[2])!r});"
+        text, n = re.subn(r"uniformBoxMax \([^)]*\);", wider, text)
+        assert n == 1
+        fv_options.write_text(text)
+
+
+def test_library_refuses_markers_over_non_uniform_cells(tmp_path):
+    summary, run_dir, _, _ = run(tmp_path, "moving-sphere", fluid_class=_WrongBoxFluid)
+    assert summary["status"] == "failed"
+    assert "pimpleFoam" in summary["reason"]
+    # The reason is the library's own message, not a Python traceback
+    assert "not uniform" in summary["reason"]
