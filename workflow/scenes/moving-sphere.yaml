@@ -22,10 +22,3 @@ dem:
   backend: prescribed
 run:
   end_time: 0.1            # 0.5 D of travel; CFL 0.5 gives 8 steps of 12.5 ms
-solver:
-  # An impulsive start: the forcing must build the fluid's added-mass
-  # impulse in the first step, and with 1 or 2 outer correctors it overshoots
-  # for a few steps (measured: slip 4 % of the speed and a force of the wrong
-  # sign at steps 5-6 with 1 corrector; all steps opposed, slip 2.6 % at the
-  # end, with 3).
-  n_outer_correctors: 3

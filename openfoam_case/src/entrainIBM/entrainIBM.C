@@ -243,9 +243,11 @@ void Foam::fv::entrainIBM::beginStep()
     ++step_;
     finalCorrects_ = 0;
     forcesSent_ = false;
+    firstCorrector_ = true;
 
     std::vector<entrain::wire::ParticleState> states;
     receiveStates(states);
+    bool initialiseInterior = false;
 
     if (particles_.empty())
     {
@@ -270,6 +272,7 @@ void Foam::fv::entrainIBM::beginStep()
         }
         Info<< "entrainIBM: " << label(particles_.size()) << " particles, "
             << totalMarkers() << " markers" << endl;
+        initialiseInterior = true;
     }
     else if (states.size() != particles_.size())
     {
@@ -293,6 +296,20 @@ void Foam::fv::entrainIBM::beginStep()
     if (rebuilt)
     {
         checkStencils();
+    }
+
+    // Initial condition: the fluid inside each sphere moves with it (at the
+    // current and the old time level, so that no impulse appears in ddt)
+    if (initialiseInterior)
+    {
+        volVectorField& U =
+            const_cast<volVectorField&>(mesh_.lookupObject<volVectorField>("U"));
+        for (const auto& p : particles_)
+        {
+            p.imposeRigidMotion(asVec3(U.primitiveFieldRef().data()));
+            p.imposeRigidMotion(asVec3(U.oldTime().primitiveFieldRef().data()));
+        }
+        U.correctBoundaryConditions();
     }
 
     // Solid momentum at the start of the first step
@@ -388,6 +405,26 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // Velocity at the markers from the latest iterate of U
     List<vector> uBase(nm);
     interpolateAll(u, uBase);
+
+    // In the first corrector of a step U is still the last step's velocity,
+    // and the forcing kept from that step will change it again by about as
+    // much as it changed in that step: extrapolate at the markers' current
+    // positions, u(n) ~ 2 u(n-1) - u(n-2). Without this the kept forcing
+    // and its correction e/dt form an undamped double integrator (the slip
+    // oscillates over several steps after a change of the rigid velocity).
+    if (firstCorrector_)
+    {
+        if (step_ > 1)
+        {
+            List<vector> uOlder(nm);
+            interpolateAll(previousU_.data(), uOlder);
+            forAll(uBase, m)
+            {
+                uBase[m] = 2*uBase[m] - uOlder[m];
+            }
+        }
+        std::copy(u, u + mesh_.nCells(), previousU_.begin());
+    }
 
     // Forcing increments of this corrector, refined by sweeps in which the
     // effect of the increment on u is taken as dt*spread(dF)
@@ -538,7 +575,9 @@ Foam::fv::entrainIBM::entrainIBM
     finalCorrects_(0),
     forcesSent_(false),
     finalStep_(false),
+    firstCorrector_(false),
     scratch_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
+    previousU_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     ibmForce_
     (
         IOobject
@@ -585,6 +624,7 @@ void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
 
     const volVectorField& U = eqn.psi();
     refineForcing(U);
+    firstCorrector_ = false;
 
     DimensionedField<vector, volMesh> Su
     (

@@ -111,9 +111,14 @@ class entrainIBM
         label finalCorrects_;
         bool forcesSent_;
         bool finalStep_;
+        bool firstCorrector_;
 
         //- Scratch field of forcing corrections (size nCells)
         std::vector<entrain::Vec3> scratch_;
+
+        //- U at the start of the previous step, for the first-corrector
+        //  extrapolation
+        std::vector<entrain::Vec3> previousU_;
 
         //- The spread forcing, written for viewing (kinematic, m/s^2)
         volVectorField ibmForce_;

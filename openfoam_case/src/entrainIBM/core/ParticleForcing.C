@@ -195,6 +195,18 @@ void ParticleForcing::solidMomentum(const Vec3* U, Vec3& linear, Vec3& angular) 
 }
 
 
+void ParticleForcing::imposeRigidMotion(Vec3* U) const
+{
+    for (std::size_t e = 0; e < solidCell_.size(); ++e)
+    {
+        const double alpha = solidAlphaV_[e]/h3_;
+        const Vec3 rigid = state_.velocity + cross(state_.angularVelocity, solidOffset_[e]);
+        Vec3& u = U[solidCell_[e]];
+        u = alpha*rigid + (1.0 - alpha)*u;
+    }
+}
+
+
 void ParticleForcing::forcingSums(Vec3& force, Vec3& torque) const
 {
     force = Vec3{0, 0, 0};

@@ -77,6 +77,11 @@ public:
     //- Local parts of int alpha u dV and int alpha (x - x_p) x u dV
     void solidMomentum(const Vec3* U, Vec3& linear, Vec3& angular) const;
 
+    //- Blend the rigid-body velocity into covered cells,
+    //  U = alpha u_rigid + (1 - alpha) U: the fluid inside a sphere moves
+    //  with it (used for the initial condition)
+    void imposeRigidMotion(Vec3* U) const;
+
     //- The Lagrangian forcing of each marker (kinematic, m/s^2)
     std::vector<Vec3>& forcing() { return forcing_; }
     const std::vector<Vec3>& forcing() const { return forcing_; }
