@@ -16,7 +16,10 @@ Description
     Lagrangian forcing at the markers is refined by `forcingIterations`
     sweeps of interpolate -> correct -> spread (multi-direct forcing, Luo et
     al. 2007) and added to the momentum equation as an explicit source, so it
-    enters UEqn.H() and the pressure flux. After the last pressure corrector
+    enters UEqn.H() and the pressure flux. The forcing is kept from one
+    corrector and step to the next; in the first corrector of a step it is
+    corrected against the extrapolated velocity 2 u(n-1) - u(n-2), which
+    damps what would otherwise be an undamped double integrator. After the last pressure corrector
     of the final outer corrector the hydrodynamic force and torque of each
     sphere are summed,
 
