@@ -314,18 +314,8 @@ void Foam::fv::entrainIBM::beginStep()
 
     // Solid momentum at the start of the first step
     const volVectorField& U = mesh_.lookupObject<volVectorField>("U");
-    const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
-    List<vector> momentum(2*particles_.size(), Zero);
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        if (particles_[p].hasPrevious) continue;
-        entrain::Vec3 lin, ang;
-        particles_[p].solidMomentum(u, lin, ang);
-        momentum[2*p] = toVector(lin);
-        momentum[2*p + 1] = toVector(ang);
-    }
-    Pstream::listCombineGather(momentum, plusEqOp<vector>());
-    Pstream::listCombineScatter(momentum);
+    List<vector> momentum;
+    solidMomenta(asVec3(U.primitiveField().cdata()), momentum);
     for (std::size_t p = 0; p < particles_.size(); ++p)
     {
         if (particles_[p].hasPrevious) continue;
@@ -367,6 +357,26 @@ void Foam::fv::entrainIBM::checkStencils() const
             );
         }
     }
+}
+
+
+void Foam::fv::entrainIBM::solidMomenta
+(
+    const entrain::Vec3* u,
+    List<vector>& momentum
+) const
+{
+    momentum.setSize(2*particles_.size());
+    momentum = Zero;
+    for (std::size_t p = 0; p < particles_.size(); ++p)
+    {
+        entrain::Vec3 lin, ang;
+        particles_[p].solidMomentum(u, lin, ang);
+        momentum[2*p] = toVector(lin);
+        momentum[2*p + 1] = toVector(ang);
+    }
+    Pstream::listCombineGather(momentum, plusEqOp<vector>());
+    Pstream::listCombineScatter(momentum);
 }
 
 
@@ -481,16 +491,8 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     interpolateAll(u, uMarkers);
 
     // Solid momentum now
-    List<vector> momentum(2*particles_.size(), Zero);
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        entrain::Vec3 lin, ang;
-        particles_[p].solidMomentum(u, lin, ang);
-        momentum[2*p] = toVector(lin);
-        momentum[2*p + 1] = toVector(ang);
-    }
-    Pstream::listCombineGather(momentum, plusEqOp<vector>());
-    Pstream::listCombineScatter(momentum);
+    List<vector> momentum;
+    solidMomenta(u, momentum);
 
     std::vector<entrain::wire::ParticleForce> forces(particles_.size());
     label offset = 0;

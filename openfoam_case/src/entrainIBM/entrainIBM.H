@@ -135,6 +135,10 @@ class entrainIBM
         void receiveStates(std::vector<entrain::wire::ParticleState>& states);
         void checkStencils() const;
         label totalMarkers() const;
+
+        //- Linear and angular momentum of the fluid inside each sphere,
+        //  int alpha u dV and int alpha (x - x_p) x u dV, over all processors
+        void solidMomenta(const entrain::Vec3* u, List<vector>& momentum) const;
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
 
