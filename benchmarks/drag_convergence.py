@@ -9,7 +9,7 @@ long). Writes
 
     benchmarks/results/drag_convergence.csv   one row per run
     benchmarks/results/confinement.csv        drag in the scene's domain vs a larger one
-    docs/figures/drag_error_vs_cost.png       |Cd error| against wall time, log-log
+    docs/figures/drag_error_vs_cost.png       |Cd error| against CPU time, log-log
     docs/figures/drag_convergence.png         Cd against cells per diameter
 
 Runs already completed (summary.json with status completed and the same
@@ -111,13 +111,13 @@ def _plots(rows: list[dict]) -> None:
         pts = [r for r in rows if r["scene"] == scene and r["status"] == "completed"]
         if not pts:
             continue
-        x = [r["wall_s"] for r in pts]
+        x = [r["cpu_s"] for r in pts]
         y = [abs(r["relative_error"]) * 100 for r in pts]
         ax.loglog(x, y, marker=marker, label=scene)
         for r, xi, yi in zip(pts, x, y):
             ax.annotate(f"{r['cells_per_diameter']} c/D", (xi, yi), textcoords="offset points", xytext=(5, 4))
     ax.axhline(5, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("wall time, s (serial pimpleFoam, one core)")
+    ax.set_xlabel("CPU time of the run, s (serial pimpleFoam)")
     ax.set_ylabel("|Cd - Cd_CGW| / Cd_CGW, %")
     ax.set_title("Fixed sphere: drag error against cost")
     ax.legend()
