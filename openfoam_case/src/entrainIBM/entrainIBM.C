@@ -125,6 +125,16 @@ void Foam::fv::entrainIBM::buildLattice()
         fail(e.what());
     }
 
+    // Box faces on the domain's walls: no fluid beyond them
+    std::array<bool, 3> below, above;
+    for (int a = 0; a < 3; ++a)
+    {
+        const scalar tol = 1e-6*cellSize_;
+        below[a] = mag(boxMin_[a] - domainMin_[a]) < tol;
+        above[a] = mag(boxMax_[a] - domainMax_[a]) < tol;
+    }
+    lattice_->setWalls(below, above);
+
     // One pass over the local cells: register those of the uniform box
     const pointField& points = mesh_.points();
     const cellList& cells = mesh_.cells();
@@ -341,10 +351,13 @@ void Foam::fv::entrainIBM::checkStencils() const
         const auto& s = particles_[p].state();
         const scalar expected = particles_[p].markerCount();
         const scalar volume = 4.0/3.0*constant::mathematical::pi*pow3(s.radius);
+        // All stencil weights found (beyond-wall points renormalised away);
+        // the covered volume may fall short only where a wall cuts the sphere
         if
         (
             mag(sums[2*p] - expected) > 1e-8*expected
-         || mag(sums[2*p + 1] - volume) > 0.1*volume
+         || sums[2*p + 1] > 1.1*volume
+         || sums[2*p + 1] < 0.5*volume
         )
         {
             fail

@@ -18,6 +18,8 @@ UniformLattice::UniformLattice
     h_(h),
     n_{{0, 0, 0}},
     periodic_(periodic),
+    wallBelow_{{false, false, false}},
+    wallAbove_{{false, false, false}},
     cells_()
 {
     if (!(h > 0))
@@ -50,6 +52,34 @@ bool UniformLattice::wrap(long& i, int axis) const
     }
     return i >= 0 && i < n_[axis];
 }
+
+void UniformLattice::setWalls
+(
+    const std::array<bool, 3>& below,
+    const std::array<bool, 3>& above
+)
+{
+    for (int a = 0; a < 3; ++a)
+    {
+        wallBelow_[a] = below[a] && !periodic_[a];
+        wallAbove_[a] = above[a] && !periodic_[a];
+    }
+}
+
+
+bool UniformLattice::beyondWall(long i, long j, long k) const
+{
+    const long idx[3] = {i, j, k};
+    for (int a = 0; a < 3; ++a)
+    {
+        if ((idx[a] < 0 && wallBelow_[a]) || (idx[a] >= n_[a] && wallAbove_[a]))
+        {
+            return true;
+        }
+    }
+    return false;
+}
+
 
 std::int64_t UniformLattice::key(long i, long j, long k) const
 {

@@ -8,7 +8,10 @@ Description
     0 <= i < n[0] etc. Cells are registered once (O(cells)); a lookup by
     index is a hash probe, so kernel stencils never scan the mesh. Axes
     flagged periodic wrap their indices, so stencils cross cyclic boundaries.
-    A lattice point absent from this processor returns -1.
+    A lattice point absent from this processor returns -1. A box face that
+    lies on a wall of the domain (setWalls) has no fluid beyond it: lattice
+    points there are `beyondWall`, which the kernel stencils may drop, unlike
+    points beyond a face inside the domain (non-uniform cells).
 
 SourceFiles
     UniformLattice.C
@@ -36,6 +39,13 @@ public:
         double h,
         const std::array<bool, 3>& periodic
     );
+
+    //- Mark the box faces that lie on walls of the domain: below[a] for the
+    //  face at the lower end of axis a, above[a] for the upper one
+    void setWalls(const std::array<bool, 3>& below, const std::array<bool, 3>& above);
+
+    //- Whether (i, j, k) lies outside the box beyond a wall of the domain
+    bool beyondWall(long i, long j, long k) const;
 
     //- Register a local cell; returns false when the cell is not a cube of
     //  size h centred on a lattice point inside the box (tolerance 1e-6 h)
@@ -75,6 +85,8 @@ private:
     double h_;
     std::array<long, 3> n_;
     std::array<bool, 3> periodic_;
+    std::array<bool, 3> wallBelow_;
+    std::array<bool, 3> wallAbove_;
     std::unordered_map<std::int64_t, int> cells_;
 };
 

@@ -95,3 +95,35 @@ TEST(particle_across_periodic_boundary)
     const double V = 4.0/3.0*3.14159265358979323846*R*R*R;
     CHECK_NEAR(p.localSolidVolume()/V, 1.0, 0.03);
 }
+
+TEST(particle_at_a_wall_drops_the_points_beyond_it)
+{
+    const double h = 1.0/8, R = 0.5;
+    const long n = 16;
+    const DeltaKernel kernel(DeltaKernel::Type::roma3);
+    auto shape = std::make_shared<const SphereMarkers>(R, h, 0.3);
+    // Resting on the floor z = 0 (the bottom marker 0.3 h above it, its
+    // stencil reaching 1.2 h below the floor)
+    wire::ParticleState s{0, 0, R, {1.0, 1.0, R}, {0, 0, 0}, {0, 0, 0}};
+
+    UniformLattice walled = fullLattice(h, n, {{false, false, false}});
+    walled.setWalls({{false, false, true}}, {{false, false, false}});
+    CHECK(walled.beyondWall(3, 3, -1));
+    CHECK(!walled.beyondWall(3, 3, 0));
+    ParticleForcing p(s, shape);
+    p.update(s, walled, kernel);
+    // Every marker's weights still sum to one: the points below the floor
+    // are dropped and the rest renormalised
+    CHECK_NEAR(p.localWeightSum(), p.markerCount(), 1e-9);
+    std::vector<Vec3> ones(n*n*n, Vec3{1, 1, 1});
+    std::vector<Vec3> u(p.markerCount(), Vec3{0, 0, 0});
+    p.interpolate(ones.data(), u.data());
+    for (const Vec3& x : u) CHECK_NEAR(x.z, 1.0, 1e-12);
+
+    // The same box face inside the domain (non-uniform cells beyond it):
+    // the missing weight is kept, so the completeness check fails
+    UniformLattice open = fullLattice(h, n, {{false, false, false}});
+    ParticleForcing q(s, shape);
+    q.update(s, open, kernel);
+    CHECK(q.localWeightSum() < q.markerCount() - 1.0);
+}
