@@ -2,10 +2,11 @@
 interfaces of ``adapters.base``:
 
 - ``adapters.openfoam.OpenFOAMFluid``: pimpleFoam with the entrainIBM fv::option;
-- ``adapters.prescribed.PrescribedMotion``: particles that move as the scene says.
+- ``adapters.prescribed.PrescribedMotion``: particles that move as the scene says;
+- ``adapters.yade.YadeParticipant``: particles that YADE moves.
 
-``OpenFOAMFluid`` is imported on first use: it pulls in the transport and wire
-modules, which themselves import ``adapters.base``.
+``OpenFOAMFluid`` and ``YadeParticipant`` are imported on first use: they pull
+in the transport and wire modules, which themselves import ``adapters.base``.
 """
 
 from adapters.base import (
@@ -25,6 +26,7 @@ __all__ = [
     "ParticleParticipant",
     "ParticleStates",
     "PrescribedMotion",
+    "YadeParticipant",
 ]
 
 
@@ -33,4 +35,8 @@ def __getattr__(name: str) -> object:
         from adapters.openfoam import OpenFOAMFluid
 
         return OpenFOAMFluid
+    if name == "YadeParticipant":
+        from adapters.yade import YadeParticipant
+
+        return YadeParticipant
     raise AttributeError(f"module 'adapters' has no attribute {name!r}")

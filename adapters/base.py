@@ -4,7 +4,7 @@
 comes back in ``FORCES(n)`` (``docs/wire-format.md``). Both hold one row per
 particle, in the same order, as plain numpy arrays in SI units.
 
-A particle participant (prescribed motion now; YADE or LIGGGHTS later) is a
+A particle participant (prescribed motion, YADE; LIGGGHTS later) is a
 ``ParticleParticipant``; the fluid (``adapters.openfoam.OpenFOAMFluid``) is a
 ``FluidParticipant``. The coupler only talks to these two interfaces.
 """

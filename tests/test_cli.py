@@ -105,7 +105,8 @@ def test_check_accepts_a_yaml_path(runner, tmp_path):
 BAD_INPUT = [
     (["check", "no-such-scene"], "scene: got 'no-such-scene'"),
     (["check", "moving-sphere", "--set", "mesh.cells_per_diameter=4"], "mesh.cells_per_diameter: got 4"),
-    (["check", "moving-sphere", "--set", "dem.backend=yade"], "dem.backend: got 'yade'"),
+    (["check", "moving-sphere", "--set", "dem.backend=liggghts"], "dem.backend: got 'liggghts'"),
+    (["check", "moving-sphere", "--set", "dem.backend=yade"], "particle.motion: got {kind: 'constant'"),
     (["check", "moving-sphere", "--set", "particle.colour=red"], "--set particle.colour:"),
     (["check", "moving-sphere", "--set", "nonsense"], "--set: got 'nonsense'"),
     (["check", "moving-sphere", "--set", "particle.position=[0,0,1]"], "particle.position: got [0, 0, 1]"),

@@ -126,8 +126,7 @@ BAD_VALUES = [
     ("mesh.cells_per_diameter=4", "mesh.cells_per_diameter: got 4; accepted: an integer >= 6",
      "at least 6 cells per diameter"),
     ("mesh.cells_per_diameter=12.5", "mesh.cells_per_diameter: got 12.5;", "integer"),
-    ("dem.backend=foo", "dem.backend: got 'foo'; accepted: prescribed", "prescribed"),
-    ("dem.backend=yade", "dem.backend: got 'yade'; accepted: prescribed", "yade is not available yet"),
+    ("dem.backend=foo", "dem.backend: got 'foo'; accepted: prescribed or yade", "prescribed or yade"),
     ("dem.backend=liggghts", "dem.backend: got 'liggghts';", "liggghts is not available yet"),
     ("fluid.density=-1", "fluid.density: got -1;", "> 0"),
     ("fluid.density=abc", "fluid.density: got 'abc';", "> 0"),
@@ -405,3 +404,125 @@ def test_scene_is_frozen():
     with pytest.raises(Exception):
         scene.name = "other"  # type: ignore[misc]
     assert isinstance(scene, Scene)
+
+
+# --------------------------------------------------------------------------- DEM backend (yade)
+
+SETTLING = str(Path(__file__).parent / "data" / "scenes" / "settling-sphere.yaml")
+
+
+def test_yade_scene_has_a_free_particle_with_default_material():
+    scene = load_scene(SETTLING)
+    assert scene.dem.backend == "yade"
+    (particle,) = scene.particle_list()
+    assert particle.fixed is False and particle.motion is None
+    np.testing.assert_array_equal(particle.initial_velocity, [0.0, 0.0, 0.0])
+    material = particle.material
+    assert (material.contact_time, material.restitution, material.friction) == (1e-3, 0.9, 0.4)
+
+
+def test_yade_resolved_yaml_has_no_motion_and_round_trips(tmp_path):
+    scene = load_scene(SETTLING, ["particle.initial_velocity=[0.01, 0, 0]"])
+    path = tmp_path / "scene.yaml"
+    path.write_text(scene.to_yaml())
+    resolved = yaml.safe_load(path.read_text())
+    assert "motion" not in resolved["particle"]
+    assert resolved["particle"]["material"] == {"contact_time": 1e-3, "restitution": 0.9, "friction": 0.4}
+    assert load_scene(path) == scene
+
+
+DEM_BAD_VALUES = [
+    ("particle.material.restitution=0", "particle.material.restitution: got 0;", "0 < e <= 1"),
+    ("particle.material.restitution=1.5", "particle.material.restitution: got 1.5;", "0 < e <= 1"),
+    ("particle.material.friction=-0.1", "particle.material.friction: got -0.1;", ">= 0"),
+    ("particle.material.contact_time=0", "particle.material.contact_time: got 0;", "> 0"),
+    ("particle.initial_velocity=[0, 0]", "particle.initial_velocity: got [0, 0];", "three numbers"),
+    ("dem.time_step=-1", "dem.time_step: got -1;", "> 0"),
+    ("dem.substeps=0", "dem.substeps: got 0;", ">= 1"),
+    ("dem.substeps=2.5", "dem.substeps: got 2.5;", "integer"),
+    ("particle.motion={kind: constant, velocity: [0.01, 0, 0]}",
+     "particle.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]};",
+     "no particle.motion with dem.backend yade"),
+    ("particle.motion.kind=fixed", "particle.motion: got {kind: 'fixed'};", "the DEM moves the particle"),
+]
+
+
+@pytest.mark.parametrize("override, start, accepted", DEM_BAD_VALUES, ids=[b[0] for b in DEM_BAD_VALUES])
+def test_bad_dem_value_is_one_line(override, start, accepted):
+    message = refused(SETTLING, override)
+    assert message.startswith(start), message
+    assert accepted in message.split("accepted: ", 1)[1], message
+
+
+def test_prescribed_backend_refuses_dem_only_keys():
+    assert refused("moving-sphere", "particle.initial_velocity=[0.1, 0, 0]").startswith(
+        "particle.initial_velocity: got [0.1, 0, 0]; accepted: [0, 0, 0] with dem.backend prescribed"
+    )
+    assert refused("moving-sphere", "dem.substeps=10").startswith(
+        "dem.substeps: got 10; accepted: null with dem.backend prescribed"
+    )
+    assert derive(load_scene("moving-sphere")).dem_time_step is None
+
+
+def test_dem_time_step_and_substeps_exclude_each_other():
+    message = refused(SETTLING, "dem.time_step=2.5e-5", "dem.substeps=20")
+    assert message.startswith("dem.substeps: got 20; accepted: null when dem.time_step is given")
+
+
+def test_default_dem_step_resolves_a_contact_with_20_steps():
+    derived = derive(load_scene(SETTLING))
+    # fluid step 0.5 ms, contact time 1 ms: at most 50 us per DEM step -> 10 substeps
+    assert derived.dem_substeps == 10
+    assert derived.dem_time_step == pytest.approx(5e-5, rel=1e-15)
+    # a shorter contact: 0.5 ms / (0.3 ms / 20) = 33.3 -> 34 substeps
+    derived = derive(load_scene(SETTLING, ["particle.material.contact_time=3e-4"]))
+    assert derived.dem_substeps == 34
+    assert derived.dem_time_step <= 3e-4 / 20
+
+
+def test_given_dem_time_step_must_divide_the_fluid_step():
+    derived = derive(load_scene(SETTLING, ["dem.time_step=2.5e-5"]))
+    assert derived.dem_substeps == 20
+    message = refused(SETTLING, "dem.time_step=3e-5")
+    assert message.startswith("dem.time_step: got 3e-05 s; accepted: a step that divides the fluid time step 0.0005 s")
+    assert "16.6667" in message
+
+
+def test_dem_step_must_resolve_a_contact():
+    # REFERENCE.md section 8: resolve a contact with >= 20 steps; 1 ms / 20 = 50 us
+    message = refused(SETTLING, "dem.time_step=1e-4")
+    assert message.startswith("dem.time_step: got 0.0001 s; accepted: at most contact_time / 20 = 5e-05 s")
+    message = refused(SETTLING, "dem.substeps=5")
+    assert message.startswith("dem.substeps: got 5; accepted: at least 10 with the fluid time step 0.0005 s")
+    assert derive(load_scene(SETTLING, ["dem.substeps=10"])).dem_time_step == pytest.approx(5e-5)
+
+
+def test_yade_needs_a_time_step_unless_a_velocity_is_known():
+    message = refused(SETTLING, "run.time_step=null")
+    assert message.startswith("run.time_step: got null; accepted: a time step > 0")
+    assert "the DEM moves the particle from rest" in message
+    derived = derive(load_scene(
+        SETTLING, ["run.time_step=null", "run.end_time=0.1", "particle.initial_velocity=[0, 0, -0.05]"]
+    ))
+    assert derived.velocity_scale == pytest.approx(0.05)
+    assert derived.time_step == pytest.approx(0.5 * 1.25e-3 / 0.05)  # CFL 0.5, h = 1.25 mm: 8 steps
+
+
+def test_yade_mesh_is_uniform_from_wall_to_wall():
+    derived = derive(load_scene(SETTLING))
+    lo, hi = derived.refined_box
+    np.testing.assert_array_equal(lo, [-0.03] * 3)
+    np.testing.assert_array_equal(hi, [0.03] * 3)
+    assert derived.cells_per_axis == (48, 48, 48)
+    # 0.061 m / 1.25 mm = 48.8 cells: no uniform mesh fits
+    message = refused(SETTLING, "domain.max=[0.031, 0.03, 0.03]")
+    assert message.startswith("domain: got a x length of 0.061 m = 48.8 cells of h = 0.00125 m")
+    assert "with dem.backend yade" in message
+    # an explicit refined box is the user's choice
+    boxed = derive(load_scene(SETTLING, ["mesh.refined_box={min: [-0.015, -0.015, -0.02], max: [0.015, 0.015, 0.015]}"]))
+    assert boxed.cells < derived.cells
+
+
+def test_yade_particle_stencil_must_start_inside():
+    message = refused(SETTLING, "particle.position=[0, 0, -0.024]")
+    assert message.startswith("particle.position: got [0, 0, -0.024]; accepted:")

@@ -4,6 +4,7 @@ import os
 import socket
 import stat
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -188,3 +189,40 @@ def test_tcp_refuses_other_addresses_only_listens_on_loopback(tmp_path):
         with pytest.raises(OSError):
             socket.create_connection((address, port), timeout=1.0)
     transport.close()
+
+
+def test_particle_side_roles_reversed_over_a_named_socket(tmp_path):
+    # A particle participant (YADE) connects to its own socket and sends STATES;
+    # the coupler sends FORCES. A peer in a thread plays the particle side.
+    transport = SocketTransport(tmp_path, "unix", timeout=5.0, peer="particles", socket_name="dem.sock")
+    assert transport.address == f"unix:{tmp_path.resolve() / 'dem.sock'}"
+    states = states_of(2)
+    received = {}
+
+    def particle_side():
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as peer:
+            peer.connect(str(tmp_path / "dem.sock"))
+            peer.settimeout(5.0)
+            peer.sendall(wire.encode_hello(transport.token))
+            reader = peer.makefile("rb")
+            received["hello"] = wire.decode(reader.read(wire.HEADER_SIZE + 32)).text
+            peer.sendall(wire.encode_states(0, 0.0, states))
+            header = wire.read_header(reader.read(wire.HEADER_SIZE))
+            received["forces"] = wire.decode_payload(header, reader.read(header.payload_bytes))
+            peer.sendall(wire.encode_states(1, 0.001 + 1e-6, states))  # the wrong time
+
+    thread = threading.Thread(target=particle_side)
+    thread.start()
+    try:
+        transport.accept()
+        assert not (tmp_path / "dem.sock").exists()  # removed once accepted
+        initial = transport.receive_states(0, 0.0)
+        np.testing.assert_array_equal(initial.position, states.position)
+        transport.send_forces(1, 0.001, HydroForces.zeros(states.id))
+        with pytest.raises(wire.WireError, match=r"time: got 0.001001 s in STATES\(1\); expected 0.001 s"):
+            transport.receive_states(1, 0.001)
+    finally:
+        thread.join(5.0)
+        transport.close()
+    assert received["hello"] == transport.token
+    assert (received["forces"].kind, received["forces"].step) == (wire.Kind.FORCES, 1)

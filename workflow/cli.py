@@ -153,6 +153,10 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"estimated cost      {derived.estimated_cost_s:.3g} s  (rough: ~10 us per cell per "
         f"outer corrector, serial)",
     ] + (
+        [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "
+         f"step; {scene.dem.backend}, contact time {scene.particle.material.contact_time:.6g} s)"]
+        if derived.dem_time_step is not None else []
+    ) + (
         [f"reference           {scene.reference.quantity} {scene.reference.value:g}  "
          f"({scene.reference.source})"]
         if scene.reference is not None else []

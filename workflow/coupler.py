@@ -171,7 +171,11 @@ def _particle_participant(scene: object, derived: object) -> ParticleParticipant
         from adapters.prescribed import PrescribedMotion
 
         return PrescribedMotion(scene, time_step=float(derived.time_step))
-    raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed")
+    if backend == "yade":
+        from adapters.yade import YadeParticipant
+
+        return YadeParticipant(scene, derived)
+    raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed, yade")
 
 
 def _results(scene: object, run_dir: Path) -> dict:

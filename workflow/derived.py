@@ -19,9 +19,12 @@ from .mesh import AxisGrading, grade_axis, place_refined_box
 if TYPE_CHECKING:
     from .scene import Scene
 
-__all__ = ["Derived", "derive", "stencil_reach", "COST_PER_CELL_STEP_S"]
+__all__ = ["Derived", "derive", "stencil_reach", "COST_PER_CELL_STEP_S", "STEPS_PER_CONTACT"]
 
 _AXES = "xyz"
+
+STEPS_PER_CONTACT = 20
+"""A DEM step resolves a contact with at least this many steps (REFERENCE.md section 8)."""
 
 # Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
 # about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
@@ -45,6 +48,8 @@ class Derived:
     courant: float  # velocity_scale time_step / h
     estimated_cost_s: float  # rough: cells x steps x 10 us x outer correctors
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]
+    dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
+    dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
 
     @property
     def end_time(self) -> float:
@@ -75,6 +80,15 @@ def _markers(diameter: float, h: float, retraction: float) -> int:
     return int(round(math.pi * ((diameter - 2.0 * retraction * h) / h) ** 2))
 
 
+def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
+    cells = length / h
+    if abs(cells - round(cells)) > 1e-6:
+        raise SceneError(
+            f"domain: got {what} of {length:.6g} m = {cells:.6g} cells of h = {h:.6g} m; "
+            f"accepted: a whole number of cells {where}"
+        )
+
+
 def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
     domain, mesh = scene.domain, scene.mesh
     path_lo, path_hi = scene.particle.motion.path_bounds(scene.particle.position, scene.run.end_time)
@@ -86,18 +100,18 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
     max_cell = mesh.max_cell_size * scene.particle.diameter
 
     given = mesh.refined_box
+    # A particle the DEM moves may go anywhere: unless told otherwise, the
+    # mesh is uniform from wall to wall.
+    uniform_everywhere = scene.dem.moves_particles and given is None
     box_lo, box_hi = np.zeros(3), np.zeros(3)
     for axis in range(3):
         lo, hi = domain.min[axis], domain.max[axis]
         name = _AXES[axis]
         if domain.periodic[axis]:
-            cells = (hi - lo) / h
-            if abs(cells - round(cells)) > 1e-6:
-                raise SceneError(
-                    f"domain: got a periodic {name} length of {hi - lo:.6g} m = {cells:.6g} cells "
-                    f"of h = {h:.6g} m; accepted: a whole number of cells on a periodic axis "
-                    f"(change domain or mesh.cells_per_diameter)"
-                )
+            _check_whole_cells(
+                hi - lo, h, f"a periodic {name} length",
+                "on a periodic axis (change domain or mesh.cells_per_diameter)",
+            )
             box_lo[axis], box_hi[axis] = lo, hi
             continue
         if stencil_lo[axis] < lo or stencil_hi[axis] > hi:
@@ -114,6 +128,15 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
                 f"{got}; accepted: a centre that stays {reach:.6g} m ({stencil}) from the "
                 f"{name} walls at {lo:.6g} and {hi:.6g} m"
             )
+        if uniform_everywhere:
+            _check_whole_cells(
+                hi - lo, h, f"a {name} length",
+                f"along every axis with dem.backend {scene.dem.backend} (the DEM may take the "
+                f"particle anywhere, so the mesh is uniform from wall to wall; change domain or "
+                f"mesh.cells_per_diameter, or give mesh.refined_box)",
+            )
+            box_lo[axis], box_hi[axis] = lo, hi
+            continue
         if given is not None:
             if not (lo <= given.min[axis] and given.max[axis] <= hi):
                 raise SceneError(
@@ -146,13 +169,54 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
     return box_lo, box_hi
 
 
+def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | None]:
+    """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
+
+    ``dem.time_step`` must divide the fluid step a whole number of times,
+    ``dem.substeps`` gives that number directly, and by default it is the
+    fewest steps that resolve a contact with ``STEPS_PER_CONTACT`` of them.
+    Either way the DEM step is at most contact_time / ``STEPS_PER_CONTACT``.
+    """
+    dem = scene.dem
+    if not dem.moves_particles:
+        return None, None
+    contact_time = scene.particle.material.contact_time
+    limit = contact_time / STEPS_PER_CONTACT
+    resolves = (
+        f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
+        f"particle.material.contact_time {contact_time:.6g} s takes at least "
+        f"{STEPS_PER_CONTACT} DEM steps"
+    )
+    if dem.time_step is not None:
+        ratio = fluid_step / dem.time_step
+        substeps = round(ratio)
+        if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
+            raise SceneError(
+                f"dem.time_step: got {dem.time_step:.6g} s; accepted: a step that divides the "
+                f"fluid time step {fluid_step:.6g} s a whole number of times (the ratio is "
+                f"{ratio:.6g})"
+            )
+        if dem.time_step > limit * (1 + 1e-12):
+            raise SceneError(f"dem.time_step: got {dem.time_step:.6g} s; accepted: at most {resolves}")
+    elif dem.substeps is not None:
+        substeps = dem.substeps
+        if fluid_step / substeps > limit * (1 + 1e-12):
+            needed = math.ceil(fluid_step / limit * (1 - 1e-12))
+            raise SceneError(
+                f"dem.substeps: got {substeps}; accepted: at least {needed} with the fluid time "
+                f"step {fluid_step:.6g} s (a DEM step of at most {resolves})"
+            )
+    else:
+        substeps = max(1, math.ceil(fluid_step / limit * (1 - 1e-12)))
+    return fluid_step / substeps, substeps
+
+
 def derive(scene: Scene) -> Derived:
     """Every derived number of ``scene``; :class:`SceneError` if the mesh cannot be built."""
     particle, mesh, run = scene.particle, scene.mesh, scene.run
     h = particle.diameter / mesh.cells_per_diameter
     inflow = scene.flow.inflow_velocity or 0.0
-    speed = particle.motion.peak_speed(run.end_time, particle.radius)
-    velocity_scale = max(inflow, speed)
+    velocity_scale = max(inflow, scene.known_peak_speed())
 
     box_lo, box_hi = _refined_box(scene, h)
     max_cell = mesh.max_cell_size * particle.diameter
@@ -172,6 +236,7 @@ def derive(scene: Scene) -> Derived:
         first_guess = run.cfl * h / velocity_scale  # velocity_scale > 0: checked by Scene
     steps = max(1, math.ceil(run.end_time / first_guess - 1e-9))
     time_step = run.end_time / steps
+    dem_time_step, dem_substeps = _dem_steps(scene, time_step)
 
     cells = math.prod(cells_per_axis)
     return Derived(
@@ -188,4 +253,6 @@ def derive(scene: Scene) -> Derived:
         courant=velocity_scale * time_step / h,
         estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * scene.solver.n_outer_correctors,
         grading=grading,  # type: ignore[arg-type]
+        dem_time_step=dem_time_step,
+        dem_substeps=dem_substeps,
     )

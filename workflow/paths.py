@@ -6,9 +6,23 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["repo_root", "library_path", "require_library", "openfoam_env", "OPENFOAM_DIR"]
+__all__ = [
+    "repo_root",
+    "library_path",
+    "require_library",
+    "openfoam_env",
+    "yade_client",
+    "OPENFOAM_DIR",
+    "YADE_PYTHON",
+    "YADE_MODULE_DIR",
+]
 
 OPENFOAM_DIR = "/usr/share/openfoam"  # Debian's OpenFOAM v1912: etc/ lives here
+
+# Debian's YADE 2023.02a, imported as a module from Debian's own Python: the
+# `yade` launcher would open network servers (docs/TOOLCHAIN.md).
+YADE_PYTHON = "/usr/bin/python3"
+YADE_MODULE_DIR = "/usr/lib/x86_64-linux-gnu/yade-double/py"
 
 
 def repo_root() -> Path:
@@ -47,3 +61,8 @@ def openfoam_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
     env["OMPI_ALLOW_RUN_AS_ROOT"] = "1"
     env["OMPI_ALLOW_RUN_AS_ROOT_CONFIRM"] = "1"
     return env
+
+
+def yade_client() -> Path:
+    """The script that runs inside YADE's Python: ``yade_scripts/entrain_yade_client.py``."""
+    return repo_root() / "yade_scripts" / "entrain_yade_client.py"

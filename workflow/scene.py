@@ -31,6 +31,7 @@ from .errors import SceneError
 __all__ = [
     "Scene",
     "Particle",
+    "MaterialSpec",
     "FixedMotion",
     "ConstantMotion",
     "SineMotion",
@@ -261,11 +262,34 @@ Motion = Annotated[
 _MOTION_KINDS = {"fixed": FixedMotion, "constant": ConstantMotion, "sine": SineMotion, "table": TableMotion}
 
 
+class MaterialSpec(_Model):
+    """Contact properties: a linear spring-dashpot set by its contact time and restitution.
+
+    For a contact of effective mass m* (REFERENCE.md section 8):
+    k_n = m* (pi^2 + ln^2 e) / t_c^2, c_n = -2 m* ln(e) / t_c. The default
+    contact time, 1 ms, is short against the settling and collision times of
+    millimetre-to-centimetre grains in water and keeps the DEM step (t_c / 20)
+    at 50 us.
+    """
+
+    contact_time: Number = Field(1e-3, gt=0, description="a contact time > 0, s")
+    restitution: Number = Field(
+        0.9, gt=0, le=1, description="a restitution coefficient 0 < e <= 1"
+    )
+    friction: Number = Field(0.4, ge=0, description="a Coulomb friction coefficient >= 0")
+
+
 class ParticleSpec(_Model):
     diameter: Number = Field(gt=0, description="a diameter > 0, m")
     density: Number = Field(gt=0, description="a density > 0, kg/m3")
     position: Vector = Field(description=f"{_VECTOR}, m: the centre at t = 0")
     motion: Motion = Field(default_factory=FixedMotion, description="kind fixed, constant, sine or table")
+    initial_velocity: Vector = Field(
+        _ZERO, description=f"{_VECTOR}, m/s: the velocity at t = 0 (a DEM backend only)"
+    )
+    material: MaterialSpec = Field(
+        default_factory=MaterialSpec, description="{contact_time, restitution, friction}"
+    )
 
     @field_validator("motion", mode="before")
     @classmethod
@@ -310,18 +334,29 @@ class CouplingSpec(_Model):
     timeout: Number = Field(120.0, gt=0, description="a timeout > 0, s")
 
 
-_DEM_LATER = ("yade", "liggghts")
+_DEM_LATER = ("liggghts",)
 
 
 class DEMSpec(_Model):
-    backend: Literal["prescribed"] = Field("prescribed", description="prescribed")
+    backend: Literal["prescribed", "yade"] = Field("prescribed", description="prescribed or yade")
+    time_step: Number | None = Field(
+        None, gt=0, description="null or a DEM time step > 0, s, dividing the fluid time step"
+    )
+    substeps: Count | None = Field(
+        None, ge=1, description="null or an integer >= 1 (DEM steps per fluid time step)"
+    )
 
     @field_validator("backend", mode="before")
     @classmethod
     def _not_yet(cls, backend: Any) -> Any:
         if backend in _DEM_LATER:
-            raise _Refused(f"prescribed ({backend} is not available yet)")
+            raise _Refused(f"prescribed or yade ({backend} is not available yet)")
         return backend
+
+    @property
+    def moves_particles(self) -> bool:
+        """Whether a DEM code (not the prescribed motion) moves the particles."""
+        return self.backend != "prescribed"
 
 
 class RunSpec(_Model):
@@ -366,7 +401,9 @@ class Particle:
     density: float
     position: np.ndarray
     fixed: bool
-    motion: FixedMotion | ConstantMotion | SineMotion | TableMotion
+    motion: FixedMotion | ConstantMotion | SineMotion | TableMotion | None  # None: the DEM moves it
+    initial_velocity: np.ndarray
+    material: MaterialSpec
 
 
 class Scene(_Model):
@@ -379,11 +416,13 @@ class Scene(_Model):
     gravity: Vector = Field(description=f"{_VECTOR}, m/s2")
     fluid: Fluid = Field(description="{density, kinematic_viscosity}")
     flow: Flow = Field(default_factory=Flow, description="{inflow_velocity}")
-    particle: ParticleSpec = Field(description="{diameter, density, position, motion}")
+    particle: ParticleSpec = Field(
+        description="{diameter, density, position, motion, initial_velocity, material}"
+    )
     mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
     ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
-    dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend}")
+    dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend, time_step, substeps}")
     run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every}")
     solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
     reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
@@ -391,6 +430,7 @@ class Scene(_Model):
     @model_validator(mode="after")
     def _consistent(self) -> Scene:
         self._check_inflow()
+        self._check_dem()
         self._check_particle_inside()
         self._check_mesh()
         self._check_time_step()
@@ -443,20 +483,67 @@ class Scene(_Model):
                 f"1/mesh.cells_per_diameter = {smallest:.6g} diameters (one uniform cell)"
             )
 
+    def _check_dem(self) -> None:
+        particle, dem = self.particle, self.dem
+        if not dem.moves_particles:
+            if any(particle.initial_velocity):
+                raise SceneError(
+                    f"particle.initial_velocity: got {_fmt(particle.initial_velocity)}; accepted: "
+                    f"[0, 0, 0] with dem.backend {dem.backend} (particle.motion sets the velocity)"
+                )
+            for key in ("time_step", "substeps"):
+                value = getattr(dem, key)
+                if value is not None:
+                    raise SceneError(
+                        f"dem.{key}: got {_fmt(value)}; accepted: null with dem.backend "
+                        f"{dem.backend} (no DEM steps are taken)"
+                    )
+            return
+        if "motion" in particle.model_fields_set:
+            raise SceneError(
+                f"particle.motion: got {_fmt(particle.motion.model_dump(mode='json'))}; accepted: "
+                f"no particle.motion with dem.backend {dem.backend} (the DEM moves the particle; "
+                f"particle.initial_velocity sets its velocity at t = 0)"
+            )
+        if dem.time_step is not None and dem.substeps is not None:
+            raise SceneError(
+                f"dem.substeps: got {dem.substeps}; accepted: null when dem.time_step is given "
+                f"(one of the two sets the DEM step)"
+            )
+
+    def known_peak_speed(self) -> float:
+        """The largest particle surface speed known before the run, m/s.
+
+        That of the prescribed motion over ``[0, run.end_time]``; with a DEM
+        backend, the speed of ``particle.initial_velocity``.
+        """
+        particle = self.particle
+        if self.dem.moves_particles:
+            return float(np.linalg.norm(particle.initial_velocity))
+        return particle.motion.peak_speed(self.run.end_time, particle.radius)
+
     def _check_time_step(self) -> None:
         if self.run.time_step is not None:
             return
         inflow = self.flow.inflow_velocity or 0.0
-        speed = self.particle.motion.peak_speed(self.run.end_time, self.particle.radius)
-        if max(inflow, speed) <= 0.0:
+        if max(inflow, self.known_peak_speed()) <= 0.0:
+            why = (
+                "the DEM moves the particle from rest, so no velocity is known before the run"
+                if self.dem.moves_particles
+                else "nothing moves"
+            )
             raise SceneError(
-                "run.time_step: got null; accepted: a time step > 0 in s (nothing moves, "
-                "so the CFL number cannot set one)"
+                f"run.time_step: got null; accepted: a time step > 0 in s ({why}, "
+                f"so the CFL number cannot set one)"
             )
 
     def particle_list(self) -> list[Particle]:
-        """The particles of the scene (one, id 0, for now)."""
+        """The particles of the scene (one, id 0, for now).
+
+        With a DEM backend a particle has no ``motion`` (None) and is never fixed.
+        """
         spec = self.particle
+        free = self.dem.moves_particles
         return [
             Particle(
                 id=0,
@@ -464,17 +551,23 @@ class Scene(_Model):
                 radius=spec.radius,
                 density=spec.density,
                 position=np.array(spec.position, dtype=float),
-                fixed=spec.motion.kind == "fixed",
-                motion=spec.motion,
+                fixed=not free and spec.motion.kind == "fixed",
+                motion=None if free else spec.motion,
+                initial_velocity=np.array(spec.initial_velocity, dtype=float),
+                material=spec.material,
             )
         ]
 
     def to_yaml(self) -> str:
-        """The resolved scene, every default filled in, as YAML that loads back to it."""
+        """The resolved scene, every default filled in, as YAML that loads back to it.
+
+        With a DEM backend ``particle.motion`` is left out: it is refused there.
+        """
         header = f"# entrain scene {self.name!r}, resolved: every default filled in\n"
-        body = yaml.safe_dump(
-            self.model_dump(mode="json"), sort_keys=False, default_flow_style=None, width=100
-        )
+        data = self.model_dump(mode="json")
+        if self.dem.moves_particles:
+            del data["particle"]["motion"]
+        body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
         return header + body
 
 

@@ -13,6 +13,13 @@ exchange directory. Both offer the same methods:
     transport.send_stop(step, time)
     transport.close()
 
+A particle participant that is a program of its own (YADE) speaks the same
+protocol with the roles of the fluid reversed; the coupler is the server
+there too, on a socket of another name (``socket_name``):
+
+    transport.send_forces(step, time, forces)
+    transport.receive_states(step, time, timeout, alive) -> ParticleStates
+
 Every wait is bounded by a timeout and, through ``alive()``, by the life of
 the peer process: a dead peer is reported within ~0.2 s, not after the
 timeout. ``waiting_s`` accumulates the time spent waiting for the peer (its
@@ -132,15 +139,40 @@ class Transport:
         message = self._receive(
             [f"forces-{step:08d}.bin", "stop-library.bin", "error-library.bin"], what, timeout, alive
         )
+        return self._expected(message, wire.Kind.FORCES, step, what).forces
+
+    def send_forces(self, step: int, time: float, forces: HydroForces) -> None:
+        """``FORCES(step)`` to a particle participant: the load to hold up to ``time``."""
+        self._send(f"forces-{step:08d}.bin", wire.encode_forces(step, time, forces))
+
+    def receive_states(
+        self, step: int, time: float, timeout: float | None = None, alive: Alive | None = None
+    ) -> ParticleStates:
+        """The ``STATES(step)`` of a particle participant at ``time``.
+
+        ``time`` is checked to round-off; a ``STOP`` or ``ERROR`` instead raises.
+        """
+        timeout = self.timeout if timeout is None else timeout
+        what = f"STATES({step})"
+        message = self._receive(
+            [f"states-{step:08d}.bin", "stop-library.bin", "error-library.bin"], what, timeout, alive
+        )
+        self._expected(message, wire.Kind.STATES, step, what)
+        if abs(message.time - time) > 1e-12 * max(1.0, abs(time)):
+            raise wire.WireError("time", f"got {message.time!r} s in {what}; expected {time!r} s")
+        return message.states
+
+    def _expected(self, message: wire.Message, kind: wire.Kind, step: int, what: str) -> wire.Message:
+        """``message`` if it is the ``kind`` of ``step``; a ``STOP`` or ``ERROR`` instead raises."""
         if message.kind is wire.Kind.ERROR:
             raise CouplingError(f"{self.peer} reported at step {message.step}: {message.text}")
         if message.kind is wire.Kind.STOP:
             raise CouplingError(f"{self.peer} sent STOP at step {message.step} instead of {what}")
-        if message.kind is not wire.Kind.FORCES:
+        if message.kind is not kind:
             raise wire.WireError("kind", f"got {message.kind.name} while waiting for {what}")
         if message.step != step:
             raise wire.WireError("step", f"got {message.step} while waiting for {what}")
-        return message.forces
+        return message
 
     def send_stop(self, step: int = 0, time: float = 0.0) -> None:
         """Tell the peer to stop (``STOP``); quietly does nothing if it is gone."""
@@ -180,7 +212,11 @@ class Transport:
 
 
 class SocketTransport(Transport):
-    """Messages back to back on one stream: Unix-domain (default) or TCP on 127.0.0.1."""
+    """Messages back to back on one stream: Unix-domain (default) or TCP on 127.0.0.1.
+
+    The Unix socket is ``run_dir/socket_name`` (``entrain.sock`` by default);
+    it is removed once the peer's ``HELLO`` has been accepted.
+    """
 
     def __init__(
         self,
@@ -189,12 +225,13 @@ class SocketTransport(Transport):
         token: str | None = None,
         timeout: float = 120.0,
         peer: str = "pimpleFoam",
+        socket_name: str = SOCKET_NAME,
     ) -> None:
         super().__init__(token, timeout, peer)
         self._connection: socket.socket | None = None
         self._socket_path: Path | None = None
         if family == "unix":
-            path = Path(run_dir).resolve() / SOCKET_NAME
+            path = Path(run_dir).resolve() / socket_name
             if len(os.fsencode(path)) > _UNIX_PATH_MAX:
                 raise CouplingError(
                     f"unix socket path {path} is longer than {_UNIX_PATH_MAX} bytes; "

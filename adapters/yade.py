@@ -1,0 +1,277 @@
+"""The YADE participant: spheres moved by Debian's YADE under gravity, buoyancy, contact and the fluid.
+
+``prepare(run_dir)`` writes ``run_dir/yade_input.json``, rendered from the
+scene by :func:`render_input`. ``start()`` listens on the Unix socket
+``run_dir/yade.sock`` (``workflow.transport.SocketTransport``, never TCP),
+launches ``yade_scripts/entrain_yade_client.py`` under Debian's Python with
+the per-run token in its environment (``workflow.processes.Program``, log
+``logs/yade.log``), accepts its ``HELLO`` and receives ``STATES(0)``, the
+states at t = 0. ``advance(n, t(n), dt, forces(n))`` sends ``FORCES(n)`` and
+returns ``STATES(n)``, the states at t(n). ``stop()`` sends ``STOP`` and ends
+the client's process group.
+
+Coupling in time is explicit and staggered: the fluid advances from t(n−1) to
+t(n) around the particle states at t(n−1); YADE then advances the spheres over
+the same interval under the hydrodynamic force of that step, held constant,
+in ``substeps`` DEM steps (``workflow.derived``).
+
+Where each force comes from (docs/architecture.md): gravity from YADE's
+``NewtonIntegrator``; buoyancy −ρ_f V g from the client; the hydrodynamic force
+and torque from ``FORCES`` (the IBM library's sums hold no hydrostatic part).
+
+A client that exits surfaces as ``ProgramFailed`` naming ``yade`` with the
+tail of ``logs/yade.log``; one that stops answering as ``PeerTimeout`` after
+``coupling.timeout``, carrying the same tail in ``log_tail``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from adapters.base import HydroForces, ParticleParticipant, ParticleStates
+from workflow import processes
+from workflow.errors import CouplingError, PeerTimeout, ProgramFailed
+from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
+from workflow.transport import SocketTransport
+from workflow.wire import WireError
+
+__all__ = ["YadeParticipant", "render_input", "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT"]
+
+INPUT_NAME = "yade_input.json"
+SOCKET_NAME = "yade.sock"
+INPUT_FORMAT = ("entrain-yade-input", 1)
+"""``format`` and ``version`` of the input; the client refuses any other."""
+
+_CELL_PAD_DIAMETERS = 2.0
+"""In a periodic cell, room beyond each wall of a non-periodic axis, in largest diameters."""
+_WALL_BOX_INSET_RADII = 0.25
+"""In a periodic cell, how far a wall's box stops short of the cell faces, in smallest radii."""
+_EXIT_AFTER_CLOSE_S = 2.0
+"""How long a client that broke the exchange is given to report its exit code."""
+_STOP_GRACE_S = 2.0
+"""How long a client that was sent STOP is given to exit by itself before SIGTERM."""
+_CLIENT_TIMEOUT_FACTOR = 2.0
+"""The client waits this many ``coupling.timeout`` for FORCES: the coupler's own wait comes first."""
+_PYTHON_VARIABLES = ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
+"""Left out of the client's environment: it runs Debian's Python, not the project's venv."""
+
+
+def render_input(scene: object, derived: object) -> dict:
+    """The client's input (``yade_input.json``) for ``scene``; SI units, scene coordinates.
+
+    Walls stand on every non-periodic face of the domain. With a periodic axis
+    the spheres live in a YADE periodic cell whose corner ``frame_origin`` is
+    at ``domain.min`` along the periodic axes and two largest diameters below
+    it along the others (the walls sit inside the cell); without one the
+    frame is the scene's. ``bound_min``/``bound_max`` are each wall's
+    bounding box, which along a periodic axis stops a quarter of the smallest
+    radius (at most 1 % of the length) short of the cell faces.
+    """
+    particles = list(scene.particle_list())
+    if not particles:
+        raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
+    domain = scene.domain
+    lo, hi = np.array(domain.min, dtype=float), np.array(domain.max, dtype=float)
+    periodic = np.array(domain.periodic, dtype=bool)
+    radii = np.array([p.radius for p in particles])
+
+    if periodic.any():
+        pad = np.where(periodic, 0.0, _CELL_PAD_DIAMETERS * 2.0 * radii.max())
+        origin = lo - pad
+        cell = {"size": (hi - lo + 2.0 * pad).tolist()}
+        inset = np.where(periodic, np.minimum(_WALL_BOX_INSET_RADII * radii.min(), 0.01 * (hi - lo)), 0.0)
+    else:
+        origin, cell, inset = np.zeros(3), None, np.zeros(3)
+
+    walls = []
+    for axis in range(3):
+        if periodic[axis]:
+            continue
+        for face, position, sense in (("min", lo[axis], 1), ("max", hi[axis], -1)):
+            bound_min, bound_max = lo + inset, hi - inset
+            bound_min[axis] = bound_max[axis] = position
+            walls.append(
+                {
+                    "face": f"{'xyz'[axis]}-{face}",
+                    "axis": axis,
+                    "sense": sense,  # the side of the plane the spheres are on
+                    "position": float(position),
+                    "bound_min": bound_min.tolist(),
+                    "bound_max": bound_max.tolist(),
+                }
+            )
+
+    material = scene.particle.material
+    return {
+        "format": INPUT_FORMAT[0],
+        "version": INPUT_FORMAT[1],
+        "scene": scene.name,
+        "units": "SI",
+        "gravity": [float(g) for g in scene.gravity],
+        "fluid_density": float(scene.fluid.density),
+        "fluid_time_step": float(derived.time_step),
+        "dem_time_step": float(derived.dem_time_step),
+        "substeps": int(derived.dem_substeps),
+        "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
+        "material": {
+            "contact_time": float(material.contact_time),
+            "restitution": float(material.restitution),
+            "friction": float(material.friction),
+        },
+        "frame_origin": origin.tolist(),
+        "periodic_cell": cell,
+        "walls": walls,
+        "spheres": [
+            {
+                "id": int(p.id),
+                "radius": float(p.radius),
+                "density": float(p.density),
+                "position": np.asarray(p.position, dtype=float).tolist(),
+                "velocity": np.asarray(p.initial_velocity, dtype=float).tolist(),
+            }
+            for p in particles
+        ],
+    }
+
+
+class YadeParticipant(ParticleParticipant):
+    """``YadeParticipant(scene, derived, command=None)``: the spheres of ``scene`` in YADE.
+
+    ``derived`` must carry the DEM step (``dem.backend: yade``). ``command``
+    replaces the client's argv before ``--input``/``--socket`` (tests only).
+    ``timeout`` (``coupling.timeout``) bounds every receive.
+    """
+
+    name = "yade"
+
+    def __init__(self, scene: object, derived: object, command: Sequence[str] | None = None) -> None:
+        super().__init__()
+        if getattr(derived, "dem_time_step", None) is None:
+            raise ValueError(
+                f"dem.backend: got {scene.dem.backend!r}; accepted: yade (the DEM step is "
+                f"derived for a DEM backend only)"
+            )
+        self.scene = scene
+        self.derived = derived
+        self.command = list(command) if command is not None else None
+        self.timeout = float(scene.coupling.timeout)
+        self.ids = np.array([p.id for p in scene.particle_list()], dtype=np.int64)
+        self.run_dir: Path | None = None
+        self.program: processes.Program | None = None
+        self._transport: SocketTransport | None = None
+        self._initial: ParticleStates | None = None
+
+    @property
+    def input_path(self) -> Path:
+        return self.run_dir / INPUT_NAME
+
+    @property
+    def log_path(self) -> Path:
+        return self.run_dir / "logs" / f"{self.name}.log"
+
+    def argv(self) -> list[str]:
+        client = self.command if self.command is not None else [YADE_PYTHON, str(yade_client())]
+        return [
+            *client,
+            "--input", str(self.input_path),
+            "--socket", str(self.run_dir / SOCKET_NAME),
+            "--yade-modules", YADE_MODULE_DIR,
+        ]
+
+    def environment(self, token: str) -> dict[str, str]:
+        """This process's environment without the venv's Python variables, plus the token.
+
+        YADE's OpenMP threads default to one (one core per sphere-scale DEM is
+        plenty); an ``OMP_NUM_THREADS`` already set is kept.
+        """
+        env = {key: value for key, value in os.environ.items() if key not in _PYTHON_VARIABLES}
+        env["ENTRAIN_TOKEN"] = token
+        env.setdefault("OMP_NUM_THREADS", "1")
+        return env
+
+    def prepare(self, run_dir: Path) -> None:
+        """Write ``run_dir/yade_input.json``."""
+        self.run_dir = Path(run_dir).resolve()
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(render_input(self.scene, self.derived), indent=2)
+        self.input_path.write_text(text + "\n", encoding="utf-8")
+
+    def start(self) -> None:
+        """Listen, launch the client, accept its HELLO and receive ``STATES(0)``."""
+        if self.run_dir is None:
+            raise RuntimeError(f"{self.name}: prepare(run_dir) must come before start()")
+        with self._timed():
+            self._transport = SocketTransport(
+                self.run_dir, "unix", timeout=self.timeout, peer=self.name, socket_name=SOCKET_NAME
+            )
+            self.program = processes.Program(
+                self.name, self.argv(), self.run_dir, self.log_path,
+                self.environment(self._transport.token),
+            ).start()
+            with self._reporting():
+                self._transport.accept(alive=self.program.alive)
+                states = self._transport.receive_states(0, 0.0, alive=self.program.alive)
+            self._initial = self._checked(states, 0)
+
+    def initial_states(self) -> ParticleStates:
+        """``STATES(0)``: the spheres at t = 0, which the fluid imposes during step 1."""
+        if self._initial is None:
+            raise RuntimeError(f"{self.name}: start() must come before initial_states()")
+        return self._initial
+
+    def advance(self, step: int, time: float, dt: float, forces: HydroForces) -> ParticleStates:
+        """``FORCES(step)`` to YADE; its ``STATES(step)`` at ``time``, imposed during step + 1."""
+        with self._timed(), self._reporting():
+            self._transport.send_forces(step, time, forces)
+            states = self._transport.receive_states(
+                step, time, timeout=self.timeout, alive=self.program.alive
+            )
+        return self._checked(states, step)
+
+    def stop(self) -> None:
+        """``STOP``, a moment to exit, then the client's process group ends; safe to repeat."""
+        if self.program is not None:
+            if self.program.alive() and self._transport is not None:
+                self._transport.send_stop()
+                self.program.wait(_STOP_GRACE_S)
+            self.program.stop(reason="the coupler stopped the run")
+        if self._transport is not None:
+            self._transport.close()
+
+    def log_tail(self, lines: int = 20) -> str:
+        return self.program.log_tail(lines) if self.program is not None else ""
+
+    def _checked(self, states: ParticleStates, step: int) -> ParticleStates:
+        if not np.array_equal(states.id, self.ids):
+            raise CouplingError(
+                f"{self.name}: STATES({step}) id: got {states.id[:5].tolist()}; expected "
+                f"{self.ids[:5].tolist()} (the scene's particles, in order)"
+            )
+        return states
+
+    @contextmanager
+    def _reporting(self) -> Iterator[None]:
+        """A broken exchange with a client that exited is the client's failure: say so.
+
+        Unless it is merely silent (a timeout) or wrong (a malformed message),
+        the client is given a moment to exit; a non-zero exit raises
+        ``ProgramFailed`` with its log tail. Any other ``CouplingError`` leaves
+        with the log tail in ``log_tail``.
+        """
+        try:
+            yield
+        except CouplingError as error:
+            if not isinstance(error, (PeerTimeout, WireError)):
+                self.program.wait(_EXIT_AFTER_CLOSE_S)
+            try:
+                self.program.check()
+            except ProgramFailed as failed:
+                raise failed from error
+            error.log_tail = self.program.log_tail()
+            raise

@@ -1,0 +1,490 @@
+"""The YADE participant: rendering, the client's wire format, YADE alone, YADE in the coupler.
+
+Unit tier: the scene-to-YADE input (adapters/yade.py) and the client's own
+codec against tests/data/wire/ (the client runs under Debian's Python, not
+this venv, so it implements docs/wire-format.md itself). System tier
+(``-m system``): the real client in Debian's YADE, alone with zero
+hydrodynamic force, inside the coupler with the fake fluid, and with the real
+pimpleFoam.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import signal
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from fakes.participants import FakeFluid
+from test_processes import gone_soon
+
+from adapters.base import HydroForces
+from adapters.yade import SOCKET_NAME, YadeParticipant, render_input
+from workflow import processes
+from workflow.cli import cli
+from workflow.coupler import _particle_participant, run_scene
+from workflow.derived import derive
+from workflow.errors import PeerTimeout, ProgramFailed
+from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
+from workflow.scene import load_scene
+
+SETTLING = str(Path(__file__).parent / "data" / "scenes" / "settling-sphere.yaml")
+EXAMPLES = Path(__file__).parent / "data" / "wire"
+
+
+def scene_and_derived(*overrides: str):
+    scene = load_scene(SETTLING, list(overrides))
+    return scene, derive(scene)
+
+
+def client_wire():
+    """The client's wire format module (standard library and numpy only), loaded by path."""
+    spec = importlib.util.spec_from_file_location("entrain_wire", yade_client().with_name("entrain_wire.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# --------------------------------------------------------------------------- rendering (unit)
+
+
+def test_closed_box_renders_six_walls_in_the_scene_frame():
+    scene, derived = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
+    spec = render_input(scene, derived)
+    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 1)
+    assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
+    assert spec["gravity"] == [0.0, 0.0, -9.81] and spec["fluid_density"] == 1000.0
+    assert spec["fluid_time_step"] == derived.time_step == 5e-4
+    assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
+    assert spec["receive_timeout"] == 2 * scene.coupling.timeout
+    assert spec["material"] == {"contact_time": 1e-3, "restitution": 0.9, "friction": 0.4}
+    assert spec["spheres"] == [
+        {"id": 0, "radius": 0.005, "density": 2000.0, "position": [0.0, 0.0, 0.0],
+         "velocity": [0.01, 0.0, -0.02]}
+    ]
+    walls = {w["face"]: w for w in spec["walls"]}
+    assert sorted(walls) == ["x-max", "x-min", "y-max", "y-min", "z-max", "z-min"]
+    floor = walls["z-min"]
+    assert (floor["axis"], floor["sense"], floor["position"]) == (2, 1, -0.03)
+    assert floor["bound_min"] == [-0.03, -0.03, -0.03] and floor["bound_max"] == [0.03, 0.03, -0.03]
+    assert walls["x-max"]["sense"] == -1 and walls["x-max"]["bound_min"] == [0.03, -0.03, -0.03]
+
+
+def test_periodic_axes_render_a_cell_and_no_walls_across_them():
+    scene, derived = scene_and_derived("domain.periodic=[true, true, false]")
+    spec = render_input(scene, derived)
+    # two largest diameters (20 mm) of room beyond the z walls; the cell's corner at YADE's origin
+    np.testing.assert_allclose(spec["periodic_cell"]["size"], [0.06, 0.06, 0.1])
+    np.testing.assert_allclose(spec["frame_origin"], [-0.03, -0.03, -0.05])
+    assert sorted(w["face"] for w in spec["walls"]) == ["z-max", "z-min"]
+    floor = next(w for w in spec["walls"] if w["face"] == "z-min")
+    # the box stops short of the periodic faces by min(R/4, 1 % of 60 mm) = 0.6 mm:
+    # less than any sphere's box, which always reaches across the gap
+    np.testing.assert_allclose(floor["bound_min"], [-0.0294, -0.0294, -0.03])
+    np.testing.assert_allclose(floor["bound_max"], [0.0294, 0.0294, -0.03])
+
+
+def test_the_coupler_picks_yade_for_backend_yade():
+    scene, derived = scene_and_derived()
+    participant = _particle_participant(scene, derived)
+    assert isinstance(participant, YadeParticipant) and participant.name == "yade"
+
+
+def test_yade_participant_refuses_a_scene_without_a_dem_step():
+    scene = load_scene("moving-sphere")
+    with pytest.raises(ValueError, match="dem.backend: got 'prescribed'; accepted: yade"):
+        YadeParticipant(scene, derive(scene))
+
+
+def test_client_environment_is_debian_python_with_the_token(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", "/somewhere/site-packages")
+    monkeypatch.setenv("VIRTUAL_ENV", "/work/main/.venv")
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    scene, derived = scene_and_derived()
+    participant = YadeParticipant(scene, derived)
+    participant.prepare(tmp_path)
+    env = participant.environment("0123456789abcdef0123456789abcdef")
+    assert env["ENTRAIN_TOKEN"] == "0123456789abcdef0123456789abcdef"
+    assert "PYTHONPATH" not in env and "VIRTUAL_ENV" not in env
+    assert env["OMP_NUM_THREADS"] == "1"
+    argv = participant.argv()
+    assert argv[:2] == [YADE_PYTHON, str(yade_client())]
+    assert argv[argv.index("--socket") + 1] == str(tmp_path.resolve() / SOCKET_NAME)
+    assert argv[argv.index("--yade-modules") + 1] == YADE_MODULE_DIR
+    assert (tmp_path / "yade_input.json").is_file()
+    assert "ENTRAIN_TOKEN" not in (tmp_path / "yade_input.json").read_text()
+
+
+# --------------------------------------------------------------------------- checks before launch, through the CLI
+
+
+@pytest.mark.parametrize(
+    "override, start",
+    [
+        ("dem.time_step=3e-5", "dem.time_step: got 3e-05 s; accepted: a step that divides the fluid time step 0.0005 s"),
+        ("dem.time_step=1e-4", "dem.time_step: got 0.0001 s; accepted: at most contact_time / 20 = 5e-05 s"),
+        ("dem.substeps=4", "dem.substeps: got 4; accepted: at least 10"),
+        ("particle.motion={kind: constant, velocity: [0.01, 0, 0]}",
+         "particle.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
+         "accepted: no particle.motion with dem.backend yade"),
+    ],
+)
+def test_cli_refuses_a_bad_yade_scene_before_launch_with_exit_2(override, start, tmp_path):
+    result = CliRunner().invoke(cli, ["run", SETTLING, "--out", str(tmp_path / "run"), "--set", override])
+    assert result.exit_code == 2, result.output
+    (line,) = result.stderr.splitlines()
+    assert line.startswith(f"entrain: error: {start}"), line
+    assert not (tmp_path / "run").exists()  # nothing written, nothing launched
+
+
+# --------------------------------------------------------------------------- the client's wire format (unit)
+# yade_scripts/entrain_wire.py implements docs/wire-format.md a second time in
+# Python (the client cannot use this venv); it answers to the same example bytes.
+
+
+def test_client_codec_reads_and_writes_the_example_bytes():
+    client = client_wire()
+    header, payload = client.decode((EXAMPLES / "hello.bin").read_bytes())
+    assert header["kind"] == client.HELLO and payload == b"0123456789abcdef0123456789abcdef"
+    assert client.encode_hello(payload.decode()) == (EXAMPLES / "hello.bin").read_bytes()
+
+    data = (EXAMPLES / "states.bin").read_bytes()
+    header, payload = client.decode(data)
+    assert (header["kind"], header["step"], header["time"], header["count"]) == (client.STATES, 12, 0.006, 2)
+    records = np.frombuffer(payload, client.STATE_RECORD)
+    np.testing.assert_array_equal(records["id"], [7, 42])
+    np.testing.assert_array_equal(records["position"][0], [0.01, -0.02, 0.03])
+    np.testing.assert_array_equal(records["angular_velocity"][0], [0.0, 5.0, 0.0])
+    # the example carries the FINAL header flag, which only the coupler sets
+    assert client.encode(client.STATES, 12, 0.006, 2, payload, flags=1) == data
+    assert client.encode_states(12, 0.006, records)[8:12] == b"\0\0\0\0"
+
+    header, payload = client.decode((EXAMPLES / "forces.bin").read_bytes())
+    forces = np.frombuffer(payload, client.FORCE_RECORD)
+    assert header["kind"] == client.FORCES
+    np.testing.assert_array_equal(forces["hydro_force"][1], [0.0, 0.0, -9.80665])
+    assert forces["slip_rms"][0] == 1.5e-4
+
+    header, payload = client.decode((EXAMPLES / "stop.bin").read_bytes())
+    assert (header["kind"], header["step"], payload) == (client.STOP, 13, b"")
+    assert client.encode_error(13, 0.0065, "DEM: particle 7 left the domain") == (EXAMPLES / "error.bin").read_bytes()
+
+
+def test_client_codec_names_the_bad_field():
+    client = client_wire()
+    data = bytearray((EXAMPLES / "forces.bin").read_bytes())
+    with pytest.raises(client.ClientError, match="magic"):
+        client.decode(b"XXXX" + bytes(data[4:]))
+    data[32] += 1  # payload_bytes
+    with pytest.raises(client.ClientError, match="payload_bytes"):
+        client.decode(bytes(data))
+
+
+# --------------------------------------------------------------------------- YADE alone (system)
+
+
+def sphere_at(scene, position):
+    """``scene`` with the sphere elsewhere, unvalidated: the IBM's stencil check refuses a
+    sphere touching a wall, but YADE alone does not need it."""
+    particle = scene.particle.model_copy(update={"position": tuple(position)})
+    return scene.model_copy(update={"particle": particle})
+
+
+class Alone:
+    """A YADE participant driven with zero hydrodynamic force, as the coupler would."""
+
+    def __init__(self, run_dir, scene, derived):
+        self.scene, self.derived = scene, derived
+        self.participant = YadeParticipant(scene, derived)
+        self.dt = float(derived.time_step)
+        self.participant.prepare(run_dir)
+        self.participant.start()
+        self.states = [self.participant.initial_states()]
+
+    def advance(self, steps):
+        for _ in range(steps):
+            step = len(self.states)
+            zero = HydroForces.zeros(self.states[-1].id)
+            self.states.append(self.participant.advance(step, step * self.dt, self.dt, zero))
+        return self.states[-1]
+
+    @property
+    def pid(self):
+        return self.participant.program.pid
+
+
+@pytest.fixture
+def alone(tmp_path):
+    started = []
+
+    def start(scene, derived=None, label="run"):
+        driven = Alone(tmp_path / label, scene, derived or derive(scene))
+        started.append(driven)
+        return driven
+
+    with processes.supervised():
+        yield start
+        for driven in started:
+            driven.participant.stop()
+
+
+def socket_inodes(pid):
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(int(target[len("socket:["):-1]))
+    return inodes
+
+
+def inet_inodes():
+    inodes = set()
+    for table in ("tcp", "tcp6", "udp", "udp6"):
+        path = Path("/proc/net") / table
+        if path.exists():
+            for line in path.read_text().splitlines()[1:]:
+                inodes.add(int(line.split()[9]))
+    return inodes
+
+
+@pytest.mark.system
+def test_released_sphere_accelerates_at_reduced_gravity_exactly(alone):
+    scene = load_scene(SETTLING, ["particle.density=2650"])
+    derived = derive(scene)
+    driven = alone(scene, derived)
+    driven.advance(10)
+    t = np.arange(11) * driven.dt
+    velocity = np.array([s.velocity[0] for s in driven.states])
+    position = np.array([s.position[0] for s in driven.states])
+    # Reference: gravity (NewtonIntegrator) and buoyancy -rho_f V g (the client),
+    # nothing else: a = g (1 - rho_f / rho_p); tolerance round-off, 1e-9 relative.
+    a = -9.81 * (1.0 - 1000.0 / 2650.0)
+    np.testing.assert_allclose(velocity[:, 2], a * t, rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(velocity[:, :2], 0.0)
+    # Leapfrog from rest: x(t_n) = x0 + a t_n (t_n + dt_DEM) / 2 (velocities at half steps)
+    np.testing.assert_allclose(position[:, 2], 0.5 * a * t * (t + derived.dem_time_step), rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.system
+def test_sphere_resting_on_the_floor_stays_at_rest(alone):
+    scene, derived = scene_and_derived("run.end_time=0.1")
+    # Centre one radius above the floor (no overlap yet): it settles into the
+    # equilibrium overlap m g / k ~ 0.5 um and the dashpot damps the rest.
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived)
+    final = driven.advance(derived.steps)  # 0.1 s
+    assert np.linalg.norm(final.velocity) < 1e-6
+    assert abs(final.position[0, 2] - (-0.025)) < 1e-5  # a small overlap only
+    np.testing.assert_array_equal(final.position[0, :2], 0.0)
+
+
+@pytest.mark.system
+def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
+    scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
+                                       "particle.initial_velocity=[0, 0, -0.1]")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived)
+    final = driven.advance(derived.steps)
+    # Reference: linear spring-dashpot of contact time t_c and restitution e
+    # against a wall of infinite mass (m* = m), REFERENCE.md section 8, with
+    # YADE's cut of the attractive force at the end of the contact: the sphere
+    # leaves when k delta + c delta' = 0, slightly before delta = 0, so the
+    # realised restitution is that of the damped oscillator at that instant.
+    e, tc = 0.9, 1e-3
+    log_e = -math.log(e)
+    zeta = log_e / math.sqrt(math.pi**2 + log_e**2)
+    omega0 = math.sqrt(math.pi**2 + log_e**2) / tc
+    omega = omega0 * math.sqrt(1 - zeta**2)
+    cut = (math.pi / 2 + math.atan((1 / (2 * zeta) - zeta) * omega0 / omega)) / omega
+    e_cut = -math.exp(-zeta * omega0 * cut) * (math.cos(omega * cut) - zeta * omega0 / omega * math.sin(omega * cut))
+    assert e_cut == pytest.approx(0.90203, abs=1e-5)
+    # Tolerance 0.5 %, the error of 20 DEM steps per contact (measured: 0.8999
+    # here, 0.9019 with 1000 steps per contact). A wall of YADE's default zero
+    # mass would give m* = m/2, a contact time of 1.41 t_c and e = 0.929.
+    assert final.velocity[0, 2] == pytest.approx(0.1 * e_cut, rel=5e-3)
+
+
+@pytest.mark.system
+def test_sphere_crosses_a_periodic_boundary_freely(alone):
+    scene, derived = scene_and_derived("domain.periodic=[true, false, false]", "gravity=[0, 0, 0]",
+                                       "run.end_time=0.2", "particle.initial_velocity=[0.2, 0, 0]")
+    driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), derived)
+    final = driven.advance(derived.steps)
+    # No wall on a periodic face: x = x0 + v t, past x max = 0.03 (positions are not wrapped)
+    assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2, rel=1e-12)
+    np.testing.assert_array_equal(final.velocity, [[0.2, 0.0, 0.0]])
+
+
+@pytest.mark.system
+def test_periodic_cell_floor_holds_a_sphere_rolling_across_the_boundary(alone):
+    scene, derived = scene_and_derived("domain.periodic=[true, true, false]", "run.end_time=0.3",
+                                       "particle.initial_velocity=[0.2, 0, 0]",
+                                       "particle.material.friction=0")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), derived)
+    final = driven.advance(derived.steps)
+    # Frictionless, resting on the floor: it slides 60 mm, one whole period, and
+    # neither falls through nor bounces at the cell faces.
+    z = np.array([s.position[0, 2] for s in driven.states])
+    assert np.abs(z + 0.025).max() < 1e-5
+    assert final.position[0, 0] == pytest.approx(0.06, rel=1e-9)
+
+
+@pytest.mark.system
+def test_yade_talks_over_the_unix_socket_only(alone, tmp_path):
+    driven = alone(load_scene(SETTLING))
+    driven.advance(2)
+    inodes = socket_inodes(driven.pid)
+    assert inodes, "the client holds no socket"
+    # no socket of the client is a TCP or UDP one, and none listens on a port
+    assert not inodes & inet_inodes()
+    unix = {int(line.split()[6]) for line in Path("/proc/net/unix").read_text().splitlines()[1:]}
+    assert inodes <= unix
+    # the socket file was removed once the client was accepted; no other socket in the run
+    run_dir = tmp_path / "run"
+    assert not [p for p in run_dir.rglob("*") if p.is_socket()]
+
+
+@pytest.mark.system
+def test_killed_yade_makes_advance_raise_naming_yade(alone):
+    driven = alone(load_scene(SETTLING))
+    driven.advance(2)
+    os.kill(driven.pid, signal.SIGKILL)
+    started = time.monotonic()
+    with pytest.raises(ProgramFailed) as caught:
+        driven.advance(1)
+    assert time.monotonic() - started < 5.0
+    assert caught.value.program == "yade"
+    assert str(caught.value).startswith("yade failed (exit -9)")
+    assert "[entrain-yade] step 1" in caught.value.log_tail
+
+
+@pytest.mark.system
+def test_hung_yade_makes_advance_raise_peer_timeout(alone):
+    driven = alone(load_scene(SETTLING))
+    driven.advance(1)
+    driven.participant.timeout = 1.0  # coupling.timeout, after YADE's start-up
+    os.kill(driven.pid, signal.SIGSTOP)
+    try:
+        started = time.monotonic()
+        with pytest.raises(PeerTimeout, match=r"^yade sent no STATES\(2\) within 1 s") as caught:
+            driven.advance(1)
+        assert 1.0 <= time.monotonic() - started < 3.0
+        assert "[entrain-yade] connected" in caught.value.log_tail
+    finally:
+        os.kill(driven.pid, signal.SIGCONT)
+
+
+@pytest.mark.system
+def test_client_refuses_forces_for_other_particles_and_exits(alone):
+    driven = alone(load_scene(SETTLING))
+    participant = driven.participant
+    wrong = HydroForces.zeros(np.array([5]))
+    with pytest.raises(ProgramFailed, match=r"^yade failed \(exit 1\): Error: FORCES\(1\) id: got \[5\]"):
+        participant.advance(1, driven.dt, driven.dt, wrong)
+    assert gone_soon(driven.pid)
+
+
+# --------------------------------------------------------------------------- YADE in the coupler (system)
+
+
+@pytest.mark.system
+def test_coupled_with_a_linear_drag_fluid_follows_the_staggered_recursion(tmp_path):
+    scene, derived = scene_and_derived("particle.density=2650")
+    fluid = FakeFluid(scene, derived, "--drag", "0.5")
+    summary = run_scene(scene, tmp_path / "run", fluid=fluid, progress=False, derived=derived)
+    assert summary["status"] == "completed", summary["reason"]
+    assert summary["particle_participant"] == "yade"
+    with h5py.File(tmp_path / "run" / "particles.h5") as history:
+        velocity = history["particles/velocity"][:, 0, 2]
+        force = history["particles/hydro_force"][:, 0, 2]
+    # Row n holds STATES(n) = YADE's state at t(n-1), and the fake fluid's
+    # FORCES(n) = -c v(t(n-1)); YADE holds it over the step:
+    # v(n) = v(n-1) (1 - c dt / m) + g (1 - rho_f / rho_p) dt, exactly.
+    c, dt = 0.5, derived.time_step
+    mass = 2650.0 * 4.0 / 3.0 * math.pi * 0.005**3
+    expected = [0.0]
+    for _ in range(derived.steps - 1):
+        expected.append(expected[-1] * (1 - c * dt / mass) - 9.81 * (1 - 1000.0 / 2650.0) * dt)
+    np.testing.assert_allclose(velocity, expected, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(force, -c * velocity, rtol=1e-15)
+    log = (tmp_path / "run" / "logs" / "yade.log").read_text()
+    assert "STOP after step 10" in log
+
+
+@pytest.mark.system
+def test_coupled_run_reports_a_yade_that_dies(tmp_path):
+    scene, derived = scene_and_derived()
+    fluid = FakeFluid(scene, derived)
+
+    class Dying(YadeParticipant):
+        def advance(self, step, time, dt, forces):
+            if step == 3:
+                os.kill(self.program.pid, signal.SIGKILL)
+            return super().advance(step, time, dt, forces)
+
+    summary = run_scene(scene, tmp_path / "run", fluid=fluid, particles=Dying(scene, derived),
+                        progress=False, derived=derived)
+    assert summary["status"] == "failed"
+    assert summary["reason"].startswith("yade failed (exit -9)")
+    assert "[entrain-yade]" in summary["log_tail"]
+    assert summary["steps"] == 2
+
+
+# --------------------------------------------------------------------------- YADE and pimpleFoam (system)
+
+
+@pytest.fixture(scope="module")
+def settling_run(tmp_path_factory):
+    """The settling-sphere scene, coupled for real: 10 steps of 0.5 ms, 48^3 uniform cells."""
+    scene, derived = scene_and_derived()
+    run_dir = tmp_path_factory.mktemp("settling") / "run"
+    summary = run_scene(scene, run_dir, progress=False, derived=derived)
+    assert summary["status"] == "completed", summary["reason"]
+    with h5py.File(run_dir / "particles.h5") as history:
+        # row n: STATES(n), YADE's state at t(n-1), and FORCES(n)
+        velocity = history["particles/velocity"][:, 0, :]
+        force = history["particles/hydro_force"][:, 0, :]
+    return derived, velocity, force
+
+
+@pytest.mark.system
+def test_coupled_sphere_starts_to_settle_against_the_fluid(settling_run):
+    derived, velocity, force = settling_run
+    dt = derived.time_step
+    # Step 1: the fluid advances around the sphere at rest (explicit coupling), so
+    # FORCES(1) is zero (no hydrostatic part; tolerance round-off against the
+    # weight, 1e-2 N) and YADE's first step is the buoyant free fall.
+    assert np.abs(force[0]).max() < 1e-12
+    assert velocity[1, 2] == pytest.approx(-9.81 * (1 - 1000.0 / 2000.0) * dt, rel=1e-9)
+    # From step 2 on the fluid resists: an upward force, and a downward
+    # acceleration below the buoyant free fall g (1 - rho_f / rho_p) = 4.905 m/s2.
+    assert (force[1:, 2] > 0).all(), force[:, 2]
+    acceleration = -np.diff(velocity[:, 2]) / dt
+    assert ((acceleration[1:] > 0) & (acceleration[1:] < 4.905)).all(), acceleration
+    # It falls straight: no lateral motion beyond 1e-3 of the vertical speed.
+    assert np.abs(velocity[:, :2]).max() <= 1e-3 * np.abs(velocity[:, 2]).max()
+
+
+@pytest.mark.system
+@pytest.mark.xfail(
+    reason="known defect, open in issue 3: measured 2.85 m/s2 (0.73 of 3.924) at nu = 1e-4 and "
+    "3.14 m/s2 (0.80) at nu = 1e-6, where the Basset force is small: the coupled IBM acts as "
+    "if the added-mass coefficient were ~1.1, not 0.5",
+    strict=True,
+)
+def test_coupled_initial_acceleration_is_the_added_mass_one(settling_run):
+    derived, velocity, force = settling_run
+    dt = derived.time_step
+    # Reference: a sphere released from rest, a(0) = (rho_p - rho_f) g / (rho_p + C rho_f)
+    # with the added-mass coefficient C = 0.5; within 10 %. Measured over t(1) to
+    # t(9), after the first step, in which the fluid has not yet seen the sphere move.
+    reference = (2000.0 - 1000.0) * 9.81 / (2000.0 + 0.5 * 1000.0)
+    acceleration = -(velocity[-1, 2] - velocity[1, 2]) / ((len(velocity) - 2) * dt)
+    assert acceleration == pytest.approx(reference, rel=0.10), (acceleration, reference)
