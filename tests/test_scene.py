@@ -208,11 +208,23 @@ def test_particle_outside_domain():
     assert refused("sphere-at-rest", "particle.position=[1, 0, 0]").startswith("particle.position: got [1, 0, 0]")
 
 
-def test_marker_stencil_must_stay_inside():
-    # 8 cells per diameter, h = 1.25 mm: reach = 5 mm + 2.5 h = 8.125 mm; 30 - 24 = 6 mm.
-    message = refused("sphere-at-rest", "particle.position=[0, 0, 0.024]")
-    assert message.startswith("particle.position: got [0, 0, 0.024]; accepted:")
-    assert "0.008125 m" in message
+def test_marker_stencil_may_cross_a_wall_when_the_uniform_box_reaches_it():
+    # 8 cells per diameter, h = 1.25 mm: reach = 5 mm + 2.5 h = 8.125 mm; the
+    # centre 6 mm from the wall at z = 0.03: the stencil crosses the wall, which
+    # the library handles (it drops the points beyond), so the scene is
+    # accepted and the uniform box extends to that wall.
+    scene = load_scene("sphere-at-rest", ["particle.position=[0, 0, 0.024]"])
+    lo, hi = derive(scene).refined_box
+    assert hi[2] == pytest.approx(scene.domain.max[2], abs=1e-12)
+
+
+def test_given_refined_box_must_reach_the_wall_the_stencil_crosses():
+    message = refused(
+        "sphere-at-rest", "particle.position=[0, 0, 0.024]",
+        "mesh.refined_box={min: [-0.01, -0.01, 0.01], max: [0.01, 0.01, 0.0275]}",
+    )
+    assert message.startswith("mesh.refined_box: got z from 0.01 to 0.0275 m; accepted:")
+    assert "0.03 m at least" in message
 
 
 def test_motion_path_must_stay_inside():
@@ -523,6 +535,10 @@ def test_yade_mesh_is_uniform_from_wall_to_wall():
     assert boxed.cells < derived.cells
 
 
-def test_yade_particle_stencil_must_start_inside():
-    message = refused(SETTLING, "particle.position=[0, 0, -0.024]")
-    assert message.startswith("particle.position: got [0, 0, -0.024]; accepted:")
+def test_yade_particle_may_start_next_to_the_floor():
+    # The centre 6 mm above the floor at z = -0.03: its stencil crosses the
+    # floor; with YADE the mesh is uniform from wall to wall anyway.
+    scene = load_scene(SETTLING, ["particle.position=[0, 0, -0.024]"])
+    lo, hi = derive(scene).refined_box
+    assert lo[2] == pytest.approx(scene.domain.min[2], abs=1e-12)
+

@@ -120,3 +120,30 @@ def test_library_refuses_markers_over_non_uniform_cells(tmp_path):
     assert "pimpleFoam" in summary["reason"]
     # The reason is the library's own message, not a Python traceback
     assert "not uniform" in summary["reason"]
+
+
+SETTLING = "tests/data/scenes/settling-sphere.yaml"
+
+
+def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
+    # Coupled for real (pimpleFoam + YADE). The sphere starts 10 um above the
+    # floor of the closed box and settles into contact. A wet contact: impact
+    # Stokes numbers here are far below 10, where spheres do not rebound
+    # (Gondret et al. 2002), so restitution 0.1. (With the dry default 0.9 it
+    # keeps rattling at ~1e-3 m/s: the staggered fluid force feeds the
+    # contact oscillation — recorded in the issue notes, not hidden here.)
+    summary, run_dir, scene, derived = run(
+        tmp_path, SETTLING,
+        "particle.position=[0, 0, -0.02499]", "run.end_time=0.03", "run.time_step=0.001",
+        "particle.material.restitution=0.1",
+    )
+    assert summary["status"] == "completed", summary.get("reason")
+    with h5py.File(run_dir / "particles.h5", "r") as f:
+        velocity = f["particles/velocity"][:, 0, :]
+        position = f["particles/position"][:, 0, :]
+    # Reference: at rest on the floor. Tolerance: 1e-5 m/s over the last 10
+    # steps (the sphere's buoyant free fall would reach 0.15 m/s in 0.03 s),
+    # and it does not sink more than 1 % of its radius into the floor.
+    assert np.abs(velocity[-10:]).max() < 1e-5
+    floor = scene.domain.min[2]
+    assert position[-1, 2] - floor > 0.99 * scene.particle.radius

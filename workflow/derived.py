@@ -69,7 +69,8 @@ def stencil_reach(scene: Scene, h: float) -> float:
     """How far from a particle centre its marker stencils reach, m.
 
     The radius, plus the kernel half-width (1.5 cells roma3, 2 peskin4), plus
-    one cell; the inward marker retraction is ignored (conservative).
+    one cell; the inward marker retraction is ignored (conservative). Where
+    this crosses a wall, the uniform box must reach the wall.
     """
     return scene.particle.radius + (scene.ibm.kernel_half_width + 1.0) * h
 
@@ -114,20 +115,11 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
             )
             box_lo[axis], box_hi[axis] = lo, hi
             continue
-        if stencil_lo[axis] < lo or stencil_hi[axis] > hi:
-            centre = scene.particle.position[axis]
-            stencil = f"radius + {scene.ibm.kernel_half_width + 1:g} cells of marker stencil"
-            if centre - reach < lo or centre + reach > hi:
-                got = f"particle.position: got {_fmt_vector(scene.particle.position)}"
-            else:
-                got = (
-                    f"particle.motion: got a path reaching {name} = "
-                    f"{path_lo[axis] if stencil_lo[axis] < lo else path_hi[axis]:.6g} m"
-                )
-            raise SceneError(
-                f"{got}; accepted: a centre that stays {reach:.6g} m ({stencil}) from the "
-                f"{name} walls at {lo:.6g} and {hi:.6g} m"
-            )
+        # A stencil may cross a wall: the library drops the lattice points
+        # beyond it (no fluid there), provided the uniform box reaches that
+        # wall. (That the particle itself stays inside is checked by the scene.)
+        stencil_lo[axis] = max(stencil_lo[axis], lo)
+        stencil_hi[axis] = min(stencil_hi[axis], hi)
         if uniform_everywhere:
             _check_whole_cells(
                 hi - lo, h, f"a {name} length",
