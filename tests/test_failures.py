@@ -248,7 +248,7 @@ def test_killed_pimplefoam_fails_the_run_naming_it_and_stops_yade(cli_run):
     run = cli_run()
     rows_before, code, elapsed = strike_and_time(run, "pimpleFoam", signal.SIGKILL)
     summary = assert_failed_run(run, code, elapsed, rows_before)
-    assert summary["reason"].startswith("pimpleFoam failed (exit -9)"), summary["reason"]
+    assert summary["reason"].startswith("pimpleFoam was killed by SIGKILL"), summary["reason"]
     assert "entrainIBM: step" in summary["log_tail"]  # pimpleFoam's log, not YADE's
     # the coupler stopped YADE: it got STOP, or it was ended by the coupler
     yade_log = (run.run_dir / "logs" / "yade.log").read_text()
@@ -259,7 +259,7 @@ def test_killed_yade_fails_the_run_naming_it_and_stops_pimplefoam(cli_run):
     run = cli_run()
     rows_before, code, elapsed = strike_and_time(run, "yade", signal.SIGKILL)
     summary = assert_failed_run(run, code, elapsed, rows_before)
-    assert summary["reason"].startswith("yade failed (exit -9)"), summary["reason"]
+    assert summary["reason"].startswith("yade was killed by SIGKILL"), summary["reason"]
     assert "[entrain-yade]" in summary["log_tail"]  # YADE's log, not pimpleFoam's
     assert "entrainIBM" not in summary["log_tail"]
     # the coupler stopped pimpleFoam: the library got STOP, or the coupler ended it

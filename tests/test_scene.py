@@ -21,7 +21,7 @@ from workflow.scene import (
     load_scene,
 )
 
-BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere"]
+BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere", "tencate-e1", "tencate-e4"]
 
 
 def refused(source: str, *overrides: str) -> str:
@@ -35,7 +35,7 @@ def refused(source: str, *overrides: str) -> str:
 # --------------------------------------------------------------------------- loading
 
 
-def test_builtin_scenes_are_the_four_and_named_after_their_files():
+def test_builtin_scenes_are_named_after_their_files():
     scenes = builtin_scenes()
     assert sorted(scenes) == sorted(BUILTINS)
     for name, path in scenes.items():

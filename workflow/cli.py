@@ -197,14 +197,18 @@ def _plain(value: Any) -> Any:
     return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
 
 
+DEFAULT_RUN_SCENE = "tencate-e4"
+"""What ``entrain run`` runs without a scene: ten Cate's settling sphere, coupled."""
+
+
 @cli.command()
-@_SCENE
+@click.argument("scene", required=False, default=DEFAULT_RUN_SCENE)
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None, help="Run directory [default: runs/<scene name>].")
 @_SET
 @_NP
 @click.option("--overwrite", is_flag=True, help="Replace an existing entrain run directory.")
 def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> int:
-    """Validate SCENE, then run the coupled simulation in --out."""
+    """Validate SCENE (default: tencate-e4), then run the coupled simulation in --out."""
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived)
     run_dir = out if out is not None else Path("runs") / resolved.name

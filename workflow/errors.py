@@ -7,6 +7,7 @@ a failed program is a ``subprocess.CalledProcessError``).
 
 from __future__ import annotations
 
+import signal
 import subprocess
 from pathlib import Path
 
@@ -41,6 +42,12 @@ class ProgramFailed(subprocess.CalledProcessError):
         self.log_tail = log_tail
 
     def __str__(self) -> str:
+        if self.returncode is not None and self.returncode < 0:
+            try:
+                name = signal.Signals(-self.returncode).name
+            except ValueError:
+                name = f"signal {-self.returncode}"
+            return f"{self.program} was killed by {name}; its log ends: {self.why()}"
         return f"{self.program} failed (exit {self.returncode}): {self.why()}"
 
     def why(self) -> str:

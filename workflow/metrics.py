@@ -9,6 +9,11 @@ the particle (inflow along +x minus the particle velocity), both averaged
 over the last 10 % of the steps (at least one), and û = Ū / |Ū|. For a fixed
 sphere in a stream U this is the time-averaged x-force over ½ ρ U² π R².
 With several particles the value is their mean.
+
+The peak settling speed is max_t |u_z| of the (first) particle; against a
+measured curve u_z(t) the run's curve is also given an L2 error,
+sqrt(sum (u_run(t_i) - u_i)^2 / sum u_i^2) over the measured times t_i
+inside the run (u_run interpolated linearly).
 """
 
 from __future__ import annotations
@@ -20,7 +25,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-__all__ = ["AVERAGED_FRACTION", "averaging_window", "drag_coefficient", "results_for"]
+__all__ = [
+    "AVERAGED_FRACTION",
+    "averaging_window",
+    "curve_l2_error",
+    "drag_coefficient",
+    "peak_settling_speed",
+    "results_for",
+]
 
 AVERAGED_FRACTION = 0.1
 """Share of the last steps over which a run's forces are averaged."""
@@ -65,6 +77,26 @@ def drag_coefficient(source: Path | str | History, scene: object) -> float:
     return float(np.mean(drag / (dynamic_pressure * np.pi * radius**2)))
 
 
+def peak_settling_speed(source: Path | str | History) -> tuple[float, float]:
+    """The largest |u_z| of the first particle and the time it occurs, (m/s, s)."""
+    history = _read_history(source)
+    uz = np.asarray(history["velocity"])[:, 0, 2]
+    i = int(np.argmax(np.abs(uz)))
+    return float(abs(uz[i])), float(history["time"][i])
+
+
+def curve_l2_error(
+    time: np.ndarray, uz: np.ndarray, reference_time: np.ndarray, reference_uz: np.ndarray
+) -> tuple[float, int]:
+    """Relative L2 error of u_z(t) against a measured curve, and the points compared."""
+    inside = (reference_time >= time[0]) & (reference_time <= time[-1])
+    if not inside.any():
+        raise ValueError("curve_l2_error: the run covers none of the measured times")
+    run = np.interp(reference_time[inside], time, uz)
+    measured = reference_uz[inside]
+    return float(np.sqrt(np.sum((run - measured) ** 2) / np.sum(measured**2))), int(inside.sum())
+
+
 def _get(reference: object, key: str) -> object:
     if isinstance(reference, Mapping):
         return reference.get(key)
@@ -74,24 +106,37 @@ def _get(reference: object, key: str) -> object:
 def results_for(scene: object, run_dir: Path) -> dict:
     """The scene's reference quantity measured in ``run_dir``, and its error; {} if none."""
     reference = scene.reference
-    if reference is None or _get(reference, "quantity") != "drag_coefficient":
+    quantity = _get(reference, "quantity") if reference is not None else None
+    if quantity not in ("drag_coefficient", "peak_settling_speed"):
         return {}
-    path = Path(run_dir) / "particles.h5"
-    history = _read_history(path)
-    window = averaging_window(len(history["time"]))
-    value = drag_coefficient(history, scene)
+    history = _read_history(Path(run_dir) / "particles.h5")
     expected = float(_get(reference, "value"))
-    times = history["time"][window]
-    return {
-        "quantity": "drag_coefficient",
-        "value": value,
+    results: dict = {
+        "quantity": quantity,
         "reference": expected,
         "reference_name": _get(reference, "name"),
         "source": _get(reference, "source"),
-        "relative_error": (value - expected) / expected,
-        "averaging_window": {
+    }
+    if quantity == "drag_coefficient":
+        window = averaging_window(len(history["time"]))
+        value = drag_coefficient(history, scene)
+        times = history["time"][window]
+        results["averaging_window"] = {
             "start_time": float(times[0]),
             "end_time": float(times[-1]),
             "steps": int(len(times)),
-        },
-    }
+        }
+    else:
+        value, at = peak_settling_speed(history)
+        results["time_of_peak"] = at
+        curve = _get(reference, "curve")
+        if curve:
+            from workflow.reference_data import load_curve
+
+            t_ref, uz_ref = load_curve(curve)
+            uz = np.asarray(history["velocity"])[:, 0, 2]
+            error, points = curve_l2_error(np.asarray(history["time"]), uz, t_ref, uz_ref)
+            results["curve"] = {"file": curve, "l2_relative_error": error, "points": points}
+    results["value"] = value
+    results["relative_error"] = (value - expected) / expected
+    return results

@@ -386,9 +386,25 @@ class SolverSpec(_Model):
 
 class Reference(_Model):
     name: str = Field(description="a name")
-    quantity: Literal["drag_coefficient"] = Field(description="drag_coefficient")
+    quantity: Literal["drag_coefficient", "peak_settling_speed"] = Field(
+        description="drag_coefficient or peak_settling_speed"
+    )
     value: Number = Field(description="a number")
     source: str = Field(description="a citation")
+    curve: str | None = Field(
+        None,
+        description="null or a file in workflow/reference_data: columns t [s], u_z [m/s]",
+    )
+
+    @field_validator("curve")
+    @classmethod
+    def _known_curve(cls, curve: str | None) -> str | None:
+        if curve is not None:
+            from .reference_data import available
+
+            if curve not in available():
+                raise _Refused("one of " + ", ".join(sorted(available())))
+        return curve
 
 
 @dataclass(frozen=True, eq=False)
