@@ -40,6 +40,7 @@ demo:
 
 benchmarks:
 	$(VENV)/bin/python benchmarks/drag_convergence.py
+	$(VENV)/bin/python benchmarks/tencate_settling.py
 
 clean:
 	rm -rf build runs .pytest_cache
