@@ -361,7 +361,7 @@ def test_killed_yade_makes_advance_raise_naming_yade(alone):
         driven.advance(1)
     assert time.monotonic() - started < 5.0
     assert caught.value.program == "yade"
-    assert str(caught.value).startswith("yade failed (exit -9)")
+    assert str(caught.value).startswith("yade was killed by SIGKILL")
     assert "[entrain-yade] step 1" in caught.value.log_tail
 
 
@@ -432,7 +432,7 @@ def test_coupled_run_reports_a_yade_that_dies(tmp_path):
     summary = run_scene(scene, tmp_path / "run", fluid=fluid, particles=Dying(scene, derived),
                         progress=False, derived=derived)
     assert summary["status"] == "failed"
-    assert summary["reason"].startswith("yade failed (exit -9)")
+    assert summary["reason"].startswith("yade was killed by SIGKILL")
     assert "[entrain-yade]" in summary["log_tail"]
     assert summary["steps"] == 2
 
