@@ -147,3 +147,27 @@ def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
     assert np.abs(velocity[-10:]).max() < 1e-5
     floor = scene.domain.min[2]
     assert position[-1, 2] - floor > 0.99 * scene.particle.radius
+
+
+def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
+    # Periodic in x: the sphere (radius 5 mm) starts 2 mm inside x = 0.035 m
+    # (whose cyclic partner is x = -0.03) and moves through it, so its markers,
+    # their kernel stencils and its covered cells wrap across the cyclic pair.
+    summary, run_dir, scene, derived = run(
+        tmp_path, "moving-sphere",
+        "domain.periodic=[true, false, false]", "particle.position=[0.028, 0, 0]",
+        "run.end_time=0.2",
+    )
+    assert summary["status"] == "completed", summary.get("reason")
+    boundary = (run_dir / "case" / "constant" / "polyMesh" / "boundary").read_text()
+    assert "cyclic" in boundary
+    h = history(run_dir)
+    assert h["position"][-1, 0] > scene.domain.max[0]      # it went through
+    fx = h["force"][:, 0]
+    # After the start-up (5 steps): a drag opposed to the motion that changes
+    # by under 10 % from one step to the next while the sphere crosses;
+    # reference: the same sphere in the same box without the cyclic pair
+    # settles to a steady drag (test_moving_sphere_feels_a_drag_opposed_to_its_motion).
+    steady = fx[5:]
+    assert (steady < 0).all(), fx
+    assert np.abs(np.diff(steady) / steady[1:]).max() < 0.10, fx
