@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from workflow.transport import Transport
 
 __all__ = [
+    "raise_if_exited",
     "FLAG_FIXED",
     "ParticleStates",
     "HydroForces",
@@ -185,3 +186,28 @@ class FluidParticipant(Protocol):
     def stop(self) -> None: ...
 
     def log_tail(self, lines: int = 20) -> str: ...
+
+
+_EXIT_AFTER_CLOSE_S = 2.0
+"""How long a program that broke the exchange is given to exit."""
+
+
+def raise_if_exited(program: object, error: Exception) -> None:
+    """A broken exchange with a program that exited is that program's failure: say so.
+
+    Unless the program is merely silent (``PeerTimeout``) or wrong (a
+    malformed message, ``WireError``), it is given a moment to exit; a
+    non-zero exit raises ``ProgramFailed`` (with its log tail) from ``error``.
+    ``program`` is a ``workflow.processes.Program`` or None.
+    """
+    from workflow.errors import PeerTimeout, ProgramFailed
+    from workflow.wire import WireError
+
+    if program is None:
+        return
+    if not isinstance(error, (PeerTimeout, WireError)):
+        program.wait(_EXIT_AFTER_CLOSE_S)
+    try:
+        program.check()
+    except ProgramFailed as failed:
+        raise failed from error

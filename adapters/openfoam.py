@@ -19,16 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.base import HydroForces, ParticleStates
+from adapters.base import HydroForces, ParticleStates, raise_if_exited
 from workflow import processes
-from workflow.errors import CouplingError, PeerTimeout, ProgramFailed
+from workflow.errors import CouplingError
 from workflow.transport import Transport
-from workflow.wire import WireError
 
 __all__ = ["OpenFOAMFluid"]
 
-_EXIT_AFTER_CLOSE_S = 2.0
-"""How long a solver that dropped the connection is given to report its exit code."""
 _STOP_GRACE_S = 1.0
 """How long a solver that was sent STOP is given to exit by itself before SIGTERM."""
 _MESHING_TIMEOUT_S = 3600.0
@@ -159,17 +156,4 @@ class OpenFOAMFluid:
         return self.program.log_tail(lines) if self.program is not None else ""
 
     def _raise_if_exited(self, error: CouplingError) -> None:
-        """A broken exchange with a solver that died is the solver's failure: say so.
-
-        Unless it is merely silent (a timeout) or wrong (a malformed message),
-        a solver that broke the exchange is given a moment to exit; a non-zero
-        exit raises ``ProgramFailed`` with its log tail.
-        """
-        if self.program is None:
-            return
-        if not isinstance(error, (PeerTimeout, WireError)):
-            self.program.wait(_EXIT_AFTER_CLOSE_S)
-        try:
-            self.program.check()
-        except ProgramFailed as failed:
-            raise failed from error
+        raise_if_exited(self.program, error)

@@ -34,12 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.base import HydroForces, ParticleParticipant, ParticleStates
+from adapters.base import HydroForces, ParticleParticipant, ParticleStates, raise_if_exited
 from workflow import processes
-from workflow.errors import CouplingError, PeerTimeout, ProgramFailed
+from workflow.errors import CouplingError
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.transport import SocketTransport
-from workflow.wire import WireError
 
 __all__ = ["YadeParticipant", "render_input", "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT"]
 
@@ -52,8 +51,6 @@ _CELL_PAD_DIAMETERS = 2.0
 """In a periodic cell, room beyond each wall of a non-periodic axis, in largest diameters."""
 _WALL_BOX_INSET_RADII = 0.25
 """In a periodic cell, how far a wall's box stops short of the cell faces, in smallest radii."""
-_EXIT_AFTER_CLOSE_S = 2.0
-"""How long a client that broke the exchange is given to report its exit code."""
 _STOP_GRACE_S = 2.0
 """How long a client that was sent STOP is given to exit by itself before SIGTERM."""
 _CLIENT_TIMEOUT_FACTOR = 2.0
@@ -267,11 +264,6 @@ class YadeParticipant(ParticleParticipant):
         try:
             yield
         except CouplingError as error:
-            if not isinstance(error, (PeerTimeout, WireError)):
-                self.program.wait(_EXIT_AFTER_CLOSE_S)
-            try:
-                self.program.check()
-            except ProgramFailed as failed:
-                raise failed from error
+            raise_if_exited(self.program, error)
             error.log_tail = self.program.log_tail()
             raise
