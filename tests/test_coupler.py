@@ -127,6 +127,15 @@ def test_crash_fails_fast_naming_the_program_with_its_log_tail(tmp_path):
     np.testing.assert_array_equal(history["step"], [1, 2, 3])
 
 
+def test_a_diverged_force_stops_the_run_as_unstable(tmp_path):
+    summary, run_dir, elapsed, pid_file = run(tmp_path, "--nan-at", "3")
+    assert summary["status"] == "unstable"
+    assert summary["reason"] == "unstable at step 3: non-finite hydrodynamic force of particle 0"
+    assert elapsed < 5
+    assert_nothing_left(pid_file)
+    np.testing.assert_array_equal(read_history(run_dir)["step"], [1, 2])
+
+
 def test_hang_fails_after_the_coupling_timeout(tmp_path):
     summary, run_dir, elapsed, pid_file = run(tmp_path, "--hang-at", "5", "--grandchild", timeout=1.0)
     assert summary["status"] == "failed"

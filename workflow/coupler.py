@@ -32,6 +32,7 @@ from workflow import processes
 from workflow.errors import ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
+from workflow.stability import Unstable, check_forces, check_states
 from workflow.transport import open_transport
 
 __all__ = ["run_scene"]
@@ -71,6 +72,7 @@ def run_scene(
         particles = _particle_participant(scene, derived)
 
     dt, steps = float(derived.time_step), int(derived.steps)
+    h = float(derived.cell_size)
     clock = _Clock()
     summary: dict = {
         "status": "running",
@@ -121,9 +123,11 @@ def run_scene(
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
                     forces = fluid.exchange(step, t, states, final=step == steps)
+                check_forces(step, forces, h, dt)
                 # ---- advance ---------------------------------------------------------
                 with clock.phase("dem"):
                     next_states = particles.advance(step, t, dt, forces)
+                check_states(step, next_states, scene, h, dt)
                 # ---- output ----------------------------------------------------------
                 history.append(step, t, states, forces)
                 if step % scene.run.output_every == 0 or step == steps:
@@ -142,7 +146,8 @@ def run_scene(
                 summary["results"] = _results(scene, run_dir)
             log.info("completed %d steps", steps)
         except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
-            summary.update(status="failed", reason=_reason(error, summary["steps"] + 1))
+            status = "unstable" if isinstance(error, Unstable) else "failed"
+            summary.update(status=status, reason=_reason(error, summary["steps"] + 1))
             summary["log_tail"] = getattr(error, "log_tail", None) or fluid.log_tail()
             log.error("run failed: %s", summary["reason"], exc_info=not _expected(error))
             if not isinstance(error, Exception):
@@ -196,7 +201,7 @@ def _expected(error: BaseException) -> bool:
     """Failures whose one-line reason says it all (no traceback in coupler.log)."""
     from workflow.errors import CouplingError
 
-    return isinstance(error, (ProgramFailed, CouplingError, KeyboardInterrupt))
+    return isinstance(error, (ProgramFailed, CouplingError, KeyboardInterrupt, Unstable))
 
 
 def _reason(error: BaseException, step: int) -> str:

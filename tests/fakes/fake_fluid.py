@@ -12,6 +12,7 @@ Modes (to test the coupler's failure handling):
   --bad-token     send HELLO with a wrong token (exit 2 once it is refused)
   --retry         with --bad-token: after the refusal, try again with the right one
   --garbage       answer STATES(1) with bytes that are not a message
+  --nan-at K      answer STATES(K) with a NaN force (a diverged solver)
   --grandchild    start a long-sleeping child first (to test group killing)
   --pid-file P    append this process's pid (and the grandchild's) to P
 """
@@ -118,6 +119,7 @@ def main() -> int:
     parser.add_argument("--bad-token", action="store_true")
     parser.add_argument("--retry", action="store_true")
     parser.add_argument("--garbage", action="store_true")
+    parser.add_argument("--nan-at", type=int)
     parser.add_argument("--grandchild", action="store_true")
     parser.add_argument("--pid-file", type=Path)
     options = parser.parse_args()
@@ -174,6 +176,8 @@ def main() -> int:
             torque=-options.drag * states.angular_velocity,
             slip_rms=[step * 1e-6] * len(states),
         )
+        if step == options.nan_at:
+            forces.force[0, 2] = float("nan")
         end.send(f"forces-{step:08d}.bin", wire.encode_forces(step, message.time, forces))
         if message.header.final:
             print("fake fluid: final step done", flush=True)

@@ -73,6 +73,7 @@ def stand_in_scene(
     scene = SimpleNamespace(
         name="stand-in",
         fluid=SimpleNamespace(density=1000.0, kinematic_viscosity=1e-6),
+        domain=SimpleNamespace(min=(-1.0, -1.0, -1.0), max=(1.0, 1.0, 1.0), periodic=(False, False, False)),
         flow=SimpleNamespace(inflow_velocity=inflow_velocity),
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
