@@ -200,15 +200,13 @@ void Foam::fv::entrainIBM::receiveStates
             const entrain::Message m =
                 exchange_->receive(entrain::wire::Kind::states, step_);
             states = entrain::wire::decodeStates(m.header, m.payload.data());
-            finalStep_ = m.header.flags & entrain::wire::flagFinal;
         }
         catch (const std::exception& e)
         {
             fail(e.what());
         }
-        packed.setSize(1 + stateWidth*states.size());
-        packed[0] = finalStep_ ? 1 : 0;
-        label k = 1;
+        packed.setSize(stateWidth*states.size());
+        label k = 0;
         for (const auto& s : states)
         {
             packed[k++] = scalar(s.id);
@@ -222,9 +220,8 @@ void Foam::fv::entrainIBM::receiveStates
     Pstream::scatter(packed);
     if (!Pstream::master())
     {
-        finalStep_ = packed[0] > 0.5;
-        states.resize((packed.size() - 1)/stateWidth);
-        label k = 1;
+        states.resize(packed.size()/stateWidth);
+        label k = 0;
         for (auto& s : states)
         {
             s.id = static_cast<std::int64_t>(packed[k++]);
@@ -589,7 +586,6 @@ Foam::fv::entrainIBM::entrainIBM
     step_(0),
     finalCorrects_(0),
     forcesSent_(false),
-    finalStep_(false),
     firstCorrector_(false),
     scratch_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     previousU_(mesh.nCells(), entrain::Vec3{0, 0, 0}),

@@ -113,7 +113,6 @@ class entrainIBM
         label step_;
         label finalCorrects_;
         bool forcesSent_;
-        bool finalStep_;
         bool firstCorrector_;
 
         //- Scratch field of forcing corrections (size nCells)

@@ -86,11 +86,6 @@ std::int64_t UniformLattice::key(long i, long j, long k) const
     return (static_cast<std::int64_t>(i)*n_[1] + j)*n_[2] + k;
 }
 
-bool UniformLattice::contains(long i, long j, long k) const
-{
-    return wrap(i, 0) && wrap(j, 1) && wrap(k, 2);
-}
-
 bool UniformLattice::insert(int cellLabel, const Vec3& centre, const Vec3& extent)
 {
     const double tol = 1e-6*h_;
@@ -112,16 +107,6 @@ int UniformLattice::cell(long i, long j, long k) const
     if (!wrap(i, 0) || !wrap(j, 1) || !wrap(k, 2)) return -1;
     const auto it = cells_.find(key(i, j, k));
     return it == cells_.end() ? -1 : it->second;
-}
-
-std::array<long, 3> UniformLattice::indexOf(const Vec3& x) const
-{
-    return
-    {{
-        static_cast<long>(std::floor((x.x - origin_.x)/h_)),
-        static_cast<long>(std::floor((x.y - origin_.y)/h_)),
-        static_cast<long>(std::floor((x.z - origin_.z)/h_))
-    }};
 }
 
 Vec3 UniformLattice::centre(long i, long j, long k) const

@@ -54,26 +54,13 @@ public:
     //- Local cell label at lattice index (wrapped on periodic axes), or -1
     int cell(long i, long j, long k) const;
 
-    //- Lattice index of the cell containing x (not wrapped)
-    std::array<long, 3> indexOf(const Vec3& x) const;
-
     //- Centre of lattice cell (i, j, k) (not wrapped)
     Vec3 centre(long i, long j, long k) const;
-
-    //- Number of lattice points per axis
-    const std::array<long, 3>& shape() const { return n_; }
 
     long total() const { return n_[0]*n_[1]*n_[2]; }
 
     double h() const { return h_; }
     const Vec3& origin() const { return origin_; }
-    bool periodic(int axis) const { return periodic_[axis]; }
-
-    //- Length of the box along an axis
-    double length(int axis) const { return n_[axis]*h_; }
-
-    //- Whether index (i, j, k) lies in the box (after periodic wrapping)
-    bool contains(long i, long j, long k) const;
 
     long localCells() const { return static_cast<long>(cells_.size()); }
 
