@@ -21,20 +21,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "benchmarks" / "runs"
+from _runs import ROOT, RUNS, run_cli
+
 RESULTS = ROOT / "benchmarks" / "results"
 FIGURES = ROOT / "docs" / "figures"
-ENTRAIN = ROOT / ".venv" / "bin" / "entrain"
 
 # Simulated time per scene: 10 D/U at Re 20, 20 D/U at Re 100 (the drag is
 # steady to well under 1 % by then; the metric averages the last 10 %).
@@ -49,32 +45,8 @@ def _scene_domain(scene: str) -> tuple[list[float], list[float]]:
 
 def run_one(scene: str, cpd: int, label: str, extra: list[str]) -> dict:
     """Run one case through the CLI; return its row (resumes completed runs)."""
-    out = RUNS / label
     settings = [f"mesh.cells_per_diameter={cpd}", f"run.end_time={END_TIME[scene]}", *extra]
-    summary_path = out / "summary.json"
-    stamp = out / "benchmark-settings.json"
-    cpu = None
-    if not (
-        summary_path.exists()
-        and stamp.exists()
-        and json.loads(stamp.read_text()) == settings
-        and json.loads(summary_path.read_text()).get("status") == "completed"
-    ):
-        argv = [str(ENTRAIN), "run", scene, "--out", str(out), "--overwrite"]
-        for s in settings:
-            argv += ["--set", s]
-        print("running", label, flush=True)
-        started = time.perf_counter()
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        _, status, usage = os.wait4(proc.pid, 0)
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        cpu = usage.ru_utime + usage.ru_stime
-        wall = time.perf_counter() - started
-        stamp.write_text(json.dumps(settings))
-        (out / "benchmark-usage.json").write_text(json.dumps({"wall_s": wall, "cpu_s": cpu}))
-        print(f"done {label}: exit {proc.returncode}, {wall:.0f} s", flush=True)
-    summary = json.loads(summary_path.read_text())
-    usage = json.loads((out / "benchmark-usage.json").read_text())
+    summary, usage = run_cli(scene, label, settings)
     results = summary.get("results", {})
     return {
         "scene": scene,

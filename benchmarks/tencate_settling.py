@@ -17,50 +17,22 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import h5py
 
-ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "benchmarks" / "runs"
+from _runs import ROOT, RUNS, run_cli
+
 RESULTS = ROOT / "benchmarks" / "results"
 FIGURES = ROOT / "docs" / "figures"
-ENTRAIN = ROOT / ".venv" / "bin" / "entrain"
 sys.path.insert(0, str(ROOT))
 
 
 def run_one(case: str, cpd: int) -> dict:
     scene = f"tencate-{case}"
     out = RUNS / f"{scene}-cpd{cpd}"
-    settings = [f"mesh.cells_per_diameter={cpd}"]
-    stamp = out / "benchmark-settings.json"
-    summary_path = out / "summary.json"
-    done = (
-        summary_path.exists() and stamp.exists()
-        and json.loads(stamp.read_text()) == settings
-        and json.loads(summary_path.read_text()).get("status") == "completed"
-    )
-    if not done:
-        argv = [str(ENTRAIN), "run", scene, "--out", str(out), "--overwrite"]
-        for s in settings:
-            argv += ["--set", s]
-        print("running", out.name, flush=True)
-        started = time.perf_counter()
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        _, status, usage = os.wait4(proc.pid, 0)
-        wall = time.perf_counter() - started
-        stamp.write_text(json.dumps(settings))
-        (out / "benchmark-usage.json").write_text(
-            json.dumps({"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime})
-        )
-        print(f"done {out.name}: exit {os.waitstatus_to_exitcode(status)}, {wall:.0f} s", flush=True)
-    summary = json.loads(summary_path.read_text())
-    usage = json.loads((out / "benchmark-usage.json").read_text())
+    summary, usage = run_cli(scene, out.name, [f"mesh.cells_per_diameter={cpd}"])
     results = summary.get("results", {})
     return {
         "scene": scene,
