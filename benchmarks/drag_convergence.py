@@ -2,35 +2,29 @@
 
     .venv/bin/python benchmarks/drag_convergence.py [--jobs 2] [--cpd 8 12 16]
 
-Runs ``fixed-sphere-re20`` and ``fixed-sphere-re100`` at each cells-per-diameter
-through the real CLI (``entrain run``), then the confinement check (the same
-scenes at 8 cells per diameter in a domain twice as wide and 1.5 times as
-long). Writes
+Sweeps ``fixed-sphere-re20`` and ``fixed-sphere-re100`` over cells per
+diameter through the real CLI (``entrain sweep``, see benchmarks/_sweeps.py),
+then the confinement check (the same scenes at 8 cells per diameter in a
+domain twice as wide and 1.5 times as long). Writes
 
     benchmarks/results/drag_convergence.csv   one row per run
     benchmarks/results/confinement.csv        drag in the scene's domain vs a larger one
+    benchmarks/results/sweeps/*.csv           the sweeps' own tables
     docs/figures/drag_error_vs_cost.png       |Cd error| against CPU time, log-log
     docs/figures/drag_convergence.png         Cd against cells per diameter
 
-Runs already completed (summary.json with status completed and the same
-settings) are not repeated, so an interrupted benchmark resumes.
+The sweeps resume: completed runs are not repeated.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
-from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import yaml
 
-from _runs import ROOT, RUNS, run_cli
-
-RESULTS = ROOT / "benchmarks" / "results"
-FIGURES = ROOT / "docs" / "figures"
+from _sweeps import FIGURES, RESULTS, ROOT, sweeps, write_csv
 
 # Simulated time per scene: 10 D/U at Re 20, 20 D/U at Re 100 (the drag is
 # steady to well under 1 % by then; the metric averages the last 10 %).
@@ -43,32 +37,19 @@ def _scene_domain(scene: str) -> tuple[list[float], list[float]]:
     return domain["min"], domain["max"]
 
 
-def run_one(scene: str, cpd: int, label: str, extra: list[str]) -> dict:
-    """Run one case through the CLI; return its row (resumes completed runs)."""
-    settings = [f"mesh.cells_per_diameter={cpd}", f"run.end_time={END_TIME[scene]}", *extra]
-    summary, usage = run_cli(scene, label, settings)
-    results = summary.get("results", {})
+def _row(scene: str, row: dict) -> dict:
     return {
         "scene": scene,
-        "label": label,
-        "cells_per_diameter": cpd,
-        "cells": summary.get("cells"),
-        "steps": summary.get("steps"),
-        "status": summary.get("status"),
-        "cd": results.get("value"),
-        "cd_reference": results.get("reference"),
-        "relative_error": results.get("relative_error"),
-        "wall_s": round(usage["wall_s"], 1),
-        "cpu_s": round(usage["cpu_s"], 1),
+        "cells_per_diameter": row["mesh.cells_per_diameter"],
+        "cells": row["cells"],
+        "steps": row["steps"],
+        "status": row["status"],
+        "cd": row["value"],
+        "cd_reference": row["reference"],
+        "relative_error": row["relative_error"],
+        "wall_s": row["wall_s"],
+        "cpu_s": row["cpu_s"],
     }
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def _plots(rows: list[dict]) -> None:
@@ -115,45 +96,44 @@ def _plots(rows: list[dict]) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cpd", type=int, nargs="+", default=[8, 12, 16])
-    parser.add_argument("--jobs", type=int, default=2, help="runs at once (one core each)")
+    parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
     parser.add_argument("--no-confinement", action="store_true")
     args = parser.parse_args()
-    RUNS.mkdir(parents=True, exist_ok=True)
 
+    short = {"fixed-sphere-re20": "re20", "fixed-sphere-re100": "re100"}
     jobs = [
-        (scene, cpd, f"{scene}-cpd{cpd}", [])
-        for cpd in sorted(args.cpd, reverse=True)
-        for scene in END_TIME
+        (f"drag-{short[scene]}", scene, {"mesh.cells_per_diameter": sorted(args.cpd)}, [f"run.end_time={end}"])
+        for scene, end in END_TIME.items()
     ]
     if not args.no_confinement:
-        for scene in END_TIME:
+        for scene, end in END_TIME.items():
             lo, hi = _scene_domain(scene)
             wide_lo = [1.5 * lo[0], 2 * lo[1], 2 * lo[2]]
             wide_hi = [1.5 * hi[0], 2 * hi[1], 2 * hi[2]]
-            jobs.append((scene, 8, f"{scene}-cpd8-wide", [
-                f"domain.min={wide_lo}", f"domain.max={wide_hi}",
-            ]))
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        rows = list(pool.map(lambda j: run_one(*j), jobs))
+            jobs.append((f"confinement-{short[scene]}", scene, {"mesh.cells_per_diameter": [8]},
+                         [f"run.end_time={end}", f"domain.min={wide_lo}", f"domain.max={wide_hi}"]))
+    results = sweeps(jobs, args.jobs)
 
-    drag = sorted((r for r in rows if not r["label"].endswith("-wide")),
-                  key=lambda r: (r["scene"], r["cells_per_diameter"]))
-    _write_csv(RESULTS / "drag_convergence.csv", drag)
-    wide = [r for r in rows if r["label"].endswith("-wide")]
-    if wide:
+    drag = [_row(scene, r) for scene in END_TIME for r in results[f"drag-{short[scene]}"]]
+    write_csv(RESULTS / "drag_convergence.csv", drag)
+    if not args.no_confinement:
         conf = []
-        for w in wide:
-            base = next(r for r in drag if r["scene"] == w["scene"] and r["cells_per_diameter"] == 8)
+        for scene in END_TIME:
+            wide = _row(scene, results[f"confinement-{short[scene]}"][0])
+            base = next((r for r in drag if r["scene"] == scene and r["cells_per_diameter"] == 8), None)
+            if base is None:
+                continue
             conf.append({
-                "scene": w["scene"],
+                "scene": scene,
                 "cells_per_diameter": 8,
                 "cd_scene_domain": base["cd"],
-                "cd_larger_domain": w["cd"],
-                "confinement_effect": (base["cd"] - w["cd"]) / w["cd"] if base["cd"] and w["cd"] else None,
+                "cd_larger_domain": wide["cd"],
+                "confinement_effect": (base["cd"] - wide["cd"]) / wide["cd"] if base["cd"] and wide["cd"] else None,
             })
-        _write_csv(RESULTS / "confinement.csv", conf)
+        write_csv(RESULTS / "confinement.csv", conf)
     _plots(drag)
     print(json.dumps(drag, indent=1))
+    rows = [r for rs in results.values() for r in rs]
     return 0 if all(r["status"] == "completed" for r in rows) else 1
 
 

@@ -2,14 +2,14 @@
 
     .venv/bin/python benchmarks/tencate_settling.py [--cases e1 e4] [--cpd 6 8 12] [--jobs 2]
 
-Runs ``tencate-e1`` / ``tencate-e4`` through ``entrain run`` at each cells per
-diameter (serial pimpleFoam, ``--jobs`` runs at a time), then writes
+Sweeps ``tencate-e1`` / ``tencate-e4`` over cells per diameter through
+``entrain sweep`` (serial pimpleFoam, ``--jobs`` sweeps at a time; see
+benchmarks/_sweeps.py), then writes
 
     benchmarks/results/tencate_settling.csv   peak speed, its error, u(t) L2 error, wall and CPU s
     docs/figures/tencate_velocity.png         u_z(t) of every run beside the measured curves
 
-Completed runs with the same settings are not repeated (an interrupted
-benchmark resumes).
+The sweeps resume: completed runs are not repeated.
 """
 
 from __future__ import annotations
@@ -18,35 +18,29 @@ import argparse
 import csv
 import json
 import sys
-from concurrent.futures import ThreadPoolExecutor
 
 import h5py
 
-from _runs import ROOT, RUNS, run_cli
+from _sweeps import FIGURES, RESULTS, ROOT, run_dir, sweeps
 
-RESULTS = ROOT / "benchmarks" / "results"
-FIGURES = ROOT / "docs" / "figures"
 sys.path.insert(0, str(ROOT))
 
 
-def run_one(case: str, cpd: int) -> dict:
+def _row(case: str, row: dict) -> dict:
     scene = f"tencate-{case}"
-    out = RUNS / f"{scene}-cpd{cpd}"
-    summary, usage = run_cli(scene, out.name, [f"mesh.cells_per_diameter={cpd}"])
-    results = summary.get("results", {})
     return {
         "scene": scene,
-        "cells_per_diameter": cpd,
-        "cells": summary.get("cells"),
-        "steps": summary.get("steps"),
-        "status": summary.get("status"),
-        "peak_speed": results.get("value"),
-        "peak_speed_reference": results.get("reference"),
-        "peak_relative_error": results.get("relative_error"),
-        "curve_l2_error": (results.get("curve") or {}).get("l2_relative_error"),
-        "wall_s": round(usage["wall_s"], 1),
-        "cpu_s": round(usage["cpu_s"], 1),
-        "run_dir": str(out.relative_to(ROOT)),
+        "cells_per_diameter": row["mesh.cells_per_diameter"],
+        "cells": row["cells"],
+        "steps": row["steps"],
+        "status": row["status"],
+        "peak_speed": row["value"],
+        "peak_speed_reference": row["reference"],
+        "peak_relative_error": row["relative_error"],
+        "curve_l2_error": row["curve_l2_error"],
+        "wall_s": row["wall_s"],
+        "cpu_s": row["cpu_s"],
+        "run_dir": str(run_dir(scene, row).relative_to(ROOT)),
     }
 
 
@@ -87,10 +81,12 @@ def main() -> int:
     parser.add_argument("--cpd", type=int, nargs="+", default=[6, 8, 12])
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    RUNS.mkdir(parents=True, exist_ok=True)
-    jobs = [(case, cpd) for cpd in sorted(args.cpd, reverse=True) for case in args.cases]
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        rows = list(pool.map(lambda j: run_one(*j), jobs))
+    jobs = [
+        (f"tencate-{case}", f"tencate-{case}", {"mesh.cells_per_diameter": sorted(args.cpd, reverse=True)})
+        for case in args.cases
+    ]
+    results = sweeps(jobs, args.jobs)
+    rows = [_row(case, r) for case in args.cases for r in results[f"tencate-{case}"]]
     rows.sort(key=lambda r: (r["scene"], r["cells_per_diameter"]))
     RESULTS.mkdir(parents=True, exist_ok=True)
     with (RESULTS / "tencate_settling.csv").open("w", newline="") as f:

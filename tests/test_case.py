@@ -85,8 +85,12 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     assert list(ibm) == [
         "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction",
         "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
-        "exchangeTimeout",
+        "exchangeTimeout", "courantLimit",
     ]
+    assert ibm["courantLimit"] == 1.0  # run.max_courant's default
+    off = load_scene("fixed-sphere-re20", ["run.max_courant=null"])
+    write_case(off, derive(off), tmp_path / "off", LIBRARY)
+    assert read(tmp_path / "off", "constant/fvOptions")["entrainIBM"]["courantLimit"] == 0
 
 
 def test_control_dict(tmp_path):
@@ -120,7 +124,7 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     solution = read(render(tmp_path, "sphere-at-rest", "solver.momentum_predictor=false",
                            "solver.n_outer_correctors=3"), "system/fvSolution")
     pimple = solution["PIMPLE"]
-    assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 2
+    assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 2  # auto, viscous number 0.00064
     assert pimple["nNonOrthogonalCorrectors"] == 0
     assert pimple["momentumPredictor"] is False
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
@@ -276,3 +280,20 @@ def test_pimple_foam_runs_two_steps_without_the_ibm(tmp_path):
     log = run_tool(case_dir, "pimpleFoam")
     assert "End" in log
     assert (case_dir / "0.025" / "U").is_file()
+
+
+@pytest.mark.parametrize("overrides, viscous_number, correctors", [
+    # ten Cate E1: nu = 3.845e-4 m2/s, D = 15 mm, dt = 0.01 s: nu dt / (D / cpd)^2
+    (["mesh.cells_per_diameter=6"], 0.615, 2),
+    (["mesh.cells_per_diameter=8"], 1.094, 3),
+    (["mesh.cells_per_diameter=12"], 2.461, 3),
+    (["mesh.cells_per_diameter=12", "run.time_step=0.04"], 9.84, 4),
+    (["mesh.cells_per_diameter=12", "solver.n_correctors=7"], 2.461, 7),
+])
+def test_auto_pressure_correctors_follow_the_viscous_number(tmp_path, overrides, viscous_number, correctors):
+    scene = load_scene("tencate-e1", overrides)
+    derived = derive(scene)
+    assert derived.viscous_number == pytest.approx(viscous_number, rel=1e-3)
+    assert derived.n_correctors == correctors
+    write_case(scene, derived, tmp_path, LIBRARY)
+    assert read(tmp_path, "system/fvSolution")["PIMPLE"]["nCorrectors"] == correctors

@@ -73,7 +73,7 @@ def test_check_prints_the_derived_numbers(runner):
     assert f"cells               {derived.cells}" in out
     # D/2 + 0.3 D = 8 mm beyond the centre, snapped outward to 10 cells of D/12
     assert "refined box         (-0.00833333, -0.00833333, -0.00833333) to (0.00833333, 0.00833333, 0.00833333) m" in out
-    assert "markers / particle  408" in out
+    assert "markers / particle  394" in out
     assert "time step           0.00416667 s" in out
     assert "steps               360" in out
     assert "estimated cost" in out and "rough" in out

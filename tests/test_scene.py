@@ -21,7 +21,7 @@ from workflow.scene import (
     load_scene,
 )
 
-BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere", "tencate-e1", "tencate-e4"]
+BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere", "rotating-sphere", "tencate-e1", "tencate-e4"]
 
 
 def refused(source: str, *overrides: str) -> str:
@@ -52,7 +52,7 @@ def test_resolved_yaml_round_trips(name, tmp_path):
     assert load_scene(path) == scene
     resolved = yaml.safe_load(path.read_text())
     # every default is filled in
-    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.3}
+    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4}
     assert resolved["mesh"]["max_expansion"] == 1.2
     assert resolved["run"]["cfl"] == 0.5
 
@@ -332,10 +332,10 @@ def test_reynolds_numbers_by_hand():
 
 
 def test_markers_by_hand():
-    # 12 cells per diameter, retraction 0.3: pi * (12 - 0.6)^2 = 408.28 -> 408
-    assert derive(load_scene("fixed-sphere-re20")).markers_per_particle == 408
-    # 8 cells per diameter: pi * 7.4^2 = 172.03 -> 172
-    assert derive(load_scene("sphere-at-rest")).markers_per_particle == 172
+    # 12 cells per diameter, retraction 0.4 (the default): pi * (12 - 0.8)^2 = 394.08 -> 394
+    assert derive(load_scene("fixed-sphere-re20")).markers_per_particle == 394
+    # 8 cells per diameter, retraction 0.3: pi * 7.4^2 = 172.03 -> 172
+    assert derive(load_scene("sphere-at-rest", ["ibm.retraction=0.3"])).markers_per_particle == 172
     # no retraction: pi * 12^2 = 452.39 -> 452
     assert derive(load_scene("fixed-sphere-re20", ["ibm.retraction=0"])).markers_per_particle == 452
 

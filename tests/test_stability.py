@@ -56,3 +56,20 @@ def test_leaving_the_domain_through_a_wall_is_unstable_but_not_through_a_periodi
 def test_non_finite_velocity_is_unstable():
     with pytest.raises(Unstable, match="non-finite velocity of particle 7"):
         check_states(4, states(velocity=(np.nan, 0.0, 0.0)), SCENE, H, DT)
+
+
+def test_the_librarys_own_stop_becomes_unstable_and_other_failures_stay_failures(tmp_path):
+    from workflow.coupler import _as_unstable
+    from workflow.errors import ProgramFailed
+
+    tail = ("Time = 0.125\n\n--> FOAM FATAL ERROR: (openfoam-1912)\n"
+            "entrainIBM: unstable: the fluid Courant number 1.36 exceeds its limit 1 (run.max_courant)\n\n"
+            "    From void Foam::fv::entrainIBM::fail(const string&) const\n")
+    error = _as_unstable(ProgramFailed("pimpleFoam", 1, ["pimpleFoam"], tmp_path / "log", tail), 25)
+    assert isinstance(error, Unstable)
+    assert str(error) == ("unstable at step 25: the fluid Courant number 1.36 exceeds its limit 1 "
+                          "(run.max_courant)")
+    assert error.log_tail == tail
+    other = ProgramFailed("pimpleFoam", 1, ["pimpleFoam"], tmp_path / "log",
+                          "--> FOAM FATAL ERROR:\nentrainIBM: count: STATES of step 3 has 2 particles\n")
+    assert _as_unstable(other, 3) is other

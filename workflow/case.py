@@ -164,7 +164,7 @@ def _fv_schemes() -> dict[str, Any]:
     }
 
 
-def _fv_solution(scene: Scene) -> dict[str, Any]:
+def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
     def pressure(rel_tol: float) -> dict[str, Any]:
         return {
             "solver": "GAMG", "smoother": "GaussSeidel",
@@ -182,7 +182,7 @@ def _fv_solution(scene: Scene) -> dict[str, Any]:
     }
     pimple: dict[str, Any] = {
         "nOuterCorrectors": scene.solver.n_outer_correctors,
-        "nCorrectors": scene.solver.n_correctors,
+        "nCorrectors": derived.n_correctors,
         "nNonOrthogonalCorrectors": 0,
         "momentumPredictor": scene.solver.momentum_predictor,
     }
@@ -220,6 +220,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "domainMax": [float(v) for v in scene.domain.max],
             "periodicAxes": [a for a, p in zip(_AXES, scene.domain.periodic) if p],
             "exchangeTimeout": scene.coupling.timeout,
+            "courantLimit": scene.run.max_courant or 0,
         }
     }
 
@@ -262,7 +263,7 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
         "system/blockMeshDict": _block_mesh(scene, derived),
         "system/controlDict": _control_dict(scene, derived, library),
         "system/fvSchemes": _fv_schemes(),
-        "system/fvSolution": _fv_solution(scene),
+        "system/fvSolution": _fv_solution(scene, derived),
         "constant/transportProperties": {
             "transportModel": "Newtonian",
             "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),

@@ -1,4 +1,4 @@
-"""The ``entrain`` command line: scenes, check, case, run.
+"""The ``entrain`` command line: scenes, check, case, run, sweep, compare.
 
 Bad input of any kind (scene, ``--set``, ``--np``, ``--out``, click's own
 usage errors) prints ONE line, ``entrain: error: <message>``, on stderr and
@@ -150,6 +150,8 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"markers / particle  {derived.markers_per_particle}",
         f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})",
         f"steps               {derived.steps}  (end time {derived.end_time:.6g} s)",
+        f"viscous number      {derived.viscous_number:.3g}  (nu dt / h^2; {derived.n_correctors} "
+        f"pressure correctors)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s  (rough: ~10 us per cell per "
         f"outer corrector, serial)",
     ] + (
@@ -230,6 +232,52 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
         click.echo(yaml.safe_dump({"results": results}, sort_keys=False, default_flow_style=None).rstrip())
     status = summary.get("status") if isinstance(summary, dict) else None
     return 0 if status == "completed" else RUN_FAILED
+
+
+@cli.command()
+@_SCENE
+@click.option(
+    "--param", "params", multiple=True, required=True, metavar="KEY=V1,V2,...",
+    help="A scene key and the values it takes (repeatable; every combination runs).",
+)
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True,
+              help="Sweep directory (runs/, sweep.csv, error_vs_cost.png); an existing sweep resumes.")
+@_SET
+def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, ...]) -> int:
+    """Run SCENE at every combination of --param values; sweep.csv and error_vs_cost.png in --out."""
+    from .sweep import Sweep, parse_param
+
+    try:
+        runs = Sweep(scene, [parse_param(p) for p in params], list(overrides), out)
+        runs.validate()
+    except SceneError as error:
+        raise _BadInput(str(error)) from None
+    click.echo(f"sweep of {scene}: {len(runs.points)} runs in {out}")
+    rows = runs.run(say=click.echo)
+    chart = runs.plot(rows)
+    click.echo(f"wrote {out / 'sweep.csv'} and {chart}")
+    return 0 if all(r["status"] == "completed" for r in rows) else RUN_FAILED
+
+
+@cli.command()
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_DIR...")
+@click.option("--reference", "reference", default=None, metavar="NAME",
+              help="Judge every run by this built-in scene's reference [default: each run's own].")
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path), default=Path("compare.png"),
+              show_default=True, help="Where to write the plot.")
+def compare(run_dirs: tuple[Path, ...], reference: str | None, plot_path: Path) -> None:
+    """Several runs side by side against the reference: a table, and a plot of their curves."""
+    from . import compare as comparing
+
+    try:
+        records = comparing.load_runs(run_dirs, reference)
+    except SceneError as error:
+        raise _BadInput(str(error)) from None
+    if plot_path.exists() and plot_path.is_dir():
+        raise _BadInput(f"--plot: got {str(plot_path)!r}; accepted: a file path (this is a directory)")
+    click.echo(comparing.format_table(comparing.table(records)))
+    comparing.plot(records, plot_path)
+    click.echo(f"wrote {plot_path}")
 
 
 def main(argv: Sequence[str] | None = None) -> NoReturn:

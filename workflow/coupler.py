@@ -21,6 +21,7 @@ moving messages).
 from __future__ import annotations
 
 import logging
+import resource
 import sys
 import time
 from collections.abc import Iterator
@@ -58,7 +59,7 @@ def run_scene(
     ``derive(scene)``. A failed run returns its summary with ``status``
     ``"failed"``; Ctrl-C and SIGTERM are re-raised after the clean-up.
     """
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), _cpu_seconds()
     run_dir = Path(run_dir).resolve()
     if derived is None:
         from workflow.derived import derive
@@ -146,6 +147,7 @@ def run_scene(
                 summary["results"] = _results(scene, run_dir)
             log.info("completed %d steps", steps)
         except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
+            error = _as_unstable(error, summary["steps"] + 1)
             status = "unstable" if isinstance(error, Unstable) else "failed"
             summary.update(status=status, reason=_reason(error, summary["steps"] + 1))
             summary["log_tail"] = getattr(error, "log_tail", None) or fluid.log_tail()
@@ -163,11 +165,32 @@ def run_scene(
             if transport is not None:
                 transport.close()
             clock.seconds["total"] = time.perf_counter() - started
+            summary["cpu_s"] = _cpu_seconds() - cpu_started
             write_summary(run_dir / "summary.json", summary)
 
     if interrupted is not None:
         raise interrupted
     return summary
+
+
+_LIBRARY_UNSTABLE = "entrainIBM: unstable: "
+
+
+def _as_unstable(error: BaseException, step: int) -> BaseException:
+    """The IBM library's own divergence stop (pimpleFoam's fatal "entrainIBM: unstable: ...") as Unstable."""
+    if isinstance(error, ProgramFailed):
+        why = error.why()
+        if _LIBRARY_UNSTABLE in why:
+            unstable = Unstable(f"unstable at step {step}: {why.split(_LIBRARY_UNSTABLE, 1)[1]}")
+            unstable.log_tail = error.log_tail
+            return unstable
+    return error
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU of this process and of every child it has waited for."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _particle_participant(scene: object, derived: object) -> ParticleParticipant:

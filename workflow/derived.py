@@ -31,6 +31,22 @@ STEPS_PER_CONTACT = 20
 COST_PER_CELL_STEP_S = 1e-5
 
 
+def auto_correctors(viscous_number: float) -> int:
+    """PISO pressure correctors for ``solver.n_correctors: auto``: 2, plus one per factor 4
+    of the viscous number nu dt / h^2 above 1 (1.09 and 2.46 -> 3, 7.2 and 12.8 -> 4).
+
+    Measured (docs/accuracy.md, closed boxes): with 2 correctors pimpleFoam diverged from
+    the graded far field at viscous numbers 2.46 (ten Cate E1, 12 cells per diameter) and
+    3.6-7.2 (rotating sphere, 12); with 3 they ran, up to 7.2, and diverged at 12.8
+    (rotating sphere, 16), which ran with 4; a 4th corrector at 7.2, or a 5th and 6th at
+    12.8, changed the torque by < 1e-4 at a cost within 3 % (converged correctors are
+    cheap). Below 1 (every drag and E4 run) 2 are enough.
+    """
+    if viscous_number <= 1.0:
+        return 2
+    return 2 + math.ceil(math.log(viscous_number, 4))
+
+
 @dataclass(frozen=True, eq=False)
 class Derived:
     """Derived numbers of one scene (SI units)."""
@@ -50,6 +66,8 @@ class Derived:
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]
     dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
+    viscous_number: float = 0.0  # nu time_step / h^2
+    n_correctors: int = 2  # solver.n_correctors resolved ("auto": see auto_correctors)
 
     @property
     def end_time(self) -> float:
@@ -231,6 +249,10 @@ def derive(scene: Scene) -> Derived:
     dem_time_step, dem_substeps = _dem_steps(scene, time_step)
 
     cells = math.prod(cells_per_axis)
+    viscous_number = scene.fluid.kinematic_viscosity * time_step / h**2
+    n_correctors = scene.solver.n_correctors
+    if n_correctors == "auto":
+        n_correctors = auto_correctors(viscous_number)
     return Derived(
         velocity_scale=velocity_scale,
         reynolds=velocity_scale * particle.diameter / scene.fluid.kinematic_viscosity,
@@ -247,4 +269,6 @@ def derive(scene: Scene) -> Derived:
         grading=grading,  # type: ignore[arg-type]
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,
+        viscous_number=viscous_number,
+        n_correctors=int(n_correctors),
     )

@@ -14,6 +14,14 @@ The peak settling speed is max_t |u_z| of the (first) particle; against a
 measured curve u_z(t) the run's curve is also given an L2 error,
 sqrt(sum (u_run(t_i) - u_i)^2 / sum u_i^2) over the measured times t_i
 inside the run (u_run interpolated linearly).
+
+The torque of a prescribed rotation is -T̄ · ω̂, the time-averaged
+hydrodynamic torque (last 10 % of the steps) against the rotation axis ω̂
+of the first particle: positive when it resists the rotation.
+
+Each result names its ``error``: the metric the scene's reference declares
+(``relative_error`` of the quantity, or ``curve_l2_error`` of u_z(t)), as an
+absolute value, so that runs can be ranked and charted by it.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ __all__ = [
     "drag_coefficient",
     "peak_settling_speed",
     "results_for",
+    "resisting_torque",
 ]
 
 AVERAGED_FRACTION = 0.1
@@ -57,6 +66,8 @@ def _read_history(source: Path | str | History) -> History:
             "radius": history["particles/radius"][:],
             "velocity": history["particles/velocity"][:],
             "hydro_force": history["particles/hydro_force"][:],
+            "angular_velocity": history["particles/angular_velocity"][:],
+            "hydro_torque": history["particles/hydro_torque"][:],
         }
 
 
@@ -85,6 +96,18 @@ def peak_settling_speed(source: Path | str | History) -> tuple[float, float]:
     return float(abs(uz[i])), float(history["time"][i])
 
 
+def resisting_torque(source: Path | str | History) -> float:
+    """-T̄ · ω̂ of the first particle (N m), averaged over the last 10 % of the steps."""
+    history = _read_history(source)
+    window = averaging_window(len(history["time"]))
+    omega = np.asarray(history["angular_velocity"])[window, 0].mean(axis=0)
+    rate = np.linalg.norm(omega)
+    if rate == 0.0:
+        raise ValueError("resisting_torque: the first particle does not rotate")
+    torque = np.asarray(history["hydro_torque"])[window, 0].mean(axis=0)
+    return float(-torque @ omega / rate)
+
+
 def curve_l2_error(
     time: np.ndarray, uz: np.ndarray, reference_time: np.ndarray, reference_uz: np.ndarray
 ) -> tuple[float, int]:
@@ -107,7 +130,7 @@ def results_for(scene: object, run_dir: Path) -> dict:
     """The scene's reference quantity measured in ``run_dir``, and its error; {} if none."""
     reference = scene.reference
     quantity = _get(reference, "quantity") if reference is not None else None
-    if quantity not in ("drag_coefficient", "peak_settling_speed"):
+    if quantity not in ("drag_coefficient", "peak_settling_speed", "torque"):
         return {}
     history = _read_history(Path(run_dir) / "particles.h5")
     expected = float(_get(reference, "value"))
@@ -117,9 +140,9 @@ def results_for(scene: object, run_dir: Path) -> dict:
         "reference_name": _get(reference, "name"),
         "source": _get(reference, "source"),
     }
-    if quantity == "drag_coefficient":
+    if quantity in ("drag_coefficient", "torque"):
         window = averaging_window(len(history["time"]))
-        value = drag_coefficient(history, scene)
+        value = drag_coefficient(history, scene) if quantity == "drag_coefficient" else resisting_torque(history)
         times = history["time"][window]
         results["averaging_window"] = {
             "start_time": float(times[0]),
@@ -139,4 +162,9 @@ def results_for(scene: object, run_dir: Path) -> dict:
             results["curve"] = {"file": curve, "l2_relative_error": error, "points": points}
     results["value"] = value
     results["relative_error"] = (value - expected) / expected
+    metric = _get(reference, "metric") or "relative_error"
+    results["metric"] = metric
+    results["error"] = abs(
+        results["curve"]["l2_relative_error"] if metric == "curve_l2_error" else results["relative_error"]
+    )
     return results

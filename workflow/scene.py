@@ -320,7 +320,7 @@ class MeshSpec(_Model):
 class IBMSpec(_Model):
     kernel: Literal["roma3", "peskin4"] = Field("roma3", description="roma3 or peskin4")
     forcing_iterations: Count = Field(2, ge=1, le=20, description="an integer 1..20")
-    retraction: Number = Field(0.3, ge=0, le=1, description="a number 0..1, in cells")
+    retraction: Number = Field(0.4, ge=0, le=1, description="a number 0..1, in cells")
 
     @property
     def kernel_half_width(self) -> float:
@@ -362,6 +362,9 @@ class DEMSpec(_Model):
 class RunSpec(_Model):
     end_time: Number = Field(gt=0, description="a time > 0, s")
     cfl: Number = Field(0.5, gt=0, le=1, description="a Courant number 0 < c <= 1")
+    max_courant: Number | None = Field(
+        1.0, gt=0, description="null (no check) or a Courant number > 0 above which the run stops as unstable"
+    )
     time_step: Number | None = Field(None, gt=0, description="null or a time step > 0, s")
     write_interval: Number | None = Field(
         None, gt=0, description="null (fields only at the end) or an interval > 0, s"
@@ -371,7 +374,9 @@ class RunSpec(_Model):
 
 class SolverSpec(_Model):
     n_outer_correctors: Count = Field(2, ge=1, description="an integer >= 1")
-    n_correctors: Count = Field(2, ge=1, description="an integer >= 1")
+    n_correctors: Count | Literal["auto"] = Field(
+        "auto", description="an integer >= 1, or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
+    )
     momentum_predictor: Flag = Field(True, description="true or false")
     turbulence: Literal["laminar"] = Field("laminar", description="laminar")
     tolerance: Number = Field(
@@ -383,11 +388,18 @@ class SolverSpec(_Model):
         description="a number in [0, 1) (relTol of the pressure solves before the final one)",
     )
 
+    @field_validator("n_correctors", mode="before")
+    @classmethod
+    def _count_or_auto(cls, value: Any) -> Any:
+        if value == "auto" or (type(value) is int and value >= 1):
+            return value
+        raise _Refused(cls.model_fields["n_correctors"].description)
+
 
 class Reference(_Model):
     name: str = Field(description="a name")
-    quantity: Literal["drag_coefficient", "peak_settling_speed"] = Field(
-        description="drag_coefficient or peak_settling_speed"
+    quantity: Literal["drag_coefficient", "peak_settling_speed", "torque"] = Field(
+        description="drag_coefficient, peak_settling_speed or torque"
     )
     value: Number = Field(description="a number")
     source: str = Field(description="a citation")
@@ -395,6 +407,19 @@ class Reference(_Model):
         None,
         description="null or a file in workflow/reference_data: columns t [s], u_z [m/s]",
     )
+    metric: Literal["relative_error", "curve_l2_error"] = Field(
+        "relative_error",
+        description="relative_error (of the quantity) or curve_l2_error (of u_z(t), needs a curve)",
+    )
+
+    @model_validator(mode="after")
+    def _metric_has_data(self) -> Reference:
+        if self.metric == "curve_l2_error" and self.curve is None:
+            raise SceneError(
+                "reference.metric: got 'curve_l2_error'; accepted: relative_error, or "
+                "curve_l2_error together with reference.curve"
+            )
+        return self
 
     @field_validator("curve")
     @classmethod

@@ -46,3 +46,4 @@ reference:
   quantity: drag_coefficient
   value: 1.087
   source: Clift, Grace & Weber (1978), standard drag curve
+  metric: relative_error

@@ -44,3 +44,4 @@ reference:
   quantity: drag_coefficient
   value: 2.715
   source: Clift, Grace & Weber (1978), standard drag curve
+  metric: relative_error

@@ -42,3 +42,6 @@ reference:
   value: 0.12224
   source: ten Cate, Nieuwstad, Derksen & Van den Akker (2002), Phys. Fluids 14, 4012
   curve: tenCate2002_velocity_Re32.2_digitized.csv
+  # The whole u_z(t) against the measured curve ranks runs (sweeps, compare);
+  # the peak speed and its relative error are reported beside it.
+  metric: curve_l2_error

@@ -6,8 +6,10 @@
 #include "fvMatrices.H"
 #include "addToRunTimeSelectionTable.H"
 #include "boundBox.H"
+#include "fvcSurfaceIntegrate.H"
 
 #include <cmath>
+#include <sstream>
 
 static_assert
 (
@@ -77,7 +79,8 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
         fail(e.what());
     }
     forcingIterations_ = dict.lookupOrDefault<label>("forcingIterations", 2);
-    retraction_ = dict.lookupOrDefault<scalar>("retraction", 0.3);
+    retraction_ = dict.lookupOrDefault<scalar>("retraction", 0.4);
+    courantLimit_ = dict.lookupOrDefault<scalar>("courantLimit", 0);
     cellSize_ = dict.get<scalar>("cellSize");
     boxMin_ = dict.get<vector>("uniformBoxMin");
     boxMax_ = dict.get<vector>("uniformBoxMax");
@@ -491,10 +494,42 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
 }
 
 
+void Foam::fv::entrainIBM::checkCourant(scalar dt) const
+{
+    // The Courant number as pimpleFoam reports it: half the summed face
+    // flux magnitudes of a cell over its volume, times dt
+    const surfaceScalarField& phi = mesh_.lookupObject<surfaceScalarField>("phi");
+    const scalarField co
+    (
+        0.5*dt*fvc::surfaceSum(mag(phi))().primitiveField()/mesh_.V().field()
+    );
+    const label worst = co.size() ? findMax(co) : -1;
+    const scalar local = worst >= 0 ? co[worst] : 0;
+    const scalar coMax = returnReduce(local, maxOp<scalar>());
+    if (coMax > courantLimit_)
+    {
+        std::ostringstream os;
+        os.precision(3);
+        os << "unstable: the fluid Courant number " << coMax << " exceeds its limit "
+           << courantLimit_ << " (run.max_courant)";
+        if (local == coMax)
+        {
+            const vector& c = mesh_.C()[worst];
+            os << " at (" << c.x() << ", " << c.y() << ", " << c.z() << ") m";
+        }
+        fail(os.str());
+    }
+}
+
+
 void Foam::fv::entrainIBM::endStep(const volVectorField& U)
 {
     const scalar dt = mesh_.time().deltaTValue();
     const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
+    if (courantLimit_ > 0)
+    {
+        checkCourant(dt);
+    }
 
     // Slip left at the markers
     List<vector> uMarkers(totalMarkers());
@@ -572,7 +607,8 @@ Foam::fv::entrainIBM::entrainIBM
     rhoFluid_(0),
     kernel_(entrain::DeltaKernel::Type::roma3),
     forcingIterations_(2),
-    retraction_(0.3),
+    retraction_(0.4),
+    courantLimit_(0),
     cellSize_(0),
     boxMin_(Zero),
     boxMax_(Zero),

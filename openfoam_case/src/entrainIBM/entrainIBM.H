@@ -41,7 +41,8 @@ Usage
         rhoFluid          1000;        // kg/m^3
         kernel            roma3;       // roma3 | peskin4
         forcingIterations 2;
-        retraction        0.3;         // cells
+        retraction        0.4;         // cells
+        courantLimit      1;           // stop, "unstable", above this Courant number (0: off)
         cellSize          6.25e-4;     // m
         uniformBoxMin     (-0.01 -0.01 -0.01);
         uniformBoxMax     ( 0.01  0.01  0.01);
@@ -88,6 +89,7 @@ class entrainIBM
         entrain::DeltaKernel kernel_;
         label forcingIterations_;
         scalar retraction_;
+        scalar courantLimit_;       // stop when the fluid Courant number exceeds it; 0: off
         scalar cellSize_;
         vector boxMin_;
         vector boxMax_;
@@ -140,6 +142,10 @@ class entrainIBM
         void solidMomenta(const entrain::Vec3* u, List<vector>& momentum) const;
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
+
+        //- Stop the run (fail, "unstable: ...") when the Courant number
+        //  exceeds courantLimit_
+        void checkCourant(scalar dt) const;
 
         //- Interpolate a field at all markers, summed over processors
         void interpolateAll(const entrain::Vec3* field, List<vector>& out) const;

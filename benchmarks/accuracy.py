@@ -1,0 +1,146 @@
+"""Accuracy against cost for every numerical choice, and where the method fails.
+
+    .venv/bin/python benchmarks/accuracy.py [--jobs 2] [--only NAME ...]
+
+Each family is one ``entrain sweep`` (benchmarks/_sweeps.py: resumable; its
+table in benchmarks/results/sweeps/NAME.csv, its chart in
+docs/figures/sweeps/NAME.png). Then it draws
+
+    docs/figures/accuracy_re20.png      fixed sphere Re 20: error against CPU s, every family
+    docs/figures/accuracy_e4.png        ten Cate E4: u(t) L2 error against CPU s, every family
+    docs/figures/stability_map.png      settling / rising sphere: status by density ratio and variant
+
+and writes benchmarks/results/stability_map.csv. docs/accuracy.md quotes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from _sweeps import FIGURES, RESULTS, sweeps, write_csv
+
+RE20 = ["mesh.cells_per_diameter=8", "run.end_time=1.0"]
+E4_6 = ["mesh.cells_per_diameter=6"]
+
+# Density ratios of the stability map, in ten Cate's E4 fluid (960 kg/m3), the
+# sphere released mid-column (rising ones have room to rise, settling ones to
+# settle) and followed for 0.4 s (80 steps), at 6 cells per diameter.
+FLUID_DENSITY = 960.0
+DENSITY_RATIOS = (2.65, 1.5, 1.16, 1.05, 0.5)
+STABILITY = ["mesh.cells_per_diameter=6", "run.end_time=0.4", "particle.position=[0,0,0.07]"]
+
+FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
+    # name: (scene, {key: values}, fixed settings)
+    "resolution-re20": ("fixed-sphere-re20", {"mesh.cells_per_diameter": [6, 8, 12]}, ["run.end_time=1.0"]),
+    "forcing-re20": ("fixed-sphere-re20", {"ibm.forcing_iterations": [1, 2, 3, 5]}, RE20),
+    "cfl-re20": ("fixed-sphere-re20", {"run.cfl": [0.1, 0.2, 0.4, 0.8]}, RE20),
+    "retraction-re20": ("fixed-sphere-re20", {"ibm.retraction": [0.3, 0.4, 0.5]}, RE20),
+    "kernel-re20": ("fixed-sphere-re20", {"ibm.kernel": ["roma3", "peskin4"]}, RE20),
+    "forcing-e4": ("tencate-e4", {"ibm.forcing_iterations": [1, 2, 3, 5]}, E4_6),
+    # time steps 0.002-0.016 s: Courant numbers 0.1-0.8 at the measured peak speed
+    "timestep-e4": ("tencate-e4", {"run.time_step": [0.002, 0.004, 0.008, 0.016]}, E4_6),
+    # at least 5: the contact time 0.02 s over 20 DEM steps, in a 0.005 s fluid step
+    "substeps-e4": ("tencate-e4", {"dem.substeps": [5, 10, 20]}, E4_6),
+    "transport-e4": ("tencate-e4", {"coupling.transport": ["socket", "file"]}, E4_6),
+    "retraction-e4": ("tencate-e4", {"ibm.retraction": [0.3, 0.4, 0.5]}, ["mesh.cells_per_diameter=8"]),
+    "torque-rotating": ("rotating-sphere", {"mesh.cells_per_diameter": [8, 12, 16]}, []),
+    "stability": (
+        "tencate-e4",
+        {
+            "particle.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
+            "ibm.forcing_iterations": [1, 3],
+            "ibm.kernel": ["roma3", "peskin4"],
+        },
+        STABILITY,
+    ),
+}
+
+
+def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, title: str, ylabel: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for name, rows in results.items():
+        if not name.endswith(prefix) or name == "stability":
+            continue
+        key = FAMILIES[name][1]
+        param = next(iter(key))
+        done = [r for r in rows if r["status"] == "completed" and r.get("error")]
+        if not done:
+            continue
+        x, y = [r["cpu_s"] for r in done], [r["error"] * 100 for r in done]
+        line, = ax.loglog(x, y, "o-", label=name.removesuffix(prefix).rstrip("-"))
+        for r, xi, yi in zip(done, x, y):
+            ax.annotate(f"{param.rsplit('.', 1)[-1]}={r[param]}", (xi, yi), textcoords="offset points",
+                        xytext=(4, 3), fontsize=6, color=line.get_color())
+    ax.set_xlabel("CPU time of the run, s (serial pimpleFoam + DEM)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(FIGURES / path_name, dpi=120)
+    plt.close(fig)
+
+
+def _stability_map(rows: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = []
+    for r in rows:
+        table.append({
+            "density_ratio": round(r["particle.density"] / FLUID_DENSITY, 3),
+            "forcing_iterations": r["ibm.forcing_iterations"],
+            "kernel": r["ibm.kernel"],
+            "status": r["status"],
+            "steps": r["steps"],
+            "peak_speed": r["value"],
+            "reason": r["reason"],
+        })
+    write_csv(RESULTS / "stability_map.csv", table)
+    variants = sorted({(t["kernel"], t["forcing_iterations"]) for t in table})
+    colour = {"completed": "tab:green", "unstable": "tab:red", "failed": "tab:grey"}
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    for j, variant in enumerate(variants):
+        for i, ratio in enumerate(DENSITY_RATIOS):
+            cell = next((t for t in table if (t["kernel"], t["forcing_iterations"]) == variant
+                         and t["density_ratio"] == round(ratio, 3)), None)
+            if cell is None:
+                continue
+            ax.scatter(i, j, s=500, color=colour.get(cell["status"], "k"), marker="s")
+            ax.annotate(cell["status"][0].upper(), (i, j), ha="center", va="center", color="white")
+    ax.set_xticks(range(len(DENSITY_RATIOS)), [str(r) for r in DENSITY_RATIOS])
+    ax.set_yticks(range(len(variants)), [f"{k}, {n} iteration{'s' if n > 1 else ''}" for k, n in variants])
+    ax.set_xlabel("density ratio rho_p / rho_f")
+    ax.set_title("Stability map: C completed, U unstable (6 cells/D, 80 steps)")
+    ax.set_xlim(-0.6, len(DENSITY_RATIOS) - 0.4)
+    ax.set_ylim(-0.6, len(variants) - 0.4)
+    fig.tight_layout()
+    fig.savefig(FIGURES / "stability_map.png", dpi=120)
+    plt.close(fig)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
+    parser.add_argument("--only", nargs="+", choices=sorted(FAMILIES), help="run only these families")
+    args = parser.parse_args()
+    names = args.only or list(FAMILIES)
+    results = sweeps([(name, *FAMILIES[name]) for name in names], args.jobs)
+    _plot_families(results, "-re20", "accuracy_re20.png", "Fixed sphere, Re 20: every choice",
+                   "|Cd - Cd_CGW| / Cd_CGW, %")
+    _plot_families(results, "-e4", "accuracy_e4.png", "ten Cate E4: every choice", "u(t) L2 error, %")
+    if "stability" in results:
+        _stability_map(results["stability"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Several runs side by side against one reference: a table and a plot.
+
+Each run directory must hold ``scene.yaml``, ``summary.json`` and
+``particles.h5`` (what ``entrain run`` writes). The reference is each run's
+own scene reference unless ``reference`` names a built-in scene, whose
+reference block is then used for every run. The metrics are recomputed from
+``particles.h5`` (workflow.metrics), so runs written before a metric changed
+are judged alike.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import h5py
+import numpy as np
+import yaml
+
+from .errors import SceneError
+from .metrics import results_for
+from .scene import Scene, builtin_scenes, load_scene
+
+__all__ = ["RunRecord", "load_runs", "table", "plot"]
+
+
+class RunRecord:
+    """One run directory, read: its scene, summary, metrics against the reference."""
+
+    def __init__(self, run_dir: Path, scene: Scene, summary: dict, reference_scene: Scene | None) -> None:
+        self.run_dir = run_dir
+        self.scene = scene
+        self.summary = summary
+        judged = scene if reference_scene is None else scene.model_copy(update={"reference": reference_scene.reference})
+        self.judged = judged
+        self.results: dict = {}
+        if judged.reference is not None and (run_dir / "particles.h5").is_file():
+            try:
+                self.results = results_for(judged, run_dir)
+            except (ValueError, KeyError, OSError) as error:
+                self.results = {"error_text": str(error)}
+
+    @property
+    def name(self) -> str:
+        return self.run_dir.name
+
+
+def _reference_scene(name: str | None) -> Scene | None:
+    if name is None:
+        return None
+    scenes = builtin_scenes()
+    with_reference = sorted(n for n, p in scenes.items() if load_scene(p).reference is not None)
+    if name not in with_reference:
+        raise SceneError(f"--reference: got {name!r}; accepted: one of {', '.join(with_reference)}")
+    return load_scene(scenes[name])
+
+
+def load_runs(run_dirs: Sequence[Path], reference: str | None = None) -> list[RunRecord]:
+    """Read every run directory; SceneError (one line) on a directory that is not a run."""
+    reference_scene = _reference_scene(reference)
+    records = []
+    for run_dir in map(Path, run_dirs):
+        scene_file, summary_file = run_dir / "scene.yaml", run_dir / "summary.json"
+        if not (scene_file.is_file() and summary_file.is_file()):
+            raise SceneError(
+                f"RUN_DIR: got {str(run_dir)!r}; accepted: an entrain run directory "
+                f"(with scene.yaml and summary.json)"
+            )
+        scene = load_scene(str(scene_file))
+        summary = json.loads(summary_file.read_text())
+        records.append(RunRecord(run_dir, scene, summary, reference_scene))
+    if reference_scene is None and not any(r.judged.reference for r in records):
+        raise SceneError("--reference: none given and no run's scene has one; accepted: a built-in scene "
+                         "name with a reference (see `entrain scenes`)")
+    return records
+
+
+def _flatten(tree: object, prefix: str = "") -> dict[str, object]:
+    if isinstance(tree, dict):
+        flat: dict[str, object] = {}
+        for key, value in tree.items():
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        return flat
+    return {prefix[:-1]: tree}
+
+
+def differing_settings(records: Sequence[RunRecord]) -> list[str]:
+    """Scene keys (dotted) whose values differ between the runs, reference and text aside."""
+    flats = [_flatten(yaml.safe_load(r.scene.to_yaml())) for r in records]
+    keys = sorted(set().union(*flats))
+    skip = ("reference.", "description", "name")
+    return [
+        k for k in keys
+        if not k.startswith(skip) and len({json.dumps(f.get(k), sort_keys=True) for f in flats}) > 1
+    ]
+
+
+def table(records: Sequence[RunRecord]) -> list[dict]:
+    """One row per run: the differing settings, status, metric, error, cost."""
+    settings = differing_settings(records)
+    rows = []
+    for r in records:
+        flat = _flatten(yaml.safe_load(r.scene.to_yaml()))
+        res = r.results
+        row = {"run": r.name, "scene": r.scene.name}
+        row.update({k: flat.get(k) for k in settings})
+        row.update(
+            status=r.summary.get("status"),
+            quantity=res.get("quantity"),
+            value=res.get("value"),
+            reference=res.get("reference"),
+            relative_error=res.get("relative_error"),
+            curve_l2_error=(res.get("curve") or {}).get("l2_relative_error"),
+            error=res.get("error"),
+            wall_s=(r.summary.get("wall_s") or {}).get("total"),
+            cpu_s=r.summary.get("cpu_s"),
+        )
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """Plain aligned text of ``table`` rows."""
+    if not rows:
+        return ""
+    columns = list(rows[0])
+
+    def cell(value: object) -> str:
+        if isinstance(value, float):
+            return f"{value:.4g}"
+        return "-" if value is None else str(value)
+
+    cells = [[cell(r.get(c)) for c in columns] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths))]
+    lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths)) for row in cells]
+    return "\n".join(lines)
+
+
+def _series(record: RunRecord) -> tuple[np.ndarray, np.ndarray, str]:
+    """The run's time series of the reference quantity: (t, y, y label)."""
+    quantity = record.judged.reference.quantity
+    with h5py.File(record.run_dir / "particles.h5", "r") as f:
+        t = f["time"][:]
+        if quantity == "peak_settling_speed":
+            return t, -f["particles/velocity"][:, 0, 2], "settling speed -u_z, m/s"
+        if quantity == "torque":
+            omega = f["particles/angular_velocity"][:, 0]
+            axis = omega / np.maximum(np.linalg.norm(omega, axis=1, keepdims=True), 1e-300)
+            torque = -np.einsum("ij,ij->i", f["particles/hydro_torque"][:, 0], axis)
+            return t, torque, "resisting torque, N m"
+        scene = record.scene
+        radius = f["particles/radius"][0]
+        relative = np.array([scene.flow.inflow_velocity or 0.0, 0, 0]) - f["particles/velocity"][:, 0]
+        speed = np.maximum(np.linalg.norm(relative, axis=1), 1e-300)
+        drag = np.einsum("ij,ij->i", f["particles/hydro_force"][:, 0], relative) / speed
+        return t, drag / (0.5 * scene.fluid.density * speed**2 * np.pi * radius**2), "C_d"
+
+
+def plot(records: Sequence[RunRecord], path: Path) -> Path:
+    """Every run's time series of the reference quantity beside the reference (value or curve)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    drawn: set[str] = set()
+    label = ""
+    for r in records:
+        reference = r.judged.reference
+        if reference is None or not (r.run_dir / "particles.h5").is_file():
+            continue
+        t, y, label = _series(r)
+        ax.plot(t, y, label=f"{r.name} ({r.summary.get('status')})")
+        if reference.name in drawn:
+            continue
+        drawn.add(reference.name)
+        if reference.curve:
+            from .reference_data import load_curve
+
+            tr, ur = load_curve(reference.curve)
+            ax.plot(tr, -ur, "ko", ms=3, label=reference.name)
+        else:
+            ax.axhline(reference.value, color="k", ls="--", lw=1, label=reference.name)
+    ax.set_xlabel("t, s")
+    ax.set_ylabel(label)
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

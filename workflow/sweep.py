@@ -1,0 +1,319 @@
+"""Parameter sweeps: every combination of ``--param`` values, one run after another.
+
+A sweep directory holds
+
+    sweep.json          the scene, the fixed ``--set`` overrides and the parameters
+    runs/<label>/       one entrain run directory per combination
+    sweep.csv           one row per combination (written after every run)
+    error_vs_cost.png   the error metric of the scene's reference against CPU seconds
+
+A combination whose run directory holds a final summary (``completed`` or
+``unstable``) for the same overrides is not run again, so an interrupted
+sweep resumes where it stopped; a ``failed`` or interrupted run is repeated.
+Every combination is validated before the first run is launched.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import re
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import SceneError
+from .scene import Scene, load_scene
+
+__all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS"]
+
+FINAL_STATUSES = ("completed", "unstable")
+"""Statuses a resumed sweep keeps; any other run is repeated."""
+
+COLUMNS = (
+    "status", "quantity", "value", "reference", "relative_error", "curve_l2_error", "metric", "error",
+    "steps", "cells", "wall_s", "cpu_s", "reason",
+)
+"""The columns of ``sweep.csv`` after ``run`` and the parameter columns."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One ``--param KEY=V1,V2,...``: a scene key and the values it takes, as written."""
+
+    key: str
+    values: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Point:
+    """One combination: its label (the run directory's name) and its ``KEY=VALUE`` overrides."""
+
+    label: str
+    values: tuple[tuple[str, str], ...]
+
+    @property
+    def overrides(self) -> list[str]:
+        return [f"{key}={value}" for key, value in self.values]
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split at commas outside brackets, so ``a=[0,0,1],[1,0,0]`` gives two vectors."""
+    parts, depth, current = [], 0, []
+    for char in text:
+        if char in "[{(":
+            depth += 1
+        elif char in "]})":
+            depth -= 1
+        if char == "," and depth == 0:
+            parts.append("".join(current))
+            current = []
+        else:
+            current.append(char)
+    parts.append("".join(current))
+    return [p.strip() for p in parts]
+
+
+def parse_param(text: str) -> Param:
+    """``KEY=V1,V2,...`` -> Param; SceneError naming ``--param`` on anything else."""
+    key, sep, rest = text.partition("=")
+    key = key.strip()
+    values = _split_top_level(rest) if sep else []
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+", key) or not all(values):
+        raise SceneError(
+            f"--param: got {text!r}; accepted: KEY=V1,V2,... with KEY a dotted scene key "
+            f"(e.g. mesh.cells_per_diameter=6,8,12) and no empty value"
+        )
+    if len(set(values)) != len(values):
+        raise SceneError(f"--param: got {text!r}; accepted: distinct values (one appears twice)")
+    return Param(key, tuple(values))
+
+
+def _label(values: Sequence[tuple[str, str]]) -> str:
+    """``mesh.cells_per_diameter=8, ibm.kernel=roma3`` -> ``cells_per_diameter-8_kernel-roma3``."""
+    pieces = []
+    for key, value in values:
+        clean = re.sub(r"[^A-Za-z0-9.+-]+", "_", value).strip("_") or "_"
+        pieces.append(f"{key.rsplit('.', 1)[-1]}-{clean}")
+    return "_".join(pieces) or "base"
+
+
+def plan(params: Sequence[Param]) -> list[Point]:
+    """Every combination of the parameters' values, the first parameter varying slowest."""
+    keys = [p.key for p in params]
+    if len(set(keys)) != len(keys):
+        raise SceneError(f"--param: got the key {next(k for k in keys if keys.count(k) > 1)!r} twice; "
+                         f"accepted: each key once (list all its values in one --param)")
+    points, labels = [], set()
+    for combo in itertools.product(*(p.values for p in params)):
+        values = tuple(zip(keys, combo))
+        label = _label(values)
+        if label in labels:  # values differing only in characters a directory name drops
+            label = f"{label}_{len(points)}"
+        labels.add(label)
+        points.append(Point(label, values))
+    return points
+
+
+class Sweep:
+    """A sweep of ``scene`` (built-in name or YAML path) in ``out``; see the module doc."""
+
+    def __init__(self, scene: str, params: Sequence[Param], fixed: Sequence[str], out: Path) -> None:
+        self.scene_source = scene
+        self.params = list(params)
+        self.fixed = list(fixed)
+        self.out = Path(out)
+        self.points = plan(self.params)
+        self.scenes: dict[str, Scene] = {}
+
+    # ---- before anything runs ---------------------------------------------------
+    def validate(self) -> None:
+        """Load every combination's scene; SceneError naming the combination if one is bad."""
+        for point in self.points:
+            try:
+                self.scenes[point.label] = load_scene(self.scene_source, [*self.fixed, *point.overrides])
+            except SceneError as error:
+                where = ", ".join(point.overrides)
+                raise SceneError(f"{error} (in the combination {where})") from None
+        self._check_out()
+
+    def _identity(self) -> dict:
+        return {
+            "scene": self.scene_source,
+            "set": self.fixed,
+            "params": {p.key: list(p.values) for p in self.params},
+        }
+
+    def _check_out(self) -> None:
+        out = self.out
+        if out.exists() and not out.is_dir():
+            raise SceneError(f"--out: got {str(out)!r}; accepted: a directory path (this is a file)")
+        if not out.is_dir() or not any(out.iterdir()):
+            return
+        stamp = out / "sweep.json"
+        if not stamp.is_file():
+            raise SceneError(
+                f"--out: got {str(out)!r}, which is not empty and holds no sweep.json; "
+                f"accepted: a new or empty directory, or an entrain sweep directory to resume"
+            )
+        previous = json.loads(stamp.read_text())
+        if previous.get("scene") != self.scene_source or previous.get("set") != self.fixed:
+            raise SceneError(
+                f"--out: got {str(out)!r}, a sweep of {previous.get('scene')!r} with --set "
+                f"{previous.get('set')}; accepted: the same scene and --set to resume it, or a new directory"
+            )
+
+    # ---- running ----------------------------------------------------------------
+    def run(
+        self,
+        run_one: Callable[[Scene, Path], dict] | None = None,
+        say: Callable[[str], None] = print,
+    ) -> list[dict]:
+        """Run (or resume) every combination; rows of ``sweep.csv``.
+
+        ``run_one(scene, run_dir)`` returns a run's summary; it defaults to the
+        coupler's ``run_scene``. Ctrl-C stops after the current run's clean-up;
+        the rows so far are in ``sweep.csv``.
+        """
+        if not self.scenes:
+            self.validate()
+        if run_one is None:
+            from .coupler import run_scene
+
+            def run_one(scene: Scene, run_dir: Path) -> dict:
+                return run_scene(scene, run_dir, progress=False)
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        identity = self._identity()
+        stamp = self.out / "sweep.json"
+        if stamp.is_file():  # resuming: the union of the parameters seen so far
+            known = json.loads(stamp.read_text()).get("params", {})
+            for key, values in identity["params"].items():
+                known[key] = list(dict.fromkeys([*known.get(key, []), *values]))
+            identity["params"] = known
+        stamp.write_text(json.dumps(identity, indent=1))
+
+        rows: list[dict] = []
+        for index, point in enumerate(self.points, 1):
+            run_dir = self.out / "runs" / point.label
+            summary = self._finished(run_dir, point)
+            if summary is None:
+                say(f"[{index}/{len(self.points)}] {point.label}: running")
+                if run_dir.exists():
+                    shutil.rmtree(run_dir)
+                run_dir.mkdir(parents=True)
+                scene = self.scenes[point.label]
+                (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
+                (run_dir / "sweep-point.json").write_text(json.dumps(self._overrides(point)))
+                try:
+                    summary = run_one(scene, run_dir)
+                except KeyboardInterrupt:
+                    self._write(rows)
+                    raise
+            else:
+                say(f"[{index}/{len(self.points)}] {point.label}: kept ({summary.get('status')})")
+            rows.append(self._row(point, summary))
+            say(f"    {_describe(rows[-1])}")
+            self._write(rows)
+        self._write(rows)
+        return rows
+
+    def _overrides(self, point: Point) -> list[str]:
+        return [*self.fixed, *point.overrides]
+
+    def _finished(self, run_dir: Path, point: Point) -> dict | None:
+        try:
+            overrides = json.loads((run_dir / "sweep-point.json").read_text())
+            summary = json.loads((run_dir / "summary.json").read_text())
+        except (OSError, ValueError):
+            return None
+        if overrides != self._overrides(point) or summary.get("status") not in FINAL_STATUSES:
+            return None
+        return summary
+
+    def _row(self, point: Point, summary: dict) -> dict:
+        results = summary.get("results") or {}
+        row: dict = {"run": point.label, **dict(point.values)}
+        row.update(
+            status=summary.get("status"),
+            quantity=results.get("quantity"),
+            value=results.get("value"),
+            reference=results.get("reference"),
+            relative_error=results.get("relative_error"),
+            curve_l2_error=(results.get("curve") or {}).get("l2_relative_error"),
+            metric=results.get("metric"),
+            error=results.get("error"),
+            steps=summary.get("steps"),
+            cells=summary.get("cells"),
+            wall_s=_round((summary.get("wall_s") or {}).get("total")),
+            cpu_s=_round(summary.get("cpu_s")),
+            reason=summary.get("reason"),
+        )
+        return row
+
+    def _write(self, rows: list[dict]) -> None:
+        columns = ["run", *(p.key for p in self.params), *COLUMNS]
+        tmp = self.out / "sweep.csv.tmp"
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+        tmp.replace(self.out / "sweep.csv")
+
+    # ---- the chart ----------------------------------------------------------------
+    def plot(self, rows: list[dict]) -> Path | None:
+        """``error_vs_cost.png``: error against CPU s, log-log, each point labelled."""
+        return plot_error_vs_cost(rows, self.out / "error_vs_cost.png", title=self.scene_source)
+
+
+def _round(value: object) -> float | None:
+    return round(float(value), 2) if isinstance(value, (int, float)) else None
+
+
+def _describe(row: dict) -> str:
+    error = row.get("error")
+    text = f"{row['status']}"
+    if error is not None:
+        text += f", {row['metric']} {error:.4g}"
+    if row.get("cpu_s") is not None:
+        text += f", {row['cpu_s']:.0f} CPU s"
+    if row["status"] != "completed" and row.get("reason"):
+        text += f": {row['reason']}"
+    return text
+
+
+def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "") -> Path | None:
+    """Log-log error (the scene's metric) against CPU seconds; runs without an error listed below."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plotted = [r for r in rows if _positive(r.get("error")) and _positive(r.get("cpu_s"))]
+    others = [r for r in rows if r not in plotted]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    if plotted:
+        ax.loglog([r["cpu_s"] for r in plotted], [r["error"] for r in plotted], "o")
+        for r in plotted:
+            ax.annotate(r["run"], (r["cpu_s"], r["error"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7)
+    metric = next((r.get("metric") for r in plotted if r.get("metric")), "error")
+    ax.set_xlabel("CPU time, s")
+    ax.set_ylabel(f"{metric} (absolute)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    if others:
+        lines = [f"{r['run']}: {r['status']}" for r in others]
+        fig.text(0.01, 0.01, "not plotted: " + "; ".join(lines), fontsize=6, wrap=True)
+        fig.subplots_adjust(bottom=0.2)
+    fig.tight_layout(rect=(0, 0.06 if others else 0, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _positive(value: object) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
