@@ -171,3 +171,52 @@ def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
     steady = fx[5:]
     assert (steady < 0).all(), fx
     assert np.abs(np.diff(steady) / steady[1:]).max() < 0.10, fx
+
+
+def test_rotating_sphere_torque_against_stokes(tmp_path):
+    summary, run_dir, scene, derived = run(tmp_path, "rotating-sphere")
+    assert summary["status"] == "completed", summary.get("reason")
+    mu = scene.fluid.density * scene.fluid.kinematic_viscosity
+    omega = scene.particle.motion.angular_velocity[2]
+    # Reference: Stokes flow (omega R^2 / nu = 0.025), T = -8 pi mu R^3 omega
+    # about the rotation axis (Lamb 1932, art. 334); the walls 3 D away raise
+    # it by < 0.5 %. Tolerance 7 % at 8 cells per diameter: the diffuse
+    # interface puts the effective surface within about 0.1 h of R, and the
+    # torque goes as R^3 (3 x 0.1 / 4 = 7.5 %). Measured: -4.7 %.
+    stokes = 8 * np.pi * mu * scene.particle.radius**3 * omega
+    torque = history(run_dir)["torque"]
+    window = torque[-max(1, len(torque) // 10):].mean(axis=0)
+    assert -window[2] == pytest.approx(stokes, rel=0.07)
+    assert np.abs(window[:2]).max() < 0.01 * stokes  # no torque about the other axes
+    assert summary["results"]["quantity"] == "torque"
+    assert scene.reference.value == pytest.approx(stokes, rel=1e-5)  # the scene's value, to 6 digits
+    expected_error = abs(-window[2] - scene.reference.value) / scene.reference.value
+    assert summary["results"]["error"] == pytest.approx(expected_error, rel=1e-9)
+
+
+def test_fluid_courant_number_beyond_its_limit_stops_the_run_as_unstable(tmp_path):
+    # The moving sphere at 0.05 m/s with h = 1.25 mm: Courant number 0.4 at
+    # dt = 0.01 s. A limit of 0.2 is crossed at the first step.
+    summary, run_dir, scene, derived = run(
+        tmp_path, "moving-sphere", "run.time_step=0.01", "run.end_time=0.05", "run.max_courant=0.2")
+    assert summary["status"] == "unstable"
+    assert re.match(r"unstable at step 1: the fluid Courant number [0-9.]+ exceeds its limit 0.2 "
+                    r"\(run.max_courant\) at \(", summary["reason"]), summary["reason"]
+    assert summary["steps"] == 0
+
+
+def test_cli_sweep_runs_the_real_programs_and_resumes(tmp_path):
+    from click.testing import CliRunner
+
+    from workflow.cli import cli
+
+    args = ["sweep", "rotating-sphere", "--param", "ibm.forcing_iterations=1,2",
+            "--set", "run.end_time=0.02", "--out", str(tmp_path / "sweep")]
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 0, first.output
+    rows = (tmp_path / "sweep" / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("run,ibm.forcing_iterations,status")
+    assert all(",completed,torque," in row for row in rows[1:])
+    assert (tmp_path / "sweep" / "error_vs_cost.png").is_file()
+    again = CliRunner().invoke(cli, args)
+    assert again.exit_code == 0 and again.output.count(": kept (completed)") == 2, again.output
