@@ -41,6 +41,7 @@ demo:
 benchmarks:
 	$(VENV)/bin/python benchmarks/drag_convergence.py
 	$(VENV)/bin/python benchmarks/tencate_settling.py
+	$(VENV)/bin/python benchmarks/accuracy.py
 
 clean:
 	rm -rf build runs .pytest_cache
