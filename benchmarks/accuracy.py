@@ -49,8 +49,8 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
         "tencate-e4",
         {
             "particle.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
+            "ibm.internal_fluid": ["eulerian", "rigid"],
             "ibm.forcing_iterations": [1, 3],
-            "ibm.kernel": ["roma3", "peskin4"],
         },
         STABILITY,
     ),
@@ -98,26 +98,27 @@ def _stability_map(rows: list[dict]) -> None:
         table.append({
             "density_ratio": round(r["particle.density"] / FLUID_DENSITY, 3),
             "forcing_iterations": r["ibm.forcing_iterations"],
-            "kernel": r["ibm.kernel"],
+            "internal_fluid": r["ibm.internal_fluid"],
             "status": r["status"],
             "steps": r["steps"],
             "peak_speed": r["value"],
             "reason": r["reason"],
         })
     write_csv(RESULTS / "stability_map.csv", table)
-    variants = sorted({(t["kernel"], t["forcing_iterations"]) for t in table})
+    variants = sorted({(t["internal_fluid"], t["forcing_iterations"]) for t in table})
     colour = {"completed": "tab:green", "unstable": "tab:red", "failed": "tab:grey"}
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     for j, variant in enumerate(variants):
         for i, ratio in enumerate(DENSITY_RATIOS):
-            cell = next((t for t in table if (t["kernel"], t["forcing_iterations"]) == variant
+            cell = next((t for t in table if (t["internal_fluid"], t["forcing_iterations"]) == variant
                          and t["density_ratio"] == round(ratio, 3)), None)
             if cell is None:
                 continue
             ax.scatter(i, j, s=500, color=colour.get(cell["status"], "k"), marker="s")
             ax.annotate(cell["status"][0].upper(), (i, j), ha="center", va="center", color="white")
     ax.set_xticks(range(len(DENSITY_RATIOS)), [str(r) for r in DENSITY_RATIOS])
-    ax.set_yticks(range(len(variants)), [f"{k}, {n} iteration{'s' if n > 1 else ''}" for k, n in variants])
+    ax.set_yticks(range(len(variants)),
+                  [f"{k} interior, {n} iteration{'s' if n > 1 else ''}" for k, n in variants])
     ax.set_xlabel("density ratio rho_p / rho_f")
     ax.set_title("Stability map: C completed, U unstable (6 cells/D, 80 steps)")
     ax.set_xlim(-0.6, len(DENSITY_RATIOS) - 0.4)

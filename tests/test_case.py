@@ -83,7 +83,7 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     assert list(ibm["domainMin"]) == [-0.05, -0.07, -0.07]
     assert ibm["periodicAxes"] == ["y", "z"]
     assert list(ibm) == [
-        "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction",
+        "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction", "internalFluid",
         "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
         "exchangeTimeout", "courantLimit",
     ]

@@ -52,7 +52,7 @@ def test_resolved_yaml_round_trips(name, tmp_path):
     assert load_scene(path) == scene
     resolved = yaml.safe_load(path.read_text())
     # every default is filled in
-    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4}
+    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4, "internal_fluid": "eulerian"}
     assert resolved["mesh"]["max_expansion"] == 1.2
     assert resolved["run"]["cfl"] == 0.5
 

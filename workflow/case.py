@@ -213,6 +213,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "kernel": scene.ibm.kernel,
             "forcingIterations": scene.ibm.forcing_iterations,
             "retraction": scene.ibm.retraction,
+            "internalFluid": scene.ibm.internal_fluid,
             "cellSize": derived.cell_size,
             "uniformBoxMin": [float(v) for v in box_lo],
             "uniformBoxMax": [float(v) for v in box_hi],

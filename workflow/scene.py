@@ -321,6 +321,9 @@ class IBMSpec(_Model):
     kernel: Literal["roma3", "peskin4"] = Field("roma3", description="roma3 or peskin4")
     forcing_iterations: Count = Field(2, ge=1, le=20, description="an integer 1..20")
     retraction: Number = Field(0.4, ge=0, le=1, description="a number 0..1, in cells")
+    internal_fluid: Literal["eulerian", "rigid"] = Field(
+        "eulerian", description="eulerian (d/dt of the fluid momentum inside the sphere) or rigid (rho_f V du_p/dt)"
+    )
 
     @property
     def kernel_half_width(self) -> float:
@@ -461,7 +464,7 @@ class Scene(_Model):
         description="{diameter, density, position, motion, initial_velocity, material}"
     )
     mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
-    ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction}")
+    ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
     dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend, time_step, substeps}")
     run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every}")

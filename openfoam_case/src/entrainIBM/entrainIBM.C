@@ -81,6 +81,14 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     forcingIterations_ = dict.lookupOrDefault<label>("forcingIterations", 2);
     retraction_ = dict.lookupOrDefault<scalar>("retraction", 0.4);
     courantLimit_ = dict.lookupOrDefault<scalar>("courantLimit", 0);
+    {
+        const word interior = dict.lookupOrDefault<word>("internalFluid", "eulerian");
+        if (interior != "eulerian" && interior != "rigid")
+        {
+            fail("internalFluid: got '" + interior + "'; accepted: eulerian or rigid");
+        }
+        rigidInterior_ = interior == "rigid";
+    }
     cellSize_ = dict.get<scalar>("cellSize");
     boxMin_ = dict.get<vector>("uniformBoxMin");
     boxMax_ = dict.get<vector>("uniformBoxMax");
@@ -381,6 +389,19 @@ void Foam::fv::entrainIBM::solidMomenta
 {
     momentum.setSize(2*particles_.size());
     momentum = Zero;
+    if (rigidInterior_)
+    {
+        // Uhlmann (2005): the fluid inside moves with the particle, so its
+        // momentum per unit density is V u_p and (2/5) R^2 V omega_p
+        for (std::size_t p = 0; p < particles_.size(); ++p)
+        {
+            const auto& s = particles_[p].state();
+            const scalar volume = 4.0/3.0*constant::mathematical::pi*pow3(s.radius);
+            momentum[2*p] = volume*toVector(s.velocity);
+            momentum[2*p + 1] = 0.4*sqr(s.radius)*volume*toVector(s.angularVelocity);
+        }
+        return;
+    }
     for (std::size_t p = 0; p < particles_.size(); ++p)
     {
         entrain::Vec3 lin, ang;
@@ -609,6 +630,7 @@ Foam::fv::entrainIBM::entrainIBM
     forcingIterations_(2),
     retraction_(0.4),
     courantLimit_(0),
+    rigidInterior_(false),
     cellSize_(0),
     boxMin_(Zero),
     boxMax_(Zero),

@@ -25,8 +25,10 @@ Description
 
         F = -rho sum_l F_l dV_l + rho d/dt int_Vp u dV,
 
-    the second term from the Eulerian velocity inside the sphere (stable
-    for light particles), and sent back as FORCES.
+    the second term from the Eulerian velocity inside the sphere (Kempe &
+    Froehlich 2012; internalFluid eulerian) or from the particle's own
+    motion, rho V du_p/dt (Uhlmann 2005; internalFluid rigid), and sent
+    back as FORCES.
 
     This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
     parallel reductions) and forwards to plain C++ classes: DeltaKernel,
@@ -43,6 +45,7 @@ Usage
         forcingIterations 2;
         retraction        0.4;         // cells
         courantLimit      1;           // stop, "unstable", above this Courant number (0: off)
+        internalFluid     eulerian;    // or rigid: the fluid inside as the particle moves
         cellSize          6.25e-4;     // m
         uniformBoxMin     (-0.01 -0.01 -0.01);
         uniformBoxMax     ( 0.01  0.01  0.01);
@@ -90,6 +93,7 @@ class entrainIBM
         label forcingIterations_;
         scalar retraction_;
         scalar courantLimit_;       // stop when the fluid Courant number exceeds it; 0: off
+        bool rigidInterior_;        // internalFluid rigid: V u_p instead of int alpha u dV
         scalar cellSize_;
         vector boxMin_;
         vector boxMax_;
