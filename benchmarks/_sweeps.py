@@ -3,7 +3,7 @@
     rows = sweep("drag-re20", "fixed-sphere-re20", {"mesh.cells_per_diameter": [8, 12, 16]},
                  ["run.end_time=1.0"])
 
-The sweep directory is ``benchmarks/runs/sweeps/NAME`` (not committed); its
+Scene paths are relative to the repository root. The sweep directory is ``benchmarks/runs/sweeps/NAME`` (not committed); its
 ``sweep.csv`` is copied to ``benchmarks/results/sweeps/NAME.csv`` (committed)
 and its chart to ``docs/figures/sweeps/NAME.png``. The CLI's output goes to
 ``benchmarks/runs/sweeps/NAME.log``.
@@ -45,7 +45,7 @@ def sweep(name: str, scene: str, params: Mapping[str, Iterable[object]], fixed: 
     SWEEPS.mkdir(parents=True, exist_ok=True)
     print("sweep", name, flush=True)
     with (SWEEPS / f"{name}.log").open("a") as log:
-        code = subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT)
+        code = subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     if not (out / "sweep.csv").is_file():
         raise RuntimeError(f"sweep {name} wrote no sweep.csv (exit {code}); see {SWEEPS / name}.log")
     (RESULTS / "sweeps").mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from _sweeps import FIGURES, RESULTS, sweeps, write_csv
+import h5py
+
+from _sweeps import FIGURES, RESULTS, ROOT, run_dir, sweeps, write_csv
 
 RE20 = ["mesh.cells_per_diameter=8", "run.end_time=1.0"]
 E4_6 = ["mesh.cells_per_diameter=6"]
@@ -45,6 +47,12 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
     "transport-e4": ("tencate-e4", {"coupling.transport": ["socket", "file"]}, E4_6),
     "retraction-e4": ("tencate-e4", {"ibm.retraction": [0.3, 0.4, 0.5]}, ["mesh.cells_per_diameter=8"]),
     "torque-rotating": ("rotating-sphere", {"mesh.cells_per_diameter": [8, 12, 16]}, []),
+    # released from rest, rho_p / rho_f = 2, nu = 1e-6 (small history force), a 4 D box
+    "added-mass": (
+        "tests/data/scenes/settling-sphere.yaml",
+        {"mesh.cells_per_diameter": [8, 12, 16], "ibm.internal_fluid": ["eulerian", "rigid"]},
+        ["fluid.kinematic_viscosity=1e-6", "domain.min=[-0.02,-0.02,-0.02]", "domain.max=[0.02,0.02,0.02]"],
+    ),
     "stability": (
         "tencate-e4",
         {
@@ -128,6 +136,27 @@ def _stability_map(rows: list[dict]) -> None:
     plt.close(fig)
 
 
+def _added_mass(rows: list[dict]) -> None:
+    """Acceleration from t(3) to t(9) against (rho_p - rho_f) g / (rho_p + C rho_f): effective C."""
+    table = []
+    for r in rows:
+        if r["status"] != "completed":
+            continue
+        with h5py.File(run_dir("added-mass", r) / "particles.h5") as f:
+            t, uz = f["time"][:], f["particles/velocity"][:, 0, 2]
+        acceleration = -(uz[-1] - uz[3]) / (t[-1] - t[3])
+        # rho_p = 2000, rho_f = 1000: a = 1000 g / (2000 + 1000 C)
+        coefficient = (1000.0 * 9.81 / acceleration - 2000.0) / 1000.0
+        table.append({
+            "cells_per_diameter": r["mesh.cells_per_diameter"],
+            "internal_fluid": r["ibm.internal_fluid"],
+            "acceleration": round(acceleration, 4),
+            "reference_acceleration": round(1000.0 * 9.81 / 2500.0, 4),
+            "effective_added_mass": round(coefficient, 3),
+        })
+    write_csv(RESULTS / "added_mass.csv", table)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
@@ -140,6 +169,8 @@ def main() -> int:
     _plot_families(results, "-e4", "accuracy_e4.png", "ten Cate E4: every choice", "u(t) L2 error, %")
     if "stability" in results:
         _stability_map(results["stability"])
+    if "added-mass" in results:
+        _added_mass(results["added-mass"])
     return 0
 
 

@@ -34,10 +34,9 @@ def test_bad_param_is_one_line_naming_param(text):
 
 def test_plan_is_the_product_first_parameter_slowest():
     points = plan([parse_param("mesh.cells_per_diameter=6,8"), parse_param("ibm.kernel=roma3,peskin4")])
-    assert [p.label for p in points] == [
-        "cells_per_diameter-6_kernel-roma3", "cells_per_diameter-6_kernel-peskin4",
-        "cells_per_diameter-8_kernel-roma3", "cells_per_diameter-8_kernel-peskin4",
-    ]
+    assert [p.label for p in points] == ["6_roma3", "6_peskin4", "8_roma3", "8_peskin4"]
+    vectors = plan([parse_param("particle.position=[0,0,0.1],[0, 0, 0.2]")])
+    assert [p.label for p in vectors] == ["0-0-0.1", "0-0-0.2"]
     assert points[1].overrides == ["mesh.cells_per_diameter=6", "ibm.kernel=peskin4"]
     with pytest.raises(SceneError, match="twice"):
         plan([parse_param("ibm.kernel=roma3"), parse_param("ibm.kernel=peskin4")])
@@ -81,18 +80,18 @@ def test_sweep_writes_one_row_per_run_and_resumes(tmp_path):
     rows = sweep.run(run_one=runs, say=lambda _: None)
     assert runs.calls == [6, 8, 10]
     table = rows_of(out)
-    assert [r["run"] for r in table] == ["cells_per_diameter-6", "cells_per_diameter-8", "cells_per_diameter-10"]
+    assert [r["run"] for r in table] == ["6", "8", "10"]
     assert [r["status"] for r in table] == ["completed", "completed", "unstable"]
     assert float(table[0]["error"]) == pytest.approx(0.4 / 6)
     assert table[0]["mesh.cells_per_diameter"] == "6" and float(table[1]["cpu_s"]) == pytest.approx(6.4)
     assert "marker slip" in table[2]["reason"]
     # each run directory holds its resolved scene with the overrides applied
-    assert "end_time: 0.2" in (out / "runs" / "cells_per_diameter-8" / "scene.yaml").read_text()
+    assert "end_time: 0.2" in (out / "runs" / "8" / "scene.yaml").read_text()
     chart = sweep.plot(rows)
     assert chart.stat().st_size > 1000
 
     # resumed with one more value: only the new one runs; a failed run is repeated
-    failed = out / "runs" / "cells_per_diameter-8" / "summary.json"
+    failed = out / "runs" / "8" / "summary.json"
     failed.write_text(json.dumps({"status": "failed", "reason": "interrupted"}))
     runs = StandInRuns()
     Sweep("fixed-sphere-re20", [parse_param("mesh.cells_per_diameter=6,8,10,12")],

@@ -3,7 +3,7 @@
 A sweep directory holds
 
     sweep.json          the scene, the fixed ``--set`` overrides and the parameters
-    runs/<label>/       one entrain run directory per combination
+    runs/<label>/       one entrain run directory per combination (label: its values)
     sweep.csv           one row per combination (written after every run)
     error_vs_cost.png   the error metric of the scene's reference against CPU seconds
 
@@ -93,11 +93,9 @@ def parse_param(text: str) -> Param:
 
 
 def _label(values: Sequence[tuple[str, str]]) -> str:
-    """``mesh.cells_per_diameter=8, ibm.kernel=roma3`` -> ``cells_per_diameter-8_kernel-roma3``."""
-    pieces = []
-    for key, value in values:
-        clean = re.sub(r"[^A-Za-z0-9.+-]+", "_", value).strip("_") or "_"
-        pieces.append(f"{key.rsplit('.', 1)[-1]}-{clean}")
+    """``mesh.cells_per_diameter=8, ibm.kernel=roma3`` -> ``8_roma3``: the values only, so
+    that the run directory (and the Unix socket in it, at most 107 bytes) stays short."""
+    pieces = [re.sub(r"[^A-Za-z0-9.+-]+", "-", value).strip("-") or "-" for _, value in values]
     return "_".join(pieces) or "base"
 
 
