@@ -117,9 +117,12 @@ def render_input(scene: object, derived: object) -> dict:
         "substeps": int(derived.dem_substeps),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
         "material": {
+            "model": material.model,
             "contact_time": float(material.contact_time),
             "restitution": float(material.restitution),
             "friction": float(material.friction),
+            "young_modulus": None if material.young_modulus is None else float(material.young_modulus),
+            "poisson_ratio": None if material.poisson_ratio is None else float(material.poisson_ratio),
         },
         "frame_origin": origin.tolist(),
         "periodic_cell": cell,

@@ -29,8 +29,8 @@ from adapters.yade import SOCKET_NAME, YadeParticipant, render_input
 from workflow import processes
 from workflow.cli import cli
 from workflow.coupler import _particle_participant, run_scene
-from workflow.derived import derive
-from workflow.errors import PeerTimeout, ProgramFailed
+from workflow.derived import dem_step_limit, derive
+from workflow.errors import PeerTimeout, ProgramFailed, SceneError
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.scene import load_scene
 
@@ -63,7 +63,8 @@ def test_closed_box_renders_six_walls_in_the_scene_frame():
     assert spec["fluid_time_step"] == derived.time_step == 5e-4
     assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
-    assert spec["material"] == {"contact_time": 1e-3, "restitution": 0.9, "friction": 0.4}
+    assert spec["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
+                                "young_modulus": None, "poisson_ratio": None}
     assert spec["spheres"] == [
         {"id": 0, "radius": 0.005, "density": 2000.0, "position": [0.0, 0.0, 0.0],
          "velocity": [0.01, 0.0, -0.02]}
@@ -309,6 +310,61 @@ def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     # here, 0.9019 with 1000 steps per contact). A wall of YADE's default zero
     # mass would give m* = m/2, a contact time of 1.41 t_c and e = 0.929.
     assert final.velocity[0, 2] == pytest.approx(0.1 * e_cut, rel=5e-3)
+
+
+HERTZ = ("particle.material.model=hertz", "particle.material.young_modulus=1e8",
+         "particle.material.poisson_ratio=0.3")
+
+
+def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
+    scene, derived = scene_and_derived(*HERTZ)
+    spec = render_input(scene, derived)
+    assert spec["material"]["model"] == "hertz"
+    assert spec["material"]["young_modulus"] == 1e8 and spec["material"]["poisson_ratio"] == 0.3
+    # By hand (REFERENCE.md section 8), R = 5 mm, rho = 2000, E = 1e8, nu = 0.3:
+    # G = 3.846e7 Pa; Rayleigh time pi R sqrt(rho/G) / (0.1631 nu + 0.8766) = 1.2239e-4 s,
+    # 0.2 of it 2.4477e-5 s. Hertz contact time of two such spheres at the impact-speed
+    # bound sqrt(2 g 0.06 m) = 1.085 m/s: m* = 5.236e-4 kg, R* = 2.5e-3 m,
+    # Y* = 5.4945e7 Pa, 2.87 (m*^2 / (R* Y*^2 v))^0.2 = 3.6546e-4 s, / 20 = 1.8273e-5 s.
+    limit, why = dem_step_limit(scene)
+    assert limit == pytest.approx(1.8273e-5, rel=1e-4)
+    assert "Rayleigh time 0.000122386" in why and "Hertz contact time 0.000365457" in why
+    assert derived.dem_substeps == math.ceil(derived.time_step / limit)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("dem.time_step=2.5e-5", "dem.time_step: got 2.5e-05 s; accepted: at most 1.82729e-05 s"),
+    ("particle.material.poisson_ratio=0.5", "particle.material.poisson_ratio: got 0.5;"),
+])
+def test_hertz_refuses_a_dem_step_beyond_its_limits(override, message):
+    with pytest.raises(SceneError) as caught:
+        scene_and_derived(*HERTZ, override)
+    assert str(caught.value).startswith(message), str(caught.value)
+
+
+def test_elastic_moduli_belong_to_the_hertz_model_only():
+    with pytest.raises(SceneError, match="young_modulus: got null; accepted: a Young modulus > 0, Pa"):
+        scene_and_derived("particle.material.model=hertz", "particle.material.poisson_ratio=0.3")
+    with pytest.raises(SceneError, match="poisson_ratio: got 0.3; accepted: null with model linear"):
+        scene_and_derived("particle.material.poisson_ratio=0.3")
+
+
+@pytest.mark.system
+def test_hertz_bounce_and_rest_on_the_floor(alone):
+    scene, derived = scene_and_derived(*HERTZ, "gravity=[0, 0, 0]", "run.end_time=0.01",
+                                       "particle.initial_velocity=[0, 0, -0.1]")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived, label="bounce")
+    final = driven.advance(derived.steps)
+    # Reference: the restitution asked for, 0.9; YADE's Mindlin damping is set from it
+    # (REFERENCE.md section 8: without attraction clipping the realised e equals the
+    # input). Tolerance 3 %: the force is cut when it turns attractive, which returns
+    # slightly more than e (Schwager & Poeschel 2008).
+    assert final.velocity[0, 2] == pytest.approx(0.1 * 0.9, rel=0.03)
+    scene, derived = scene_and_derived(*HERTZ, "run.end_time=0.1")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived, label="rest")
+    final = driven.advance(derived.steps)
+    assert np.linalg.norm(final.velocity) < 1e-6
+    assert abs(final.position[0, 2] - (-0.025)) < 1e-5
 
 
 @pytest.mark.system

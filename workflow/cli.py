@@ -156,13 +156,20 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"outer corrector, serial)",
     ] + (
         [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "
-         f"step; {scene.dem.backend}, contact time {scene.particle.material.contact_time:.6g} s)"]
+         f"step; {scene.dem.backend}, {_contact(scene)})"]
         if derived.dem_time_step is not None else []
     ) + (
         [f"reference           {scene.reference.quantity} {scene.reference.value:g}  "
          f"({scene.reference.source})"]
         if scene.reference is not None else []
     )
+
+
+def _contact(scene: Scene) -> str:
+    material = scene.particle.material
+    if material.model == "hertz":
+        return f"Hertz-Mindlin, E {material.young_modulus:.6g} Pa, nu {material.poisson_ratio:.6g}"
+    return f"contact time {material.contact_time:.6g} s"
 
 
 @cli.command()

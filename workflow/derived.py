@@ -179,6 +179,47 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
     return box_lo, box_hi
 
 
+def impact_speed_bound(scene: Scene) -> float:
+    """An upper bound of a contact's impact speed, m/s: the scene's velocity scale, or free fall
+    in vacuum over the domain's extent along gravity if that is larger."""
+    g = np.asarray(scene.gravity, dtype=float)
+    extent = np.asarray(scene.domain.max, dtype=float) - np.asarray(scene.domain.min, dtype=float)
+    fall = math.sqrt(2.0 * float(np.abs(g) @ extent)) if g.any() else 0.0
+    speed = max(fall, float(np.linalg.norm(scene.particle.initial_velocity)), scene.flow.inflow_velocity or 0.0)
+    return max(speed, 1e-3)
+
+
+def dem_step_limit(scene: Scene) -> tuple[float, str]:
+    """The largest DEM step the contact law allows, s, and the reason as text.
+
+    ``linear``: contact_time / STEPS_PER_CONTACT. ``hertz`` (REFERENCE.md section 8):
+    the smaller of 0.2 dt_R, the Rayleigh time dt_R = pi R sqrt(rho / G) /
+    (0.1631 nu + 0.8766), G = E / (2 (1 + nu)), and t_H / STEPS_PER_CONTACT, the Hertz
+    contact time t_H = 2.87 (m*^2 / (R* Y*^2 v))^0.2 of two equal spheres (m* = m / 2,
+    R* = R / 2, Y* = E / (2 (1 - nu^2))) at the impact-speed bound v (the shortest,
+    since t_H falls with v).
+    """
+    material, particle = scene.particle.material, scene.particle
+    if material.model == "linear":
+        limit = material.contact_time / STEPS_PER_CONTACT
+        return limit, (
+            f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
+            f"particle.material.contact_time {material.contact_time:.6g} s takes at least "
+            f"{STEPS_PER_CONTACT} DEM steps"
+        )
+    E, nu, R = material.young_modulus, material.poisson_ratio, particle.radius
+    shear = E / (2.0 * (1.0 + nu))
+    rayleigh = math.pi * R * math.sqrt(particle.density / shear) / (0.1631 * nu + 0.8766)
+    mass = particle.density * 4.0 / 3.0 * math.pi * R**3
+    v = impact_speed_bound(scene)
+    hertz = 2.87 * ((mass / 2) ** 2 / ((R / 2) * (E / (2 * (1 - nu**2))) ** 2 * v)) ** 0.2
+    limit = min(0.2 * rayleigh, hertz / STEPS_PER_CONTACT)
+    return limit, (
+        f"{limit:.6g} s: the smaller of 0.2 x the Rayleigh time {rayleigh:.6g} s and the Hertz "
+        f"contact time {hertz:.6g} s (at an impact speed of {v:.3g} m/s) / {STEPS_PER_CONTACT}"
+    )
+
+
 def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | None]:
     """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
 
@@ -190,13 +231,7 @@ def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | Non
     dem = scene.dem
     if not dem.moves_particles:
         return None, None
-    contact_time = scene.particle.material.contact_time
-    limit = contact_time / STEPS_PER_CONTACT
-    resolves = (
-        f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
-        f"particle.material.contact_time {contact_time:.6g} s takes at least "
-        f"{STEPS_PER_CONTACT} DEM steps"
-    )
+    limit, resolves = dem_step_limit(scene)
     if dem.time_step is not None:
         ratio = fluid_step / dem.time_step
         substeps = round(ratio)

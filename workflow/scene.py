@@ -263,20 +263,48 @@ _MOTION_KINDS = {"fixed": FixedMotion, "constant": ConstantMotion, "sine": SineM
 
 
 class MaterialSpec(_Model):
-    """Contact properties: a linear spring-dashpot set by its contact time and restitution.
+    """Contact properties: a linear spring-dashpot, or Hertz-Mindlin.
 
-    For a contact of effective mass m* (REFERENCE.md section 8):
+    ``linear`` (YADE ViscElMat) is set by its contact time and restitution; for
+    a contact of effective mass m* (REFERENCE.md section 8)
     k_n = m* (pi^2 + ln^2 e) / t_c^2, c_n = -2 m* ln(e) / t_c. The default
     contact time, 1 ms, is short against the settling and collision times of
     millimetre-to-centimetre grains in water and keeps the DEM step (t_c / 20)
-    at 50 us.
+    at 50 us. ``hertz`` (YADE FrictMat + MindlinPhys) is set by the Young
+    modulus and Poisson ratio of the grains (the walls are of the same
+    material) and the restitution; its DEM step is bounded by the Rayleigh
+    time and the Hertz contact time (workflow/derived.py).
     """
 
-    contact_time: Number = Field(1e-3, gt=0, description="a contact time > 0, s")
+    model: Literal["linear", "hertz"] = Field("linear", description="linear or hertz")
+    contact_time: Number = Field(1e-3, gt=0, description="a contact time > 0, s (model linear; hertz ignores it)")
     restitution: Number = Field(
         0.9, gt=0, le=1, description="a restitution coefficient 0 < e <= 1"
     )
     friction: Number = Field(0.4, ge=0, description="a Coulomb friction coefficient >= 0")
+    young_modulus: Number | None = Field(
+        None, gt=0, description="null, or with model hertz a Young modulus > 0, Pa"
+    )
+    poisson_ratio: Number | None = Field(
+        None, ge=0, lt=0.5, description="null, or with model hertz a Poisson ratio 0 <= nu < 0.5"
+    )
+
+    @model_validator(mode="after")
+    def _model_parameters(self) -> MaterialSpec:
+        elastic = {"young_modulus": self.young_modulus, "poisson_ratio": self.poisson_ratio}
+        for key, value in elastic.items():
+            if self.model == "hertz" and value is None:
+                raise SceneError(
+                    f"particle.material.{key}: got null; accepted: "
+                    f"{type(self).model_fields[key].description.split('with model hertz ')[1]} "
+                    f"(model hertz needs it)"
+                )
+            if self.model == "linear" and value is not None:
+                raise SceneError(
+                    f"particle.material.{key}: got {_fmt(value)}; accepted: null with model linear "
+                    f"(set particle.material.model: hertz to use it)"
+                )
+        return self
 
 
 class ParticleSpec(_Model):
@@ -288,7 +316,8 @@ class ParticleSpec(_Model):
         _ZERO, description=f"{_VECTOR}, m/s: the velocity at t = 0 (a DEM backend only)"
     )
     material: MaterialSpec = Field(
-        default_factory=MaterialSpec, description="{contact_time, restitution, friction}"
+        default_factory=MaterialSpec,
+        description="{model, contact_time, restitution, friction, young_modulus, poisson_ratio}",
     )
 
     @field_validator("motion", mode="before")

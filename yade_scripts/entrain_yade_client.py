@@ -31,7 +31,9 @@ Every force on a sphere is applied exactly once per DEM step:
 - the hydrodynamic force and torque of ``FORCES(n)``: permanent force and
   torque, held constant from t(n−1) to t(n);
 - contacts: ``ViscElMat`` linear spring–dashpot from the contact time, the
-  restitution (normal and tangential alike) and the friction coefficient.
+  restitution (normal and tangential alike) and the friction coefficient; or,
+  with material model ``hertz``, ``FrictMat`` + ``MindlinPhys`` (Hertz–Mindlin)
+  from the Young modulus and Poisson ratio, damped to the same restitution.
 
 ``NewtonIntegrator.damping`` is 0: no numerical damping. The integrator is
 YADE's leapfrog, so the velocity sent at t(n) is the one of the half step
@@ -139,7 +141,16 @@ class DemScene:
             O.periodic = True
             O.cell.setBox(*spec["periodic_cell"]["size"])
 
+        hertz = material.get("model", "linear") == "hertz"
+
         def contact_material(density: float):
+            if hertz:  # Hertz-Mindlin: the grains' elastic moduli; damping from the restitution
+                return w.FrictMat(
+                    young=material["young_modulus"],
+                    poisson=material["poisson_ratio"],
+                    frictionAngle=math.atan(material["friction"]),
+                    density=density,
+                )
             return w.ViscElMat(
                 tc=material["contact_time"],
                 en=material["restitution"],
@@ -147,6 +158,17 @@ class DemScene:
                 frictionAngle=math.atan(material["friction"]),
                 density=density,
             )
+
+        if hertz:
+            restitution = w.MatchMaker(algo="val", val=material["restitution"])
+            physics = [w.Ip2_FrictMat_FrictMat_MindlinPhys(en=restitution, es=restitution)]
+            law = [w.Law2_ScGeom_MindlinPhys_Mindlin()]
+            contact = (f"Hertz-Mindlin, E {material['young_modulus']:.6g} Pa, nu "
+                       f"{material['poisson_ratio']:.6g}")
+        else:
+            physics = [w.Ip2_ViscElMat_ViscElMat_ViscElPhys()]
+            law = [w.Law2_ScGeom_ViscElPhys_Basic()]
+            contact = f"linear, contact time {material['contact_time']:.6g} s"
 
         self.ids = np.array([s["id"] for s in spec["spheres"]], dtype=np.int64)
         self.radius = np.array([s["radius"] for s in spec["spheres"]], dtype=float)
@@ -185,8 +207,8 @@ class DemScene:
             w.InsertionSortCollider([w.Bo1_Sphere_Aabb()], allowBiggerThanPeriod=periodic),
             w.InteractionLoop(
                 [w.Ig2_Sphere_Sphere_ScGeom(), w.Ig2_Wall_Sphere_ScGeom()],
-                [w.Ip2_ViscElMat_ViscElMat_ViscElPhys()],
-                [w.Law2_ScGeom_ViscElPhys_Basic()],
+                physics,
+                law,
             ),
             w.NewtonIntegrator(damping=0.0, gravity=tuple(gravity)),
         ]
@@ -194,8 +216,8 @@ class DemScene:
         log(
             f"{len(self.bodies)} spheres, {len(spec['walls'])} walls"
             f"{', periodic cell ' + str(spec['periodic_cell']['size']) if periodic else ''}; "
-            f"DEM step {self.dt:.6g} s x {self.substeps} per fluid step; contact time "
-            f"{material['contact_time']:.6g} s, restitution {material['restitution']:.6g}, "
+            f"DEM step {self.dt:.6g} s x {self.substeps} per fluid step; contact {contact}, "
+            f"restitution {material['restitution']:.6g}, "
             f"friction {material['friction']:.6g}; gravity {gravity.tolist()}"
         )
 
