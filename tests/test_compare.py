@@ -35,8 +35,10 @@ def write_run(run_dir, scene_name, overrides, scale):
             )
             forces = HydroForces(id=[0], force=np.zeros((1, 3)), torque=np.zeros((1, 3)), slip_rms=[0.0])
             history.append(step, t, states, forces)
+    # the summary's own results (as entrain run writes them) are not what compare reports
+    stale = {"quantity": "peak_settling_speed", "value": -1.0, "reference": -1.0, "error": -1.0}
     (run_dir / "summary.json").write_text(json.dumps({"status": "completed", "cpu_s": 10.0 * scale,
-                                                      "wall_s": {"total": 11.0}}))
+                                                      "wall_s": {"total": 11.0}, "results": stale}))
     return run_dir
 
 
@@ -61,6 +63,7 @@ def test_reference_of_another_scene_and_the_plot(tmp_path):
     run = write_run(tmp_path / "run", "tencate-e4", [], 1.0)
     records = compare.load_runs([run], reference="tencate-e1")
     assert records[0].results["reference"] == pytest.approx(0.035986)
+    assert compare.table(records)[0]["reference"] == pytest.approx(0.035986)
     path = compare.plot(records, tmp_path / "cmp.png")
     assert path.stat().st_size > 1000
 

@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 
 from .errors import SceneError
-from .metrics import results_for
+from .metrics import result_columns, results_for
 from .scene import Scene, builtin_scenes, load_scene
 
 __all__ = ["RunRecord", "load_runs", "table", "plot"]
@@ -102,20 +102,9 @@ def table(records: Sequence[RunRecord]) -> list[dict]:
     rows = []
     for r in records:
         flat = _flatten(yaml.safe_load(r.scene.to_yaml()))
-        res = r.results
         row = {"run": r.name, "scene": r.scene.name}
         row.update({k: flat.get(k) for k in settings})
-        row.update(
-            status=r.summary.get("status"),
-            quantity=res.get("quantity"),
-            value=res.get("value"),
-            reference=res.get("reference"),
-            relative_error=res.get("relative_error"),
-            curve_l2_error=(res.get("curve") or {}).get("l2_relative_error"),
-            error=res.get("error"),
-            wall_s=(r.summary.get("wall_s") or {}).get("total"),
-            cpu_s=r.summary.get("cpu_s"),
-        )
+        row.update(result_columns(r.summary, r.results))
         rows.append(row)
     return rows
 

@@ -41,6 +41,7 @@ __all__ = [
     "peak_settling_speed",
     "results_for",
     "resisting_torque",
+    "result_columns",
 ]
 
 AVERAGED_FRACTION = 0.1
@@ -168,3 +169,25 @@ def results_for(scene: object, run_dir: Path) -> dict:
         results["curve"]["l2_relative_error"] if metric == "curve_l2_error" else results["relative_error"]
     )
     return results
+
+
+def result_columns(summary: Mapping, results: Mapping | None = None) -> dict:
+    """The columns a table of runs shows for one run: status, the reference comparison, cost.
+
+    ``results`` defaults to the summary's own; wall and CPU seconds are the run's totals.
+    """
+    results = (summary.get("results") or {}) if results is None else results
+    return {
+        "status": summary.get("status"),
+        "quantity": results.get("quantity"),
+        "value": results.get("value"),
+        "reference": results.get("reference"),
+        "relative_error": results.get("relative_error"),
+        "curve_l2_error": (results.get("curve") or {}).get("l2_relative_error"),
+        "metric": results.get("metric"),
+        "error": results.get("error"),
+        "steps": summary.get("steps"),
+        "cells": summary.get("cells"),
+        "wall_s": (summary.get("wall_s") or {}).get("total"),
+        "cpu_s": summary.get("cpu_s"),
+    }

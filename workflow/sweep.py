@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import SceneError
+from .metrics import result_columns
 from .scene import Scene, load_scene
 
 __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS"]
@@ -233,23 +234,8 @@ class Sweep:
         return summary
 
     def _row(self, point: Point, summary: dict) -> dict:
-        results = summary.get("results") or {}
-        row: dict = {"run": point.label, **dict(point.values)}
-        row.update(
-            status=summary.get("status"),
-            quantity=results.get("quantity"),
-            value=results.get("value"),
-            reference=results.get("reference"),
-            relative_error=results.get("relative_error"),
-            curve_l2_error=(results.get("curve") or {}).get("l2_relative_error"),
-            metric=results.get("metric"),
-            error=results.get("error"),
-            steps=summary.get("steps"),
-            cells=summary.get("cells"),
-            wall_s=_round((summary.get("wall_s") or {}).get("total")),
-            cpu_s=_round(summary.get("cpu_s")),
-            reason=summary.get("reason"),
-        )
+        row: dict = {"run": point.label, **dict(point.values), **result_columns(summary)}
+        row.update(wall_s=_round(row["wall_s"]), cpu_s=_round(row["cpu_s"]), reason=summary.get("reason"))
         return row
 
     def _write(self, rows: list[dict]) -> None:
