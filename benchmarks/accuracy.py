@@ -47,6 +47,12 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
     "transport-e4": ("tencate-e4", {"coupling.transport": ["socket", "file"]}, E4_6),
     "retraction-e4": ("tencate-e4", {"ibm.retraction": [0.3, 0.4, 0.5]}, ["mesh.cells_per_diameter=8"]),
     "torque-rotating": ("rotating-sphere", {"mesh.cells_per_diameter": [8, 12, 16]}, []),
+    # PISO correctors against the viscous number nu dt / h^2 (7.2 at 12, 12.8 at 16 cells/D;
+    # 2.46 for E1 at 12): what solver.n_correctors: auto is based on
+    "correctors-rotating": ("rotating-sphere", {"mesh.cells_per_diameter": [12, 16],
+                                                "solver.n_correctors": [2, 3, 4]}, []),
+    "correctors-e1": ("tencate-e1", {"solver.n_correctors": [2, 3]},
+                      ["mesh.cells_per_diameter=12", "run.end_time=0.5"]),
     # released from rest, rho_p / rho_f = 2, nu = 1e-6 (small history force), a 4 D box
     "added-mass": (
         "tests/data/scenes/settling-sphere.yaml",
