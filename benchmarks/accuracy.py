@@ -8,6 +8,7 @@ docs/figures/sweeps/NAME.png). Then it draws
 
     docs/figures/accuracy_re20.png      fixed sphere Re 20: error against CPU s, every family
     docs/figures/accuracy_e4.png        ten Cate E4: u(t) L2 error against CPU s, every family
+    docs/figures/accuracy_e1.png, accuracy_re100.png   the same for E1 and the fixed sphere at Re 100
     docs/figures/stability_map.png      settling / rising sphere: status by density ratio and variant
 
 and writes benchmarks/results/stability_map.csv. docs/accuracy.md quotes them.
@@ -39,7 +40,12 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
     "cfl-re20": ("fixed-sphere-re20", {"run.cfl": [0.1, 0.2, 0.4, 0.8]}, RE20),
     "retraction-re20": ("fixed-sphere-re20", {"ibm.retraction": [0.3, 0.4, 0.5]}, RE20),
     "kernel-re20": ("fixed-sphere-re20", {"ibm.kernel": ["roma3", "peskin4"]}, RE20),
+    "forcing-re100": ("fixed-sphere-re100", {"ibm.forcing_iterations": [1, 3]},
+                      ["mesh.cells_per_diameter=8", "run.end_time=2.0"]),
     "forcing-e4": ("tencate-e4", {"ibm.forcing_iterations": [1, 2, 3, 5]}, E4_6),
+    "forcing-e1": ("tencate-e1", {"ibm.forcing_iterations": [1, 3]}, ["mesh.cells_per_diameter=6"]),
+    # E1 at 6 cells/D: Courant number 0.14 at the measured peak with its 0.01 s, 0.29 with 0.02
+    "timestep-e1": ("tencate-e1", {"run.time_step": [0.005, 0.02]}, ["mesh.cells_per_diameter=6"]),
     # time steps 0.002-0.016 s: Courant numbers 0.1-0.8 at the measured peak speed
     "timestep-e4": ("tencate-e4", {"run.time_step": [0.002, 0.004, 0.008, 0.016]}, E4_6),
     # at least 5: the contact time 0.02 s over 20 DEM steps, in a 0.005 s fluid step
@@ -79,7 +85,7 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
 
     fig, ax = plt.subplots(figsize=(7.5, 5))
     for name, rows in results.items():
-        if not name.endswith(prefix) or name == "stability":
+        if not name.endswith(prefix) or name == "stability" or name.startswith("correctors"):
             continue
         key = FAMILIES[name][1]
         param = next(iter(key))
@@ -173,6 +179,9 @@ def main() -> int:
     _plot_families(results, "-re20", "accuracy_re20.png", "Fixed sphere, Re 20: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
     _plot_families(results, "-e4", "accuracy_e4.png", "ten Cate E4: every choice", "u(t) L2 error, %")
+    _plot_families(results, "-e1", "accuracy_e1.png", "ten Cate E1: every choice", "u(t) L2 error, %")
+    _plot_families(results, "-re100", "accuracy_re100.png", "Fixed sphere, Re 100: every choice",
+                   "|Cd - Cd_CGW| / Cd_CGW, %")
     if "stability" in results:
         _stability_map(results["stability"])
     if "added-mass" in results:
