@@ -439,7 +439,8 @@ def test_yade_resolved_yaml_has_no_motion_and_round_trips(tmp_path):
     path.write_text(scene.to_yaml())
     resolved = yaml.safe_load(path.read_text())
     assert "motion" not in resolved["particle"]
-    assert resolved["particle"]["material"] == {"contact_time": 1e-3, "restitution": 0.9, "friction": 0.4}
+    assert resolved["particle"]["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9,
+                                                "friction": 0.4, "young_modulus": None, "poisson_ratio": None}
     assert load_scene(path) == scene
 
 
