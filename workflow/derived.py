@@ -225,8 +225,8 @@ def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | Non
 
     ``dem.time_step`` must divide the fluid step a whole number of times,
     ``dem.substeps`` gives that number directly, and by default it is the
-    fewest steps that resolve a contact with ``STEPS_PER_CONTACT`` of them.
-    Either way the DEM step is at most contact_time / ``STEPS_PER_CONTACT``.
+    fewest steps within the contact law's limit (``dem_step_limit``). Either way
+    the DEM step is at most that limit.
     """
     dem = scene.dem
     if not dem.moves_particles:
