@@ -250,7 +250,8 @@ class Sweep:
     # ---- the chart ----------------------------------------------------------------
     def plot(self, rows: list[dict]) -> Path | None:
         """``error_vs_cost.png``: error against CPU s, log-log, each point labelled."""
-        return plot_error_vs_cost(rows, self.out / "error_vs_cost.png", title=self.scene_source)
+        return plot_error_vs_cost(rows, self.out / "error_vs_cost.png", title=self.scene_source,
+                                  keys=[p.key for p in self.params])
 
 
 def _round(value: object) -> float | None:
@@ -269,8 +270,15 @@ def _describe(row: dict) -> str:
     return text
 
 
-def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "") -> Path | None:
-    """Log-log error (the scene's metric) against CPU seconds; runs without an error listed below."""
+def _point_label(row: dict, keys: Sequence[str]) -> str:
+    if not keys:
+        return str(row["run"])
+    return ", ".join(f"{key.rsplit('.', 1)[-1]}={row.get(key)}" for key in keys)
+
+
+def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "", keys: Sequence[str] = ()) -> Path | None:
+    """Log-log error (the scene's metric) against CPU seconds, each point named by its
+    parameter values (``keys``); runs without an error are listed below the chart."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -282,7 +290,7 @@ def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "") -> Pat
     if plotted:
         ax.loglog([r["cpu_s"] for r in plotted], [r["error"] for r in plotted], "o")
         for r in plotted:
-            ax.annotate(r["run"], (r["cpu_s"], r["error"]), textcoords="offset points",
+            ax.annotate(_point_label(r, keys), (r["cpu_s"], r["error"]), textcoords="offset points",
                         xytext=(4, 4), fontsize=7)
     metric = next((r.get("metric") for r in plotted if r.get("metric")), "error")
     ax.set_xlabel("CPU time, s")
@@ -290,7 +298,7 @@ def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "") -> Pat
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     if others:
-        lines = [f"{r['run']}: {r['status']}" for r in others]
+        lines = [f"{_point_label(r, keys)}: {r['status']}" for r in others]
         fig.text(0.01, 0.01, "not plotted: " + "; ".join(lines), fontsize=6, wrap=True)
         fig.subplots_adjust(bottom=0.2)
     fig.tight_layout(rect=(0, 0.06 if others else 0, 1, 1))
