@@ -90,3 +90,37 @@ def test_cli_compare_prints_the_table_and_writes_the_plot(tmp_path):
     assert "ibm.forcing_iterations" in lines[0]
     assert lines[1].startswith("a ") and lines[2].startswith("b ")
     assert (tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_curve_is_compared_only_while_the_sphere_is_a_diameter_above_the_floor(tmp_path):
+    from workflow import metrics
+
+    scene = load_scene("tencate-e4")
+    assert scene.reference.curve_min_gap == 1.0
+    t_ref, u_ref = load_curve(scene.reference.curve)
+    times = np.union1d(np.linspace(0.0, t_ref[-1], 400), t_ref)
+    # centre falling linearly from 0.1275 m to one radius above the floor (z = 0.0075)
+    # at the last time: the gap 0.12 (1 - t / t_end) drops below D = 0.015 m at
+    # t = t_end (1 - 0.015 / 0.12) = 0.875 t_end
+    z = 0.1275 - 0.12 * times / times[-1]
+    history = {
+        "time": times, "radius": np.array([0.0075]),
+        "position": np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1)[:, None, :],
+        "velocity": np.stack([np.zeros_like(z), np.zeros_like(z), np.interp(times, t_ref, u_ref)],
+                             axis=1)[:, None, :],
+    }
+    until = metrics.time_of_gap(history, scene, 1.0)
+    first_close = times[np.argmax(0.12 * (1 - times / times[-1]) < 0.015)]
+    assert until == first_close and until == pytest.approx(0.875 * times[-1], abs=0.01)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    with ParticleHistory(run_dir / "particles.h5", scene) as out:
+        for step, (t, zi, ui) in enumerate(zip(times, z, history["velocity"][:, 0, 2]), 1):
+            states = ParticleStates(id=[0], flags=[0], radius=[0.0075], position=[[0.0, 0.0, zi]],
+                                    velocity=[[0.0, 0.0, ui]], angular_velocity=np.zeros((1, 3)))
+            out.append(step, t, states, HydroForces(id=[0], force=np.zeros((1, 3)),
+                                                    torque=np.zeros((1, 3)), slip_rms=[0.0]))
+    curve = metrics.results_for(scene, run_dir)["curve"]
+    assert curve["until_time"] == pytest.approx(until)
+    assert curve["points"] == int((t_ref <= until).sum()) < len(t_ref)
+    assert curve["l2_relative_error"] == pytest.approx(0.0, abs=1e-12)

@@ -13,7 +13,11 @@ With several particles the value is their mean.
 The peak settling speed is max_t |u_z| of the (first) particle; against a
 measured curve u_z(t) the run's curve is also given an L2 error,
 sqrt(sum (u_run(t_i) - u_i)^2 / sum u_i^2) over the measured times t_i
-inside the run (u_run interpolated linearly).
+inside the run (u_run interpolated linearly). With the reference's
+``curve_min_gap`` (in diameters) only the measured times before the run's
+sphere first comes closer than that to the floor (the wall gravity points at)
+are compared: the approach to the floor is governed by lubrication, which the
+method does not resolve at these meshes (REFERENCE.md section 2).
 
 The torque of a prescribed rotation is -T̄ · ω̂, the time-averaged
 hydrodynamic torque (last 10 % of the steps) against the rotation axis ω̂
@@ -41,6 +45,7 @@ __all__ = [
     "peak_settling_speed",
     "results_for",
     "resisting_torque",
+    "time_of_gap",
     "result_columns",
 ]
 
@@ -66,6 +71,7 @@ def _read_history(source: Path | str | History) -> History:
             "time": history["time"][:],
             "radius": history["particles/radius"][:],
             "velocity": history["particles/velocity"][:],
+            "position": history["particles/position"][:],
             "hydro_force": history["particles/hydro_force"][:],
             "angular_velocity": history["particles/angular_velocity"][:],
             "hydro_torque": history["particles/hydro_torque"][:],
@@ -107,6 +113,26 @@ def resisting_torque(source: Path | str | History) -> float:
         raise ValueError("resisting_torque: the first particle does not rotate")
     torque = np.asarray(history["hydro_torque"])[window, 0].mean(axis=0)
     return float(-torque @ omega / rate)
+
+
+def time_of_gap(source: Path | str | History, scene: object, diameters: float) -> float:
+    """The first recorded time at which the first particle's gap to the floor is below
+    ``diameters`` of its diameter (the run's last time if never); the floor is the domain
+    face that gravity points at (gravity along one axis)."""
+    history = _read_history(source)
+    g = np.asarray(scene.gravity, dtype=float)
+    axis = int(np.argmax(np.abs(g)))
+    if not g[axis] or np.count_nonzero(g) != 1:
+        raise ValueError("curve_min_gap: gravity must point along one axis")
+    radius = float(np.asarray(history["radius"])[0])
+    centre = np.asarray(history["position"])[:, 0, axis]
+    if g[axis] < 0:
+        gap = centre - scene.domain.min[axis] - radius
+    else:
+        gap = scene.domain.max[axis] - centre - radius
+    close = np.flatnonzero(gap < diameters * 2 * radius)
+    time = np.asarray(history["time"])
+    return float(time[close[0]] if close.size else time[-1])
 
 
 def curve_l2_error(
@@ -158,9 +184,17 @@ def results_for(scene: object, run_dir: Path) -> dict:
             from workflow.reference_data import load_curve
 
             t_ref, uz_ref = load_curve(curve)
+            time = np.asarray(history["time"])
             uz = np.asarray(history["velocity"])[:, 0, 2]
-            error, points = curve_l2_error(np.asarray(history["time"]), uz, t_ref, uz_ref)
-            results["curve"] = {"file": curve, "l2_relative_error": error, "points": points}
+            min_gap = _get(reference, "curve_min_gap")
+            until = float(time[-1])
+            if min_gap is not None:
+                until = time_of_gap(history, scene, float(min_gap))
+                keep = t_ref <= until
+                t_ref, uz_ref = t_ref[keep], uz_ref[keep]
+            error, points = curve_l2_error(time, uz, t_ref, uz_ref)
+            results["curve"] = {"file": curve, "l2_relative_error": error, "points": points,
+                                "until_time": until, "min_gap_diameters": min_gap}
     results["value"] = value
     results["relative_error"] = (value - expected) / expected
     metric = _get(reference, "metric") or "relative_error"

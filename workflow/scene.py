@@ -439,6 +439,11 @@ class Reference(_Model):
         None,
         description="null or a file in workflow/reference_data: columns t [s], u_z [m/s]",
     )
+    curve_min_gap: Number | None = Field(
+        None, ge=0,
+        description="null (the whole curve) or a gap >= 0, in diameters: compare u_z(t) only "
+                    "before the sphere first comes that close to the floor",
+    )
     metric: Literal["relative_error", "curve_l2_error"] = Field(
         "relative_error",
         description="relative_error (of the quantity) or curve_l2_error (of u_z(t), needs a curve)",

@@ -10,6 +10,8 @@ A sweep directory holds
 A combination whose run directory holds a final summary (``completed`` or
 ``unstable``) for the same overrides is not run again, so an interrupted
 sweep resumes where it stopped; a ``failed`` or interrupted run is repeated.
+A kept run's results are recomputed from its ``particles.h5`` with the
+current metrics (workflow.metrics), so that every row is judged alike.
 Every combination is validated before the first run is launched.
 """
 
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import SceneError
-from .metrics import result_columns
+from .metrics import result_columns, results_for
 from .scene import Scene, load_scene
 
 __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS"]
@@ -231,6 +233,12 @@ class Sweep:
             return None
         if overrides != self._overrides(point) or summary.get("status") not in FINAL_STATUSES:
             return None
+        scene = self.scenes.get(point.label)
+        if summary.get("status") == "completed" and scene is not None and scene.reference is not None:
+            try:  # a kept run is judged by today's metrics, like a new one
+                summary["results"] = results_for(scene, run_dir)
+            except (ValueError, KeyError, OSError):
+                pass
         return summary
 
     def _row(self, point: Point, summary: dict) -> dict:

@@ -42,6 +42,11 @@ reference:
   value: 0.035986
   source: ten Cate, Nieuwstad, Derksen & Van den Akker (2002), Phys. Fluids 14, 4012
   curve: tenCate2002_velocity_Re1.5_digitized.csv
-  # The whole u_z(t) against the measured curve ranks runs (sweeps, compare);
-  # the peak speed and its relative error are reported beside it.
+  # u_z(t) against the measured curve ranks runs (sweeps, compare); the peak
+  # speed and its relative error are reported beside it. Compared while the
+  # sphere is more than one diameter above the floor: the approach to the
+  # floor is lubrication-dominated (not resolved here), and the digitised
+  # curve integrates to ~125 mm of travel where the gap is 120 mm, so its
+  # landing cannot be matched by a sphere released 120 mm up.
+  curve_min_gap: 1.0
   metric: curve_l2_error
