@@ -28,10 +28,21 @@ E4_6 = ["mesh.cells_per_diameter=6"]
 
 # Density ratios of the stability map, in ten Cate's E4 fluid (960 kg/m3), the
 # sphere released mid-column (rising ones have room to rise, settling ones to
-# settle) and followed for 0.4 s (80 steps), at 6 cells per diameter.
+# settle), at 6 cells per diameter, with two fluid steps: 5 ms (E4's own; 80
+# steps, 0.4 s) and 2 ms (75 steps, 0.15 s: the Courant number stays below 0.5
+# for the heaviest, which reaches about 0.6 m/s).
 FLUID_DENSITY = 960.0
 DENSITY_RATIOS = (2.65, 1.5, 1.16, 1.05, 0.5)
-STABILITY = ["mesh.cells_per_diameter=6", "run.end_time=0.4", "particle.position=[0,0,0.07]"]
+STABILITY = {
+    "stability-dt5ms": ["mesh.cells_per_diameter=6", "run.end_time=0.4", "particle.position=[0,0,0.07]"],
+    "stability-dt2ms": ["mesh.cells_per_diameter=6", "run.end_time=0.15", "run.time_step=0.002",
+                        "particle.position=[0,0,0.08]"],
+}
+STABILITY_PARAMS = {
+    "particle.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
+    "ibm.internal_fluid": ["eulerian", "rigid"],
+    "ibm.forcing_iterations": [1, 3],
+}
 
 FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
     # name: (scene, {key: values}, fixed settings)
@@ -65,15 +76,7 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
         {"mesh.cells_per_diameter": [8, 12, 16], "ibm.internal_fluid": ["eulerian", "rigid"]},
         ["fluid.kinematic_viscosity=1e-6", "domain.min=[-0.02,-0.02,-0.02]", "domain.max=[0.02,0.02,0.02]"],
     ),
-    "stability": (
-        "tencate-e4",
-        {
-            "particle.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
-            "ibm.internal_fluid": ["eulerian", "rigid"],
-            "ibm.forcing_iterations": [1, 3],
-        },
-        STABILITY,
-    ),
+    **{name: ("tencate-e4", STABILITY_PARAMS, fixed) for name, fixed in STABILITY.items()},
 }
 
 
@@ -85,7 +88,7 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
 
     fig, ax = plt.subplots(figsize=(7.5, 5))
     for name, rows in results.items():
-        if not name.endswith(prefix) or name == "stability" or name.startswith("correctors"):
+        if not name.endswith(prefix) or name.startswith(("stability", "correctors")):
             continue
         key = FAMILIES[name][1]
         param = next(iter(key))
@@ -107,42 +110,49 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
     plt.close(fig)
 
 
-def _stability_map(rows: list[dict]) -> None:
+def _stability_map(results: dict[str, list[dict]]) -> None:
+    """stability_map.csv and .png: status by density ratio and variant, one panel per fluid step."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     table = []
-    for r in rows:
-        table.append({
-            "density_ratio": round(r["particle.density"] / FLUID_DENSITY, 3),
-            "forcing_iterations": r["ibm.forcing_iterations"],
-            "internal_fluid": r["ibm.internal_fluid"],
-            "status": r["status"],
-            "steps": r["steps"],
-            "peak_speed": r["value"],
-            "reason": r["reason"],
-        })
+    for name in STABILITY:
+        for r in results.get(name, []):
+            table.append({
+                "sweep": name,
+                "density_ratio": round(r["particle.density"] / FLUID_DENSITY, 3),
+                "internal_fluid": r["ibm.internal_fluid"],
+                "forcing_iterations": r["ibm.forcing_iterations"],
+                "status": r["status"],
+                "steps": r["steps"],
+                "peak_speed": r["value"],
+                "reason": r["reason"],
+            })
+    if not table:
+        return
     write_csv(RESULTS / "stability_map.csv", table)
     variants = sorted({(t["internal_fluid"], t["forcing_iterations"]) for t in table})
     colour = {"completed": "tab:green", "unstable": "tab:red", "failed": "tab:grey"}
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    for j, variant in enumerate(variants):
-        for i, ratio in enumerate(DENSITY_RATIOS):
-            cell = next((t for t in table if (t["internal_fluid"], t["forcing_iterations"]) == variant
-                         and t["density_ratio"] == round(ratio, 3)), None)
-            if cell is None:
-                continue
-            ax.scatter(i, j, s=500, color=colour.get(cell["status"], "k"), marker="s")
-            ax.annotate(cell["status"][0].upper(), (i, j), ha="center", va="center", color="white")
-    ax.set_xticks(range(len(DENSITY_RATIOS)), [str(r) for r in DENSITY_RATIOS])
-    ax.set_yticks(range(len(variants)),
-                  [f"{k} interior, {n} iteration{'s' if n > 1 else ''}" for k, n in variants])
-    ax.set_xlabel("density ratio rho_p / rho_f")
-    ax.set_title("Stability map: C completed, U unstable (6 cells/D, 80 steps)")
-    ax.set_xlim(-0.6, len(DENSITY_RATIOS) - 0.4)
-    ax.set_ylim(-0.6, len(variants) - 0.4)
+    panels = [name for name in STABILITY if any(t["sweep"] == name for t in table)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], panels):
+        for j, variant in enumerate(variants):
+            for i, ratio in enumerate(DENSITY_RATIOS):
+                cell = next((t for t in table if t["sweep"] == name and t["density_ratio"] == round(ratio, 3)
+                             and (t["internal_fluid"], t["forcing_iterations"]) == variant), None)
+                if cell is None:
+                    continue
+                ax.scatter(i, j, s=500, color=colour.get(cell["status"], "k"), marker="s")
+                ax.annotate(cell["status"][0].upper(), (i, j), ha="center", va="center", color="white")
+        ax.set_xticks(range(len(DENSITY_RATIOS)), [str(r) for r in DENSITY_RATIOS])
+        ax.set_yticks(range(len(variants)),
+                      [f"{k} interior, {n} iteration{'s' if n > 1 else ''}" for k, n in variants])
+        ax.set_xlabel("density ratio rho_p / rho_f")
+        ax.set_title(f"{name}: C completed, U unstable, F failed", fontsize=9)
+        ax.set_xlim(-0.6, len(DENSITY_RATIOS) - 0.4)
+        ax.set_ylim(-0.6, len(variants) - 0.4)
     fig.tight_layout()
     fig.savefig(FIGURES / "stability_map.png", dpi=120)
     plt.close(fig)
@@ -182,8 +192,7 @@ def main() -> int:
     _plot_families(results, "-e1", "accuracy_e1.png", "ten Cate E1: every choice", "u(t) L2 error, %")
     _plot_families(results, "-re100", "accuracy_re100.png", "Fixed sphere, Re 100: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
-    if "stability" in results:
-        _stability_map(results["stability"])
+    _stability_map(results)
     if "added-mass" in results:
         _added_mass(results["added-mass"])
     return 0
