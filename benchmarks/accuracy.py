@@ -104,7 +104,8 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(FIGURES / path_name, dpi=120)
     plt.close(fig)
