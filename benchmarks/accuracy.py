@@ -80,6 +80,19 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
 }
 
 
+# Resolution sweeps run by benchmarks/tencate_settling.py and drag_convergence.py
+RESOLUTION_SWEEPS = {"-e4": "tencate-e4", "-e1": "tencate-e1", "-re100": "drag-re100"}
+
+
+def _read_rows(path) -> list[dict]:
+    import csv
+
+    from _sweeps import _number
+
+    with open(path) as f:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, title: str, ylabel: str) -> None:
     import matplotlib
 
@@ -87,11 +100,15 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 5))
-    for name, rows in results.items():
+    families = {name: (rows, next(iter(FAMILIES[name][1]))) for name, rows in results.items()}
+    # the resolution sweeps of the other benchmarks, from their tables
+    resolution = RESOLUTION_SWEEPS.get(prefix)
+    if resolution and (RESULTS / "sweeps" / f"{resolution}.csv").is_file():
+        families[f"resolution{prefix}"] = (_read_rows(RESULTS / "sweeps" / f"{resolution}.csv"),
+                                          "mesh.cells_per_diameter")
+    for name, (rows, param) in families.items():
         if not name.endswith(prefix) or name.startswith(("stability", "correctors")):
             continue
-        key = FAMILIES[name][1]
-        param = next(iter(key))
         done = [r for r in rows if r["status"] == "completed" and r.get("error")]
         if not done:
             continue
