@@ -124,3 +124,11 @@ def test_curve_is_compared_only_while_the_sphere_is_a_diameter_above_the_floor(t
     assert curve["until_time"] == pytest.approx(until)
     assert curve["points"] == int((t_ref <= until).sum()) < len(t_ref)
     assert curve["l2_relative_error"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_sweeps_run_is_named_by_its_sweep_and_label(tmp_path):
+    sweep = tmp_path / "forcing-e4"
+    run = write_run(sweep / "runs" / "3", "tencate-e4", ["ibm.forcing_iterations=3"], 1.0)
+    (sweep / "sweep.json").write_text("{}")
+    plain = write_run(tmp_path / "mine", "tencate-e4", [], 1.0)
+    assert [r.name for r in compare.load_runs([run, plain])] == ["forcing-e4/3", "mine"]

@@ -43,6 +43,9 @@ class RunRecord:
 
     @property
     def name(self) -> str:
+        """The directory's name; a sweep's run (SWEEP/runs/LABEL) as SWEEP/LABEL."""
+        if self.run_dir.parent.name == "runs" and (self.run_dir.parent.parent / "sweep.json").is_file():
+            return f"{self.run_dir.parent.parent.name}/{self.run_dir.name}"
         return self.run_dir.name
 
 
