@@ -53,10 +53,27 @@ def sweep(name: str, scene: str, params: Mapping[str, Iterable[object]], fixed: 
     if (out / "error_vs_cost.png").is_file():
         (FIGURES / "sweeps").mkdir(parents=True, exist_ok=True)
         shutil.copy(out / "error_vs_cost.png", FIGURES / "sweeps" / f"{name}.png")
-    with (out / "sweep.csv").open() as f:
-        rows = [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    rows = read_rows(out / "sweep.csv")
     print(f"sweep {name}: exit {code}, {len(rows)} rows", flush=True)
     return rows
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a sweep.csv, numbers parsed."""
+    with Path(path).open() as f:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def base_columns(row: Mapping[str, object]) -> dict:
+    """The columns every benchmark table keeps from a sweep row: resolution, size, status, cost."""
+    return {
+        "cells_per_diameter": row["mesh.cells_per_diameter"],
+        "cells": row["cells"],
+        "steps": row["steps"],
+        "status": row["status"],
+        "wall_s": row["wall_s"],
+        "cpu_s": row["cpu_s"],
+    }
 
 
 def sweeps(jobs: Sequence[tuple], workers: int = 2) -> dict[str, list[dict]]:

@@ -21,7 +21,7 @@ import sys
 
 import h5py
 
-from _sweeps import FIGURES, RESULTS, ROOT, run_dir, sweeps, write_csv
+from _sweeps import FIGURES, RESULTS, read_rows, run_dir, sweeps, write_csv
 
 RE20 = ["mesh.cells_per_diameter=8", "run.end_time=1.0"]
 E4_6 = ["mesh.cells_per_diameter=6"]
@@ -84,15 +84,6 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
 RESOLUTION_SWEEPS = {"-e4": "tencate-e4", "-e1": "tencate-e1", "-re100": "drag-re100"}
 
 
-def _read_rows(path) -> list[dict]:
-    import csv
-
-    from _sweeps import _number
-
-    with open(path) as f:
-        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
-
-
 def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, title: str, ylabel: str) -> None:
     import matplotlib
 
@@ -104,7 +95,7 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
     # the resolution sweeps of the other benchmarks, from their tables
     resolution = RESOLUTION_SWEEPS.get(prefix)
     if resolution and (RESULTS / "sweeps" / f"{resolution}.csv").is_file():
-        families[f"resolution{prefix}"] = (_read_rows(RESULTS / "sweeps" / f"{resolution}.csv"),
+        families[f"resolution{prefix}"] = (read_rows(RESULTS / "sweeps" / f"{resolution}.csv"),
                                           "mesh.cells_per_diameter")
     for name, (rows, param) in families.items():
         if not name.endswith(prefix) or name.startswith(("stability", "correctors")):

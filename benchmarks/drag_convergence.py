@@ -24,7 +24,7 @@ import sys
 
 import yaml
 
-from _sweeps import FIGURES, RESULTS, ROOT, sweeps, write_csv
+from _sweeps import FIGURES, RESULTS, ROOT, base_columns, sweeps, write_csv
 
 # Simulated time per scene: 10 D/U at Re 20, 20 D/U at Re 100 (the drag is
 # steady to well under 1 % by then; the metric averages the last 10 %).
@@ -40,15 +40,10 @@ def _scene_domain(scene: str) -> tuple[list[float], list[float]]:
 def _row(scene: str, row: dict) -> dict:
     return {
         "scene": scene,
-        "cells_per_diameter": row["mesh.cells_per_diameter"],
-        "cells": row["cells"],
-        "steps": row["steps"],
-        "status": row["status"],
+        **base_columns(row),
         "cd": row["value"],
         "cd_reference": row["reference"],
         "relative_error": row["relative_error"],
-        "wall_s": row["wall_s"],
-        "cpu_s": row["cpu_s"],
     }
 
 

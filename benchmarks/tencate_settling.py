@@ -15,13 +15,12 @@ The sweeps resume: completed runs are not repeated.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 
 import h5py
 
-from _sweeps import FIGURES, RESULTS, ROOT, run_dir, sweeps
+from _sweeps import FIGURES, RESULTS, ROOT, base_columns, run_dir, sweeps, write_csv
 
 sys.path.insert(0, str(ROOT))
 
@@ -30,16 +29,11 @@ def _row(case: str, row: dict) -> dict:
     scene = f"tencate-{case}"
     return {
         "scene": scene,
-        "cells_per_diameter": row["mesh.cells_per_diameter"],
-        "cells": row["cells"],
-        "steps": row["steps"],
-        "status": row["status"],
+        **base_columns(row),
         "peak_speed": row["value"],
         "peak_speed_reference": row["reference"],
         "peak_relative_error": row["relative_error"],
         "curve_l2_error": row["curve_l2_error"],
-        "wall_s": row["wall_s"],
-        "cpu_s": row["cpu_s"],
         "run_dir": str(run_dir(scene, row).relative_to(ROOT)),
     }
 
@@ -88,11 +82,7 @@ def main() -> int:
     results = sweeps(jobs, args.jobs)
     rows = [_row(case, r) for case in args.cases for r in results[f"tencate-{case}"]]
     rows.sort(key=lambda r: (r["scene"], r["cells_per_diameter"]))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with (RESULTS / "tencate_settling.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(RESULTS / "tencate_settling.csv", rows)
     _plot(rows)
     print(json.dumps(rows, indent=1))
     return 0 if all(r["status"] == "completed" for r in rows) else 1

@@ -357,9 +357,9 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
     final = driven.advance(derived.steps)
     # Reference: the restitution asked for, 0.9; YADE's Mindlin damping is set from it
     # (REFERENCE.md section 8: without attraction clipping the realised e equals the
-    # input). Tolerance 3 %: the force is cut when it turns attractive, which returns
-    # slightly more than e (Schwager & Poeschel 2008).
-    assert final.velocity[0, 2] == pytest.approx(0.1 * 0.9, rel=0.03)
+    # input). Tolerance 1 %, the error of ~20 DEM steps per contact and of cutting the
+    # force when it turns attractive (Schwager & Poeschel 2008). Measured: 0.9013.
+    assert final.velocity[0, 2] == pytest.approx(0.1 * 0.9, rel=0.01)
     scene, derived = scene_and_derived(*HERTZ, "run.end_time=0.1")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived, label="rest")
     final = driven.advance(derived.steps)

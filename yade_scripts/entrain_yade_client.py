@@ -141,7 +141,7 @@ class DemScene:
             O.periodic = True
             O.cell.setBox(*spec["periodic_cell"]["size"])
 
-        hertz = material.get("model", "linear") == "hertz"
+        hertz = material["model"] == "hertz"
 
         def contact_material(density: float):
             if hertz:  # Hertz-Mindlin: the grains' elastic moduli; damping from the restitution
