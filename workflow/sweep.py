@@ -36,10 +36,7 @@ __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "
 FINAL_STATUSES = ("completed", "unstable")
 """Statuses a resumed sweep keeps; any other run is repeated."""
 
-COLUMNS = (
-    "status", "quantity", "value", "reference", "relative_error", "curve_l2_error", "metric", "error",
-    "steps", "cells", "wall_s", "cpu_s", "reason",
-)
+COLUMNS = (*result_columns({}), "reason")
 """The columns of ``sweep.csv`` after ``run`` and the parameter columns."""
 
 
