@@ -127,6 +127,12 @@ class ParticleParticipant(ABC):
     """
 
     name: str = "particles"
+    staggered: bool = True
+    """True when ``advance(n, ...)`` returns the states at t(n), which the fluid
+    then imposes in step n + 1 (explicit, staggered coupling: a DEM code); False
+    when the states imposed in step n are already those at t(n) (prescribed
+    motion). Either way the coupler records the state at t(n) in row n of
+    ``particles.h5``."""
 
     def __init__(self) -> None:
         self.wall_s = 0.0

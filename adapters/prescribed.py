@@ -54,6 +54,7 @@ class PrescribedMotion(ParticleParticipant):
     """
 
     name = "prescribed"
+    staggered = False  # step n imposes the exact motion at t(n)
 
     def __init__(self, scene: object, time_step: float | None = None) -> None:
         super().__init__()

@@ -460,16 +460,16 @@ def test_coupled_with_a_linear_drag_fluid_follows_the_staggered_recursion(tmp_pa
     with h5py.File(tmp_path / "run" / "particles.h5") as history:
         velocity = history["particles/velocity"][:, 0, 2]
         force = history["particles/hydro_force"][:, 0, 2]
-    # Row n holds STATES(n) = YADE's state at t(n-1), and the fake fluid's
-    # FORCES(n) = -c v(t(n-1)); YADE holds it over the step:
-    # v(n) = v(n-1) (1 - c dt / m) + g (1 - rho_f / rho_p) dt, exactly.
+    # Row n holds YADE's state at t(n) and the fake fluid's FORCES(n) =
+    # -c v(t(n-1)), answering STATES(n); YADE holds it over the step:
+    # v(n) = v(n-1) (1 - c dt / m) + g (1 - rho_f / rho_p) dt, exactly, v(0) = 0.
     c, dt = 0.5, derived.time_step
     mass = 2650.0 * 4.0 / 3.0 * math.pi * 0.005**3
     expected = [0.0]
-    for _ in range(derived.steps - 1):
+    for _ in range(derived.steps):
         expected.append(expected[-1] * (1 - c * dt / mass) - 9.81 * (1 - 1000.0 / 2650.0) * dt)
-    np.testing.assert_allclose(velocity, expected, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(force, -c * velocity, rtol=1e-15)
+    np.testing.assert_allclose(velocity, expected[1:], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(force, -c * np.concatenate([[0.0], velocity[:-1]]), rtol=1e-15)
     log = (tmp_path / "run" / "logs" / "yade.log").read_text()
     assert "STOP after step 10" in log
 
@@ -504,7 +504,7 @@ def settling_run(tmp_path_factory):
     summary = run_scene(scene, run_dir, progress=False, derived=derived)
     assert summary["status"] == "completed", summary["reason"]
     with h5py.File(run_dir / "particles.h5") as history:
-        # row n: STATES(n), YADE's state at t(n-1), and FORCES(n)
+        # row n: YADE's state at t(n), and FORCES(n) answering its state at t(n-1)
         velocity = history["particles/velocity"][:, 0, :]
         force = history["particles/hydro_force"][:, 0, :]
     return derived, velocity, force
@@ -518,11 +518,11 @@ def test_coupled_sphere_starts_to_settle_against_the_fluid(settling_run):
     # FORCES(1) is zero (no hydrostatic part; tolerance round-off against the
     # weight, 1e-2 N) and YADE's first step is the buoyant free fall.
     assert np.abs(force[0]).max() < 1e-12
-    assert velocity[1, 2] == pytest.approx(-9.81 * (1 - 1000.0 / 2000.0) * dt, rel=1e-9)
+    assert velocity[0, 2] == pytest.approx(-9.81 * (1 - 1000.0 / 2000.0) * dt, rel=1e-9)
     # From step 2 on the fluid resists: an upward force, and a downward
     # acceleration below the buoyant free fall g (1 - rho_f / rho_p) = 4.905 m/s2.
     assert (force[1:, 2] > 0).all(), force[:, 2]
-    acceleration = -np.diff(velocity[:, 2]) / dt
+    acceleration = -np.diff(velocity[:, 2], prepend=0.0) / dt  # released from rest
     assert ((acceleration[1:] > 0) & (acceleration[1:] < 4.905)).all(), acceleration
     # It falls straight: no lateral motion beyond 1e-3 of the vertical speed.
     assert np.abs(velocity[:, :2]).max() <= 1e-3 * np.abs(velocity[:, 2]).max()
@@ -558,8 +558,9 @@ def test_coupled_initial_acceleration_is_the_added_mass_one(released_at_study_re
     dt = derived.time_step
     # Reference: a sphere released from rest, a(0) = (rho_p - rho_f) g / (rho_p + C rho_f)
     # with the added-mass coefficient C = 0.5 (0.52 in a box 4 D wide, Lamb);
-    # within 10 %. Measured from t(3) to t(9): the first step is the buoyant free
-    # fall (the fluid has not yet seen the sphere move) and the next settles.
+    # within 10 %. Measured from t(4) to t(10) (rows 3 and 9): the first step is
+    # the buoyant free fall (the fluid has not yet seen the sphere move) and the
+    # next ones settle.
     reference = (2000.0 - 1000.0) * 9.81 / (2000.0 + 0.5 * 1000.0)
     acceleration = -(velocity[-1, 2] - velocity[3, 2]) / ((len(velocity) - 4) * dt)
     assert acceleration == pytest.approx(reference, rel=0.10), (acceleration, reference)

@@ -5,8 +5,8 @@
     per fluid step n = 1 … N, t(n) = n dt:
       exchange  send STATES(n) (FINAL on step N), receive FORCES(n)
       advance   the particle participant to t(n) under FORCES(n)
-      output    append step n to particles.h5 (flushed); a .vtp every
-                run.output_every steps and at step N
+      output    append step n to particles.h5 (flushed): the particles at t(n)
+                and FORCES(n); a .vtp every run.output_every steps and at step N
     finish    wait for the fluid to exit; close the outputs; summary.json
 
 On any error (a participant exits or hangs past ``coupling.timeout``, a
@@ -129,10 +129,11 @@ def run_scene(
                 with clock.phase("dem"):
                     next_states = particles.advance(step, t, dt, forces)
                 check_states(step, next_states, scene, h, dt)
-                # ---- output ----------------------------------------------------------
-                history.append(step, t, states, forces)
+                # ---- output: the state at t(n) and the load of step n -------------------
+                at_t = next_states if particles.staggered else states
+                history.append(step, t, at_t, forces)
                 if step % scene.run.output_every == 0 or step == steps:
-                    series.write(step, t, states, forces)
+                    series.write(step, t, at_t, forces)
                 summary.update(steps=step, sim_time=t)
                 states = next_states
                 bar.update(step, t)

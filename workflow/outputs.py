@@ -3,8 +3,8 @@
 ``docs/outputs.md`` describes the run directory and every dataset. In short:
 
 - ``ParticleHistory`` appends one record per fluid step to ``particles.h5``
-  (time, step, and per particle the states imposed during the step and the
-  hydrodynamic load of that step) and flushes it, so the file stays readable up
+  (time t(n), step n, and per particle its state at t(n) and the
+  hydrodynamic load of step n) and flushes it, so the file stays readable up
   to the last completed step if the run fails. The file carries its units,
   the resolved scene and the software versions as attributes.
 - ``ParticleSeries`` writes ``particles/particles_<step>.vtp`` (points with
@@ -107,8 +107,8 @@ class ParticleHistory:
         root.attrs["units"] = json.dumps(UNITS)
         root.attrs["software"] = json.dumps(software_versions())
         root.attrs["description"] = (
-            "entrain particle history: per fluid step, the particle states imposed "
-            "during the step and the hydrodynamic load of that step"
+            "entrain particle history: per fluid step n, the particle states at its "
+            "end time t(n) and the hydrodynamic load of step n"
         )
         rows = max(1, _CHUNK_BYTES // max(1, self.count * 24))
         self._create("time", (0,), (None,), np.float64, (rows,))
