@@ -1,6 +1,6 @@
 """Accuracy against cost for every numerical choice, and where the method fails.
 
-    .venv/bin/python benchmarks/accuracy.py [--jobs 2] [--only NAME ...]
+    .venv/bin/python benchmarks/accuracy.py [--jobs 2] [--only NAME ...] [--from-tables]
 
 Each family is one ``entrain sweep`` (benchmarks/_sweeps.py: resumable; its
 table in benchmarks/results/sweeps/NAME.csv, its chart in
@@ -192,9 +192,16 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
     parser.add_argument("--only", nargs="+", choices=sorted(FAMILIES), help="run only these families")
+    parser.add_argument("--from-tables", action="store_true",
+                        help="run nothing: redraw the charts from benchmarks/results/sweeps/*.csv "
+                             "(the added-mass table needs its run directories and is kept)")
     args = parser.parse_args()
     names = args.only or list(FAMILIES)
-    results = sweeps([(name, *FAMILIES[name]) for name in names], args.jobs)
+    if args.from_tables:
+        results = {name: read_rows(RESULTS / "sweeps" / f"{name}.csv") for name in names
+                   if (RESULTS / "sweeps" / f"{name}.csv").is_file()}
+    else:
+        results = sweeps([(name, *FAMILIES[name]) for name in names], args.jobs)
     _plot_families(results, "-re20", "accuracy_re20.png", "Fixed sphere, Re 20: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
     _plot_families(results, "-e4", "accuracy_e4.png", "ten Cate E4: every choice", "u(t) L2 error, %")
@@ -202,7 +209,7 @@ def main() -> int:
     _plot_families(results, "-re100", "accuracy_re100.png", "Fixed sphere, Re 100: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
     _stability_map(results)
-    if "added-mass" in results:
+    if "added-mass" in results and not args.from_tables:
         _added_mass(results["added-mass"])
     return 0
 
