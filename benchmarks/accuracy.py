@@ -168,7 +168,7 @@ def _stability_map(results: dict[str, list[dict]]) -> None:
 
 
 def _added_mass(rows: list[dict]) -> None:
-    """Acceleration from t(3) to t(9) against (rho_p - rho_f) g / (rho_p + C rho_f): effective C."""
+    """Acceleration from row 3 (t(4)) to the last, t(10), against (rho_p - rho_f) g / (rho_p + C rho_f): effective C."""
     table = []
     for r in rows:
         if r["status"] != "completed":
