@@ -168,7 +168,11 @@ def _stability_map(results: dict[str, list[dict]]) -> None:
 
 
 def _added_mass(rows: list[dict]) -> None:
-    """Acceleration from row 3 (t(4)) to the last, t(10), against (rho_p - rho_f) g / (rho_p + C rho_f): effective C."""
+    """Effective added-mass coefficient C.
+
+    From the acceleration between row 3 (t(4)) and the last row (t(10)),
+    against (rho_p - rho_f) g / (rho_p + C rho_f).
+    """
     table = []
     for r in rows:
         if r["status"] != "completed":
