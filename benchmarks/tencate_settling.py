@@ -1,6 +1,6 @@
 """ten Cate et al. (2002) settling sphere, E1 and E4, coupled pimpleFoam + YADE.
 
-    .venv/bin/python benchmarks/tencate_settling.py [--cases e1 e4] [--cpd 6 8 12] [--jobs 2]
+    .venv/bin/python benchmarks/tencate_settling.py [--cases e1 e4] [--cpd 6 8 12 16] [--jobs 2]
 
 Sweeps ``tencate-e1`` / ``tencate-e4`` over cells per diameter through
 ``entrain sweep`` (serial pimpleFoam, ``--jobs`` sweeps at a time; see
@@ -72,7 +72,7 @@ def _plot(rows: list[dict]) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", nargs="+", default=["e1", "e4"])
-    parser.add_argument("--cpd", type=int, nargs="+", default=[6, 8, 12])
+    parser.add_argument("--cpd", type=int, nargs="+", default=[6, 8, 12, 16])
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     jobs = [
