@@ -534,7 +534,7 @@ def released_at_study_resolution(tmp_path_factory):
 
     At 8 cells per diameter the diffuse interface moves a shell of fluid
     outside the sphere rigidly with it, which adds inertia: measured effective
-    added-mass coefficients 1.08, 0.82, 0.70 at 8, 12, 16 cells per diameter
+    added-mass coefficients 0.98, 0.75, 0.66 at 8, 12, 16 cells per diameter
     (docs/validation.md). The low viscosity keeps the history (Basset) force
     small over the 5 ms: 18 sqrt(nu t / pi) / R = 0.14 of the added-mass force.
     """
