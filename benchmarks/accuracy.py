@@ -11,7 +11,10 @@ docs/figures/sweeps/NAME.png). Then it draws
     docs/figures/accuracy_e1.png, accuracy_re100.png   the same for E1 and the fixed sphere at Re 100
     docs/figures/stability_map.png      settling / rising sphere: status by density ratio and variant
 
-and writes benchmarks/results/stability_map.csv. docs/accuracy.md quotes them.
+and writes benchmarks/results/stability_map.csv (and added_mass.csv when
+that family ran). The charts always show every family: those not run now
+(``--only``, ``--from-tables``) come from their committed tables.
+docs/accuracy.md quotes them.
 """
 
 from __future__ import annotations
@@ -197,15 +200,14 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
     parser.add_argument("--only", nargs="+", choices=sorted(FAMILIES), help="run only these families")
     parser.add_argument("--from-tables", action="store_true",
-                        help="run nothing: redraw the charts from benchmarks/results/sweeps/*.csv "
-                             "(the added-mass table needs its run directories and is kept)")
+                        help="run nothing: redraw the charts from benchmarks/results/sweeps/*.csv")
     args = parser.parse_args()
-    names = args.only or list(FAMILIES)
-    if args.from_tables:
-        results = {name: read_rows(RESULTS / "sweeps" / f"{name}.csv") for name in names
-                   if (RESULTS / "sweeps" / f"{name}.csv").is_file()}
-    else:
-        results = sweeps([(name, *FAMILIES[name]) for name in names], args.jobs)
+    ran = {} if args.from_tables else sweeps(
+        [(name, *FAMILIES[name]) for name in args.only or FAMILIES], args.jobs)
+    # the charts show every family: those not run now from their committed tables
+    tables = {name: RESULTS / "sweeps" / f"{name}.csv" for name in FAMILIES}
+    results = {name: ran[name] if name in ran else read_rows(table)
+               for name, table in tables.items() if name in ran or table.is_file()}
     _plot_families(results, "-re20", "accuracy_re20.png", "Fixed sphere, Re 20: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
     _plot_families(results, "-e4", "accuracy_e4.png", "ten Cate E4: every choice", "u(t) L2 error, %")
@@ -213,8 +215,8 @@ def main() -> int:
     _plot_families(results, "-re100", "accuracy_re100.png", "Fixed sphere, Re 100: every choice",
                    "|Cd - Cd_CGW| / Cd_CGW, %")
     _stability_map(results)
-    if "added-mass" in results and not args.from_tables:
-        _added_mass(results["added-mass"])
+    if "added-mass" in ran:  # it reads the runs' particles.h5
+        _added_mass(ran["added-mass"])
     return 0
 
 
