@@ -27,3 +27,8 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+if os.environ.get("HYPOTHESIS_MAX_EXAMPLES"):  # benchmarks/fuzz.py --examples N
+    settings.register_profile(
+        "override", settings(settings.default, max_examples=int(os.environ["HYPOTHESIS_MAX_EXAMPLES"]))
+    )
+    settings.load_profile("override")
