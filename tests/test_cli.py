@@ -159,8 +159,8 @@ def test_overwrite_refuses_a_directory_that_is_not_ours(runner, tmp_path):
     out.mkdir()
     (out / "thesis.tex").write_text("precious")
     message = one_error_line(runner.invoke(cli, ["case", "moving-sphere", "--out", str(out), "--overwrite"]))
-    assert "holds no scene.yaml" in message
-    assert (out / "thesis.tex").exists()
+    assert "holds no .entrain-run marker" in message and "remove it yourself" in message
+    assert (out / "thesis.tex").read_text() == "precious"
 
 
 def test_out_that_is_a_file_is_refused(runner, tmp_path):

@@ -2,22 +2,28 @@
 
 Bad input of any kind (scene, ``--set``, ``--np``, ``--out``, click's own
 usage errors) prints ONE line, ``entrain: error: <message>``, on stderr and
-exits with status 2 before anything is written or launched. A run that
-starts but does not complete exits with status 1.
+exits with status 2 before anything is written or launched. So does a run
+the machine cannot hold: a path beyond NAME_MAX/PATH_MAX, Unix sockets beyond
+107 bytes, an ``--out`` that cannot be created, estimated memory beyond the
+machine's or CPU time beyond ``--max-cpu-hours`` (``workflow/prelaunch.py``).
+``--overwrite`` empties only a directory entrain made and marked
+(``workflow/rundir.py``). A run that starts but does not complete exits with
+status 1.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
 import click
 import yaml
 
+from . import prelaunch, rundir
 from .case import write_case
 from .derived import Derived, derive
 from .errors import CouplingError, ProgramFailed, SceneError
@@ -66,38 +72,31 @@ def _say_error(message: str) -> None:
     click.echo(f"entrain: error: {line}", err=True)
 
 
-def _scene(source: str, overrides: Sequence[str]) -> tuple[Scene, Derived]:
+@contextmanager
+def _bad_input() -> Iterator[None]:
+    """A SceneError inside becomes the one-line exit-2 refusal."""
     try:
-        scene = load_scene(source, overrides)
-        return scene, derive(scene)
+        yield
     except SceneError as error:
         raise _BadInput(str(error)) from None
 
 
-def _fresh_dir(out: Path, overwrite: bool) -> None:
-    """Refuse a non-empty ``--out`` unless ``--overwrite`` (and then only our own)."""
-    if out.exists() and not out.is_dir():
-        raise _BadInput(f"--out: got {str(out)!r}; accepted: a directory path (this is a file)")
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise _BadInput(
-                f"--out: got {str(out)!r}, which is not empty; accepted: a new or empty "
-                f"directory, or --overwrite"
-            )
-        if not (out / "scene.yaml").is_file():
-            raise _BadInput(
-                f"--out: got {str(out)!r}, which is not empty and holds no scene.yaml; "
-                f"accepted: an entrain output directory (only those are overwritten)"
-            )
+def _scene(source: str, overrides: Sequence[str]) -> tuple[Scene, Derived]:
+    with _bad_input():
+        if source not in builtin_scenes():  # a path: one the system can hold, or one line
+            prelaunch.check_path_limits("scene", source)
+        scene = load_scene(source, overrides)
+        return scene, derive(scene)
 
 
-def _prepare_dir(out: Path, overwrite: bool) -> None:
-    if out.is_dir() and any(out.iterdir()) and overwrite:
-        shutil.rmtree(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise _BadInput(f"--out: got {str(out)!r}; accepted: a directory that can be created ({error.strerror})") from None
+def _cost_guard(derived: Derived, max_cpu_hours: float) -> None:
+    """Print the estimate; refuse (exit 2) a run beyond the machine's memory or --max-cpu-hours."""
+    with _bad_input():
+        prelaunch.check_max_cpu_hours(max_cpu_hours)
+        found, memory = prelaunch.estimate(derived), prelaunch.machine_memory_bytes()
+        click.echo(f"estimate: {found} (limits: {prelaunch.format_bytes(memory)} memory, "
+                   f"--max-cpu-hours {max_cpu_hours:g})")
+        prelaunch.check_cost(found, max_cpu_hours, memory)
 
 
 def _check_n_procs(n_procs: int, derived: Derived) -> None:
@@ -114,6 +113,13 @@ _SET = click.option(
 )
 _NP = click.option("--np", "n_procs", type=int, default=1, show_default=True, help="MPI ranks for pimpleFoam.")
 _SCENE = click.argument("scene", metavar="SCENE")
+_MAX_CPU_HOURS = click.option(
+    "--max-cpu-hours", "max_cpu_hours", type=float, default=prelaunch.DEFAULT_MAX_CPU_HOURS,
+    show_default=True, metavar="H",
+    help="Refuse a run whose estimated CPU time (all ranks) exceeds H hours: the default, a day of "
+         "one core, is 15 times the longest validation run (ten Cate E1 at 16 cells per diameter, "
+         "1.6 CPU h) and stops a typo like mesh.cells_per_diameter=100; inf: no limit.",
+)
 
 
 @click.group(cls=_EntrainGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -186,14 +192,15 @@ def check(scene: str, overrides: tuple[str, ...]) -> None:
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True, help="Directory to write into.")
 @_SET
 @_NP
-@click.option("--overwrite", is_flag=True, help="Replace an existing entrain output directory.")
+@click.option("--overwrite", is_flag=True,
+              help="Empty and reuse a directory entrain made (it holds .entrain-run); nothing else.")
 def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> None:
     """Write the resolved scene.yaml and the OpenFOAM case/ into --out; run nothing."""
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived)
-    _fresh_dir(out, overwrite)
+    with _bad_input():
+        rundir.create(out, "run", overwrite)
     library = library_path()
-    _prepare_dir(out, overwrite)
     (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
     write_case(resolved, derived, out / "case", library, n_procs)
     click.echo(f"wrote {out / 'scene.yaml'} and {out / 'case'}")
@@ -215,16 +222,23 @@ DEFAULT_RUN_SCENE = "tencate-e4"
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None, help="Run directory [default: runs/<scene name>].")
 @_SET
 @_NP
-@click.option("--overwrite", is_flag=True, help="Replace an existing entrain run directory.")
-def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> int:
+@click.option("--overwrite", is_flag=True,
+              help="Empty and reuse a run directory entrain made (it holds .entrain-run); nothing else.")
+@_MAX_CPU_HOURS
+def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool,
+        max_cpu_hours: float) -> int:
     """Validate SCENE (default: tencate-e4), then run the coupled simulation in --out."""
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived)
     run_dir = out if out is not None else Path("runs") / resolved.name
-    _fresh_dir(run_dir, overwrite)
+    with _bad_input():  # every limit before anything is written or launched
+        rundir.check(run_dir, "run", overwrite)
+        prelaunch.check_sockets("--out", resolved, run_dir)
+    _cost_guard(derived, max_cpu_hours)
     from .coupler import run_scene  # heavy, and only needed here
 
-    _prepare_dir(run_dir, overwrite)
+    with _bad_input():
+        rundir.create(run_dir, "run", overwrite)
     (run_dir / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
     try:
         summary = run_scene(resolved, run_dir, n_procs=n_procs)
@@ -250,17 +264,28 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
 @click.option("--out", "out", type=click.Path(path_type=Path), required=True,
               help="Sweep directory (runs/, sweep.csv, error_vs_cost.png); an existing sweep resumes.")
 @_SET
-def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, ...]) -> int:
-    """Run SCENE at every combination of --param values; sweep.csv and error_vs_cost.png in --out."""
+@_MAX_CPU_HOURS
+def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, ...], max_cpu_hours: float) -> int:
+    """Run SCENE at every combination of --param values; sweep.csv and error_vs_cost.png in --out.
+
+    Every combination is judged before the first runs (its scene, its run
+    directory, its estimate against the machine's memory and --max-cpu-hours,
+    which applies to each run)."""
     from .sweep import Sweep, parse_param
 
-    try:
+    with _bad_input():
+        if scene not in builtin_scenes():
+            prelaunch.check_path_limits("scene", scene)
         runs = Sweep(scene, [parse_param(p) for p in params], list(overrides), out)
-        runs.validate()
-    except SceneError as error:
-        raise _BadInput(str(error)) from None
-    click.echo(f"sweep of {scene}: {len(runs.points)} runs in {out}")
-    rows = runs.run(say=click.echo)
+        runs.validate(max_cpu_hours)
+    total_s = sum(e.cpu_s for e in runs.estimates.values())
+    click.echo(f"sweep of {scene}: {len(runs.points)} runs in {out}, estimated {total_s / 3600:.3g} CPU h "
+               f"in all (limits per run: {prelaunch.format_bytes(prelaunch.machine_memory_bytes())} memory, "
+               f"--max-cpu-hours {max_cpu_hours:g})")
+    for label, found in runs.estimates.items():
+        click.echo(f"    {label}: {found}")
+    with _bad_input():  # a run directory that changed since validate() is still refused
+        rows = runs.run(say=click.echo)
     chart = runs.plot(rows)
     click.echo(f"wrote {out / 'sweep.csv'} and {chart}")
     return 0 if all(r["status"] == "completed" for r in rows) else RUN_FAILED

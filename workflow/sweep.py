@@ -2,8 +2,10 @@
 
 A sweep directory holds
 
+    .entrain-sweep      the marker: entrain made this directory (workflow/rundir.py)
     sweep.json          the scene, the fixed ``--set`` overrides and the parameters
-    runs/<label>/       one entrain run directory per combination (label: its values)
+    runs/<label>/       one entrain run directory per combination (label: its values),
+                        each with its .entrain-run marker
     sweep.csv           one row per combination (written after every run)
     error_vs_cost.png   the error metric of the scene's reference against CPU seconds
 
@@ -12,21 +14,34 @@ A combination whose run directory holds a final summary (``completed`` or
 sweep resumes where it stopped; a ``failed`` or interrupted run is repeated.
 A kept run's results are recomputed from its ``particles.h5`` with the
 current metrics (workflow.metrics), so that every row is judged alike.
-Every combination is validated before the first run is launched.
+Every combination is validated before the first run is launched: its scene,
+its run directory (path limits, Unix socket length, a directory to re-run
+must carry its marker) and its cost (``workflow.prelaunch``). A run
+directory is only ever emptied through ``workflow.rundir``, which removes
+marked directories only.
+
+A label is a safe file name, the same for the same values whatever else the
+sweep holds: the values with every character outside ``A-Za-z0-9.+-``
+replaced by ``-`` and joined by ``_``; a label that would be only dots
+(``.``, ``..``), begin with ``.`` or ``-``, or exceed 64 bytes is replaced by
+its first characters and 8 hex digits of a SHA-256 of the values, and so is a
+label that another combination already took.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import math
 import re
-import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import prelaunch, rundir
+from .derived import derive
 from .errors import SceneError
 from .metrics import result_columns, results_for
 from .scene import Scene, load_scene
@@ -92,11 +107,27 @@ def parse_param(text: str) -> Param:
     return Param(key, tuple(values))
 
 
+_LABEL_MAX = 64
+"""Bytes of a label: far below NAME_MAX (255), and short because the run directory
+holds a Unix socket whose path may not exceed 107 bytes."""
+
+
+def _digest(values: Sequence[tuple[str, str]]) -> str:
+    """8 hex digits that tell the combination apart, from its exact keys and values."""
+    text = "\0".join(f"{key}={value}" for key, value in values)
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+
+
 def _label(values: Sequence[tuple[str, str]]) -> str:
     """``mesh.cells_per_diameter=8, ibm.kernel=roma3`` -> ``8_roma3``: the values only, so
-    that the run directory (and the Unix socket in it, at most 107 bytes) stays short."""
+    that the run directory (and the Unix socket in it, at most 107 bytes) stays short;
+    a safe file name always (module doc)."""
     pieces = [re.sub(r"[^A-Za-z0-9.+-]+", "-", value).strip("-") or "-" for _, value in values]
-    return "_".join(pieces) or "base"
+    label = "_".join(pieces) or "base"
+    if label.startswith((".", "-")) or len(label) > _LABEL_MAX:  # ".", "..", hidden, an option
+        stem = label.lstrip(".-")[: _LABEL_MAX - 9] or "v"
+        label = f"{stem}_{_digest(values)}"
+    return label
 
 
 def plan(params: Sequence[Param]) -> list[Point]:
@@ -110,7 +141,12 @@ def plan(params: Sequence[Param]) -> list[Point]:
         values = tuple(zip(keys, combo))
         label = _label(values)
         if label in labels:  # values differing only in characters a directory name drops
-            label = f"{label}_{len(points)}"
+            label = f"{label[: _LABEL_MAX - 9]}_{_digest(values)}"
+        if label in labels:  # a value spelling another's digest: refuse rather than share
+            raise SceneError(
+                f"--param: got values that name the run directory {label!r} twice; accepted: "
+                f"values that differ in letters, digits or '.+-'"
+            )
         labels.add(label)
         points.append(Point(label, values))
     return points
@@ -126,17 +162,36 @@ class Sweep:
         self.out = Path(out)
         self.points = plan(self.params)
         self.scenes: dict[str, Scene] = {}
+        self.estimates: dict[str, prelaunch.Estimate] = {}
 
     # ---- before anything runs ---------------------------------------------------
-    def validate(self) -> None:
-        """Load every combination's scene; SceneError naming the combination if one is bad."""
-        for point in self.points:
-            try:
-                self.scenes[point.label] = load_scene(self.scene_source, [*self.fixed, *point.overrides])
-            except SceneError as error:
-                where = ", ".join(point.overrides)
-                raise SceneError(f"{error} (in the combination {where})") from None
+    def validate(self, max_cpu_hours: float = prelaunch.DEFAULT_MAX_CPU_HOURS) -> None:
+        """Load every combination's scene, judge its run directory and its cost
+        (``workflow.prelaunch``); SceneError naming the combination if one is refused."""
+        prelaunch.check_max_cpu_hours(max_cpu_hours)
         self._check_out()
+        memory = prelaunch.machine_memory_bytes()
+        for point in self.points:
+            where = ", ".join(point.overrides)
+            try:
+                scene = load_scene(self.scene_source, [*self.fixed, *point.overrides])
+                found = prelaunch.estimate(derive(scene))
+                run_dir = self.run_dir(point)
+                prelaunch.check_path_limits("--out", run_dir, room=prelaunch.ROOM_INSIDE_RUN_DIR)
+                prelaunch.check_sockets("--out", scene, run_dir)
+                prelaunch.check_cost(found, max_cpu_hours, memory, where=f" (in the combination {where})")
+                if not self._kept(run_dir, point) and rundir.entries(run_dir) is not None:
+                    rundir.check(run_dir, "run", overwrite=True)  # to be re-run: ours to empty?
+            except SceneError as error:
+                message = str(error)
+                raise SceneError(message if "(in the combination" in message
+                                 else f"{message} (in the combination {where})") from None
+            self.scenes[point.label] = scene
+            self.estimates[point.label] = found
+
+    def run_dir(self, point: Point) -> Path:
+        """Where the combination ``point`` runs: ``out/runs/<label>``."""
+        return self.out / "runs" / point.label
 
     def _identity(self) -> dict:
         return {
@@ -147,21 +202,26 @@ class Sweep:
 
     def _check_out(self) -> None:
         out = self.out
-        if out.exists() and not out.is_dir():
-            raise SceneError(f"--out: got {str(out)!r}; accepted: a directory path (this is a file)")
-        if not out.is_dir() or not any(out.iterdir()):
+        names = rundir.entries(out)  # refuses a link, a file, a path the system cannot hold
+        if not names:
             return
         stamp = out / "sweep.json"
-        if not stamp.is_file():
+        if "sweep.json" not in names or not stamp.is_file() or stamp.is_symlink():
             raise SceneError(
-                f"--out: got {str(out)!r}, which is not empty and holds no sweep.json; "
+                f"--out: got {prelaunch.show_path(out)}, which is not empty and holds no sweep.json; "
                 f"accepted: a new or empty directory, or an entrain sweep directory to resume"
             )
-        previous = json.loads(stamp.read_text())
-        if previous.get("scene") != self.scene_source or previous.get("set") != self.fixed:
+        try:
+            previous = json.loads(stamp.read_text())
+        except (OSError, ValueError) as error:
+            raise SceneError(f"--out: got {prelaunch.show_path(out)}, whose sweep.json cannot be read "
+                             f"({error}); accepted: an entrain sweep directory to resume, or a new one") from None
+        if not isinstance(previous, dict) or previous.get("scene") != self.scene_source \
+                or previous.get("set") != self.fixed:
+            scene, fixed = (previous.get("scene"), previous.get("set")) if isinstance(previous, dict) else (None, None)
             raise SceneError(
-                f"--out: got {str(out)!r}, a sweep of {previous.get('scene')!r} with --set "
-                f"{previous.get('set')}; accepted: the same scene and --set to resume it, or a new directory"
+                f"--out: got {prelaunch.show_path(out)}, a sweep of {scene!r} with --set "
+                f"{fixed}; accepted: the same scene and --set to resume it, or a new directory"
             )
 
     # ---- running ----------------------------------------------------------------
@@ -184,7 +244,8 @@ class Sweep:
             def run_one(scene: Scene, run_dir: Path) -> dict:
                 return run_scene(scene, run_dir, progress=False)
 
-        self.out.mkdir(parents=True, exist_ok=True)
+        if not rundir.entries(self.out):  # new or empty: ours from now on, marked
+            rundir.create(self.out, "sweep")
         identity = self._identity()
         stamp = self.out / "sweep.json"
         if stamp.is_file():  # resuming: the union of the parameters seen so far
@@ -196,13 +257,11 @@ class Sweep:
 
         rows: list[dict] = []
         for index, point in enumerate(self.points, 1):
-            run_dir = self.out / "runs" / point.label
+            run_dir = self.run_dir(point)
             summary = self._finished(run_dir, point)
             if summary is None:
                 say(f"[{index}/{len(self.points)}] {point.label}: running")
-                if run_dir.exists():
-                    shutil.rmtree(run_dir)
-                run_dir.mkdir(parents=True)
+                rundir.create(run_dir, "run", overwrite=True)  # empties only a marked run directory
                 scene = self.scenes[point.label]
                 (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
                 (run_dir / "sweep-point.json").write_text(json.dumps(self._overrides(point)))
@@ -222,13 +281,24 @@ class Sweep:
     def _overrides(self, point: Point) -> list[str]:
         return [*self.fixed, *point.overrides]
 
-    def _finished(self, run_dir: Path, point: Point) -> dict | None:
+    def _kept_summary(self, run_dir: Path, point: Point) -> dict | None:
+        """The final summary of ``point``'s earlier run, if it is to be kept."""
         try:
             overrides = json.loads((run_dir / "sweep-point.json").read_text())
             summary = json.loads((run_dir / "summary.json").read_text())
         except (OSError, ValueError):
             return None
-        if overrides != self._overrides(point) or summary.get("status") not in FINAL_STATUSES:
+        if not isinstance(summary, dict) or overrides != self._overrides(point) \
+                or summary.get("status") not in FINAL_STATUSES:
+            return None
+        return summary
+
+    def _kept(self, run_dir: Path, point: Point) -> bool:
+        return self._kept_summary(run_dir, point) is not None
+
+    def _finished(self, run_dir: Path, point: Point) -> dict | None:
+        summary = self._kept_summary(run_dir, point)
+        if summary is None:
             return None
         scene = self.scenes.get(point.label)
         if summary.get("status") == "completed" and scene is not None and scene.reference is not None:
