@@ -61,9 +61,12 @@ class _EntrainGroup(click.Group):
         except click.ClickException as error:  # usage errors included
             _say_error(error.format_message())
             sys.exit(error.exit_code)
-        except click.exceptions.Abort:
-            _say_error("interrupted")
-            sys.exit(130)
+        except click.exceptions.Abort as abort:  # Ctrl-C or SIGTERM: exit 128 + signum (130, 143)
+            from .processes import exit_code
+
+            interrupt = abort.__cause__ if isinstance(abort.__cause__, KeyboardInterrupt) else KeyboardInterrupt()
+            _say_error(str(interrupt) or "interrupted by SIGINT (Ctrl-C)")
+            sys.exit(exit_code(interrupt))
         sys.exit(code if isinstance(code, int) else 0)
 
 
@@ -246,6 +249,17 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
         raise _BadInput(str(error)) from None
     except (ProgramFailed, CouplingError, FileNotFoundError) as error:
         raise _RunFailed(str(error)) from None
+    except KeyboardInterrupt as error:  # Ctrl-C, SIGTERM: every program is stopped, summary.json written
+        from .processes import exit_code
+
+        record = run_dir / "summary.json"
+        try:
+            reason = json.loads(record.read_text(encoding="utf-8"))["reason"] or str(error)
+        except (OSError, ValueError, KeyError, TypeError):
+            reason = str(error) or "interrupted by SIGINT (Ctrl-C)"
+        stopped = _RunFailed(f"{reason} (see {record})")
+        stopped.exit_code = exit_code(error)  # 128 + signum: 130 for SIGINT, 143 for SIGTERM
+        raise stopped from None
     summary = _plain(summary)
     results = summary.pop("results", None) if isinstance(summary, dict) else None
     click.echo(yaml.safe_dump(summary, sort_keys=False, default_flow_style=None).rstrip())
@@ -301,10 +315,11 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, plot_path: Path) 
     """Several runs side by side against the reference: a table, and a plot of their curves."""
     from . import compare as comparing
 
-    try:
+    with _bad_input():
+        for run_dir in run_dirs:
+            prelaunch.check_path_limits("RUN_DIR", run_dir)
+        prelaunch.check_path_limits("--plot", plot_path)
         records = comparing.load_runs(run_dirs, reference)
-    except SceneError as error:
-        raise _BadInput(str(error)) from None
     if plot_path.exists() and plot_path.is_dir():
         raise _BadInput(f"--plot: got {str(plot_path)!r}; accepted: a file path (this is a directory)")
     click.echo(comparing.format_table(comparing.table(records)))
