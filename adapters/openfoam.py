@@ -14,6 +14,7 @@ A solver that dies surfaces as ``ProgramFailed`` with the tail of
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -74,12 +75,19 @@ class OpenFOAMFluid:
         return ["pimpleFoam"]
 
     def environment(self, transport: Transport) -> dict[str, str]:
+        """OpenFOAM's environment and what the library needs from the coupler.
+
+        ``ENTRAIN_COUPLER_PID`` lets the library notice a coupler that died
+        while it polls for files (docs/wire-format.md, "Liveness"); the token
+        is passed here only, never written to a file.
+        """
         from workflow.paths import openfoam_env
 
         return {
             **openfoam_env(),
             "ENTRAIN_EXCHANGE": transport.address,
             "ENTRAIN_TOKEN": transport.token,
+            "ENTRAIN_COUPLER_PID": str(os.getpid()),
         }
 
     def prepare(self, run_dir: Path) -> None:

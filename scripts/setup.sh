@@ -22,7 +22,7 @@ if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 
 # ---------------------------------------------------------------- 1. packages
 step="Debian packages"
-PACKAGES=(openfoam libopenfoam yade python3-yade liggghts libliggghts-dev
+PACKAGES=(openfoam libopenfoam yade python3-yade liggghts libliggghts-dev libssl-dev
           flex g++ make openmpi-bin python3-venv bzip2)
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -140,7 +140,7 @@ def test_error_message_from_the_library_is_raised_with_its_text(tmp_path):
 
 def test_file_transport_clears_stale_messages_and_consumes_what_it_reads(tmp_path):
     directory = tmp_path / "exchange"
-    directory.mkdir()
+    directory.mkdir(mode=0o700)  # a directory of ours, left by a run that died
     (directory / "forces-00000001.bin").write_bytes(b"stale")
     (directory / ".states-00000001.bin.tmp").write_bytes(b"stale")
     transport = FileTransport(directory, timeout=2.0)

@@ -4,6 +4,7 @@ The expected values are the ones listed in tests/data/wire/README.md (written
 by make_examples.py with plain ``struct``, independent of workflow/wire.py).
 """
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -144,10 +145,93 @@ def test_short_buffers_are_refused():
     assert caught.value.field == "header"
     with pytest.raises(wire.WireError) as caught:
         wire.decode(example("states.bin")[:-8])
-    assert caught.value.field == "payload_bytes"
+    assert caught.value.field == "length"
 
 
-def test_stop_with_a_count_is_refused():
+def test_stop_with_a_count_is_refused_naming_count():
+    # Before the verdicts were fixed, Python called this payload_bytes and C++ accepted it.
     with pytest.raises(wire.WireError) as caught:
         wire.decode(patched(example("stop.bin"), "count", 1))
-    assert caught.value.field == "payload_bytes"
+    assert caught.value.field == "count"
+
+
+def test_trailing_bytes_are_refused_naming_length():
+    with pytest.raises(wire.WireError) as caught:
+        wire.decode(example("stop.bin") + b"\0")
+    assert caught.value.field == "length"
+
+
+def test_hello_announcing_1gib_is_refused_from_its_header_alone():
+    header = patched(example("hello.bin"), "count", 1 << 30)
+    header = patched(header, "payload_bytes", 1 << 30)[: wire.HEADER_SIZE]
+    with pytest.raises(wire.WireError, match=r"count: got 1073741824 for HELLO; accepted: 1 to 256"):
+        wire.read_header(header)
+
+
+def test_hello_and_error_text_are_checked():
+    with pytest.raises(wire.WireError) as caught:
+        wire.decode(wire.encode_error(1, 0.0, "x") [:-1] + b"\xff")
+    assert caught.value.field == "text"
+    assert wire.decode(wire.encode_error(1, 0.0, "µ ü 😀")).text == "µ ü 😀"
+
+
+# --------------------------------------------------------------------------- the malformed corpus
+
+MALFORMED = EXAMPLES / "malformed"
+
+
+def manifest() -> list[tuple[str, str]]:
+    """(file, verdict) of tests/data/wire/malformed/verdicts.txt (written by make_examples.py)."""
+    rows = []
+    for line in (MALFORMED / "verdicts.txt").read_text(encoding="utf-8").splitlines():
+        if line and not line.startswith("#"):
+            name, verdict, _why = line.split(" ", 2)
+            rows.append((name, verdict))
+    return rows
+
+
+def test_malformed_corpus_covers_every_verdict():
+    verdicts = {verdict for _, verdict in manifest()}
+    assert verdicts == {*wire.VERDICTS, "ok"}
+    assert len(manifest()) >= 50
+
+
+@pytest.mark.parametrize("name, expected", manifest())
+def test_malformed_corpus_verdicts_python(name, expected):
+    assert wire.verdict((MALFORMED / name).read_bytes()) == expected
+
+
+YADE_PYTHON = Path("/usr/bin/python3")
+YADE_CODEC = Path(__file__).parents[1] / "yade_scripts" / "entrain_wire.py"
+
+
+@pytest.mark.skipif(not YADE_PYTHON.exists(), reason="Debian's python3 (the YADE client's) is missing")
+def test_malformed_corpus_verdicts_yade_codec_under_debian_python():
+    # The YADE client's codec runs under Debian's python3, not this venv: ask it there.
+    names = [name for name, _ in manifest()]
+    result = subprocess.run(
+        [str(YADE_PYTHON), str(YADE_CODEC), *names], cwd=MALFORMED,
+        capture_output=True, text=True, timeout=60, check=True,
+    )
+    assert list(zip(names, result.stdout.split())) == manifest()
+
+
+WIRE_VERDICT = Path(__file__).parents[1] / "build" / "bin" / "wireVerdict"
+
+
+def test_malformed_corpus_verdicts_cpp_driver():
+    # build/bin/wireVerdict is built by make setup (openfoam_case/src/entrainIBM/tests/Makefile)
+    names = [name for name, _ in manifest()]
+    result = subprocess.run(
+        [str(WIRE_VERDICT), *names], cwd=MALFORMED, capture_output=True, text=True, timeout=60, check=True
+    )
+    assert list(zip(names, result.stdout.split())) == manifest()
+
+
+def test_file_hello_carries_the_hmac_proof_of_the_example():
+    # hello-file.bin: make_examples.py's own HMAC (hmac module) of the documented label
+    token, address = "0123456789abcdef0123456789abcdef", "file:/run/exchange"
+    proof = wire.hello_proof(token, "library", address)
+    assert wire.encode_hello(proof) == example("hello-file.bin")
+    assert token not in proof and len(proof) == 64
+    assert wire.hello_proof(token, "coupler", address) != proof

@@ -26,16 +26,38 @@ timeout. ``waiting_s`` accumulates the time spent waiting for the peer (its
 compute time, seen from here), as opposed to moving and decoding bytes.
 Nothing received is unpickled or evaluated: messages are decoded by
 ``workflow.wire`` only.
+
+The handshake is bounded (docs/wire-format.md, "Handshake"). A socket
+connection must deliver its whole ``HELLO`` (at most 40 + 256 bytes; a
+header announcing more, or another kind, is refused before its payload is
+read) within ``HELLO_DEADLINE_S`` of connecting, or it is dropped; pending
+connections are multiplexed (``selectors``), each with its own deadline, so
+silent, slow or oversized clients do not keep the real peer out, whose own
+deadline stays ``coupling.timeout``. After the handshake a message must
+carry as many records as the particles last sent (``FORCES`` answer
+``STATES`` one for one), checked from its header before its payload is
+read, and a payload is read in chunks of at most 1 MiB, never allocated
+ahead of the bytes that arrive.
+
+Over files the token never touches the disk: each side's ``HELLO`` carries
+``wire.hello_proof`` (HMAC-SHA256 of the token), the exchange directory is
+created afresh with mode 0700 (an existing one is used only if it is a real
+directory of ours with mode 0700), and every message file is created 0600
+with ``O_EXCL | O_NOFOLLOW``; a message file that is a symbolic link is
+refused, never followed.
 """
 
 from __future__ import annotations
 
+import errno
 import hmac
 import logging
 import os
 import secrets
 import select
+import selectors
 import socket
+import stat
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -53,6 +75,8 @@ __all__ = [
     "new_token",
     "SOCKET_NAME",
     "EXCHANGE_DIR_NAME",
+    "HELLO_DEADLINE_S",
+    "MAX_PENDING_CONNECTIONS",
 ]
 
 log = logging.getLogger(__name__)
@@ -63,6 +87,18 @@ _POLL_S = 0.2
 _UNIX_PATH_MAX = 107  # sun_path is 108 bytes including the terminating NUL
 _FILE_SLEEP_FIRST_S = 0.002
 _FILE_SLEEP_MAX_S = 0.05
+_RECEIVE_CHUNK = 1 << 20  # bytes: the most read (and allocated) ahead of what arrived
+_FILE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+
+HELLO_DEADLINE_S = 3.0
+"""s: how long a new socket connection has to deliver its whole HELLO.
+
+The library sends HELLO as soon as it has connected (the YADE client too),
+so a real peer needs milliseconds; three seconds leave room for a loaded
+machine and still drop a silent or trickling client long before
+``coupling.timeout``."""
+MAX_PENDING_CONNECTIONS = 32
+"""Connections that may wait for their HELLO at once; beyond, the oldest is dropped."""
 
 Alive = Callable[[], bool]
 
@@ -82,6 +118,7 @@ class Transport:
         self.timeout = float(timeout)
         self.peer = peer
         self.waiting_s = 0.0
+        self._records: int | None = None  # particles last sent: the records expected back
 
     def __enter__(self) -> Transport:
         return self
@@ -92,43 +129,34 @@ class Transport:
     # --- the protocol -----------------------------------------------------------
 
     def accept(self, timeout: float | None = None, alive: Alive | None = None) -> None:
-        """Wait for the peer's ``HELLO`` with the right token and answer it.
+        """Wait for the peer's ``HELLO`` proving the token, and answer it.
 
-        A ``HELLO`` with a wrong token (or a first message that is no
-        ``HELLO``) is logged and dropped, and the wait goes on.
+        A ``HELLO`` with a wrong token, a first message that is no ``HELLO``,
+        a malformed or oversized one, or (socket) one not complete within
+        ``HELLO_DEADLINE_S`` is logged and dropped, and the wait goes on, up
+        to ``timeout`` (``coupling.timeout``) in all.
         """
         timeout = self.timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                message = self._receive_hello(deadline, alive, timeout)
-            except PeerTimeout:
-                raise
-            except CouplingError as error:
-                if alive is not None and not alive():
-                    raise
-                log.warning("dropped a connection to %s: %s", self.address, error)
-                self._drop_peer()
-                continue
-            if message.kind is wire.Kind.HELLO and hmac.compare_digest(
-                message.text.encode(), self.token.encode()
-            ):
-                break
-            log.warning(
-                "refused a %s on %s: %s",
-                message.kind.name,
-                self.address,
-                "wrong token" if message.kind is wire.Kind.HELLO else "not a HELLO",
-            )
-            self._drop_peer()
-        self._send("hello-coupler.bin", wire.encode_hello(self.token))
+        self._await_hello(time.monotonic() + timeout, alive, timeout)
+        self._send("hello-coupler.bin", wire.encode_hello(self._hello_text("coupler")))
         self._accepted()
         log.info("%s connected over %s", self.peer, self.address)
+
+    def _proves_token(self, message: wire.Message) -> bool:
+        """Whether ``message`` is the peer's ``HELLO`` with this run's token (or its proof)."""
+        return message.kind is wire.Kind.HELLO and hmac.compare_digest(
+            message.text.encode("ascii"), self._hello_text("library").encode("ascii")
+        )
+
+    def _hello_text(self, side: str) -> str:
+        """What a ``HELLO`` from ``side`` carries: the token itself (sockets)."""
+        return self.token
 
     def send_states(
         self, step: int, time: float, states: ParticleStates, final: bool = False
     ) -> None:
         self._send(f"states-{step:08d}.bin", wire.encode_states(step, time, states, final))
+        self._records = len(states)
 
     def receive_forces(
         self, step: int, timeout: float | None = None, alive: Alive | None = None
@@ -144,6 +172,7 @@ class Transport:
     def send_forces(self, step: int, time: float, forces: HydroForces) -> None:
         """``FORCES(step)`` to a particle participant: the load to hold up to ``time``."""
         self._send(f"forces-{step:08d}.bin", wire.encode_forces(step, time, forces))
+        self._records = len(forces)
 
     def receive_states(
         self, step: int, time: float, timeout: float | None = None, alive: Alive | None = None
@@ -184,9 +213,21 @@ class Transport:
     def close(self) -> None:
         raise NotImplementedError
 
+    def _check_records(self, header: wire.Header, what: str) -> None:
+        """Refuse, from its header, a ``STATES``/``FORCES`` that is not one record per particle sent."""
+        if header.kind not in (wire.Kind.STATES, wire.Kind.FORCES) or self._records is None:
+            return
+        if header.count != self._records:
+            raise wire.WireError(
+                "count",
+                f"got {header.count} records in {header.kind.name}({header.step}) while waiting "
+                f"for {what}; expected {self._records}, one per particle sent",
+            )
+
     # --- moving bytes, per transport -------------------------------------------------
 
-    def _receive_hello(self, deadline: float, alive: Alive | None, timeout: float) -> wire.Message:
+    def _await_hello(self, deadline: float, alive: Alive | None, timeout: float) -> None:
+        """Return once a peer has proved the token (``_proves_token``); refuse the others."""
         raise NotImplementedError
 
     def _receive(
@@ -209,6 +250,41 @@ class Transport:
 
     def _timed_out(self, what: str, timeout: float) -> PeerTimeout:
         return PeerTimeout(f"{self.peer} sent no {what} within {timeout:g} s (coupling.timeout)")
+
+
+class _PendingHello:
+    """A socket connection that has not yet delivered its whole ``HELLO``.
+
+    ``feed`` never asks ``recv`` for more than the rest of the 40-byte header
+    or, once the header is checked (a ``HELLO`` of at most 256 bytes), the
+    rest of its payload: at most 296 bytes per connection in all.
+    """
+
+    def __init__(self, connection: socket.socket, deadline: float) -> None:
+        self.connection = connection
+        self.deadline = deadline
+        self.buffer = bytearray()
+        self.header: wire.Header | None = None
+
+    def feed(self) -> wire.Message | None:
+        """Read what has arrived; the message once it is whole, else None; raise if refused."""
+        size = wire.HEADER_SIZE + (self.header.payload_bytes if self.header else 0)
+        try:
+            data = self.connection.recv(size - len(self.buffer))
+        except (BlockingIOError, InterruptedError):
+            return None
+        if not data:
+            raise CouplingError(f"closed after {len(self.buffer)} bytes, before its HELLO was whole")
+        self.buffer += data
+        if self.header is None and len(self.buffer) == wire.HEADER_SIZE:
+            self.header = wire.read_header(self.buffer)  # bounds the payload before it is read
+            if self.header.kind is not wire.Kind.HELLO:
+                raise wire.WireError(
+                    "kind", f"got {self.header.kind.name} as the first message; expected HELLO"
+                )
+        if self.header is not None and len(self.buffer) == wire.HEADER_SIZE + self.header.payload_bytes:
+            return wire.decode(self.buffer)
+        return None
 
 
 class SocketTransport(Transport):
@@ -250,7 +326,7 @@ class SocketTransport(Transport):
         else:
             raise ValueError(f"coupling.socket: got {family!r}; accepted: 'unix', 'tcp'")
         self.family = family
-        self._listener.listen(1)
+        self._listener.listen(MAX_PENDING_CONNECTIONS)
 
     def close(self) -> None:
         self._drop_peer()
@@ -264,25 +340,78 @@ class SocketTransport(Transport):
             self._socket_path.unlink(missing_ok=True)
             self._socket_path = None
 
-    def _receive_hello(self, deadline: float, alive: Alive | None, timeout: float) -> wire.Message:
-        what = "HELLO"
-        while self._connection is None:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise PeerTimeout(
-                    f"{self.peer} did not connect to {self.address} and send HELLO "
-                    f"within {timeout:g} s (coupling.timeout)"
-                )
-            self._listener.settimeout(min(_POLL_S, remaining))
+    def _await_hello(self, deadline: float, alive: Alive | None, timeout: float) -> None:
+        """Serve every pending connection at once until one proves the token."""
+        pending: dict[socket.socket, _PendingHello] = {}
+        self._listener.setblocking(False)
+        with selectors.DefaultSelector() as selector:
+            selector.register(self._listener, selectors.EVENT_READ)
             try:
-                connection, _ = self._listener.accept()
-            except socket.timeout:
-                self._check_alive(alive, what)
-                continue
-            if self.family == "tcp":
-                connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._connection = connection
-        return self._read_message(what, deadline, alive, timeout)
+                while self._connection is None:
+                    now = time.monotonic()
+                    if now >= deadline:
+                        raise PeerTimeout(
+                            f"{self.peer} did not connect to {self.address} and send HELLO "
+                            f"within {timeout:g} s (coupling.timeout)"
+                        )
+                    wake = min([deadline, now + _POLL_S, *(p.deadline for p in pending.values())])
+                    for key, _ in selector.select(max(0.0, wake - now)):
+                        if key.fileobj is self._listener:
+                            self._admit(selector, pending)
+                        else:
+                            self._serve(selector, pending, pending[key.fileobj])
+                        if self._connection is not None:
+                            break
+                    now = time.monotonic()
+                    for waiting in [p for p in pending.values() if p.deadline <= now]:
+                        self._refuse(
+                            selector, pending, waiting,
+                            f"no whole HELLO within {HELLO_DEADLINE_S:g} s of connecting "
+                            f"({len(waiting.buffer)} bytes)",
+                        )
+                    if self._connection is None:
+                        self._check_alive(alive, "HELLO")
+            finally:
+                for waiting in pending.values():
+                    waiting.connection.close()
+        self._connection.setblocking(True)
+
+    def _admit(self, selector: selectors.BaseSelector, pending: dict) -> None:
+        try:
+            connection, _ = self._listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        connection.setblocking(False)
+        if self.family == "tcp":
+            connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if len(pending) >= MAX_PENDING_CONNECTIONS:
+            oldest = min(pending.values(), key=lambda p: p.deadline)
+            self._refuse(selector, pending, oldest, f"{MAX_PENDING_CONNECTIONS} others wait")
+        pending[connection] = _PendingHello(connection, time.monotonic() + HELLO_DEADLINE_S)
+        selector.register(connection, selectors.EVENT_READ)
+
+    def _serve(self, selector: selectors.BaseSelector, pending: dict, waiting: _PendingHello) -> None:
+        try:
+            message = waiting.feed()
+        except (CouplingError, OSError) as error:
+            self._refuse(selector, pending, waiting, str(error))
+            return
+        if message is None:
+            return
+        if not self._proves_token(message):
+            self._refuse(selector, pending, waiting, "HELLO with a wrong token")
+            return
+        selector.unregister(waiting.connection)
+        del pending[waiting.connection]
+        self._connection = waiting.connection
+
+    def _refuse(
+        self, selector: selectors.BaseSelector, pending: dict, waiting: _PendingHello, reason: str
+    ) -> None:
+        log.warning("dropped a connection to %s: %s", self.address, reason)
+        selector.unregister(waiting.connection)
+        del pending[waiting.connection]
+        waiting.connection.close()
 
     def _receive(
         self, names: list[str], what: str, timeout: float, alive: Alive | None
@@ -312,6 +441,7 @@ class SocketTransport(Transport):
     ) -> wire.Message:
         self._wait_readable(what, deadline, alive, timeout)
         header = wire.read_header(self._read_exact(wire.HEADER_SIZE, what, deadline, timeout))
+        self._check_records(header, what)
         payload = self._read_exact(header.payload_bytes, what, deadline, timeout)
         return wire.decode_payload(header, payload)
 
@@ -330,30 +460,35 @@ class SocketTransport(Transport):
             self.waiting_s += time.monotonic() - started
 
     def _read_exact(self, size: int, what: str, deadline: float, timeout: float) -> bytearray:
-        buffer = bytearray(size)
-        view = memoryview(buffer)
-        received = 0
-        while received < size:
+        """``size`` bytes, asked for at most ``_RECEIVE_CHUNK`` at a time (grown as they arrive)."""
+        buffer = bytearray()
+        while len(buffer) < size:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise self._timed_out(what, timeout)
             self._connection.settimeout(remaining)
             try:
-                count = self._connection.recv_into(view[received:])
+                chunk = self._connection.recv(min(size - len(buffer), _RECEIVE_CHUNK))
             except socket.timeout:
                 raise self._timed_out(what, timeout) from None
             except OSError as error:
                 raise CouplingError(f"connection to {self.peer} broke: {error}") from error
-            if count == 0:
+            if not chunk:
                 raise CouplingError(
                     f"{self.peer} closed the connection while the coupler waited for {what}"
                 )
-            received += count
+            buffer += chunk
         return buffer
 
 
 class FileTransport(Transport):
-    """One file per message in ``exchange_dir``, written as ``.NAME.tmp`` then renamed."""
+    """One file per message in ``exchange_dir``, written as ``.NAME.tmp`` then renamed.
+
+    ``exchange_dir`` is created with mode 0700; one that exists already is
+    used only if it is a real directory (no symbolic link) of this user with
+    mode 0700, and its stale message files are removed; anything else is
+    refused with ``CouplingError`` before any peer is started on it.
+    """
 
     def __init__(
         self,
@@ -363,8 +498,7 @@ class FileTransport(Transport):
         peer: str = "pimpleFoam",
     ) -> None:
         super().__init__(token, timeout, peer)
-        self.directory = Path(exchange_dir).resolve()
-        self.directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+        self.directory = _owner_only_directory(Path(exchange_dir))
         for stale in [*self.directory.glob("*.bin"), *self.directory.glob(".*.tmp")]:
             stale.unlink()
         self.address = f"file:{self.directory}"
@@ -375,21 +509,72 @@ class FileTransport(Transport):
         except OSError:
             pass
 
-    def _receive_hello(self, deadline: float, alive: Alive | None, timeout: float) -> wire.Message:
-        remaining = max(0.0, deadline - time.monotonic())
-        return self._receive(["hello-library.bin"], "HELLO", remaining, alive)
+    def _hello_text(self, side: str) -> str:
+        """Over files a ``HELLO`` carries the HMAC proof of the token, never the token."""
+        return wire.hello_proof(self.token, side, self.address)
+
+    def _await_hello(self, deadline: float, alive: Alive | None, timeout: float) -> None:
+        while True:
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                message = self._receive(["hello-library.bin"], "HELLO", remaining, alive)
+            except wire.WireError as error:
+                log.warning("dropped a HELLO file in %s: %s", self.directory, error)
+                continue
+            if self._proves_token(message):
+                return
+            log.warning("dropped a HELLO file in %s: HELLO with a wrong token", self.directory)
 
     def _receive(
         self, names: list[str], what: str, timeout: float, alive: Alive | None
     ) -> wire.Message:
         path = self._wait_for_any(names, what, timeout, alive)
-        data = path.read_bytes()
-        path.unlink()
-        return wire.decode(data)
+        return self._read_file(path, what)
+
+    def _read_file(self, path: Path, what: str) -> wire.Message:
+        """The message in ``path``, consumed: header checked before the payload is read."""
+        try:
+            descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except OSError as error:
+            path.unlink(missing_ok=True)  # a link itself, never what it points to
+            raise CouplingError(
+                f"{path}: got a symbolic link; accepted: a message file of {self.peer}"
+                if error.errno == errno.ELOOP
+                else f"cannot read {path}: {error.strerror}"
+            ) from None
+        try:
+            path.unlink()  # consumed, whatever it holds
+            info = os.fstat(descriptor)
+            if not stat.S_ISREG(info.st_mode):
+                raise CouplingError(f"{path}: not a regular file; accepted: a message file of {self.peer}")
+            header = wire.read_header(os.read(descriptor, wire.HEADER_SIZE))
+            self._check_records(header, what)
+            if info.st_size - wire.HEADER_SIZE != header.payload_bytes:
+                raise wire.WireError(
+                    "length",
+                    f"file {path.name} holds {info.st_size - wire.HEADER_SIZE} payload bytes; "
+                    f"its header announces {header.payload_bytes}",
+                )
+            payload = bytearray()
+            while len(payload) < header.payload_bytes:
+                chunk = os.read(descriptor, min(header.payload_bytes - len(payload), _RECEIVE_CHUNK))
+                if not chunk:
+                    raise wire.WireError("length", f"file {path.name} shrank while it was read")
+                payload += chunk
+            return wire.decode_payload(header, payload)
+        finally:
+            os.close(descriptor)
 
     def _send(self, name: str, message: bytes) -> None:
         temporary = self.directory / f".{name}.tmp"
-        temporary.write_bytes(message)
+        try:
+            descriptor = os.open(temporary, _FILE_FLAGS, 0o600)
+        except FileExistsError:  # left by a run that died while writing
+            temporary.unlink()
+            descriptor = os.open(temporary, _FILE_FLAGS, 0o600)
+        with os.fdopen(descriptor, "wb") as stream:
+            os.fchmod(descriptor, 0o600)  # whatever the umask
+            stream.write(message)
         os.replace(temporary, self.directory / name)
 
     def _wait_for_any(
@@ -402,7 +587,7 @@ class FileTransport(Transport):
         try:
             while True:
                 for path in candidates:
-                    if path.exists():
+                    if os.path.lexists(path):
                         return path
                 self._check_alive(alive, what)
                 remaining = deadline - time.monotonic()
@@ -412,6 +597,42 @@ class FileTransport(Transport):
                 pause = min(pause * 1.5, _FILE_SLEEP_MAX_S)
         finally:
             self.waiting_s += time.monotonic() - started
+
+
+def _owner_only_directory(directory: Path) -> Path:
+    """``directory`` (its parent resolved, itself not), created 0700 or checked to be ours and 0700."""
+    parent = directory.parent.resolve()
+    parent.mkdir(parents=True, exist_ok=True)
+    path = parent / directory.name
+    accepted = (
+        "accepted: none (the coupler creates it) or a directory of this user with mode 0700; "
+        "remove it and run again"
+    )
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        info = os.lstat(path)
+        if stat.S_ISLNK(info.st_mode):
+            raise CouplingError(
+                f"exchange directory {path}: got a symbolic link to {os.readlink(path)}; {accepted}"
+            ) from None
+        if not stat.S_ISDIR(info.st_mode):
+            raise CouplingError(f"exchange directory {path}: got a file, not a directory; {accepted}") from None
+        if info.st_uid != os.geteuid():
+            raise CouplingError(
+                f"exchange directory {path}: got one owned by uid {info.st_uid}; {accepted}"
+            ) from None
+        if stat.S_IMODE(info.st_mode) != 0o700:
+            raise CouplingError(
+                f"exchange directory {path}: got mode {stat.S_IMODE(info.st_mode):04o}; {accepted}"
+            ) from None
+        return path
+    descriptor = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    try:
+        os.fchmod(descriptor, 0o700)  # the umask may have taken owner bits off
+    finally:
+        os.close(descriptor)
+    return path
 
 
 def open_transport(

@@ -3,8 +3,10 @@
 A message is a 40-byte header and a payload. Records are numpy structured
 arrays with explicit little-endian fields, so a ``STATES`` message of a few
 thousand particles is one ``tobytes()`` and a ``FORCES`` message one
-``frombuffer``. Every check a receiver makes raises ``WireError`` naming the
-header field that is wrong.
+``frombuffer``. Every check a receiver makes raises ``WireError`` whose
+``field`` is the verdict of ``docs/wire-format.md`` ("Verdicts"): the first
+check that fails, in the order of ``VERDICTS``. ``verdict(buffer)`` gives it
+for a whole message; the YADE codec and the C++ one give the same.
 
 The C++ side (``openfoam_case/src/entrainIBM/wire/WireFormat.C``) implements
 the same layout; both test against ``tests/data/wire/``.
@@ -13,6 +15,8 @@ the same layout; both test against ``tests/data/wire/``.
 from __future__ import annotations
 
 import enum
+import hashlib
+import hmac
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +29,9 @@ __all__ = [
     "VERSION",
     "FLAG_FINAL",
     "MAX_PAYLOAD_BYTES",
+    "MAX_HELLO_BYTES",
+    "MAX_ERROR_BYTES",
+    "VERDICTS",
     "HEADER_DTYPE",
     "STATE_DTYPE",
     "FORCE_DTYPE",
@@ -41,6 +48,9 @@ __all__ = [
     "read_header",
     "decode_payload",
     "decode",
+    "verdict",
+    "max_count",
+    "hello_proof",
 ]
 
 MAGIC = b"ENTR"
@@ -48,7 +58,13 @@ VERSION = 1
 FLAG_FINAL = 1
 """Header ``flags`` bit 0: in ``STATES``, the last step of the run."""
 MAX_PAYLOAD_BYTES = 1 << 30
-"""A receiver refuses a payload longer than 1 GiB."""
+"""No payload is longer than 1 GiB (about 11 million particles of ``STATES``)."""
+MAX_HELLO_BYTES = 256
+"""A ``HELLO`` carries 1 to 256 bytes (a 32-character token or a 64-character proof)."""
+MAX_ERROR_BYTES = 1 << 16
+"""An ``ERROR`` text is at most 64 KiB: a reason, not a log."""
+VERDICTS = ("header", "magic", "version", "kind", "count", "payload_bytes", "length", "text")
+"""The checks of a whole message, in the order they are made; ``"ok"`` when none fails."""
 
 HEADER_DTYPE = np.dtype(
     [
@@ -99,6 +115,21 @@ _RECORD_BYTES = {
     Kind.STOP: 0,
     Kind.ERROR: 1,
 }
+
+
+def max_count(kind: Kind) -> int:
+    """The largest ``count`` a ``kind`` may carry."""
+    if kind is Kind.HELLO:
+        return MAX_HELLO_BYTES
+    if kind is Kind.ERROR:
+        return MAX_ERROR_BYTES
+    if kind is Kind.STOP:
+        return 0
+    return MAX_PAYLOAD_BYTES // _RECORD_BYTES[kind]
+
+
+def _min_count(kind: Kind) -> int:
+    return 1 if kind is Kind.HELLO else 0
 
 
 class WireError(CouplingError):
@@ -170,9 +201,28 @@ def _message(kind: Kind, step: int, time: float, count: int, payload: bytes, fla
 
 
 def encode_hello(token: str) -> bytes:
-    """``HELLO`` carrying the per-run token (ASCII), step 0, time 0."""
+    """``HELLO`` carrying ``token`` (ASCII), step 0, time 0.
+
+    Over a socket ``token`` is the per-run token itself; over files it is
+    ``hello_proof(token, side, address)``, so that the token never reaches the disk.
+    """
     payload = token.encode("ascii")
     return _message(Kind.HELLO, 0, 0.0, len(payload), payload)
+
+
+def hello_proof(token: str, side: str, address: str) -> str:
+    """The ``HELLO`` payload over the file transport: proof of the token without the token.
+
+    HMAC-SHA256 keyed with the token's ASCII bytes over
+    ``"entrain HELLO <side> <address>"``, in 64 lower-case hex characters;
+    ``side`` is ``library`` or ``coupler`` (the sender), ``address`` the
+    ``ENTRAIN_EXCHANGE`` string (``file:/abs/dir``). Python's own ``hmac``
+    and ``hashlib``; the library computes the same with OpenSSL's libcrypto.
+    """
+    if side not in ("library", "coupler"):
+        raise ValueError(f"side: got {side!r}; accepted: 'library', 'coupler'")
+    label = f"entrain HELLO {side} {address}".encode()
+    return hmac.new(token.encode("ascii"), label, hashlib.sha256).hexdigest()
 
 
 def encode_states(step: int, time: float, states: ParticleStates, final: bool = False) -> bytes:
@@ -209,7 +259,12 @@ def encode_error(step: int, time: float, text: str) -> bytes:
 
 
 def read_header(buffer: bytes | bytearray | memoryview) -> Header:
-    """Decode and check the first 40 bytes of ``buffer``; the payload is not needed."""
+    """Decode and check the first 40 bytes of ``buffer``; the payload is not needed.
+
+    The checks ``header`` to ``payload_bytes`` of ``VERDICTS``, in that order:
+    a receiver knows from these alone how many bytes follow, and that they are
+    few enough to read, before it reads or allocates any of them.
+    """
     if len(buffer) < HEADER_SIZE:
         raise WireError("header", f"{len(buffer)} bytes, shorter than the {HEADER_SIZE}-byte header")
     record = np.frombuffer(buffer, HEADER_DTYPE, count=1)[0]
@@ -226,14 +281,17 @@ def read_header(buffer: bytes | bytearray | memoryview) -> Header:
         known = ", ".join(f"{k.value} {k.name}" for k in Kind)
         raise WireError("kind", f"got {raw_kind}; known: {known}") from None
     count = int(record["count"])
+    if not _min_count(kind) <= count <= max_count(kind):
+        raise WireError(
+            "count", f"got {count} for {kind.name}; accepted: {_min_count(kind)} to {max_count(kind)}"
+        )
     payload_bytes = int(record["payload_bytes"])
-    if payload_bytes > MAX_PAYLOAD_BYTES:
-        raise WireError("payload_bytes", f"got {payload_bytes}, above the 1 GiB limit")
     expected = count * _RECORD_BYTES[kind]
-    if payload_bytes != expected or (kind is Kind.STOP and count != 0):
+    if payload_bytes != expected:
+        above = ", above the 1 GiB limit" if payload_bytes > MAX_PAYLOAD_BYTES else ""
         raise WireError(
             "payload_bytes",
-            f"got {payload_bytes} for count {count} of {kind.name} "
+            f"got {payload_bytes}{above} for count {count} of {kind.name} "
             f"({_RECORD_BYTES[kind]}-byte records): expected {expected}",
         )
     return Header(
@@ -248,18 +306,25 @@ def read_header(buffer: bytes | bytearray | memoryview) -> Header:
 
 
 def decode_payload(header: Header, payload: bytes | bytearray | memoryview) -> Message:
-    """The message of a checked ``header`` and the ``payload`` that followed it."""
+    """The message of a checked ``header`` and the ``payload`` that followed it.
+
+    The checks ``length`` and ``text`` of ``VERDICTS``. The numbers in the
+    records are not judged here: a non-finite force is the fluid diverging
+    (``workflow/stability.py`` says so), not a malformed message.
+    """
     if len(payload) != header.payload_bytes:
         raise WireError(
-            "payload_bytes",
-            f"header announces {header.payload_bytes} bytes; {len(payload)} follow it",
+            "length",
+            f"header announces {header.payload_bytes} payload bytes; {len(payload)} follow it",
         )
     if header.kind in (Kind.HELLO, Kind.ERROR):
         encoding = "ascii" if header.kind is Kind.HELLO else "utf-8"
         try:
             text = bytes(payload).decode(encoding)
-        except UnicodeDecodeError:
-            raise WireError("payload", f"{header.kind.name} text is not {encoding}") from None
+        except UnicodeDecodeError as error:
+            raise WireError(
+                "text", f"{header.kind.name} text is not {encoding} (byte {error.start})"
+            ) from None
         return Message(header, text=text)
     if header.kind is Kind.STATES:
         records = np.frombuffer(payload, STATE_DTYPE, count=header.count)
@@ -288,3 +353,12 @@ def decode(buffer: bytes | bytearray | memoryview) -> Message:
     """Decode one whole message (header and payload, nothing after it)."""
     header = read_header(buffer)
     return decode_payload(header, memoryview(buffer)[HEADER_SIZE:])
+
+
+def verdict(buffer: bytes | bytearray | memoryview) -> str:
+    """``"ok"``, or the first of ``VERDICTS`` that ``buffer`` fails as one whole message."""
+    try:
+        decode(buffer)
+    except WireError as error:
+        return error.field
+    return "ok"

@@ -5,24 +5,30 @@ cannot use ``workflow/wire.py``; this is its own implementation of the same
 document, in the standard library and numpy only, tested against the same
 example bytes (``tests/data/wire/``) as ``workflow/wire.py`` and the C++
 ``WireFormat``. Every problem raises ``ClientError`` with one line naming
-the header field that is wrong, or what was waited for.
+the header field that is wrong, or what was waited for; a malformed message
+raises its subclass ``WireError``, whose ``field`` is the verdict of
+docs/wire-format.md ("Verdicts"), the same the other two decoders give.
+
+    /usr/bin/python3 entrain_wire.py FILE...   # one verdict per file, for the tests
 """
 
 from __future__ import annotations
 
 import socket
 import struct
+import sys
 import time
 
 import numpy as np
 
 __all__ = [
     "ClientError",
+    "WireError",
     "Link",
     "HELLO", "STATES", "FORCES", "STOP", "ERROR", "KIND_NAMES",
     "STATE_RECORD", "FORCE_RECORD",
     "encode", "encode_hello", "encode_states", "encode_error",
-    "decode_header", "decode",
+    "decode_header", "decode_payload", "decode", "verdict",
 ]
 
 MAGIC = b"ENTR"
@@ -51,10 +57,26 @@ FORCE_RECORD = np.dtype(
 )
 RECORD_BYTES = {HELLO: 1, STATES: STATE_RECORD.itemsize, FORCES: FORCE_RECORD.itemsize, STOP: 0, ERROR: 1}
 MAX_PAYLOAD_BYTES = 1 << 30
+MAX_COUNT = {
+    HELLO: 256,
+    STATES: MAX_PAYLOAD_BYTES // STATE_RECORD.itemsize,
+    FORCES: MAX_PAYLOAD_BYTES // FORCE_RECORD.itemsize,
+    STOP: 0,
+    ERROR: 1 << 16,
+}
+MIN_COUNT = {HELLO: 1, STATES: 0, FORCES: 0, STOP: 0, ERROR: 0}
 
 
 class ClientError(Exception):
     """What stops this client; ``str()`` is the one line reported."""
+
+
+class WireError(ClientError):
+    """A malformed message; ``field`` is its verdict (header, magic, ..., text)."""
+
+    def __init__(self, field: str, text: str) -> None:
+        super().__init__(f"wire format: {field}: {text}")
+        self.field = field
 
 
 def encode(kind: int, step: int, time_s: float, count: int, payload: bytes, flags: int = 0) -> bytes:
@@ -76,34 +98,60 @@ def encode_error(step: int, time_s: float, text: str) -> bytes:
 
 
 def decode_header(data: bytes) -> dict:
-    """The checked fields of a 40-byte header; ``ClientError`` naming the field that is wrong."""
-    magic, version, kind, flags, count, step, time_s, payload_bytes = HEADER.unpack(data)
+    """The checked fields of a 40-byte header; ``WireError`` naming the first check that fails."""
+    if len(data) < HEADER.size:
+        raise WireError("header", f"{len(data)} bytes, shorter than the {HEADER.size}-byte header")
+    magic, version, kind, flags, count, step, time_s, payload_bytes = HEADER.unpack_from(data)
     if magic != MAGIC:
-        raise ClientError(f"wire format: magic: got {magic!r}; expected {MAGIC!r}")
+        raise WireError("magic", f"got {magic!r}; expected {MAGIC!r}")
     if version != VERSION:
-        raise ClientError(f"wire format: version: got {version}; this client reads {VERSION}")
+        raise WireError("version", f"got {version}; this client reads {VERSION}")
     if kind not in KIND_NAMES:
-        raise ClientError(f"wire format: kind: got {kind}; known: 1 to 5")
+        raise WireError("kind", f"got {kind}; known: 1 to 5")
+    if not MIN_COUNT[kind] <= count <= MAX_COUNT[kind]:
+        raise WireError(
+            "count", f"got {count} for {KIND_NAMES[kind]}; accepted: {MIN_COUNT[kind]} to {MAX_COUNT[kind]}"
+        )
     expected = count * RECORD_BYTES[kind]
-    if payload_bytes > MAX_PAYLOAD_BYTES or payload_bytes != expected:
-        raise ClientError(
-            f"wire format: payload_bytes: got {payload_bytes} for count {count} of "
-            f"{KIND_NAMES[kind]}; expected {expected}"
+    if payload_bytes != expected:
+        raise WireError(
+            "payload_bytes",
+            f"got {payload_bytes} for count {count} of {KIND_NAMES[kind]}; expected {expected}",
         )
     return {"kind": kind, "flags": flags, "count": count, "step": step, "time": time_s,
             "payload_bytes": payload_bytes}
 
 
+def decode_payload(header: dict, payload: bytes) -> bytes:
+    """``payload`` if its length matches ``header`` and its text (HELLO, ERROR) decodes."""
+    if len(payload) != header["payload_bytes"]:
+        raise WireError(
+            "length", f"header announces {header['payload_bytes']} payload bytes; {len(payload)} follow it"
+        )
+    if header["kind"] in (HELLO, ERROR):
+        encoding = "ascii" if header["kind"] == HELLO else "utf-8"
+        try:
+            payload.decode(encoding)
+        except UnicodeDecodeError as error:
+            raise WireError(
+                "text", f"{KIND_NAMES[header['kind']]} text is not {encoding} (byte {error.start})"
+            ) from None
+    return payload
+
+
 def decode(data: bytes) -> tuple[dict, bytes]:
     """A whole message: its header fields and its payload."""
     header = decode_header(data[: HEADER.size])
-    payload = data[HEADER.size:]
-    if len(payload) != header["payload_bytes"]:
-        raise ClientError(
-            f"wire format: payload_bytes: header announces {header['payload_bytes']}; "
-            f"{len(payload)} follow it"
-        )
-    return header, payload
+    return header, decode_payload(header, bytes(data[HEADER.size:]))
+
+
+def verdict(data: bytes) -> str:
+    """``"ok"``, or the name of the first check that ``data`` fails as one whole message."""
+    try:
+        decode(data)
+    except WireError as error:
+        return error.field
+    return "ok"
 
 
 class Link:
@@ -129,7 +177,7 @@ class Link:
     def receive(self, what: str) -> tuple[dict, bytes]:
         deadline = time.monotonic() + self.timeout
         header = decode_header(self._read(HEADER.size, what, deadline))
-        return header, self._read(header["payload_bytes"], what, deadline)
+        return header, decode_payload(header, self._read(header["payload_bytes"], what, deadline))
 
     def _read(self, size: int, what: str, deadline: float) -> bytes:
         chunks, received = [], 0
@@ -152,3 +200,9 @@ class Link:
 
     def close(self) -> None:
         self.socket.close()
+
+
+if __name__ == "__main__":
+    for name in sys.argv[1:]:
+        with open(name, "rb") as message:
+            print(verdict(message.read()))

@@ -97,16 +97,21 @@ def connect(address: str) -> SocketEnd | FileEnd:
     return SocketEnd(address)
 
 
+def hello_text(address: str, token: str, side: str) -> str:
+    """What a HELLO carries: the token over a socket, its HMAC proof over files."""
+    return wire.hello_proof(token, side, address) if address.startswith("file:") else token
+
+
 def handshake(address: str, token: str, patience: float) -> SocketEnd | FileEnd | None:
     """HELLO both ways; None if the coupler refused the token."""
     end = connect(address)
-    end.send("hello-library.bin", wire.encode_hello(token))
+    end.send("hello-library.bin", wire.encode_hello(hello_text(address, token, "library")))
     try:
         reply = end.receive(["hello-coupler.bin"], patience)
     except (EOFError, OSError):
         end.close()
         return None
-    if reply.kind is not wire.Kind.HELLO or reply.text != token:
+    if reply.kind is not wire.Kind.HELLO or reply.text != hello_text(address, token, "coupler"):
         sys.exit(f"fake fluid: bad HELLO reply {reply}")
     return end
 

@@ -1,20 +1,28 @@
-# Plain C++ unit tests of the OpenFOAM-free parts of entrainIBM.
-# make BIN=<dir>      builds <dir>/entrainIBM-tests
-# make run BIN=<dir>  builds and runs it against tests/data/wire
+# Plain C++ unit tests of the OpenFOAM-free parts of entrainIBM, and the
+# wire-format verdict driver of the differential tests (tests/test_fuzz_wire.py).
+# make BIN=<dir>      builds <dir>/entrainIBM-tests and <dir>/wireVerdict
+# make run BIN=<dir>  builds both and runs the tests against tests/data/wire
 BIN ?= ../../../../build/bin
 SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
-SOURCES := testMain.C testWire.C testKernel.C testMarkers.C testLattice.C \
+LDLIBS := -lcrypto -pthread
+SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
     $(SRC)/core/UniformLattice.C $(SRC)/core/ParticleForcing.C \
     $(SRC)/wire/WireFormat.C $(SRC)/exchange/ExchangeClient.C
 DATA ?= $(abspath ../../../../tests/data/wire)
 
+all: $(BIN)/entrainIBM-tests $(BIN)/wireVerdict
+
 $(BIN)/entrainIBM-tests: $(SOURCES) $(wildcard $(SRC)/*/*.H) testing.H
 	@mkdir -p $(BIN)
-	$(CXX) $(CXXFLAGS) -I$(SRC) -o $@ $(SOURCES)
+	$(CXX) $(CXXFLAGS) -pthread -I$(SRC) -o $@ $(SOURCES) $(LDLIBS)
 
-run: $(BIN)/entrainIBM-tests
+$(BIN)/wireVerdict: wireVerdict.C $(SRC)/wire/WireFormat.C $(SRC)/wire/WireFormat.H
+	@mkdir -p $(BIN)
+	$(CXX) $(CXXFLAGS) -I$(SRC) -o $@ wireVerdict.C $(SRC)/wire/WireFormat.C
+
+run: all
 	$(BIN)/entrainIBM-tests $(DATA)
 
-.PHONY: run
+.PHONY: all run

@@ -4,6 +4,7 @@
 
 #include <fstream>
 #include <iterator>
+#include <sstream>
 
 using namespace entrain;
 
@@ -91,6 +92,13 @@ static std::string errorOf(wire::Bytes b)
     return "";
 }
 
+static std::string fieldOf(wire::Bytes b)
+{
+    try { wire::decodeHeader(b.data(), b.size()); }
+    catch (const wire::WireError& e) { return e.field(); }
+    return "ok";
+}
+
 TEST(wire_malformed_headers_name_the_field)
 {
     const wire::Bytes good = readExample("states.bin");
@@ -102,7 +110,68 @@ TEST(wire_malformed_headers_name_the_field)
     CHECK(errorOf(b).rfind("kind", 0) == 0);
     b = good; b[12] = 3;   // count 3 but payload of 2
     CHECK(errorOf(b).rfind("payload_bytes", 0) == 0);
+    CHECK(fieldOf(b) == "payload_bytes");
     b = good; b[39] = 0x7f;
     CHECK(errorOf(b).rfind("payload_bytes", 0) == 0);
     CHECK(errorOf(wire::Bytes(good.begin(), good.begin() + 20)).rfind("header", 0) == 0);
+}
+
+// Every file of tests/data/wire/malformed gets the verdict its manifest
+// names (make_examples.py writes both; the Python decoders read the same).
+TEST(wire_malformed_corpus_verdicts_match_the_manifest)
+{
+    std::ifstream manifest(testing::dataDir + "/malformed/verdicts.txt");
+    CHECK(manifest.good());
+    std::string line;
+    int files = 0;
+    while (std::getline(manifest, line))
+    {
+        if (line.empty() || line[0] == '#') continue;
+        std::istringstream fields(line);
+        std::string name, expected;
+        fields >> name >> expected;
+        const wire::Bytes bytes = readExample("malformed/" + name);
+        const std::string got = wire::verdict(bytes.data(), bytes.size());
+        if (got != expected)
+        {
+            std::cerr << "  " << name << ": verdict " << got << ", manifest " << expected << "\n";
+        }
+        CHECK(got == expected);
+        ++files;
+    }
+    CHECK(files >= 50);
+}
+
+TEST(wire_stop_with_a_count_is_refused_naming_count)
+{
+    wire::Bytes b = readExample("stop.bin");
+    b[12] = 1;
+    CHECK(fieldOf(b) == "count");
+}
+
+TEST(wire_hello_over_256_bytes_is_refused_before_its_payload)
+{
+    // The 40 header bytes alone: a HELLO announcing 1 GiB is refused from them
+    const wire::Bytes hello = readExample("hello.bin");
+    wire::Bytes b(hello.begin(), hello.begin() + wire::headerSize);
+    b[12] = 0; b[13] = 0; b[14] = 0; b[15] = 0x40;       // count 2^30
+    b[32] = 0; b[33] = 0; b[34] = 0; b[35] = 0x40;       // payload_bytes 2^30
+    CHECK(fieldOf(b) == "count");
+}
+
+TEST(wire_utf8_validation_follows_rfc3629)
+{
+    auto ok = [](const std::string& s)
+    {
+        return wire::isUtf8(reinterpret_cast<const std::uint8_t*>(s.data()), s.size());
+    };
+    CHECK(ok(""));
+    CHECK(ok("plain"));
+    CHECK(ok("\xc2\xb5 \xe2\x82\xac \xf0\x9f\x98\x80 \xf4\x8f\xbf\xbf"));
+    CHECK(!ok("\xc0\xaf"));            // overlong
+    CHECK(!ok("\xe0\x9f\xbf"));        // overlong 3-byte
+    CHECK(!ok("\xed\xa0\x80"));        // surrogate
+    CHECK(!ok("\xf4\x90\x80\x80"));    // above U+10FFFF
+    CHECK(!ok("\xe2\x82"));            // truncated
+    CHECK(!ok("\x80"));                // lone continuation
 }

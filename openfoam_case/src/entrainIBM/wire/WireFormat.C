@@ -164,31 +164,40 @@ Bytes encodeError(std::int64_t step, double time, const std::string& text)
     return b;
 }
 
+std::uint64_t maxCount(Kind kind)
+{
+    switch (kind)
+    {
+        case Kind::hello: return maxHello;
+        case Kind::error: return maxErrorText;
+        case Kind::stop: return 0;
+        default: return maxPayload/recordSize(kind);
+    }
+}
+
+
 Header decodeHeader(const std::uint8_t* p, std::size_t size)
 {
     if (size < headerSize)
     {
-        throw WireError("header: " + std::to_string(size) + " bytes; expected 40");
+        throw WireError
+        (
+            "header", std::to_string(size) + " bytes, shorter than the 40-byte header"
+        );
     }
     if (std::memcmp(p, "ENTR", 4) != 0)
     {
-        throw WireError("magic: not 'ENTR'");
+        throw WireError("magic", "not 'ENTR'");
     }
     const std::uint16_t v = getUInt<std::uint16_t>(p + 4);
     if (v != version)
     {
-        throw WireError
-        (
-            "version: got " + std::to_string(v) + "; accepted: 1"
-        );
+        throw WireError("version", "got " + std::to_string(v) + "; accepted: 1");
     }
     const std::uint16_t k = getUInt<std::uint16_t>(p + 6);
     if (k < 1 || k > 5)
     {
-        throw WireError
-        (
-            "kind: got " + std::to_string(k) + "; accepted: 1 to 5"
-        );
+        throw WireError("kind", "got " + std::to_string(k) + "; accepted: 1 to 5");
     }
     Header h;
     h.kind = static_cast<Kind>(k);
@@ -197,27 +206,120 @@ Header decodeHeader(const std::uint8_t* p, std::size_t size)
     h.step = static_cast<std::int64_t>(getUInt<std::uint64_t>(p + 16));
     h.time = getDouble(p + 24);
     h.payloadBytes = getUInt<std::uint64_t>(p + 32);
-    if (h.payloadBytes > maxPayload)
+    const std::uint64_t least = h.kind == Kind::hello ? 1 : 0;
+    if (h.count < least || h.count > maxCount(h.kind))
     {
-        throw WireError("payload_bytes: larger than 1 GiB");
+        throw WireError
+        (
+            "count",
+            "got " + std::to_string(h.count) + " for " + kindName(h.kind)
+          + "; accepted: " + std::to_string(least) + " to "
+          + std::to_string(maxCount(h.kind))
+        );
     }
     if (h.payloadBytes != std::uint64_t(h.count)*recordSize(h.kind))
     {
         throw WireError
         (
-            "payload_bytes: " + std::to_string(h.payloadBytes)
-          + " does not match count " + std::to_string(h.count)
-          + " of " + kindName(h.kind)
+            "payload_bytes",
+            std::to_string(h.payloadBytes) + " does not match count "
+          + std::to_string(h.count) + " of " + kindName(h.kind)
         );
     }
     return h;
 }
 
+
+bool isUtf8(const std::uint8_t* s, std::size_t size)
+{
+    std::size_t i = 0;
+    while (i < size)
+    {
+        const std::uint8_t c = s[i];
+        if (c < 0x80)
+        {
+            ++i;
+            continue;
+        }
+        // The lead byte gives the length and the range of the second byte
+        // (RFC 3629, section 4): what excludes overlong forms, surrogates
+        // and code points above U+10FFFF.
+        std::size_t n;
+        std::uint8_t lo = 0x80, hi = 0xBF;
+        if (c >= 0xC2 && c <= 0xDF) { n = 2; }
+        else if (c == 0xE0) { n = 3; lo = 0xA0; }
+        else if (c >= 0xE1 && c <= 0xEC) { n = 3; }
+        else if (c == 0xED) { n = 3; hi = 0x9F; }
+        else if (c >= 0xEE && c <= 0xEF) { n = 3; }
+        else if (c == 0xF0) { n = 4; lo = 0x90; }
+        else if (c >= 0xF1 && c <= 0xF3) { n = 4; }
+        else if (c == 0xF4) { n = 4; hi = 0x8F; }
+        else { return false; }
+        if (size - i < n || s[i + 1] < lo || s[i + 1] > hi)
+        {
+            return false;
+        }
+        for (std::size_t j = 2; j < n; ++j)
+        {
+            if (s[i + j] < 0x80 || s[i + j] > 0xBF) return false;
+        }
+        i += n;
+    }
+    return true;
+}
+
+
+void checkPayload(const Header& h, const std::uint8_t* p, std::size_t size)
+{
+    if (size != h.payloadBytes)
+    {
+        throw WireError
+        (
+            "length",
+            "header announces " + std::to_string(h.payloadBytes)
+          + " payload bytes; " + std::to_string(size) + " follow it"
+        );
+    }
+    if (h.kind == Kind::hello)
+    {
+        for (std::size_t i = 0; i < size; ++i)
+        {
+            if (p[i] >= 0x80)
+            {
+                throw WireError
+                (
+                    "text", "HELLO text is not ascii (byte " + std::to_string(i) + ")"
+                );
+            }
+        }
+    }
+    if (h.kind == Kind::error && !isUtf8(p, size))
+    {
+        throw WireError("text", "ERROR text is not utf-8");
+    }
+}
+
+
+std::string verdict(const std::uint8_t* data, std::size_t size)
+{
+    try
+    {
+        const Header h = decodeHeader(data, size);
+        checkPayload(h, data + headerSize, size - headerSize);
+    }
+    catch (const WireError& e)
+    {
+        return e.field();
+    }
+    return "ok";
+}
+
+
 std::vector<ParticleState> decodeStates(const Header& h, const std::uint8_t* p)
 {
     if (h.kind != Kind::states)
     {
-        throw WireError("kind: got " + kindName(h.kind) + "; expected STATES");
+        throw WireError("kind", "got " + kindName(h.kind) + "; expected STATES");
     }
     std::vector<ParticleState> out(h.count);
     for (std::uint32_t i = 0; i < h.count; ++i, p += stateRecordSize)
@@ -237,7 +339,7 @@ std::vector<ParticleForce> decodeForces(const Header& h, const std::uint8_t* p)
 {
     if (h.kind != Kind::forces)
     {
-        throw WireError("kind: got " + kindName(h.kind) + "; expected FORCES");
+        throw WireError("kind", "got " + kindName(h.kind) + "; expected FORCES");
     }
     std::vector<ParticleForce> out(h.count);
     for (std::uint32_t i = 0; i < h.count; ++i, p += forceRecordSize)
