@@ -65,6 +65,8 @@ MAX_COUNT = {
     ERROR: 1 << 16,
 }
 MIN_COUNT = {HELLO: 1, STATES: 0, FORCES: 0, STOP: 0, ERROR: 0}
+RECEIVE_CHUNK = 1 << 20
+"""Bytes asked of recv at a time: a header announcing more than arrives costs a chunk, not its size."""
 
 
 class ClientError(Exception):
@@ -187,7 +189,7 @@ class Link:
                 raise ClientError(f"no {what} from the coupler within {self.timeout:g} s")
             self.socket.settimeout(remaining)
             try:
-                chunk = self.socket.recv(size - received)
+                chunk = self.socket.recv(min(size - received, RECEIVE_CHUNK))
             except socket.timeout:
                 raise ClientError(f"no {what} from the coupler within {self.timeout:g} s") from None
             except OSError as error:
