@@ -528,3 +528,33 @@ def test_real_pimplefoam_over_files_completes_without_the_token_on_disk(tmp_path
         if path.is_file() and not path.is_symlink():
             assert token.encode() not in path.read_bytes(), path
     assert "connected to the coupler at file:" in (run_dir / "logs" / "pimpleFoam.log").read_text()
+
+
+@pytest.mark.system
+def test_real_pimplefoam_connects_past_a_silent_and_an_oversized_tcp_client(tmp_path):
+    from adapters.openfoam import OpenFOAMFluid
+    from workflow.derived import derive
+    from workflow.scene import load_scene
+
+    intruders = []
+
+    class Crowded(OpenFOAMFluid):
+        def start(self, transport):  # the bad clients connect first, then pimpleFoam starts
+            intruders.append(connect(transport.address))
+            oversized = connect(transport.address)
+            oversized.sendall(raw_header(wire.Kind.HELLO, GIB, GIB))
+            intruders.append(oversized)
+            super().start(transport)
+
+    scene = load_scene("sphere-at-rest", overrides=["coupling.socket=tcp"])
+    derived = derive(scene)
+    try:
+        summary = run_scene(
+            scene, tmp_path / "run", fluid=Crowded(scene, derived), progress=False, derived=derived
+        )
+    finally:
+        for client in intruders:
+            client.close()
+    assert summary["status"] == "completed", summary.get("reason")
+    coupler_log = (tmp_path / "run" / "logs" / "coupler.log").read_text()
+    assert "count: got 1073741824 for HELLO" in coupler_log
