@@ -19,7 +19,20 @@ from .mesh import AxisGrading, grade_axis, place_refined_box
 if TYPE_CHECKING:
     from .scene import Scene
 
-__all__ = ["Derived", "derive", "stencil_reach", "COST_PER_CELL_STEP_S", "STEPS_PER_CONTACT"]
+__all__ = [
+    "Derived",
+    "derive",
+    "stencil_reach",
+    "COST_PER_CELL_STEP_S",
+    "MEMORY_PER_CELL_BYTES",
+    "MEMORY_OVERHEAD_BYTES",
+    "MAX_CELLS",
+    "MAX_STEPS",
+    "MAX_DEM_STEPS",
+    "MAX_COURANT",
+    "MAX_VISCOUS_NUMBER",
+    "STEPS_PER_CONTACT",
+]
 
 _AXES = "xyz"
 
@@ -29,6 +42,18 @@ STEPS_PER_CONTACT = 20
 # Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
 # about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
 COST_PER_CELL_STEP_S = 1e-5
+
+# pimpleFoam's peak resident memory (VmHWM), serial, with the IBM library:
+# MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. CALIBRATION_PENDING
+MEMORY_PER_CELL_BYTES = 1500.0
+MEMORY_OVERHEAD_BYTES = 100e6
+
+# Derived limits, each refused with one line naming the key behind it.
+MAX_CELLS = 2**31 - 1  # OpenFOAM's label: Debian's build has WM_LABEL_SIZE=32
+MAX_STEPS = 10**9  # fluid time steps in one run
+MAX_DEM_STEPS = 10**10  # DEM steps in one run
+MAX_COURANT = 100.0  # with a given run.time_step: the particle would cross 100 cells a step
+MAX_VISCOUS_NUMBER = 1e6  # nu dt / h^2: "auto" gives 12 pressure correctors there
 
 
 def auto_correctors(viscous_number: float) -> int:
@@ -62,7 +87,8 @@ class Derived:
     time_step: float  # s
     steps: int
     courant: float  # velocity_scale time_step / h
-    estimated_cost_s: float  # rough: cells x steps x 10 us x outer correctors
+    estimated_cost_s: float  # CPU s of pimpleFoam: cells x steps x 10 us x outer correctors
+    estimated_memory_bytes: float  # pimpleFoam's peak resident memory, serial
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]
     dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
@@ -220,7 +246,7 @@ def dem_step_limit(scene: Scene) -> tuple[float, str]:
     )
 
 
-def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | None]:
+def _dem_steps(scene: Scene, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
     """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
 
     ``dem.time_step`` must divide the fluid step a whole number of times,
@@ -253,7 +279,45 @@ def _dem_steps(scene: Scene, fluid_step: float) -> tuple[float | None, int | Non
             )
     else:
         substeps = max(1, math.ceil(fluid_step / limit * (1 - 1e-12)))
+    total = substeps * steps
+    if total > MAX_DEM_STEPS:
+        material = scene.particle.material
+        if dem.time_step is not None:
+            key, value = "dem.time_step", f"{dem.time_step:.6g} s"
+        elif dem.substeps is not None:
+            key, value = "dem.substeps", f"{dem.substeps}"
+        elif material.model == "linear":
+            key, value = "particle.material.contact_time", f"{material.contact_time:.6g} s"
+        else:
+            key, value = "particle.material.young_modulus", f"{material.young_modulus:.6g} Pa"
+        raise SceneError(
+            f"{key}: got {value}, which takes {float(total):.3g} DEM steps ({substeps} per fluid "
+            f"step, {steps} fluid steps); accepted: at most {MAX_DEM_STEPS:.0e} DEM steps in a run "
+            f"(a longer DEM step, or a shorter run.end_time)"
+        )
     return fluid_step / substeps, substeps
+
+
+def _check_cells(scene: Scene, cells_per_axis: tuple[int, ...], refined: int) -> None:
+    """Refuse a mesh beyond OpenFOAM's 32-bit label, naming what makes it so large."""
+    cells = math.prod(cells_per_axis)
+    if cells <= MAX_CELLS:
+        return
+    counts = " x ".join(str(n) for n in cells_per_axis)
+    limit = f"a mesh of at most {MAX_CELLS} cells (OpenFOAM's 32-bit label)"
+    if refined > MAX_CELLS:  # the uniform box alone
+        mesh = scene.mesh
+        raise SceneError(
+            f"mesh.cells_per_diameter: got {mesh.cells_per_diameter}, which makes {float(cells):.3g} "
+            f"cells ({counts}; {float(refined):.3g} in the uniform box); accepted: {limit}: fewer "
+            f"cells per diameter or a smaller refined box"
+        )
+    domain = scene.domain
+    raise SceneError(
+        f"domain: got {_fmt_vector(domain.min)} to {_fmt_vector(domain.max)} m, which makes "
+        f"{float(cells):.3g} cells ({counts}); accepted: {limit}: a smaller domain, a larger "
+        f"mesh.max_cell_size or fewer mesh.cells_per_diameter"
+    )
 
 
 def derive(scene: Scene) -> Derived:
@@ -274,17 +338,40 @@ def derive(scene: Scene) -> Derived:
     )
     cells_per_axis = tuple(g.cells for g in grading)
     refined = [g.uniform.cells for g in grading]
+    cells = math.prod(cells_per_axis)
+    _check_cells(scene, cells_per_axis, math.prod(refined))
 
     if run.time_step is not None:
         first_guess = run.time_step
     else:
         first_guess = run.cfl * h / velocity_scale  # velocity_scale > 0: checked by Scene
-    steps = max(1, math.ceil(run.end_time / first_guess - 1e-9))
+    steps_wanted = run.end_time / first_guess  # bounded: end_time <= 1e6 s, the step >= 1e-16 s
+    if steps_wanted > MAX_STEPS:
+        raise SceneError(
+            f"run.end_time: got {run.end_time:.6g} s, which takes {steps_wanted:.3g} time steps of "
+            f"{first_guess:.3g} s; accepted: at most {MAX_STEPS:.0e} time steps (a shorter "
+            f"run.end_time, a longer run.time_step or a coarser mesh)"
+        )
+    steps = max(1, math.ceil(steps_wanted - 1e-9))
     time_step = run.end_time / steps
-    dem_time_step, dem_substeps = _dem_steps(scene, time_step)
+    courant = velocity_scale * time_step / h
+    if courant > MAX_COURANT:  # only a given run.time_step can do this: the CFL one is <= 1
+        raise SceneError(
+            f"run.time_step: got {run.time_step:.6g} s, a Courant number of {courant:.3g} at "
+            f"{velocity_scale:.3g} m/s on cells of {h:.3g} m; accepted: a step giving a Courant "
+            f"number of at most {MAX_COURANT:g}"
+        )
+    dem_time_step, dem_substeps = _dem_steps(scene, time_step, steps)
 
-    cells = math.prod(cells_per_axis)
     viscous_number = scene.fluid.kinematic_viscosity * time_step / h**2
+    if viscous_number > MAX_VISCOUS_NUMBER:
+        key, value = ("run.time_step", f"{time_step:.6g} s") if run.time_step is not None else (
+            "fluid.kinematic_viscosity", f"{scene.fluid.kinematic_viscosity:.6g} m2/s")
+        raise SceneError(
+            f"{key}: got {value}, a viscous number nu dt / h^2 of {viscous_number:.3g}; accepted: "
+            f"a viscous number of at most {MAX_VISCOUS_NUMBER:.0e} (a shorter run.time_step or a "
+            f"smaller run.cfl)"
+        )
     n_correctors = scene.solver.n_correctors
     if n_correctors == "auto":
         n_correctors = auto_correctors(viscous_number)
@@ -299,8 +386,9 @@ def derive(scene: Scene) -> Derived:
         markers_per_particle=_markers(particle.diameter, h, scene.ibm.retraction),
         time_step=time_step,
         steps=steps,
-        courant=velocity_scale * time_step / h,
+        courant=courant,
         estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * scene.solver.n_outer_correctors,
+        estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells,
         grading=grading,  # type: ignore[arg-type]
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,

@@ -14,9 +14,12 @@ SI units throughout.
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 import types
 import typing
+import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +28,9 @@ from typing import Annotated, Any, Literal, Union
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 from .errors import SceneError
 
@@ -45,13 +51,41 @@ _SCENES_DIR = Path(__file__).resolve().parent / "scenes"
 _AXES = "xyz"
 
 # Strict numbers: YAML ``true`` or ``"0.1"`` is not a number; ints are fine.
+# Every number is finite, and every field below bounds it to a range a
+# sediment-transport user would accept (stated in its description, the
+# "accepted" text), so that no derived quantity can overflow, underflow to
+# zero or divide by zero (workflow/derived.py guards what follows from them).
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Count = Annotated[int, Field(strict=True)]
 Flag = Annotated[bool, Field(strict=True)]
-Vector = tuple[Number, Number, Number]
+
+MAX_COORDINATE = 1e3  # m: domains up to 2 km across
+MAX_SPEED = 1e3  # m/s: any velocity component, and a particle's peak surface speed
+MAX_ANGULAR_VELOCITY = 1e4  # rad/s
+MAX_ACCELERATION = 1e4  # m/s2: about 1000 g (geotechnical centrifuges reach ~200 g)
+MAX_TIME = 1e6  # s: end times, time steps, table times (11.6 days)
+MIN_TIME = 1e-9  # s: the shortest time step or end time
+MAX_TIMEOUT = 86400.0  # s: a day; below threading.TIMEOUT_MAX and a C++ int of ms
+MAX_TABLE_ROWS = 10_000
+
+Coordinate = Annotated[Number, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+Velocity = Annotated[Number, Field(ge=-MAX_SPEED, le=MAX_SPEED)]
+Rate = Annotated[Number, Field(ge=-MAX_ANGULAR_VELOCITY, le=MAX_ANGULAR_VELOCITY)]
+Acceleration = Annotated[Number, Field(ge=-MAX_ACCELERATION, le=MAX_ACCELERATION)]
+TableTime = Annotated[Number, Field(ge=-MAX_TIME, le=MAX_TIME)]
+Vector = tuple[Coordinate, Coordinate, Coordinate]
 
 _VECTOR = "three numbers [x, y, z]"
+_POSITION = f"{_VECTOR}, m, each from -1000 to 1000"
+_VELOCITY = f"{_VECTOR}, m/s, each from -1000 to 1000"
 _ZERO = (0.0, 0.0, 0.0)
+_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
+_TEXT = "one line of text, at most 300 characters"
+_TABLE = (
+    "rows [t, vx, vy, vz] (t in s from -1e6 to 1e6, v in m/s from -1000 to 1000), "
+    "2 to 10000 of them, t increasing"
+)
+_TABLE_ROWS = "rows [t, vx, vy, vz] (s, m/s), at least two and at most 10000, t strictly increasing"
 
 
 class _Refused(ValueError):
@@ -62,36 +96,104 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+_FMT_WIDTH = 100
+
+
+class _Full(Exception):
+    """The line being written by :func:`_fmt` is long enough."""
+
+
+class _Line:
+    """The text of :func:`_fmt`, whitespace collapsed, that stops at its width."""
+
+    def __init__(self, width: int) -> None:
+        self.width, self.parts, self.length, self.cut = width, [], 0, False
+
+    def put(self, text: str) -> None:
+        if len(text) > self.width:
+            text, self.cut = text[: self.width + 1], True
+        if any(c.isspace() for c in text):
+            edge = (" " if text[:1].isspace() else "", " " if text[-1:].isspace() else "")
+            text = edge[0] + " ".join(text.split()) + edge[1]
+            if self.parts and self.parts[-1].endswith(" ") and text.startswith(" "):
+                text = text[1:]
+        self.parts.append(text)
+        self.length += len(text)
+        if self.cut or self.length > self.width:
+            raise _Full
+
+    def write(self, value: Any) -> None:
+        if isinstance(value, np.ndarray) and value.ndim == 0:
+            value = value.item()
+        if isinstance(value, str):
+            self.put(repr(value[: self.width + 1]))
+            if len(value) > self.width:
+                self.cut = True
+                raise _Full
+        elif value is None:
+            self.put("null")
+        elif isinstance(value, bool):
+            self.put("true" if value else "false")
+        elif isinstance(value, float):
+            self.put(f"{value:.6g}")
+        elif isinstance(value, int):
+            digits = int(value.bit_length() * 0.30103) + 1
+            self.put(str(value) if digits <= 40 else f"an integer of about {digits} digits")
+        elif isinstance(value, (list, tuple, np.ndarray, set, frozenset)):
+            self.put("[")
+            for index, item in enumerate(value):
+                if index:
+                    self.put(", ")
+                self.write(item)
+            self.put("]")
+        elif isinstance(value, Mapping):
+            self.put("{")
+            for index, (key, item) in enumerate(value.items()):
+                self.put((", " if index else "") + (key if isinstance(key, str) else _fmt(key)) + ": ")
+                self.write(item)
+            self.put("}")
+        else:
+            self.put(str(value))
+
+
 def _fmt(value: Any) -> str:
-    """A value as it would read in YAML, cut to one short line."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, tuple):
-        value = list(value)
-    if isinstance(value, str):
-        text = repr(value)
-    elif value is None:
-        text = "null"
-    elif isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, float):
-        text = f"{value:.6g}"
-    elif isinstance(value, list):
-        text = "[" + ", ".join(_fmt(v) for v in value) + "]"
-    elif isinstance(value, dict):
-        text = "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) + "}"
-    else:
-        text = str(value)
-    text = " ".join(text.split())
-    return text if len(text) <= 100 else text[:97] + "..."
+    """A value as it would read in YAML, cut to one short line.
+
+    The work is bounded by the width, not by the value: writing stops once the
+    line is long enough, however large, deep or self-referencing the value is.
+    """
+    line = _Line(_FMT_WIDTH)
+    try:
+        line.write(value)
+    except _Full:
+        pass
+    text = "".join(line.parts).strip()
+    if line.cut or len(text) > _FMT_WIDTH:
+        return text[: _FMT_WIDTH - 3] + "..."
+    return text
+
+
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_.\-]{1,100}")
+
+
+def _key_text(key: str) -> str:
+    """A dotted key for a message: itself, or quoted and cut if it is odd or long."""
+    return key if _PLAIN_KEY.fullmatch(key) else _fmt(key)
+
+
+def _one_line(text: str) -> str:
+    """``text`` unless it breaks a line or runs past 300 characters (raises _Refused)."""
+    if len(text) > 300 or any(c in _LINE_BREAKS or unicodedata.category(c) == "Cc" for c in text):
+        raise _Refused(_TEXT)
+    return text
 
 
 # --------------------------------------------------------------------------- models
 
 
 class Domain(_Model):
-    min: Vector = Field(description=f"{_VECTOR}, m")
-    max: Vector = Field(description=f"{_VECTOR}, m, each above domain.min")
+    min: Vector = Field(description=_POSITION)
+    max: Vector = Field(description=f"{_POSITION}, each above domain.min")
     periodic: tuple[Flag, Flag, Flag] = Field(
         (False, False, False), description="three booleans [x, y, z]"
     )
@@ -112,8 +214,8 @@ class Domain(_Model):
 
 
 class Box(_Model):
-    min: Vector = Field(description=f"{_VECTOR}, m")
-    max: Vector = Field(description=f"{_VECTOR}, m, each above min")
+    min: Vector = Field(description=_POSITION)
+    max: Vector = Field(description=f"{_POSITION}, each above min")
 
     @model_validator(mode="after")
     def _max_above_min(self) -> Box:
@@ -127,13 +229,16 @@ class Box(_Model):
 
 
 class Fluid(_Model):
-    density: Number = Field(gt=0, description="a density > 0, kg/m3")
-    kinematic_viscosity: Number = Field(gt=0, description="a kinematic viscosity > 0, m2/s")
+    density: Number = Field(ge=1e-3, le=1e5, description="a density > 0, kg/m3, from 0.001 to 1e5")
+    kinematic_viscosity: Number = Field(
+        ge=1e-8, le=1e2, description="a kinematic viscosity > 0, m2/s, from 1e-8 to 100"
+    )
 
 
 class Flow(_Model):
     inflow_velocity: Number | None = Field(
-        None, ge=0, description="a speed >= 0 along +x, m/s, or null for a closed box"
+        None, ge=0, le=MAX_SPEED,
+        description="a speed >= 0 along +x, m/s, at most 1000, or null for a closed box",
     )
 
 
@@ -177,8 +282,10 @@ class ConstantMotion(_Motion):
     """Constant translation and rotation: x(t) = position + velocity t."""
 
     kind: Literal["constant"] = Field(description="fixed, constant, sine or table")
-    velocity: Vector = Field(_ZERO, description=f"{_VECTOR}, m/s")
-    angular_velocity: Vector = Field(_ZERO, description=f"{_VECTOR}, rad/s")
+    velocity: tuple[Velocity, Velocity, Velocity] = Field(_ZERO, description=_VELOCITY)
+    angular_velocity: tuple[Rate, Rate, Rate] = Field(
+        _ZERO, description=f"{_VECTOR}, rad/s, each from -1e4 to 1e4"
+    )
 
     def velocity_at(self, t: float) -> np.ndarray:
         return np.array(self.velocity)
@@ -194,8 +301,8 @@ class SineMotion(_Motion):
     """Oscillation: x(t) = position + amplitude sin(2 pi f t)."""
 
     kind: Literal["sine"] = Field(description="fixed, constant, sine or table")
-    amplitude: Vector = Field(description=f"{_VECTOR}, m")
-    frequency: Number = Field(gt=0, description="a frequency > 0, Hz")
+    amplitude: Vector = Field(description=_POSITION)
+    frequency: Number = Field(ge=1e-6, le=1e6, description="a frequency > 0, Hz, from 1e-6 to 1e6")
 
     def velocity_at(self, t: float) -> np.ndarray:
         omega = 2 * math.pi * self.frequency
@@ -205,55 +312,94 @@ class SineMotion(_Motion):
         omega = 2 * math.pi * self.frequency
         return np.asarray(origin, dtype=float) + np.array(self.amplitude) * math.sin(omega * t)
 
-    def _extreme_times(self, end_time: float) -> list[float]:
-        quarter = 1.0 / (4 * self.frequency)  # sin and cos peak at odd/even quarters
-        count = int(end_time / quarter)
-        return [0.0, end_time, *(k * quarter for k in range(1, count + 1))]
+    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        # In closed form, whatever the number of periods: sin over [0, phase]
+        # reaches 1 once phase passes pi/2 and -1 once it passes 3 pi/2; before
+        # that its extremes are its ends, 0 and sin(phase).
+        phase = 2 * math.pi * self.frequency * end_time
+        high = 1.0 if phase >= 0.5 * math.pi else math.sin(phase)
+        low = -1.0 if phase >= 1.5 * math.pi else min(0.0, math.sin(phase))
+        amplitude = np.array(self.amplitude)
+        reach = np.array([amplitude * low, amplitude * high])
+        centre = np.asarray(origin, dtype=float)
+        return centre + reach.min(axis=0), centre + reach.max(axis=0)
+
+    def peak_speed(self, end_time: float, radius: float) -> float:
+        # |cos| is largest, 1, at t = 0; the motion does not rotate.
+        return float(np.linalg.norm(self.velocity_at(0.0)))
 
 
 class TableMotion(_Motion):
     """Piecewise-linear velocity through rows [t, vx, vy, vz], held outside the table."""
 
     kind: Literal["table"] = Field(description="fixed, constant, sine or table")
-    table: tuple[tuple[Number, Number, Number, Number], ...] = Field(
-        description="rows [t, vx, vy, vz] (s, m/s), at least two, t increasing"
+    table: tuple[tuple[TableTime, Velocity, Velocity, Velocity], ...] = Field(
+        description=_TABLE
     )
+
+    @field_validator("table", mode="before")
+    @classmethod
+    def _not_too_long(cls, table: Any) -> Any:
+        if isinstance(table, Sequence) and not isinstance(table, str) and len(table) > MAX_TABLE_ROWS:
+            raise _Refused(_TABLE_ROWS)
+        return table
 
     @field_validator("table")
     @classmethod
     def _times_increase(cls, table: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
-        times = [row[0] for row in table]
-        if len(table) < 2 or any(b <= a for a, b in zip(times, times[1:])):
-            raise _Refused("rows [t, vx, vy, vz] (s, m/s), at least two, t strictly increasing")
+        times = np.array([row[0] for row in table])
+        if len(table) < 2 or not np.all(np.diff(times) > 0):
+            raise _Refused(_TABLE_ROWS)
         return table
 
     def _columns(self) -> tuple[np.ndarray, np.ndarray]:
         rows = np.array(self.table)
         return rows[:, 0], rows[:, 1:]
 
-    def velocity_at(self, t: float) -> np.ndarray:
+    def _velocities(self, times_at: np.ndarray) -> np.ndarray:
         times, velocities = self._columns()
-        return np.array([np.interp(t, times, velocities[:, axis]) for axis in range(3)])
+        return np.column_stack([np.interp(times_at, times, velocities[:, axis]) for axis in range(3)])
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        return self._velocities(np.array([t]))[0]
 
     def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
         # The velocity is linear between the knots, so the trapezoid rule on
         # [0, knots inside, t] integrates it exactly.
         times, _ = self._columns()
         knots = np.unique(np.concatenate(([0.0, t], times[(times > 0.0) & (times < t)])))
-        velocity = np.array([self.velocity_at(k) for k in knots])
+        velocity = self._velocities(knots)
         steps = np.diff(knots)[:, None]
         travelled = (0.5 * (velocity[1:] + velocity[:-1]) * steps).sum(axis=0)
         return np.asarray(origin, dtype=float) + travelled
 
-    def _extreme_times(self, end_time: float) -> list[float]:
+    def _path(self, end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        """Times in [0, end_time] among which every coordinate and speed has its
+        extremes (the ends, the knots, the zero crossings of each velocity
+        component), and the velocities there; O(rows log rows), vectorised."""
         times, velocities = self._columns()
-        candidates = [0.0, end_time, *times]
-        for k in range(len(times) - 1):  # where a velocity component crosses zero
-            v0, v1 = velocities[k], velocities[k + 1]
-            crossing = (v0 * v1) < 0
-            fractions = v0[crossing] / (v0[crossing] - v1[crossing])
-            candidates += list(times[k] + fractions * (times[k + 1] - times[k]))
-        return sorted(t for t in candidates if 0.0 <= t <= end_time)
+        v0, v1 = velocities[:-1], velocities[1:]
+        crossing = (v0 * v1) < 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fractions = np.where(crossing, v0 / np.where(crossing, v0 - v1, 1.0), 0.0)
+        crossings = (times[:-1, None] + fractions * np.diff(times)[:, None])[crossing]
+        candidates = np.unique(np.concatenate(([0.0, end_time], times, crossings)))
+        candidates = candidates[(candidates >= 0.0) & (candidates <= end_time)]
+        return candidates, self._velocities(candidates)
+
+    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        # Between consecutive candidates the velocity is linear (every knot is
+        # one), so the cumulative trapezoid rule gives the positions exactly.
+        candidates, velocity = self._path(end_time)
+        steps = np.diff(candidates)[:, None]
+        travelled = np.cumsum(0.5 * (velocity[1:] + velocity[:-1]) * steps, axis=0)
+        points = np.asarray(origin, dtype=float) + np.vstack((np.zeros(3), travelled))
+        return points.min(axis=0), points.max(axis=0)
+
+    def peak_speed(self, end_time: float, radius: float) -> float:
+        # |v| is convex along each linear piece: its maximum is at a candidate.
+        _, velocity = self._path(end_time)
+        return float(np.linalg.norm(velocity, axis=1).max())
 
 
 Motion = Annotated[
@@ -277,13 +423,17 @@ class MaterialSpec(_Model):
     """
 
     model: Literal["linear", "hertz"] = Field("linear", description="linear or hertz")
-    contact_time: Number = Field(1e-3, gt=0, description="a contact time > 0, s (model linear; hertz ignores it)")
+    contact_time: Number = Field(
+        1e-3, ge=1e-8, le=1e2,
+        description="a contact time > 0, s, from 1e-8 to 100 (model linear; hertz ignores it)",
+    )
     restitution: Number = Field(
         0.9, gt=0, le=1, description="a restitution coefficient 0 < e <= 1"
     )
-    friction: Number = Field(0.4, ge=0, description="a Coulomb friction coefficient >= 0")
+    friction: Number = Field(0.4, ge=0, le=10, description="a Coulomb friction coefficient >= 0, at most 10")
     young_modulus: Number | None = Field(
-        None, gt=0, description="null, or with model hertz a Young modulus > 0, Pa"
+        None, ge=1e3, le=1e13,
+        description="null, or with model hertz a Young modulus > 0, Pa, from 1e3 to 1e13",
     )
     poisson_ratio: Number | None = Field(
         None, ge=0, lt=0.5, description="null, or with model hertz a Poisson ratio 0 <= nu < 0.5"
@@ -308,12 +458,12 @@ class MaterialSpec(_Model):
 
 
 class ParticleSpec(_Model):
-    diameter: Number = Field(gt=0, description="a diameter > 0, m")
-    density: Number = Field(gt=0, description="a density > 0, kg/m3")
-    position: Vector = Field(description=f"{_VECTOR}, m: the centre at t = 0")
+    diameter: Number = Field(ge=1e-6, le=1e3, description="a diameter > 0, m, from 1e-6 to 1000")
+    density: Number = Field(ge=1e-3, le=1e5, description="a density > 0, kg/m3, from 0.001 to 1e5")
+    position: Vector = Field(description=f"{_POSITION}: the centre at t = 0")
     motion: Motion = Field(default_factory=FixedMotion, description="kind fixed, constant, sine or table")
-    initial_velocity: Vector = Field(
-        _ZERO, description=f"{_VECTOR}, m/s: the velocity at t = 0 (a DEM backend only)"
+    initial_velocity: tuple[Velocity, Velocity, Velocity] = Field(
+        _ZERO, description=f"{_VELOCITY}: the velocity at t = 0 (a DEM backend only)"
     )
     material: MaterialSpec = Field(
         default_factory=MaterialSpec,
@@ -334,13 +484,17 @@ class ParticleSpec(_Model):
 
 class MeshSpec(_Model):
     cells_per_diameter: Count = Field(
-        ge=6, description="an integer >= 6 (the IBM kernel needs at least 6 cells per diameter)"
+        ge=6, le=10_000,
+        description="an integer >= 6 (the IBM kernel needs at least 6 cells per diameter), at most 10000",
     )
     refinement_margin: Number = Field(
-        0.75, ge=0, description="a number >= 0 of diameters of uniform cells around the particle path"
+        0.75, ge=0, le=1e3,
+        description="a number >= 0 of diameters of uniform cells around the particle path, at most 1000",
     )
     max_expansion: Number = Field(1.2, gt=1, le=1.3, description="a growth ratio 1 < r <= 1.3")
-    max_cell_size: Number = Field(2.0, gt=0, description="a cell size > 0, in diameters")
+    max_cell_size: Number = Field(
+        2.0, gt=0, le=1e3, description="a cell size > 0, in diameters, at most 1000"
+    )
     refined_box: Box | None = Field(
         None, description="null or {min: [x, y, z], max: [x, y, z]}, m"
     )
@@ -363,7 +517,9 @@ class IBMSpec(_Model):
 class CouplingSpec(_Model):
     transport: Literal["socket", "file"] = Field("socket", description="socket or file")
     socket: Literal["unix", "tcp"] = Field("unix", description="unix or tcp")
-    timeout: Number = Field(120.0, gt=0, description="a timeout > 0, s")
+    timeout: Number = Field(
+        120.0, ge=1e-3, le=MAX_TIMEOUT, description="a timeout > 0, s, from 0.001 to 86400 (a day)"
+    )
 
 
 _DEM_LATER = ("liggghts",)
@@ -372,10 +528,12 @@ _DEM_LATER = ("liggghts",)
 class DEMSpec(_Model):
     backend: Literal["prescribed", "yade"] = Field("prescribed", description="prescribed or yade")
     time_step: Number | None = Field(
-        None, gt=0, description="null or a DEM time step > 0, s, dividing the fluid time step"
+        None, ge=1e-12, le=MAX_TIME,
+        description="null or a DEM time step > 0, s, from 1e-12 to 1e6, dividing the fluid time step",
     )
     substeps: Count | None = Field(
-        None, ge=1, description="null or an integer >= 1 (DEM steps per fluid time step)"
+        None, ge=1, le=10**6,
+        description="null or an integer >= 1 (DEM steps per fluid time step), at most 1e6",
     )
 
     @field_validator("backend", mode="before")
@@ -392,28 +550,33 @@ class DEMSpec(_Model):
 
 
 class RunSpec(_Model):
-    end_time: Number = Field(gt=0, description="a time > 0, s")
-    cfl: Number = Field(0.5, gt=0, le=1, description="a Courant number 0 < c <= 1")
+    end_time: Number = Field(ge=MIN_TIME, le=MAX_TIME, description="a time > 0, s, from 1e-9 to 1e6")
+    cfl: Number = Field(0.5, ge=1e-3, le=1, description="a Courant number 0 < c <= 1, at least 0.001")
     max_courant: Number | None = Field(
-        1.0, gt=0, description="null (no check) or a Courant number > 0 above which the run stops as unstable"
+        1.0, gt=0, le=1e3,
+        description="null (no check) or a Courant number > 0 (at most 1000) above which the run "
+                    "stops as unstable",
     )
-    time_step: Number | None = Field(None, gt=0, description="null or a time step > 0, s")
+    time_step: Number | None = Field(
+        None, ge=MIN_TIME, le=MAX_TIME, description="null or a time step > 0, s, from 1e-9 to 1e6"
+    )
     write_interval: Number | None = Field(
-        None, gt=0, description="null (fields only at the end) or an interval > 0, s"
+        None, ge=MIN_TIME, le=MAX_TIME,
+        description="null (fields only at the end) or an interval > 0, s, from 1e-9 to 1e6",
     )
-    output_every: Count = Field(1, ge=1, description="an integer >= 1, time steps")
+    output_every: Count = Field(1, ge=1, le=10**9, description="an integer >= 1, time steps, at most 1e9")
 
 
 class SolverSpec(_Model):
-    n_outer_correctors: Count = Field(2, ge=1, description="an integer >= 1")
+    n_outer_correctors: Count = Field(2, ge=1, le=100, description="an integer >= 1, at most 100")
     n_correctors: Count | Literal["auto"] = Field(
-        "auto", description="an integer >= 1, or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
+        "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
     )
     momentum_predictor: Flag = Field(True, description="true or false")
     turbulence: Literal["laminar"] = Field("laminar", description="laminar")
     tolerance: Number = Field(
-        1e-8, gt=0, lt=1e-2,
-        description="a number between 0 and 0.01 (absolute tolerance of the p and U solvers)",
+        1e-8, ge=1e-15, lt=1e-2,
+        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of the p and U solvers)",
     )
     relative_tolerance: Number = Field(
         0.01, ge=0, lt=1,
@@ -423,26 +586,26 @@ class SolverSpec(_Model):
     @field_validator("n_correctors", mode="before")
     @classmethod
     def _count_or_auto(cls, value: Any) -> Any:
-        if value == "auto" or (type(value) is int and value >= 1):
+        if value == "auto" or (type(value) is int and 1 <= value <= 100):
             return value
         raise _Refused(cls.model_fields["n_correctors"].description)
 
 
 class Reference(_Model):
-    name: str = Field(description="a name")
+    name: str = Field(description=f"a name: {_TEXT}")
     quantity: Literal["drag_coefficient", "peak_settling_speed", "torque"] = Field(
         description="drag_coefficient, peak_settling_speed or torque"
     )
-    value: Number = Field(description="a number")
-    source: str = Field(description="a citation")
+    value: Number = Field(description="a number other than 0 (errors are relative to it), 1e-30 <= |value| <= 1e30")
+    source: str = Field(description=f"a citation: {_TEXT}")
     curve: str | None = Field(
         None,
         description="null or a file in workflow/reference_data: columns t [s], u_z [m/s]",
     )
     curve_min_gap: Number | None = Field(
-        None, ge=0,
-        description="null (the whole curve) or a gap >= 0, in diameters: compare u_z(t) only "
-                    "before the sphere first comes that close to the floor",
+        None, ge=0, le=1e3,
+        description="null (the whole curve) or a gap >= 0, in diameters, at most 1000: compare "
+                    "u_z(t) only before the sphere first comes that close to the floor",
     )
     metric: Literal["relative_error", "curve_l2_error"] = Field(
         "relative_error",
@@ -457,6 +620,18 @@ class Reference(_Model):
                 "curve_l2_error together with reference.curve"
             )
         return self
+
+    @field_validator("name", "source")
+    @classmethod
+    def _single_line(cls, text: str) -> str:
+        return _one_line(text)
+
+    @field_validator("value")
+    @classmethod
+    def _nonzero(cls, value: float) -> float:
+        if not 1e-30 <= abs(value) <= 1e30:
+            raise _Refused(cls.model_fields["value"].description)
+        return value
 
     @field_validator("curve")
     @classmethod
@@ -486,12 +661,14 @@ class Particle:
 
 class Scene(_Model):
     name: str = Field(
-        pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$",
-        description="a name of letters, digits, '.', '_', '-' (it names the run directory)",
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$", max_length=100,
+        description="a name of letters, digits, '.', '_', '-' (it names the run directory), at most 100 characters",
     )
-    description: str = Field("", description="a line of text")
+    description: str = Field("", description=_TEXT)
     domain: Domain = Field(description="{min: [x, y, z], max: [x, y, z], periodic: [x, y, z]}")
-    gravity: Vector = Field(description=f"{_VECTOR}, m/s2")
+    gravity: tuple[Acceleration, Acceleration, Acceleration] = Field(
+        description=f"{_VECTOR}, m/s2, each from -1e4 to 1e4"
+    )
     fluid: Fluid = Field(description="{density, kinematic_viscosity}")
     flow: Flow = Field(default_factory=Flow, description="{inflow_velocity}")
     particle: ParticleSpec = Field(
@@ -505,10 +682,16 @@ class Scene(_Model):
     solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
     reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
 
+    @field_validator("description")
+    @classmethod
+    def _single_line(cls, text: str) -> str:
+        return _one_line(text)
+
     @model_validator(mode="after")
     def _consistent(self) -> Scene:
         self._check_inflow()
         self._check_dem()
+        self._check_speed()
         self._check_particle_inside()
         self._check_mesh()
         self._check_time_step()
@@ -552,6 +735,17 @@ class Scene(_Model):
                     f"run.end_time; accepted: a path whose centre stays in {_AXES[axis]} from "
                     f"{low:.6g} to {high:.6g} m (one radius from the walls)"
                 )
+
+    def _check_speed(self) -> None:
+        if self.dem.moves_particles:
+            return  # the initial velocity is bounded component by component
+        speed = self.known_peak_speed()
+        if speed > MAX_SPEED:
+            raise SceneError(
+                f"particle.motion: got a peak surface speed |v| + |omega| R of {speed:.6g} m/s "
+                f"before run.end_time; accepted: a motion whose surface speed stays at most "
+                f"{MAX_SPEED:g} m/s"
+            )
 
     def _check_mesh(self) -> None:
         smallest = 1.0 / self.mesh.cells_per_diameter
@@ -651,34 +845,189 @@ class Scene(_Model):
 
 # --------------------------------------------------------------------------- YAML
 
+MAX_YAML_BYTES = 1 << 20  # a scene file or a --set value: 1 MiB
+MAX_YAML_DEPTH = 32  # nested lists and mappings (a scene needs 5)
+MAX_YAML_VALUES = 100_000  # nodes: a 10000-row motion table is 50001
+MAX_INT_DIGITS = 30
+MAX_OVERRIDES = 1000  # --set options in one command
 
-class _SceneLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, reading ``1e-5`` as a number (YAML 1.2), not a string."""
+_CORE = "tag:yaml.org,2002:"
+_STRICT = "plain YAML: no anchors, aliases or tags"
+
+try:  # libyaml's parser, events only: ~8 times faster than PyYAML's own
+    from yaml._yaml import CParser as _Parser
+except ImportError:  # pragma: no cover - PyYAML built without libyaml
+    from yaml.parser import Parser as _PyParser
+    from yaml.reader import Reader
+    from yaml.scanner import Scanner
+
+    class _Parser(Reader, Scanner, _PyParser):  # type: ignore[no-redef]
+        def __init__(self, stream: str) -> None:
+            Reader.__init__(self, stream)
+            Scanner.__init__(self)
+            _PyParser.__init__(self)
 
 
-_FLOAT = re.compile(
-    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-    |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""",
-    re.X,
-)
-_SceneLoader.yaml_implicit_resolvers = {
-    key: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
-    for key, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-}
-_SceneLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+class _SceneLoader(Composer, _Parser, SafeConstructor, Resolver):
+    """PyYAML's safe loader, composed strictly.
+
+    The pieces of ``yaml.CSafeLoader`` (PyYAML's own composer over libyaml's
+    events, its safe constructor and resolver), with the YAML 1.2 core schema
+    for implicit types: ``1e-5`` is a number; ``0x10``, ``0o17``, ``1_000``,
+    ``1:30`` and ``yes``/``no``/``on``/``off`` are strings, which the typed
+    fields then refuse. While composing it refuses anchors and aliases (a
+    scene never needs them; they make alias bombs and cycles), more than
+    ``MAX_YAML_DEPTH`` levels and more than ``MAX_YAML_VALUES`` nodes, and
+    records explicit tags, which :func:`_check_nodes` refuses with their key.
+    """
+
+    yaml_implicit_resolvers: dict = {}
+
+    def __init__(self, text: str, what: str) -> None:
+        _Parser.__init__(self, text)
+        Composer.__init__(self)
+        SafeConstructor.__init__(self)
+        Resolver.__init__(self)
+        self.what = what
+        self.tags: dict[int, str] = {}
+        self._depth = 0
+        self._nodes = 0
+
+    def _refuse(self, got: str, mark: Any, accepted: str = _STRICT) -> SceneError:
+        return SceneError(f"{self.what}: got {got}{_at(mark)}; accepted: {accepted}")
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            raise self._refuse(f"the alias *{_cut(event.anchor)}", event.start_mark)
+        if event.anchor is not None:
+            raise self._refuse(f"the anchor &{_cut(event.anchor)}", event.start_mark)
+        self._nodes += 1
+        if self._nodes > MAX_YAML_VALUES:
+            raise self._refuse(
+                f"more than {MAX_YAML_VALUES} values", event.start_mark,
+                f"a scene of at most {MAX_YAML_VALUES} YAML values",
+            )
+        node = super().compose_node(parent, index)
+        if event.tag is not None:
+            self.tags[id(node)] = event.tag
+        return node
+
+    def _nested(self, compose: Any, anchor: Any) -> Any:
+        self._depth += 1
+        if self._depth > MAX_YAML_DEPTH:
+            raise self._refuse(
+                f"lists or mappings nested deeper than {MAX_YAML_DEPTH} levels",
+                self.peek_event().start_mark, f"at most {MAX_YAML_DEPTH} levels",
+            )
+        try:
+            return compose(anchor)
+        finally:
+            self._depth -= 1
+
+    def compose_sequence_node(self, anchor: Any) -> Any:
+        return self._nested(super().compose_sequence_node, anchor)
+
+    def compose_mapping_node(self, anchor: Any) -> Any:
+        return self._nested(super().compose_mapping_node, anchor)
+
+    def construct_yaml_int(self, node: Any) -> int:
+        text = self.construct_scalar(node)
+        if len(text.lstrip("+-")) > MAX_INT_DIGITS:  # checked with its key before; a backstop
+            raise yaml.constructor.ConstructorError(None, None, "an integer too long", node.start_mark)
+        return int(text, 10)  # "017" is 17 (YAML 1.2), not octal
 
 
-def _parse_yaml(text: str, what: str) -> Any:
+for _name, _pattern, _first in (
+    ("null", r"~|null|Null|NULL|", ["~", "n", "N", ""]),
+    ("bool", r"true|True|TRUE|false|False|FALSE", list("tTfF")),
+    ("int", r"[-+]?[0-9]+", list("-+0123456789")),
+    ("float",
+     r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)",
+     list("-+0123456789.")),
+):
+    _SceneLoader.add_implicit_resolver(_CORE + _name, re.compile(rf"^(?:{_pattern})\Z"), _first)
+_SceneLoader.add_constructor(_CORE + "int", _SceneLoader.construct_yaml_int)
+
+
+def _cut(text: str, width: int = 40) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _at(mark: Any) -> str:
+    return f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+
+
+def _check_nodes(loader: _SceneLoader, node: Any, keys: list[str], name: Any) -> None:
+    """Refuse tags, long integers, odd or repeated keys, naming the key (``name(keys)``).
+
+    The depth is bounded by the composer, so the recursion is too.
+    """
+    tag = loader.tags.get(id(node))
+    if tag is not None:
+        short = tag.replace(_CORE, "!!")
+        raise SceneError(f"{name(keys)}: got the YAML tag {_cut(short)}{_at(node.start_mark)}; accepted: {_STRICT}")
+    if isinstance(node, yaml.ScalarNode):
+        digits = len(node.value.lstrip("+-"))
+        if node.tag == _CORE + "int" and digits > MAX_INT_DIGITS:
+            raise SceneError(
+                f"{name(keys)}: got an integer of {digits} digits{_at(node.start_mark)}; "
+                f"accepted: at most {MAX_INT_DIGITS} digits"
+            )
+    elif isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            _check_nodes(loader, item, keys, name)
+    elif isinstance(node, yaml.MappingNode):
+        lines: dict[str, int] = {}
+        for key_node, value_node in node.value:
+            plain = isinstance(key_node, yaml.ScalarNode) and key_node.tag == _CORE + "str"
+            if not plain or id(key_node) in loader.tags:
+                got = key_node.value if isinstance(key_node, yaml.ScalarNode) else "a list or mapping"
+                raise SceneError(
+                    f"{name(keys)}: got the key {_cut(got)}{_at(key_node.start_mark)}; accepted: "
+                    f"keys that are names (text)"
+                )
+            key, line = key_node.value, key_node.start_mark.line + 1
+            if key in lines:
+                raise SceneError(
+                    f"{name([*keys, key])}: got the key twice (lines {lines[key]} and {line}); "
+                    f"accepted: each key once"
+                )
+            lines[key] = line
+            _check_nodes(loader, value_node, [*keys, key], name)
+
+
+def _parse_yaml(text: str, what: str, keys: Sequence[str] = (), prefix: str = "") -> Any:
+    """YAML ``text`` read strictly (see :class:`_SceneLoader`), or :class:`SceneError`.
+
+    ``what`` names the text in messages about it as a whole; a problem at a
+    key is named ``prefix`` + the dotted key (``keys`` leading).
+    """
+    if len(text) > MAX_YAML_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_YAML_BYTES:
+        raise SceneError(f"{what}: got more than {MAX_YAML_BYTES} bytes of YAML; accepted: at most 1 MiB")
+
+    def name(path: Sequence[str]) -> str:
+        return prefix + _key_text(".".join(path)) if path else what
+
+    loader = None
     try:
-        return yaml.load(text, Loader=_SceneLoader)  # noqa: S506 - a SafeLoader subclass
+        loader = _SceneLoader(text, what)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_nodes(loader, node, list(keys), name)
+        return loader.construct_document(node)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise SceneError(f"{what}: got text that is not YAML ({problem}{where}); accepted: a YAML mapping") from None
+        accepted = "a YAML mapping" if not keys else "a YAML value"
+        raise SceneError(f"{what}: got text that is not YAML ({_cut(problem, 80)}{_at(mark)}); accepted: {accepted}") from None
+    except UnicodeError:
+        raise SceneError(f"{what}: got text that is not valid Unicode; accepted: UTF-8 text") from None
+    finally:
+        if loader is not None and hasattr(loader, "dispose"):
+            loader.dispose()
 
 
 # --------------------------------------------------------------------------- errors
@@ -740,13 +1089,13 @@ def _scene_error(error: ValidationError, raw: Any) -> SceneError:
         return context["error"]
     keys, info, owner = _field_info(first["loc"])
     found, value = _lookup(raw, keys)
-    key = ".".join(keys) or "scene"
+    key = _key_text(".".join(keys)) if keys else "scene"
     kind = first["type"]
     if kind == "union_tag_invalid" or kind == "union_tag_not_found":
         _, tag = _lookup(raw, [*keys, "kind"])
         return SceneError(f"{key}.kind: got {_fmt(tag)}; accepted: fixed, constant, sine or table")
     if kind == "extra_forbidden":
-        parent = key.rpartition(".")[0] or "the scene"
+        parent = ".".join(keys[:-1]) or "the scene"
         allowed = ", ".join(owner.model_fields) if owner else "none"
         where = parent
         if owner in _MOTION_KINDS.values():
@@ -763,7 +1112,7 @@ def _scene_error(error: ValidationError, raw: Any) -> SceneError:
     elif info is not None and info.description:
         accepted = info.description
     else:
-        accepted = first["msg"].lower()
+        accepted = _cut(first["msg"].lower(), 200)
     if not found:
         value = first.get("input")
     return SceneError(f"{key}: got {_fmt(value)}; accepted: {accepted}")
@@ -777,22 +1126,48 @@ def builtin_scenes() -> dict[str, Path]:
     return {path.stem: path for path in sorted(_SCENES_DIR.glob("*.yaml"))}
 
 
+def _regular_file(path: Path) -> os.stat_result | None:
+    """The status of ``path`` if it is a regular file (symlinks followed), else None."""
+    try:
+        status = path.stat()
+    except (OSError, ValueError):  # missing, a name too long, a NUL in it, ...
+        return None
+    return status if stat.S_ISREG(status.st_mode) else None
+
+
 def _source_text(source: str | Path) -> tuple[str, str]:
-    """The YAML text of a scene and how to name it in messages."""
+    """The YAML text of a scene and how to name it in messages.
+
+    The file's size is judged from its status before a byte is read, and at
+    most ``MAX_YAML_BYTES`` + 1 bytes are read in any case.
+    """
     builtins = builtin_scenes()
     path = Path(source)
-    if isinstance(source, str) and source in builtins and not path.is_file():
+    status = _regular_file(path)
+    if status is None and isinstance(source, str) and source in builtins:
         path = builtins[source]
-    if not path.is_file():
+        status = _regular_file(path)
+    if status is None:
         names = ", ".join(builtins)
         raise SceneError(
             f"scene: got {_fmt(str(source))}; accepted: a built-in scene ({names}) or the path "
             f"of a YAML file"
         )
+    where = _cut(str(path), 100)
+    too_big = SceneError(
+        f"scene {where}: got a file of more than {MAX_YAML_BYTES} bytes; accepted: a scene of at most 1 MiB"
+    )
+    if status.st_size > MAX_YAML_BYTES:
+        raise too_big
     try:
-        return path.read_text(encoding="utf-8"), str(path)
+        with path.open("rb") as stream:
+            data = stream.read(MAX_YAML_BYTES + 1)
+        if len(data) > MAX_YAML_BYTES:
+            raise too_big
+        return data.decode("utf-8"), where
     except (OSError, UnicodeDecodeError) as error:
-        raise SceneError(f"scene: got {_fmt(str(source))}; accepted: a readable UTF-8 file ({error})") from None
+        why = _cut(getattr(error, "strerror", None) or str(error), 60)
+        raise SceneError(f"scene: got {_fmt(str(source))}; accepted: a readable UTF-8 file ({why})") from None
 
 
 def _is_schema_key(keys: Sequence[str]) -> bool:
@@ -834,8 +1209,11 @@ def _apply_override(raw: dict[str, Any], override: str) -> None:
         )
     keys = key.split(".")
     if not all(keys) or not _is_schema_key(keys):
-        raise SceneError(f"--set {key}: got an unknown key; accepted: a key of the scene schema ({_known_keys(keys)})")
-    value = _parse_yaml(text, f"--set {key}")
+        raise SceneError(
+            f"--set {_key_text(key)}: got an unknown key; accepted: a key of the scene schema "
+            f"({_known_keys(keys)})"
+        )
+    value = _parse_yaml(text, f"--set {key}", keys, "--set ")
     node = raw
     for part in keys[:-1]:
         if not isinstance(node.get(part), dict):
@@ -852,6 +1230,8 @@ def load_scene(source: str | Path, overrides: Sequence[str] = ()) -> Scene:
     ``particle.position=[0,0,0.01]`` sets a vector. Raises :class:`SceneError`
     (one line) on any problem.
     """
+    if len(overrides) > MAX_OVERRIDES:
+        raise SceneError(f"--set: got {len(overrides)} overrides; accepted: at most {MAX_OVERRIDES}")
     text, where = _source_text(source)
     raw = _parse_yaml(text, f"scene {where}")
     if not isinstance(raw, dict):
