@@ -246,7 +246,8 @@ def test_run_prints_the_estimate_before_it_runs(runner, tmp_path, fake_coupler):
     assert result.exit_code == 0, result.stderr
     derived = derive(load_scene("moving-sphere"))
     (line,) = [line for line in result.stdout.splitlines() if line.startswith("estimate: ")]
-    assert line.startswith(f"estimate: {derived.cells} cells, ")
+    assert line.startswith(f"estimate: {derived.cells} cells, "
+                           f"{prelaunch.format_bytes(derived.estimated_memory_bytes)}, ")
     assert f"{derived.estimated_cost_s / 3600:.3g} CPU h" in line and "--max-cpu-hours 24)" in line
 
 
@@ -264,13 +265,21 @@ def test_the_cost_guard_refuses_a_run_beyond_a_tiny_max_cpu_hours(runner, tmp_pa
     assert fake_coupler.calls == [out]
 
 
-def test_the_default_max_cpu_hours_refuses_an_absurd_mesh(runner, tmp_path, fake_coupler):
+@pytest.fixture
+def roomy_machine(tmp_path, monkeypatch):
+    """A 1 PiB machine: the memory check passes, whatever this one has."""
+    (tmp_path / "meminfo").write_text(f"MemTotal: {2**40} kB\n")
+    monkeypatch.setattr(prelaunch, "_MEMINFO", tmp_path / "meminfo")
+    monkeypatch.setattr(prelaunch, "_SELF_CGROUP", tmp_path / "no-cgroup")
+
+
+def test_the_default_max_cpu_hours_refuses_an_absurd_mesh(runner, tmp_path, roomy_machine, fake_coupler):
     found = prelaunch.estimate(derive(load_scene("tencate-e1", ["mesh.cells_per_diameter=64"])))
     assert found.cpu_s / 3600 > prelaunch.DEFAULT_MAX_CPU_HOURS, "the case must exceed the default to test it"
     message = one_error_line(runner.invoke(cli, ["run", "tencate-e1", "--out", str(tmp_path / "run"),
                                                  "--set", "mesh.cells_per_diameter=64"]))
     assert message.startswith("estimated CPU time: got ") and "at most --max-cpu-hours 24:" in message
-    assert fake_coupler.calls == [] and list(tmp_path.iterdir()) == []
+    assert fake_coupler.calls == [] and not (tmp_path / "run").exists()
 
 
 def test_the_default_max_cpu_hours_admits_every_builtin_and_the_finest_validation_mesh():
@@ -286,8 +295,6 @@ def test_the_cost_guard_refuses_a_run_beyond_the_machine_memory(runner, tmp_path
     monkeypatch.setattr(prelaunch, "_SELF_CGROUP", tmp_path / "no-cgroup")
     out = tmp_path / "run"
     derived = derive(load_scene("moving-sphere"))
-    if getattr(derived, "estimated_memory_bytes", None) is None:
-        pytest.skip("workflow.derived.Derived has no estimated_memory_bytes yet")
     assert derived.estimated_memory_bytes > 2**20, "moving-sphere's estimate must exceed the 1 MiB machine"
     message = one_error_line(runner.invoke(cli, ["run", "moving-sphere", "--out", str(out), "--np", "2"]))
     assert message.startswith(f"estimated memory: got {prelaunch.format_bytes(derived.estimated_memory_bytes)} "
@@ -299,8 +306,7 @@ def test_the_cost_guard_refuses_a_run_beyond_the_machine_memory(runner, tmp_path
 def test_check_cost_compares_memory_with_the_limit():
     big = prelaunch.Estimate(cells=10, memory_bytes=2.0 * GIB, cpu_s=1.0)
     prelaunch.check_cost(big, 1.0, 3 * GIB)
-    prelaunch.check_cost(big, 1.0, None)  # memory unknown: no memory check
-    prelaunch.check_cost(prelaunch.Estimate(10, None, 1.0), 1.0, 1)  # not estimated: no memory check
+    prelaunch.check_cost(big, 1.0, None)  # the machine's memory unknown: no memory check
     with pytest.raises(SceneError, match=r"estimated memory: got 2 GiB for 10 cells; accepted: at most this machine's 1 GiB"):
         prelaunch.check_cost(big, 1.0, GIB)
 
@@ -335,10 +341,7 @@ def test_a_bad_max_cpu_hours_is_one_line(runner, tmp_path, value, fake_coupler):
     assert list(tmp_path.iterdir()) == [] and fake_coupler.calls == []
 
 
-def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, monkeypatch, fake_coupler):
-    (tmp_path / "meminfo").write_text(f"MemTotal: {2**40} kB\n")  # a 1 PiB machine: memory is no limit
-    monkeypatch.setattr(prelaunch, "_MEMINFO", tmp_path / "meminfo")
-    monkeypatch.setattr(prelaunch, "_SELF_CGROUP", tmp_path / "no-cgroup")
+def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, roomy_machine, fake_coupler):
     args = ["run", "tencate-e1", "--out", str(tmp_path / "run"), "--set", "mesh.cells_per_diameter=64"]
     assert "at most --max-cpu-hours 24" in one_error_line(runner.invoke(cli, args))
     result = runner.invoke(cli, [*args, "--max-cpu-hours", "inf"])

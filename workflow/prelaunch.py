@@ -17,12 +17,16 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from adapters.yade import SOCKET_NAME as YADE_SOCKET_NAME
+from .derived import Derived
 from .errors import SceneError
 from .transport import SOCKET_NAME as FLUID_SOCKET_NAME
 from .transport import _UNIX_PATH_MAX as UNIX_PATH_MAX  # the transport's own limit: one number
+
+if TYPE_CHECKING:
+    from .scene import Scene
 
 __all__ = [
     "check_path_limits",
@@ -127,7 +131,7 @@ def check_creatable(key: str, path: str | os.PathLike[str]) -> None:
         )
 
 
-def socket_paths(scene: Any, run_dir: str | os.PathLike[str]) -> list[tuple[str, Path]]:
+def socket_paths(scene: Scene, run_dir: str | os.PathLike[str]) -> list[tuple[str, Path]]:
     """The Unix sockets a run of ``scene`` in ``run_dir`` binds, as the
     transport will name them (the run directory resolved)."""
     resolved = Path(run_dir).resolve()
@@ -140,7 +144,7 @@ def socket_paths(scene: Any, run_dir: str | os.PathLike[str]) -> list[tuple[str,
     return sockets
 
 
-def check_sockets(key: str, scene: Any, run_dir: str | os.PathLike[str]) -> None:
+def check_sockets(key: str, scene: Scene, run_dir: str | os.PathLike[str]) -> None:
     """Refuse a run directory whose Unix socket paths exceed sun_path
     (107 bytes): today's failure would come after blockMesh and YADE start."""
     for whose, path in socket_paths(scene, run_dir):
@@ -235,22 +239,20 @@ def machine_memory_bytes(
 
 @dataclass(frozen=True)
 class Estimate:
-    """What a run is expected to take: cells, memory (bytes; None: not estimated), CPU s."""
+    """What a run is expected to take: cells, memory (bytes, all ranks), CPU s (all ranks)."""
 
     cells: int
-    memory_bytes: float | None
+    memory_bytes: float
     cpu_s: float
 
     def __str__(self) -> str:
-        memory = "memory not estimated" if self.memory_bytes is None else format_bytes(self.memory_bytes)
-        return f"{self.cells} cells, {memory}, {self.cpu_s / 3600:.3g} CPU h"
+        return f"{self.cells} cells, {format_bytes(self.memory_bytes)}, {self.cpu_s / 3600:.3g} CPU h"
 
 
-def estimate(derived: Any) -> Estimate:
-    """The estimate of ``workflow.derived.derive``'s numbers (memory: None until
-    derived carries ``estimated_memory_bytes``)."""
-    memory = getattr(derived, "estimated_memory_bytes", None)
-    return Estimate(int(derived.cells), None if memory is None else float(memory), float(derived.estimated_cost_s))
+def estimate(derived: Derived) -> Estimate:
+    """The estimate in ``workflow.derived.derive``'s numbers: ``estimated_memory_bytes``
+    (pimpleFoam's peak resident memory) and ``estimated_cost_s``."""
+    return Estimate(int(derived.cells), float(derived.estimated_memory_bytes), float(derived.estimated_cost_s))
 
 
 def format_bytes(value: float | None) -> str:
@@ -279,7 +281,7 @@ def check_cost(found: Estimate, max_cpu_hours: float, memory_limit: int | None, 
     """Refuse a run whose estimated memory exceeds ``memory_limit`` (the whole
     run's, however many ranks share it) or whose estimated CPU time exceeds
     ``max_cpu_hours``; ``where`` names a sweep's combination in the message."""
-    if found.memory_bytes is not None and memory_limit is not None and found.memory_bytes > memory_limit:
+    if memory_limit is not None and found.memory_bytes > memory_limit:
         raise SceneError(
             f"estimated memory: got {format_bytes(found.memory_bytes)} for {found.cells} cells{where}; "
             f"accepted: at most this machine's {format_bytes(memory_limit)} (MemTotal or its cgroup limit, "
