@@ -238,9 +238,6 @@ class Transport:
     def _send(self, name: str, message: bytes) -> None:
         raise NotImplementedError
 
-    def _drop_peer(self) -> None:
-        """Forget the connection that sent a refused message."""
-
     def _accepted(self) -> None:
         """The handshake is done: no further peer will be accepted."""
 
