@@ -155,7 +155,12 @@ class ParticleParticipant(ABC):
         """
 
     def stop(self) -> None:
-        """Stop the participant and release what it holds; nothing by default."""
+        """Stop the participant and release what it holds; nothing by default.
+
+        Called in the coupler's clean-up, while Ctrl-C and SIGTERM wait for it
+        (``workflow.processes.Supervision``): it must end within seconds
+        whatever the participant does (``Program.stop`` has a grace, then SIGKILL).
+        """
 
     @contextmanager
     def _timed(self) -> Iterator[None]:
@@ -173,8 +178,9 @@ class FluidParticipant(Protocol):
     launches the solver and completes the ``HELLO`` handshake;
     ``exchange(step, time, states, final)`` sends the states of a step and
     returns its forces; ``finish(timeout)`` waits for the solver to end after
-    the final step; ``stop()`` ends it whatever its state; ``log_tail()`` is
-    the end of its log ("" before it started).
+    the final step; ``stop()`` ends it whatever its state, within seconds (it
+    runs while Ctrl-C waits for it); ``log_tail()`` is the end of its log (""
+    before it started).
     """
 
     name: str

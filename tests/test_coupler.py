@@ -186,7 +186,7 @@ def test_interrupt_stops_the_fluid_with_stop_and_is_reraised(tmp_path, signum):
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path, particles=particles)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["status"] == "failed"
+    assert summary["status"] == "interrupted"
     expected = "SIGINT (Ctrl-C)" if signum is None else "SIGTERM"
     assert summary["reason"] == f"interrupted by {expected} at step 3"
     assert_nothing_left(tmp_path / "pids")

@@ -128,9 +128,9 @@ def last_fluid_step(run_dir: Path) -> int:
 class CliRun:
     """``entrain run`` on the small settling sphere, in its own session, as a user would start it."""
 
-    def __init__(self, run_dir: Path, *overrides: str) -> None:
+    def __init__(self, run_dir: Path, *overrides: str, options: tuple[str, ...] = ()) -> None:
         self.run_dir = run_dir
-        argv = [ENTRAIN, "run", SETTLING, "--out", str(run_dir)]
+        argv = [ENTRAIN, "run", SETTLING, "--out", str(run_dir), *options]
         for override in [*SMALL, *LONG, *overrides]:
             argv += ["--set", override]
         self.output = run_dir.with_name(run_dir.name + ".out")
@@ -269,11 +269,10 @@ def test_killed_yade_fails_the_run_naming_it_and_stops_pimplefoam(cli_run):
 
 
 def test_stopped_pimplefoam_times_out_naming_it_and_stops_yade(cli_run):
-    # Measured: after the timeout the coupler spends ~6 s ending the stopped
-    # solver (STOP, 1 s, SIGTERM, which a stopped process does not act on, 5 s
-    # grace, SIGKILL) before it turns to YADE, whose own wait is 2 x
-    # coupling.timeout. With 5 s YADE gives up by itself first ("Error: no
-    # FORCES(n) from the coupler within 10 s"); 8 s leaves it 2 s to get STOP.
+    # After the timeout the coupler spends ~3 s ending the stopped solver
+    # (STOP, 1 s, SIGTERM, which a stopped process does not act on,
+    # processes.STOP_GRACE_S = 2 s, SIGKILL) before it turns to YADE, whose own
+    # wait is 2 x coupling.timeout; 8 s leaves YADE ample time to get STOP.
     timeout = 8.0
     run = cli_run(f"coupling.timeout={timeout:g}")
     # SIGSTOP: pimpleFoam hangs, silent, alive; the fixture SIGCONTs and SIGKILLs what is left

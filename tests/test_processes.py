@@ -101,11 +101,11 @@ def test_stop_kills_the_whole_group_even_if_sigterm_is_ignored(tmp_path):
 
 def test_supervised_stops_every_program_on_an_exception(tmp_path):
     with pytest.raises(RuntimeError, match="coupler broke"):
-        with processes.supervised(grace=1.0) as started:
+        with processes.supervised(grace=1.0) as supervision:
             program = processes.Program(
                 "sleeper", python("import time; time.sleep(60)"), tmp_path, tmp_path / "s.log"
             ).start()
-            assert started == [program]
+            assert supervision.programs == [program]
             raise RuntimeError("coupler broke")
     assert not program.alive()
     assert gone_soon(program.pid)
@@ -122,7 +122,7 @@ def test_sigterm_inside_supervised_unwinds_and_stops_programs(tmp_path):
     assert caught.value.signum == signal.SIGTERM
     assert isinstance(caught.value, KeyboardInterrupt)
     assert not program.alive()
-    assert signal.getsignal(signal.SIGTERM) is not processes._raise_interrupted
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # pytest's own, restored
 
 
 def test_check_raises_only_after_a_nonzero_exit(tmp_path):

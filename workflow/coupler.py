@@ -10,10 +10,13 @@
     finish    wait for the fluid to exit; close the outputs; summary.json
 
 On any error (a participant exits or hangs past ``coupling.timeout``, a
-malformed message, Ctrl-C, SIGTERM) the peers are told to stop, every program
-is stopped, and ``summary.json`` records ``status: failed`` with a one-line
-``reason`` and the fluid's log tail; ``particles.h5`` keeps every completed
-step. The wall time is split into ``cfd`` (waiting for the fluid), ``dem``
+malformed message) the peers are told to stop, every program is stopped, and
+``summary.json`` records ``status: failed`` with a one-line ``reason`` and the
+fluid's log tail; ``particles.h5`` keeps every completed step. Ctrl-C (SIGINT)
+and SIGTERM, in any phase, do the same with ``status: interrupted``; any
+number of them during the clean-up only wait for it (``processes.Supervision``),
+then the first one is raised again (``Interrupted``; the CLI exits 128 +
+signum). The wall time is split into ``cfd`` (waiting for the fluid), ``dem``
 (inside the particle participant) and ``exchange`` (encoding, decoding and
 moving messages).
 """
@@ -57,7 +60,11 @@ def run_scene(
     ``fluid`` defaults to ``OpenFOAMFluid(scene, derived, n_procs)``,
     ``particles`` to the participant of ``scene.dem.backend``, ``derived`` to
     ``derive(scene)``. A failed run returns its summary with ``status``
-    ``"failed"``; Ctrl-C and SIGTERM are re-raised after the clean-up.
+    ``"failed"`` (or ``"unstable"``); Ctrl-C and SIGTERM, at any point, leave
+    ``status`` ``"interrupted"`` and are raised again as
+    ``processes.Interrupted`` once every program is stopped and the summary
+    written. A signal that lands only during the clean-up of a run that had
+    completed leaves it ``"completed"`` and is raised all the same.
     """
     started, cpu_started = time.perf_counter(), _cpu_seconds()
     run_dir = Path(run_dir).resolve()
@@ -93,12 +100,14 @@ def run_scene(
         "wall_s": clock.seconds,
     }
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
-    write_summary(run_dir / "summary.json", summary)  # no stale summary while it runs
     transport = history = None
-    interrupted: BaseException | None = None
+    outcome: BaseException | None = None
+    phase = "init"
 
-    with processes.supervised(), _coupler_log(run_dir / "logs" / "coupler.log"):
+    with processes.supervised() as supervision, _coupler_log(run_dir / "logs" / "coupler.log"):
         try:
+            # Written inside the try: once there is a summary, it ends with the run's status.
+            write_summary(run_dir / "summary.json", summary)  # no stale summary while it runs
             # ---- init ----------------------------------------------------------------
             (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
             with clock.phase("cfd"):
@@ -119,6 +128,7 @@ def run_scene(
             bar = _ProgressLine(steps, dt, enabled=progress and sys.stderr.isatty())
             log.info("running %s: %d steps of %g s over %s", scene.name, steps, dt, transport.address)
 
+            phase = "loop"
             for step in range(1, steps + 1):
                 t = step * dt
                 # ---- exchange --------------------------------------------------------
@@ -140,6 +150,7 @@ def run_scene(
             bar.close()
 
             # ---- finish --------------------------------------------------------------
+            phase = "finish"
             with clock.phase("cfd"):
                 fluid.finish(scene.coupling.timeout)
             history.close()
@@ -148,14 +159,13 @@ def run_scene(
                 summary["results"] = _results(scene, run_dir)
             log.info("completed %d steps", steps)
         except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
-            error = _as_unstable(error, summary["steps"] + 1)
-            status = "unstable" if isinstance(error, Unstable) else "failed"
-            summary.update(status=status, reason=_reason(error, summary["steps"] + 1))
-            summary["log_tail"] = getattr(error, "log_tail", None) or fluid.log_tail()
-            log.error("run failed: %s", summary["reason"], exc_info=not _expected(error))
-            if not isinstance(error, Exception):
-                interrupted = error
+            outcome = error
         finally:
+            # ---- clean-up: a plain store first, so no SIGINT/SIGTERM slips in; from
+            # here on they are deferred until the stops have run and the summary is written
+            supervision.deferring = True
+            if outcome is not None:
+                _record_failure(summary, outcome, summary["steps"] + 1, phase, fluid)
             for stop in (fluid.stop, particles.stop):
                 try:
                     stop()
@@ -168,10 +178,24 @@ def run_scene(
             clock.seconds["total"] = time.perf_counter() - started
             summary["cpu_s"] = _cpu_seconds() - cpu_started
             write_summary(run_dir / "summary.json", summary)
-
-    if interrupted is not None:
-        raise interrupted
+    # supervised() has raised Interrupted by now if a signal arrived at any point
+    if isinstance(outcome, KeyboardInterrupt):  # raised by hand, not by a signal
+        raise outcome
     return summary
+
+
+def _record_failure(summary: dict, error: BaseException, step: int, phase: str, fluid: object) -> None:
+    """Status, reason and log tail of a run that did not complete."""
+    error = _as_unstable(error, step)
+    if isinstance(error, Unstable):
+        status = "unstable"
+    elif isinstance(error, KeyboardInterrupt):
+        status = "interrupted"
+    else:
+        status = "failed"
+    summary.update(status=status, reason=_reason(error, step, phase))
+    summary["log_tail"] = getattr(error, "log_tail", None) or fluid.log_tail()
+    log.error("run %s: %s", status, summary["reason"], exc_info=not _expected(error))
 
 
 _LIBRARY_UNSTABLE = "entrainIBM: unstable: "
@@ -228,11 +252,17 @@ def _expected(error: BaseException) -> bool:
     return isinstance(error, (ProgramFailed, CouplingError, KeyboardInterrupt, Unstable))
 
 
-def _reason(error: BaseException, step: int) -> str:
-    if isinstance(error, processes.Interrupted):
-        text = f"{error} at step {step}"
-    elif isinstance(error, KeyboardInterrupt):
-        text = f"interrupted by SIGINT (Ctrl-C) at step {step}"
+_WHERE = {
+    "init": "while starting (meshing, launching the participants; before step 1)",
+    "loop": "at step {step}",
+    "finish": "after the final step, waiting for the fluid to exit",
+}
+
+
+def _reason(error: BaseException, step: int, phase: str = "loop") -> str:
+    if isinstance(error, KeyboardInterrupt):
+        interrupt = error if isinstance(error, processes.Interrupted) else processes.Interrupted(2)
+        text = f"{interrupt} {_WHERE[phase].format(step=step)}"
     elif _expected(error):
         text = str(error)
     else:

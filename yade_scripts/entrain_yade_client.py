@@ -62,6 +62,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -91,6 +92,8 @@ CLOCK_TOLERANCE = 1e-2
 """|DEM time − t(n)| allowed after the substeps of a fluid step, in DEM steps (a missed step is 1)."""
 
 BAD_INPUT, FAILED = 2, 1
+PARENT_POLL_S = 0.5
+"""How often the client checks that the coupler that started it still lives."""
 
 # --------------------------------------------------------------------------- the DEM scene
 
@@ -262,6 +265,37 @@ class DemScene:
         return records
 
 
+# --------------------------------------------------------------------------- liveness
+
+
+def watch_parent(coupler_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Exit (status 1) within ``poll_s`` s of the coupler's death, whatever the main thread does.
+
+    The first line is the parent-death signal the coupler arms before exec
+    (``workflow/processes.py``); this is the second, for a DEM step or a
+    receive that would otherwise run on: a dead parent makes this process
+    an orphan, whose parent pid is no longer the coupler's. A daemon thread,
+    so the exchange itself is untouched; ``os._exit`` since the main thread
+    may be inside YADE.
+    """
+
+    def watch() -> None:
+        while os.getppid() == coupler_pid:
+            time.sleep(poll_s)
+        log(f"Error: the coupler (pid {coupler_pid}) is gone; exiting")
+        os._exit(FAILED)
+
+    watcher = threading.Thread(target=watch, name="entrain-parent-watch", daemon=True)
+    watcher.start()
+    return watcher
+
+
+def coupler_pid() -> int | None:
+    """``ENTRAIN_COUPLER_PID``, which the coupler sets, as a pid; None if unset or not one."""
+    text = os.environ.get("ENTRAIN_COUPLER_PID", "")
+    return int(text) if text.isdigit() and int(text) > 1 else None
+
+
 # --------------------------------------------------------------------------- the exchange
 
 
@@ -334,6 +368,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Error: {error}", file=sys.stderr, flush=True)
         return BAD_INPUT
 
+    parent = coupler_pid()
+    if parent is not None and parent == os.getppid():  # started by the coupler itself, not via a wrapper
+        watch_parent(parent)
     link = dem = None
     try:
         link = Link(args.socket, float(spec["receive_timeout"]))
