@@ -138,6 +138,40 @@ def test_sigkill_of_the_coupler_stops_its_children_within_a_second(tmp_path):
         coupler.kill()
 
 
+# The YADE client's own watch, without the parent-death signal: a stand-in
+# coupler starts it with plain subprocess (no prctl) and is SIGKILLed.
+WATCHED_CLIENT = """
+import os, subprocess, sys
+client = subprocess.Popen([sys.argv[1], "-c", (
+    "import os, sys, time; sys.path.insert(0, sys.argv[1]); import entrain_yade_client as c; "
+    "c.watch_parent(c.coupler_pid(), poll_s=0.1); time.sleep(60)"), sys.argv[2]],
+    env={**os.environ, "ENTRAIN_COUPLER_PID": str(os.getpid())}, stderr=open(sys.argv[3], "w"))
+print(client.pid, flush=True)
+client.wait()
+"""
+
+
+def test_yade_client_exits_when_its_coupler_is_gone_even_without_the_death_signal(tmp_path):
+    from workflow.paths import YADE_PYTHON, yade_client
+
+    log = tmp_path / "client.log"
+    coupler = subprocess.Popen(
+        [sys.executable, "-c", WATCHED_CLIENT, YADE_PYTHON, str(yade_client().parent), str(log)],
+        stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        client = int(coupler.stdout.readline())
+        time.sleep(0.5)  # imports done, the watch running
+        assert running(client), log.read_text()
+        coupler.kill()
+        coupler.wait()
+        # the watch polls every 0.1 s here (PARENT_POLL_S = 0.5 s in a run)
+        assert gone_soon(client, within=3.0), log.read_text()
+        assert "is gone; exiting" in log.read_text()
+    finally:
+        coupler.kill()
+
+
 # --------------------------------------------------------------------------- deferral
 
 
@@ -461,11 +495,18 @@ def test_two_signals_the_second_inside_the_cleanup_give_interrupted(cli_run, sig
     run = cli_run()
     run.wait_for_step(3)
     os.kill(run.process.pid, signum)
+    struck = time.monotonic()
     # the coupler logs the interruption as the first thing of its clean-up; the
     # second signal lands while it stops pimpleFoam and YADE (~0.5 s, measured)
     wait_for(lambda: "run interrupted" in coupler_log(run), 10, "clean-up", poll=0.002)
     os.kill(run.process.pid, signum)
+    second = time.monotonic()
     assert run.wait(30) == code, run.output.read_text()
+    ended = time.monotonic()
+    print(f"\n{signal.Signals(signum).name} twice: exit {ended - struck:.2f} s after the first, "
+          f"{ended - second:.2f} s after the second")
+    # the deferred wait is bounded by the stops' graces: at most ~7 s (docs/architecture.md)
+    assert ended - second < 8.0
     summary = run.summary()
     name = signal.Signals(signum).name
     assert summary["status"] == "interrupted"
