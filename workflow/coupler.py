@@ -165,7 +165,11 @@ def run_scene(
             # here on they are deferred until the stops have run and the summary is written
             supervision.deferring = True
             if outcome is not None:
-                _record_failure(summary, outcome, summary["steps"] + 1, phase, fluid)
+                try:
+                    _record_failure(summary, outcome, summary["steps"] + 1, phase, fluid)
+                except Exception:  # noqa: BLE001 - a report that cannot be made must not skip a stop
+                    log.exception("while recording the failure")
+                    summary.update(status="failed", reason=f"{type(outcome).__name__}: {outcome}")
             for stop in (fluid.stop, particles.stop):
                 try:
                     stop()
@@ -178,8 +182,9 @@ def run_scene(
             clock.seconds["total"] = time.perf_counter() - started
             summary["cpu_s"] = _cpu_seconds() - cpu_started
             write_summary(run_dir / "summary.json", summary)
-    # supervised() has raised Interrupted by now if a signal arrived at any point
-    if isinstance(outcome, KeyboardInterrupt):  # raised by hand, not by a signal
+    # supervised() has raised Interrupted by now if a signal arrived at any point;
+    # what is left: a KeyboardInterrupt raised by hand, SystemExit and the like
+    if outcome is not None and not isinstance(outcome, Exception):
         raise outcome
     return summary
 

@@ -400,12 +400,12 @@ def supervised(grace: float = STOP_GRACE_S) -> Iterator[Supervision]:
     """
     supervision = Supervision(handling=threading.current_thread() is threading.main_thread())
     previous = {}
-    if supervision.handling:
-        for signum in _SIGNALS:
-            previous[signum] = signal.signal(signum, supervision._on_signal)
     with _lock:
         _scopes.append(supervision)
     try:
+        if supervision.handling:  # inside the try: a signal right now still restores them
+            for signum in _SIGNALS:
+                previous[signum] = signal.signal(signum, supervision._on_signal)
         yield supervision
     finally:
         supervision.deferring = True  # whatever arrives now waits for the stops
