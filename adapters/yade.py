@@ -216,6 +216,7 @@ class YadeParticipant(ParticleParticipant):
             ).start()
             with self._reporting():
                 self._transport.accept(alive=self.program.alive)
+                self._transport.expect_records(len(self.ids))  # STATES(0): one per sphere
                 states = self._transport.receive_states(0, 0.0, alive=self.program.alive)
             self._initial = self._checked(states, 0)
 

@@ -558,3 +558,20 @@ def test_real_pimplefoam_connects_past_a_silent_and_an_oversized_tcp_client(tmp_
     assert summary["status"] == "completed", summary.get("reason")
     coupler_log = (tmp_path / "run" / "logs" / "coupler.log").read_text()
     assert "count: got 1073741824 for HELLO" in coupler_log
+
+
+def test_initial_states_with_another_count_than_the_scene_are_refused_from_the_header(tmp_path):
+    # The YADE participant knows its spheres before STATES(0) (expect_records): a client
+    # announcing 2^20 of them is refused from the header, not read.
+    transport = SocketTransport(tmp_path, "unix", timeout=10.0, peer="yade")
+    peer = shaken_hands(transport)
+    try:
+        transport.expect_records(2)
+        peer.sendall(raw_header(wire.Kind.STATES, 1 << 20, (1 << 20) * wire.STATE_DTYPE.itemsize))
+        with pytest.raises(wire.WireError) as caught:
+            transport.receive_states(0, 0.0, timeout=5.0)
+        assert caught.value.field == "count"
+        assert "expected 2" in str(caught.value)
+    finally:
+        peer.close()
+        transport.close()

@@ -110,15 +110,17 @@ def run_scene(
             write_summary(run_dir / "summary.json", summary)  # no stale summary while it runs
             # ---- init ----------------------------------------------------------------
             (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
+            # The fluid's transport first: a refused socket path or exchange
+            # directory stops the run before any program has started.
+            coupling = scene.coupling
+            transport = open_transport(
+                coupling.transport, run_dir, coupling.socket, coupling.timeout, peer=fluid.name
+            )
             with clock.phase("cfd"):
                 fluid.prepare(run_dir)
             with clock.phase("dem"):
                 particles.prepare(run_dir)
                 particles.start()
-            coupling = scene.coupling
-            transport = open_transport(
-                coupling.transport, run_dir, coupling.socket, coupling.timeout, peer=fluid.name
-            )
             with clock.phase("cfd"):
                 fluid.start(transport)
             history = ParticleHistory(run_dir / "particles.h5", scene)

@@ -83,6 +83,8 @@ log = logging.getLogger(__name__)
 
 SOCKET_NAME = "entrain.sock"
 EXCHANGE_DIR_NAME = "exchange"
+_STOP_SEND_TIMEOUT_S = 1.0
+"""STOP is sent during clean-up: a peer that does not read it within this is stopped by its signal."""
 _POLL_S = 0.2
 _UNIX_PATH_MAX = 107  # sun_path is 108 bytes including the terminating NUL
 _FILE_SLEEP_FIRST_S = 0.002
@@ -119,6 +121,10 @@ class Transport:
         self.peer = peer
         self.waiting_s = 0.0
         self._records: int | None = None  # particles last sent: the records expected back
+
+    def expect_records(self, count: int) -> None:
+        """The next ``STATES``/``FORCES`` must carry ``count`` records (before anything was sent)."""
+        self._records = int(count)
 
     def __enter__(self) -> Transport:
         return self
@@ -206,7 +212,7 @@ class Transport:
     def send_stop(self, step: int = 0, time: float = 0.0) -> None:
         """Tell the peer to stop (``STOP``); quietly does nothing if it is gone."""
         try:
-            self._send("stop-coupler.bin", wire.encode_stop(step, time))
+            self._send("stop-coupler.bin", wire.encode_stop(step, time), timeout=_STOP_SEND_TIMEOUT_S)
         except (CouplingError, OSError) as error:
             log.info("could not send STOP to %s: %s", self.peer, error)
 
@@ -235,7 +241,8 @@ class Transport:
     ) -> wire.Message:
         raise NotImplementedError
 
-    def _send(self, name: str, message: bytes) -> None:
+    def _send(self, name: str, message: bytes, timeout: float | None = None) -> None:
+        """Send one message; ``timeout`` (default ``coupling.timeout``) bounds a peer that does not read."""
         raise NotImplementedError
 
     def _accepted(self) -> None:
@@ -415,15 +422,16 @@ class SocketTransport(Transport):
     ) -> wire.Message:
         return self._read_message(what, time.monotonic() + timeout, alive, timeout)
 
-    def _send(self, name: str, message: bytes) -> None:
+    def _send(self, name: str, message: bytes, timeout: float | None = None) -> None:
         if self._connection is None:
             raise CouplingError(f"no connection to {self.peer} to send {name}")
-        self._connection.settimeout(self.timeout)
+        timeout = self.timeout if timeout is None else timeout
+        self._connection.settimeout(timeout)
         try:
             self._connection.sendall(message)
         except socket.timeout:
             raise PeerTimeout(
-                f"{self.peer} did not read {name} within {self.timeout:g} s"
+                f"{self.peer} did not read {name} within {timeout:g} s"
             ) from None
         except OSError as error:
             raise CouplingError(f"could not send to {self.peer}: {error}") from error
@@ -562,7 +570,7 @@ class FileTransport(Transport):
         finally:
             os.close(descriptor)
 
-    def _send(self, name: str, message: bytes) -> None:
+    def _send(self, name: str, message: bytes, timeout: float | None = None) -> None:
         temporary = self.directory / f".{name}.tmp"
         try:
             descriptor = os.open(temporary, _FILE_FLAGS, 0o600)
