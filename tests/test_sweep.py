@@ -134,3 +134,35 @@ def test_cli_sweep_bad_input_exits_2_and_writes_nothing(tmp_path, args, key):
     assert result.exit_code == 2, result.output
     assert key in result.output
     assert not out.exists()
+
+
+def test_a_sweep_of_too_many_combinations_is_refused_before_any_is_built():
+    # 10 x 10 x 11 = 1100 whole coupled runs: refused from the product of the counts
+    params = [parse_param("mesh.cells_per_diameter=" + ",".join(str(6 + k) for k in range(10))),
+              parse_param("run.end_time=" + ",".join(f"0.{k + 1}" for k in range(10))),
+              parse_param("ibm.retraction=" + ",".join(f"0.{k}" for k in range(11)))]
+    with pytest.raises(SceneError, match=r"^--param: got 10 x 10 x 11 = 1100 combinations; accepted: at most 1000"):
+        plan(params)
+
+
+def test_sigterm_between_two_runs_of_a_sweep_unwinds_with_the_rows_so_far(tmp_path):
+    import os
+    import signal
+
+    from workflow.processes import Interrupted
+
+    out = tmp_path / "sweep"
+    runs = StandInRuns()
+
+    def say(line):  # the first run is done and its row written: SIGTERM before the second
+        if line.startswith("    ") and len(runs.calls) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    sweep = Sweep("fixed-sphere-re20", [parse_param("mesh.cells_per_diameter=6,8")], ["run.end_time=0.2"], out)
+    previous = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Interrupted) as caught:
+        sweep.run(run_one=runs, say=say)
+    assert caught.value.signum == signal.SIGTERM
+    assert runs.calls == [6]
+    assert [r["run"] for r in rows_of(out)] == ["6"]
+    assert signal.getsignal(signal.SIGTERM) == previous  # the handlers are restored

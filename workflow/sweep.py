@@ -40,13 +40,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import prelaunch, rundir
+from . import prelaunch, processes, rundir
 from .derived import derive
 from .errors import SceneError
 from .metrics import result_columns, results_for
 from .scene import Scene, load_scene
 
-__all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS"]
+__all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS", "MAX_POINTS"]
+
+MAX_POINTS = 1000
+"""The most combinations one sweep runs: each is a whole coupled run (minutes to hours)."""
 
 FINAL_STATUSES = ("completed", "unstable")
 """Statuses a resumed sweep keeps; any other run is repeated."""
@@ -99,12 +102,18 @@ def parse_param(text: str) -> Param:
     values = _split_top_level(rest) if sep else []
     if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+", key) or not all(values):
         raise SceneError(
-            f"--param: got {text!r}; accepted: KEY=V1,V2,... with KEY a dotted scene key "
+            f"--param: got {_shown(text)}; accepted: KEY=V1,V2,... with KEY a dotted scene key "
             f"(e.g. mesh.cells_per_diameter=6,8,12) and no empty value"
         )
     if len(set(values)) != len(values):
-        raise SceneError(f"--param: got {text!r}; accepted: distinct values (one appears twice)")
+        raise SceneError(f"--param: got {_shown(text)}; accepted: distinct values (one appears twice)")
     return Param(key, tuple(values))
+
+
+def _shown(text: str, limit: int = 100) -> str:
+    """``text`` quoted for a one-line message, cut to ``limit`` characters."""
+    shown = repr(text)
+    return shown if len(shown) <= limit else shown[: limit - 3] + "..."
 
 
 _LABEL_MAX = 64
@@ -136,6 +145,12 @@ def plan(params: Sequence[Param]) -> list[Point]:
     if len(set(keys)) != len(keys):
         raise SceneError(f"--param: got the key {next(k for k in keys if keys.count(k) > 1)!r} twice; "
                          f"accepted: each key once (list all its values in one --param)")
+    count = math.prod(len(p.values) for p in params)
+    if count > MAX_POINTS:  # judged before a single combination is built
+        raise SceneError(
+            f"--param: got {' x '.join(str(len(p.values)) for p in params)} = {count} combinations; "
+            f"accepted: at most {MAX_POINTS} (split the sweep into several)"
+        )
     points, labels = [], set()
     for combo in itertools.product(*(p.values for p in params)):
         values = tuple(zip(keys, combo))
@@ -256,6 +271,19 @@ class Sweep:
         stamp.write_text(json.dumps(identity, indent=1))
 
         rows: list[dict] = []
+        # Supervised as a whole too: a SIGTERM between two runs (or while sweep.csv
+        # is written) unwinds like Ctrl-C, with the rows so far written.
+        with processes.supervised():
+            try:
+                self._run_points(run_one, say, rows)
+            except KeyboardInterrupt:
+                self._write(rows)
+                raise
+        self._write(rows)
+        return rows
+
+    def _run_points(self, run_one: Callable[[Scene, Path], dict], say: Callable[[str], None],
+                    rows: list[dict]) -> None:
         for index, point in enumerate(self.points, 1):
             run_dir = self.run_dir(point)
             summary = self._finished(run_dir, point)
@@ -265,18 +293,12 @@ class Sweep:
                 scene = self.scenes[point.label]
                 (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
                 (run_dir / "sweep-point.json").write_text(json.dumps(self._overrides(point)))
-                try:
-                    summary = run_one(scene, run_dir)
-                except KeyboardInterrupt:
-                    self._write(rows)
-                    raise
+                summary = run_one(scene, run_dir)
             else:
                 say(f"[{index}/{len(self.points)}] {point.label}: kept ({summary.get('status')})")
             rows.append(self._row(point, summary))
             say(f"    {_describe(rows[-1])}")
             self._write(rows)
-        self._write(rows)
-        return rows
 
     def _overrides(self, point: Point) -> list[str]:
         return [*self.fixed, *point.overrides]
