@@ -41,11 +41,23 @@ STEPS_PER_CONTACT = 20
 
 # Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
 # about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
+# estimated_cost_s = cells x steps x this x n_outer_correctors: the CPU time
+# of pimpleFoam's steps alone (not blockMesh, start-up, the DEM or the
+# coupler). It errs high: ten Cate E1 at 6 cells per diameter took 169.85 CPU
+# s for all programs (benchmarks/results/tencate_settling.csv), estimated 335 s.
 COST_PER_CELL_STEP_S = 1e-5
 
-# pimpleFoam's peak resident memory (VmHWM), serial, with the IBM library:
-# MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. CALIBRATION_PENDING
-MEMORY_PER_CELL_BYTES = 1500.0
+# pimpleFoam's peak resident memory (VmHWM), serial, with the IBM library
+# loaded: MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. Measured with
+#   entrain run fixed-sphere-re20 --set mesh.cells_per_diameter=C
+#       --set run.end_time=<2 steps> --out DIR
+# polling /proc/<pimpleFoam>/status (Debian OpenFOAM 1912, 32-bit labels,
+# double precision): cells -> VmHWM 37 026 -> 146 956 kB (C = 6), 60 840 ->
+# 179 664 kB (8, 8 steps), 198 476 -> 367 656 kB (16), 427 500 -> 679 436 kB
+# (24), 787 152 -> 1 184 872 kB (32). The least-squares line is 96.3 MB +
+# 1415 B per cell (within 1.2 % of each); the constants round it up (2-3.5 %
+# above every measurement). Each further MPI rank adds about the overhead.
+MEMORY_PER_CELL_BYTES = 1450.0
 MEMORY_OVERHEAD_BYTES = 100e6
 
 # Derived limits, each refused with one line naming the key behind it.

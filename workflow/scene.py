@@ -173,12 +173,14 @@ def _fmt(value: Any) -> str:
     return text
 
 
-_PLAIN_KEY = re.compile(r"[A-Za-z0-9_.\-]{1,100}")
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def _key_text(key: str) -> str:
-    """A dotted key for a message: itself, or quoted and cut if it is odd or long."""
-    return key if _PLAIN_KEY.fullmatch(key) else _fmt(key)
+    """A dotted key for a message: its odd parts quoted, the whole cut to 100 characters."""
+    parts = key.split(".", 20)
+    text = ".".join(part if _PLAIN_KEY.fullmatch(part) else _fmt(part) for part in parts)
+    return text if len(text) <= 100 else text[:97] + "..."
 
 
 def _one_line(text: str) -> str:
@@ -983,10 +985,14 @@ def _check_nodes(loader: _SceneLoader, node: Any, keys: list[str], name: Any) ->
         for key_node, value_node in node.value:
             plain = isinstance(key_node, yaml.ScalarNode) and key_node.tag == _CORE + "str"
             if not plain or id(key_node) in loader.tags:
-                got = key_node.value if isinstance(key_node, yaml.ScalarNode) else "a list or mapping"
+                if isinstance(key_node, yaml.ScalarNode):
+                    tag = loader.tags.get(id(key_node), "").replace(_CORE, "!!")
+                    got = f"the key {_cut((tag + ' ' + key_node.value).strip())}"
+                else:
+                    got = "a list or mapping as a key"
                 raise SceneError(
-                    f"{name(keys)}: got the key {_cut(got)}{_at(key_node.start_mark)}; accepted: "
-                    f"keys that are names (text)"
+                    f"{name(keys)}: got {got}{_at(key_node.start_mark)}; accepted: keys that are "
+                    f"plain names (text, no tags)"
                 )
             key, line = key_node.value, key_node.start_mark.line + 1
             if key in lines:
@@ -1241,8 +1247,35 @@ def load_scene(source: str | Path, overrides: Sequence[str] = ()) -> Scene:
     return validate_scene(raw)
 
 
+def _check_data(value: Any, keys: list[str], depth: int = 0) -> None:
+    """Plain data held to what the strict YAML reader lets through: nesting at
+    most ``MAX_YAML_DEPTH`` deep (so cycles end too), text keys, integers of at
+    most ``MAX_INT_DIGITS`` digits (pydantic would otherwise turn a huge one
+    into a decimal string)."""
+    name = _key_text(".".join(keys)) if keys else "scene"
+    if isinstance(value, bool):
+        return
+    if isinstance(value, int):
+        if abs(value) >= 10**MAX_INT_DIGITS:
+            raise SceneError(f"{name}: got {_fmt(value)}; accepted: an integer of at most {MAX_INT_DIGITS} digits")
+        return
+    if not isinstance(value, (Mapping, list, tuple)):
+        return
+    if depth >= MAX_YAML_DEPTH:
+        raise SceneError(f"{name}: got {_fmt(value)}; accepted: lists and mappings at most {MAX_YAML_DEPTH} levels deep")
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise SceneError(f"{name}: got the key {_fmt(key)}; accepted: keys that are plain names (text, no tags)")
+            _check_data(item, [*keys, key], depth + 1)
+    else:
+        for item in value:
+            _check_data(item, keys, depth + 1)
+
+
 def validate_scene(raw: Mapping[str, Any]) -> Scene:
     """A Scene from plain data (as read from YAML); :class:`SceneError` if invalid."""
+    _check_data(raw, [])
     try:
         return Scene.model_validate(raw)
     except ValidationError as error:
