@@ -317,6 +317,13 @@ def _check_cells(scene: Scene, cells_per_axis: tuple[int, ...], refined: int) ->
         return
     counts = " x ".join(str(n) for n in cells_per_axis)
     limit = f"a mesh of at most {MAX_CELLS} cells (OpenFOAM's 32-bit label)"
+    if scene.dem.moves_particles and scene.mesh.refined_box is None:  # uniform wall to wall
+        raise SceneError(
+            f"domain: got {_fmt_vector(scene.domain.min)} to {_fmt_vector(scene.domain.max)} m, "
+            f"which makes {float(cells):.3g} uniform cells ({counts}); accepted: {limit}: a smaller "
+            f"domain, fewer mesh.cells_per_diameter, or a mesh.refined_box (with dem.backend "
+            f"{scene.dem.backend} and none, the mesh is uniform from wall to wall)"
+        )
     if refined > MAX_CELLS:  # the uniform box alone
         mesh = scene.mesh
         raise SceneError(

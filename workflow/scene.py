@@ -849,7 +849,7 @@ class Scene(_Model):
 
 MAX_YAML_BYTES = 1 << 20  # a scene file or a --set value: 1 MiB
 MAX_YAML_DEPTH = 32  # nested lists and mappings (a scene needs 5)
-MAX_YAML_VALUES = 100_000  # nodes: a 10000-row motion table is 50001
+MAX_YAML_VALUES = 60_000  # nodes: a 10000-row motion table is 50001
 MAX_INT_DIGITS = 30
 MAX_OVERRIDES = 1000  # --set options in one command
 
@@ -1252,21 +1252,24 @@ def _check_data(value: Any, keys: list[str], depth: int = 0) -> None:
     most ``MAX_YAML_DEPTH`` deep (so cycles end too), text keys, integers of at
     most ``MAX_INT_DIGITS`` digits (pydantic would otherwise turn a huge one
     into a decimal string)."""
-    name = _key_text(".".join(keys)) if keys else "scene"
-    if isinstance(value, bool):
+    def refuse(got: str, accepted: str) -> SceneError:
+        name = _key_text(".".join(keys)) if keys else "scene"
+        return SceneError(f"{name}: got {got}; accepted: {accepted}")
+
+    if isinstance(value, (float, str, bool)) or value is None:
         return
     if isinstance(value, int):
         if abs(value) >= 10**MAX_INT_DIGITS:
-            raise SceneError(f"{name}: got {_fmt(value)}; accepted: an integer of at most {MAX_INT_DIGITS} digits")
+            raise refuse(_fmt(value), f"an integer of at most {MAX_INT_DIGITS} digits")
         return
     if not isinstance(value, (Mapping, list, tuple)):
         return
     if depth >= MAX_YAML_DEPTH:
-        raise SceneError(f"{name}: got {_fmt(value)}; accepted: lists and mappings at most {MAX_YAML_DEPTH} levels deep")
+        raise refuse(_fmt(value), f"lists and mappings at most {MAX_YAML_DEPTH} levels deep")
     if isinstance(value, Mapping):
         for key, item in value.items():
             if not isinstance(key, str):
-                raise SceneError(f"{name}: got the key {_fmt(key)}; accepted: keys that are plain names (text, no tags)")
+                raise refuse(f"the key {_fmt(key)}", "keys that are plain names (text, no tags)")
             _check_data(item, [*keys, key], depth + 1)
     else:
         for item in value:
