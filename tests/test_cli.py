@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import sys
-import types
 from pathlib import Path
 
 import pytest
 import yaml
 from click.testing import CliRunner
+from fakes.cli import one_error_line, stand_in_coupler
 
 from workflow.cli import cli
 from workflow.derived import derive
@@ -16,36 +15,20 @@ from workflow.errors import ProgramFailed
 from workflow.scene import builtin_scenes, load_scene
 
 
+
+
+
+
 @pytest.fixture
 def runner():
     return CliRunner()
 
 
-def one_error_line(result, exit_code: int = 2) -> str:
-    assert result.exit_code == exit_code, (result.stdout, result.stderr)
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("entrain: error: ")
-    return lines[0][len("entrain: error: "):]
-
-
 @pytest.fixture
 def fake_coupler(monkeypatch):
-    """A stand-in for workflow.coupler that records its calls and returns a set summary."""
-    module = types.ModuleType("workflow.coupler")
-    module.calls = []
-    module.summary = {"status": "completed", "steps": 8, "results": {"drag_coefficient": 2.7}}
-    module.error = None
-
-    def run_scene(scene, run_dir, n_procs=1):
-        module.calls.append((scene, Path(run_dir), n_procs))
-        if module.error is not None:
-            raise module.error
-        return module.summary
-
-    module.run_scene = run_scene
-    monkeypatch.setitem(sys.modules, "workflow.coupler", module)
-    return module
+    coupler = stand_in_coupler(monkeypatch)
+    coupler.summary = {"status": "completed", "steps": 8, "results": {"drag_coefficient": 2.7}}
+    return coupler
 
 
 # --------------------------------------------------------------------------- scenes, check

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import math
 import os
-import sys
-import types
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from fakes.cli import one_error_line, stand_in_coupler
 
 from workflow import prelaunch
 from workflow.cli import cli
@@ -25,13 +24,8 @@ from workflow.scene import load_scene
 from workflow.sweep import Sweep, parse_param
 
 
-def one_error_line(result, exit_code: int = 2) -> str:
-    assert result.exit_code == exit_code, (result.stdout, result.stderr)
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("entrain: error: ")
-    assert "Traceback" not in result.stdout + result.stderr
-    return lines[0][len("entrain: error: "):]
+
+
 
 
 @pytest.fixture
@@ -41,16 +35,7 @@ def runner():
 
 @pytest.fixture
 def fake_coupler(monkeypatch):
-    module = types.ModuleType("workflow.coupler")
-    module.calls = []
-
-    def run_scene(scene, run_dir, n_procs=1, progress=True):
-        module.calls.append(Path(run_dir))
-        return {"status": "completed", "steps": 1}
-
-    module.run_scene = run_scene
-    monkeypatch.setitem(sys.modules, "workflow.coupler", module)
-    return module
+    return stand_in_coupler(monkeypatch)
 
 
 def deep_dir(base: Path, total_bytes: int) -> Path:
@@ -166,7 +151,7 @@ def test_a_deep_run_dir_is_accepted_when_the_run_uses_no_unix_socket(runner, tmp
     out = deep_dir(tmp_path, 150)
     result = runner.invoke(cli, ["run", "moving-sphere", "--out", str(out), "--set", setting])
     assert result.exit_code == 0, result.stderr
-    assert fake_coupler.calls == [out]
+    assert fake_coupler.run_dirs() == [out]
 
 
 def test_the_default_run_dir_of_a_long_scene_name_is_refused_before_anything_starts(runner, tmp_path,
@@ -262,7 +247,7 @@ def test_the_cost_guard_refuses_a_run_beyond_a_tiny_max_cpu_hours(runner, tmp_pa
     assert not out.exists() and fake_coupler.calls == []
     # the way the message says to go ahead does go ahead
     assert runner.invoke(cli, ["run", "fixed-sphere-re20", "--out", str(out), "--max-cpu-hours", "1"]).exit_code == 0
-    assert fake_coupler.calls == [out]
+    assert fake_coupler.run_dirs() == [out]
 
 
 @pytest.fixture
@@ -346,5 +331,5 @@ def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, roomy_machine, fake_cou
     assert "at most --max-cpu-hours 24" in one_error_line(runner.invoke(cli, args))
     result = runner.invoke(cli, [*args, "--max-cpu-hours", "inf"])
     assert result.exit_code == 0, result.stderr
-    assert fake_coupler.calls == [tmp_path / "run"]
+    assert fake_coupler.run_dirs() == [tmp_path / "run"]
     assert math.isinf(prelaunch.check_max_cpu_hours(float("inf")))

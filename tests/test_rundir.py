@@ -11,12 +11,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import sys
-import types
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from fakes.cli import one_error_line, stand_in_coupler
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -53,12 +52,8 @@ def precious(root: Path) -> Path:
     return root
 
 
-def one_error_line(result, exit_code: int = 2) -> str:
-    assert result.exit_code == exit_code, (result.stdout, result.stderr)
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("entrain: error: ")
-    return lines[0][len("entrain: error: "):]
+
+
 
 
 @pytest.fixture
@@ -68,19 +63,7 @@ def runner():
 
 @pytest.fixture
 def fake_coupler(monkeypatch):
-    """workflow.coupler stood in: records its calls, writes the summary a run would."""
-    module = types.ModuleType("workflow.coupler")
-    module.calls = []
-
-    def run_scene(scene, run_dir, n_procs=1, progress=True):
-        module.calls.append(Path(run_dir))
-        summary = {"status": "completed", "steps": 1, "cells": 1, "wall_s": {"total": 1.0}, "cpu_s": 1.0}
-        (Path(run_dir) / "summary.json").write_text(json.dumps(summary))
-        return summary
-
-    module.run_scene = run_scene
-    monkeypatch.setitem(sys.modules, "workflow.coupler", module)
-    return module
+    return stand_in_coupler(monkeypatch)
 
 
 # ---------------------------------------------------------------- the marker
