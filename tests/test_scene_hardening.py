@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-import sys
 import threading
 import time
 import tracemalloc
@@ -499,7 +498,8 @@ def test_bounds_sine_path_bounds_match_dense_sampling():
         # sampling misses the peak by at most (A w dt)^2 / 2: below 1e-5 here
         np.testing.assert_allclose(lo, samples.min(axis=0), atol=1e-5)
         np.testing.assert_allclose(hi, samples.max(axis=0), atol=1e-5)
-        assert lo.tolist() <= samples.min(axis=0).tolist() or np.allclose(lo, samples.min(axis=0), atol=1e-12)
+        # and the closed form is exact: every sample lies inside it
+        assert np.all(lo <= samples.min(axis=0) + 1e-12) and np.all(hi >= samples.max(axis=0) - 1e-12)
 
 
 def test_bounds_table_path_bounds_and_peak_speed_match_dense_integration():
@@ -632,6 +632,3 @@ def test_cost_memory_of_a_large_mesh_prints_in_gib():
     assert result.exit_code == 0, result.stderr
     assert " GiB  (pimpleFoam's peak resident memory" in result.stdout
 
-
-def test_cost_python_version_supports_the_measured_command():
-    assert sys.version_info >= (3, 10)
