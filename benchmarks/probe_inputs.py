@@ -19,7 +19,9 @@ Each outcome is one of:
     refused     exit 2, one stderr line ``entrain: error: KEY: got ...; accepted: ...``
     accepted    exit 0 (a valid, if odd, scene)
     traceback   a Python traceback on stderr
-    slow        took longer than 2 s (the issue-9 bound for ``entrain check``)
+    slow        took more than 2 CPU s (the issue-9 bound for ``entrain check``;
+                the child's own CPU time from wait4, so another program
+                loading the machine does not make a case slow)
     timeout     killed at --time-limit
     other       anything else (several lines, another exit code)
 
@@ -38,6 +40,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -196,19 +199,28 @@ def probe(case: dict, time_limit: float, workdir: Path) -> dict:
         path.write_bytes(case["file"])
         args = [str(path) if a == "{file}" else a for a in args]
     started = time.perf_counter()
-    try:
-        done = subprocess.run(
-            [str(ENTRAIN), "check", *args], capture_output=True, timeout=time_limit,
-            preexec_fn=_limit_memory, cwd=workdir,
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        child = subprocess.Popen(
+            [str(ENTRAIN), "check", *args], stdout=out, stderr=err, preexec_fn=_limit_memory, cwd=workdir,
         )
+        killer = threading.Timer(time_limit, child.kill)
+        killer.start()
+        try:
+            _, status, usage = os.wait4(child.pid, 0)  # this child's own CPU time, whatever else runs
+        finally:
+            killer.cancel()
+        child.returncode = os.waitstatus_to_exitcode(status)
         seconds = time.perf_counter() - started
-        code, stderr = done.returncode, done.stderr.decode("utf-8", "replace")
-    except subprocess.TimeoutExpired:
-        return {"name": case["name"], "outcome": "timeout", "exit": None, "seconds": time_limit, "stderr": ""}
+        cpu = usage.ru_utime + usage.ru_stime
+        err.seek(0)
+        code, stderr = child.returncode, err.read().decode("utf-8", "replace")
+    if code == -9 and seconds >= time_limit:
+        return {"name": case["name"], "outcome": "timeout", "exit": None, "seconds": time_limit,
+                "cpu_s": round(cpu, 3), "peak_mib": round(usage.ru_maxrss / 1024, 1), "stderr": ""}
     lines = [line for line in stderr.splitlines() if line.strip()]
     if "Traceback" in stderr:
         outcome = "traceback"
-    elif seconds > CHECK_BOUND_S:
+    elif cpu > CHECK_BOUND_S:
         outcome = "slow"
     elif code == 0:
         outcome = "accepted"
@@ -220,6 +232,7 @@ def probe(case: dict, time_limit: float, workdir: Path) -> dict:
         outcome = "other"
     return {
         "name": case["name"], "outcome": outcome, "exit": code, "seconds": round(seconds, 3),
+        "cpu_s": round(cpu, 3), "peak_mib": round(usage.ru_maxrss / 1024, 1),
         "stderr": (lines[-1] if lines else "")[:300],
     }
 
@@ -239,19 +252,22 @@ def main(argv: list[str] | None = None) -> int:
         counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "input_probe.csv", "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=["name", "outcome", "exit", "seconds", "stderr"])
+        writer = csv.DictWriter(handle, fieldnames=["name", "outcome", "exit", "seconds", "cpu_s", "peak_mib", "stderr"])
         writer.writeheader()
         writer.writerows(rows)
-    slowest = max(rows, key=lambda r: r["seconds"])
+    slowest = max(rows, key=lambda r: r["cpu_s"])
+    largest = max(rows, key=lambda r: r["peak_mib"])
     report = {
         "command": "python benchmarks/probe_inputs.py" + (" --quick" if options.quick else ""),
         "cases": len(rows),
         "counts": counts,
-        "slowest": {"name": slowest["name"], "seconds": slowest["seconds"]},
+        "slowest": {"name": slowest["name"], "cpu_s": slowest["cpu_s"], "wall_s": slowest["seconds"]},
+        "largest": {"name": largest["name"], "peak_mib": largest["peak_mib"]},
+        "median_cpu_s": sorted(r["cpu_s"] for r in rows)[len(rows) // 2],
         "problems": [r for r in rows if r["outcome"] not in ("refused", "accepted")],
     }
     (RESULTS / "input_probe.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
-    print(json.dumps({k: report[k] for k in ("cases", "counts", "slowest")}))
+    print(json.dumps({k: report[k] for k in ("cases", "counts", "slowest", "largest", "median_cpu_s")}))
     for row in report["problems"][:40]:
         print(f"  {row['outcome']:9s} {row['seconds']:7.2f} s  {row['name']}: {row['stderr'][:120]}")
     return 0 if not report["problems"] else 1
