@@ -439,6 +439,8 @@ def test_yaml_error_formatter_is_bounded_on_huge_deep_and_cyclic_values():
 def test_yaml_odd_keys_are_quoted_and_cut_in_messages(tmp_path):
     message = refused(scene_file(tmp_path, base_text() + '\n"a\\nb": 1\n'))
     assert message.startswith("'a\\nb': got 1; accepted: no such key")
+    # found by the fuzz suite: a key that does not start like a name is quoted too
+    assert refused(scene_file(tmp_path, base_text() + "\n---x: 1\n")).startswith("'---x': got 1; accepted:")
     assert len(refused("fixed-sphere-re20", "k" * 5000 + "=1").partition(":")[0]) <= 110
 
 

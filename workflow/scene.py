@@ -173,7 +173,7 @@ def _fmt(value: Any) -> str:
     return text
 
 
-_PLAIN_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
 
 
 def _key_text(key: str) -> str:
