@@ -282,7 +282,8 @@ def test_the_cost_guard_refuses_a_run_beyond_the_machine_memory(runner, tmp_path
     derived = derive(load_scene("moving-sphere"))
     assert derived.estimated_memory_bytes > 2**20, "moving-sphere's estimate must exceed the 1 MiB machine"
     message = one_error_line(runner.invoke(cli, ["run", "moving-sphere", "--out", str(out), "--np", "2"]))
-    assert message.startswith(f"estimated memory: got {prelaunch.format_bytes(derived.estimated_memory_bytes)} "
+    with_two_ranks = prelaunch.estimate(derived, n_procs=2).memory_bytes  # the second rank's own 100 MB
+    assert message.startswith(f"estimated memory: got {prelaunch.format_bytes(with_two_ranks)} "
                               f"for {derived.cells} cells; accepted: at most this machine's 1 MiB")
     assert "shared by all --np ranks" in message and "or a bigger machine" in message
     assert not out.exists() and fake_coupler.calls == []
@@ -333,3 +334,15 @@ def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, roomy_machine, fake_cou
     assert result.exit_code == 0, result.stderr
     assert fake_coupler.run_dirs() == [tmp_path / "run"]
     assert math.isinf(prelaunch.check_max_cpu_hours(float("inf")))
+
+
+def test_each_further_mpi_rank_adds_the_fixed_part_of_the_memory_estimate():
+    # pimpleFoam's memory: 100 MB + 1450 B per cell serial (workflow/derived.py); every
+    # further rank loads the libraries and dictionaries again: + 100 MB each.
+    from workflow.derived import MEMORY_OVERHEAD_BYTES
+
+    derived = derive(load_scene("fixed-sphere-re20"))
+    serial, four = prelaunch.estimate(derived), prelaunch.estimate(derived, n_procs=4)
+    assert serial.memory_bytes == pytest.approx(derived.estimated_memory_bytes)
+    assert four.memory_bytes - serial.memory_bytes == pytest.approx(3 * MEMORY_OVERHEAD_BYTES)
+    assert four.cpu_s == serial.cpu_s and four.cells == serial.cells

@@ -92,11 +92,11 @@ def _scene(source: str, overrides: Sequence[str]) -> tuple[Scene, Derived]:
         return scene, derive(scene)
 
 
-def _cost_guard(derived: Derived, max_cpu_hours: float) -> None:
+def _cost_guard(derived: Derived, max_cpu_hours: float, n_procs: int = 1) -> None:
     """Print the estimate; refuse (exit 2) a run beyond the machine's memory or --max-cpu-hours."""
     with _bad_input():
         prelaunch.check_max_cpu_hours(max_cpu_hours)
-        found, memory = prelaunch.estimate(derived), prelaunch.machine_memory_bytes()
+        found, memory = prelaunch.estimate(derived, n_procs), prelaunch.machine_memory_bytes()
         click.echo(f"estimate: {found} (limits: {prelaunch.format_bytes(memory)} memory, "
                    f"--max-cpu-hours {max_cpu_hours:g})")
         prelaunch.check_cost(found, max_cpu_hours, memory)
@@ -242,7 +242,7 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
     with _bad_input():  # every limit before anything is written or launched
         rundir.check(run_dir, "run", overwrite)
         prelaunch.check_sockets("--out", resolved, run_dir)
-    _cost_guard(derived, max_cpu_hours)
+    _cost_guard(derived, max_cpu_hours, n_procs)
     from .coupler import run_scene  # heavy, and only needed here
 
     with _bad_input():

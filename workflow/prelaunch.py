@@ -249,10 +249,16 @@ class Estimate:
         return f"{self.cells} cells, {format_bytes(self.memory_bytes)}, {self.cpu_s / 3600:.3g} CPU h"
 
 
-def estimate(derived: Derived) -> Estimate:
+def estimate(derived: Derived, n_procs: int = 1) -> Estimate:
     """The estimate in ``workflow.derived.derive``'s numbers: ``estimated_memory_bytes``
-    (pimpleFoam's peak resident memory) and ``estimated_cost_s``."""
-    return Estimate(int(derived.cells), float(derived.estimated_memory_bytes), float(derived.estimated_cost_s))
+    (pimpleFoam's peak resident memory, serial) plus the fixed part of it once more for
+    every further MPI rank (each rank loads its own libraries and dictionaries), and
+    ``estimated_cost_s``."""
+    from .derived import MEMORY_OVERHEAD_BYTES
+
+    ranks = (max(1, int(n_procs)) - 1) * MEMORY_OVERHEAD_BYTES
+    return Estimate(int(derived.cells), float(derived.estimated_memory_bytes) + ranks,
+                    float(derived.estimated_cost_s))
 
 
 def format_bytes(value: float | None) -> str:
