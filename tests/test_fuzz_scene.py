@@ -41,7 +41,8 @@ from workflow.scene import Scene, builtin_scenes, load_scene, validate_scene
 pytestmark = pytest.mark.fuzz
 
 MAX_MESSAGE = 1000  # characters: key (<= 100) + value (<= 100) + accepted text, with room
-EXAMPLE_BOUND_S = 2.0  # the issue-9 bound for `entrain check`; a bound on hangs, not a benchmark
+EXAMPLE_BOUND_S = 2.0  # the issue-9 bound for `entrain check`, in CPU s of this process (time.process_time:
+# other programs loading the machine do not count); a bound on runaway work, not a benchmark
 BASES = ("fixed-sphere-re20", "moving-sphere", "tencate-e4")
 
 # KEY of "KEY: got ...": "scene [PATH]", "--set [KEY]" or a dotted key (schema keys, or the
@@ -102,7 +103,7 @@ def _finite(derived: Derived) -> None:
 
 def scene_or_one_line(load: typing.Callable[[], Scene]) -> str | None:
     """Run ``load`` and ``derive``; check the property; the message if refused."""
-    started = time.perf_counter()
+    started = time.process_time()
     try:
         _finite(derive(load()))
         message = None
@@ -114,7 +115,7 @@ def scene_or_one_line(load: typing.Callable[[], Scene]) -> str | None:
         assert got, message
         assert _KEY.fullmatch(key), message
         assert "; accepted: " in message, message
-    elapsed = time.perf_counter() - started
+    elapsed = time.process_time() - started
     assert elapsed < EXAMPLE_BOUND_S, f"{elapsed:.2f} s"
     event("accepted" if message is None else "refused")  # counts in --hypothesis-show-statistics
     return message
