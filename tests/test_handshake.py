@@ -360,9 +360,12 @@ def test_file_hello_files_carry_the_proof_not_the_token(tmp_path):
 
     def library():
         directory = transport.directory
-        (directory / "hello-library.bin").write_bytes(
+        # written under a temporary name and renamed, as the library does: the coupler
+        # polls meanwhile and must never see half a file
+        (directory / ".hello-library.bin.tmp").write_bytes(
             wire.encode_hello(wire.hello_proof(transport.token, "library", transport.address))
         )
+        os.replace(directory / ".hello-library.bin.tmp", directory / "hello-library.bin")
         deadline = time.monotonic() + 5.0
         while not (directory / "hello-coupler.bin").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
