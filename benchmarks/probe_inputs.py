@@ -242,8 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="every 4th value only")
     parser.add_argument("--time-limit", type=float, default=20.0)
+    parser.add_argument("--recheck", action="store_true",
+                        help="run again, one at a time, only the cases input_probe.json lists as problems")
     options = parser.parse_args(argv)
     todo = cases(options.quick)
+    if options.recheck:
+        return _recheck(todo, options.time_limit)
     print(f"{len(todo)} cases, {options.jobs} at a time", flush=True)
     with tempfile.TemporaryDirectory() as scratch, ThreadPoolExecutor(options.jobs) as pool:
         rows = list(pool.map(lambda c: probe(c, options.time_limit, Path(scratch)), todo))
@@ -270,6 +274,31 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({k: report[k] for k in ("cases", "counts", "slowest", "largest", "median_cpu_s")}))
     for row in report["problems"][:40]:
         print(f"  {row['outcome']:9s} {row['seconds']:7.2f} s  {row['name']}: {row['stderr'][:120]}")
+    return 0 if not report["problems"] else 1
+
+
+def _recheck(todo: list[dict], time_limit: float) -> int:
+    """Re-run the recorded problems alone; update their rows, the counts and the problems."""
+    report = json.loads((RESULTS / "input_probe.json").read_text(encoding="utf-8"))
+    again = {row["name"] for row in report["problems"]}
+    by_name = {case["name"]: case for case in todo}
+    with open(RESULTS / "input_probe.csv", newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    with tempfile.TemporaryDirectory() as scratch:
+        fresh = {name: probe(by_name[name], time_limit, Path(scratch)) for name in sorted(again) if name in by_name}
+    rows = [fresh.get(row["name"], row) for row in rows]
+    counts: dict[str, int] = {}
+    for row in rows:
+        counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
+    with open(RESULTS / "input_probe.csv", "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["name", "outcome", "exit", "seconds", "cpu_s", "peak_mib", "stderr"])
+        writer.writeheader()
+        writer.writerows(rows)
+    report["counts"] = counts
+    report["rechecked"] = {name: row["outcome"] for name, row in fresh.items()}
+    report["problems"] = [row for row in fresh.values() if row["outcome"] not in ("refused", "accepted")]
+    (RESULTS / "input_probe.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    print(json.dumps({"rechecked": report["rechecked"], "counts": counts}, indent=1))
     return 0 if not report["problems"] else 1
 
 
