@@ -1,4 +1,4 @@
-"""Shared test configuration: the hypothesis budgets of the fuzz suite.
+"""Shared test configuration: the hypothesis budgets of the fuzz suite, and the CLI fixtures.
 
 ``HYPOTHESIS_PROFILE=ci`` (the default, what ``make test`` runs) keeps every
 property to a bounded number of examples and no deadline surprises;
@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import os
 
+import pytest
+from click.testing import CliRunner
+from fakes.cli import stand_in_coupler
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(
@@ -32,3 +35,15 @@ if os.environ.get("HYPOTHESIS_MAX_EXAMPLES"):  # benchmarks/fuzz.py --examples N
         "override", settings(settings.default, max_examples=int(os.environ["HYPOTHESIS_MAX_EXAMPLES"]))
     )
     settings.load_profile("override")
+
+
+@pytest.fixture
+def runner() -> CliRunner:
+    """click's runner for ``workflow.cli.cli``."""
+    return CliRunner()
+
+
+@pytest.fixture
+def fake_coupler(monkeypatch):
+    """``workflow.coupler`` stood in (tests/fakes/cli.py): the CLI's checks without a run."""
+    return stand_in_coupler(monkeypatch)

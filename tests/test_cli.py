@@ -6,7 +6,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-from click.testing import CliRunner
 from fakes.cli import one_error_line, stand_in_coupler
 
 from workflow.cli import cli
@@ -18,10 +17,6 @@ from workflow.scene import builtin_scenes, load_scene
 
 
 
-
-@pytest.fixture
-def runner():
-    return CliRunner()
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from fakes.cli import one_error_line, stand_in_coupler
+from fakes.cli import one_error_line
 
 from workflow import prelaunch
 from workflow.cli import cli
@@ -27,15 +27,6 @@ from workflow.sweep import Sweep, parse_param
 
 
 
-
-@pytest.fixture
-def runner():
-    return CliRunner()
-
-
-@pytest.fixture
-def fake_coupler(monkeypatch):
-    return stand_in_coupler(monkeypatch)
 
 
 def deep_dir(base: Path, total_bytes: int) -> Path:

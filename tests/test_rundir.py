@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from fakes.cli import one_error_line, stand_in_coupler
+from fakes.cli import one_error_line
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -55,15 +55,6 @@ def precious(root: Path) -> Path:
 
 
 
-
-@pytest.fixture
-def runner():
-    return CliRunner()
-
-
-@pytest.fixture
-def fake_coupler(monkeypatch):
-    return stand_in_coupler(monkeypatch)
 
 
 # ---------------------------------------------------------------- the marker
