@@ -78,6 +78,16 @@ def _one_line(text: str) -> str:
 # --------------------------------------------------------------------------- models
 
 
+def _check_max_above_min(low: Sequence[float], high: Sequence[float], key: str) -> None:
+    """``KEY.max`` above ``KEY.min`` on every axis, or one SceneError line."""
+    for axis in range(3):
+        if high[axis] <= low[axis]:
+            raise SceneError(
+                f"{key}.max: got {_fmt(high)}; accepted: above {key}.min "
+                f"{_fmt(low)} on every axis (not on {_AXES[axis]})"
+            )
+
+
 class Domain(_Model):
     min: Vector = Field(description=_POSITION)
     max: Vector = Field(description=f"{_POSITION}, each above domain.min")
@@ -87,12 +97,7 @@ class Domain(_Model):
 
     @model_validator(mode="after")
     def _max_above_min(self) -> Domain:
-        for axis in range(3):
-            if self.max[axis] <= self.min[axis]:
-                raise SceneError(
-                    f"domain.max: got {_fmt(self.max)}; accepted: above domain.min "
-                    f"{_fmt(self.min)} on every axis (not on {_AXES[axis]})"
-                )
+        _check_max_above_min(self.min, self.max, "domain")
         return self
 
     @property
@@ -106,12 +111,7 @@ class Box(_Model):
 
     @model_validator(mode="after")
     def _max_above_min(self) -> Box:
-        for axis in range(3):
-            if self.max[axis] <= self.min[axis]:
-                raise SceneError(
-                    f"mesh.refined_box.max: got {_fmt(self.max)}; accepted: above "
-                    f"mesh.refined_box.min {_fmt(self.min)} on every axis (not on {_AXES[axis]})"
-                )
+        _check_max_above_min(self.min, self.max, "mesh.refined_box")
         return self
 
 
