@@ -88,10 +88,16 @@ class RealPeer(threading.Thread):
             self.error = error
 
 
-def accept_timed(transport, timeout: float = 30.0) -> float:
+def real_peer_gets_in(transport, delay: float) -> float:
+    """A real peer connects ``delay`` s from now: the seconds ``accept`` took, once it answered it."""
+    peer = RealPeer(transport.address, transport.token, delay=delay)
+    peer.start()
     started = time.monotonic()
-    transport.accept(timeout=timeout)
-    return time.monotonic() - started
+    transport.accept(timeout=30.0)
+    waited = time.monotonic() - started
+    peer.join(5.0)
+    assert peer.reply == transport.token, peer.error
+    return waited
 
 
 @pytest.fixture(params=FAMILIES)
@@ -136,12 +142,8 @@ def test_oversized_hello_announced_by_a_tcp_client_is_dropped_without_allocating
 
 def test_silent_client_does_not_keep_the_real_peer_out(listening):
     silent = connect(listening.address)
-    peer = RealPeer(listening.address, listening.token, delay=0.2)
-    peer.start()
     try:
-        waited = accept_timed(listening, timeout=30.0)
-        peer.join(5.0)
-        assert peer.reply == listening.token, peer.error
+        waited = real_peer_gets_in(listening, delay=0.2)
         # The real peer is served beside the silent one, not after its HELLO deadline
         assert waited < min(2.0, transport_module.HELLO_DEADLINE_S)
     finally:
@@ -178,12 +180,8 @@ def test_several_bad_clients_at_once_do_not_keep_the_real_peer_out(listening, ca
 
     trickler = threading.Thread(target=trickle, daemon=True)
     trickler.start()
-    peer = RealPeer(listening.address, listening.token, delay=0.3)
-    peer.start()
     try:
-        waited = accept_timed(listening, timeout=30.0)
-        peer.join(5.0)
-        assert peer.reply == listening.token, peer.error
+        waited = real_peer_gets_in(listening, delay=0.3)
         assert waited < 2.0
         for client in (oversized, garbage, wrong_token, states_first):
             assert closed_by_server(client, within=1.0)
@@ -242,12 +240,8 @@ def test_slow_loris_is_dropped_at_its_hello_deadline(tmp_path, monkeypatch, capl
 def test_wrong_token_is_dropped_without_an_answer(listening, caplog):
     wrong = connect(listening.address)
     wrong.sendall(wire.encode_hello("0" * 32))
-    peer = RealPeer(listening.address, listening.token, delay=0.3)
-    peer.start()
     try:
-        listening.accept(timeout=10.0)
-        peer.join(5.0)
-        assert peer.reply == listening.token
+        real_peer_gets_in(listening, delay=0.3)
         assert closed_by_server(wrong, within=1.0)  # no HELLO came back: EOF at once
         assert "HELLO with a wrong token" in caplog.text
     finally:
@@ -275,12 +269,8 @@ def test_a_flood_of_connections_is_capped_and_the_real_peer_gets_in(listening, c
 
     flooder = threading.Thread(target=open_many, daemon=True)
     flooder.start()
-    peer = RealPeer(listening.address, listening.token, delay=0.5)
-    peer.start()
     try:
-        waited = accept_timed(listening, timeout=30.0)
-        peer.join(5.0)
-        assert peer.reply == listening.token, peer.error
+        waited = real_peer_gets_in(listening, delay=0.5)
         assert waited < 3.0
         assert f"{transport_module.MAX_PENDING_CONNECTIONS} others wait" in caplog.text
     finally:
