@@ -219,16 +219,18 @@ class Transport:
     def close(self) -> None:
         raise NotImplementedError
 
-    def _check_records(self, header: wire.Header, what: str) -> None:
-        """Refuse, from its header, a ``STATES``/``FORCES`` that is not one record per particle sent."""
+    def _check_records(self, header: wire.Header, what: str) -> bool:
+        """Refuse, from its header, a ``STATES``/``FORCES`` that is not one record per particle sent;
+        whether the payload's size is thereby vouched for (the records expected are known)."""
         if header.kind not in (wire.Kind.STATES, wire.Kind.FORCES) or self._records is None:
-            return
+            return False
         if header.count != self._records:
             raise wire.WireError(
                 "count",
                 f"got {header.count} records in {header.kind.name}({header.step}) while waiting "
                 f"for {what}; expected {self._records}, one per particle sent",
             )
+        return True
 
     # --- moving bytes, per transport -------------------------------------------------
 
@@ -446,8 +448,8 @@ class SocketTransport(Transport):
     ) -> wire.Message:
         self._wait_readable(what, deadline, alive, timeout)
         header = wire.read_header(self._read_exact(wire.HEADER_SIZE, what, deadline, timeout))
-        self._check_records(header, what)
-        payload = self._read_exact(header.payload_bytes, what, deadline, timeout)
+        counted = self._check_records(header, what)
+        payload = self._read_exact(header.payload_bytes, what, deadline, timeout, counted)
         return wire.decode_payload(header, payload)
 
     def _wait_readable(self, what: str, deadline: float, alive: Alive | None, timeout: float) -> None:
@@ -464,25 +466,33 @@ class SocketTransport(Transport):
         finally:
             self.waiting_s += time.monotonic() - started
 
-    def _read_exact(self, size: int, what: str, deadline: float, timeout: float) -> bytearray:
-        """``size`` bytes, asked for at most ``_RECEIVE_CHUNK`` at a time (grown as they arrive)."""
-        buffer = bytearray()
-        while len(buffer) < size:
+    def _read_exact(
+        self, size: int, what: str, deadline: float, timeout: float, counted: bool = False
+    ) -> bytearray:
+        """``size`` bytes. A size the coupler vouches for (``counted``: one record per particle
+        it sent, or at most a chunk) is allocated at once and filled in place (the per-step
+        path: no copy); any other is grown a chunk at a time as the bytes arrive, so a header
+        that announces more than follows costs at most ``_RECEIVE_CHUNK``."""
+        buffer = bytearray(size if counted or size <= _RECEIVE_CHUNK else 0)
+        received = 0
+        while received < size:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise self._timed_out(what, timeout)
+            if received == len(buffer):
+                buffer.extend(bytes(min(size - received, _RECEIVE_CHUNK)))
             self._connection.settimeout(remaining)
             try:
-                chunk = self._connection.recv(min(size - len(buffer), _RECEIVE_CHUNK))
+                count = self._connection.recv_into(memoryview(buffer)[received:])
             except socket.timeout:
                 raise self._timed_out(what, timeout) from None
             except OSError as error:
                 raise CouplingError(f"connection to {self.peer} broke: {error}") from error
-            if not chunk:
+            if count == 0:
                 raise CouplingError(
                     f"{self.peer} closed the connection while the coupler waited for {what}"
                 )
-            buffer += chunk
+            received += count
         return buffer
 
 
@@ -560,12 +570,10 @@ class FileTransport(Transport):
                     f"file {path.name} holds {info.st_size - wire.HEADER_SIZE} payload bytes; "
                     f"its header announces {header.payload_bytes}",
                 )
-            payload = bytearray()
-            while len(payload) < header.payload_bytes:
-                chunk = os.read(descriptor, min(header.payload_bytes - len(payload), _RECEIVE_CHUNK))
-                if not chunk:
-                    raise wire.WireError("length", f"file {path.name} shrank while it was read")
-                payload += chunk
+            # the file's own size bounds the read (checked above): one read, no chunks
+            payload = os.read(descriptor, header.payload_bytes)
+            if len(payload) != header.payload_bytes:
+                raise wire.WireError("length", f"file {path.name} shrank while it was read")
             return wire.decode_payload(header, payload)
         finally:
             os.close(descriptor)
