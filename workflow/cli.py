@@ -149,9 +149,6 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
     def vec(values: Any) -> str:
         return "(" + ", ".join(f"{v:.6g}" for v in values) + ")"
 
-    def _bytes(count: float) -> str:  # MiB, or GiB from 1 GiB up
-        return f"{count / 2**30:.3g} GiB" if count >= 2**30 else f"{count / 2**20:.3g} MiB"
-
     return [
         f"scene               {scene.name}",
         f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)",
@@ -164,7 +161,7 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"steps               {derived.steps}  (end time {derived.end_time:.6g} s)",
         f"viscous number      {derived.viscous_number:.3g}  (nu dt / h^2; {derived.n_correctors} "
         f"pressure correctors)",
-        f"estimated memory    {_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
+        f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
         f"resident memory, serial)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "
         f"rough: ~10 us per cell per step and outer corrector, serial)",

@@ -283,13 +283,13 @@ def _hours_up(hours: float) -> str:
     return str(math.ceil(hours)) if math.isfinite(hours) else "inf"
 
 
-def check_cost(found: Estimate, max_cpu_hours: float, memory_limit: int | None, where: str = "") -> None:
+def check_cost(found: Estimate, max_cpu_hours: float, memory_limit: int | None) -> None:
     """Refuse a run whose estimated memory exceeds ``memory_limit`` (the whole
     run's, however many ranks share it) or whose estimated CPU time exceeds
-    ``max_cpu_hours``; ``where`` names a sweep's combination in the message."""
+    ``max_cpu_hours``."""
     if memory_limit is not None and found.memory_bytes > memory_limit:
         raise SceneError(
-            f"estimated memory: got {format_bytes(found.memory_bytes)} for {found.cells} cells{where}; "
+            f"estimated memory: got {format_bytes(found.memory_bytes)} for {found.cells} cells; "
             f"accepted: at most this machine's {format_bytes(memory_limit)} (MemTotal or its cgroup limit, "
             f"shared by all --np ranks): use fewer cells (a smaller mesh.cells_per_diameter, domain "
             f"or mesh.refined_box) or a bigger machine"
@@ -297,7 +297,7 @@ def check_cost(found: Estimate, max_cpu_hours: float, memory_limit: int | None, 
     hours = found.cpu_s / 3600
     if hours > max_cpu_hours:
         raise SceneError(
-            f"estimated CPU time: got {hours:.3g} h for {found.cells} cells{where}; accepted: at most "
+            f"estimated CPU time: got {hours:.3g} h for {found.cells} cells; accepted: at most "
             f"--max-cpu-hours {max_cpu_hours:g}: pass --max-cpu-hours {_hours_up(hours)} to run it "
             f"anyway, or use a coarser mesh (a smaller mesh.cells_per_diameter) or a shorter run.end_time"
         )

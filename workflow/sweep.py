@@ -192,15 +192,12 @@ class Sweep:
                 scene = load_scene(self.scene_source, [*self.fixed, *point.overrides])
                 found = prelaunch.estimate(derive(scene))
                 run_dir = self.run_dir(point)
-                prelaunch.check_path_limits("--out", run_dir, room=prelaunch.ROOM_INSIDE_RUN_DIR)
                 prelaunch.check_sockets("--out", scene, run_dir)
-                prelaunch.check_cost(found, max_cpu_hours, memory, where=f" (in the combination {where})")
-                if not self._kept(run_dir, point) and rundir.entries(run_dir) is not None:
+                prelaunch.check_cost(found, max_cpu_hours, memory)
+                if not self._kept(run_dir, point):
                     rundir.check(run_dir, "run", overwrite=True)  # to be re-run: ours to empty?
             except SceneError as error:
-                message = str(error)
-                raise SceneError(message if "(in the combination" in message
-                                 else f"{message} (in the combination {where})") from None
+                raise SceneError(f"{error} (in the combination {where})") from None
             self.scenes[point.label] = scene
             self.estimates[point.label] = found
 
