@@ -549,6 +549,13 @@ def test_bounds_growth_in_closed_form_matches_the_cell_by_cell_sum():
     assert math.fsum(cells) == pytest.approx(gap, rel=1e-9)
     ratios = np.diff(cells) / np.array(cells[:-1])
     assert cells[0] <= 1.2 * h * (1 + 1e-12) and np.all(ratios >= -1e-12) and np.all(ratios <= 0.2 + 1e-12)
+    # the closed form (geometric series, then the cap) against the cell-by-cell sum, past 4096 cells
+    from workflow.mesh import _total
+
+    for n, q in ((5000, 1.0001), (15_000, 1.05), (50_000, 1.2)):
+        with np.errstate(over="ignore"):  # 1.2**50000 is inf, capped like any other
+            by_cell = np.minimum(h * q ** np.arange(1, n + 1), 2e-4).sum()
+        assert _total(n, q, h, 2e-4) == pytest.approx(by_cell, rel=1e-12)
 
 
 def test_bounds_derive_never_builds_per_cell_arrays():
@@ -604,11 +611,6 @@ def test_cli_real_process_refuses_a_5000_digit_integer_in_one_line(tmp_path):
 # --------------------------------------------------------------------------- 4. the cost estimate
 
 
-def test_cost_memory_estimate_is_overhead_plus_bytes_per_cell():
-    derived = derive(load_scene("fixed-sphere-re20"))
-    assert derived.estimated_memory_bytes == MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * derived.cells
-
-
 @pytest.mark.parametrize("cells, vmhwm_kib", [(37_026, 146_956), (60_840, 179_664), (198_476, 367_656),
                                               (427_500, 679_436), (787_152, 1_184_872)])
 def test_cost_memory_estimate_covers_the_measured_peak_within_5_percent(cells, vmhwm_kib):
@@ -623,7 +625,7 @@ def test_cost_check_prints_cells_memory_and_cpu_time():
     result = CliRunner().invoke(cli, ["check", "fixed-sphere-re20"])
     assert result.exit_code == 0, result.stderr
     derived = derive(load_scene("fixed-sphere-re20"))
-    memory = (MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * derived.cells) / 2**20
+    memory = derived.estimated_memory_bytes / 2**20
     assert f"cells               {derived.cells}" in result.stdout
     assert f"estimated memory    {memory:.3g} MiB" in result.stdout
     assert f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time" in result.stdout

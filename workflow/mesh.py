@@ -204,7 +204,7 @@ class _Growth:
         m = _count_below(self.n, self.q, self.h, limit)
         if m == 0:
             return 0, 0.0, 1.0
-        return m, _geometric_length(m, self.q, self.h), (self.h * self.q**m) / (self.h * self.q)
+        return m, _geometric_length(m, self.q, self.h), self.q ** (m - 1)
 
 
 def _gradable(gap: float, h: float, max_expansion: float, max_cell: float) -> bool:

@@ -28,7 +28,7 @@ MAX_INT_DIGITS = 30
 _CORE = "tag:yaml.org,2002:"
 _STRICT = "plain YAML: no anchors, aliases or tags"
 
-try:  # libyaml's parser, events only: ~8 times faster than PyYAML's own
+try:  # libyaml's parser, events only: faster than PyYAML's pure-Python one
     from yaml._yaml import CParser as _Parser
 except ImportError:  # pragma: no cover - PyYAML built without libyaml
     from yaml.parser import Parser as _PyParser
@@ -200,7 +200,7 @@ def _parse_yaml(text: str, what: str, keys: Sequence[str] = (), prefix: str = ""
     except UnicodeError:
         raise SceneError(f"{what}: got text that is not valid Unicode; accepted: UTF-8 text") from None
     finally:
-        if loader is not None and hasattr(loader, "dispose"):
+        if loader is not None:
             loader.dispose()
 
 
