@@ -17,6 +17,8 @@ measured times are milliseconds.
 
 from __future__ import annotations
 
+import csv
+
 import math
 import os
 import subprocess
@@ -32,8 +34,6 @@ from click.testing import CliRunner
 from workflow.cli import cli
 from workflow.derived import (
     MAX_CELLS,
-    MEMORY_OVERHEAD_BYTES,
-    MEMORY_PER_CELL_BYTES,
     derive,
 )
 from workflow.errors import SceneError
@@ -611,14 +611,21 @@ def test_cli_real_process_refuses_a_5000_digit_integer_in_one_line(tmp_path):
 # --------------------------------------------------------------------------- 4. the cost estimate
 
 
-@pytest.mark.parametrize("cells, vmhwm_kib", [(37_026, 146_956), (60_840, 179_664), (198_476, 367_656),
-                                              (427_500, 679_436), (787_152, 1_184_872)])
-def test_cost_memory_estimate_covers_the_measured_peak_within_5_percent(cells, vmhwm_kib):
-    # pimpleFoam's VmHWM measured in `entrain run fixed-sphere-re20` at 6-32 cells per
-    # diameter (workflow/derived.py): the estimate errs high, by less than 5 %.
-    measured = vmhwm_kib * 1024
-    estimate = MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells
-    assert measured <= estimate <= 1.05 * measured
+def _memory_calibration() -> list[dict]:
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "memory_calibration.csv"
+    with open(path, newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize("row", _memory_calibration(), ids=lambda row: f"cpd{row['cells_per_diameter']}")
+def test_cost_memory_estimate_covers_the_measured_peak_within_5_percent(row):
+    # pimpleFoam's VmHWM measured by benchmarks/memory_calibration.py (the committed table):
+    # the estimate of the same mesh errs high, by less than 5 %.
+    scene = load_scene("fixed-sphere-re20", [f"mesh.cells_per_diameter={row['cells_per_diameter']}"])
+    derived = derive(scene)
+    assert derived.cells == int(row["cells"])
+    measured = int(row["vmhwm_kib"]) * 1024
+    assert measured <= derived.estimated_memory_bytes <= 1.05 * measured
 
 
 def test_cost_check_prints_cells_memory_and_cpu_time():

@@ -48,15 +48,14 @@ STEPS_PER_CONTACT = 20
 COST_PER_CELL_STEP_S = 1e-5
 
 # pimpleFoam's peak resident memory (VmHWM), serial, with the IBM library
-# loaded: MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. Measured with
-#   entrain run fixed-sphere-re20 --set mesh.cells_per_diameter=C
-#       --set run.end_time=<2 steps> --out DIR
-# polling /proc/<pimpleFoam>/status (Debian OpenFOAM 1912, 32-bit labels,
-# double precision): cells -> VmHWM 37 026 -> 146 956 kB (C = 6), 60 840 ->
-# 179 664 kB (8, 8 steps), 198 476 -> 367 656 kB (16), 427 500 -> 679 436 kB
-# (24), 787 152 -> 1 184 872 kB (32). The least-squares line is 96.3 MB +
-# 1415 B per cell (within 1.2 % of each); the constants round it up (2-3.5 %
-# above every measurement). Each further MPI rank adds about the overhead.
+# loaded: MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. Measured by
+# benchmarks/memory_calibration.py (entrain run fixed-sphere-re20 for 3 steps at
+# 6 to 32 cells per diameter, VmHWM polled from /proc; Debian OpenFOAM 1912,
+# 32-bit labels, double precision): 37 026 cells -> 147 012 kB up to
+# 787 152 -> 1 185 268 kB (benchmarks/results/memory_calibration.csv); the
+# least-squares line is 99.1 MB + 1421 B per cell, and these constants, rounded
+# up, are 0.5-3 % above every measurement. Each further MPI rank adds about the
+# overhead (workflow/prelaunch.estimate).
 MEMORY_PER_CELL_BYTES = 1450.0
 MEMORY_OVERHEAD_BYTES = 100e6
 
