@@ -20,7 +20,7 @@ from workflow import prelaunch
 from workflow.cli import cli
 from workflow.derived import derive
 from workflow.errors import SceneError
-from workflow.scene import load_scene
+from workflow.scene import builtin_scenes, load_scene
 from workflow.sweep import Sweep, parse_param
 
 
@@ -260,7 +260,7 @@ def test_the_default_max_cpu_hours_refuses_an_absurd_mesh(runner, tmp_path, room
 
 def test_the_default_max_cpu_hours_admits_every_builtin_and_the_finest_validation_mesh():
     # the ten Cate families run up to 16 cells per diameter (benchmarks/tencate_settling.py)
-    for scene in [load_scene(n) for n in ("tencate-e1", "tencate-e4", "fixed-sphere-re100")] + [
+    for scene in [load_scene(path) for path in builtin_scenes().values()] + [
             load_scene("tencate-e1", ["mesh.cells_per_diameter=16"])]:
         prelaunch.check_cost(prelaunch.estimate(derive(scene)), prelaunch.DEFAULT_MAX_CPU_HOURS, None)
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import resource
+import signal
 import sys
 import time
 from collections.abc import Iterator
@@ -268,7 +269,7 @@ _WHERE = {
 
 def _reason(error: BaseException, step: int, phase: str = "loop") -> str:
     if isinstance(error, KeyboardInterrupt):
-        interrupt = error if isinstance(error, processes.Interrupted) else processes.Interrupted(2)
+        interrupt = error if isinstance(error, processes.Interrupted) else processes.Interrupted(signal.SIGINT)
         text = f"{interrupt} {_WHERE[phase].format(step=step)}"
     elif _expected(error):
         text = str(error)
