@@ -135,6 +135,33 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     assert solvers["U"]["tolerance"] == 1e-8
 
 
+def test_solution_follows_the_solver_keys(tmp_path):
+    solvers = read(render(tmp_path, "tencate-e4",
+                          "solver.pressure.solver=PCG", "solver.pressure.preconditioner=GAMG",
+                          "solver.pressure.smoother=DICGaussSeidel", "solver.pressure.n_cells_coarsest=50",
+                          "solver.pressure.tolerance=1e-6", "solver.pressure.final_relative_tolerance=0.001",
+                          "solver.velocity.solver=PBiCGStab", "solver.velocity.relative_tolerance=0.1",
+                          "solver.velocity.final_relative_tolerance=0.01", "solver.velocity.max_iterations=7"),
+                   "system/fvSolution")["solvers"]
+    assert solvers["p"]["solver"] == solvers["pFinal"]["solver"] == "PCG"
+    assert solvers["p"]["relTol"] == 0.01 and solvers["pFinal"]["relTol"] == 0.001
+    assert solvers["pFinal"]["tolerance"] == 1e-6
+    gamg = solvers["pFinal"]["preconditioner"]
+    assert gamg["preconditioner"] == "GAMG" and gamg["smoother"] == "DICGaussSeidel"
+    assert gamg["nCellsInCoarsestLevel"] == 50
+    assert solvers["U"]["solver"] == "PBiCGStab" and solvers["U"]["preconditioner"] == "DILU"
+    assert "smoother" not in solvers["U"]
+    assert solvers["U"]["relTol"] == 0.1 and solvers["UFinal"]["relTol"] == 0.01
+    assert solvers["U"]["maxIter"] == solvers["UFinal"]["maxIter"] == 7
+
+
+def test_pcg_takes_a_plain_preconditioner_and_gamg_its_smoother(tmp_path):
+    plain = read(render(tmp_path / "a", "tencate-e4", "solver.pressure.solver=PCG"), "system/fvSolution")
+    assert plain["solvers"]["p"]["preconditioner"] == "DIC"
+    gamg = read(render(tmp_path / "b", "tencate-e4", "solver.pressure.n_cells_coarsest=40"), "system/fvSolution")
+    assert gamg["solvers"]["p"]["nCellsInCoarsestLevel"] == 40 and "preconditioner" not in gamg["solvers"]["p"]
+
+
 def test_solution_with_outlet_has_no_pressure_reference(tmp_path):
     pimple = read(render(tmp_path, "fixed-sphere-re20"), "system/fvSolution")["PIMPLE"]
     assert "pRefCell" not in pimple and pimple["momentumPredictor"] is True

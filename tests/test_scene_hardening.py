@@ -162,7 +162,8 @@ def test_number_diameter_1e_minus_308_is_refused_at_once():
     ("dem.substeps=10000000", "dem.substeps"),
     ("mesh.max_cell_size=1e308", "mesh.max_cell_size"),
     ("mesh.refinement_margin=1e308", "mesh.refinement_margin"),
-    ("solver.tolerance=5e-324", "solver.tolerance"),
+    ("solver.pressure.tolerance=5e-324", "solver.pressure.tolerance"),
+    ("solver.velocity.max_iterations=100000", "solver.velocity.max_iterations"),
     ("solver.n_outer_correctors=1000000", "solver.n_outer_correctors"),
 ])
 def test_number_out_of_its_physical_range_is_refused_naming_the_key(override, key):

@@ -17,9 +17,9 @@ Choices made here, for every scene:
   error stays below the O(h) error of the immersed boundary.
 - ``div(phi,U) Gauss linearUpwind grad(U)``: second order, bounded enough for
   the coarse graded far field.
-- Pressure by GAMG (faster than PCG at 1e5 cells), 1e-8 absolute, 0.01
-  relative in intermediate correctors and 0 in the final one; velocity by
-  symmetric Gauss-Seidel, 1e-8, at most 50 sweeps (see ``_fv_solution``).
+- The linear solvers as ``solver.pressure`` and ``solver.velocity`` say
+  (docs/scene-schema.md; the defaults and the charts behind them in
+  docs/accuracy.md, "Solver settings").
 
 The case layout::
 
@@ -164,22 +164,37 @@ def _fv_schemes() -> dict[str, Any]:
     }
 
 
-def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
-    def pressure(rel_tol: float) -> dict[str, Any]:
-        return {
-            "solver": "GAMG", "smoother": "GaussSeidel",
-            "tolerance": scene.solver.tolerance, "relTol": rel_tol,
+def _pressure_solver(spec: Any, rel_tol: float) -> dict[str, Any]:
+    entry: dict[str, Any] = {"solver": spec.solver, "tolerance": spec.tolerance, "relTol": rel_tol}
+    if spec.solver == "GAMG":
+        entry.update(smoother=spec.smoother, nCellsInCoarsestLevel=spec.n_cells_coarsest)
+    elif spec.preconditioner == "GAMG":
+        entry["preconditioner"] = {
+            "preconditioner": "GAMG", "smoother": spec.smoother,
+            "nCellsInCoarsestLevel": spec.n_cells_coarsest, "tolerance": 0, "relTol": 0,
         }
+    else:
+        entry["preconditioner"] = spec.preconditioner
+    return entry
 
+
+def _velocity_solver(spec: Any, rel_tol: float) -> dict[str, Any]:
     # maxIter: on a nearly uniform velocity field (the far field of every
     # drag case) the normalised Ux residual floors near 1e-4 by round-off,
     # and the default 1000 sweeps would run in every solve (measured: the
     # same residual after 20 and 1000 sweeps, four times the step time).
     # Converging solves need about 10 sweeps.
-    velocity = {
-        "solver": "smoothSolver", "smoother": "symGaussSeidel",
-        "tolerance": scene.solver.tolerance, "relTol": 0, "maxIter": 50,
-    }
+    entry: dict[str, Any] = {"solver": spec.solver}
+    if spec.solver == "smoothSolver":
+        entry["smoother"] = spec.smoother
+    else:
+        entry["preconditioner"] = "DILU"
+    entry.update(tolerance=spec.tolerance, relTol=rel_tol, maxIter=spec.max_iterations)
+    return entry
+
+
+def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
+    p, u = scene.solver.pressure, scene.solver.velocity
     pimple: dict[str, Any] = {
         "nOuterCorrectors": scene.solver.n_outer_correctors,
         "nCorrectors": derived.n_correctors,
@@ -189,7 +204,14 @@ def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
     if "outlet" not in patch_kinds(scene).values():  # no fixed pressure anywhere
         pimple.update({"pRefCell": 0, "pRefValue": 0})
     return {
-        "solvers": {"p": pressure(scene.solver.relative_tolerance), "pFinal": pressure(0), "U": velocity, "UFinal": dict(velocity)},
+        "solvers": {
+            # v1912's pimpleFoam selects pFinal for the last PISO corrector of
+            # every outer corrector, UFinal in the final outer corrector
+            "p": _pressure_solver(p, p.relative_tolerance),
+            "pFinal": _pressure_solver(p, p.final_relative_tolerance),
+            "U": _velocity_solver(u, u.relative_tolerance),
+            "UFinal": _velocity_solver(u, u.final_relative_tolerance),
+        },
         "PIMPLE": pimple,
     }
 

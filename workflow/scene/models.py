@@ -454,6 +454,56 @@ class RunSpec(_Model):
     output_every: Count = Field(1, ge=1, le=10**9, description="an integer >= 1, time steps, at most 1e9")
 
 
+class PressureSolverSpec(_Model):
+    """The pressure equation's linear solver (fvSolution ``p`` and ``pFinal``)."""
+
+    solver: Literal["GAMG", "PCG"] = Field("GAMG", description="GAMG or PCG")
+    smoother: Literal["GaussSeidel", "symGaussSeidel", "DICGaussSeidel", "DIC"] = Field(
+        "GaussSeidel", description="GaussSeidel, symGaussSeidel, DICGaussSeidel or DIC (GAMG's smoother)"
+    )
+    preconditioner: Literal["DIC", "GAMG"] = Field("DIC", description="DIC or GAMG (PCG's preconditioner)")
+    n_cells_coarsest: Count = Field(
+        10, ge=2, le=10**6, description="an integer from 2 to 1e6 (GAMG nCellsInCoarsestLevel)"
+    )
+    tolerance: Number = Field(
+        1e-8, ge=1e-15, lt=1e-2,
+        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every pressure solve)",
+    )
+    relative_tolerance: Number = Field(
+        0.01, ge=0, lt=1,
+        description="a number in [0, 1) (relTol of the pressure solves before the final corrector)",
+    )
+    final_relative_tolerance: Number = Field(
+        0.0, ge=0, lt=1,
+        description="a number in [0, 1) (relTol of the final pressure corrector of a step; 0: to the tolerance)",
+    )
+
+
+class VelocitySolverSpec(_Model):
+    """The momentum predictor's linear solver (fvSolution ``U`` and ``UFinal``)."""
+
+    solver: Literal["smoothSolver", "PBiCGStab"] = Field("smoothSolver", description="smoothSolver or PBiCGStab")
+    smoother: Literal["symGaussSeidel", "GaussSeidel", "DILUGaussSeidel"] = Field(
+        "symGaussSeidel", description="symGaussSeidel, GaussSeidel or DILUGaussSeidel (smoothSolver's smoother)"
+    )
+    tolerance: Number = Field(
+        1e-8, ge=1e-15, lt=1e-2,
+        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every velocity solve)",
+    )
+    relative_tolerance: Number = Field(
+        0.0, ge=0, lt=1,
+        description="a number in [0, 1) (relTol of the velocity solves of outer correctors before the final one)",
+    )
+    final_relative_tolerance: Number = Field(
+        0.0, ge=0, lt=1,
+        description="a number in [0, 1) (relTol of the velocity solve of the final outer corrector)",
+    )
+    max_iterations: Count = Field(
+        50, ge=1, le=10**4,
+        description="an integer from 1 to 10000 (sweeps or iterations per velocity solve: the cap)",
+    )
+
+
 class SolverSpec(_Model):
     n_outer_correctors: Count = Field(2, ge=1, le=100, description="an integer >= 1, at most 100")
     n_correctors: Count | Literal["auto"] = Field(
@@ -461,13 +511,13 @@ class SolverSpec(_Model):
     )
     momentum_predictor: Flag = Field(True, description="true or false")
     turbulence: Literal["laminar"] = Field("laminar", description="laminar")
-    tolerance: Number = Field(
-        1e-8, ge=1e-15, lt=1e-2,
-        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of the p and U solvers)",
+    pressure: PressureSolverSpec = Field(
+        default_factory=PressureSolverSpec,
+        description="{solver, smoother, preconditioner, n_cells_coarsest, tolerance, relative_tolerance, final_relative_tolerance}",
     )
-    relative_tolerance: Number = Field(
-        0.01, ge=0, lt=1,
-        description="a number in [0, 1) (relTol of the pressure solves before the final one)",
+    velocity: VelocitySolverSpec = Field(
+        default_factory=VelocitySolverSpec,
+        description="{solver, smoother, tolerance, relative_tolerance, final_relative_tolerance, max_iterations}",
     )
 
     @field_validator("n_correctors", mode="before")
