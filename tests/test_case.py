@@ -129,8 +129,9 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     assert pimple["momentumPredictor"] is False
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
     solvers = solution["solvers"]
-    assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.01
-    assert solvers["pFinal"]["relTol"] == 0
+    assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.1
+    assert solvers["pFinal"]["relTol"] == 0.01
+    assert solvers["U"]["relTol"] == 0.1 and solvers["UFinal"]["relTol"] == 0
     assert solvers["U"]["solver"] == "smoothSolver" and solvers["U"]["smoother"] == "symGaussSeidel"
     assert solvers["U"]["tolerance"] == 1e-8
 
@@ -144,7 +145,7 @@ def test_solution_follows_the_solver_keys(tmp_path):
                           "solver.velocity.final_relative_tolerance=0.01", "solver.velocity.max_iterations=7"),
                    "system/fvSolution")["solvers"]
     assert solvers["p"]["solver"] == solvers["pFinal"]["solver"] == "PCG"
-    assert solvers["p"]["relTol"] == 0.01 and solvers["pFinal"]["relTol"] == 0.001
+    assert solvers["p"]["relTol"] == 0.1 and solvers["pFinal"]["relTol"] == 0.001
     assert solvers["pFinal"]["tolerance"] == 1e-6
     gamg = solvers["pFinal"]["preconditioner"]
     assert gamg["preconditioner"] == "GAMG" and gamg["smoother"] == "DICGaussSeidel"

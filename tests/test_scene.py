@@ -411,6 +411,20 @@ def test_cost_estimate_formula():
     assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * 3)
 
 
+@pytest.mark.parametrize("name, overrides, outer", [
+    ("fixed-sphere-re20", [], 1),  # fixed
+    ("rotating-sphere", [], 1),  # constant spin
+    ("moving-sphere", [], 1),  # constant velocity
+    ("moving-sphere", ["particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1}"], 2),
+    ("tencate-e4", [], 2),  # moved by YADE
+    ("tencate-e4", ["solver.n_outer_correctors=3"], 3),  # a number is taken as it is
+])
+def test_auto_outer_correctors_follow_whether_particles_accelerate(name, overrides, outer):
+    derived = derive(load_scene(name, overrides))
+    assert derived.n_outer_correctors == outer
+    assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * outer)
+
+
 def test_builtin_fixed_spheres_stay_near_200k_cells():
     for name in ("fixed-sphere-re20", "fixed-sphere-re100"):
         assert derive(load_scene(name)).cells <= 210_000

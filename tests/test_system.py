@@ -78,7 +78,8 @@ def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
     # Every solve converged to round-off, so that only the order of the
     # parallel sums differs.
     tight = ["solver.pressure.tolerance=1e-13", "solver.pressure.relative_tolerance=0",
-             "solver.velocity.tolerance=1e-13"]
+             "solver.pressure.final_relative_tolerance=0", "solver.velocity.tolerance=1e-13",
+             "solver.velocity.relative_tolerance=0", "solver.velocity.final_relative_tolerance=0"]
     serial, serial_dir, scene, derived = run(tmp_path, "moving-sphere", *tight, label="np1")
     parallel, parallel_dir, _, _ = run(tmp_path, "moving-sphere", *tight, n_procs=2, label="np2")
     assert serial["status"] == "completed", serial.get("reason")

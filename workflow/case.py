@@ -196,7 +196,7 @@ def _velocity_solver(spec: Any, rel_tol: float) -> dict[str, Any]:
 def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
     p, u = scene.solver.pressure, scene.solver.velocity
     pimple: dict[str, Any] = {
-        "nOuterCorrectors": scene.solver.n_outer_correctors,
+        "nOuterCorrectors": derived.n_outer_correctors,
         "nCorrectors": derived.n_correctors,
         "nNonOrthogonalCorrectors": 0,
         "momentumPredictor": scene.solver.momentum_predictor,

@@ -83,6 +83,23 @@ def auto_correctors(viscous_number: float) -> int:
     return 2 + math.ceil(math.log(viscous_number, 4))
 
 
+def auto_outer_correctors(scene: Scene) -> int:
+    """PIMPLE outer correctors for ``solver.n_outer_correctors: auto``.
+
+    1 when the particles' motion is steady (every particle fixed, or moved by
+    the prescribed backend at a constant velocity and spin): the IBM forcing is
+    kept from step to step and converges over the steps, so one corrector per
+    step reaches the same steady drag and torque. 2 when a particle
+    accelerates (a DEM code moves it, or a sine or table motion): a single
+    corrector leaves twice the marker slip and reads ten Cate's E4 peak speed
+    0.6 points lower (docs/accuracy.md, "Solver settings").
+    """
+    if scene.dem.moves_particles:
+        return 2
+    steady = all(p.motion is None or p.motion.kind in ("fixed", "constant") for p in scene.particle_list())
+    return 1 if steady else 2
+
+
 @dataclass(frozen=True, eq=False)
 class Derived:
     """Derived numbers of one scene (SI units)."""
@@ -105,6 +122,7 @@ class Derived:
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
     viscous_number: float = 0.0  # nu time_step / h^2
     n_correctors: int = 2  # solver.n_correctors resolved ("auto": see auto_correctors)
+    n_outer_correctors: int = 2  # solver.n_outer_correctors resolved ("auto": see auto_outer_correctors)
 
     @property
     def end_time(self) -> float:
@@ -393,6 +411,9 @@ def derive(scene: Scene) -> Derived:
     n_correctors = scene.solver.n_correctors
     if n_correctors == "auto":
         n_correctors = auto_correctors(viscous_number)
+    n_outer = scene.solver.n_outer_correctors
+    if n_outer == "auto":
+        n_outer = auto_outer_correctors(scene)
     return Derived(
         velocity_scale=velocity_scale,
         reynolds=velocity_scale * particle.diameter / scene.fluid.kinematic_viscosity,
@@ -405,11 +426,12 @@ def derive(scene: Scene) -> Derived:
         time_step=time_step,
         steps=steps,
         courant=courant,
-        estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * scene.solver.n_outer_correctors,
+        estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * n_outer,
         estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells,
         grading=grading,  # type: ignore[arg-type]
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,
         viscous_number=viscous_number,
         n_correctors=int(n_correctors),
+        n_outer_correctors=int(n_outer),
     )

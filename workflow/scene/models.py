@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal, Union
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from ..errors import SceneError
 from .messages import _fmt
@@ -470,11 +470,11 @@ class PressureSolverSpec(_Model):
         description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every pressure solve)",
     )
     relative_tolerance: Number = Field(
-        0.01, ge=0, lt=1,
+        0.1, ge=0, lt=1,
         description="a number in [0, 1) (relTol of the pressure solves before the final corrector)",
     )
     final_relative_tolerance: Number = Field(
-        0.0, ge=0, lt=1,
+        0.01, ge=0, lt=1,
         description="a number in [0, 1) (relTol of the final pressure corrector of a step; 0: to the tolerance)",
     )
 
@@ -491,7 +491,7 @@ class VelocitySolverSpec(_Model):
         description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every velocity solve)",
     )
     relative_tolerance: Number = Field(
-        0.0, ge=0, lt=1,
+        0.1, ge=0, lt=1,
         description="a number in [0, 1) (relTol of the velocity solves of outer correctors before the final one)",
     )
     final_relative_tolerance: Number = Field(
@@ -505,7 +505,11 @@ class VelocitySolverSpec(_Model):
 
 
 class SolverSpec(_Model):
-    n_outer_correctors: Count = Field(2, ge=1, le=100, description="an integer >= 1, at most 100")
+    n_outer_correctors: Count | Literal["auto"] = Field(
+        "auto",
+        description="an integer >= 1 (at most 100), or auto (1 when every particle is fixed or moves at a "
+                    "constant prescribed velocity, else 2)",
+    )
     n_correctors: Count | Literal["auto"] = Field(
         "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
     )
@@ -520,12 +524,12 @@ class SolverSpec(_Model):
         description="{solver, smoother, tolerance, relative_tolerance, final_relative_tolerance, max_iterations}",
     )
 
-    @field_validator("n_correctors", mode="before")
+    @field_validator("n_outer_correctors", "n_correctors", mode="before")
     @classmethod
-    def _count_or_auto(cls, value: Any) -> Any:
+    def _count_or_auto(cls, value: Any, info: ValidationInfo) -> Any:
         if value == "auto" or (type(value) is int and 1 <= value <= 100):
             return value
-        raise _Refused(cls.model_fields["n_correctors"].description)
+        raise _Refused(cls.model_fields[info.field_name].description)
 
 
 class Reference(_Model):
