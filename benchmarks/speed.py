@@ -45,11 +45,14 @@ ENTRAIN = ROOT / ".venv" / "bin" / "entrain"
 CHANNEL395 = Path("/usr/share/doc/openfoam-examples/examples/incompressible/pimpleFoam/LES/channel395")
 
 # The defaults before issue 10 (f141cf2), every key that changed since.
+# (solver.n_outer_correctors is now auto; it gives what each of these scenes
+# had: 1 for the fixed spheres, which set it, 2 for ten Cate's, which did not.)
 OLD = [
-    "solver.n_outer_correctors=2",  # now auto: 1 for steady particle motion
     "solver.pressure.tolerance=1e-8",
     "solver.pressure.relative_tolerance=0.01",
     "solver.pressure.final_relative_tolerance=0",
+    "solver.velocity.solver=smoothSolver",
+    "solver.velocity.smoother=symGaussSeidel",
     "solver.velocity.tolerance=1e-8",
     "solver.velocity.relative_tolerance=0",
     "solver.velocity.final_relative_tolerance=0",
@@ -61,7 +64,11 @@ CASES = {
     "tencate-e4-8": ("tencate-e4", [], 1 / 3),
     "fixed-sphere-re20-12": ("fixed-sphere-re20", ["mesh.cells_per_diameter=12"], 1 / 2),
     "fixed-sphere-re100-12": ("fixed-sphere-re100", ["mesh.cells_per_diameter=12"], 1 / 2),
-    "tencate-e1-12": ("tencate-e1", ["mesh.cells_per_diameter=12"], 1 / 3),
+    # The first 0.5 s of 1.3 (100 of 260 steps): the old run alone takes about
+    # 2000 CPU s over the whole curve, more than a session can pair with the rest;
+    # the cost per step is set by the viscous number (2.46: 3 correctors, the
+    # velocity solve at its cap), the same over the whole run.
+    "tencate-e1-12": ("tencate-e1", ["mesh.cells_per_diameter=12", "run.end_time=0.5"], 1 / 3),
 }
 
 # 1 against 2 ranks, today's defaults, sized down (the speed-up of a step does
@@ -82,7 +89,7 @@ def _entrain_run(label: str, scene: str, settings: list[str], n_procs: int = 1) 
         argv.append("--overwrite")
     for setting in settings:
         argv += ["--set", setting]
-    RUNS.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     print("run", label, flush=True)
     with (RUNS / f"{label}.log").open("w") as log:
         subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -113,13 +120,25 @@ def _forces(label: str) -> np.ndarray:
         return f["particles/hydro_force"][:]
 
 
+# Every solve to round-off: then only the order of the parallel sums differs
+# between 1 and 2 ranks (GAMG agglomerates each rank's cells apart, so with
+# relative tolerances the two stop at different iterates).
+TIGHT = ["solver.pressure.tolerance=1e-13", "solver.pressure.relative_tolerance=0",
+         "solver.pressure.final_relative_tolerance=0", "solver.velocity.tolerance=1e-13",
+         "solver.velocity.relative_tolerance=0", "solver.velocity.final_relative_tolerance=0",
+         "solver.velocity.max_iterations=1000"]
+
+
 def _mpi(name: str) -> list[dict]:
     scene, settings = MPI[name]
-    rows = [_entrain_run(f"{name}/np{n}", scene, settings, n_procs=n) for n in (1, 2)]
-    a, b = _forces(f"{name}/np1"), _forces(f"{name}/np2")
-    difference = float(np.abs(a - b).max() / np.abs(a).max())
-    for row in rows:
-        row["reason"] = row["reason"] or f"max |F(np1) - F(np2)| / max |F| = {difference:.2e}"
+    rows = []
+    for variant, extra in (("", []), ("-tight", TIGHT)):
+        pair = [_entrain_run(f"{name}/np{n}{variant}", scene, settings + extra, n_procs=n) for n in (1, 2)]
+        a, b = _forces(f"{name}/np1{variant}"), _forces(f"{name}/np2{variant}")
+        difference = float(np.abs(a - b).max() / np.abs(a).max())
+        for row in pair:
+            row["reason"] = row["reason"] or f"max |F(np1) - F(np2)| / max |F| = {difference:.2e}"
+        rows += pair
     return rows
 
 
@@ -209,13 +228,15 @@ def _report(rows: list[dict]) -> str:
         lines += ["", f"Yardstick: the stock `channel395` LES tutorial, {yardstick['cells']} cells, "
                       f"{yardstick['steps']} steps: {yardstick['cpu_s']} CPU s, "
                       f"{yardstick['us_per_cell_step']} µs per cell and step."]
-    mpi = [name for name in MPI if (name, "np1") in by and (name, "np2") in by]
+    mpi = [(name, variant) for name in MPI for variant in ("", "-tight")
+           if (name, f"np1{variant}") in by and (name, f"np2{variant}") in by]
     if mpi:
-        lines += ["", "| MPI case (today's defaults) | wall s, 1 rank | wall s, 2 ranks | speed-up | forces |",
-                  "|---|---|---|---|---|"]
-        for name in mpi:
-            one, two = by[(name, "np1")], by[(name, "np2")]
-            lines.append(f"| {name} | {one['wall_s']} | {two['wall_s']} | "
+        lines += ["", "| MPI case | solves | wall s, 1 rank | wall s, 2 ranks | speed-up | forces, 1 against 2 ranks |",
+                  "|---|---|---|---|---|---|"]
+        for name, variant in mpi:
+            one, two = by[(name, f"np1{variant}")], by[(name, f"np2{variant}")]
+            solves = "to round-off (1e-13, relTol 0)" if variant else "today's defaults"
+            lines.append(f"| {name} | {solves} | {one['wall_s']} | {two['wall_s']} | "
                          f"{_float(one['wall_s']) / _float(two['wall_s']):.2f} | {two['reason']} |")
     return "\n".join(lines) + "\n"
 

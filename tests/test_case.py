@@ -132,7 +132,7 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.1
     assert solvers["pFinal"]["relTol"] == 0.01
     assert solvers["U"]["relTol"] == 0.1 and solvers["UFinal"]["relTol"] == 0
-    assert solvers["U"]["solver"] == "smoothSolver" and solvers["U"]["smoother"] == "symGaussSeidel"
+    assert solvers["U"]["solver"] == "PBiCGStab" and solvers["U"]["preconditioner"] == "DILU"
     assert solvers["U"]["tolerance"] == 1e-8
 
 
@@ -161,6 +161,9 @@ def test_pcg_takes_a_plain_preconditioner_and_gamg_its_smoother(tmp_path):
     assert plain["solvers"]["p"]["preconditioner"] == "DIC"
     gamg = read(render(tmp_path / "b", "tencate-e4", "solver.pressure.n_cells_coarsest=40"), "system/fvSolution")
     assert gamg["solvers"]["p"]["nCellsInCoarsestLevel"] == 40 and "preconditioner" not in gamg["solvers"]["p"]
+    smooth = read(render(tmp_path / "c", "tencate-e4", "solver.velocity.solver=smoothSolver"), "system/fvSolution")
+    assert smooth["solvers"]["UFinal"]["smoother"] == "symGaussSeidel"
+    assert "preconditioner" not in smooth["solvers"]["UFinal"]
 
 
 def test_solution_with_outlet_has_no_pressure_reference(tmp_path):

@@ -414,7 +414,8 @@ def test_cost_estimate_formula():
 @pytest.mark.parametrize("name, overrides, outer", [
     ("fixed-sphere-re20", [], 1),  # fixed
     ("rotating-sphere", [], 1),  # constant spin
-    ("moving-sphere", [], 1),  # constant velocity
+    ("moving-sphere", [], 2),  # constant velocity: the markers move through the mesh
+    ("moving-sphere", ["particle.motion={kind: constant, angular_velocity: [0, 0, 1]}"], 1),
     ("moving-sphere", ["particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1}"], 2),
     ("tencate-e4", [], 2),  # moved by YADE
     ("tencate-e4", ["solver.n_outer_correctors=3"], 3),  # a number is taken as it is

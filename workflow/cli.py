@@ -161,8 +161,8 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"steps               {derived.steps}  (end time {derived.end_time:.6g} s)",
         f"viscous number      {derived.viscous_number:.3g}  (nu dt / h^2; {derived.n_correctors} "
         f"pressure correctors)",
-        f"outer correctors    {derived.n_outer_correctors}  (PIMPLE; auto: 1 for steady particle motion, "
-        f"else 2)",
+        f"outer correctors    {derived.n_outer_correctors}  (PIMPLE; auto: 1 unless a particle "
+        f"translates)",
         f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
         f"resident memory, serial)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "

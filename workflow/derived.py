@@ -86,18 +86,25 @@ def auto_correctors(viscous_number: float) -> int:
 def auto_outer_correctors(scene: Scene) -> int:
     """PIMPLE outer correctors for ``solver.n_outer_correctors: auto``.
 
-    1 when the particles' motion is steady (every particle fixed, or moved by
-    the prescribed backend at a constant velocity and spin): the IBM forcing is
-    kept from step to step and converges over the steps, so one corrector per
-    step reaches the same steady drag and torque. 2 when a particle
-    accelerates (a DEM code moves it, or a sine or table motion): a single
-    corrector leaves twice the marker slip and reads ten Cate's E4 peak speed
-    0.6 points lower (docs/accuracy.md, "Solver settings").
+    1 when no particle's markers move through the mesh (every particle fixed,
+    or spinning in place at a constant rate): the IBM forcing is kept from
+    step to step and converges over the steps, so one corrector per step
+    reaches the same steady drag and torque (fixed sphere, Re 20, 8 cells per
+    diameter: Cd 2.8712 with 1 against 2.8663 with 2; rotating sphere: torque
+    -4.67 % against -4.64 %; each at about half the cost). 2 when a particle
+    translates (a DEM code moves it, or a prescribed velocity): with one
+    corrector the forcing lags the moving markers, the slip doubles and ten
+    Cate's E4 peak speed reads 0.6 points lower (docs/accuracy.md, "Solver
+    settings").
     """
     if scene.dem.moves_particles:
         return 2
-    steady = all(p.motion is None or p.motion.kind in ("fixed", "constant") for p in scene.particle_list())
-    return 1 if steady else 2
+    in_place = all(
+        p.motion is None or p.motion.kind == "fixed"
+        or (p.motion.kind == "constant" and not any(p.motion.velocity))
+        for p in scene.particle_list()
+    )
+    return 1 if in_place else 2
 
 
 @dataclass(frozen=True, eq=False)

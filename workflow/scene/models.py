@@ -482,7 +482,7 @@ class PressureSolverSpec(_Model):
 class VelocitySolverSpec(_Model):
     """The momentum predictor's linear solver (fvSolution ``U`` and ``UFinal``)."""
 
-    solver: Literal["smoothSolver", "PBiCGStab"] = Field("smoothSolver", description="smoothSolver or PBiCGStab")
+    solver: Literal["smoothSolver", "PBiCGStab"] = Field("PBiCGStab", description="smoothSolver or PBiCGStab")
     smoother: Literal["symGaussSeidel", "GaussSeidel", "DILUGaussSeidel"] = Field(
         "symGaussSeidel", description="symGaussSeidel, GaussSeidel or DILUGaussSeidel (smoothSolver's smoother)"
     )
@@ -507,8 +507,8 @@ class VelocitySolverSpec(_Model):
 class SolverSpec(_Model):
     n_outer_correctors: Count | Literal["auto"] = Field(
         "auto",
-        description="an integer >= 1 (at most 100), or auto (1 when every particle is fixed or moves at a "
-                    "constant prescribed velocity, else 2)",
+        description="an integer >= 1 (at most 100), or auto (1 when every particle is fixed or spins in "
+                    "place at a constant rate, else 2)",
     )
     n_correctors: Count | Literal["auto"] = Field(
         "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
