@@ -203,7 +203,9 @@ void Foam::fv::entrainIBM::receiveStates
     std::vector<entrain::wire::ParticleState>& states
 )
 {
+    entrain::PhaseTimes::Scope exchangeTimer(times_, entrain::PhaseTimes::exchange);
     List<scalar> packed;
+    label final = 0;
     if (Pstream::master())
     {
         try
@@ -211,6 +213,7 @@ void Foam::fv::entrainIBM::receiveStates
             const entrain::Message m =
                 exchange_->receive(entrain::wire::Kind::states, step_);
             states = entrain::wire::decodeStates(m.header, m.payload.data());
+            final = (m.header.flags & entrain::wire::flagFinal) ? 1 : 0;
         }
         catch (const std::exception& e)
         {
@@ -229,6 +232,8 @@ void Foam::fv::entrainIBM::receiveStates
         }
     }
     Pstream::scatter(packed);
+    Pstream::scatter(final);
+    finalStep_ = final;
     if (!Pstream::master())
     {
         states.resize(packed.size()/stateWidth);
@@ -265,6 +270,8 @@ void Foam::fv::entrainIBM::beginStep()
 
     std::vector<entrain::wire::ParticleState> states;
     receiveStates(states);
+    entrain::PhaseTimes::Scope markersTimer(times_, entrain::PhaseTimes::markers);
+    times_.countStep();
     bool initialiseInterior = false;
 
     if (particles_.empty())
@@ -551,6 +558,7 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     {
         checkCourant(dt);
     }
+    entrain::PhaseTimes::Scope forcesTimer(times_, entrain::PhaseTimes::forces);
 
     // Slip left at the markers
     List<vector> uMarkers(totalMarkers());
@@ -589,8 +597,10 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         P.previousAngular = ang;
     }
 
+    forcesTimer.stop();
     if (Pstream::master())
     {
+        entrain::PhaseTimes::Scope exchangeTimer(times_, entrain::PhaseTimes::exchange);
         try
         {
             exchange_->send
@@ -604,12 +614,41 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         }
     }
     forcesSent_ = true;
+    if (finalStep_)
+    {
+        writeTimes();
+    }
 
     if (!forces.empty())
     {
         Info<< "entrainIBM: step " << step_ << " F[0] = "
             << toVector(forces[0].force) << " N, max slip " << maxSlip
             << " m/s" << endl;
+    }
+}
+
+
+void Foam::fv::entrainIBM::writeTimes() const
+{
+    // Every rank gets here: the endStep of the step whose STATES had FINAL
+    entrain::PhaseTimes reduced(times_);
+    for (int p = 0; p < entrain::PhaseTimes::nPhases; ++p)
+    {
+        const auto phase = entrain::PhaseTimes::Phase(p);
+        reduced.set(phase, returnReduce(times_.seconds(phase), maxOp<scalar>()));
+    }
+    if (Pstream::master())
+    {
+        const fileName path = mesh_.time().globalPath()/"entrainIBM-times.json";
+        try
+        {
+            entrain::PhaseTimes::writeFile(path, reduced.json(Pstream::nProcs()));
+        }
+        catch (const std::exception& e)
+        {
+            // Not fatal: the coupler reports the library's times as unavailable
+            WarningInFunction << "entrainIBM: " << e.what() << endl;
+        }
     }
 }
 
@@ -659,7 +698,8 @@ Foam::fv::entrainIBM::entrainIBM
         ),
         mesh,
         dimensionedVector(dimAcceleration, Zero)
-    )
+    ),
+    finalStep_(false)
 {
     coeffs_.readEntry("fields", fieldNames_);
     applied_.setSize(fieldNames_.size(), false);
@@ -690,6 +730,7 @@ void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
     {
         beginStep();
     }
+    entrain::PhaseTimes::Scope forcingTimer(times_, entrain::PhaseTimes::forcing);
 
     const volVectorField& U = eqn.psi();
     refineForcing(U);

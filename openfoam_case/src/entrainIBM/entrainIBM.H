@@ -69,6 +69,7 @@ SourceFiles
 
 #include "core/DeltaKernel.H"
 #include "core/ParticleForcing.H"
+#include "core/PhaseTimes.H"
 #include "core/SphereMarkers.H"
 #include "core/UniformLattice.H"
 #include "exchange/ExchangeClient.H"
@@ -131,6 +132,10 @@ class entrainIBM
         //- The spread forcing, written for viewing (kinematic, m/s^2)
         volVectorField ibmForce_;
 
+        //- Wall time of the library's parts; STATES of this step had FINAL
+        entrain::PhaseTimes times_;
+        bool finalStep_;
+
 
     // Private Member Functions
 
@@ -146,6 +151,10 @@ class entrainIBM
         void solidMomenta(const entrain::Vec3* u, List<vector>& momentum) const;
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
+
+        //- Write <case>/entrainIBM-times.json (rank 0): the max over ranks
+        //  of each figure; collective, called by every rank
+        void writeTimes() const;
 
         //- Stop the run (fail, "unstable: ...") when the Courant number
         //  exceeds courantLimit_

@@ -6,7 +6,7 @@ BIN ?= ../../../../build/bin
 SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
 LDLIBS := -lcrypto -pthread
-SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C \
+SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
     $(SRC)/core/UniformLattice.C $(SRC)/core/ParticleForcing.C \
     $(SRC)/wire/WireFormat.C $(SRC)/exchange/ExchangeClient.C
