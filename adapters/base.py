@@ -180,7 +180,8 @@ class FluidParticipant(Protocol):
     returns its forces; ``finish(timeout)`` waits for the solver to end after
     the final step; ``stop()`` ends it whatever its state, within seconds (it
     runs while Ctrl-C waits for it); ``log_tail()`` is the end of its log (""
-    before it started).
+    before it started). A fluid may also offer ``time_figures(sim_time)``
+    (``workflow.timesplit.figures_of``): its solves' and IBM seconds.
     """
 
     name: str

@@ -163,5 +163,13 @@ class OpenFOAMFluid:
     def log_tail(self, lines: int = 20) -> str:
         return self.program.log_tail(lines) if self.program is not None else ""
 
+    def time_figures(self, sim_time: float) -> dict:
+        """The solves' and the IBM library's seconds the run left in the case (``workflow.timesplit``)."""
+        from workflow.timesplit import fluid_figures
+
+        if self.run_dir is None:
+            return {}
+        return fluid_figures(self.case_dir, self.log_dir / f"{self.name}.log", sim_time)
+
     def _raise_if_exited(self, error: CouplingError) -> None:
         raise_if_exited(self.program, error)

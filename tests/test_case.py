@@ -106,6 +106,8 @@ def test_control_dict(tmp_path):
     assert control["writeFormat"] == "ascii"
     assert control["writePrecision"] == 12 and control["timePrecision"] == 12
     assert control["libs"] == [f'"{LIBRARY}"']
+    # ESI's profiling on, without the machine descriptions (workflow/timesplit.py reads it)
+    assert control["profiling"] == {"active": True, "cpuInfo": False, "memInfo": False, "sysInfo": False}
 
 
 def test_write_interval_in_steps(tmp_path):
@@ -234,6 +236,8 @@ def test_foam_dictionary_parses_every_file(tmp_path):
         run_tool(case_dir, "foamDictionary", relative)
     value = run_tool(case_dir, "foamDictionary", "-entry", "entrainIBM/cellSize", "-value", "constant/fvOptions")
     assert float(value.split()[-1]) == pytest.approx(0.01 / 12, rel=1e-5)  # printed to 6 digits
+    active = run_tool(case_dir, "foamDictionary", "-entry", "profiling/active", "-value", "system/controlDict")
+    assert active.split()[-1] == "yes"  # foamlib writes booleans as yes/no
 
 
 def read_points(case_dir: Path) -> np.ndarray:

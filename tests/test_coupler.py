@@ -101,10 +101,8 @@ def test_run_directory_and_summary(tmp_path):
     assert on_disk["scene"] == "stand-in"
     assert (on_disk["steps"], on_disk["particles"], on_disk["cells"]) == (12, 3, 1000)
     assert on_disk["sim_time"] == pytest.approx(0.012)
-    wall = on_disk["wall_s"]
-    assert set(wall) == {"total", "cfd", "dem", "exchange"}
-    assert all(value >= 0 for value in wall.values())
-    assert wall["total"] >= wall["cfd"] + wall["dem"] + wall["exchange"]
+    # the split itself: tests/test_timesplit.py
+    assert on_disk["wall_s"] == {"total": on_disk["time_split"]["total_s"]}
     assert "results" not in on_disk
     # a .vtp every output_every = 5 steps and at the last one
     collection = ElementTree.parse(run_dir / "particles.pvd").getroot()

@@ -146,6 +146,9 @@ def _control_dict(scene: Scene, derived: Derived, library: Path) -> dict[str, An
         "adjustTimeStep": False,
         "runTimeModifiable": False,
         "libs": [f'"{Path(library).resolve()}"'],
+        # ESI's profiling: the pressure and velocity solve times in
+        # <time>/uniform/profiling, read by workflow/timesplit.py
+        "profiling": {"active": True, "cpuInfo": False, "memInfo": False, "sysInfo": False},
     }
 
 

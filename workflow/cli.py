@@ -264,9 +264,13 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
         raise stopped from None
     summary = _plain(summary)
     results = summary.pop("results", None) if isinstance(summary, dict) else None
+    time_split = summary.pop("time_split", None) if isinstance(summary, dict) else None
     click.echo(yaml.safe_dump(summary, sort_keys=False, default_flow_style=None).rstrip())
     if results:
         click.echo(yaml.safe_dump({"results": results}, sort_keys=False, default_flow_style=None).rstrip())
+    from .timesplit import describe
+
+    click.echo(describe(time_split))  # the whole split is in summary.json
     status = summary.get("status") if isinstance(summary, dict) else None
     return 0 if status == "completed" else RUN_FAILED
 

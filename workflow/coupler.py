@@ -16,9 +16,8 @@ fluid's log tail; ``particles.h5`` keeps every completed step. Ctrl-C (SIGINT)
 and SIGTERM, in any phase, do the same with ``status: interrupted``; any
 number of them during the clean-up only wait for it (``processes.Supervision``),
 then the first one is raised again (``Interrupted``; the CLI exits 128 +
-signum). The wall time is split into ``cfd`` (waiting for the fluid), ``dem``
-(inside the particle participant) and ``exchange`` (encoding, decoding and
-moving messages).
+signum). ``summary.json``'s ``time_split`` says where the wall time went
+(``workflow/timesplit.py``, ``docs/outputs.md``).
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from adapters.base import FluidParticipant, ParticleParticipant
-from workflow import processes
+from workflow import processes, timesplit
 from workflow.errors import ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
@@ -68,6 +67,8 @@ def run_scene(
     completed leaves it ``"completed"`` and is raised all the same.
     """
     started, cpu_started = time.perf_counter(), _cpu_seconds()
+    clock = timesplit.Clock(started)
+    clock.span("startup")
     run_dir = Path(run_dir).resolve()
     if derived is None:
         from workflow.derived import derive
@@ -82,7 +83,6 @@ def run_scene(
 
     dt, steps = float(derived.time_step), int(derived.steps)
     h = float(derived.cell_size)
-    clock = _Clock()
     summary: dict = {
         "status": "running",
         "reason": None,
@@ -98,7 +98,7 @@ def run_scene(
         "transport": _transport_name(scene),
         "fluid": fluid.name,
         "particle_participant": particles.name,
-        "wall_s": clock.seconds,
+        "wall_s": {"total": 0.0},
     }
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     transport = history = None
@@ -117,45 +117,46 @@ def run_scene(
             transport = open_transport(
                 coupling.transport, run_dir, coupling.socket, coupling.timeout, peer=fluid.name
             )
-            with clock.phase("cfd"):
-                fluid.prepare(run_dir)
-            with clock.phase("dem"):
-                particles.prepare(run_dir)
-                particles.start()
-            with clock.phase("cfd"):
-                fluid.start(transport)
+            fluid.prepare(run_dir)
+            particles.prepare(run_dir)
+            particles.start()
+            fluid.start(transport)
             history = ParticleHistory(run_dir / "particles.h5", scene)
             series = ParticleSeries(run_dir)
-            with clock.phase("dem"):
-                states = particles.initial_states()
+            states = particles.initial_states()
             bar = _ProgressLine(steps, dt, enabled=progress and sys.stderr.isatty())
             log.info("running %s: %d steps of %g s over %s", scene.name, steps, dt, transport.address)
 
             phase = "loop"
+            clock.span(None)  # the loop's parts are timed one by one
             for step in range(1, steps + 1):
                 t = step * dt
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
                     forces = fluid.exchange(step, t, states, final=step == steps)
-                check_forces(step, forces, h, dt)
+                with clock.phase("coupler"):
+                    check_forces(step, forces, h, dt)
                 # ---- advance ---------------------------------------------------------
                 with clock.phase("dem"):
                     next_states = particles.advance(step, t, dt, forces)
-                check_states(step, next_states, scene, h, dt)
+                with clock.phase("coupler"):
+                    check_states(step, next_states, scene, h, dt)
+                    at_t = next_states if particles.staggered else states
                 # ---- output: the state at t(n) and the load of step n -------------------
-                at_t = next_states if particles.staggered else states
-                history.append(step, t, at_t, forces)
-                if step % scene.run.output_every == 0 or step == steps:
-                    series.write(step, t, at_t, forces)
-                summary.update(steps=step, sim_time=t)
-                states = next_states
-                bar.update(step, t)
+                with clock.phase("output"):
+                    history.append(step, t, at_t, forces)
+                    if step % scene.run.output_every == 0 or step == steps:
+                        series.write(step, t, at_t, forces)
+                with clock.phase("coupler"):
+                    summary.update(steps=step, sim_time=t)
+                    states = next_states
+                    bar.update(step, t)
             bar.close()
 
             # ---- finish --------------------------------------------------------------
             phase = "finish"
-            with clock.phase("cfd"):
-                fluid.finish(scene.coupling.timeout)
+            clock.span("finish")
+            fluid.finish(scene.coupling.timeout)
             history.close()
             summary.update(status="completed")
             if scene.reference is not None:
@@ -167,6 +168,7 @@ def run_scene(
             # ---- clean-up: a plain store first, so no SIGINT/SIGTERM slips in; from
             # here on they are deferred until the stops have run and the summary is written
             supervision.deferring = True
+            clock.span("finish")  # the clean-up belongs to finish (a failed startup's ends here)
             if outcome is not None:
                 try:
                     _record_failure(summary, outcome, summary["steps"] + 1, phase, fluid)
@@ -182,7 +184,9 @@ def run_scene(
                 history.close()
             if transport is not None:
                 transport.close()
-            clock.seconds["total"] = time.perf_counter() - started
+            figures = timesplit.figures_of(fluid, summary["sim_time"])
+            summary["time_split"] = timesplit.split(clock.close(), figures)
+            summary["wall_s"] = {"total": summary["time_split"]["total_s"]}
             summary["cpu_s"] = _cpu_seconds() - cpu_started
             write_summary(run_dir / "summary.json", summary)
     # supervised() has raised Interrupted by now if a signal arrived at any point;
@@ -277,32 +281,6 @@ def _reason(error: BaseException, step: int, phase: str = "loop") -> str:
         text = f"{type(error).__name__}: {error}"
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     return lines[0] if lines else type(error).__name__
-
-
-class _Clock:
-    """Wall seconds per phase: ``cfd``, ``dem``, ``exchange`` (and ``total`` at the end)."""
-
-    def __init__(self) -> None:
-        self.seconds = {"total": 0.0, "cfd": 0.0, "dem": 0.0, "exchange": 0.0}
-
-    @contextmanager
-    def phase(self, name: str) -> Iterator[None]:
-        started = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.seconds[name] += time.perf_counter() - started
-
-    @contextmanager
-    def exchange(self, transport: object) -> Iterator[None]:
-        """An exchange: the wait for the fluid counts as cfd, the rest as exchange."""
-        started, waited = time.perf_counter(), transport.waiting_s
-        try:
-            yield
-        finally:
-            waiting = transport.waiting_s - waited
-            self.seconds["cfd"] += waiting
-            self.seconds["exchange"] += time.perf_counter() - started - waiting
 
 
 @contextmanager

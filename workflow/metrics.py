@@ -37,6 +37,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .timesplit import columns
+
 __all__ = [
     "AVERAGED_FRACTION",
     "averaging_window",
@@ -208,7 +210,8 @@ def results_for(scene: object, run_dir: Path) -> dict:
 def result_columns(summary: Mapping, results: Mapping | None = None) -> dict:
     """The columns a table of runs shows for one run: status, the reference comparison, cost.
 
-    ``results`` defaults to the summary's own; wall and CPU seconds are the run's totals.
+    ``results`` defaults to the summary's own; wall and CPU seconds are the run's totals,
+    then the main parts of its time split (``workflow.timesplit.columns``).
     """
     results = (summary.get("results") or {}) if results is None else results
     return {
@@ -224,4 +227,5 @@ def result_columns(summary: Mapping, results: Mapping | None = None) -> dict:
         "cells": summary.get("cells"),
         "wall_s": (summary.get("wall_s") or {}).get("total"),
         "cpu_s": summary.get("cpu_s"),
+        **columns(summary),
     }

@@ -44,6 +44,7 @@ from . import prelaunch, processes, rundir
 from .derived import derive
 from .errors import SceneError
 from .metrics import result_columns, results_for
+from .timesplit import columns
 from .scene import Scene, load_scene
 
 __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS", "MAX_POINTS"]
@@ -329,7 +330,9 @@ class Sweep:
 
     def _row(self, point: Point, summary: dict) -> dict:
         row: dict = {"run": point.label, **dict(point.values), **result_columns(summary)}
-        row.update(wall_s=_round(row["wall_s"]), cpu_s=_round(row["cpu_s"]), reason=summary.get("reason"))
+        row.update(wall_s=_round(row["wall_s"]), cpu_s=_round(row["cpu_s"]))
+        row.update({key: _round(row[key], 4) for key in columns({})})  # the IBM's are ms
+        row.update(reason=summary.get("reason"))
         return row
 
     def _write(self, rows: list[dict]) -> None:
@@ -348,8 +351,8 @@ class Sweep:
                                   keys=[p.key for p in self.params])
 
 
-def _round(value: object) -> float | None:
-    return round(float(value), 2) if isinstance(value, (int, float)) else None
+def _round(value: object, digits: int = 2) -> float | None:
+    return round(float(value), digits) if isinstance(value, (int, float)) else None
 
 
 def _describe(row: dict) -> str:
