@@ -15,6 +15,7 @@ Modes (to test the coupler's failure handling):
   --nan-at K      answer STATES(K) with a NaN force (a diverged solver)
   --grandchild    start a long-sleeping child first (to test group killing)
   --pid-file P    append this process's pid (and the grandchild's) to P
+  --compute-s S   sleep S seconds per step before answering (a fluid's compute time)
 """
 
 from __future__ import annotations
@@ -127,6 +128,7 @@ def main() -> int:
     parser.add_argument("--nan-at", type=int)
     parser.add_argument("--grandchild", action="store_true")
     parser.add_argument("--pid-file", type=Path)
+    parser.add_argument("--compute-s", type=float, default=0.0)
     options = parser.parse_args()
 
     pids = [os.getpid()]
@@ -174,6 +176,7 @@ def main() -> int:
             end.send(f"forces-{step:08d}.bin", b"NOT A MESSAGE, just 40 bytes of garbage!")
             time.sleep(PATIENCE_S)
             return 0
+        time.sleep(options.compute_s)
         states = message.states
         forces = HydroForces(
             id=states.id,
