@@ -177,3 +177,30 @@ def test_split_arithmetic_and_its_line():
     assert timesplit.columns({"time_split": split}) == {
         "pressure_s": 40.0, "velocity_s": 20.0, "ibm_s": 2.0, "dem_s": 6.0}
     assert timesplit.describe(None) == "time: not measured"
+
+
+@pytest.mark.system
+@pytest.mark.parametrize("n_procs", [1, 2])
+def test_a_real_run_splits_its_fluid_time(tmp_path, n_procs):
+    from adapters.openfoam import OpenFOAMFluid
+    from workflow.derived import derive
+    from workflow.scene import load_scene
+
+    scene = load_scene("rotating-sphere", ["mesh.cells_per_diameter=6", "run.end_time=0.05"])
+    derived = derive(scene)
+    summary = run_scene(scene, tmp_path / "run", n_procs=n_procs, fluid=OpenFOAMFluid(scene, derived, n_procs),
+                        progress=False, derived=derived)
+    assert summary["status"] == "completed", summary["reason"]
+    split = summary["time_split"]
+    fluid = split["fluid"]
+    # the library timed every part of every step, on every rank (the file's figures are the max)
+    library = timesplit.library_times(tmp_path / "run" / "case")
+    assert (library["steps"], library["ranks"]) == (summary["steps"], n_procs)
+    assert all(value > 0 for value in fluid["ibm"].values()), fluid["ibm"]
+    assert fluid["pressure_solve_s"] > 0 and fluid["velocity_solve_s"] > 0
+    assert 0 < fluid["library_exchange_s"] < split["total_s"]
+    # the solves and the IBM work happen while the coupler waits for FORCES: they fit inside fluid_s
+    assert fluid["other_s"] >= 0, fluid
+    # the phases add up to the wall time within 5 %
+    assert phase_sum(split) == pytest.approx(split["total_s"], rel=0.05)
+    assert fluid["solver_wall_s"] is not None
