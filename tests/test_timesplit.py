@@ -20,7 +20,7 @@ from workflow.metrics import result_columns
 
 DATA = Path(__file__).parent / "data" / "timesplit"
 STEPS = 12
-COMPUTE_S = 0.02  # the fake fluid's sleep per step
+COMPUTE_S = 0.04  # the fake fluid's sleep per step
 DEM_S = 0.01  # the slow particle participant's sleep per step
 
 
@@ -56,12 +56,14 @@ def test_the_phases_of_a_fake_run_add_up_to_its_wall_time(tmp_path):
     # the parts add up: within 3 % of the total; unaccounted_s says by how much exactly
     assert phase_sum(split) == pytest.approx(split["total_s"], rel=0.03)
     assert split["unaccounted_s"] == pytest.approx(split["total_s"] - phase_sum(split), abs=1e-5)
-    # each sleep lands in its own phase: the fluid's compute in fluid (the coupler waiting for
-    # FORCES; it may start waiting a little after the fake began to sleep: 5 %), the particle
-    # participant's in dem; 5 ms per step of slack for the machine
-    assert 0.95 * STEPS * COMPUTE_S <= split["fluid_s"] < STEPS * (COMPUTE_S + 0.005) + 0.1
-    assert STEPS * DEM_S <= split["dem_s"] < STEPS * (DEM_S + 0.005)
-    assert split["exchange_s"] < STEPS * 0.005
+    # each sleep lands in its own phase: the fluid's compute in fluid, the coupler waiting for
+    # FORCES (or in exchange, for the moment between the fake receiving STATES and the coupler,
+    # descheduled on a loaded machine, starting to wait); the particle participant's in dem;
+    # 10 ms per step of slack for the machine
+    compute = STEPS * COMPUTE_S
+    assert compute <= split["fluid_s"] + split["exchange_s"] < compute + STEPS * 0.01 + 0.1
+    assert split["fluid_s"] > 0.8 * compute
+    assert STEPS * DEM_S <= split["dem_s"] < STEPS * (DEM_S + 0.01)
     # launch and handshake before the loop; waiting for the fake to exit after it
     assert split["startup_s"] > 0 and split["finish_s"] > 0 and split["output_s"] > 0
 

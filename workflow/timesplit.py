@@ -195,7 +195,10 @@ def figures_of(fluid: object, sim_time: float) -> dict:
     method = getattr(fluid, "time_figures", None)
     if method is not None:
         try:
-            return method(sim_time)
+            figures = method(sim_time)
+            if isinstance(figures, dict):
+                return figures
+            log.warning("the fluid's time figures are not a dict: %r", figures)
         except Exception:  # noqa: BLE001 - a missing report must not fail the run
             log.exception("while reading the fluid's time figures")
     return {}
