@@ -33,7 +33,7 @@ YADE_PYTHON = "/usr/bin/python3"
 YADE_CODEC = ROOT / "yade_scripts" / "entrain_wire.py"
 WIRE_VERDICT = ROOT / "build" / "bin" / "wireVerdict"
 
-HEADER = struct.Struct("<4sHHIIqdQ")  # written from the document, not from wire.py
+HEADER = struct.Struct("<4sHHIIqdQd")  # written from the document, not from wire.py (version 2)
 RECORD = {1: 1, 2: 96, 3: 64, 4: 0, 5: 1}
 FIELD_OFFSETS = {"magic": (0, "4s"), "version": (4, "H"), "kind": (6, "H"),
                  "count": (12, "I"), "payload_bytes": (32, "Q")}
@@ -65,7 +65,8 @@ def well_formed(draw) -> bytearray:
     flags = draw(st.integers(0, (1 << 32) - 1))
     step = draw(st.integers(-(1 << 63), (1 << 63) - 1))
     time = draw(st.floats(allow_nan=True, allow_infinity=True))
-    return bytearray(HEADER.pack(b"ENTR", 1, kind, flags, count, step, time, len(payload)) + payload)
+    courant = draw(st.floats(allow_nan=True, allow_infinity=True))
+    return bytearray(HEADER.pack(b"ENTR", 2, kind, flags, count, step, time, len(payload), courant) + payload)
 
 
 def _kind_of(data: bytearray) -> int:
@@ -83,7 +84,7 @@ def mutated(draw) -> bytes:
             if field == "magic":
                 value = draw(st.sampled_from([b"ENTR", b"ENTX", b"entr", b"\0\0\0\0"]) | st.binary(min_size=4, max_size=4))
             elif field == "version":
-                value = draw(st.sampled_from([0, 1, 2, 65535]))
+                value = draw(st.sampled_from([0, 1, 2, 3, 65535]))
             elif field == "kind":
                 value = draw(st.sampled_from([0, 1, 2, 3, 4, 5, 6, 7, 65535]))
             elif field == "count":
@@ -119,7 +120,7 @@ def near_text(draw) -> bytes:
     """A consistent HELLO or ERROR header over bytes near the edges of ASCII and UTF-8."""
     kind = draw(st.sampled_from([1, 5]))
     payload = b"".join(draw(st.lists(st.sampled_from(NEAR_UTF8), min_size=1, max_size=8)))
-    return HEADER.pack(b"ENTR", 1, kind, 0, len(payload), 1, 0.0, len(payload)) + payload
+    return HEADER.pack(b"ENTR", 2, kind, 0, len(payload), 1, 0.0, len(payload), 0.0) + payload
 
 
 def verdicts_of(command: list[str], names: list[str], cwd: Path) -> list[str]:

@@ -51,7 +51,7 @@ def connect(address: str, timeout: float = 5.0) -> socket.socket:
 
 def raw_header(kind: int, count: int, payload_bytes: int) -> bytes:
     record = np.zeros(1, wire.HEADER_DTYPE)
-    record["magic"], record["version"], record["kind"] = wire.MAGIC, 1, kind
+    record["magic"], record["version"], record["kind"] = wire.MAGIC, wire.VERSION, kind
     record["count"], record["payload_bytes"] = count, payload_bytes
     return record.tobytes()
 
@@ -128,7 +128,7 @@ def test_oversized_hello_announced_by_a_tcp_client_is_dropped_without_allocating
     try:
         assert peer.error is None and peer.reply == transport.token
         # Before the fix the coupler allocated the announced 1 GiB (1.1 GB resident);
-        # now a pending HELLO holds at most 40 + 256 bytes. 4 MB is the room for the
+        # now a pending HELLO holds at most 48 + 256 bytes. 4 MB is the room for the
         # selector, logging and the peer thread's own allocations.
         assert peak < 4e6, f"{peak / 1e6:.1f} MB traced during accept"
         assert closed_by_server(bad, within=1.0)
@@ -157,7 +157,7 @@ def test_several_bad_clients_at_once_do_not_keep_the_real_peer_out(listening, ca
     oversized = connect(listening.address)
     oversized.sendall(raw_header(wire.Kind.HELLO, GIB, GIB))
     garbage = connect(listening.address)
-    garbage.sendall(b"NOT A MESSAGE, just 40 bytes of garbage!")
+    garbage.sendall(b"NOT A MESSAGE, just 48 bytes of garbage, padded!")
     wrong_token = connect(listening.address)
     wrong_token.sendall(wire.encode_hello("f" * 32))
     states_first = connect(listening.address)

@@ -22,7 +22,9 @@ def example(name: str) -> bytes:
 
 
 def test_record_sizes_match_the_document():
-    assert wire.HEADER_SIZE == 40
+    assert wire.HEADER_SIZE == 48
+    assert wire.VERSION == 2
+    assert wire.HEADER_DTYPE.fields["courant"][1] == 40  # float64 at offset 40
     assert wire.STATE_DTYPE.itemsize == 96
     assert wire.FORCE_DTYPE.itemsize == 64
 
@@ -66,12 +68,14 @@ def test_forces_example():
     message = wire.decode(example("forces.bin"))
     assert message.kind is wire.Kind.FORCES
     assert (message.step, message.time, message.header.flags) == (12, 0.006, 0)
+    assert message.header.courant == 0.4375
     forces = message.forces
     np.testing.assert_array_equal(forces.id, [7, 42])
     np.testing.assert_array_equal(forces.force, [[1.25e-3, -2.5e-4, 3.0], [0.0, 0.0, -9.80665]])
     np.testing.assert_array_equal(forces.torque, [[1e-7, -2e-7, 0.0], [0.0, 0.0, 0.0]])
     np.testing.assert_array_equal(forces.slip_rms, [1.5e-4, 0.0])
-    assert wire.encode_forces(12, 0.006, forces) == example("forces.bin")
+    assert wire.encode_forces(12, 0.006, forces, courant=0.4375) == example("forces.bin")
+    assert wire.decode(wire.encode_forces(12, 0.006, forces)).header.courant == 0.0
 
 
 def test_stop_and_error_examples():
@@ -97,7 +101,7 @@ def test_many_particles_round_trip():
         angular_velocity=rng.random((count, 3)),
     )
     buffer = wire.encode_states(3, 1.5e-3, states)
-    assert len(buffer) == 40 + 96 * count
+    assert len(buffer) == 48 + 96 * count
     decoded = wire.decode(buffer).states
     np.testing.assert_array_equal(decoded.position, states.position)
     np.testing.assert_array_equal(decoded.flags, states.flags)
@@ -108,16 +112,17 @@ def test_many_particles_round_trip():
 
 
 def patched(buffer: bytes, field: str, value) -> bytes:
-    header = np.frombuffer(buffer[:40], wire.HEADER_DTYPE).copy()
+    header = np.frombuffer(buffer[:48], wire.HEADER_DTYPE).copy()
     header[field] = value
-    return header.tobytes() + buffer[40:]
+    return header.tobytes() + buffer[48:]
 
 
 @pytest.mark.parametrize(
     "field, value, named",
     [
         ("magic", b"ENTX", "magic"),
-        ("version", 2, "version"),
+        ("version", 1, "version"),
+        ("version", 3, "version"),
         ("kind", 9, "kind"),
         ("count", 3, "payload_bytes"),
         ("payload_bytes", 100, "payload_bytes"),
@@ -146,6 +151,13 @@ def test_short_buffers_are_refused():
     with pytest.raises(wire.WireError) as caught:
         wire.decode(example("states.bin")[:-8])
     assert caught.value.field == "length"
+
+
+def test_version_1_is_refused_naming_version():
+    # A version-1 message (40-byte header, no courant) long enough to fill a v2 header.
+    v1 = example("malformed/v1-states.bin")
+    with pytest.raises(wire.WireError, match=r"version: got 1; this coupler reads version 2"):
+        wire.decode(v1)
 
 
 def test_stop_with_a_count_is_refused_naming_count():

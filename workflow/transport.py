@@ -28,7 +28,7 @@ Nothing received is unpickled or evaluated: messages are decoded by
 ``workflow.wire`` only.
 
 The handshake is bounded (docs/wire-format.md, "Handshake"). A socket
-connection must deliver its whole ``HELLO`` (at most 40 + 256 bytes; a
+connection must deliver its whole ``HELLO`` (at most 48 + 256 bytes; a
 header announcing more, or another kind, is refused before its payload is
 read) within ``HELLO_DEADLINE_S`` of connecting, or it is dropped; pending
 connections are multiplexed (``selectors``), each with its own deadline, so
@@ -261,7 +261,7 @@ class Transport:
 class _PendingHello:
     """A socket connection that has not yet delivered its whole ``HELLO``.
 
-    ``feed`` never asks ``recv`` for more than the rest of the 40-byte header
+    ``feed`` never asks ``recv`` for more than the rest of the 48-byte header
     or, once the header is checked (a ``HELLO`` of at most 256 bytes), the
     rest of its payload: at most 296 bytes per connection in all.
     """

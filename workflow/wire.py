@@ -1,6 +1,6 @@
-"""Encode and decode the coupling messages of ``docs/wire-format.md`` (version 1).
+"""Encode and decode the coupling messages of ``docs/wire-format.md`` (version 2).
 
-A message is a 40-byte header and a payload. Records are numpy structured
+A message is a 48-byte header and a payload. Records are numpy structured
 arrays with explicit little-endian fields, so a ``STATES`` message of a few
 thousand particles is one ``tobytes()`` and a ``FORCES`` message one
 ``frombuffer``. Every check a receiver makes raises ``WireError`` whose
@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 MAGIC = b"ENTR"
-VERSION = 1
+VERSION = 2
 FLAG_FINAL = 1
 """Header ``flags`` bit 0: in ``STATES``, the last step of the run."""
 MAX_PAYLOAD_BYTES = 1 << 30
@@ -76,6 +76,7 @@ HEADER_DTYPE = np.dtype(
         ("step", "<i8"),
         ("time", "<f8"),
         ("payload_bytes", "<u8"),
+        ("courant", "<f8"),
     ]
 )
 STATE_DTYPE = np.dtype(
@@ -142,7 +143,11 @@ class WireError(CouplingError):
 
 @dataclass(frozen=True)
 class Header:
-    """The 40-byte header; ``time`` is t(step), the end of that fluid step, in s."""
+    """The 48-byte header; ``time`` is t(step), the end of that fluid step, in s.
+
+    ``courant`` is, in ``FORCES``, the largest cell Courant number of that
+    step (the coupler picks the next step from it); 0 in every other kind.
+    """
 
     kind: Kind
     step: int
@@ -151,6 +156,7 @@ class Header:
     payload_bytes: int
     flags: int = 0
     version: int = VERSION
+    courant: float = 0.0
 
     @property
     def final(self) -> bool:
@@ -166,6 +172,7 @@ class Header:
         record["step"] = self.step
         record["time"] = self.time
         record["payload_bytes"] = self.payload_bytes
+        record["courant"] = self.courant
         return record.tobytes()
 
 
@@ -195,8 +202,10 @@ class Message:
         return self.header.time
 
 
-def _message(kind: Kind, step: int, time: float, count: int, payload: bytes, flags: int = 0) -> bytes:
-    header = Header(kind, step, time, count, len(payload), flags)
+def _message(
+    kind: Kind, step: int, time: float, count: int, payload: bytes, flags: int = 0, courant: float = 0.0
+) -> bytes:
+    header = Header(kind, step, time, count, len(payload), flags, courant=courant)
     return header.to_bytes() + payload
 
 
@@ -239,14 +248,18 @@ def encode_states(step: int, time: float, states: ParticleStates, final: bool = 
     )
 
 
-def encode_forces(step: int, time: float, forces: HydroForces) -> bytes:
-    """``FORCES(step)``: the hydrodynamic load of that step, in the order of the states."""
+def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 0.0) -> bytes:
+    """``FORCES(step)``: the hydrodynamic load of that step, in the order of the states.
+
+    ``courant``: the step's largest cell Courant number (the library's; a
+    particle participant sends 0).
+    """
     records = np.zeros(len(forces), FORCE_DTYPE)
     records["id"] = forces.id
     records["hydro_force"] = forces.force
     records["hydro_torque"] = forces.torque
     records["slip_rms"] = forces.slip_rms
-    return _message(Kind.FORCES, step, time, len(forces), records.tobytes())
+    return _message(Kind.FORCES, step, time, len(forces), records.tobytes(), courant=courant)
 
 
 def encode_stop(step: int, time: float) -> bytes:
@@ -259,7 +272,7 @@ def encode_error(step: int, time: float, text: str) -> bytes:
 
 
 def read_header(buffer: bytes | bytearray | memoryview) -> Header:
-    """Decode and check the first 40 bytes of ``buffer``; the payload is not needed.
+    """Decode and check the first 48 bytes of ``buffer``; the payload is not needed.
 
     The checks ``header`` to ``payload_bytes`` of ``VERDICTS``, in that order:
     a receiver knows from these alone how many bytes follow, and that they are
@@ -302,6 +315,7 @@ def read_header(buffer: bytes | bytearray | memoryview) -> Header:
         payload_bytes=payload_bytes,
         flags=int(record["flags"]),
         version=version,
+        courant=float(record["courant"]),
     )
 
 

@@ -1,4 +1,4 @@
-"""The wire format of docs/wire-format.md (version 1), YADE's side: codec and connection.
+"""The wire format of docs/wire-format.md (version 2), YADE's side: codec and connection.
 
 The YADE client runs under Debian's Python, without the project's venv, so it
 cannot use ``workflow/wire.py``; this is its own implementation of the same
@@ -32,10 +32,10 @@ __all__ = [
 ]
 
 MAGIC = b"ENTR"
-VERSION = 1
+VERSION = 2
 HELLO, STATES, FORCES, STOP, ERROR = 1, 2, 3, 4, 5
 KIND_NAMES = {HELLO: "HELLO", STATES: "STATES", FORCES: "FORCES", STOP: "STOP", ERROR: "ERROR"}
-HEADER = struct.Struct("<4sHHIIqdQ")  # magic version kind flags count step time payload_bytes
+HEADER = struct.Struct("<4sHHIIqdQd")  # magic version kind flags count step time payload_bytes courant
 STATE_RECORD = np.dtype(
     [
         ("id", "<i8"),
@@ -81,8 +81,11 @@ class WireError(ClientError):
         self.field = field
 
 
-def encode(kind: int, step: int, time_s: float, count: int, payload: bytes, flags: int = 0) -> bytes:
-    return HEADER.pack(MAGIC, VERSION, kind, flags, count, step, time_s, len(payload)) + payload
+def encode(
+    kind: int, step: int, time_s: float, count: int, payload: bytes, flags: int = 0, courant: float = 0.0
+) -> bytes:
+    """A whole message; the DEM side sends ``courant`` 0 (the field is the fluid's)."""
+    return HEADER.pack(MAGIC, VERSION, kind, flags, count, step, time_s, len(payload), courant) + payload
 
 
 def encode_hello(token: str) -> bytes:
@@ -100,10 +103,10 @@ def encode_error(step: int, time_s: float, text: str) -> bytes:
 
 
 def decode_header(data: bytes) -> dict:
-    """The checked fields of a 40-byte header; ``WireError`` naming the first check that fails."""
+    """The checked fields of a 48-byte header; ``WireError`` naming the first check that fails."""
     if len(data) < HEADER.size:
         raise WireError("header", f"{len(data)} bytes, shorter than the {HEADER.size}-byte header")
-    magic, version, kind, flags, count, step, time_s, payload_bytes = HEADER.unpack_from(data)
+    magic, version, kind, flags, count, step, time_s, payload_bytes, courant = HEADER.unpack_from(data)
     if magic != MAGIC:
         raise WireError("magic", f"got {magic!r}; expected {MAGIC!r}")
     if version != VERSION:
@@ -121,7 +124,7 @@ def decode_header(data: bytes) -> dict:
             f"got {payload_bytes} for count {count} of {KIND_NAMES[kind]}; expected {expected}",
         )
     return {"kind": kind, "flags": flags, "count": count, "step": step, "time": time_s,
-            "payload_bytes": payload_bytes}
+            "payload_bytes": payload_bytes, "courant": courant}
 
 
 def decode_payload(header: dict, payload: bytes) -> bytes:

@@ -171,7 +171,7 @@ def main() -> int:
             while True:
                 time.sleep(60)
         if options.garbage:
-            end.send(f"forces-{step:08d}.bin", b"NOT A MESSAGE, just 40 bytes of garbage!")
+            end.send(f"forces-{step:08d}.bin", b"NOT A MESSAGE, just 48 bytes of garbage, padded!")
             time.sleep(PATIENCE_S)
             return 0
         states = message.states

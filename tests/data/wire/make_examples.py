@@ -19,16 +19,17 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 MALFORMED = HERE / "malformed"
-HEADER = struct.Struct("<4sHHIIqdQ")
+HEADER = struct.Struct("<4sHHIIqdQd")  # version 2: courant at offset 40
+HEADER_V1 = struct.Struct("<4sHHIIqdQ")  # version 1, 40 bytes: refused
 GIB = 1 << 30
 
 
-def header(kind, flags, count, step, time, payload_bytes, magic=b"ENTR", version=1):
-    return HEADER.pack(magic, version, kind, flags, count, step, time, payload_bytes)
+def header(kind, flags, count, step, time, payload_bytes, magic=b"ENTR", version=2, courant=0.0):
+    return HEADER.pack(magic, version, kind, flags, count, step, time, payload_bytes, courant)
 
 
-def message(kind, flags, count, step, time, payload):
-    return header(kind, flags, count, step, time, len(payload)) + payload
+def message(kind, flags, count, step, time, payload, courant=0.0):
+    return header(kind, flags, count, step, time, len(payload), courant=courant) + payload
 
 
 token = b"0123456789abcdef0123456789abcdef"
@@ -52,7 +53,7 @@ forces = [
     (42, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0), 0.0),
 ]
 force_payload = b"".join(struct.pack("<q3d3dd", i, *f, *t, s) for i, f, t, s in forces)
-(HERE / "forces.bin").write_bytes(message(3, 0, 2, 12, 0.006, force_payload))
+(HERE / "forces.bin").write_bytes(message(3, 0, 2, 12, 0.006, force_payload, courant=0.4375))
 
 (HERE / "stop.bin").write_bytes(message(4, 0, 0, 13, 0.0065, b""))
 text = "DEM: particle 7 left the domain".encode()
@@ -66,14 +67,19 @@ good_stop = (HERE / "stop.bin").read_bytes()
 nan = float("nan")
 CASES = [
     ("empty", b"", "header", "no bytes at all"),
-    ("short-header", good_states[:20], "header", "20 of the 40 header bytes"),
-    ("header-39", good_states[:39], "header", "one byte short of a header"),
+    ("short-header", good_states[:20], "header", "20 of the 48 header bytes"),
+    ("header-47", good_states[:47], "header", "one byte short of a header"),
+    ("v1-stop", HEADER_V1.pack(b"ENTR", 1, 4, 0, 0, 13, 0.0065, 0), "header",
+     "a version-1 STOP: its 40-byte header is short of 48"),
     ("bad-magic", b"ENTX" + good_states[4:], "magic", "magic ENTX"),
     ("lowercase-magic", b"entr" + good_stop[4:], "magic", "magic is case-sensitive"),
     ("magic-and-version", header(2, 0, 0, 1, 0.0, 0, magic=b"XXXX", version=9), "magic",
      "both wrong: magic comes first"),
     ("version-0", header(4, 0, 0, 1, 0.0, 0, version=0), "version", "version 0"),
-    ("version-2", header(4, 0, 0, 1, 0.0, 0, version=2), "version", "version 2"),
+    ("version-1", header(4, 0, 0, 1, 0.0, 0, version=1), "version", "version 1, refused"),
+    ("v1-states", HEADER_V1.pack(b"ENTR", 1, 2, 1, 2, 12, 0.006, len(state_payload)) + state_payload,
+     "version", "a version-1 STATES (40-byte header)"),
+    ("version-3", header(4, 0, 0, 1, 0.0, 0, version=3), "version", "version 3"),
     ("version-and-kind", header(9, 0, 0, 1, 0.0, 0, version=0xFFFF), "version",
      "both wrong: version comes first"),
     ("kind-0", header(0, 0, 0, 1, 0.0, 0), "kind", "kind 0"),
@@ -144,6 +150,8 @@ CASES = [
     ("ok-unknown-flags", message(4, 0xFFFFFFFF, 0, 1, 0.0, b""), "ok", "reserved flag bits are ignored"),
     ("ok-step-negative-time-nan", message(4, 0, 0, -5, nan, b""), "ok",
      "step and time are the receiver's to check"),
+    ("ok-courant-nan-in-stop", message(4, 0, 0, 1, 0.0, b"", courant=nan), "ok",
+     "courant is the receiver's to judge, in any kind"),
 ]
 
 MALFORMED.mkdir(exist_ok=True)

@@ -167,7 +167,7 @@ TEST(exchange_file_client_refuses_a_wrong_proof_and_a_short_file)
     const std::string dir = freshDir();
     writeFile(dir + "/hello-coupler.bin", wire::encodeHello(token));   // the token, not the proof
     CHECK(errorOfConnect("file:" + dir, 2.0).find("another token") != std::string::npos);
-    // a STATES header announcing 1000 records in a file of 40 bytes: refused
+    // a STATES header announcing 1000 records in a file of 48 bytes (a header alone): refused
     // from the file's size, before the 96 kB are allocated
     placeCouplerHello(dir);
     auto client = ExchangeClient::connect("file:" + dir, token, 2.0);

@@ -31,13 +31,16 @@ static std::vector<wire::ParticleForce> exampleForces()
 TEST(wire_states_decode_and_encode)
 {
     const wire::Bytes bytes = readExample("states.bin");
-    CHECK(bytes.size() == 40 + 2*96);
+    CHECK(wire::headerSize == 48);
+    CHECK(wire::version == 2);
+    CHECK(bytes.size() == 48 + 2*96);
     const wire::Header h = wire::decodeHeader(bytes.data(), bytes.size());
     CHECK(h.kind == wire::Kind::states);
     CHECK(h.flags == wire::flagFinal);
     CHECK(h.step == 12);
     CHECK(h.time == 0.006);
     CHECK(h.count == 2);
+    CHECK(h.courant == 0.0);
     const auto states = wire::decodeStates(h, bytes.data() + wire::headerSize);
     const auto expected = exampleStates();
     for (int p = 0; p < 2; ++p)
@@ -60,6 +63,7 @@ TEST(wire_forces_decode_and_encode)
     const wire::Bytes bytes = readExample("forces.bin");
     const wire::Header h = wire::decodeHeader(bytes.data(), bytes.size());
     CHECK(h.kind == wire::Kind::forces);
+    CHECK(h.courant == 0.4375);
     const auto forces = wire::decodeForces(h, bytes.data() + wire::headerSize);
     const auto expected = exampleForces();
     for (int p = 0; p < 2; ++p)
@@ -72,7 +76,8 @@ TEST(wire_forces_decode_and_encode)
             CHECK(forces[p].torque[a] == expected[p].torque[a]);
         }
     }
-    CHECK(wire::encodeForces(12, 0.006, expected) == bytes);
+    CHECK(wire::encodeForces(12, 0.006, expected, 0.4375) == bytes);
+    CHECK(wire::encodeForces(12, 0.006, expected) != bytes);   // courant defaults to 0
 }
 
 TEST(wire_hello_stop_error)
@@ -104,7 +109,9 @@ TEST(wire_malformed_headers_name_the_field)
     const wire::Bytes good = readExample("states.bin");
     wire::Bytes b = good; b[0] = 'X';
     CHECK(errorOf(b).rfind("magic", 0) == 0);
-    b = good; b[4] = 2;
+    b = good; b[4] = 1;   // version 1 (40-byte header): refused
+    CHECK(errorOf(b).rfind("version", 0) == 0);
+    b = good; b[4] = 3;
     CHECK(errorOf(b).rfind("version", 0) == 0);
     b = good; b[6] = 9;
     CHECK(errorOf(b).rfind("kind", 0) == 0);
@@ -151,7 +158,7 @@ TEST(wire_stop_with_a_count_is_refused_naming_count)
 
 TEST(wire_hello_over_256_bytes_is_refused_before_its_payload)
 {
-    // The 40 header bytes alone: a HELLO announcing 1 GiB is refused from them
+    // The 48 header bytes alone: a HELLO announcing 1 GiB is refused from them
     const wire::Bytes hello = readExample("hello.bin");
     wire::Bytes b(hello.begin(), hello.begin() + wire::headerSize);
     b[12] = 0; b[13] = 0; b[14] = 0; b[15] = 0x40;       // count 2^30

@@ -59,7 +59,8 @@ Vec3 getVec(const std::uint8_t* p)
 Bytes header
 (
     Kind kind, std::uint32_t flags, std::uint32_t count,
-    std::int64_t step, double time, std::uint64_t payloadBytes
+    std::int64_t step, double time, std::uint64_t payloadBytes,
+    double courant = 0
 )
 {
     Bytes b;
@@ -72,6 +73,7 @@ Bytes header
     putUInt<std::uint64_t>(b, static_cast<std::uint64_t>(step));
     putDouble(b, time);
     putUInt<std::uint64_t>(b, payloadBytes);
+    putDouble(b, courant);
     return b;
 }
 
@@ -134,13 +136,14 @@ Bytes encodeStates
 
 Bytes encodeForces
 (
-    std::int64_t step, double time, const std::vector<ParticleForce>& forces
+    std::int64_t step, double time, const std::vector<ParticleForce>& forces,
+    double courant
 )
 {
     Bytes b = header
     (
         Kind::forces, 0, forces.size(), step, time,
-        forces.size()*forceRecordSize
+        forces.size()*forceRecordSize, courant
     );
     for (const auto& f : forces)
     {
@@ -182,7 +185,7 @@ Header decodeHeader(const std::uint8_t* p, std::size_t size)
     {
         throw WireError
         (
-            "header", std::to_string(size) + " bytes, shorter than the 40-byte header"
+            "header", std::to_string(size) + " bytes, shorter than the 48-byte header"
         );
     }
     if (std::memcmp(p, "ENTR", 4) != 0)
@@ -192,7 +195,7 @@ Header decodeHeader(const std::uint8_t* p, std::size_t size)
     const std::uint16_t v = getUInt<std::uint16_t>(p + 4);
     if (v != version)
     {
-        throw WireError("version", "got " + std::to_string(v) + "; accepted: 1");
+        throw WireError("version", "got " + std::to_string(v) + "; accepted: 2");
     }
     const std::uint16_t k = getUInt<std::uint16_t>(p + 6);
     if (k < 1 || k > 5)
@@ -206,6 +209,7 @@ Header decodeHeader(const std::uint8_t* p, std::size_t size)
     h.step = static_cast<std::int64_t>(getUInt<std::uint64_t>(p + 16));
     h.time = getDouble(p + 24);
     h.payloadBytes = getUInt<std::uint64_t>(p + 32);
+    h.courant = getDouble(p + 40);
     const std::uint64_t least = h.kind == Kind::hello ? 1 : 0;
     if (h.count < least || h.count > maxCount(h.kind))
     {

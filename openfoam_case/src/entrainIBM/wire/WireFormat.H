@@ -3,15 +3,15 @@ Namespace
     entrain::wire
 
 Description
-    Encode and decode the entrain wire format, version 1 (docs/wire-format.md):
-    a 40-byte little-endian header (magic "ENTR", version, kind, flags,
-    count, step, time, payload bytes) and a payload of fixed-size records.
+    Encode and decode the entrain wire format, version 2 (docs/wire-format.md):
+    a 48-byte little-endian header (magic "ENTR", version, kind, flags,
+    count, step, time, payload bytes, courant) and a payload of fixed-size records.
     Plain C++; tested against the example messages in tests/data/wire by tests/testWire.C.
 
     A malformed message throws WireError whose field() is its verdict
     (docs/wire-format.md, "Verdicts"): the first of header, magic, version,
     kind, count, payload_bytes, length, text that fails. decodeHeader makes
-    the checks up to payload_bytes, from the 40 header bytes alone, so that
+    the checks up to payload_bytes, from the 48 header bytes alone, so that
     a receiver knows the payload is small enough before it reads any of it;
     checkPayload makes the rest. verdict() gives the same answer as the
     Python decoders on the same bytes (tests/test_fuzz_wire.py).
@@ -34,8 +34,8 @@ namespace entrain
 namespace wire
 {
 
-constexpr std::uint16_t version = 1;
-constexpr std::size_t headerSize = 40;
+constexpr std::uint16_t version = 2;
+constexpr std::size_t headerSize = 48;
 constexpr std::size_t stateRecordSize = 96;
 constexpr std::size_t forceRecordSize = 64;
 constexpr std::uint64_t maxPayload = 1ull << 30;
@@ -76,6 +76,7 @@ struct Header
     std::int64_t step;
     double time;
     std::uint64_t payloadBytes;
+    double courant;   // FORCES: the step's largest cell Courant number; else 0
 };
 
 struct ParticleState
@@ -106,7 +107,8 @@ Bytes encodeStates
 );
 Bytes encodeForces
 (
-    std::int64_t step, double time, const std::vector<ParticleForce>& forces
+    std::int64_t step, double time, const std::vector<ParticleForce>& forces,
+    double courant = 0
 );
 Bytes encodeStop(std::int64_t step, double time);
 Bytes encodeError(std::int64_t step, double time, const std::string& text);
