@@ -95,6 +95,10 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     domainMin_ = dict.get<vector>("domainMin");
     domainMax_ = dict.get<vector>("domainMax");
     timeout_ = dict.lookupOrDefault<scalar>("exchangeTimeout", 120);
+    adaptive_ = mesh_.time().controlDict().lookupOrDefault<bool>
+    (
+        "entrainAdaptiveTimeStep", false
+    );
 
     periodic_ = {{false, false, false}};
     for (const word& axis : dict.lookupOrDefault<wordList>("periodicAxes", wordList()))
@@ -200,7 +204,10 @@ void Foam::fv::entrainIBM::buildLattice()
 
 void Foam::fv::entrainIBM::receiveStates
 (
-    std::vector<entrain::wire::ParticleState>& states
+    const label step,
+    std::vector<entrain::wire::ParticleState>& states,
+    scalar& time,
+    bool& final
 )
 {
     List<scalar> packed;
@@ -209,15 +216,20 @@ void Foam::fv::entrainIBM::receiveStates
         try
         {
             const entrain::Message m =
-                exchange_->receive(entrain::wire::Kind::states, step_);
+                exchange_->receive(entrain::wire::Kind::states, step);
             states = entrain::wire::decodeStates(m.header, m.payload.data());
+            time = m.header.time;
+            final = (m.header.flags & entrain::wire::flagFinal) != 0;
         }
         catch (const std::exception& e)
         {
             fail(e.what());
         }
-        packed.setSize(stateWidth*states.size());
-        label k = 0;
+        // The time and the FINAL flag first, then the particles
+        packed.setSize(2 + stateWidth*states.size());
+        packed[0] = time;
+        packed[1] = final ? 1 : 0;
+        label k = 2;
         for (const auto& s : states)
         {
             packed[k++] = scalar(s.id);
@@ -231,8 +243,10 @@ void Foam::fv::entrainIBM::receiveStates
     Pstream::scatter(packed);
     if (!Pstream::master())
     {
-        states.resize(packed.size()/stateWidth);
-        label k = 0;
+        time = packed[0];
+        final = packed[1] != 0;
+        states.resize((packed.size() - 2)/stateWidth);
+        label k = 2;
         for (auto& s : states)
         {
             s.id = static_cast<std::int64_t>(packed[k++]);
@@ -263,8 +277,36 @@ void Foam::fv::entrainIBM::beginStep()
     forcesSent_ = false;
     firstCorrector_ = true;
 
+    // STATES(1) is received here; every later one at the end of the step
+    // before (endStep), which in adaptive mode set this step's deltaT from it
     std::vector<entrain::wire::ParticleState> states;
-    receiveStates(states);
+    scalar time = 0;
+    if (held_)
+    {
+        states.swap(heldStates_);
+        time = heldTime_;
+        finalStep_ = heldFinal_;
+        held_ = false;
+    }
+    else
+    {
+        receiveStates(step_, states, time, finalStep_);
+    }
+    if (adaptive_)
+    {
+        const scalar now = mesh_.time().value();
+        const scalar dt = mesh_.time().deltaTValue();
+        if (!(mag(time - now) <= 1e-6*dt))
+        {
+            std::ostringstream os;
+            os.precision(17);
+            os << "time: STATES(" << step_ << ") is for t = " << time
+               << " s; the fluid's step " << step_ << " ends at t = " << now
+               << " s (entrainAdaptiveTimeStep: the coupler's times set the step;"
+                  " controlDict deltaT must be its first step)";
+            fail(os.str());
+        }
+    }
     bool initialiseInterior = false;
 
     if (particles_.empty())
@@ -453,18 +495,31 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // In the first corrector of a step U is still the last step's velocity,
     // and the forcing kept from that step will change it again by about as
     // much as it changed in that step: extrapolate at the markers' current
-    // positions, u(n) ~ 2 u(n-1) - u(n-2). Without this the kept forcing
-    // and its correction e/dt form an undamped double integrator (the slip
-    // oscillates over several steps after a change of the rigid velocity).
+    // positions, u(n) ~ u(n-1) + r (u(n-1) - u(n-2)), r = dt(n)/dt(n-1)
+    // (2 u(n-1) - u(n-2) at a fixed step, computed so). Without this the
+    // kept forcing and its correction e/dt form an undamped double
+    // integrator (the slip oscillates over several steps after a change of
+    // the rigid velocity).
     if (firstCorrector_)
     {
         if (step_ > 1)
         {
             List<vector> uOlder(nm);
             interpolateAll(previousU_.data(), uOlder);
-            forAll(uBase, m)
+            const scalar r = dt/mesh_.time().deltaT0Value();
+            if (r == 1)
             {
-                uBase[m] = 2*uBase[m] - uOlder[m];
+                forAll(uBase, m)
+                {
+                    uBase[m] = 2*uBase[m] - uOlder[m];
+                }
+            }
+            else
+            {
+                forAll(uBase, m)
+                {
+                    uBase[m] = uBase[m] + r*(uBase[m] - uOlder[m]);
+                }
             }
         }
         std::copy(u, u + mesh_.nCells(), previousU_.begin());
@@ -515,7 +570,7 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
 }
 
 
-void Foam::fv::entrainIBM::checkCourant(scalar dt) const
+Foam::scalar Foam::fv::entrainIBM::checkCourant(scalar dt) const
 {
     // The Courant number as pimpleFoam reports it: half the summed face
     // flux magnitudes of a cell over its volume, times dt
@@ -527,7 +582,7 @@ void Foam::fv::entrainIBM::checkCourant(scalar dt) const
     const label worst = co.size() ? findMax(co) : -1;
     const scalar local = worst >= 0 ? co[worst] : 0;
     const scalar coMax = returnReduce(local, maxOp<scalar>());
-    if (coMax > courantLimit_)
+    if (courantLimit_ > 0 && coMax > courantLimit_)
     {
         std::ostringstream os;
         os.precision(3);
@@ -540,6 +595,7 @@ void Foam::fv::entrainIBM::checkCourant(scalar dt) const
         }
         fail(os.str());
     }
+    return coMax;
 }
 
 
@@ -547,10 +603,8 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
 {
     const scalar dt = mesh_.time().deltaTValue();
     const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
-    if (courantLimit_ > 0)
-    {
-        checkCourant(dt);
-    }
+    // Every step: the coupler's adaptive step follows it (FORCES carries it)
+    courant_ = checkCourant(dt);
 
     // Slip left at the markers
     List<vector> uMarkers(totalMarkers());
@@ -595,7 +649,10 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         {
             exchange_->send
             (
-                entrain::wire::encodeForces(step_, mesh_.time().value(), forces)
+                entrain::wire::encodeForces
+                (
+                    step_, mesh_.time().value(), forces, courant_
+                )
             );
         }
         catch (const std::exception& e)
@@ -610,6 +667,31 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         Info<< "entrainIBM: step " << step_ << " F[0] = "
             << toVector(forces[0].force) << " N, max slip " << maxSlip
             << " m/s" << endl;
+    }
+
+    // STATES(n+1) now, unless this was the last step: in adaptive mode its
+    // time sets the next step before pimpleFoam advances the clock
+    if (!finalStep_)
+    {
+        receiveStates(step_ + 1, heldStates_, heldTime_, heldFinal_);
+        held_ = true;
+        if (adaptive_)
+        {
+            const scalar now = mesh_.time().value();
+            const scalar next = heldTime_ - now;
+            if (!std::isfinite(next) || !(next > 0))
+            {
+                std::ostringstream os;
+                os.precision(17);
+                os << "time: STATES(" << step_ + 1 << ") is for t = " << heldTime_
+                   << " s, which does not follow the fluid's t = " << now
+                   << " s; accepted: a later, finite time";
+                fail(os.str());
+            }
+            const_cast<Time&>(mesh_.time()).setDeltaT(next, false);
+            Info<< "entrainIBM: step " << step_ << " Courant " << courant_
+                << ", next step " << next << " s" << endl;
+        }
     }
 }
 
@@ -638,6 +720,7 @@ Foam::fv::entrainIBM::entrainIBM
     domainMax_(Zero),
     periodic_{{false, false, false}},
     timeout_(120),
+    adaptive_(false),
     nCorrectors_(1),
     momentumPredictor_(true),
     timeIndex_(-1),
@@ -645,6 +728,11 @@ Foam::fv::entrainIBM::entrainIBM
     finalCorrects_(0),
     forcesSent_(false),
     firstCorrector_(false),
+    finalStep_(false),
+    held_(false),
+    heldFinal_(false),
+    heldTime_(0),
+    courant_(0),
     scratch_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     previousU_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     ibmForce_

@@ -18,7 +18,8 @@ Description
     al. 2007) and added to the momentum equation as an explicit source, so it
     enters UEqn.H() and the pressure flux. The forcing is kept from one
     corrector and step to the next; in the first corrector of a step it is
-    corrected against the extrapolated velocity 2 u(n-1) - u(n-2), which
+    corrected against the extrapolated velocity u(n-1) + r (u(n-1) - u(n-2)),
+    r = dt(n)/dt(n-1) (2 u(n-1) - u(n-2) at a fixed step), which
     damps what would otherwise be an undamped double integrator. After the last pressure corrector
     of the final outer corrector the hydrodynamic force and torque of each
     sphere are summed,
@@ -45,6 +46,8 @@ Usage
         forcingIterations 2;
         retraction        0.4;         // cells
         courantLimit      1;           // stop, "unstable", above this Courant number (0: off)
+        // controlDict: entrainAdaptiveTimeStep yes; (default no) makes the
+        // coupler's STATES times set the time step (setDeltaT)
         internalFluid     eulerian;    // or rigid: the fluid inside as the particle moves
         cellSize          6.25e-4;     // m
         uniformBoxMin     (-0.01 -0.01 -0.01);
@@ -101,6 +104,8 @@ class entrainIBM
         vector domainMax_;
         std::array<bool, 3> periodic_;
         scalar timeout_;
+        bool adaptive_;             // controlDict entrainAdaptiveTimeStep: the coupler's STATES
+                                    // times set the step (setDeltaT); else the fixed deltaT
 
     // PIMPLE structure (from system/fvSolution)
 
@@ -121,6 +126,18 @@ class entrainIBM
         bool forcesSent_;
         bool firstCorrector_;
 
+        //- STATES of the step in progress carried FINAL: no next STATES
+        bool finalStep_;
+
+        //- STATES(n+1), received at the end of step n, for beginStep of n+1
+        bool held_;
+        bool heldFinal_;
+        scalar heldTime_;
+        std::vector<entrain::wire::ParticleState> heldStates_;
+
+        //- The largest cell Courant number of the last step (sent in FORCES)
+        scalar courant_;
+
         //- Scratch field of forcing corrections (size nCells)
         std::vector<entrain::Vec3> scratch_;
 
@@ -137,7 +154,15 @@ class entrainIBM
         void readSettings(const dictionary& dict);
         void buildLattice();
         void beginStep();
-        void receiveStates(std::vector<entrain::wire::ParticleState>& states);
+        //- STATES(step) from the coupler, broadcast to all processors with
+        //  its time and FINAL flag
+        void receiveStates
+        (
+            label step,
+            std::vector<entrain::wire::ParticleState>& states,
+            scalar& time,
+            bool& final
+        );
         void checkStencils() const;
         label totalMarkers() const;
 
@@ -147,9 +172,10 @@ class entrainIBM
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
 
-        //- Stop the run (fail, "unstable: ...") when the Courant number
-        //  exceeds courantLimit_
-        void checkCourant(scalar dt) const;
+        //- The largest cell Courant number of the step (over all
+        //  processors); stop the run (fail, "unstable: ...") when it exceeds
+        //  courantLimit_ > 0
+        scalar checkCourant(scalar dt) const;
 
         //- Interpolate a field at all markers, summed over processors
         void interpolateAll(const entrain::Vec3* field, List<vector>& out) const;
