@@ -92,12 +92,15 @@ class HydroForces:
     ``id`` int64 (n,); ``force`` N and ``torque`` N m about the particle
     centre, each (n, 3), fluid density included, no gravity or buoyancy;
     ``slip_rms`` m/s (n,): RMS of the velocity the forcing failed to impose.
+    ``courant``: the fluid's largest cell Courant number of the step (from
+    the ``FORCES`` header; 0 when not known), which the adaptive step follows.
     """
 
     id: np.ndarray
     force: np.ndarray
     torque: np.ndarray
     slip_rms: np.ndarray
+    courant: float = 0.0
 
     def __post_init__(self) -> None:
         self.id = _column(self.id, np.int64, "id", None)
@@ -105,6 +108,7 @@ class HydroForces:
         self.force = _vectors(self.force, "force", count)
         self.torque = _vectors(self.torque, "torque", count)
         self.slip_rms = _column(self.slip_rms, np.float64, "slip_rms", count)
+        self.courant = float(self.courant)
 
     def __len__(self) -> int:
         return self.id.shape[0]
@@ -148,10 +152,13 @@ class ParticleParticipant(ABC):
         """The states the fluid imposes during step 1."""
 
     @abstractmethod
-    def advance(self, step: int, time: float, dt: float, forces: HydroForces) -> ParticleStates:
+    def advance(
+        self, step: int, time: float, dt: float, forces: HydroForces, next_time: float | None = None
+    ) -> ParticleStates:
         """Advance to ``time`` = t(step) with ``forces`` held constant over ``dt``.
 
-        Returns the states the fluid imposes during step ``step + 1``.
+        Returns the states the fluid imposes during step ``step + 1``, which
+        ends at ``next_time`` (None after the last step).
         """
 
     def stop(self) -> None:

@@ -12,7 +12,7 @@ Each particle's ``motion.kind`` is one of
   exact integral of that velocity from x0 at t = 0.
 
 ``angular_velocity`` (when given) is held constant for every kind but
-``fixed``. The states of step n are the ones at t(n) = n dt, the end of the
+``fixed``. The states of step n are the ones at t(n) (n dt at a fixed step), the end of the
 step, since the motion is known there exactly. The forces are recorded by the
 coupler but change nothing here.
 """
@@ -135,6 +135,9 @@ class PrescribedMotion(ParticleParticipant):
         with self._timed():
             return self.states_at(self.time_step)
 
-    def advance(self, step: int, time: float, dt: float, forces: HydroForces) -> ParticleStates:
+    def advance(
+        self, step: int, time: float, dt: float, forces: HydroForces, next_time: float | None = None
+    ) -> ParticleStates:
+        """The states at ``next_time`` = t(step + 1) (by default (step + 1) dt, a fixed step)."""
         with self._timed():
-            return self.states_at((step + 1) * dt)
+            return self.states_at((step + 1) * dt if next_time is None else next_time)

@@ -115,6 +115,12 @@ def render_input(scene: object, derived: object) -> dict:
         "fluid_time_step": float(derived.time_step),
         "dem_time_step": float(derived.dem_time_step),
         "substeps": int(derived.dem_substeps),
+        # run.adaptive_time_step: each fluid step is t(n) - t(n-1), in substeps equal DEM steps
+        "adaptive_time_step": bool(getattr(derived, "adaptive", False)),
+        "max_dem_time_step": (
+            float(derived.max_time_step) / int(derived.dem_substeps)
+            if getattr(derived, "max_time_step", None) else None
+        ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
         "material": {
             "model": material.model,
@@ -226,7 +232,9 @@ class YadeParticipant(ParticleParticipant):
             raise RuntimeError(f"{self.name}: start() must come before initial_states()")
         return self._initial
 
-    def advance(self, step: int, time: float, dt: float, forces: HydroForces) -> ParticleStates:
+    def advance(
+        self, step: int, time: float, dt: float, forces: HydroForces, next_time: float | None = None
+    ) -> ParticleStates:
         """``FORCES(step)`` to YADE; its ``STATES(step)`` at ``time``, imposed during step + 1."""
         with self._timed(), self._reporting():
             self._transport.send_forces(step, time, forces)

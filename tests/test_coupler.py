@@ -170,7 +170,7 @@ class InterruptedAt(PrescribedMotion):
         super().__init__(scene, time_step)
         self.at, self.signum = step, signum
 
-    def advance(self, step, t, dt, forces):
+    def advance(self, step, t, dt, forces, next_time=None):
         if step == self.at:
             if self.signum is None:
                 raise KeyboardInterrupt

@@ -480,10 +480,10 @@ def test_coupled_run_reports_a_yade_that_dies(tmp_path):
     fluid = FakeFluid(scene, derived)
 
     class Dying(YadeParticipant):
-        def advance(self, step, time, dt, forces):
+        def advance(self, step, time, dt, forces, next_time=None):
             if step == 3:
                 os.kill(self.program.pid, signal.SIGKILL)
-            return super().advance(step, time, dt, forces)
+            return super().advance(step, time, dt, forces, next_time)
 
     summary = run_scene(scene, tmp_path / "run", fluid=fluid, particles=Dying(scene, derived),
                         progress=False, derived=derived)

@@ -124,6 +124,22 @@ def _block_mesh(scene: Scene, derived: Derived) -> dict[str, Any]:
 
 
 def _control_dict(scene: Scene, derived: Derived, library: Path) -> dict[str, Any]:
+    if derived.adaptive:
+        # The coupler sets every step (the library's setDeltaT from the STATES
+        # times): deltaT is the first step; the end lands on run.end_time
+        # exactly and is written (writeControl runTime).
+        control = _control_dict_fixed(scene, derived, library)
+        control.update(
+            endTime=scene.run.end_time,
+            writeControl="runTime",
+            writeInterval=scene.run.write_interval or scene.run.end_time,
+            entrainAdaptiveTimeStep=True,
+        )
+        return control
+    return _control_dict_fixed(scene, derived, library)
+
+
+def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[str, Any]:
     if scene.run.write_interval is None:
         write_every = derived.steps
     else:

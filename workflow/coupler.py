@@ -2,8 +2,10 @@
 
     init      write scene.yaml, make logs/; prepare both participants; open the
               transport and start the fluid (HELLO); open the outputs
-    per fluid step n = 1 … N, t(n) = n dt:
+    per fluid step n = 1 … N, t(n) = n dt (or, with run.adaptive_time_step,
+    t(n) = t(n−1) + dt(n) from workflow/timestep.py, N when t(N) = end_time):
       exchange  send STATES(n) (FINAL on step N), receive FORCES(n)
+      step      choose dt(n+1) from FORCES(n)'s Courant number (adaptive)
       advance   the particle participant to t(n) under FORCES(n)
       output    append step n to particles.h5 (flushed): the particles at t(n)
                 and FORCES(n); a .vtp every run.output_every steps and at step N
@@ -38,6 +40,7 @@ from workflow.errors import ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
 from workflow.stability import Unstable, check_forces, check_states
+from workflow.timestep import AdaptiveSteps, FixedSteps, surface_speed
 from workflow.transport import open_transport
 
 __all__ = ["run_scene"]
@@ -82,6 +85,11 @@ def run_scene(
 
     dt, steps = float(derived.time_step), int(derived.steps)
     h = float(derived.cell_size)
+    adaptive = bool(getattr(derived, "adaptive", False))
+    if adaptive:
+        clock_steps = AdaptiveSteps(dt, scene.run.end_time, scene.run.cfl, derived.max_time_step, h)
+    else:
+        clock_steps = FixedSteps(dt, steps)
     clock = _Clock()
     summary: dict = {
         "status": "running",
@@ -89,9 +97,10 @@ def run_scene(
         "scene": scene.name,
         "run_dir": str(run_dir),
         "steps": 0,
-        "steps_planned": steps,
+        "steps_planned": steps,  # with run.adaptive_time_step: the estimate at the initial step
         "sim_time": 0.0,
         "time_step": dt,
+        "adaptive_time_step": adaptive,
         "cells": int(derived.cells),
         "particles": len(scene.particle_list()),
         "n_procs": n_procs,
@@ -129,27 +138,50 @@ def run_scene(
             with clock.phase("dem"):
                 states = particles.initial_states()
             bar = _ProgressLine(steps, dt, enabled=progress and sys.stderr.isatty())
-            log.info("running %s: %d steps of %g s over %s", scene.name, steps, dt, transport.address)
+            if adaptive:
+                log.info(
+                    "running %s: adaptive steps from %g s (at most %g s, Courant target %g) to "
+                    "%g s over %s", scene.name, dt, derived.max_time_step, scene.run.cfl,
+                    scene.run.end_time, transport.address,
+                )
+            else:
+                log.info("running %s: %d steps of %g s over %s", scene.name, steps, dt, transport.address)
 
             phase = "loop"
-            for step in range(1, steps + 1):
-                t = step * dt
+            current = clock_steps.first()
+            dt_min = dt_max = dt_sum = None
+            while True:
+                step, t, dt = current.n, current.time, current.dt
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
-                    forces = fluid.exchange(step, t, states, final=step == steps)
+                    forces = fluid.exchange(step, t, states, final=current.final)
                 check_forces(step, forces, h, dt)
+                # ---- the next step, from this one's Courant number -------------------
+                following = None
+                if not current.final:
+                    following = clock_steps.next(current, forces.courant, surface_speed(states))
                 # ---- advance ---------------------------------------------------------
                 with clock.phase("dem"):
-                    next_states = particles.advance(step, t, dt, forces)
+                    next_states = particles.advance(
+                        step, t, dt, forces, next_time=None if following is None else following.time
+                    )
                 check_states(step, next_states, scene, h, dt)
                 # ---- output: the state at t(n) and the load of step n -------------------
                 at_t = next_states if particles.staggered else states
-                history.append(step, t, at_t, forces)
-                if step % scene.run.output_every == 0 or step == steps:
+                history.append(step, t, at_t, forces, time_step=dt)
+                if step % scene.run.output_every == 0 or current.final:
                     series.write(step, t, at_t, forces)
                 summary.update(steps=step, sim_time=t)
+                if adaptive:
+                    dt_min = dt if dt_min is None else min(dt_min, dt)
+                    dt_max = dt if dt_max is None else max(dt_max, dt)
+                    dt_sum = dt if dt_sum is None else dt_sum + dt
+                    summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": dt_sum / step}
                 states = next_states
                 bar.update(step, t)
+                if following is None:
+                    break
+                current = following
             bar.close()
 
             # ---- finish --------------------------------------------------------------
@@ -160,7 +192,7 @@ def run_scene(
             summary.update(status="completed")
             if scene.reference is not None:
                 summary["results"] = _results(scene, run_dir)
-            log.info("completed %d steps", steps)
+            log.info("completed %d steps", summary["steps"])
         except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
             outcome = error
         finally:

@@ -105,6 +105,10 @@ class Derived:
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
     viscous_number: float = 0.0  # nu time_step / h^2
     n_correctors: int = 2  # solver.n_correctors resolved ("auto": see auto_correctors)
+    # run.adaptive_time_step: time_step is the initial step and steps (so the cost
+    # estimate) an estimate at that step; the coupler picks each step up to max_time_step
+    adaptive: bool = False
+    max_time_step: float | None = None  # s; None with a fixed step
 
     @property
     def end_time(self) -> float:
@@ -257,6 +261,33 @@ def dem_step_limit(scene: Scene) -> tuple[float, str]:
     )
 
 
+def _max_time_step(scene: Scene, initial: float, h: float) -> float:
+    """The adaptive step's cap, s: ``run.max_time_step``, by default 4 x the initial step.
+
+    Never beyond the viscous-number limit, nor, with ``dem.substeps`` given, that many
+    DEM steps at the contact law's limit; never below the initial step.
+    """
+    run, nu = scene.run, scene.fluid.kinematic_viscosity
+    viscous_cap = MAX_VISCOUS_NUMBER * h**2 / nu
+    if run.max_time_step is None:
+        cap = min(4.0 * initial, viscous_cap)
+        if scene.dem.moves_particles and scene.dem.substeps is not None:
+            cap = min(cap, dem_step_limit(scene)[0] * scene.dem.substeps)
+        return max(cap, initial)
+    cap = float(run.max_time_step)
+    if cap < initial * (1 - 1e-12):
+        raise SceneError(
+            f"run.max_time_step: got {cap:.6g} s; accepted: at least the initial step {initial:.6g} s "
+            "(run.time_step, or run.cfl x h / velocity scale)"
+        )
+    if cap > viscous_cap:
+        raise SceneError(
+            f"run.max_time_step: got {cap:.6g} s, a viscous number nu dt / h^2 of {nu * cap / h**2:.3g}; "
+            f"accepted: at most {viscous_cap:.6g} s (a viscous number of {MAX_VISCOUS_NUMBER:.0e})"
+        )
+    return cap
+
+
 def _dem_steps(scene: Scene, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
     """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
 
@@ -379,7 +410,14 @@ def derive(scene: Scene) -> Derived:
             f"{velocity_scale:.3g} m/s on cells of {h:.3g} m; accepted: a step giving a Courant "
             f"number of at most {MAX_COURANT:g}"
         )
-    dem_time_step, dem_substeps = _dem_steps(scene, time_step, steps)
+    max_time_step = None
+    if run.adaptive_time_step:
+        max_time_step = _max_time_step(scene, time_step, h)
+        # The DEM takes the same substeps every fluid step: enough for the largest
+        _, dem_substeps = _dem_steps(scene, max_time_step, steps)
+        dem_time_step = None if dem_substeps is None else time_step / dem_substeps
+    else:
+        dem_time_step, dem_substeps = _dem_steps(scene, time_step, steps)
 
     viscous_number = scene.fluid.kinematic_viscosity * time_step / h**2
     if viscous_number > MAX_VISCOUS_NUMBER:
@@ -391,8 +429,11 @@ def derive(scene: Scene) -> Derived:
             f"smaller run.cfl)"
         )
     n_correctors = scene.solver.n_correctors
-    if n_correctors == "auto":
-        n_correctors = auto_correctors(viscous_number)
+    if n_correctors == "auto":  # adaptive: enough for the largest step
+        n_correctors = auto_correctors(
+            viscous_number if max_time_step is None
+            else scene.fluid.kinematic_viscosity * max_time_step / h**2
+        )
     return Derived(
         velocity_scale=velocity_scale,
         reynolds=velocity_scale * particle.diameter / scene.fluid.kinematic_viscosity,
@@ -412,4 +453,6 @@ def derive(scene: Scene) -> Derived:
         dem_substeps=dem_substeps,
         viscous_number=viscous_number,
         n_correctors=int(n_correctors),
+        adaptive=bool(run.adaptive_time_step),
+        max_time_step=max_time_step,
     )

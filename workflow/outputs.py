@@ -40,6 +40,8 @@ __all__ = [
 UNITS = {
     "time": "s",
     "step": "1",
+    "time_step": "s",
+    "courant": "1",
     "particles/id": "1",
     "particles/radius": "m",
     "particles/density": "kg/m^3",
@@ -113,6 +115,9 @@ class ParticleHistory:
         rows = max(1, _CHUNK_BYTES // max(1, self.count * 24))
         self._create("time", (0,), (None,), np.float64, (rows,))
         self._create("step", (0,), (None,), np.int64, (rows,))
+        self._create("time_step", (0,), (None,), np.float64, (rows,))
+        self._create("courant", (0,), (None,), np.float64, (rows,))
+        self._last_time = 0.0
         constants = {
             "id": np.array([p.id for p in particles], dtype=np.int64),
             "radius": np.array([p.radius for p in particles], dtype=np.float64),
@@ -147,17 +152,30 @@ class ParticleHistory:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
-    def append(self, step: int, time: float, states: ParticleStates, forces: HydroForces) -> None:
-        """Add the record of fluid step ``step`` ending at ``time`` and flush it to disk."""
+    def append(
+        self, step: int, time: float, states: ParticleStates, forces: HydroForces,
+        time_step: float | None = None,
+    ) -> None:
+        """Add the record of fluid step ``step`` ending at ``time`` and flush it to disk.
+
+        ``time_step`` is the step's Δt (by default ``time`` minus the previous
+        row's); ``courant`` comes from ``forces.courant``, the fluid's largest
+        cell Courant number of the step.
+        """
         if len(states) != self.count or len(forces) != self.count:
             raise ValueError(
                 f"step {step}: {len(states)} states and {len(forces)} forces "
                 f"for {self.count} particles"
             )
         row = self.steps_written
+        if time_step is None:
+            time_step = time - self._last_time
+        self._last_time = time
         values = {
             "time": time,
             "step": step,
+            "time_step": time_step,
+            "courant": forces.courant,
             "particles/position": states.position,
             "particles/velocity": states.velocity,
             "particles/angular_velocity": states.angular_velocity,

@@ -358,6 +358,7 @@ def decode_payload(header: Header, payload: bytes | bytearray | memoryview) -> M
             force=records["hydro_force"],
             torque=records["hydro_torque"],
             slip_rms=records["slip_rms"],
+            courant=header.courant,
         )
         return Message(header, forces=forces)
     return Message(header)

@@ -128,6 +128,11 @@ class DemScene:
         self.origin = np.array(spec["frame_origin"], dtype=float)
         self.dt = float(spec["dem_time_step"])
         self.substeps = int(spec["substeps"])
+        # Adaptive fluid step: each advance takes (t(n) - t(n-1)) / substeps per DEM step,
+        # at most max_dem_time_step (the coupler's largest fluid step / substeps, within
+        # the contact law's limit: workflow/derived.py sized the substeps for it)
+        self.adaptive = bool(spec.get("adaptive_time_step", False))
+        self.max_dt = float(spec.get("max_dem_time_step") or self.dt)
         fluid_step = float(spec["fluid_time_step"])
         if abs(self.substeps * self.dt - fluid_step) > 1e-9 * fluid_step:
             raise ClientError(
@@ -236,8 +241,24 @@ class DemScene:
             forces.setPermT(body, tuple(float(v) for v in torque[k]))
 
     def advance(self, step: int, target: float) -> None:
-        """``substeps`` DEM steps; the DEM clock must land on ``target`` = t(step)."""
+        """``substeps`` DEM steps; the DEM clock must land on ``target`` = t(step).
+
+        At an adaptive fluid step the DEM step is (target − now) / substeps, so the
+        DEM follows the fluid's step; at a fixed one it stays the input's.
+        """
         start = self.time
+        if self.adaptive:
+            dt = (target - start) / self.substeps
+            if not dt > 0 or not math.isfinite(dt):
+                raise ClientError(
+                    f"FORCES({step}) time {target!r} s does not follow the DEM time {start!r} s"
+                )
+            if dt > self.max_dt * (1 + 1e-9):
+                raise ClientError(
+                    f"FORCES({step}): a fluid step of {target - start!r} s makes a DEM step of "
+                    f"{dt!r} s, above the largest allowed, {self.max_dt!r} s"
+                )
+            self.dt = self.O.dt = dt
         for _ in range(self.substeps):
             self.O.step()
         if abs(self.time - target) > CLOCK_TOLERANCE * self.dt:

@@ -13,6 +13,8 @@ Modes (to test the coupler's failure handling):
   --retry         with --bad-token: after the refusal, try again with the right one
   --garbage       answer STATES(1) with bytes that are not a message
   --nan-at K      answer STATES(K) with a NaN force (a diverged solver)
+  --courant C     report the Courant number C dt(n) / dt(1) in FORCES(n) (default 0:
+                  none), as a flow of constant speed would
   --grandchild    start a long-sleeping child first (to test group killing)
   --pid-file P    append this process's pid (and the grandchild's) to P
 """
@@ -125,6 +127,7 @@ def main() -> int:
     parser.add_argument("--retry", action="store_true")
     parser.add_argument("--garbage", action="store_true")
     parser.add_argument("--nan-at", type=int)
+    parser.add_argument("--courant", type=float, default=0.0)
     parser.add_argument("--grandchild", action="store_true")
     parser.add_argument("--pid-file", type=Path)
     options = parser.parse_args()
@@ -151,7 +154,7 @@ def main() -> int:
         print("fake fluid: HELLO with the right token refused", file=sys.stderr)
         return 2
 
-    step = 0
+    step, before, first_dt = 0, 0.0, None
     while True:
         step += 1
         message = end.receive([f"states-{step:08d}.bin", "stop-coupler.bin"])
@@ -183,7 +186,10 @@ def main() -> int:
         )
         if step == options.nan_at:
             forces.force[0, 2] = float("nan")
-        end.send(f"forces-{step:08d}.bin", wire.encode_forces(step, message.time, forces))
+        dt, before = message.time - before, message.time
+        first_dt = first_dt or dt
+        courant = options.courant * dt / first_dt
+        end.send(f"forces-{step:08d}.bin", wire.encode_forces(step, message.time, forces, courant))
         if message.header.final:
             print("fake fluid: final step done", flush=True)
             end.close()

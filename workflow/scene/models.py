@@ -452,6 +452,16 @@ class RunSpec(_Model):
         description="null (fields only at the end) or an interval > 0, s, from 1e-9 to 1e6",
     )
     output_every: Count = Field(1, ge=1, le=10**9, description="an integer >= 1, time steps, at most 1e9")
+    adaptive_time_step: Flag = Field(
+        False,
+        description="true (the coupler sets each step from the fluid's largest cell Courant number, "
+                    "aiming at run.cfl) or false (a fixed step)",
+    )
+    max_time_step: Number | None = Field(
+        None, ge=MIN_TIME, le=MAX_TIME,
+        description="null (4 x the initial step, within the DEM and viscous limits) or a time step "
+                    "> 0, s, from 1e-9 to 1e6: the adaptive step's cap",
+    )
 
 
 class SolverSpec(_Model):
@@ -582,6 +592,7 @@ class Scene(_Model):
         self._check_particle_inside()
         self._check_mesh()
         self._check_time_step()
+        self._check_adaptive()
         # The refined box and the periodic lattice are checked where they are
         # computed, so that a Scene is always derivable.
         from ..derived import derive
@@ -694,6 +705,26 @@ class Scene(_Model):
             raise SceneError(
                 f"run.time_step: got null; accepted: a time step > 0 in s ({why}, "
                 f"so the CFL number cannot set one)"
+            )
+
+    def _check_adaptive(self) -> None:
+        run = self.run
+        if not run.adaptive_time_step:
+            if run.max_time_step is not None:
+                raise SceneError(
+                    f"run.max_time_step: got {run.max_time_step:.6g} s; accepted: null unless "
+                    "run.adaptive_time_step is true"
+                )
+            return
+        if run.max_courant is not None and run.cfl >= run.max_courant:
+            raise SceneError(
+                f"run.cfl: got {run.cfl:.6g}; accepted: below run.max_courant ({run.max_courant:.6g}) "
+                "with run.adaptive_time_step (the target Courant number must leave room under the stop)"
+            )
+        if self.dem.time_step is not None:
+            raise SceneError(
+                f"dem.time_step: got {self.dem.time_step:.6g} s; accepted: null with "
+                "run.adaptive_time_step (the DEM step follows the fluid step: set dem.substeps)"
             )
 
     def particle_list(self) -> list[Particle]:
