@@ -91,6 +91,39 @@ def test_full_run_gives_the_same_numbers_over_every_transport(tmp_path):
             np.testing.assert_array_equal(other[name], values)
 
 
+def test_adaptive_run_follows_the_fluids_courant_number_through_the_exchange(tmp_path):
+    # The fake reports Co(n) = 0.25 dt(n) / dt(1); target 0.5: the step grows by 1.2 a step
+    # (1, 1.2, 1.44, 1.728 ms) and holds at 2 ms, the last two split to land on 12 ms.
+    summary, run_dir, _, pid_file = run(
+        tmp_path, "--courant", "0.25", adaptive=True, max_time_step=4e-3
+    )
+    assert summary["status"] == "completed", summary["reason"]
+    assert_nothing_left(pid_file)
+    scene, _ = stand_in_scene()
+    with h5py.File(run_dir / "particles.h5", "r") as history:
+        time_step, courant = history["time_step"][:], history["courant"][:]
+        times, position = history["time"][:], history["particles/position"][:]
+    np.testing.assert_allclose(time_step[:5], [1e-3, 1.2e-3, 1.44e-3, 1.728e-3, 2e-3], rtol=1e-12)
+    assert times[-1] == 0.012 and time_step.sum() == pytest.approx(0.012, rel=1e-14)
+    np.testing.assert_allclose(np.diff(times), time_step[1:], rtol=1e-12)
+    assert time_step[-1] == pytest.approx(time_step[-2], rel=1e-12)  # the last two split evenly
+    np.testing.assert_allclose(courant, 0.25 * time_step / 1e-3, rtol=1e-12)  # what the fake sent
+    # the prescribed motion is imposed at each t(n) of the varying steps
+    velocity = np.asarray(scene.particle_list()[0].motion.velocity)
+    np.testing.assert_allclose(position[:, 0], velocity * times[:, None], rtol=1e-13, atol=1e-18)
+    assert summary["steps"] == len(times) < 12
+    assert summary["time_steps"]["max"] == pytest.approx(2e-3, rel=1e-12)
+    assert summary["time_steps"]["min"] == pytest.approx(1e-3, rel=1e-12)
+    assert summary["time_steps"]["mean"] == pytest.approx(0.012 / len(times), rel=1e-12)
+
+
+def test_fixed_run_records_its_constant_step(tmp_path):
+    summary, run_dir, _, _ = run(tmp_path)
+    with h5py.File(run_dir / "particles.h5", "r") as history:
+        np.testing.assert_array_equal(history["time_step"][:], [1e-3] * 12)
+    assert not summary["adaptive_time_step"] and "time_steps" not in summary
+
+
 def test_run_directory_and_summary(tmp_path):
     summary, run_dir, _, _ = run(tmp_path)
     for name in ("scene.yaml", "case", "logs/fake_fluid.log", "logs/coupler.log",

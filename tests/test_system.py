@@ -220,3 +220,48 @@ def test_cli_sweep_runs_the_real_programs_and_resumes(tmp_path):
     assert (tmp_path / "sweep" / "error_vs_cost.png").is_file()
     again = CliRunner().invoke(cli, args)
     assert again.exit_code == 0 and again.output.count(": kept (completed)") == 2, again.output
+
+
+def _adaptive_record(run_dir):
+    with h5py.File(run_dir / "particles.h5", "r") as f:
+        return f["time"][:], f["time_step"][:], f["courant"][:]
+
+
+def _last_time_directory(run_dir):
+    case = run_dir / "case"
+    times = [float(p.name) for p in case.iterdir() if p.is_dir() and re.fullmatch(r"[0-9.e+-]+", p.name)]
+    return max(times)
+
+
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("moving-sphere", ["mesh.cells_per_diameter=6"]),
+        # YADE moves the sphere: its DEM substeps follow the varying fluid step
+        ("tencate-e4", ["mesh.cells_per_diameter=6", "run.end_time=0.12"]),
+    ],
+    ids=["prescribed", "yade"],
+)
+def test_adaptive_time_step_runs_through_the_exchange_and_is_recorded(tmp_path, name, overrides):
+    summary, run_dir, scene, derived = run(tmp_path, name, "run.adaptive_time_step=true", *overrides)
+    assert summary["status"] == "completed", summary.get("reason")
+    times, time_step, courant = _adaptive_record(run_dir)
+    end = scene.run.end_time
+    # The step varies, adds up to end_time, and the last row is end_time exactly
+    assert time_step.max() > 1.05 * time_step.min(), time_step
+    assert times[-1] == end
+    assert time_step.sum() == pytest.approx(end, rel=1e-12)
+    np.testing.assert_allclose(np.diff(times), time_step[1:], rtol=1e-9)
+    # The fluid's own clock: its last time directory is end_time (to the 12 digits written)
+    assert _last_time_directory(run_dir) == pytest.approx(end, rel=1e-11)
+    # The library's Courant number (every step, in FORCES): positive once the flow moves,
+    # below the run's stop (run.max_courant 1) and, after the two steps of the impulsive
+    # start, within 30 % above the target run.cfl = 0.5 (the controller aims at it from
+    # the last step's number; the tolerance is the flow's own change over one step).
+    assert (courant[1:] > 0).all()
+    assert courant.max() < scene.run.max_courant, courant
+    assert courant[2:].max() < 1.3 * scene.run.cfl, courant
+    assert (time_step[1:] / time_step[:-1]).max() <= 1.2 * (1 + 1e-12)
+    assert time_step.max() <= derived.max_time_step * (1 + 1e-12)
+    assert summary["time_steps"]["max"] == pytest.approx(time_step.max(), rel=1e-12)
+    assert not np.isnan(history(run_dir)["force"]).any()

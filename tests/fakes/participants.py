@@ -63,6 +63,9 @@ def stand_in_scene(
     output_every: int = 5,
     reference: dict | None = None,
     inflow_velocity: float | None = None,
+    adaptive: bool = False,
+    max_time_step: float | None = None,
+    cfl: float = 0.5,
 ) -> tuple[SimpleNamespace, SimpleNamespace]:
     """A (scene, derived) pair with the attributes the coupler, outputs and metrics read."""
     particles = [
@@ -77,7 +80,7 @@ def stand_in_scene(
         flow=SimpleNamespace(inflow_velocity=inflow_velocity),
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
-        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every),
+        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, cfl=cfl),
         dem=SimpleNamespace(backend="prescribed"),
         reference=reference,
         particle_list=lambda: particles,
@@ -85,6 +88,6 @@ def stand_in_scene(
     )
     derived = SimpleNamespace(
         time_step=time_step, steps=steps, cells=1000, cell_size=1e-3, reynolds=1.0,
-        velocity_scale=0.1,
+        velocity_scale=0.1, adaptive=adaptive, max_time_step=max_time_step,
     )
     return scene, derived
