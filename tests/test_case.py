@@ -108,6 +108,23 @@ def test_control_dict(tmp_path):
     assert control["libs"] == [f'"{LIBRARY}"']
 
 
+def test_control_dict_adaptive(tmp_path):
+    # The coupler sets each step; the case starts at the initial step, ends at end_time
+    # exactly and writes there (runTime), and tells the library to take the coupler's times.
+    control = read(render(tmp_path, "moving-sphere", "run.adaptive_time_step=true"), "system/controlDict")
+    assert control["deltaT"] == 0.0125 and control["endTime"] == 0.1
+    assert (control["writeControl"], control["writeInterval"]) == ("runTime", 0.1)
+    assert control["adjustTimeStep"] is False  # pimpleFoam's own adjustment stays off
+    assert control["entrainAdaptiveTimeStep"] is True
+    fixed = read(render(tmp_path / "fixed", "moving-sphere"), "system/controlDict")
+    assert "entrainAdaptiveTimeStep" not in fixed
+    written = read(
+        render(tmp_path / "w", "moving-sphere", "run.adaptive_time_step=true", "run.write_interval=0.05"),
+        "system/controlDict",
+    )
+    assert written["writeInterval"] == 0.05
+
+
 def test_write_interval_in_steps(tmp_path):
     control = read(render(tmp_path, "moving-sphere", "run.write_interval=0.05"), "system/controlDict")
     assert control["writeInterval"] == 4  # 0.05 s / 12.5 ms

@@ -157,8 +157,11 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"cells               {derived.cells}",
         f"refined box         {vec(lo)} to {vec(hi)} m  ({rx} x {ry} x {rz} = {derived.cells_refined} cells)",
         f"markers / particle  {derived.markers_per_particle}",
-        f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})",
-        f"steps               {derived.steps}  (end time {derived.end_time:.6g} s)",
+        f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})"
+        + (f"; adaptive: the first, then up to {derived.max_time_step:.6g} s at a largest cell "
+           f"Courant number of {scene.run.cfl:g}" if derived.adaptive else ""),
+        f"steps               {derived.steps}  (end time {derived.end_time:.6g} s"
+        + ("; an estimate at the first step" if derived.adaptive else "") + ")",
         f"viscous number      {derived.viscous_number:.3g}  (nu dt / h^2; {derived.n_correctors} "
         f"pressure correctors)",
         f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
