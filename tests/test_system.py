@@ -265,3 +265,21 @@ def test_adaptive_time_step_runs_through_the_exchange_and_is_recorded(tmp_path, 
     assert time_step.max() <= derived.max_time_step * (1 + 1e-12)
     assert summary["time_steps"]["max"] == pytest.approx(time_step.max(), rel=1e-12)
     assert not np.isnan(history(run_dir)["force"]).any()
+
+
+def test_library_refuses_a_states_time_that_does_not_follow(tmp_path, monkeypatch):
+    # A controller gone wrong: step 2 "ends" where step 1 did. The library must stop
+    # (one line naming the time) rather than impose a step of 0 and divide by it.
+    import workflow.coupler as coupler
+    from workflow.timestep import AdaptiveSteps, Step
+
+    class Stuck(AdaptiveSteps):
+        def next(self, step, courant, speed=0.0):
+            return Step(step.n + 1, step.time, 0.0, False)
+
+    monkeypatch.setattr(coupler, "AdaptiveSteps", Stuck)
+    summary, *_ = run(tmp_path, "moving-sphere", "mesh.cells_per_diameter=6", "run.adaptive_time_step=true",
+                      "coupling.timeout=20")
+    assert summary["status"] == "failed"
+    assert "entrainIBM: time: STATES(2) is for t = 0.01666" in summary["reason"], summary["reason"]
+    assert "which does not follow the fluid's t = 0.01666" in summary["reason"]

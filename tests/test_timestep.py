@@ -176,3 +176,17 @@ def test_cli_refuses_a_bad_adaptive_value_with_exit_2_and_launches_nothing(tmp_p
     assert result.exit_code == 2, result.output
     assert "run.max_time_step: got 0.0001 s; accepted: at least the initial step" in result.output
     assert not (tmp_path / "run").exists()
+
+
+def test_yade_input_carries_the_adaptive_step_and_its_dem_bound():
+    from adapters.yade import render_input
+
+    scene = load_scene("tencate-e4", ["mesh.cells_per_diameter=6", "run.adaptive_time_step=true"])
+    derived = derive(scene)
+    spec = render_input(scene, derived)
+    assert spec["adaptive_time_step"] is True
+    assert spec["substeps"] == derived.dem_substeps == 20
+    # the largest fluid step in 20 DEM steps: 1 ms, the contact limit (0.02 s / 20)
+    assert spec["max_dem_time_step"] == pytest.approx(1e-3, rel=1e-12)
+    fixed = render_input(load_scene("tencate-e4"), derive(load_scene("tencate-e4")))
+    assert fixed["adaptive_time_step"] is False and fixed["max_dem_time_step"] is None
