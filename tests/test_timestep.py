@@ -190,3 +190,20 @@ def test_yade_input_carries_the_adaptive_step_and_its_dem_bound():
     assert spec["max_dem_time_step"] == pytest.approx(1e-3, rel=1e-12)
     fixed = render_input(load_scene("tencate-e4"), derive(load_scene("tencate-e4")))
     assert fixed["adaptive_time_step"] is False and fixed["max_dem_time_step"] is None
+
+
+def test_averages_over_varying_steps_are_time_averages():
+    from workflow.metrics import resisting_torque
+
+    # 20 steps: the window is the last 2. Torque -1 over a 3 ms step, then -3 over 1 ms:
+    # the time average is (1 x 3 + 3 x 1) / 4 = 1.5 N m (the plain mean of the rows, 2).
+    torque = np.zeros((20, 1, 3))
+    torque[:, 0, 2] = -1.0
+    torque[-1, 0, 2] = -3.0
+    history = {"time": np.arange(1, 21) * 1e-3, "angular_velocity": np.tile([[[0.0, 0.0, 1.0]]], (20, 1, 1)),
+               "hydro_torque": torque}
+    assert resisting_torque(history) == pytest.approx(2.0, rel=1e-12)  # no time_step: rows
+    history["time_step"] = np.array([1e-3] * 18 + [3e-3, 1e-3])
+    assert resisting_torque(history) == pytest.approx(1.5, rel=1e-12)
+    history["time_step"] = np.full(20, 1e-3)  # constant: the plain mean, as before
+    assert resisting_torque(history) == 2.0

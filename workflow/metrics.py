@@ -63,11 +63,23 @@ def averaging_window(steps: int) -> slice:
     return slice(steps - max(1, math.ceil(AVERAGED_FRACTION * steps)), steps)
 
 
+def _window_mean(values: np.ndarray, history: History, window: slice) -> np.ndarray:
+    """The mean over ``window`` of ``values`` (rows), weighted by the step lengths when
+    they vary (``run.adaptive_time_step``): a time average either way."""
+    steps = history.get("time_step")
+    if steps is not None:
+        weights = np.asarray(steps)[window]
+        if weights.size and (weights != weights[0]).any():
+            return np.average(values, axis=0, weights=weights)
+    return values.mean(axis=0)
+
+
 def _read_history(source: Path | str | History) -> History:
     if isinstance(source, Mapping):
         return source
     with h5py.File(source, "r") as history:
-        return {
+        varying = {"time_step": history["time_step"][:]} if "time_step" in history else {}
+        return varying | {
             "time": history["time"][:],
             "radius": history["particles/radius"][:],
             "velocity": history["particles/velocity"][:],
@@ -84,8 +96,8 @@ def drag_coefficient(source: Path | str | History, scene: object) -> float:
     window = averaging_window(len(history["time"]))
     inflow = scene.flow.inflow_velocity or 0.0
     relative_velocity = np.array([inflow, 0.0, 0.0]) - np.asarray(history["velocity"])[window]
-    mean_velocity = relative_velocity.mean(axis=0)  # (np, 3)
-    mean_force = np.asarray(history["hydro_force"])[window].mean(axis=0)
+    mean_velocity = _window_mean(relative_velocity, history, window)  # (np, 3)
+    mean_force = _window_mean(np.asarray(history["hydro_force"])[window], history, window)
     speed = np.linalg.norm(mean_velocity, axis=1)
     if np.any(speed == 0.0):
         raise ValueError("drag_coefficient: the fluid does not move relative to a particle")
@@ -107,11 +119,11 @@ def resisting_torque(source: Path | str | History) -> float:
     """-T̄ · ω̂ of the first particle (N m), averaged over the last 10 % of the steps."""
     history = _read_history(source)
     window = averaging_window(len(history["time"]))
-    omega = np.asarray(history["angular_velocity"])[window, 0].mean(axis=0)
+    omega = _window_mean(np.asarray(history["angular_velocity"])[window, 0], history, window)
     rate = np.linalg.norm(omega)
     if rate == 0.0:
         raise ValueError("resisting_torque: the first particle does not rotate")
-    torque = np.asarray(history["hydro_torque"])[window, 0].mean(axis=0)
+    torque = _window_mean(np.asarray(history["hydro_torque"])[window, 0], history, window)
     return float(-torque @ omega / rate)
 
 
