@@ -137,7 +137,10 @@ def run_scene(
             series = ParticleSeries(run_dir)
             with clock.phase("dem"):
                 states = particles.initial_states()
-            bar = _ProgressLine(steps, dt, enabled=progress and sys.stderr.isatty())
+            bar = _ProgressLine(
+                None if adaptive else steps, scene.run.end_time if adaptive else steps * dt,
+                enabled=progress and sys.stderr.isatty(),
+            )
             if adaptive:
                 log.info(
                     "running %s: adaptive steps from %g s (at most %g s, Courant target %g) to "
@@ -358,21 +361,26 @@ def _coupler_log(path: Path) -> Iterator[None]:
 
 
 class _ProgressLine:
-    """``step 12/400  t = 6.000e-03 s  ETA 1m20s`` on stderr, redrawn twice a second."""
+    """``step 12/400  t = 6.000e-03 s  ETA 1m20s`` on stderr, redrawn twice a second.
 
-    def __init__(self, steps: int, dt: float, enabled: bool) -> None:
-        self.steps, self.dt, self.enabled = steps, dt, enabled
+    ``steps`` is None for an adaptive step (the count is not known); the ETA
+    follows the simulated time either way.
+    """
+
+    def __init__(self, steps: int | None, end_time: float, enabled: bool) -> None:
+        self.steps, self.end_time, self.enabled = steps, end_time, enabled
         self.started = self.drawn = time.monotonic()
 
     def update(self, step: int, t: float) -> None:
         now = time.monotonic()
-        if not self.enabled or (now - self.drawn < 0.5 and step < self.steps):
+        if not self.enabled or (now - self.drawn < 0.5 and t < self.end_time):
             return
         self.drawn = now
-        remaining = (now - self.started) / step * (self.steps - step)
+        remaining = max(0.0, (now - self.started) * (self.end_time - t) / t) if t > 0 else 0.0
         minutes, seconds = divmod(int(remaining), 60)
+        of = "" if self.steps is None else f"/{self.steps}"
         sys.stderr.write(
-            f"\rstep {step}/{self.steps}  t = {t:.3e} s  ETA {minutes}m{seconds:02d}s  "
+            f"\rstep {step}{of}  t = {t:.3e} s  ETA {minutes}m{seconds:02d}s  "
         )
         sys.stderr.flush()
 
