@@ -90,6 +90,24 @@ def _plot(results: dict[str, list[dict]], label: str) -> None:
     plt.close(fig)
 
 
+def _markdown(results: dict[str, list[dict]]) -> str:
+    """One table of every family that ran: setting, status, error, CPU s and its split."""
+    lines = ["# Solver settings: error against CPU (`.venv/bin/python benchmarks/solver_settings.py`)", "",
+             "Each row one run; defaults elsewhere. CPU s of the whole run; pressure / velocity: the",
+             "linear solves (OpenFOAM's profiling, wall s), IBM: the library's own parts (wall s).", "",
+             "| family | scene | setting | status | error | CPU s | pressure s | velocity s | IBM s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, rows in results.items():
+        scene, params = FAMILIES[name][0], list(FAMILIES[name][1])
+        family = name.removeprefix("solver-").rsplit("-", 1)[0]
+        for r in rows:
+            setting = ", ".join(f"{p.removeprefix('solver.')}={r[p]}" for p in params)
+            error = "" if r.get("error") is None else f"{100 * abs(r['error']):.2f} %"
+            lines.append(f"| {family} | {scene} | {setting} | {r['status']} | {error} | {r['cpu_s']} | "
+                         f"{r.get('pressure_s', '')} | {r.get('velocity_s', '')} | {r.get('ibm_s', '')} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2, help="sweeps at once (one core each)")
@@ -103,6 +121,7 @@ def main() -> int:
                for name, table in tables.items() if name in ran or table.is_file()}
     for label in SCENES:
         _plot(results, label)
+    (RESULTS / "solver_settings.md").write_text(_markdown(results))
     return 0
 
 

@@ -48,6 +48,8 @@ CHANNEL395 = Path("/usr/share/doc/openfoam-examples/examples/incompressible/pimp
 # (solver.n_outer_correctors is now auto; it gives what each of these scenes
 # had: 1 for the fixed spheres, which set it, 2 for ten Cate's, which did not.)
 OLD = [
+    "run.adaptive_time_step=false",  # the fixed spheres now step at a largest cell Courant number 0.9
+    "run.cfl=0.5",
     "solver.pressure.tolerance=1e-8",
     "solver.pressure.relative_tolerance=0.01",
     "solver.pressure.final_relative_tolerance=0",

@@ -114,7 +114,7 @@ def test_control_dict_adaptive(tmp_path):
     # The coupler sets each step; the case starts at the initial step, ends at end_time
     # exactly and writes there (runTime), and tells the library to take the coupler's times.
     control = read(render(tmp_path, "moving-sphere", "run.adaptive_time_step=true"), "system/controlDict")
-    assert control["deltaT"] == 0.0125 and control["endTime"] == 0.1
+    assert control["deltaT"] == 0.00625 and control["endTime"] == 0.1  # half the CFL step 0.0125 s
     assert (control["writeControl"], control["writeInterval"]) == ("runTime", 0.1)
     assert control["adjustTimeStep"] is False  # pimpleFoam's own adjustment stays off
     assert control["entrainAdaptiveTimeStep"] is True

@@ -52,8 +52,9 @@ def test_check_prints_the_derived_numbers(runner):
     # D/2 + 0.3 D = 8 mm beyond the centre, snapped outward to 10 cells of D/12
     assert "refined box         (-0.00833333, -0.00833333, -0.00833333) to (0.00833333, 0.00833333, 0.00833333) m" in out
     assert "markers / particle  394" in out
-    assert "time step           0.00416667 s" in out
-    assert "steps               360" in out
+    # adaptive at Courant number 0.9: the first step half of 0.9 h / U = 7.5 ms
+    assert "time step           0.00375 s" in out
+    assert "steps               400" in out
     assert "estimated cost" in out and "rough" in out
     assert "reference           drag_coefficient 2.715  (Clift, Grace & Weber (1978)" in out
 

@@ -54,7 +54,7 @@ def test_resolved_yaml_round_trips(name, tmp_path):
     # every default is filled in
     assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4, "internal_fluid": "eulerian"}
     assert resolved["mesh"]["max_expansion"] == 1.2
-    assert resolved["run"]["cfl"] == 0.5
+    assert resolved["run"]["cfl"] == (0.9 if name.startswith("fixed-sphere") else 0.5)  # theirs, or the default
 
 
 def test_exponent_without_dot_is_a_number(tmp_path):
@@ -424,6 +424,16 @@ def test_auto_outer_correctors_follow_whether_particles_accelerate(name, overrid
     derived = derive(load_scene(name, overrides))
     assert derived.n_outer_correctors == outer
     assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * outer)
+
+
+def test_adaptive_first_step_is_half_the_cfl_step_and_the_cap_four_times_it():
+    scene = load_scene("fixed-sphere-re20")  # adaptive, run.cfl 0.9, 0.1 m/s, h = 0.01 / 12 m
+    derived = derive(scene)
+    assert scene.run.adaptive_time_step and scene.run.cfl == 0.9
+    assert derived.time_step == pytest.approx(0.5 * 0.9 * (0.01 / 12) / 0.1, rel=1e-3)
+    assert derived.max_time_step == pytest.approx(4 * derived.time_step)
+    given = derive(load_scene("fixed-sphere-re20", ["run.time_step=0.004"]))
+    assert given.time_step == pytest.approx(0.004, rel=1e-3)  # a given first step is taken as it is
 
 
 def test_builtin_fixed_spheres_stay_near_200k_cells():

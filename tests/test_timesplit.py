@@ -27,9 +27,9 @@ DEM_S = 0.01  # the slow particle participant's sleep per step
 class SlowMotion(PrescribedMotion):
     """Prescribed motion that takes DEM_S per step, like a DEM code would."""
 
-    def advance(self, step, t, dt, forces):
+    def advance(self, step, t, dt, forces, next_time=None):
         time.sleep(DEM_S)
-        return super().advance(step, t, dt, forces)
+        return super().advance(step, t, dt, forces, next_time=next_time)
 
 
 def fake_run(tmp_path, *options):

@@ -64,6 +64,12 @@ MAX_CELLS = 2**31 - 1  # OpenFOAM's label: Debian's build has WM_LABEL_SIZE=32
 MAX_STEPS = 10**9  # fluid time steps in one run
 MAX_DEM_STEPS = 10**10  # DEM steps in one run
 MAX_COURANT = 100.0  # with a given run.time_step: the particle would cross 100 cells a step
+# With run.adaptive_time_step and no run.time_step, the first step is this
+# fraction of run.cfl h / velocity scale: the velocity scale underestimates the
+# largest cell Courant number (1.26 x beside a fixed sphere at Re 20, where the
+# flow speeds up around it), and the controller grows the step to its target by
+# at most 1.2 a step (4 steps from 0.5).
+ADAPTIVE_FIRST_STEP = 0.5
 MAX_VISCOUS_NUMBER = 1e6  # nu dt / h^2: "auto" gives 12 pressure correctors there
 
 
@@ -419,6 +425,8 @@ def derive(scene: Scene) -> Derived:
         first_guess = run.time_step
     else:
         first_guess = run.cfl * h / velocity_scale  # velocity_scale > 0: checked by Scene
+        if run.adaptive_time_step:
+            first_guess *= ADAPTIVE_FIRST_STEP
     steps_wanted = run.end_time / first_guess  # bounded: end_time <= 1e6 s, the step >= 1e-16 s
     if steps_wanted > MAX_STEPS:
         raise SceneError(

@@ -35,6 +35,11 @@ dem:
   backend: prescribed
 run:
   end_time: 2.5            # 25 D / U: the wake has settled and the drag is steady
+  # The steady drag does not depend on the step (Cd the same to 0.02 points at
+  # Courant numbers 0.1-0.9, docs/accuracy.md): the coupler keeps the largest
+  # cell Courant number at 0.9, under the stop at run.max_courant = 1.
+  adaptive_time_step: true
+  cfl: 0.9
 reference:
   name: Clift-Grace-Weber standard drag curve at Re 100
   quantity: drag_coefficient

@@ -33,6 +33,11 @@ dem:
   backend: prescribed
 run:
   end_time: 1.5            # 15 D / U: the drag is steady to well under 1 % by then at Re 20
+  # The steady drag does not depend on the step (Cd the same to 0.02 points at
+  # Courant numbers 0.1-0.9, docs/accuracy.md): the coupler keeps the largest
+  # cell Courant number at 0.9, under the stop at run.max_courant = 1.
+  adaptive_time_step: true
+  cfl: 0.9
 reference:
   name: Clift-Grace-Weber standard drag curve at Re 20
   quantity: drag_coefficient
