@@ -44,7 +44,9 @@ SETTINGS = {
     "pcg": ({"solver.pressure.solver": ["PCG"], "solver.pressure.preconditioner": ["DIC", "GAMG"]}, ("e4",)),
     "outer": ({"solver.n_outer_correctors": [1, 2]}, SCENES),
     "piso": ({"solver.n_correctors": [1, 2]}, ("e4",)),
-    "adaptive": ({"run.adaptive_time_step": [False, True]}, ("e4", "e1", "re20")),
+    "adaptive": ({"run.adaptive_time_step": [False, True]}, ("e4", "e1")),
+    # the fixed spheres step adaptively by default: the target Courant number
+    "courant": ({"run.cfl": [0.5, 0.7, 0.9]}, ("re20",)),
 }
 
 FAMILIES = {

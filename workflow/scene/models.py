@@ -464,6 +464,17 @@ class RunSpec(_Model):
     )
 
 
+def _absolute_tolerance(field: str) -> Any:
+    return Field(
+        1e-8, ge=1e-15, lt=1e-2,
+        description=f"a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every {field} solve)",
+    )
+
+
+def _relative_tolerance(default: float, what: str) -> Any:
+    return Field(default, ge=0, lt=1, description=f"a number in [0, 1) (relTol of {what})")
+
+
 class PressureSolverSpec(_Model):
     """The pressure equation's linear solver (fvSolution ``p`` and ``pFinal``)."""
 
@@ -475,17 +486,10 @@ class PressureSolverSpec(_Model):
     n_cells_coarsest: Count = Field(
         10, ge=2, le=10**6, description="an integer from 2 to 1e6 (GAMG nCellsInCoarsestLevel)"
     )
-    tolerance: Number = Field(
-        1e-8, ge=1e-15, lt=1e-2,
-        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every pressure solve)",
-    )
-    relative_tolerance: Number = Field(
-        0.1, ge=0, lt=1,
-        description="a number in [0, 1) (relTol of the pressure solves before the final corrector)",
-    )
-    final_relative_tolerance: Number = Field(
-        0.01, ge=0, lt=1,
-        description="a number in [0, 1) (relTol of the final pressure corrector of a step; 0: to the tolerance)",
+    tolerance: Number = _absolute_tolerance("pressure")
+    relative_tolerance: Number = _relative_tolerance(0.1, "the pressure solves before the final corrector")
+    final_relative_tolerance: Number = _relative_tolerance(
+        0.01, "the final pressure corrector of a step; 0: to the tolerance"
     )
 
 
@@ -496,18 +500,9 @@ class VelocitySolverSpec(_Model):
     smoother: Literal["symGaussSeidel", "GaussSeidel", "DILUGaussSeidel"] = Field(
         "symGaussSeidel", description="symGaussSeidel, GaussSeidel or DILUGaussSeidel (smoothSolver's smoother)"
     )
-    tolerance: Number = Field(
-        1e-8, ge=1e-15, lt=1e-2,
-        description="a number between 0 and 0.01, at least 1e-15 (absolute tolerance of every velocity solve)",
-    )
-    relative_tolerance: Number = Field(
-        0.1, ge=0, lt=1,
-        description="a number in [0, 1) (relTol of the velocity solves of outer correctors before the final one)",
-    )
-    final_relative_tolerance: Number = Field(
-        0.0, ge=0, lt=1,
-        description="a number in [0, 1) (relTol of the velocity solve of the final outer corrector)",
-    )
+    tolerance: Number = _absolute_tolerance("velocity")
+    relative_tolerance: Number = _relative_tolerance(0.1, "the velocity solves of outer correctors before the final one")
+    final_relative_tolerance: Number = _relative_tolerance(0.0, "the velocity solve of the final outer corrector")
     max_iterations: Count = Field(
         50, ge=1, le=10**4,
         description="an integer from 1 to 10000 (sweeps or iterations per velocity solve: the cap)",
