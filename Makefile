@@ -42,6 +42,8 @@ benchmarks:
 	$(VENV)/bin/python benchmarks/drag_convergence.py
 	$(VENV)/bin/python benchmarks/tencate_settling.py
 	$(VENV)/bin/python benchmarks/accuracy.py
+	$(VENV)/bin/python benchmarks/solver_settings.py
+	$(VENV)/bin/python benchmarks/speed.py
 
 clean:
 	rm -rf build runs .pytest_cache

@@ -225,6 +225,9 @@ def _report(rows: list[dict]) -> str:
             f"{'met' if ratio <= target else 'NOT met'} | {old['us_per_cell_step']} | "
             f"{new['us_per_cell_step']} | {'; '.join(errors)}{status} |"
         )
+    if ("tencate-e1-12", "new") in by:
+        lines += ["", "tencate-e1-12 runs the first 0.5 s of 1.3 (see CASES): its errors are those of a sphere "
+                      "still accelerating, comparable only between old and new."]
     yardstick = by.get(("channel395", "stock"))
     if yardstick:
         lines += ["", f"Yardstick: the stock `channel395` LES tutorial, {yardstick['cells']} cells, "
