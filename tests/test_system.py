@@ -280,8 +280,11 @@ def test_library_refuses_a_states_time_that_does_not_follow(tmp_path, monkeypatc
             return Step(step.n + 1, step.time, 0.0, False)
 
     monkeypatch.setattr(coupler, "AdaptiveSteps", Stuck)
-    summary, *_ = run(tmp_path, "moving-sphere", "mesh.cells_per_diameter=6", "run.adaptive_time_step=true",
-                      "coupling.timeout=20")
+    summary, _, _, derived = run(tmp_path, "moving-sphere", "mesh.cells_per_diameter=6",
+                                 "run.adaptive_time_step=true", "coupling.timeout=20")
     assert summary["status"] == "failed"
-    assert "entrainIBM: time: STATES(2) is for t = 0.01666" in summary["reason"], summary["reason"]
-    assert "which does not follow the fluid's t = 0.01666" in summary["reason"]
+    found = re.search(r"entrainIBM: time: STATES\(2\) is for t = (\S+) s, which does not follow the "
+                      r"fluid's t = (\S+) s", summary["reason"])
+    assert found, summary["reason"]
+    # both the end of step 1, the first step
+    assert float(found[1]) == float(found[2]) == pytest.approx(derived.time_step, rel=1e-12)
