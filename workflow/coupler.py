@@ -149,7 +149,7 @@ def run_scene(
             phase = "loop"
             clock.span(None)  # the loop's parts are timed one by one
             current = clock_steps.first()
-            dt_min = dt_max = dt_sum = None
+            dt_min, dt_max = float("inf"), 0.0
             while True:
                 step, t, dt = current.n, current.time, current.dt
                 # ---- exchange --------------------------------------------------------
@@ -177,10 +177,8 @@ def run_scene(
                 with clock.phase("coupler"):
                     summary.update(steps=step, sim_time=t)
                     if adaptive:
-                        dt_min = dt if dt_min is None else min(dt_min, dt)
-                        dt_max = dt if dt_max is None else max(dt_max, dt)
-                        dt_sum = dt if dt_sum is None else dt_sum + dt
-                        summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": dt_sum / step}
+                        dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
+                        summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": t / step}
                     states = next_states
                     bar.update(step, t)
                 if following is None:

@@ -33,9 +33,10 @@ dem:
   backend: prescribed
 run:
   end_time: 1.5            # 15 D / U: the drag is steady to well under 1 % by then at Re 20
-  # The steady drag does not depend on the step (Cd the same to 0.02 points at
-  # Courant numbers 0.1-0.9, docs/accuracy.md): the coupler keeps the largest
-  # cell Courant number at 0.9, under the stop at run.max_courant = 1.
+  # The steady drag hardly depends on the step (Re 20 at 12 cells per
+  # diameter: Cd +0.928 / +0.917 / +0.900 % at largest cell Courant numbers
+  # 0.5 / 0.7 / 0.9, solver-courant-re20 in docs/accuracy.md): the coupler keeps
+  # it at 0.9, under the stop at run.max_courant = 1.
   adaptive_time_step: true
   cfl: 0.9
 reference:

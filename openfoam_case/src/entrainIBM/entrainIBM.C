@@ -499,7 +499,7 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // and the forcing kept from that step will change it again by about as
     // much as it changed in that step: extrapolate at the markers' current
     // positions, u(n) ~ u(n-1) + r (u(n-1) - u(n-2)), r = dt(n)/dt(n-1)
-    // (2 u(n-1) - u(n-2) at a fixed step, computed so). Without this the
+    // (at a fixed step r = 1 and this is 2 u(n-1) - u(n-2) to the bit). Without this the
     // kept forcing and its correction e/dt form an undamped double
     // integrator (the slip oscillates over several steps after a change of
     // the rigid velocity).
@@ -510,19 +510,9 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
             List<vector> uOlder(nm);
             interpolateAll(previousU_.data(), uOlder);
             const scalar r = dt/mesh_.time().deltaT0Value();
-            if (r == 1)
+            forAll(uBase, m)
             {
-                forAll(uBase, m)
-                {
-                    uBase[m] = 2*uBase[m] - uOlder[m];
-                }
-            }
-            else
-            {
-                forAll(uBase, m)
-                {
-                    uBase[m] = uBase[m] + r*(uBase[m] - uOlder[m]);
-                }
+                uBase[m] = (1 + r)*uBase[m] - r*uOlder[m];
             }
         }
         std::copy(u, u + mesh_.nCells(), previousU_.begin());
