@@ -30,6 +30,7 @@ import json
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +41,14 @@ from workflow.errors import CouplingError
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.transport import SocketTransport
 
-__all__ = ["YadeParticipant", "render_input", "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT"]
+__all__ = [
+    "YadeParticipant", "YadeSpheres", "spheres_from_particles", "render_input",
+    "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT",
+]
 
 INPUT_NAME = "yade_input.json"
 SOCKET_NAME = "yade.sock"
-INPUT_FORMAT = ("entrain-yade-input", 1)
+INPUT_FORMAT = ("entrain-yade-input", 2)
 """``format`` and ``version`` of the input; the client refuses any other."""
 
 _CELL_PAD_DIAMETERS = 2.0
@@ -59,8 +63,94 @@ _PYTHON_VARIABLES = ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
 """Left out of the client's environment: it runs Debian's Python, not the project's venv."""
 
 
-def render_input(scene: object, derived: object) -> dict:
+@dataclass(frozen=True, eq=False)
+class YadeSpheres:
+    """The spheres YADE moves or holds, as arrays in one order (scene frame, SI units).
+
+    ``id`` int64 (n,); ``position`` m, ``velocity`` m/s and ``angular_velocity``
+    rad/s at t = 0, each (n, 3); ``radius`` m and ``density`` kg/m3 (n,);
+    ``fixed`` bool (n,): held by YADE (blocked degrees of freedom) and flagged
+    ``FIXED`` in the states; ``material`` int (n,): an index into
+    ``materials``, each with the attributes of ``MaterialSpec`` (model,
+    contact_time, restitution, friction, young_modulus, poisson_ratio).
+    """
+
+    id: np.ndarray
+    position: np.ndarray
+    radius: np.ndarray
+    density: np.ndarray
+    fixed: np.ndarray
+    material: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    materials: tuple
+
+    def __post_init__(self) -> None:
+        count = len(np.atleast_1d(self.id))
+        for name, dtype, shape in (
+            ("id", np.int64, (count,)), ("position", float, (count, 3)), ("radius", float, (count,)),
+            ("density", float, (count,)), ("fixed", bool, (count,)), ("material", np.int64, (count,)),
+            ("velocity", float, (count, 3)), ("angular_velocity", float, (count, 3)),
+        ):
+            array = np.array(getattr(self, name), dtype=dtype).reshape(-1, *shape[1:])
+            if array.shape != shape:
+                raise ValueError(f"spheres.{name}: expected shape {shape}, got {array.shape}")
+            object.__setattr__(self, name, array)
+        object.__setattr__(self, "materials", tuple(self.materials))
+        if count and not 0 <= self.material.min() <= self.material.max() < len(self.materials):
+            raise ValueError(
+                f"spheres.material: got indices {self.material.min()} to {self.material.max()}; "
+                f"accepted: 0 to {len(self.materials) - 1} (the materials table)"
+            )
+        if len(np.unique(self.id)) != count:
+            raise ValueError("spheres.id: got repeated ids; accepted: one id per sphere")
+
+    def __len__(self) -> int:
+        return self.id.shape[0]
+
+
+def spheres_from_particles(particles: Sequence[object]) -> YadeSpheres:
+    """The arrays of ``scene.particle_list()``; equal materials share one table entry."""
+    materials: list = []
+    index = []
+    for particle in particles:
+        match = next((k for k, m in enumerate(materials) if m == particle.material), None)
+        if match is None:
+            materials.append(particle.material)
+            match = len(materials) - 1
+        index.append(match)
+    count = len(particles)
+    return YadeSpheres(
+        id=[p.id for p in particles],
+        position=[np.asarray(p.position, dtype=float) for p in particles],
+        radius=[p.radius for p in particles],
+        density=[p.density for p in particles],
+        fixed=[bool(p.fixed) for p in particles],
+        material=index,
+        velocity=[np.asarray(p.initial_velocity, dtype=float) for p in particles],
+        angular_velocity=np.zeros((count, 3)),
+        materials=materials,
+    )
+
+
+def _material_entry(material: object) -> dict:
+    return {
+        "model": material.model,
+        "contact_time": float(material.contact_time),
+        "restitution": float(material.restitution),
+        "friction": float(material.friction),
+        "young_modulus": None if material.young_modulus is None else float(material.young_modulus),
+        "poisson_ratio": None if material.poisson_ratio is None else float(material.poisson_ratio),
+    }
+
+
+def render_input(scene: object, derived: object, spheres: YadeSpheres | None = None) -> dict:
     """The client's input (``yade_input.json``) for ``scene``; SI units, scene coordinates.
+
+    ``spheres`` defaults to the arrays of ``scene.particle_list()``; the input
+    carries them as arrays (``spheres.id``, ``spheres.position``, ...) and the
+    materials as a table that ``spheres.material`` indexes; the walls are of
+    the first material.
 
     Walls stand on every non-periodic face of the domain. With a periodic axis
     the spheres live in a YADE periodic cell whose corner ``frame_origin`` is
@@ -70,18 +160,22 @@ def render_input(scene: object, derived: object) -> dict:
     bounding box, which along a periodic axis stops a quarter of the smallest
     radius (at most 1 % of the length) short of the cell faces.
     """
-    particles = list(scene.particle_list())
-    if not particles:
+    if spheres is None:
+        spheres = spheres_from_particles(list(scene.particle_list()))
+    if not len(spheres):
         raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
+    models = sorted({m.model for m in spheres.materials})
+    if len(models) > 1:
+        raise ValueError(f"particle.material.model: got {', '.join(models)}; accepted: one model per scene")
     domain = scene.domain
     lo, hi = np.array(domain.min, dtype=float), np.array(domain.max, dtype=float)
     periodic = np.array(domain.periodic, dtype=bool)
-    radii = np.array([p.radius for p in particles])
+    radii = spheres.radius
 
     if periodic.any():
         pad = np.where(periodic, 0.0, _CELL_PAD_DIAMETERS * 2.0 * radii.max())
         origin = lo - pad
-        cell = {"size": (hi - lo + 2.0 * pad).tolist()}
+        cell = {"size": (hi - lo + 2.0 * pad).tolist(), "periodic": periodic.tolist()}
         inset = np.where(periodic, np.minimum(_WALL_BOX_INSET_RADII * radii.min(), 0.01 * (hi - lo)), 0.0)
     else:
         origin, cell, inset = np.zeros(3), None, np.zeros(3)
@@ -104,7 +198,6 @@ def render_input(scene: object, derived: object) -> dict:
                 }
             )
 
-    material = scene.particle.material
     return {
         "format": INPUT_FORMAT[0],
         "version": INPUT_FORMAT[1],
@@ -122,41 +215,41 @@ def render_input(scene: object, derived: object) -> dict:
             if getattr(derived, "max_time_step", None) else None
         ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
-        "material": {
-            "model": material.model,
-            "contact_time": float(material.contact_time),
-            "restitution": float(material.restitution),
-            "friction": float(material.friction),
-            "young_modulus": None if material.young_modulus is None else float(material.young_modulus),
-            "poisson_ratio": None if material.poisson_ratio is None else float(material.poisson_ratio),
-        },
+        "materials": [_material_entry(m) for m in spheres.materials],
+        "wall_material": 0,
         "frame_origin": origin.tolist(),
         "periodic_cell": cell,
         "walls": walls,
-        "spheres": [
-            {
-                "id": int(p.id),
-                "radius": float(p.radius),
-                "density": float(p.density),
-                "position": np.asarray(p.position, dtype=float).tolist(),
-                "velocity": np.asarray(p.initial_velocity, dtype=float).tolist(),
-            }
-            for p in particles
-        ],
+        "spheres": {
+            "count": len(spheres),
+            "id": spheres.id.tolist(),
+            "position": spheres.position.tolist(),
+            "radius": spheres.radius.tolist(),
+            "density": spheres.density.tolist(),
+            "fixed": spheres.fixed.tolist(),
+            "material": spheres.material.tolist(),
+            "velocity": spheres.velocity.tolist(),
+            "angular_velocity": spheres.angular_velocity.tolist(),
+        },
     }
 
 
 class YadeParticipant(ParticleParticipant):
-    """``YadeParticipant(scene, derived, command=None)``: the spheres of ``scene`` in YADE.
+    """``YadeParticipant(scene, derived, command=None, spheres=None)``: the spheres of ``scene`` in YADE.
 
     ``derived`` must carry the DEM step (``dem.backend: yade``). ``command``
-    replaces the client's argv before ``--input``/``--socket`` (tests only).
+    replaces the client's argv before ``--input``/``--socket`` (tests only);
+    ``spheres`` (``YadeSpheres``) replaces the scene's particles (tests and
+    benchmarks of many spheres, until the scene lists them).
     ``timeout`` (``coupling.timeout``) bounds every receive.
     """
 
     name = "yade"
 
-    def __init__(self, scene: object, derived: object, command: Sequence[str] | None = None) -> None:
+    def __init__(
+        self, scene: object, derived: object, command: Sequence[str] | None = None,
+        spheres: YadeSpheres | None = None,
+    ) -> None:
         super().__init__()
         if getattr(derived, "dem_time_step", None) is None:
             raise ValueError(
@@ -167,7 +260,8 @@ class YadeParticipant(ParticleParticipant):
         self.derived = derived
         self.command = list(command) if command is not None else None
         self.timeout = float(scene.coupling.timeout)
-        self.ids = np.array([p.id for p in scene.particle_list()], dtype=np.int64)
+        self.spheres = spheres if spheres is not None else spheres_from_particles(scene.particle_list())
+        self.ids = self.spheres.id
         self.run_dir: Path | None = None
         self.program: processes.Program | None = None
         self._transport: SocketTransport | None = None
@@ -205,7 +299,7 @@ class YadeParticipant(ParticleParticipant):
         """Write ``run_dir/yade_input.json``."""
         self.run_dir = Path(run_dir).resolve()
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(render_input(self.scene, self.derived), indent=2)
+        text = json.dumps(render_input(self.scene, self.derived, self.spheres), indent=1)
         self.input_path.write_text(text + "\n", encoding="utf-8")
 
     def start(self) -> None:

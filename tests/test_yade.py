@@ -57,18 +57,19 @@ def client_wire():
 def test_closed_box_renders_six_walls_in_the_scene_frame():
     scene, derived = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
     spec = render_input(scene, derived)
-    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 1)
+    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 2)
     assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
     assert spec["gravity"] == [0.0, 0.0, -9.81] and spec["fluid_density"] == 1000.0
     assert spec["fluid_time_step"] == derived.time_step == 5e-4
     assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
-    assert spec["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
-                                "young_modulus": None, "poisson_ratio": None}
-    assert spec["spheres"] == [
-        {"id": 0, "radius": 0.005, "density": 2000.0, "position": [0.0, 0.0, 0.0],
-         "velocity": [0.01, 0.0, -0.02]}
-    ]
+    assert spec["materials"] == [{"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
+                                  "young_modulus": None, "poisson_ratio": None}]
+    assert spec["wall_material"] == 0
+    assert spec["spheres"] == {
+        "count": 1, "id": [0], "position": [[0.0, 0.0, 0.0]], "radius": [0.005], "density": [2000.0],
+        "fixed": [False], "material": [0], "velocity": [[0.01, 0.0, -0.02]], "angular_velocity": [[0.0, 0.0, 0.0]],
+    }
     walls = {w["face"]: w for w in spec["walls"]}
     assert sorted(walls) == ["x-max", "x-min", "y-max", "y-min", "z-max", "z-min"]
     floor = walls["z-min"]
@@ -83,6 +84,7 @@ def test_periodic_axes_render_a_cell_and_no_walls_across_them():
     # two largest diameters (20 mm) of room beyond the z walls; the cell's corner at YADE's origin
     np.testing.assert_allclose(spec["periodic_cell"]["size"], [0.06, 0.06, 0.1])
     np.testing.assert_allclose(spec["frame_origin"], [-0.03, -0.03, -0.05])
+    assert spec["periodic_cell"]["periodic"] == [True, True, False]
     assert sorted(w["face"] for w in spec["walls"]) == ["z-max", "z-min"]
     floor = next(w for w in spec["walls"] if w["face"] == "z-min")
     # the box stops short of the periodic faces by min(R/4, 1 % of 60 mm) = 0.6 mm:
@@ -198,21 +200,25 @@ def sphere_at(scene, position):
 
 
 class Alone:
-    """A YADE participant driven with zero hydrodynamic force, as the coupler would."""
+    """A YADE participant driven as the coupler would, by default with zero hydrodynamic force.
 
-    def __init__(self, run_dir, scene, derived):
+    ``spheres`` (``YadeSpheres``) replaces the scene's one particle.
+    """
+
+    def __init__(self, run_dir, scene, derived, spheres=None):
         self.scene, self.derived = scene, derived
-        self.participant = YadeParticipant(scene, derived)
+        self.participant = YadeParticipant(scene, derived, spheres=spheres)
         self.dt = float(derived.time_step)
         self.participant.prepare(run_dir)
         self.participant.start()
         self.states = [self.participant.initial_states()]
 
-    def advance(self, steps):
+    def advance(self, steps, forces=None):
+        """``steps`` fluid steps; ``forces(states)`` gives each step's ``HydroForces``."""
         for _ in range(steps):
             step = len(self.states)
-            zero = HydroForces.zeros(self.states[-1].id)
-            self.states.append(self.participant.advance(step, step * self.dt, self.dt, zero))
+            load = forces(self.states[-1]) if forces is not None else HydroForces.zeros(self.states[-1].id)
+            self.states.append(self.participant.advance(step, step * self.dt, self.dt, load))
         return self.states[-1]
 
     @property
@@ -224,8 +230,8 @@ class Alone:
 def alone(tmp_path):
     started = []
 
-    def start(scene, derived=None, label="run"):
-        driven = Alone(tmp_path / label, scene, derived or derive(scene))
+    def start(scene, derived=None, label="run", spheres=None):
+        driven = Alone(tmp_path / label, scene, derived or derive(scene), spheres)
         started.append(driven)
         return driven
 
@@ -287,24 +293,31 @@ def test_sphere_resting_on_the_floor_stays_at_rest(alone):
     np.testing.assert_array_equal(final.position[0, :2], 0.0)
 
 
+def realised_restitution(e, tc):
+    """The restitution YADE's linear contact of contact time ``tc`` and restitution ``e`` realises.
+
+    Linear spring-dashpot of effective mass m* (REFERENCE.md section 8), with
+    YADE's cut of the attractive force at the end of the contact: the spheres
+    part when k delta + c delta' = 0, slightly before delta = 0, so the
+    realised restitution is that of the damped oscillator at that instant.
+    """
+    log_e = -math.log(e)
+    zeta = log_e / math.sqrt(math.pi**2 + log_e**2)
+    omega0 = math.sqrt(math.pi**2 + log_e**2) / tc
+    omega = omega0 * math.sqrt(1 - zeta**2)
+    cut = (math.pi / 2 + math.atan((1 / (2 * zeta) - zeta) * omega0 / omega)) / omega
+    return -math.exp(-zeta * omega0 * cut) * (math.cos(omega * cut) - zeta * omega0 / omega * math.sin(omega * cut))
+
+
 @pytest.mark.system
 def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
                                        "particle.initial_velocity=[0, 0, -0.1]")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived)
     final = driven.advance(derived.steps)
-    # Reference: linear spring-dashpot of contact time t_c and restitution e
-    # against a wall of infinite mass (m* = m), REFERENCE.md section 8, with
-    # YADE's cut of the attractive force at the end of the contact: the sphere
-    # leaves when k delta + c delta' = 0, slightly before delta = 0, so the
-    # realised restitution is that of the damped oscillator at that instant.
-    e, tc = 0.9, 1e-3
-    log_e = -math.log(e)
-    zeta = log_e / math.sqrt(math.pi**2 + log_e**2)
-    omega0 = math.sqrt(math.pi**2 + log_e**2) / tc
-    omega = omega0 * math.sqrt(1 - zeta**2)
-    cut = (math.pi / 2 + math.atan((1 / (2 * zeta) - zeta) * omega0 / omega)) / omega
-    e_cut = -math.exp(-zeta * omega0 * cut) * (math.cos(omega * cut) - zeta * omega0 / omega * math.sin(omega * cut))
+    # Reference: linear spring-dashpot against a wall of infinite mass (m* = m),
+    # with YADE's cut of the attractive force (realised_restitution).
+    e_cut = realised_restitution(0.9, 1e-3)
     assert e_cut == pytest.approx(0.90203, abs=1e-5)
     # Tolerance 0.5 %, the error of 20 DEM steps per contact (measured: 0.8999
     # here, 0.9019 with 1000 steps per contact). A wall of YADE's default zero
@@ -319,8 +332,9 @@ HERTZ = ("particle.material.model=hertz", "particle.material.young_modulus=1e8",
 def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
     scene, derived = scene_and_derived(*HERTZ)
     spec = render_input(scene, derived)
-    assert spec["material"]["model"] == "hertz"
-    assert spec["material"]["young_modulus"] == 1e8 and spec["material"]["poisson_ratio"] == 0.3
+    (material,) = spec["materials"]
+    assert material["model"] == "hertz"
+    assert material["young_modulus"] == 1e8 and material["poisson_ratio"] == 0.3
     # By hand (REFERENCE.md section 8), R = 5 mm, rho = 2000, E = 1e8, nu = 0.3:
     # G = 3.846e7 Pa; Rayleigh time pi R sqrt(rho/G) / (0.1631 nu + 0.8766) = 1.2239e-4 s,
     # 0.2 of it 2.4477e-5 s. Hertz contact time of two such spheres at the impact-speed
@@ -373,9 +387,16 @@ def test_sphere_crosses_a_periodic_boundary_freely(alone):
                                        "run.end_time=0.2", "particle.initial_velocity=[0.2, 0, 0]")
     driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), derived)
     final = driven.advance(derived.steps)
-    # No wall on a periodic face: x = x0 + v t, past x max = 0.03 (positions are not wrapped)
-    assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2, rel=1e-12)
+    # No wall on a periodic face: x = x0 + v t = 0.06 m, past x max = 0.03, reported
+    # wrapped into the cell [-0.03, 0.03) where the IBM builds its stencils: 0.0
+    # (tolerance round-off of the wrap, 1e-12 m); the velocity is kept exactly.
+    x = np.array([s.position[0, 0] for s in driven.states])
+    assert ((x >= -0.03) & (x < 0.03)).all()
+    assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2 - 0.06, abs=1e-12)
     np.testing.assert_array_equal(final.velocity, [[0.2, 0.0, 0.0]])
+    # Every step moves it v dt, across the boundary too (the wrap takes one period off)
+    step = np.diff(x)
+    np.testing.assert_allclose(np.where(step < 0, step + 0.06, step), 0.2 * derived.time_step, rtol=1e-9)
 
 
 @pytest.mark.system
@@ -385,11 +406,12 @@ def test_periodic_cell_floor_holds_a_sphere_rolling_across_the_boundary(alone):
                                        "particle.material.friction=0")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), derived)
     final = driven.advance(derived.steps)
-    # Frictionless, resting on the floor: it slides 60 mm, one whole period, and
-    # neither falls through nor bounces at the cell faces.
+    # Frictionless, resting on the floor: it slides 60 mm, one whole period, back to
+    # x = 0 (wrapped, tolerance 1e-9 of the period), and neither falls through nor
+    # bounces at the cell faces.
     z = np.array([s.position[0, 2] for s in driven.states])
     assert np.abs(z + 0.025).max() < 1e-5
-    assert final.position[0, 0] == pytest.approx(0.06, rel=1e-9)
+    assert final.position[0, 0] == pytest.approx(0.0, abs=6e-11)
 
 
 @pytest.mark.system

@@ -30,10 +30,16 @@ Every force on a sphere is applied exactly once per DEM step:
   kinematic pressure has no hydrostatic part, so the fluid's force has none);
 - the hydrodynamic force and torque of ``FORCES(n)``: permanent force and
   torque, held constant from t(n−1) to t(n);
-- contacts: ``ViscElMat`` linear spring–dashpot from the contact time, the
-  restitution (normal and tangential alike) and the friction coefficient; or,
-  with material model ``hertz``, ``FrictMat`` + ``MindlinPhys`` (Hertz–Mindlin)
+- contacts, sphere–sphere and sphere–wall, per material of the input's table:
+  ``ViscElMat`` linear spring–dashpot from the contact time, the restitution
+  (normal and tangential alike) and the friction coefficient; or, with
+  material model ``hertz``, ``FrictMat`` + ``MindlinPhys`` (Hertz–Mindlin)
   from the Young modulus and Poisson ratio, damped to the same restitution.
+
+Fixed spheres are held by YADE (blocked degrees of freedom) and flagged
+``FIXED`` in the states; in a periodic cell the positions sent are wrapped
+into the cell. The scene and its per-step path (states gathered and forces
+held without a Python loop over the bodies) are in ``entrain_dem.py``.
 
 ``NewtonIntegrator.damping`` is 0: no numerical damping. The integrator is
 YADE's leapfrog, so the velocity sent at t(n) is the one of the half step
@@ -59,7 +65,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import threading
@@ -68,13 +73,13 @@ from pathlib import Path
 
 import numpy as np
 
+from entrain_dem import DemScene, log, spheres_from_input  # next to this script
 from entrain_wire import (  # next to this script, which Python puts on sys.path
     ERROR,
     FORCE_RECORD,
     FORCES,
     HELLO,
     KIND_NAMES,
-    STATE_RECORD,
     STOP,
     ClientError,
     Link,
@@ -84,207 +89,12 @@ from entrain_wire import (  # next to this script, which Python puts on sys.path
 )
 
 INPUT_FORMAT = "entrain-yade-input"
-INPUT_VERSION = 1
+INPUT_VERSION = 2
 DEFAULT_YADE_MODULES = "/usr/lib/x86_64-linux-gnu/yade-double/py"
-WALL_MASS_FACTOR = 1e20
-"""A wall weighs this many heaviest spheres: a contact's effective mass is m to round-off."""
-CLOCK_TOLERANCE = 1e-2
-"""|DEM time − t(n)| allowed after the substeps of a fluid step, in DEM steps (a missed step is 1)."""
 
 BAD_INPUT, FAILED = 2, 1
 PARENT_POLL_S = 0.5
 """How often the client checks that the coupler that started it still lives."""
-
-# --------------------------------------------------------------------------- the DEM scene
-
-
-def log(text: str) -> None:
-    print(f"[entrain-yade] {text}", file=sys.stderr, flush=True)
-
-
-def _import_yade(modules: str):
-    """YADE as a module: no launcher, no servers."""
-    sys.path.insert(0, modules)
-    try:
-        import yade  # noqa: F401 - registers the classes used below
-        from yade import O, utils, wrapper
-    except ImportError as error:
-        raise ClientError(f"cannot import yade from {modules}: {error}") from None
-    return O, utils, wrapper
-
-
-class DemScene:
-    """The spheres, walls and engines of one run, in YADE's frame.
-
-    YADE's frame is the scene's shifted by ``frame_origin`` (non-zero only in a
-    periodic cell, whose corner is YADE's origin); positions are converted on
-    the way in and out.
-    """
-
-    def __init__(self, spec: dict, modules: str) -> None:
-        O, utils, w = _import_yade(modules)
-        self.O = O
-        self.step = 0  # the last fluid step completed
-        self.origin = np.array(spec["frame_origin"], dtype=float)
-        self.dt = float(spec["dem_time_step"])
-        self.substeps = int(spec["substeps"])
-        # Adaptive fluid step: each advance takes (t(n) - t(n-1)) / substeps per DEM step,
-        # at most max_dem_time_step (the coupler's largest fluid step / substeps, within
-        # the contact law's limit: workflow/derived.py sized the substeps for it)
-        self.adaptive = bool(spec.get("adaptive_time_step", False))
-        self.max_dt = float(spec.get("max_dem_time_step") or self.dt)
-        fluid_step = float(spec["fluid_time_step"])
-        if abs(self.substeps * self.dt - fluid_step) > 1e-9 * fluid_step:
-            raise ClientError(
-                f"input: {self.substeps} substeps of {self.dt!r} s do not make the fluid step "
-                f"{fluid_step!r} s"
-            )
-        gravity = np.array(spec["gravity"], dtype=float)
-        fluid_density = float(spec["fluid_density"])
-        material = spec["material"]
-
-        O.reset()
-        periodic = spec["periodic_cell"] is not None
-        if periodic:
-            O.periodic = True
-            O.cell.setBox(*spec["periodic_cell"]["size"])
-
-        hertz = material["model"] == "hertz"
-
-        def contact_material(density: float):
-            if hertz:  # Hertz-Mindlin: the grains' elastic moduli; damping from the restitution
-                return w.FrictMat(
-                    young=material["young_modulus"],
-                    poisson=material["poisson_ratio"],
-                    frictionAngle=math.atan(material["friction"]),
-                    density=density,
-                )
-            return w.ViscElMat(
-                tc=material["contact_time"],
-                en=material["restitution"],
-                et=material["restitution"],
-                frictionAngle=math.atan(material["friction"]),
-                density=density,
-            )
-
-        if hertz:
-            restitution = w.MatchMaker(algo="val", val=material["restitution"])
-            physics = [w.Ip2_FrictMat_FrictMat_MindlinPhys(en=restitution, es=restitution)]
-            law = [w.Law2_ScGeom_MindlinPhys_Mindlin()]
-            contact = (f"Hertz-Mindlin, E {material['young_modulus']:.6g} Pa, nu "
-                       f"{material['poisson_ratio']:.6g}")
-        else:
-            physics = [w.Ip2_ViscElMat_ViscElMat_ViscElPhys()]
-            law = [w.Law2_ScGeom_ViscElPhys_Basic()]
-            contact = f"linear, contact time {material['contact_time']:.6g} s"
-
-        self.ids = np.array([s["id"] for s in spec["spheres"]], dtype=np.int64)
-        self.radius = np.array([s["radius"] for s in spec["spheres"]], dtype=float)
-        self.bodies = []
-        buoyancy = []
-        for sphere in spec["spheres"]:
-            body = utils.sphere(
-                tuple(np.array(sphere["position"], dtype=float) - self.origin),
-                sphere["radius"],
-                material=contact_material(sphere["density"]),
-            )
-            body.state.vel = tuple(float(v) for v in sphere["velocity"])
-            self.bodies.append(O.bodies.append(body))
-            volume = 4.0 / 3.0 * math.pi * sphere["radius"] ** 3
-            buoyancy.append(-fluid_density * volume * gravity)
-        self.buoyancy = np.array(buoyancy).reshape(-1, 3)
-
-        heaviest = max((O.bodies[b].state.mass for b in self.bodies), default=1.0)
-        for wall in spec["walls"]:
-            body = utils.wall(
-                wall["position"] - self.origin[wall["axis"]],
-                axis=wall["axis"],
-                sense=wall["sense"],
-                material=contact_material(1000.0),  # a fixed body: its density plays no part
-            )
-            body.state.mass = WALL_MASS_FACTOR * heaviest
-            body.bound = w.Aabb(
-                min=tuple(np.array(wall["bound_min"], dtype=float) - self.origin),
-                max=tuple(np.array(wall["bound_max"], dtype=float) - self.origin),
-            )
-            O.bodies.append(body)
-
-        O.engines = [
-            w.ForceResetter(),
-            # Only the spheres get their boxes from a functor; the walls' are set above.
-            w.InsertionSortCollider([w.Bo1_Sphere_Aabb()], allowBiggerThanPeriod=periodic),
-            w.InteractionLoop(
-                [w.Ig2_Sphere_Sphere_ScGeom(), w.Ig2_Wall_Sphere_ScGeom()],
-                physics,
-                law,
-            ),
-            w.NewtonIntegrator(damping=0.0, gravity=tuple(gravity)),
-        ]
-        O.dt = self.dt
-        log(
-            f"{len(self.bodies)} spheres, {len(spec['walls'])} walls"
-            f"{', periodic cell ' + str(spec['periodic_cell']['size']) if periodic else ''}; "
-            f"DEM step {self.dt:.6g} s x {self.substeps} per fluid step; contact {contact}, "
-            f"restitution {material['restitution']:.6g}, "
-            f"friction {material['friction']:.6g}; gravity {gravity.tolist()}"
-        )
-
-    @property
-    def time(self) -> float:
-        return float(self.O.time)
-
-    def hold(self, force: np.ndarray, torque: np.ndarray) -> None:
-        """Hold the hydrodynamic ``force`` and ``torque`` (plus buoyancy) until the next call."""
-        forces = self.O.forces
-        for k, body in enumerate(self.bodies):
-            forces.setPermF(body, tuple(float(v) for v in force[k] + self.buoyancy[k]))
-            forces.setPermT(body, tuple(float(v) for v in torque[k]))
-
-    def advance(self, step: int, target: float) -> None:
-        """``substeps`` DEM steps; the DEM clock must land on ``target`` = t(step).
-
-        At an adaptive fluid step the DEM step is (target − now) / substeps, so the
-        DEM follows the fluid's step; at a fixed one it stays the input's.
-        """
-        start = self.time
-        if self.adaptive:
-            dt = (target - start) / self.substeps
-            if not dt > 0 or not math.isfinite(dt):
-                raise ClientError(
-                    f"FORCES({step}) time {target!r} s does not follow the DEM time {start!r} s"
-                )
-            if dt > self.max_dt * (1 + 1e-9):
-                raise ClientError(
-                    f"FORCES({step}): a fluid step of {target - start!r} s makes a DEM step of "
-                    f"{dt!r} s, above the largest allowed, {self.max_dt!r} s"
-                )
-            self.dt = self.O.dt = dt
-        for _ in range(self.substeps):
-            self.O.step()
-        if abs(self.time - target) > CLOCK_TOLERANCE * self.dt:
-            raise ClientError(
-                f"after {self.substeps} DEM steps of {self.dt:.6g} s from t = {start!r} s the DEM "
-                f"time is {self.time!r} s, not t({step}) = {target!r} s: the fluid time step is not "
-                f"substeps x the DEM step"
-            )
-
-    def states(self) -> np.ndarray:
-        records = np.zeros(len(self.bodies), STATE_RECORD)
-        records["id"] = self.ids
-        records["radius"] = self.radius
-        for k, body in enumerate(self.bodies):
-            state = self.O.bodies[body].state
-            records["position"][k] = np.array(state.pos) + self.origin
-            records["velocity"][k] = state.vel
-            records["angular_velocity"][k] = state.angVel
-        finite = np.isfinite(records["position"]).all(axis=1) & np.isfinite(records["velocity"]).all(axis=1)
-        if not finite.all():
-            raise ClientError(
-                f"sphere {int(self.ids[~finite][0])} has a non-finite position or velocity "
-                f"at t = {self.time!r} s"
-            )
-        return records
-
 
 # --------------------------------------------------------------------------- liveness
 
@@ -330,6 +140,7 @@ def read_input(path: Path) -> dict:
             f"input {path}: format {spec.get('format')!r} version {spec.get('version')!r}; "
             f"this client reads {INPUT_FORMAT!r} version {INPUT_VERSION}"
         )
+    spheres_from_input(spec)  # refused here, before the connection, with exit status 2
     return spec
 
 

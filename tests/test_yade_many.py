@@ -1,0 +1,191 @@
+"""YADE with many spheres: the sphere arrays of the input, contacts between spheres, fixed spheres, ids.
+
+Unit tier: ``YadeSpheres`` and their rendering (adapters/yade.py). System
+tier (``-m system``): the real client in Debian's YADE, driven alone as the
+coupler would (``test_yade.Alone``), in vacuum (gravity 0) or with a
+prescribed hydrodynamic load.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from test_yade import alone, realised_restitution, scene_and_derived  # noqa: F401 - alone is a fixture
+
+from adapters.base import FLAG_FIXED, HydroForces
+from adapters.yade import YadeSpheres, render_input, spheres_from_particles
+from workflow.paths import YADE_PYTHON, yade_client
+
+VACUUM = ("gravity=[0, 0, 0]",)
+
+
+def spheres(position, velocity=None, fixed=None, density=2000.0, radius=0.005, ids=None, materials=None,
+            material=None):
+    """``YadeSpheres`` at ``position`` (n, 3), of the settling scene's material by default."""
+    position = np.asarray(position, dtype=float)
+    count = len(position)
+    if materials is None:
+        materials = [scene_and_derived()[0].particle.material]
+    return YadeSpheres(
+        id=np.arange(count) if ids is None else ids,
+        position=position,
+        radius=np.broadcast_to(radius, count),
+        density=np.broadcast_to(density, count),
+        fixed=np.zeros(count, bool) if fixed is None else fixed,
+        material=np.zeros(count, int) if material is None else material,
+        velocity=np.zeros((count, 3)) if velocity is None else velocity,
+        angular_velocity=np.zeros((count, 3)),
+        materials=materials,
+    )
+
+
+# --------------------------------------------------------------------------- rendering (unit)
+
+
+def test_the_scenes_particle_becomes_arrays_of_one():
+    scene, _ = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
+    arrays = spheres_from_particles(scene.particle_list())
+    assert len(arrays) == 1 and arrays.materials == (scene.particle.material,)
+    np.testing.assert_array_equal(arrays.velocity, [[0.01, 0.0, -0.02]])
+    np.testing.assert_array_equal(arrays.fixed, [False])
+
+
+def test_many_spheres_render_as_arrays_with_a_materials_table():
+    scene, derived = scene_and_derived()
+    soft = scene.particle.material.model_copy(update={"restitution": 0.5})
+    many = spheres([[0, 0, 0], [0.012, 0, 0], [0, 0.012, 0]], fixed=[False, True, False], ids=[7, 3, 11],
+                   materials=[scene.particle.material, soft], material=[0, 1, 1])
+    spec = render_input(scene, derived, many)
+    assert [m["restitution"] for m in spec["materials"]] == [0.9, 0.5]
+    arrays = spec["spheres"]
+    assert arrays["count"] == 3 and arrays["id"] == [7, 3, 11]
+    assert arrays["fixed"] == [False, True, False] and arrays["material"] == [0, 1, 1]
+    assert np.shape(arrays["position"]) == (3, 3) and np.shape(arrays["angular_velocity"]) == (3, 3)
+    json.dumps(spec)  # plain JSON types only
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"radius": [0.005, 0.005]}, r"spheres.radius: expected shape \(3,\), got \(2,\)"),
+    ({"material": [0, 0, 1]}, "spheres.material: got indices 0 to 1; accepted: 0 to 0"),
+    ({"id": [1, 1, 2]}, "spheres.id: got repeated ids"),
+])
+def test_bad_sphere_arrays_are_refused_naming_the_array(change, message):
+    fields = dict(id=[0, 1, 2], position=np.zeros((3, 3)), radius=[0.005] * 3, density=[2000.0] * 3,
+                  fixed=[False] * 3, material=[0] * 3, velocity=np.zeros((3, 3)),
+                  angular_velocity=np.zeros((3, 3)), materials=[scene_and_derived()[0].particle.material])
+    with pytest.raises(ValueError, match=message):
+        YadeSpheres(**{**fields, **change})
+
+
+def test_one_contact_model_per_scene():
+    scene, derived = scene_and_derived()
+    hertz = scene.particle.material.model_copy(update={"model": "hertz", "young_modulus": 1e8,
+                                                       "poisson_ratio": 0.3})
+    mixed = spheres([[0, 0, 0], [0.012, 0, 0]], materials=[scene.particle.material, hertz], material=[0, 1])
+    with pytest.raises(ValueError, match="particle.material.model: got hertz, linear; accepted: one model"):
+        render_input(scene, derived, mixed)
+
+
+@pytest.mark.system
+def test_client_refuses_a_bad_sphere_array_with_exit_2(tmp_path):
+    scene, derived = scene_and_derived()
+    spec = render_input(scene, derived)
+    spec["spheres"]["radius"] = [0.005, 0.005]
+    (tmp_path / "in.json").write_text(json.dumps(spec))
+    result = subprocess.run(
+        [YADE_PYTHON, str(yade_client()), "--input", str(tmp_path / "in.json"), "--socket", str(tmp_path / "none")],
+        env={**os.environ, "ENTRAIN_TOKEN": "0" * 32}, capture_output=True, text=True, timeout=30,
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        "Error: input spheres.radius: got shape (2,); accepted: (1,) (count 1)"
+    ]
+
+
+# --------------------------------------------------------------------------- YADE (system)
+
+
+@pytest.mark.system
+def test_two_free_spheres_collide_and_part_with_the_materials_restitution(alone):
+    scene, derived = scene_and_derived(*VACUUM)
+    # Head on along x, 0.4 mm apart, closing at 0.1 m/s: they touch at 4 ms and part ~1 ms later.
+    pair = spheres([[-0.0052, 0, 0], [0.0052, 0, 0]], velocity=[[0.05, 0, 0], [-0.05, 0, 0]])
+    driven = alone(scene, derived, spheres=pair)
+    final = driven.advance(20)  # 10 ms
+    # Reference: equal masses, m* = m/2; the relative motion is the linear
+    # spring-dashpot of contact time 1 ms and restitution 0.9 with YADE's cut
+    # of the attractive force (realised_restitution, 0.90203): each leaves at
+    # 0.05 e. Tolerance 1 %, the error of 20 DEM steps per contact: measured
+    # 0.9095 here; 0.9030 and 0.9018 at 100 and 500 steps per contact.
+    # Momentum is conserved to round-off.
+    e = realised_restitution(0.9, 1e-3)
+    assert final.velocity[0, 0] == pytest.approx(-0.05 * e, rel=1e-2)
+    assert final.velocity[1, 0] == pytest.approx(0.05 * e, rel=1e-2)
+    assert abs(final.velocity[:, 0].sum()) < 1e-15
+    np.testing.assert_array_equal(final.velocity[:, 1:], 0.0)
+    assert (final.flags == 0).all()
+
+
+@pytest.mark.system
+def test_fixed_sphere_stays_put_while_a_free_one_bounces_off_it(alone):
+    scene, derived = scene_and_derived(*VACUUM)
+    pair = spheres([[-0.0052, 0, 0], [0.0052, 0, 0]], velocity=[[0.1, 0, 0], [0, 0, 0]], fixed=[False, True])
+    driven = alone(scene, derived, spheres=pair)
+
+    def load(states):  # a load on the fixed sphere too, which YADE must ignore
+        forces = HydroForces.zeros(states.id)
+        forces.force[1] = [1.0, -2.0, 3.0]
+        forces.torque[1] = [1e-3, 0.0, 0.0]
+        return forces
+
+    final = driven.advance(20, load)
+    # The fixed sphere: flagged FIXED, exactly where it started, at rest (blocked DOFs).
+    for states in driven.states:
+        assert states.flags.tolist() == [0, FLAG_FIXED]
+        np.testing.assert_array_equal(states.position[1], [0.0052, 0.0, 0.0])
+        np.testing.assert_array_equal(states.velocity[1], 0.0)
+        np.testing.assert_array_equal(states.angular_velocity[1], 0.0)
+    # The free one bounces as off a wall: a fixed sphere weighs 1e20 heaviest spheres,
+    # so m* = m and the realised restitution is the material's (0.90203; tolerance
+    # 1 %, 20 DEM steps per contact: measured 0.9095, the two free spheres' value;
+    # 0.9011 and 0.9022 at 100 and 500 steps per contact). A fixed sphere of its
+    # own mass would give m* = m/2 and e = 0.929.
+    assert final.velocity[0, 0] == pytest.approx(-0.1 * realised_restitution(0.9, 1e-3), rel=1e-2)
+
+
+@pytest.mark.system
+def test_a_hundred_spheres_get_their_own_forces_back_by_id(alone):
+    scene, derived = scene_and_derived(*VACUUM)
+    grid = np.stack(np.meshgrid(*[np.arange(n) for n in (5, 5, 4)], indexing="ij"), -1).reshape(-1, 3)
+    position = (grid - grid.max(axis=0) / 2) * 0.011
+    rng = np.random.default_rng(11)
+    ids = 1000 + 7 * rng.permutation(100)  # neither sorted nor contiguous
+    density = 1000.0 + 10.0 * np.arange(100)
+    hundred = spheres(position, ids=ids, density=density)
+    driven = alone(scene, derived, spheres=hundred)
+
+    def load(states):  # a load that names the sphere: F = 1e-4 N x (id, -id/2, 1) / 1000
+        forces = HydroForces.zeros(states.id)
+        forces.force[:] = 1e-7 * np.stack([states.id, -0.5 * states.id, np.full(100, 1000)], -1)
+        forces.torque[:] = 1e-10 * np.stack([np.zeros(100), states.id, np.ones(100)], -1)
+        return forces
+
+    final = driven.advance(1, load)
+    np.testing.assert_array_equal(final.id, ids)
+    np.testing.assert_allclose(final.radius, 0.005)
+    # Reference: from rest under a constant load, v = F dt / m and w = T dt / I
+    # after one fluid step dt (leapfrog is exact for a constant acceleration);
+    # m and I = 2/5 m R^2 of each sphere's own density. Tolerance 1e-12 relative.
+    mass = density * 4 / 3 * math.pi * 0.005**3
+    force, torque = load(final).force, load(final).torque
+    dt = derived.time_step
+    np.testing.assert_allclose(final.velocity, force * dt / mass[:, None], rtol=1e-12)
+    np.testing.assert_allclose(final.angular_velocity, torque * dt / (0.4 * mass * 0.005**2)[:, None], rtol=1e-12)
+    # and they moved from where they were, each by its own a t (t + dt_DEM) / 2
+    expected = position + 0.5 * force / mass[:, None] * dt * (dt + derived.dem_time_step)
+    np.testing.assert_allclose(final.position, expected, rtol=1e-12, atol=1e-15)
