@@ -234,6 +234,7 @@ class DemScene:
         self.ids = spheres["id"]
         self.free = np.flatnonzero(~fixed)
         self._free_bodies = self.free.tolist()  # YADE body ids (= rows) of the free spheres
+        self._rows = slice(None) if len(self.free) == count else self.free  # a slice copies less
         self._read_states = w.Subdomain().getStateValuesFromIds
         self._set_force, self._set_torque = O.forces.setPermF, O.forces.setPermT
         self.buoyancy = (-fluid_density * volume[:, None] * gravity)[self.free]
@@ -261,9 +262,10 @@ class DemScene:
 
         Rows in the spheres' order; the fixed spheres' rows are ignored.
         """
-        bodies = self._free_bodies
-        deque(map(self._set_force, bodies, (force[self.free] + self.buoyancy).tolist()), maxlen=0)
-        deque(map(self._set_torque, bodies, torque[self.free].tolist()), maxlen=0)
+        bodies, rows = self._free_bodies, self._rows
+        # zip over three flat lists makes each (x, y, z) as the call takes it (and reuses the tuple)
+        deque(map(self._set_force, bodies, zip(*(force[rows] + self.buoyancy).T.tolist())), maxlen=0)
+        deque(map(self._set_torque, bodies, zip(*torque[rows].T.tolist())), maxlen=0)
 
     def advance(self, step: int, target: float) -> None:
         """``substeps`` DEM steps; the DEM clock must land on ``target`` = t(step).
@@ -302,9 +304,10 @@ class DemScene:
             position = values[:, 0:3]
             if self.wrapped.any():  # into the cell, [0, size) in YADE's frame
                 position = np.where(self.wrapped, np.mod(position, self.cell_size), position)
-            records["position"][self.free] = position + self.origin
-            records["velocity"][self.free] = values[:, 3:6]
-            records["angular_velocity"][self.free] = values[:, 6:9]
+            rows = self._rows
+            records["position"][rows] = position + self.origin
+            records["velocity"][rows] = values[:, 3:6]
+            records["angular_velocity"][rows] = values[:, 6:9]
             finite = np.isfinite(values[:, 0:6]).all(axis=1)
             if not finite.all():
                 raise ClientError(
