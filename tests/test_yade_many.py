@@ -189,3 +189,20 @@ def test_a_hundred_spheres_get_their_own_forces_back_by_id(alone):
     # and they moved from where they were, each by its own a t (t + dt_DEM) / 2
     expected = position + 0.5 * force / mass[:, None] * dt * (dt + derived.dem_time_step)
     np.testing.assert_allclose(final.position, expected, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.system
+def test_two_spheres_collide_across_a_periodic_boundary(alone):
+    scene, derived = scene_and_derived(*VACUUM, "domain.periodic=[true, false, false]")
+    # x is periodic over [-0.03, 0.03): 0.4 mm apart across the face at x = ±0.03, closing at 0.1 m/s.
+    pair = spheres([[0.0248, 0, 0], [-0.0248, 0, 0]], velocity=[[0.05, 0, 0], [-0.05, 0, 0]])
+    driven = alone(scene, derived, spheres=pair)
+    final = driven.advance(20)
+    # Reference: the head-on collision above, through the periodic cell: the same
+    # restitution, measured the same (0.9095 at 20 DEM steps per contact; 1 %),
+    # and both stay reported inside the cell.
+    e = realised_restitution(0.9, 1e-3)
+    assert final.velocity[0, 0] == pytest.approx(-0.05 * e, rel=1e-2)
+    assert final.velocity[1, 0] == pytest.approx(0.05 * e, rel=1e-2)
+    x = np.array([s.position[:, 0] for s in driven.states])
+    assert ((x >= -0.03) & (x < 0.03)).all()
