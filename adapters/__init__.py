@@ -5,38 +5,19 @@ interfaces of ``adapters.base``:
 - ``adapters.prescribed.PrescribedMotion``: particles that move as the scene says;
 - ``adapters.yade.YadeParticipant``: particles that YADE moves.
 
-``OpenFOAMFluid`` and ``YadeParticipant`` are imported on first use: they pull
-in the transport and wire modules, which themselves import ``adapters.base``.
+The records they exchange (``ParticleStates``, ``HydroForces``) live in the
+leaf package ``workflow.exchange``.
 """
 
-from adapters.base import (
-    FLAG_FIXED,
-    FluidParticipant,
-    HydroForces,
-    ParticleParticipant,
-    ParticleStates,
-)
+from adapters.base import FluidParticipant, ParticleParticipant
+from adapters.openfoam import OpenFOAMFluid
 from adapters.prescribed import PrescribedMotion
+from adapters.yade import YadeParticipant
 
 __all__ = [
-    "FLAG_FIXED",
     "FluidParticipant",
-    "HydroForces",
     "OpenFOAMFluid",
     "ParticleParticipant",
-    "ParticleStates",
     "PrescribedMotion",
     "YadeParticipant",
 ]
-
-
-def __getattr__(name: str) -> object:
-    if name == "OpenFOAMFluid":
-        from adapters.openfoam import OpenFOAMFluid
-
-        return OpenFOAMFluid
-    if name == "YadeParticipant":
-        from adapters.yade import YadeParticipant
-
-        return YadeParticipant
-    raise AttributeError(f"module 'adapters' has no attribute {name!r}")

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.base import HydroForces, ParticleStates, raise_if_exited
+from adapters.base import raise_if_exited
 from workflow import processes
 from workflow.errors import CouplingError
+from workflow.exchange import HydroForces, ParticleStates
 from workflow.transport import Transport
 
 __all__ = ["OpenFOAMFluid"]

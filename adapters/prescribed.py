@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from adapters.base import FLAG_FIXED, HydroForces, ParticleParticipant, ParticleStates
+from adapters.base import ParticleParticipant
+from workflow.exchange import FLAG_FIXED, HydroForces, ParticleStates
 
 __all__ = ["PrescribedMotion", "KINDS"]
 

@@ -34,9 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.base import HydroForces, ParticleParticipant, ParticleStates, raise_if_exited
+from adapters.base import ParticleParticipant, raise_if_exited
 from workflow import processes
 from workflow.errors import CouplingError
+from workflow.exchange import HydroForces, ParticleStates
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.transport import SocketTransport
 

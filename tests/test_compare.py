@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from adapters.base import HydroForces, ParticleStates
+from workflow.exchange import HydroForces, ParticleStates
 from workflow import compare
 from workflow.cli import cli
 from workflow.outputs import ParticleHistory

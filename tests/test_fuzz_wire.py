@@ -1,13 +1,14 @@
-"""Differential fuzzing of the three wire decoders (docs/wire-format.md, "Verdicts").
+"""Differential fuzzing of the wire decoders (docs/wire-format.md, "Verdicts").
 
 hypothesis builds batches of messages, well-formed ones mutated at random
 (header fields set to edge values, bytes flipped, truncated, extended,
 payloads replaced by near-UTF-8 bytes), writes each batch to a directory and
 asks every decoder for its verdict on every file:
 
-- ``workflow/wire.py`` (the coupler), in this process;
-- ``yade_scripts/entrain_wire.py`` (the YADE client), under Debian's
-  ``/usr/bin/python3`` as the client runs;
+- ``workflow/exchange`` (the one Python codec), in this process (the venv's
+  Python and numpy);
+- the same package under Debian's ``/usr/bin/python3`` and numpy, as the YADE
+  client runs it (``python3 -m workflow.exchange FILE...``);
 - ``WireFormat.C`` (the library), through ``build/bin/wireVerdict``.
 
 All three must give the same verdict on every message. A batch is one
@@ -26,21 +27,22 @@ import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
 
-from workflow import wire
+from workflow import exchange
 
 ROOT = Path(__file__).parents[1]
 YADE_PYTHON = "/usr/bin/python3"
-YADE_CODEC = ROOT / "yade_scripts" / "entrain_wire.py"
+YADE_CODEC = ["-m", "workflow.exchange"]  # run with PYTHONPATH = ROOT, as the client finds it
 WIRE_VERDICT = ROOT / "build" / "bin" / "wireVerdict"
 
-HEADER = struct.Struct("<4sHHIIqdQd")  # written from the document, not from wire.py (version 2)
-RECORD = {1: 1, 2: 96, 3: 64, 4: 0, 5: 1}
+VERSION = 3
+HEADER = struct.Struct("<4sHHIIqdQd")  # written from the document, not from the codec
+RECORD = {1: 1, 2: 96, 3: 88, 4: 0, 5: 1}
 FIELD_OFFSETS = {"magic": (0, "4s"), "version": (4, "H"), "kind": (6, "H"),
                  "count": (12, "I"), "payload_bytes": (32, "Q")}
 EDGE_COUNTS = [0, 1, 2, 3, 255, 256, 257, 65535, 65536, 65537,
-               (1 << 30) // 96, (1 << 30) // 96 + 1, (1 << 30) // 64, (1 << 30) // 64 + 1,
+               (1 << 30) // 96, (1 << 30) // 96 + 1, (1 << 30) // 88, (1 << 30) // 88 + 1,
                1 << 30, (1 << 32) - 1]
-EDGE_PAYLOAD_BYTES = [0, 1, 63, 64, 95, 96, 192, 256, 257, 1 << 16, 1 << 30, (1 << 30) + 1,
+EDGE_PAYLOAD_BYTES = [0, 1, 63, 64, 87, 88, 95, 96, 176, 192, 256, 257, 1 << 16, 1 << 30, (1 << 30) + 1,
                       (1 << 63), (1 << 64) - 1]
 NEAR_UTF8 = [b"\x80", b"\xbf", b"\xc0\xaf", b"\xc2", b"\xc2\xb5", b"\xe0\x80\xaf", b"\xe0\xa0\x80",
              b"\xe2\x82", b"\xe2\x82\xac", b"\xed\x9f\xbf", b"\xed\xa0\x80", b"\xef\xbf\xbf",
@@ -66,7 +68,7 @@ def well_formed(draw) -> bytearray:
     step = draw(st.integers(-(1 << 63), (1 << 63) - 1))
     time = draw(st.floats(allow_nan=True, allow_infinity=True))
     courant = draw(st.floats(allow_nan=True, allow_infinity=True))
-    return bytearray(HEADER.pack(b"ENTR", 2, kind, flags, count, step, time, len(payload), courant) + payload)
+    return bytearray(HEADER.pack(b"ENTR", VERSION, kind, flags, count, step, time, len(payload), courant) + payload)
 
 
 def _kind_of(data: bytearray) -> int:
@@ -84,7 +86,7 @@ def mutated(draw) -> bytes:
             if field == "magic":
                 value = draw(st.sampled_from([b"ENTR", b"ENTX", b"entr", b"\0\0\0\0"]) | st.binary(min_size=4, max_size=4))
             elif field == "version":
-                value = draw(st.sampled_from([0, 1, 2, 3, 65535]))
+                value = draw(st.sampled_from([0, 1, 2, 3, 4, 65535]))
             elif field == "kind":
                 value = draw(st.sampled_from([0, 1, 2, 3, 4, 5, 6, 7, 65535]))
             elif field == "count":
@@ -120,12 +122,13 @@ def near_text(draw) -> bytes:
     """A consistent HELLO or ERROR header over bytes near the edges of ASCII and UTF-8."""
     kind = draw(st.sampled_from([1, 5]))
     payload = b"".join(draw(st.lists(st.sampled_from(NEAR_UTF8), min_size=1, max_size=8)))
-    return HEADER.pack(b"ENTR", 2, kind, 0, len(payload), 1, 0.0, len(payload), 0.0) + payload
+    return HEADER.pack(b"ENTR", VERSION, kind, 0, len(payload), 1, 0.0, len(payload), 0.0) + payload
 
 
 def verdicts_of(command: list[str], names: list[str], cwd: Path) -> list[str]:
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
     result = subprocess.run(
-        [*command, *names], cwd=cwd, capture_output=True, text=True, timeout=60, check=True
+        [*command, *names], cwd=cwd, env=env, capture_output=True, text=True, timeout=60, check=True
     )
     return result.stdout.split()
 
@@ -140,12 +143,12 @@ def test_three_decoders_give_the_same_verdict_on_mutated_messages(messages):
             name = f"{index:03d}.bin"
             (where / name).write_bytes(data)
             names.append(name)
-        python = [wire.verdict(data) for data in messages]
-        yade = verdicts_of([YADE_PYTHON, str(YADE_CODEC)], names, where)
+        python = [exchange.verdict(data) for data in messages]
+        yade = verdicts_of([YADE_PYTHON, *YADE_CODEC], names, where)
         cpp = verdicts_of([str(WIRE_VERDICT)], names, where)
     for verdict in python:
         event(verdict)
-        assert verdict in {*wire.VERDICTS, "ok"}
+        assert verdict in {*exchange.VERDICTS, "ok"}
     for data, p, y, c in zip(messages, python, yade, cpp):
         assert p == y == c, f"python {p}, yade {y}, c++ {c} on {data.hex()}"
     assert len(yade) == len(cpp) == len(messages)

@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from fakes.participants import FakeFluid, stand_in_scene
 
-from adapters.base import HydroForces, ParticleStates
 from workflow import transport as transport_module
-from workflow import wire
+from workflow import exchange
+from workflow.exchange import HydroForces, ParticleStates
 from workflow.coupler import run_scene
 from workflow.errors import CouplingError, PeerTimeout
 from workflow.transport import FileTransport, SocketTransport
@@ -50,8 +50,8 @@ def connect(address: str, timeout: float = 5.0) -> socket.socket:
 
 
 def raw_header(kind: int, count: int, payload_bytes: int) -> bytes:
-    record = np.zeros(1, wire.HEADER_DTYPE)
-    record["magic"], record["version"], record["kind"] = wire.MAGIC, wire.VERSION, kind
+    record = np.zeros(1, exchange.HEADER_DTYPE)
+    record["magic"], record["version"], record["kind"] = exchange.MAGIC, exchange.VERSION, kind
     record["count"], record["payload_bytes"] = count, payload_bytes
     return record.tobytes()
 
@@ -81,9 +81,9 @@ class RealPeer(threading.Thread):
         time.sleep(self.delay)
         try:
             self.connection = connect(self.address)
-            self.connection.sendall(wire.encode_hello(self.token))
+            self.connection.sendall(exchange.encode_hello(self.token))
             reader = self.connection.makefile("rb")
-            self.reply = wire.decode(reader.read(wire.HEADER_SIZE + len(self.token))).text
+            self.reply = exchange.decode(reader.read(exchange.HEADER_SIZE + len(self.token))).text
         except BaseException as error:  # noqa: BLE001 - reported by the test
             self.error = error
 
@@ -113,9 +113,9 @@ def listening(request, tmp_path):
 def test_oversized_hello_announced_by_a_tcp_client_is_dropped_without_allocating(tmp_path, caplog):
     transport = SocketTransport(tmp_path, "tcp", timeout=30.0, peer="library")
     bad = connect(transport.address)
-    bad.sendall(raw_header(wire.Kind.HELLO, GIB, GIB))  # 1 GiB announced, nothing follows
+    bad.sendall(raw_header(exchange.Kind.HELLO, GIB, GIB))  # 1 GiB announced, nothing follows
     worse = connect(transport.address)
-    worse.sendall(raw_header(wire.Kind.HELLO, 256, 256) + b"f" * 100)  # in bounds, never finished
+    worse.sendall(raw_header(exchange.Kind.HELLO, 256, 256) + b"f" * 100)  # in bounds, never finished
     peer = RealPeer(transport.address, transport.token, delay=0.2)
     tracemalloc.start()
     try:
@@ -155,22 +155,22 @@ def test_several_bad_clients_at_once_do_not_keep_the_real_peer_out(listening, ca
     clients = []
     silent = connect(listening.address)
     oversized = connect(listening.address)
-    oversized.sendall(raw_header(wire.Kind.HELLO, GIB, GIB))
+    oversized.sendall(raw_header(exchange.Kind.HELLO, GIB, GIB))
     garbage = connect(listening.address)
     garbage.sendall(b"NOT A MESSAGE, just 48 bytes of garbage, padded!")
     wrong_token = connect(listening.address)
-    wrong_token.sendall(wire.encode_hello("f" * 32))
+    wrong_token.sendall(exchange.encode_hello("f" * 32))
     states_first = connect(listening.address)
-    states_first.sendall(raw_header(wire.Kind.STATES, 1000, 96_000))
+    states_first.sendall(raw_header(exchange.Kind.STATES, 1000, 96_000))
     half_then_gone = connect(listening.address)
-    half_then_gone.sendall(wire.encode_hello(listening.token)[:20])
+    half_then_gone.sendall(exchange.encode_hello(listening.token)[:20])
     half_then_gone.close()
     loris = connect(listening.address)
     clients += [silent, oversized, garbage, wrong_token, states_first, loris]
     stop = threading.Event()
 
     def trickle():  # the right HELLO, one byte every 0.2 s: whole only after 14 s
-        for byte in wire.encode_hello(listening.token):
+        for byte in exchange.encode_hello(listening.token):
             if stop.wait(0.2):
                 return
             try:
@@ -216,7 +216,7 @@ def test_slow_loris_is_dropped_at_its_hello_deadline(tmp_path, monkeypatch, capl
     waiter = threading.Thread(target=accept)
     waiter.start()
     closed_at = None
-    for byte in wire.encode_hello(transport.token):
+    for byte in exchange.encode_hello(transport.token):
         try:
             loris.send(bytes([byte]))
         except OSError:
@@ -239,7 +239,7 @@ def test_slow_loris_is_dropped_at_its_hello_deadline(tmp_path, monkeypatch, capl
 
 def test_wrong_token_is_dropped_without_an_answer(listening, caplog):
     wrong = connect(listening.address)
-    wrong.sendall(wire.encode_hello("0" * 32))
+    wrong.sendall(exchange.encode_hello("0" * 32))
     try:
         real_peer_gets_in(listening, delay=0.3)
         assert closed_by_server(wrong, within=1.0)  # no HELLO came back: EOF at once
@@ -300,12 +300,13 @@ def test_forces_with_another_count_than_the_particles_sent_are_refused_from_the_
     peer = shaken_hands(transport)
     try:
         transport.send_states(1, 1e-3, states_of(3))
-        # 2^24 records of 64 bytes: exactly 1 GiB, within the codec's bound, not 3
-        peer.sendall(raw_header(wire.Kind.FORCES, 1 << 24, GIB))
+        # the most records of 88 bytes within the codec's 1 GiB bound, not 3
+        count = exchange.max_count(exchange.Kind.FORCES)
+        peer.sendall(raw_header(exchange.Kind.FORCES, count, count * exchange.FORCE_DTYPE.itemsize))
         tracemalloc.start()
         try:
             started = time.monotonic()
-            with pytest.raises(wire.WireError) as caught:
+            with pytest.raises(exchange.WireError) as caught:
                 transport.receive_forces(1, timeout=5.0)
             _, peak = tracemalloc.get_traced_memory()
         finally:
@@ -325,8 +326,8 @@ def test_a_payload_is_grown_as_it_arrives_not_allocated_from_the_header(tmp_path
     transport = SocketTransport(tmp_path, "unix", timeout=10.0, peer="particles")
     peer = shaken_hands(transport)
     try:
-        count = wire.max_count(wire.Kind.STATES)
-        peer.sendall(raw_header(wire.Kind.STATES, count, count * 96) + bytes(1000))
+        count = exchange.max_count(exchange.Kind.STATES)
+        peer.sendall(raw_header(exchange.Kind.STATES, count, count * 96) + bytes(1000))
         tracemalloc.start()
         try:
             with pytest.raises(PeerTimeout):
@@ -353,7 +354,7 @@ def test_file_hello_files_carry_the_proof_not_the_token(tmp_path):
         # written under a temporary name and renamed, as the library does: the coupler
         # polls meanwhile and must never see half a file
         (directory / ".hello-library.bin.tmp").write_bytes(
-            wire.encode_hello(wire.hello_proof(transport.token, "library", transport.address))
+            exchange.encode_hello(exchange.hello_proof(transport.token, "library", transport.address))
         )
         os.replace(directory / ".hello-library.bin.tmp", directory / "hello-library.bin")
         deadline = time.monotonic() + 5.0
@@ -366,8 +367,8 @@ def test_file_hello_files_carry_the_proof_not_the_token(tmp_path):
     thread.start()
     transport.accept(timeout=10.0)
     thread.join(6.0)
-    reply = wire.decode(seen["bytes"]).text
-    assert reply == wire.hello_proof(transport.token, "coupler", transport.address)
+    reply = exchange.decode(seen["bytes"]).text
+    assert reply == exchange.hello_proof(transport.token, "coupler", transport.address)
     assert transport.token.encode() not in seen["bytes"]
     assert seen["mode"] == 0o600
 
@@ -375,7 +376,7 @@ def test_file_hello_files_carry_the_proof_not_the_token(tmp_path):
 def test_file_hello_with_the_token_itself_is_refused(tmp_path, caplog):
     # The old file HELLO (the token in clear) no longer proves anything.
     transport = FileTransport(tmp_path / "exchange", timeout=1.0, peer="library")
-    (transport.directory / "hello-library.bin").write_bytes(wire.encode_hello(transport.token))
+    (transport.directory / "hello-library.bin").write_bytes(exchange.encode_hello(transport.token))
     with pytest.raises(PeerTimeout):
         transport.accept(timeout=1.0)
     assert "HELLO with a wrong token" in caplog.text
@@ -383,7 +384,7 @@ def test_file_hello_with_the_token_itself_is_refused(tmp_path, caplog):
 
 def test_oversized_hello_file_is_dropped_from_its_header(tmp_path, caplog):
     transport = FileTransport(tmp_path / "exchange", timeout=1.0, peer="library")
-    (transport.directory / "hello-library.bin").write_bytes(raw_header(wire.Kind.HELLO, GIB, GIB))
+    (transport.directory / "hello-library.bin").write_bytes(raw_header(exchange.Kind.HELLO, GIB, GIB))
     with pytest.raises(PeerTimeout):
         transport.accept(timeout=1.0)
     assert "count: got 1073741824 for HELLO" in caplog.text
@@ -471,7 +472,7 @@ def test_exchange_dir_of_another_user_is_refused(tmp_path):
 def test_symlinked_message_file_is_refused_not_followed(tmp_path):
     transport = FileTransport(tmp_path / "exchange", timeout=2.0)
     target = tmp_path / "target.bin"
-    forces = wire.encode_forces(1, 1e-3, HydroForces.zeros(np.arange(2)))
+    forces = exchange.encode_forces(1, 1e-3, HydroForces.zeros(np.arange(2)))
     target.write_bytes(forces)
     (transport.directory / "forces-00000001.bin").symlink_to(target)
     with pytest.raises(CouplingError, match="got a symbolic link; accepted: a message file"):
@@ -535,7 +536,7 @@ def test_real_pimplefoam_connects_past_a_silent_and_an_oversized_tcp_client(tmp_
         def start(self, transport):  # the bad clients connect first, then pimpleFoam starts
             intruders.append(connect(transport.address))
             oversized = connect(transport.address)
-            oversized.sendall(raw_header(wire.Kind.HELLO, GIB, GIB))
+            oversized.sendall(raw_header(exchange.Kind.HELLO, GIB, GIB))
             intruders.append(oversized)
             super().start(transport)
 
@@ -560,8 +561,8 @@ def test_initial_states_with_another_count_than_the_scene_are_refused_from_the_h
     peer = shaken_hands(transport)
     try:
         transport.expect_records(2)
-        peer.sendall(raw_header(wire.Kind.STATES, 1 << 20, (1 << 20) * wire.STATE_DTYPE.itemsize))
-        with pytest.raises(wire.WireError) as caught:
+        peer.sendall(raw_header(exchange.Kind.STATES, 1 << 20, (1 << 20) * exchange.STATE_DTYPE.itemsize))
+        with pytest.raises(exchange.WireError) as caught:
             transport.receive_states(0, 0.0, timeout=5.0)
         assert caught.value.field == "count"
         assert "expected 2" in str(caught.value)

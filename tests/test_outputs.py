@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from adapters.base import HydroForces, ParticleStates
+from workflow.exchange import HydroForces, ParticleStates
 from workflow import metrics
 from workflow.outputs import UNITS, ParticleHistory, ParticleSeries, write_summary
 

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from adapters.base import HydroForces
+from workflow.exchange import HydroForces
 from adapters.prescribed import PrescribedMotion
 
 

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from adapters.base import HydroForces, ParticleStates
+from workflow.exchange import HydroForces, ParticleStates
 from workflow.stability import Unstable, check_forces, check_states
 
 H, DT = 1e-3, 1e-3   # one cell per step is 1 m/s

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from adapters.base import ParticleStates
+from workflow.exchange import ParticleStates
 from workflow.cli import cli
 from workflow.derived import derive
 from workflow.errors import SceneError

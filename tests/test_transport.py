@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adapters.base import HydroForces, ParticleStates
-from workflow import processes, wire
+from workflow import exchange, processes
+from workflow.exchange import HydroForces, ParticleStates
 from workflow.errors import CouplingError, PeerTimeout
 from workflow.transport import FileTransport, SocketTransport, open_transport
 
@@ -124,7 +124,7 @@ def test_garbage_is_a_wire_error(transport, tmp_path):
         fake = start_fake(transport, tmp_path, "--garbage")
         transport.accept(alive=fake.alive)
         transport.send_states(1, 1e-3, states_of())
-        with pytest.raises(wire.WireError) as caught:
+        with pytest.raises(exchange.WireError) as caught:
             transport.receive_forces(1, alive=fake.alive)
         assert caught.value.field == "magic"
 
@@ -132,7 +132,7 @@ def test_garbage_is_a_wire_error(transport, tmp_path):
 def test_error_message_from_the_library_is_raised_with_its_text(tmp_path):
     transport = FileTransport(tmp_path / "exchange", timeout=2.0)
     (transport.directory / "stop-library.bin").write_bytes(
-        wire.encode_error(3, 3e-3, "entrainIBM: particle 0 left the uniform box")
+        exchange.encode_error(3, 3e-3, "entrainIBM: particle 0 left the uniform box")
     )
     with pytest.raises(CouplingError, match="particle 0 left the uniform box"):
         transport.receive_forces(3)
@@ -147,7 +147,7 @@ def test_file_transport_clears_stale_messages_and_consumes_what_it_reads(tmp_pat
     assert list(directory.iterdir()) == []
     transport.send_states(1, 1e-3, states_of())
     assert [p.name for p in directory.iterdir()] == ["states-00000001.bin"]
-    (directory / "forces-00000001.bin").write_bytes(wire.encode_forces(1, 1e-3, zero_forces()))
+    (directory / "forces-00000001.bin").write_bytes(exchange.encode_forces(1, 1e-3, zero_forces()))
     transport.receive_forces(1)
     assert not (directory / "forces-00000001.bin").exists()
 
@@ -160,9 +160,9 @@ def test_wrong_step_is_refused_naming_the_step(tmp_path):
     transport = FileTransport(tmp_path / "exchange", timeout=2.0)
     # a FORCES(2) body in the file of step 1
     (transport.directory / "forces-00000001.bin").write_bytes(
-        wire.encode_forces(2, 2e-3, zero_forces())
+        exchange.encode_forces(2, 2e-3, zero_forces())
     )
-    with pytest.raises(wire.WireError) as caught:
+    with pytest.raises(exchange.WireError) as caught:
         transport.receive_forces(1)
     assert caught.value.field == "step"
 
@@ -203,13 +203,13 @@ def test_particle_side_roles_reversed_over_a_named_socket(tmp_path):
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as peer:
             peer.connect(str(tmp_path / "dem.sock"))
             peer.settimeout(5.0)
-            peer.sendall(wire.encode_hello(transport.token))
+            peer.sendall(exchange.encode_hello(transport.token))
             reader = peer.makefile("rb")
-            received["hello"] = wire.decode(reader.read(wire.HEADER_SIZE + 32)).text
-            peer.sendall(wire.encode_states(0, 0.0, states))
-            header = wire.read_header(reader.read(wire.HEADER_SIZE))
-            received["forces"] = wire.decode_payload(header, reader.read(header.payload_bytes))
-            peer.sendall(wire.encode_states(1, 0.001 + 1e-6, states))  # the wrong time
+            received["hello"] = exchange.decode(reader.read(exchange.HEADER_SIZE + 32)).text
+            peer.sendall(exchange.encode_states(0, 0.0, states))
+            header = exchange.read_header(reader.read(exchange.HEADER_SIZE))
+            received["forces"] = exchange.decode_payload(header, reader.read(header.payload_bytes))
+            peer.sendall(exchange.encode_states(1, 0.001 + 1e-6, states))  # the wrong time
 
     thread = threading.Thread(target=particle_side)
     thread.start()
@@ -219,10 +219,10 @@ def test_particle_side_roles_reversed_over_a_named_socket(tmp_path):
         initial = transport.receive_states(0, 0.0)
         np.testing.assert_array_equal(initial.position, states.position)
         transport.send_forces(1, 0.001, HydroForces.zeros(states.id))
-        with pytest.raises(wire.WireError, match=r"time: got 0.001001 s in STATES\(1\); expected 0.001 s"):
+        with pytest.raises(exchange.WireError, match=r"time: got 0.001001 s in STATES\(1\); expected 0.001 s"):
             transport.receive_states(1, 0.001)
     finally:
         thread.join(5.0)
         transport.close()
     assert received["hello"] == transport.token
-    assert (received["forces"].kind, received["forces"].step) == (wire.Kind.FORCES, 1)
+    assert (received["forces"].kind, received["forces"].step) == (exchange.Kind.FORCES, 1)

@@ -1,8 +1,8 @@
-"""The YADE participant: rendering, the client's wire format, YADE alone, YADE in the coupler.
+"""The YADE participant: rendering, YADE alone, YADE in the coupler.
 
-Unit tier: the scene-to-YADE input (adapters/yade.py) and the client's own
-codec against tests/data/wire/ (the client runs under Debian's Python, not
-this venv, so it implements docs/wire-format.md itself). System tier
+Unit tier: the scene-to-YADE input (adapters/yade.py); the client's codec is
+the package workflow.exchange, tested under Debian's Python by
+tests/test_exchange.py. System tier
 (``-m system``): the real client in Debian's YADE, alone with zero
 hydrodynamic force, inside the coupler with the fake fluid, and with the real
 pimpleFoam.
@@ -10,7 +10,6 @@ pimpleFoam.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import signal
@@ -24,31 +23,22 @@ from click.testing import CliRunner
 from fakes.participants import FakeFluid
 from test_processes import gone_soon
 
-from adapters.base import HydroForces
 from adapters.yade import SOCKET_NAME, YadeParticipant, render_input
 from workflow import processes
 from workflow.cli import cli
 from workflow.coupler import _particle_participant, run_scene
 from workflow.derived import dem_step_limit, derive
 from workflow.errors import PeerTimeout, ProgramFailed, SceneError
+from workflow.exchange import HydroForces
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.scene import load_scene
 
 SETTLING = str(Path(__file__).parent / "data" / "scenes" / "settling-sphere.yaml")
-EXAMPLES = Path(__file__).parent / "data" / "wire"
 
 
 def scene_and_derived(*overrides: str):
     scene = load_scene(SETTLING, list(overrides))
     return scene, derive(scene)
-
-
-def client_wire():
-    """The client's wire format module (standard library and numpy only), loaded by path."""
-    spec = importlib.util.spec_from_file_location("entrain_wire", yade_client().with_name("entrain_wire.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 # --------------------------------------------------------------------------- rendering (unit)
@@ -142,49 +132,6 @@ def test_cli_refuses_a_bad_yade_scene_before_launch_with_exit_2(override, start,
     (line,) = result.stderr.splitlines()
     assert line.startswith(f"entrain: error: {start}"), line
     assert not (tmp_path / "run").exists()  # nothing written, nothing launched
-
-
-# --------------------------------------------------------------------------- the client's wire format (unit)
-# yade_scripts/entrain_wire.py implements docs/wire-format.md a second time in
-# Python (the client cannot use this venv); it answers to the same example bytes.
-
-
-def test_client_codec_reads_and_writes_the_example_bytes():
-    client = client_wire()
-    header, payload = client.decode((EXAMPLES / "hello.bin").read_bytes())
-    assert header["kind"] == client.HELLO and payload == b"0123456789abcdef0123456789abcdef"
-    assert client.encode_hello(payload.decode()) == (EXAMPLES / "hello.bin").read_bytes()
-
-    data = (EXAMPLES / "states.bin").read_bytes()
-    header, payload = client.decode(data)
-    assert (header["kind"], header["step"], header["time"], header["count"]) == (client.STATES, 12, 0.006, 2)
-    records = np.frombuffer(payload, client.STATE_RECORD)
-    np.testing.assert_array_equal(records["id"], [7, 42])
-    np.testing.assert_array_equal(records["position"][0], [0.01, -0.02, 0.03])
-    np.testing.assert_array_equal(records["angular_velocity"][0], [0.0, 5.0, 0.0])
-    # the example carries the FINAL header flag, which only the coupler sets
-    assert client.encode(client.STATES, 12, 0.006, 2, payload, flags=1) == data
-    assert client.encode_states(12, 0.006, records)[8:12] == b"\0\0\0\0"
-
-    header, payload = client.decode((EXAMPLES / "forces.bin").read_bytes())
-    forces = np.frombuffer(payload, client.FORCE_RECORD)
-    assert header["kind"] == client.FORCES
-    np.testing.assert_array_equal(forces["hydro_force"][1], [0.0, 0.0, -9.80665])
-    assert forces["slip_rms"][0] == 1.5e-4
-
-    header, payload = client.decode((EXAMPLES / "stop.bin").read_bytes())
-    assert (header["kind"], header["step"], payload) == (client.STOP, 13, b"")
-    assert client.encode_error(13, 0.0065, "DEM: particle 7 left the domain") == (EXAMPLES / "error.bin").read_bytes()
-
-
-def test_client_codec_names_the_bad_field():
-    client = client_wire()
-    data = bytearray((EXAMPLES / "forces.bin").read_bytes())
-    with pytest.raises(client.ClientError, match="magic"):
-        client.decode(b"XXXX" + bytes(data[4:]))
-    data[32] += 1  # payload_bytes
-    with pytest.raises(client.ClientError, match="payload_bytes"):
-        client.decode(bytes(data))
 
 
 # --------------------------------------------------------------------------- YADE alone (system)

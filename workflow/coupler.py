@@ -35,7 +35,7 @@ from pathlib import Path
 
 from adapters.base import FluidParticipant, ParticleParticipant
 from workflow import processes, timesplit
-from workflow.errors import ProgramFailed
+from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
 from workflow.stability import Unstable, check_forces, check_states
@@ -292,8 +292,6 @@ def _transport_name(scene: object) -> str:
 
 def _expected(error: BaseException) -> bool:
     """Failures whose one-line reason says it all (no traceback in coupler.log)."""
-    from workflow.errors import CouplingError
-
     return isinstance(error, (ProgramFailed, CouplingError, KeyboardInterrupt, Unstable))
 
 

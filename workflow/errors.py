@@ -11,6 +11,8 @@ import signal
 import subprocess
 from pathlib import Path
 
+from workflow.exchange.errors import CouplingError
+
 __all__ = ["SceneError", "ProgramFailed", "CouplingError", "PeerTimeout"]
 
 
@@ -62,10 +64,6 @@ class ProgramFailed(subprocess.CalledProcessError):
             if line.startswith(("ERROR", "Error:")):
                 return line
         return lines[-1]
-
-
-class CouplingError(RuntimeError):
-    """The exchange between coupler and a participant broke the protocol."""
 
 
 class PeerTimeout(CouplingError):

@@ -27,7 +27,7 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from adapters.base import HydroForces, ParticleStates
+from workflow.exchange import HydroForces, ParticleStates
 
 __all__ = [
     "UNITS",

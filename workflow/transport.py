@@ -25,7 +25,7 @@ the peer process: a dead peer is reported within ~0.2 s, not after the
 timeout. ``waiting_s`` accumulates the time spent waiting for the peer (its
 compute time, seen from here), as opposed to moving and decoding bytes.
 Nothing received is unpickled or evaluated: messages are decoded by
-``workflow.wire`` only.
+``workflow.exchange`` only.
 
 The handshake is bounded (docs/wire-format.md, "Handshake"). A socket
 connection must deliver its whole ``HELLO`` (at most 48 + 256 bytes; a
@@ -40,7 +40,7 @@ read, and a payload is read in chunks of at most 1 MiB, never allocated
 ahead of the bytes that arrive.
 
 Over files the token never touches the disk: each side's ``HELLO`` carries
-``wire.hello_proof`` (HMAC-SHA256 of the token), the exchange directory is
+``exchange.hello_proof`` (HMAC-SHA256 of the token), the exchange directory is
 created afresh with mode 0700 (an existing one is used only if it is a real
 directory of ours with mode 0700), and every message file is created 0600
 with ``O_EXCL | O_NOFOLLOW``; a message file that is a symbolic link is
@@ -63,9 +63,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
-from adapters.base import HydroForces, ParticleStates
-from workflow import wire
+from workflow import exchange
 from workflow.errors import CouplingError, PeerTimeout
+from workflow.exchange import HydroForces, ParticleStates
 
 __all__ = [
     "Transport",
@@ -144,13 +144,13 @@ class Transport:
         """
         timeout = self.timeout if timeout is None else timeout
         self._await_hello(time.monotonic() + timeout, alive, timeout)
-        self._send("hello-coupler.bin", wire.encode_hello(self._hello_text("coupler")))
+        self._send("hello-coupler.bin", exchange.encode_hello(self._hello_text("coupler")))
         self._accepted()
         log.info("%s connected over %s", self.peer, self.address)
 
-    def _proves_token(self, message: wire.Message) -> bool:
+    def _proves_token(self, message: exchange.Message) -> bool:
         """Whether ``message`` is the peer's ``HELLO`` with this run's token (or its proof)."""
-        return message.kind is wire.Kind.HELLO and hmac.compare_digest(
+        return message.kind is exchange.Kind.HELLO and hmac.compare_digest(
             message.text.encode("ascii"), self._hello_text("library").encode("ascii")
         )
 
@@ -161,7 +161,7 @@ class Transport:
     def send_states(
         self, step: int, time: float, states: ParticleStates, final: bool = False
     ) -> None:
-        self._send(f"states-{step:08d}.bin", wire.encode_states(step, time, states, final))
+        self._send(f"states-{step:08d}.bin", exchange.encode_states(step, time, states, final))
         self._records = len(states)
 
     def receive_forces(
@@ -173,11 +173,11 @@ class Transport:
         message = self._receive(
             [f"forces-{step:08d}.bin", "stop-library.bin", "error-library.bin"], what, timeout, alive
         )
-        return self._expected(message, wire.Kind.FORCES, step, what).forces
+        return self._expected(message, exchange.Kind.FORCES, step, what).forces
 
     def send_forces(self, step: int, time: float, forces: HydroForces) -> None:
         """``FORCES(step)`` to a particle participant: the load to hold up to ``time``."""
-        self._send(f"forces-{step:08d}.bin", wire.encode_forces(step, time, forces))
+        self._send(f"forces-{step:08d}.bin", exchange.encode_forces(step, time, forces))
         self._records = len(forces)
 
     def receive_states(
@@ -192,40 +192,40 @@ class Transport:
         message = self._receive(
             [f"states-{step:08d}.bin", "stop-library.bin", "error-library.bin"], what, timeout, alive
         )
-        self._expected(message, wire.Kind.STATES, step, what)
+        self._expected(message, exchange.Kind.STATES, step, what)
         if abs(message.time - time) > 1e-12 * max(1.0, abs(time)):
-            raise wire.WireError("time", f"got {message.time!r} s in {what}; expected {time!r} s")
+            raise exchange.WireError("time", f"got {message.time!r} s in {what}; expected {time!r} s")
         return message.states
 
-    def _expected(self, message: wire.Message, kind: wire.Kind, step: int, what: str) -> wire.Message:
+    def _expected(self, message: exchange.Message, kind: exchange.Kind, step: int, what: str) -> exchange.Message:
         """``message`` if it is the ``kind`` of ``step``; a ``STOP`` or ``ERROR`` instead raises."""
-        if message.kind is wire.Kind.ERROR:
+        if message.kind is exchange.Kind.ERROR:
             raise CouplingError(f"{self.peer} reported at step {message.step}: {message.text}")
-        if message.kind is wire.Kind.STOP:
+        if message.kind is exchange.Kind.STOP:
             raise CouplingError(f"{self.peer} sent STOP at step {message.step} instead of {what}")
         if message.kind is not kind:
-            raise wire.WireError("kind", f"got {message.kind.name} while waiting for {what}")
+            raise exchange.WireError("kind", f"got {message.kind.name} while waiting for {what}")
         if message.step != step:
-            raise wire.WireError("step", f"got {message.step} while waiting for {what}")
+            raise exchange.WireError("step", f"got {message.step} while waiting for {what}")
         return message
 
     def send_stop(self, step: int = 0, time: float = 0.0) -> None:
         """Tell the peer to stop (``STOP``); quietly does nothing if it is gone."""
         try:
-            self._send("stop-coupler.bin", wire.encode_stop(step, time), timeout=_STOP_SEND_TIMEOUT_S)
+            self._send("stop-coupler.bin", exchange.encode_stop(step, time), timeout=_STOP_SEND_TIMEOUT_S)
         except (CouplingError, OSError) as error:
             log.info("could not send STOP to %s: %s", self.peer, error)
 
     def close(self) -> None:
         raise NotImplementedError
 
-    def _check_records(self, header: wire.Header, what: str) -> bool:
+    def _check_records(self, header: exchange.Header, what: str) -> bool:
         """Refuse, from its header, a ``STATES``/``FORCES`` that is not one record per particle sent;
         whether the payload's size is thereby vouched for (the records expected are known)."""
-        if header.kind not in (wire.Kind.STATES, wire.Kind.FORCES) or self._records is None:
+        if header.kind not in (exchange.Kind.STATES, exchange.Kind.FORCES) or self._records is None:
             return False
         if header.count != self._records:
-            raise wire.WireError(
+            raise exchange.WireError(
                 "count",
                 f"got {header.count} records in {header.kind.name}({header.step}) while waiting "
                 f"for {what}; expected {self._records}, one per particle sent",
@@ -240,7 +240,7 @@ class Transport:
 
     def _receive(
         self, names: list[str], what: str, timeout: float, alive: Alive | None
-    ) -> wire.Message:
+    ) -> exchange.Message:
         raise NotImplementedError
 
     def _send(self, name: str, message: bytes, timeout: float | None = None) -> None:
@@ -270,11 +270,11 @@ class _PendingHello:
         self.connection = connection
         self.deadline = deadline
         self.buffer = bytearray()
-        self.header: wire.Header | None = None
+        self.header: exchange.Header | None = None
 
-    def feed(self) -> wire.Message | None:
+    def feed(self) -> exchange.Message | None:
         """Read what has arrived; the message once it is whole, else None; raise if refused."""
-        size = wire.HEADER_SIZE + (self.header.payload_bytes if self.header else 0)
+        size = exchange.HEADER_SIZE + (self.header.payload_bytes if self.header else 0)
         try:
             data = self.connection.recv(size - len(self.buffer))
         except (BlockingIOError, InterruptedError):
@@ -282,14 +282,14 @@ class _PendingHello:
         if not data:
             raise CouplingError(f"closed after {len(self.buffer)} bytes, before its HELLO was whole")
         self.buffer += data
-        if self.header is None and len(self.buffer) == wire.HEADER_SIZE:
-            self.header = wire.read_header(self.buffer)  # bounds the payload before it is read
-            if self.header.kind is not wire.Kind.HELLO:
-                raise wire.WireError(
+        if self.header is None and len(self.buffer) == exchange.HEADER_SIZE:
+            self.header = exchange.read_header(self.buffer)  # bounds the payload before it is read
+            if self.header.kind is not exchange.Kind.HELLO:
+                raise exchange.WireError(
                     "kind", f"got {self.header.kind.name} as the first message; expected HELLO"
                 )
-        if self.header is not None and len(self.buffer) == wire.HEADER_SIZE + self.header.payload_bytes:
-            return wire.decode(self.buffer)
+        if self.header is not None and len(self.buffer) == exchange.HEADER_SIZE + self.header.payload_bytes:
+            return exchange.decode(self.buffer)
         return None
 
 
@@ -421,7 +421,7 @@ class SocketTransport(Transport):
 
     def _receive(
         self, names: list[str], what: str, timeout: float, alive: Alive | None
-    ) -> wire.Message:
+    ) -> exchange.Message:
         return self._read_message(what, time.monotonic() + timeout, alive, timeout)
 
     def _send(self, name: str, message: bytes, timeout: float | None = None) -> None:
@@ -445,12 +445,12 @@ class SocketTransport(Transport):
 
     def _read_message(
         self, what: str, deadline: float, alive: Alive | None, timeout: float
-    ) -> wire.Message:
+    ) -> exchange.Message:
         self._wait_readable(what, deadline, alive, timeout)
-        header = wire.read_header(self._read_exact(wire.HEADER_SIZE, what, deadline, timeout))
+        header = exchange.read_header(self._read_exact(exchange.HEADER_SIZE, what, deadline, timeout))
         counted = self._check_records(header, what)
         payload = self._read_exact(header.payload_bytes, what, deadline, timeout, counted)
-        return wire.decode_payload(header, payload)
+        return exchange.decode_payload(header, payload)
 
     def _wait_readable(self, what: str, deadline: float, alive: Alive | None, timeout: float) -> None:
         started = time.monotonic()
@@ -526,14 +526,14 @@ class FileTransport(Transport):
 
     def _hello_text(self, side: str) -> str:
         """Over files a ``HELLO`` carries the HMAC proof of the token, never the token."""
-        return wire.hello_proof(self.token, side, self.address)
+        return exchange.hello_proof(self.token, side, self.address)
 
     def _await_hello(self, deadline: float, alive: Alive | None, timeout: float) -> None:
         while True:
             remaining = max(0.0, deadline - time.monotonic())
             try:
                 message = self._receive(["hello-library.bin"], "HELLO", remaining, alive)
-            except wire.WireError as error:
+            except exchange.WireError as error:
                 log.warning("dropped a HELLO file in %s: %s", self.directory, error)
                 continue
             if self._proves_token(message):
@@ -542,11 +542,11 @@ class FileTransport(Transport):
 
     def _receive(
         self, names: list[str], what: str, timeout: float, alive: Alive | None
-    ) -> wire.Message:
+    ) -> exchange.Message:
         path = self._wait_for_any(names, what, timeout, alive)
         return self._read_file(path, what)
 
-    def _read_file(self, path: Path, what: str) -> wire.Message:
+    def _read_file(self, path: Path, what: str) -> exchange.Message:
         """The message in ``path``, consumed: header checked before the payload is read."""
         try:
             descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
@@ -562,19 +562,19 @@ class FileTransport(Transport):
             info = os.fstat(descriptor)
             if not stat.S_ISREG(info.st_mode):
                 raise CouplingError(f"{path}: not a regular file; accepted: a message file of {self.peer}")
-            header = wire.read_header(os.read(descriptor, wire.HEADER_SIZE))
+            header = exchange.read_header(os.read(descriptor, exchange.HEADER_SIZE))
             self._check_records(header, what)
-            if info.st_size - wire.HEADER_SIZE != header.payload_bytes:
-                raise wire.WireError(
+            if info.st_size - exchange.HEADER_SIZE != header.payload_bytes:
+                raise exchange.WireError(
                     "length",
-                    f"file {path.name} holds {info.st_size - wire.HEADER_SIZE} payload bytes; "
+                    f"file {path.name} holds {info.st_size - exchange.HEADER_SIZE} payload bytes; "
                     f"its header announces {header.payload_bytes}",
                 )
             # the file's own size bounds the read (checked above): one read, no chunks
             payload = os.read(descriptor, header.payload_bytes)
             if len(payload) != header.payload_bytes:
-                raise wire.WireError("length", f"file {path.name} shrank while it was read")
-            return wire.decode_payload(header, payload)
+                raise exchange.WireError("length", f"file {path.name} shrank while it was read")
+            return exchange.decode_payload(header, payload)
         finally:
             os.close(descriptor)
 

@@ -11,8 +11,9 @@ and needs only the standard library, numpy and yade::
 ``adapters/yade.py`` renders the input from the scene, listens on the Unix
 socket and starts this script; the per-run token comes in the environment
 (``ENTRAIN_TOKEN``), never in a file. The messages are those of
-docs/wire-format.md (``entrain_wire.py``, next to this script) with the roles
-of the fluid reversed::
+docs/wire-format.md (the package ``workflow.exchange``, the coupler's own
+codec, found through the repository root this script puts on ``sys.path``)
+with the roles of the fluid reversed::
 
     this client                              the coupler
       connect RUN/yade.sock  ── HELLO(token) ──▶
@@ -68,20 +69,16 @@ from pathlib import Path
 
 import numpy as np
 
-from entrain_wire import (  # next to this script, which Python puts on sys.path
-    ERROR,
-    FORCE_RECORD,
-    FORCES,
-    HELLO,
-    KIND_NAMES,
-    STATE_RECORD,
-    STOP,
-    ClientError,
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: workflow.exchange
+from workflow.exchange import (  # noqa: E402 - standard library and numpy only
+    STATE_DTYPE,
+    Kind,
     Link,
     encode_error,
     encode_hello,
-    encode_states,
+    encode_state_records,
 )
+from workflow.exchange import CouplingError as ClientError  # noqa: E402
 
 INPUT_FORMAT = "entrain-yade-input"
 INPUT_VERSION = 1
@@ -269,7 +266,7 @@ class DemScene:
             )
 
     def states(self) -> np.ndarray:
-        records = np.zeros(len(self.bodies), STATE_RECORD)
+        records = np.zeros(len(self.bodies), STATE_DTYPE)
         records["id"] = self.ids
         records["radius"] = self.radius
         for k, body in enumerate(self.bodies):
@@ -335,39 +332,39 @@ def read_input(path: Path) -> dict:
 
 def handshake(link: Link, token: str) -> None:
     link.send(encode_hello(token))
-    header, payload = link.receive("HELLO")
-    if header["kind"] != HELLO or payload.decode("ascii", errors="replace") != token:
+    reply = link.receive("HELLO")
+    if reply.kind is not Kind.HELLO or reply.text != token:
         raise ClientError("the coupler did not answer HELLO with this run's token")
 
 
 def exchange(link: Link, dem: DemScene, progress_every: int) -> int:
     """``STATES(0)``, then FORCES → advance → STATES until ``STOP``; the steps taken."""
-    link.send(encode_states(0, 0.0, dem.states()))
+    link.send(encode_state_records(0, 0.0, dem.states()))
     started = time.monotonic()
     while True:
         step = dem.step
         what = f"FORCES({step + 1})"
-        header, payload = link.receive(what)
-        kind = header["kind"]
-        if kind == STOP:
+        message = link.receive(what)
+        kind = message.kind
+        if kind is Kind.STOP:
             log(f"STOP after step {step} (t = {dem.time:.6g} s, {time.monotonic() - started:.1f} s)")
             return step
-        if kind == ERROR:
-            raise ClientError(f"the coupler reported: {payload.decode('utf-8', errors='replace')}")
-        if kind != FORCES:
-            raise ClientError(f"wire format: kind: got {KIND_NAMES[kind]} while waiting for {what}")
-        if header["step"] != step + 1:
-            raise ClientError(f"wire format: step: got {header['step']} while waiting for {what}")
-        forces = np.frombuffer(payload, FORCE_RECORD)
-        if not np.array_equal(forces["id"], dem.ids):
-            raise ClientError(f"{what} id: got {forces['id'][:5].tolist()}; expected {dem.ids[:5].tolist()}")
+        if kind is Kind.ERROR:
+            raise ClientError(f"the coupler reported: {message.text}")
+        if kind is not Kind.FORCES:
+            raise ClientError(f"wire format: kind: got {kind.name} while waiting for {what}")
+        if message.step != step + 1:
+            raise ClientError(f"wire format: step: got {message.step} while waiting for {what}")
+        forces = message.forces
+        if not np.array_equal(forces.id, dem.ids):
+            raise ClientError(f"{what} id: got {forces.id[:5].tolist()}; expected {dem.ids[:5].tolist()}")
         step += 1
-        dem.hold(forces["hydro_force"], forces["hydro_torque"])
-        dem.advance(step, header["time"])
+        dem.hold(forces.force, forces.torque)
+        dem.advance(step, message.time)
         dem.step = step
-        link.send(encode_states(step, header["time"], dem.states()))
+        link.send(encode_state_records(step, message.time, dem.states()))
         if step == 1 or step % progress_every == 0:
-            log(f"step {step}: t = {header['time']:.6g} s")
+            log(f"step {step}: t = {message.time:.6g} s")
 
 
 def main(argv: list[str] | None = None) -> int:

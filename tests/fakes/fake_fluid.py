@@ -30,8 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-from adapters.base import HydroForces
-from workflow import wire
+from workflow import exchange
+from workflow.exchange import HydroForces
 
 PATIENCE_S = 30.0  # the fake's own receive timeout: it never waits forever either
 
@@ -60,10 +60,10 @@ class SocketEnd:
             got += len(chunk)
         return b"".join(chunks)
 
-    def receive(self, names: list[str], patience: float = PATIENCE_S) -> wire.Message:
+    def receive(self, names: list[str], patience: float = PATIENCE_S) -> exchange.Message:
         self.sock.settimeout(patience)
-        header = self._exact(wire.HEADER_SIZE)
-        return wire.decode(header + self._exact(wire.read_header(header).payload_bytes))
+        header = self._exact(exchange.HEADER_SIZE)
+        return exchange.decode(header + self._exact(exchange.read_header(header).payload_bytes))
 
     def close(self) -> None:
         self.sock.close()
@@ -78,7 +78,7 @@ class FileEnd:
         temporary.write_bytes(message)
         os.replace(temporary, self.directory / name)
 
-    def receive(self, names: list[str], patience: float = PATIENCE_S) -> wire.Message:
+    def receive(self, names: list[str], patience: float = PATIENCE_S) -> exchange.Message:
         deadline = time.monotonic() + patience
         while time.monotonic() < deadline:
             for name in names:
@@ -86,7 +86,7 @@ class FileEnd:
                 if path.exists():
                     data = path.read_bytes()
                     path.unlink()
-                    return wire.decode(data)
+                    return exchange.decode(data)
             time.sleep(0.002)
         raise EOFError(f"no {names[0]} within {patience} s")
 
@@ -102,19 +102,19 @@ def connect(address: str) -> SocketEnd | FileEnd:
 
 def hello_text(address: str, token: str, side: str) -> str:
     """What a HELLO carries: the token over a socket, its HMAC proof over files."""
-    return wire.hello_proof(token, side, address) if address.startswith("file:") else token
+    return exchange.hello_proof(token, side, address) if address.startswith("file:") else token
 
 
 def handshake(address: str, token: str, patience: float) -> SocketEnd | FileEnd | None:
     """HELLO both ways; None if the coupler refused the token."""
     end = connect(address)
-    end.send("hello-library.bin", wire.encode_hello(hello_text(address, token, "library")))
+    end.send("hello-library.bin", exchange.encode_hello(hello_text(address, token, "library")))
     try:
         reply = end.receive(["hello-coupler.bin"], patience)
     except (EOFError, OSError):
         end.close()
         return None
-    if reply.kind is not wire.Kind.HELLO or reply.text != hello_text(address, token, "coupler"):
+    if reply.kind is not exchange.Kind.HELLO or reply.text != hello_text(address, token, "coupler"):
         sys.exit(f"fake fluid: bad HELLO reply {reply}")
     return end
 
@@ -160,10 +160,10 @@ def main() -> int:
     while True:
         step += 1
         message = end.receive([f"states-{step:08d}.bin", "stop-coupler.bin"])
-        if message.kind is wire.Kind.STOP:
+        if message.kind is exchange.Kind.STOP:
             print(f"fake fluid: STOP received before step {step}", flush=True)
             return 0
-        if message.kind is not wire.Kind.STATES or message.step != step:
+        if message.kind is not exchange.Kind.STATES or message.step != step:
             print(f"fake fluid: expected STATES({step}), got {message.kind.name}({message.step})",
                   file=sys.stderr)
             return 5
@@ -192,7 +192,7 @@ def main() -> int:
         dt, before = message.time - before, message.time
         first_dt = first_dt or dt
         courant = options.courant * dt / first_dt
-        end.send(f"forces-{step:08d}.bin", wire.encode_forces(step, message.time, forces, courant))
+        end.send(f"forces-{step:08d}.bin", exchange.encode_forces(step, message.time, forces, courant))
         if message.header.final:
             print("fake fluid: final step done", flush=True)
             end.close()

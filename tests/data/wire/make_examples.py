@@ -2,7 +2,7 @@
 
 Run once (`python3 tests/data/wire/make_examples.py`); the .bin files are
 committed and every implementation tests against them. Independent of
-workflow/wire.py, yade_scripts/entrain_wire.py and WireFormat.C on purpose:
+the codecs (workflow/exchange/ and WireFormat.C) on purpose:
 the layouts and the verdicts below are written from the document, by hand.
 
 - `*.bin` here: well-formed messages (README.md lists their contents);
@@ -19,17 +19,19 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 MALFORMED = HERE / "malformed"
-HEADER = struct.Struct("<4sHHIIqdQd")  # version 2: courant at offset 40
+HEADER = struct.Struct("<4sHHIIqdQd")  # versions 2 and 3: courant at offset 40
+FORCE = struct.Struct("<q3d3dd3d")  # version 3: id force torque slip_rms probe_velocity, 88 bytes
+FORCE_V2 = struct.Struct("<q3d3dd")  # version 2: no probe_velocity, 64 bytes
 HEADER_V1 = struct.Struct("<4sHHIIqdQ")  # version 1, 40 bytes: refused
 GIB = 1 << 30
 
 
-def header(kind, flags, count, step, time, payload_bytes, magic=b"ENTR", version=2, courant=0.0):
+def header(kind, flags, count, step, time, payload_bytes, magic=b"ENTR", version=3, courant=0.0):
     return HEADER.pack(magic, version, kind, flags, count, step, time, payload_bytes, courant)
 
 
-def message(kind, flags, count, step, time, payload, courant=0.0):
-    return header(kind, flags, count, step, time, len(payload), courant=courant) + payload
+def message(kind, flags, count, step, time, payload, courant=0.0, version=3):
+    return header(kind, flags, count, step, time, len(payload), courant=courant, version=version) + payload
 
 
 token = b"0123456789abcdef0123456789abcdef"
@@ -48,11 +50,13 @@ state_payload = b"".join(
 )
 (HERE / "states.bin").write_bytes(message(2, 1, 2, 12, 0.006, state_payload))
 
+nan = float("nan")
 forces = [
-    (7, (1.25e-3, -2.5e-4, 3.0), (1e-7, -2e-7, 0.0), 1.5e-4),
-    (42, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0), 0.0),
+    (7, (1.25e-3, -2.5e-4, 3.0), (1e-7, -2e-7, 0.0), 1.5e-4, (0.0625, -0.125, 2.5e-3)),
+    (42, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0), 0.0, (nan, nan, nan)),  # probe outside the domain
 ]
-force_payload = b"".join(struct.pack("<q3d3dd", i, *f, *t, s) for i, f, t, s in forces)
+force_payload = b"".join(FORCE.pack(i, *f, *t, s, *u) for i, f, t, s, u in forces)
+force_payload_v2 = b"".join(FORCE_V2.pack(i, *f, *t, s) for i, f, t, s, _ in forces)
 (HERE / "forces.bin").write_bytes(message(3, 0, 2, 12, 0.006, force_payload, courant=0.4375))
 
 (HERE / "stop.bin").write_bytes(message(4, 0, 0, 13, 0.0065, b""))
@@ -64,7 +68,6 @@ text = "DEM: particle 7 left the domain".encode()
 # kind, count, payload_bytes, length, text; a message failing several gets the first.
 good_states = (HERE / "states.bin").read_bytes()
 good_stop = (HERE / "stop.bin").read_bytes()
-nan = float("nan")
 CASES = [
     ("empty", b"", "header", "no bytes at all"),
     ("short-header", good_states[:20], "header", "20 of the 48 header bytes"),
@@ -79,7 +82,10 @@ CASES = [
     ("version-1", header(4, 0, 0, 1, 0.0, 0, version=1), "version", "version 1, refused"),
     ("v1-states", HEADER_V1.pack(b"ENTR", 1, 2, 1, 2, 12, 0.006, len(state_payload)) + state_payload,
      "version", "a version-1 STATES (40-byte header)"),
-    ("version-3", header(4, 0, 0, 1, 0.0, 0, version=3), "version", "version 3"),
+    ("version-2", header(4, 0, 0, 1, 0.0, 0, version=2), "version", "version 2, refused"),
+    ("v2-forces", message(3, 0, 2, 12, 0.006, force_payload_v2, courant=0.4375, version=2), "version",
+     "a version-2 FORCES (64-byte records without probe_velocity)"),
+    ("version-4", header(4, 0, 0, 1, 0.0, 0, version=4), "version", "version 4"),
     ("version-and-kind", header(9, 0, 0, 1, 0.0, 0, version=0xFFFF), "version",
      "both wrong: version comes first"),
     ("kind-0", header(0, 0, 0, 1, 0.0, 0), "kind", "kind 0"),
@@ -99,7 +105,7 @@ CASES = [
      "ERROR text one byte over 64 KiB, nothing following"),
     ("states-count-max", header(2, 0, 0xFFFFFFFF, 1, 0.0, 0xFFFFFFFF * 96), "count",
      "STATES of 2^32 - 1 records: over 1 GiB"),
-    ("forces-count-over-1gib", header(3, 0, GIB // 64 + 1, 1, 0.0, (GIB // 64 + 1) * 64), "count",
+    ("forces-count-over-1gib", header(3, 0, GIB // 88 + 1, 1, 0.0, (GIB // 88 + 1) * 88), "count",
      "FORCES one record over 1 GiB"),
     ("count-and-payload-bytes", header(4, 0, 2, 1, 0.0, 5), "count",
      "both wrong: count comes first"),
@@ -109,6 +115,8 @@ CASES = [
      "count 3 with the payload_bytes of 2"),
     ("forces-payload-bytes-max", header(3, 0, 2, 1, 0.0, 0xFFFFFFFFFFFFFFFF) + force_payload,
      "payload_bytes", "payload_bytes 2^64 - 1"),
+    ("forces-v2-record-size", header(3, 0, 2, 12, 0.006, 128) + force_payload_v2, "payload_bytes",
+     "2 FORCES records of the version-2 size (64 bytes) in a version-3 header"),
     ("stop-payload-bytes-1", header(4, 0, 0, 13, 0.0, 1) + b"x", "payload_bytes",
      "STOP with one payload byte"),
     ("hello-payload-bytes-and-length", header(1, 0, 32, 0, 0.0, 31) + token + b"tail",
@@ -142,7 +150,9 @@ CASES = [
     ("ok-error-max-code-point", message(5, 0, 4, 1, 0.0, b"\xf4\x8f\xbf\xbf"), "ok", "U+10FFFF"),
     ("ok-error-empty", message(5, 0, 0, 1, 0.0, b""), "ok", "an empty ERROR text"),
     ("ok-states-empty", message(2, 0, 0, 1, 0.0, b""), "ok", "STATES of no particles"),
-    ("ok-forces-nan", message(3, 0, 1, 1, 0.0, struct.pack("<q3d3dd", 7, nan, 0, 0, 0, 0, 0, 0)),
+    ("ok-forces-probe-nan", message(3, 0, 1, 1, 0.0, FORCE.pack(7, *[0.0] * 7, nan, nan, nan)), "ok",
+     "a NaN probe velocity: the probe point outside the domain or the uniform cells"),
+    ("ok-forces-nan", message(3, 0, 1, 1, 0.0, FORCE.pack(7, nan, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
      "ok", "a NaN force is the fluid diverging, judged by workflow/stability.py"),
     ("ok-states-negative-radius",
      message(2, 0, 1, 1, 0.0, struct.pack("<qIId3d3d3d", 7, 0, 0, -1.0, *[0.0] * 9)), "ok",

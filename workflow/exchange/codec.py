@@ -1,4 +1,4 @@
-"""Encode and decode the coupling messages of ``docs/wire-format.md`` (version 2).
+"""Encode and decode the coupling messages of ``docs/wire-format.md`` (version 3).
 
 A message is a 48-byte header and a payload. Records are numpy structured
 arrays with explicit little-endian fields, so a ``STATES`` message of a few
@@ -6,10 +6,13 @@ thousand particles is one ``tobytes()`` and a ``FORCES`` message one
 ``frombuffer``. Every check a receiver makes raises ``WireError`` whose
 ``field`` is the verdict of ``docs/wire-format.md`` ("Verdicts"): the first
 check that fails, in the order of ``VERDICTS``. ``verdict(buffer)`` gives it
-for a whole message; the YADE codec and the C++ one give the same.
+for a whole message; the C++ codec gives the same.
 
-The C++ side (``openfoam_case/src/entrainIBM/wire/WireFormat.C``) implements
-the same layout; both test against ``tests/data/wire/``.
+This is the one Python codec: the coupler (the project's venv) and the YADE
+client (Debian's ``/usr/bin/python3``) both use it, so it imports only the
+standard library and numpy. The C++ side
+(``openfoam_case/src/entrainIBM/wire/WireFormat.C``) implements the same
+layout; both test against ``tests/data/wire/``.
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adapters.base import HydroForces, ParticleStates
-from workflow.errors import CouplingError
+from .errors import WireError
+from .records import HydroForces, ParticleStates
 
 __all__ = [
     "MAGIC",
@@ -39,9 +42,9 @@ __all__ = [
     "Kind",
     "Header",
     "Message",
-    "WireError",
     "encode_hello",
     "encode_states",
+    "encode_state_records",
     "encode_forces",
     "encode_stop",
     "encode_error",
@@ -54,7 +57,7 @@ __all__ = [
 ]
 
 MAGIC = b"ENTR"
-VERSION = 2
+VERSION = 3
 FLAG_FINAL = 1
 """Header ``flags`` bit 0: in ``STATES``, the last step of the run."""
 MAX_PAYLOAD_BYTES = 1 << 30
@@ -96,6 +99,7 @@ FORCE_DTYPE = np.dtype(
         ("hydro_force", "<f8", (3,)),
         ("hydro_torque", "<f8", (3,)),
         ("slip_rms", "<f8"),
+        ("probe_velocity", "<f8", (3,)),
     ]
 )
 HEADER_SIZE = HEADER_DTYPE.itemsize
@@ -131,14 +135,6 @@ def max_count(kind: Kind) -> int:
 
 def _min_count(kind: Kind) -> int:
     return 1 if kind is Kind.HELLO else 0
-
-
-class WireError(CouplingError):
-    """A message that breaks the wire format; ``field`` names the culprit."""
-
-    def __init__(self, field: str, text: str) -> None:
-        super().__init__(f"wire format: {field}: {text}")
-        self.field = field
 
 
 @dataclass(frozen=True)
@@ -243,9 +239,13 @@ def encode_states(step: int, time: float, states: ParticleStates, final: bool = 
     records["position"] = states.position
     records["velocity"] = states.velocity
     records["angular_velocity"] = states.angular_velocity
-    return _message(
-        Kind.STATES, step, time, len(states), records.tobytes(), FLAG_FINAL if final else 0
-    )
+    return encode_state_records(step, time, records, final)
+
+
+def encode_state_records(step: int, time: float, records: np.ndarray, final: bool = False) -> bytes:
+    """``STATES(step)`` of rows already in ``STATE_DTYPE`` (a participant that builds them itself)."""
+    payload = np.ascontiguousarray(records, STATE_DTYPE).tobytes()
+    return _message(Kind.STATES, step, time, len(records), payload, FLAG_FINAL if final else 0)
 
 
 def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 0.0) -> bytes:
@@ -259,6 +259,7 @@ def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 
     records["hydro_force"] = forces.force
     records["hydro_torque"] = forces.torque
     records["slip_rms"] = forces.slip_rms
+    records["probe_velocity"] = forces.probe_velocity
     return _message(Kind.FORCES, step, time, len(forces), records.tobytes(), courant=courant)
 
 
@@ -286,7 +287,7 @@ def read_header(buffer: bytes | bytearray | memoryview) -> Header:
         raise WireError("magic", f"got {magic!r}; expected {MAGIC!r}")
     version = int(record["version"])
     if version != VERSION:
-        raise WireError("version", f"got {version}; this coupler reads version {VERSION}")
+        raise WireError("version", f"got {version}; this codec reads version {VERSION}")
     raw_kind = int(record["kind"])
     try:
         kind = Kind(raw_kind)
@@ -358,6 +359,7 @@ def decode_payload(header: Header, payload: bytes | bytearray | memoryview) -> M
             force=records["hydro_force"],
             torque=records["hydro_torque"],
             slip_rms=records["slip_rms"],
+            probe_velocity=records["probe_velocity"],
             courant=header.courant,
         )
         return Message(header, forces=forces)
