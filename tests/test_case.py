@@ -71,7 +71,8 @@ def test_fv_options_matches_golden(tmp_path, name):
 
 def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     scene = load_scene("fixed-sphere-re20", ["domain.periodic=[false, true, true]", "ibm.kernel=peskin4",
-                                             "coupling.timeout=30", "fluid.density=998"])
+                                             "coupling.timeout=30", "fluid.density=998",
+                                             "ibm.probe_offset=[-1, 0.5, 0.25]"])
     derived = derive(scene)
     write_case(scene, derived, tmp_path, LIBRARY)
     ibm = read(tmp_path, "constant/fvOptions")["entrainIBM"]
@@ -82,9 +83,10 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     np.testing.assert_array_equal(ibm["uniformBoxMax"], derived.refined_box[1])
     assert list(ibm["domainMin"]) == [-0.05, -0.07, -0.07]
     assert ibm["periodicAxes"] == ["y", "z"]
+    assert list(ibm["probeOffset"]) == [-1, 0.5, 0.25]  # diameters, as the scene gives them
     assert list(ibm) == [
         "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction", "internalFluid",
-        "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
+        "probeOffset", "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
         "exchangeTimeout", "courantLimit",
     ]
     assert ibm["courantLimit"] == 1.0  # run.max_courant's default

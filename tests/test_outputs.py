@@ -47,7 +47,7 @@ def states_at(step: int) -> ParticleStates:
 def forces_at(step: int) -> HydroForces:
     return HydroForces(
         id=[4, 9], force=[[step, 0, 0], [0, step, 0]], torque=np.zeros((2, 3)),
-        slip_rms=[1e-4, 2e-4],
+        slip_rms=[1e-4, 2e-4], probe_velocity=[[0.1 * step, 0, -0.01], [np.nan] * 3],
     )
 
 
@@ -69,13 +69,16 @@ def test_particles_h5_layout_units_and_attributes(tmp_path):
         np.testing.assert_array_equal(h5["particles/radius"][:], [0.005, 0.002])
         np.testing.assert_array_equal(h5["particles/density"][:], [2650.0, 1050.0])
         np.testing.assert_array_equal(h5["particles/fixed"][:], [True, False])
-        for name in ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque"):
+        for name in ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque", "probe_velocity"):
             dataset = h5[f"particles/{name}"]
             assert dataset.shape == (3, 2, 3) and dataset.maxshape == (None, 2, 3)
             assert dataset.chunks is not None
         assert h5["particles/slip_rms"].shape == (3, 2)
         np.testing.assert_array_equal(h5["particles/hydro_force"][2], [[3, 0, 0], [0, 3, 0]])
         np.testing.assert_array_equal(h5["particles/position"][1, 1], [0.002, 0, 0])
+        np.testing.assert_array_equal(h5["particles/probe_velocity"][2, 0], [0.1 * 3, 0, -0.01])
+        assert np.isnan(h5["particles/probe_velocity"][:, 1]).all()  # not sampled: NaN, kept as such
+        assert h5["particles/probe_velocity"].attrs["units"] == "m/s"
         units = json.loads(h5.attrs["units"])
         assert units == UNITS
         for name, unit in units.items():

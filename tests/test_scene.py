@@ -52,7 +52,8 @@ def test_resolved_yaml_round_trips(name, tmp_path):
     assert load_scene(path) == scene
     resolved = yaml.safe_load(path.read_text())
     # every default is filled in
-    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4, "internal_fluid": "eulerian"}
+    assert resolved["ibm"] == {"kernel": "roma3", "forcing_iterations": 2, "retraction": 0.4, "internal_fluid": "eulerian",
+                               "probe_offset": [-0.75, 0.0, 0.65]}
     assert resolved["mesh"]["max_expansion"] == 1.2
     assert resolved["run"]["cfl"] == (0.9 if name.startswith("fixed-sphere") else 0.5)  # theirs, or the default
 
@@ -139,6 +140,9 @@ BAD_VALUES = [
     ("ibm.forcing_iterations=21", "ibm.forcing_iterations: got 21;", "1..20"),
     ("ibm.retraction=1.5", "ibm.retraction: got 1.5;", "0..1"),
     ("ibm.internal_fluid=solid", "ibm.internal_fluid: got 'solid';", "eulerian"),
+    ("ibm.probe_offset=[0, 0, 11]", "ibm.probe_offset: got [0, 0, 11];", "in particle diameters"),
+    ("ibm.probe_offset=[-0.75, 0.65]", "ibm.probe_offset: got [-0.75, 0.65];", "three numbers [x, y, z]"),
+    ("ibm.probe_offset=[0, 0, true]", "ibm.probe_offset: got [0, 0, true];", "each from -10 to 10"),
     ("run.max_courant=0", "run.max_courant: got 0;", "null (no check) or a Courant number > 0"),
     ("solver.n_correctors=many", "solver.n_correctors: got 'many';", "or auto"),
     ("reference={name: a, quantity: torque, value: 1, source: b, metric: curve_l2_error}",

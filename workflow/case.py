@@ -255,6 +255,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "forcingIterations": scene.ibm.forcing_iterations,
             "retraction": scene.ibm.retraction,
             "internalFluid": scene.ibm.internal_fluid,
+            "probeOffset": [float(v) for v in scene.ibm.probe_offset],
             "cellSize": derived.cell_size,
             "uniformBoxMin": [float(v) for v in box_lo],
             "uniformBoxMax": [float(v) for v in box_hi],

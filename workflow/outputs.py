@@ -52,10 +52,11 @@ UNITS = {
     "particles/hydro_force": "N",
     "particles/hydro_torque": "N m",
     "particles/slip_rms": "m/s",
+    "particles/probe_velocity": "m/s",
 }
 """Unit of every dataset of ``particles.h5`` (also each dataset's ``units`` attribute)."""
 
-_VECTORS = ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque")
+_VECTORS = ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque", "probe_velocity")
 _CHUNK_BYTES = 1 << 16
 _OPENFOAM_BASHRC = Path("/usr/share/openfoam/etc/bashrc")
 
@@ -182,6 +183,7 @@ class ParticleHistory:
             "particles/hydro_force": forces.force,
             "particles/hydro_torque": forces.torque,
             "particles/slip_rms": forces.slip_rms,
+            "particles/probe_velocity": forces.probe_velocity,
         }
         for name, value in values.items():
             dataset = self._file[name]

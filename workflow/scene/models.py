@@ -46,6 +46,7 @@ Rate = Annotated[Number, Field(ge=-MAX_ANGULAR_VELOCITY, le=MAX_ANGULAR_VELOCITY
 Acceleration = Annotated[Number, Field(ge=-MAX_ACCELERATION, le=MAX_ACCELERATION)]
 TableTime = Annotated[Number, Field(ge=-MAX_TIME, le=MAX_TIME)]
 Vector = tuple[Coordinate, Coordinate, Coordinate]
+ProbeOffset = Annotated[Number, Field(ge=-10, le=10)]  # diameters: the probe samples the sphere's neighbourhood
 
 _VECTOR = "three numbers [x, y, z]"
 _POSITION = f"{_VECTOR}, m, each from -1000 to 1000"
@@ -394,6 +395,10 @@ class IBMSpec(_Model):
     internal_fluid: Literal["eulerian", "rigid"] = Field(
         "eulerian", description="eulerian (d/dt of the fluid momentum inside the sphere) or rigid (rho_f V du_p/dt)"
     )
+    probe_offset: tuple[ProbeOffset, ProbeOffset, ProbeOffset] = Field(
+        (-0.75, 0.0, 0.65),
+        description=f"{_VECTOR}, in particle diameters from the centre along the domain's x, y, z, each from -10 to 10",
+    )
 
     @property
     def kernel_half_width(self) -> float:
@@ -621,7 +626,7 @@ class Scene(_Model):
         description="{diameter, density, position, motion, initial_velocity, material}"
     )
     mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
-    ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid}")
+    ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid, probe_offset}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
     dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend, time_step, substeps}")
     run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every}")

@@ -94,6 +94,7 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     boxMax_ = dict.get<vector>("uniformBoxMax");
     domainMin_ = dict.get<vector>("domainMin");
     domainMax_ = dict.get<vector>("domainMax");
+    probeOffset_ = dict.get<vector>("probeOffset");
     timeout_ = dict.lookupOrDefault<scalar>("exchangeTimeout", 120);
     adaptive_ = mesh_.time().controlDict().lookupOrDefault<bool>
     (
@@ -333,6 +334,7 @@ void Foam::fv::entrainIBM::beginStep()
             }
             particles_.emplace_back(s, shape);
         }
+        probes_.resize(particles_.size());
         Info<< "entrainIBM: " << label(particles_.size()) << " particles, "
             << totalMarkers() << " markers" << endl;
         initialiseInterior = true;
@@ -354,7 +356,11 @@ void Foam::fv::entrainIBM::beginStep()
         {
             fail("id: particle order changed in STATES of step " + std::to_string(step_));
         }
-        rebuilt = particles_[p].update(states[p], *lattice_, kernel_) || rebuilt;
+        if (particles_[p].update(states[p], *lattice_, kernel_))
+        {
+            buildProbe(p);
+            rebuilt = true;
+        }
     }
     if (rebuilt)
     {
@@ -456,6 +462,44 @@ void Foam::fv::entrainIBM::solidMomenta
     }
     Pstream::listCombineGather(momentum, plusEqOp<vector>());
     Pstream::listCombineScatter(momentum);
+}
+
+
+void Foam::fv::entrainIBM::buildProbe(const std::size_t p)
+{
+    const auto& s = particles_[p].state();
+    const entrain::PointProbe::Domain domain{toVec3(domainMin_), toVec3(domainMax_), periodic_};
+    probes_[p].build
+    (
+        s.position + (2*s.radius)*toVec3(probeOffset_), *lattice_, kernel_, domain
+    );
+}
+
+
+void Foam::fv::entrainIBM::probeVelocities
+(
+    const entrain::Vec3* u,
+    List<vector>& out
+) const
+{
+    // Per particle: sum w u (3) and sum w (1) over this processor's part of
+    // the stencil, added over processors as the other per-particle sums
+    List<scalar> sums(4*probes_.size(), Zero);
+    for (std::size_t p = 0; p < probes_.size(); ++p)
+    {
+        entrain::Vec3 weighted;
+        double weight;
+        probes_[p].partialSums(u, weighted, weight);
+        for (int a = 0; a < 3; ++a) sums[4*p + a] = weighted[a];
+        sums[4*p + 3] = weight;
+    }
+    Pstream::listCombineGather(sums, plusEqOp<scalar>());
+    out.setSize(probes_.size());
+    for (std::size_t p = 0; p < probes_.size(); ++p)
+    {
+        const entrain::Vec3 weighted{sums[4*p], sums[4*p + 1], sums[4*p + 2]};
+        out[p] = toVector(probes_[p].value(weighted, sums[4*p + 3]));
+    }
 }
 
 
@@ -608,6 +652,10 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     List<vector> momentum;
     solidMomenta(u, momentum);
 
+    // The fluid velocity at each probe (meaningful on the master, which sends)
+    List<vector> probe;
+    probeVelocities(u, probe);
+
     std::vector<entrain::wire::ParticleForce> forces(particles_.size());
     label offset = 0;
     scalar maxSlip = 0;
@@ -631,6 +679,7 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         f.force = rhoFluid_*(-1.0*fSum + (1.0/dt)*(lin - P.previousLinear));
         f.torque = rhoFluid_*(-1.0*tSum + (1.0/dt)*(ang - P.previousAngular));
         f.slipRms = std::sqrt(slip2/P.markerCount());
+        f.probeVelocity = toVec3(probe[p]);
         maxSlip = max(maxSlip, f.slipRms);
 
         P.previousLinear = lin;
@@ -744,6 +793,7 @@ Foam::fv::entrainIBM::entrainIBM
     domainMin_(Zero),
     domainMax_(Zero),
     periodic_{{false, false, false}},
+    probeOffset_(Zero),
     timeout_(120),
     adaptive_(false),
     nCorrectors_(1),

@@ -29,11 +29,13 @@ Description
     the second term from the Eulerian velocity inside the sphere (Kempe &
     Froehlich 2012; internalFluid eulerian) or from the particle's own
     motion, rho V du_p/dt (Uhlmann 2005; internalFluid rigid), and sent
-    back as FORCES.
+    back as FORCES, with each sphere's probe velocity: the fluid velocity at
+    x_p + D probeOffset, interpolated with the markers' kernel at the end of
+    the step (NaN outside the domain or the uniform box).
 
     This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
     parallel reductions) and forwards to plain C++ classes: DeltaKernel,
-    SphereMarkers, UniformLattice, ParticleForcing, ExchangeClient.
+    SphereMarkers, UniformLattice, ParticleForcing, PointProbe, ExchangeClient.
 
 Usage
     \verbatim
@@ -55,6 +57,7 @@ Usage
         domainMin         (-0.1 -0.1 -0.1);
         domainMax         ( 0.2  0.1  0.1);
         periodicAxes      ();          // subset of (x y z)
+        probeOffset       (-0.75 0 0.65); // probe point from the centre, in diameters
         exchangeTimeout   120;         // s
     }
     \endverbatim
@@ -73,6 +76,7 @@ SourceFiles
 #include "core/DeltaKernel.H"
 #include "core/ParticleForcing.H"
 #include "core/PhaseTimes.H"
+#include "core/PointProbe.H"
 #include "core/SphereMarkers.H"
 #include "core/UniformLattice.H"
 #include "exchange/ExchangeClient.H"
@@ -104,6 +108,7 @@ class entrainIBM
         vector domainMin_;
         vector domainMax_;
         std::array<bool, 3> periodic_;
+        vector probeOffset_;        // probe point from the centre, in diameters
         scalar timeout_;
         bool adaptive_;             // controlDict entrainAdaptiveTimeStep: the coupler's STATES
                                     // times set the step (setDeltaT); else the fixed deltaT
@@ -119,6 +124,7 @@ class entrainIBM
         std::unique_ptr<entrain::ExchangeClient> exchange_;
         std::map<scalar, std::shared_ptr<const entrain::SphereMarkers>> shapes_;
         std::vector<entrain::ParticleForcing> particles_;
+        std::vector<entrain::PointProbe> probes_;   // one per particle
 
         //- Time index of the step in progress (-1 before the first)
         label timeIndex_;
@@ -184,6 +190,13 @@ class entrainIBM
         //  processors); stop the run (fail, "unstable: ...") when it exceeds
         //  courantLimit_ > 0
         scalar checkCourant(scalar dt) const;
+
+        //- Rebuild the probe stencil of particle p at its current position
+        void buildProbe(std::size_t p);
+
+        //- The probe velocity of every particle (master; NaN where not
+        //  sampled): partial sums combined over processors
+        void probeVelocities(const entrain::Vec3* u, List<vector>& out) const;
 
         //- Interpolate a field at all markers, summed over processors
         void interpolateAll(const entrain::Vec3* field, List<vector>& out) const;

@@ -1,4 +1,5 @@
 #include "ParticleForcing.H"
+#include "KernelStencil.H"
 
 #include <cmath>
 
@@ -65,43 +66,7 @@ void ParticleForcing::build(const UniformLattice& lattice, const DeltaKernel& ke
 
     for (const Vec3& r : offsets)
     {
-        const Vec3 X = state_.position + r;
-        // first lattice index whose centre can lie within the support
-        long i0[3];
-        for (int a = 0; a < 3; ++a)
-        {
-            const double s = (X[a] - lattice.origin()[a])/h - 0.5;
-            i0[a] = static_cast<long>(std::floor(s - kernel.halfWidth())) + 1;
-        }
-        // Lattice points beyond a wall hold no fluid: they are dropped and
-        // the remaining weights renormalised. Points missing for any other
-        // reason (another processor's, or non-uniform cells) keep their
-        // share, so the global check of the weight sums catches the latter.
-        const int first = static_cast<int>(cell_.size());
-        double inFluid = 0, all = 0;
-        for (long i = i0[0]; i < i0[0] + np; ++i)
-        for (long j = i0[1]; j < i0[1] + np; ++j)
-        for (long k = i0[2]; k < i0[2] + np; ++k)
-        {
-            const Vec3 c = lattice.centre(i, j, k);
-            const double w =
-                kernel((X.x - c.x)/h)*kernel((X.y - c.y)/h)*kernel((X.z - c.z)/h);
-            if (w <= 0) continue;
-            all += w;
-            if (lattice.beyondWall(i, j, k)) continue;
-            inFluid += w;
-            const int celli = lattice.cell(i, j, k);
-            if (celli < 0) continue;     // another processor's (or missing)
-            cell_.push_back(celli);
-            weight_.push_back(w);
-        }
-        if (inFluid < all)
-        {
-            for (std::size_t e = first; e < weight_.size(); ++e)
-            {
-                weight_[e] /= inFluid;
-            }
-        }
+        appendKernelStencil(state_.position + r, lattice, kernel, cell_, weight_);
         start_.push_back(static_cast<int>(cell_.size()));
     }
 

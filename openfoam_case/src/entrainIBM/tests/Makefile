@@ -6,9 +6,10 @@ BIN ?= ../../../../build/bin
 SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
 LDLIBS := -lcrypto -pthread
-SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C \
+SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C testProbe.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
-    $(SRC)/core/UniformLattice.C $(SRC)/core/ParticleForcing.C \
+    $(SRC)/core/UniformLattice.C $(SRC)/core/KernelStencil.C $(SRC)/core/ParticleForcing.C \
+    $(SRC)/core/PointProbe.C \
     $(SRC)/wire/WireFormat.C $(SRC)/exchange/ExchangeClient.C
 DATA ?= $(abspath ../../../../tests/data/wire)
 

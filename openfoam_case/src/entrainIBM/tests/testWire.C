@@ -2,7 +2,9 @@
 #include "testing.H"
 #include "wire/WireFormat.H"
 
+#include <cmath>
 #include <fstream>
+#include <limits>
 #include <iterator>
 #include <sstream>
 
@@ -23,8 +25,9 @@ static std::vector<wire::ParticleState> exampleStates()
 
 static std::vector<wire::ParticleForce> exampleForces()
 {
-    wire::ParticleForce a{7, {1.25e-3, -2.5e-4, 3.0}, {1e-7, -2e-7, 0.0}, 1.5e-4};
-    wire::ParticleForce b{42, {0.0, 0.0, -9.80665}, {0, 0, 0}, 0.0};
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    wire::ParticleForce a{7, {1.25e-3, -2.5e-4, 3.0}, {1e-7, -2e-7, 0.0}, 1.5e-4, {0.0625, -0.125, 2.5e-3}};
+    wire::ParticleForce b{42, {0.0, 0.0, -9.80665}, {0, 0, 0}, 0.0, {nan, nan, nan}};
     return {a, b};
 }
 
@@ -32,7 +35,8 @@ TEST(wire_states_decode_and_encode)
 {
     const wire::Bytes bytes = readExample("states.bin");
     CHECK(wire::headerSize == 48);
-    CHECK(wire::version == 2);
+    CHECK(wire::version == 3);
+    CHECK(wire::forceRecordSize == 88);
     CHECK(bytes.size() == 48 + 2*96);
     const wire::Header h = wire::decodeHeader(bytes.data(), bytes.size());
     CHECK(h.kind == wire::Kind::states);
@@ -63,6 +67,7 @@ TEST(wire_forces_decode_and_encode)
     const wire::Bytes bytes = readExample("forces.bin");
     const wire::Header h = wire::decodeHeader(bytes.data(), bytes.size());
     CHECK(h.kind == wire::Kind::forces);
+    CHECK(bytes.size() == 48 + 2*88);
     CHECK(h.courant == 0.4375);
     const auto forces = wire::decodeForces(h, bytes.data() + wire::headerSize);
     const auto expected = exampleForces();
@@ -74,6 +79,8 @@ TEST(wire_forces_decode_and_encode)
         {
             CHECK(forces[p].force[a] == expected[p].force[a]);
             CHECK(forces[p].torque[a] == expected[p].torque[a]);
+            CHECK(forces[0].probeVelocity[a] == expected[0].probeVelocity[a]);
+            CHECK(std::isnan(forces[1].probeVelocity[a]));
         }
     }
     CHECK(wire::encodeForces(12, 0.006, expected, 0.4375) == bytes);
@@ -111,7 +118,9 @@ TEST(wire_malformed_headers_name_the_field)
     CHECK(errorOf(b).rfind("magic", 0) == 0);
     b = good; b[4] = 1;   // version 1 (40-byte header): refused
     CHECK(errorOf(b).rfind("version", 0) == 0);
-    b = good; b[4] = 3;
+    b = good; b[4] = 2;   // version 2 (FORCES without probe_velocity): refused
+    CHECK(errorOf(b).rfind("version", 0) == 0);
+    b = good; b[4] = 4;
     CHECK(errorOf(b).rfind("version", 0) == 0);
     b = good; b[6] = 9;
     CHECK(errorOf(b).rfind("kind", 0) == 0);

@@ -151,6 +151,7 @@ Bytes encodeForces
         putVec(b, f.force);
         putVec(b, f.torque);
         putDouble(b, f.slipRms);
+        putVec(b, f.probeVelocity);
     }
     return b;
 }
@@ -195,7 +196,7 @@ Header decodeHeader(const std::uint8_t* p, std::size_t size)
     const std::uint16_t v = getUInt<std::uint16_t>(p + 4);
     if (v != version)
     {
-        throw WireError("version", "got " + std::to_string(v) + "; accepted: 2");
+        throw WireError("version", "got " + std::to_string(v) + "; accepted: " + std::to_string(version));
     }
     const std::uint16_t k = getUInt<std::uint16_t>(p + 6);
     if (k < 1 || k > 5)
@@ -353,6 +354,7 @@ std::vector<ParticleForce> decodeForces(const Header& h, const std::uint8_t* p)
         f.force = getVec(p + 8);
         f.torque = getVec(p + 32);
         f.slipRms = getDouble(p + 56);
+        f.probeVelocity = getVec(p + 64);
     }
     return out;
 }

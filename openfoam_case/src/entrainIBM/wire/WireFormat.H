@@ -3,7 +3,7 @@ Namespace
     entrain::wire
 
 Description
-    Encode and decode the entrain wire format, version 2 (docs/wire-format.md):
+    Encode and decode the entrain wire format, version 3 (docs/wire-format.md):
     a 48-byte little-endian header (magic "ENTR", version, kind, flags,
     count, step, time, payload bytes, courant) and a payload of fixed-size records.
     Plain C++; tested against the example messages in tests/data/wire by tests/testWire.C.
@@ -34,10 +34,10 @@ namespace entrain
 namespace wire
 {
 
-constexpr std::uint16_t version = 2;
+constexpr std::uint16_t version = 3;
 constexpr std::size_t headerSize = 48;
 constexpr std::size_t stateRecordSize = 96;
-constexpr std::size_t forceRecordSize = 64;
+constexpr std::size_t forceRecordSize = 88;
 constexpr std::uint64_t maxPayload = 1ull << 30;
 constexpr std::uint32_t maxHello = 256;        // bytes of a HELLO (token or proof)
 constexpr std::uint32_t maxErrorText = 1u << 16; // bytes of an ERROR text
@@ -95,6 +95,7 @@ struct ParticleForce
     Vec3 force;
     Vec3 torque;
     double slipRms;
+    Vec3 probeVelocity;   // fluid velocity at the probe point, m/s; NaN: not sampled
 };
 
 using Bytes = std::vector<std::uint8_t>;
