@@ -35,6 +35,7 @@ def history(run_dir):
             "torque": f["particles/hydro_torque"][:, 0, :],
             "slip": f["particles/slip_rms"][:, 0],
             "position": f["particles/position"][:, 0, :],
+            "probe": f["particles/probe_velocity"][:, 0, :],
         }
 
 
@@ -80,6 +81,9 @@ def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
     tight = ["solver.pressure.tolerance=1e-13", "solver.pressure.relative_tolerance=0",
              "solver.pressure.final_relative_tolerance=0", "solver.velocity.tolerance=1e-13",
              "solver.velocity.relative_tolerance=0", "solver.velocity.final_relative_tolerance=0"]
+    # The probe (x_p + 0.25 D, 0.65 D above) starts on the plane x = 2.5 mm too: its
+    # stencil's partial sums come from both ranks
+    tight.append("ibm.probe_offset=[0.25, 0, 0.65]")
     serial, serial_dir, scene, derived = run(tmp_path, "moving-sphere", *tight, label="np1")
     parallel, parallel_dir, _, _ = run(tmp_path, "moving-sphere", *tight, n_procs=2, label="np2")
     assert serial["status"] == "completed", serial.get("reason")
@@ -91,6 +95,11 @@ def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
     # Same forces to 1e-8 relative (round-off of the solvers' parallel sums)
     assert np.abs(a["force"] - b["force"]).max() < 1e-8 * scale
     assert np.abs(a["torque"] - b["torque"]).max() < 1e-8 * scale * 0.005 + 1e-15
+    # The probe velocity likewise (its stencil lies in the uniform box: finite on both)
+    assert np.isfinite(a["probe"]).all() and np.isfinite(b["probe"]).all()
+    speed = np.abs(a["probe"]).max()
+    assert speed > 1e-3  # the moving sphere stirs the fluid at the probe
+    assert np.abs(a["probe"] - b["probe"]).max() < 1e-8 * speed
 
 
 def test_socket_and_file_transports_give_the_same_forces(tmp_path):
@@ -99,6 +108,31 @@ def test_socket_and_file_transports_give_the_same_forces(tmp_path):
     assert by_socket["status"] == by_file["status"] == "completed"
     # Binary float64 on both transports: identical to the last bit
     np.testing.assert_array_equal(history(socket_dir)["force"], history(file_dir)["force"])
+
+
+def test_fixed_sphere_probe_upstream_sees_the_inflow_slowed(tmp_path):
+    # Fixed sphere D = 10 mm at the origin in uniform inflow U = 0.1 m/s along x
+    # (Re 20), 6 cells per diameter; a refinement margin of 0.75 D puts the probe
+    # (0.75 D upstream, 0.65 D above the centre: about a diameter from it) and its
+    # stencil inside the uniform box.
+    summary, run_dir, scene, derived = run(
+        tmp_path, "fixed-sphere-re20", "mesh.cells_per_diameter=6", "mesh.refinement_margin=0.75",
+        "run.end_time=0.3",
+    )
+    assert summary["status"] == "completed", summary.get("reason")
+    probe = history(run_dir)["probe"]
+    assert probe.shape == (summary["steps"], 3) and np.isfinite(probe).all()
+    u = scene.flow.inflow_velocity
+    ux, uy, uz = probe[-1]
+    # References at the probe (r = 1.985 R, 139 degrees from the downstream axis):
+    # Stokes flow gives u = (0.43, 0, 0.14) U, potential flow (0.95, 0, 0.10) U; at
+    # Re 20 the upstream flow lies between the two in x (measured 0.855 U at 6 cells
+    # per diameter, t = 0.3 s) and is deflected up over the sphere (measured
+    # 0.20 U: the coarse boundary layer displaces it more than either limit).
+    assert 0.43 * u < ux < 0.95 * u, probe[-1]
+    assert 0.05 * u < uz < 0.4 * u, probe[-1]
+    # The probe lies in the plane of symmetry y = 0 (measured 2e-5 U: solver tolerances)
+    assert abs(uy) < 1e-3 * u, probe[-1]
 
 
 class _WrongBoxFluid(OpenFOAMFluid):
