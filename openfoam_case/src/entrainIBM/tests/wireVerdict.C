@@ -1,7 +1,8 @@
 // wireVerdict FILE...: the C++ decoder's verdict on each file as one whole
 // message, one line per file ("ok" or the first failing check of
 // docs/wire-format.md, "Verdicts"). The differential tests
-// (tests/test_fuzz_wire.py) compare it with the two Python decoders.
+// (tests/test_fuzz_wire.py) compare it with the Python codec (workflow/exchange, under
+// the venv's and Debian's python3).
 #include "wire/WireFormat.H"
 
 #include <fstream>

@@ -14,7 +14,7 @@ Description
     the checks up to payload_bytes, from the 48 header bytes alone, so that
     a receiver knows the payload is small enough before it reads any of it;
     checkPayload makes the rest. verdict() gives the same answer as the
-    Python decoders on the same bytes (tests/test_fuzz_wire.py).
+    Python codec (workflow/exchange) on the same bytes (tests/test_fuzz_wire.py).
 
 SourceFiles
     WireFormat.C
