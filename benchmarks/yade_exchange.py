@@ -85,10 +85,12 @@ def _timed(action, repeat: int, wall: list | None = None) -> list[float]:
 
 def inner(n: int, fixed_fraction: float, repeat: int) -> dict:
     """Runs under /usr/bin/python3 with YADE: the timings of one N, as a dict."""
-    sys.path.insert(0, str(ROOT / "yade_scripts"))
+    sys.path[:0] = [str(ROOT), str(ROOT / "yade_scripts")]
     import numpy as np
     from entrain_dem import DemScene
-    from entrain_wire import FORCE_RECORD, encode_states
+
+    from workflow.exchange import FORCE_DTYPE as FORCE_RECORD
+    from workflow.exchange import encode_state_records
 
     dem = DemScene(_spec(n, fixed_fraction), YADE_MODULES)
     O = dem.O
@@ -100,7 +102,7 @@ def inner(n: int, fixed_fraction: float, repeat: int) -> dict:
     payload = forces.tobytes()
 
     def states_out():
-        encode_states(1, 5e-4, dem.states())
+        encode_state_records(1, 5e-4, dem.states())
 
     def forces_in():
         received = np.frombuffer(payload, FORCE_RECORD)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from test_yade import alone, realised_restitution, scene_and_derived  # noqa: F401 - alone is a fixture
 
-from adapters.base import FLAG_FIXED, HydroForces
+from workflow.exchange import FLAG_FIXED, HydroForces
 from adapters.yade import YadeSpheres, render_input, spheres_from_particles
 from workflow.paths import YADE_PYTHON, yade_client
 

@@ -35,7 +35,8 @@ from collections import deque
 
 import numpy as np
 
-from entrain_wire import STATE_RECORD, ClientError  # next to this script
+from workflow.exchange import STATE_DTYPE as STATE_RECORD  # the repository root is on sys.path (the client puts it there)
+from workflow.exchange import CouplingError as ClientError
 
 __all__ = ["DemScene", "spheres_from_input", "log", "FLAG_FIXED"]
 
