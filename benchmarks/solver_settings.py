@@ -47,6 +47,9 @@ SETTINGS = {
     "adaptive": ({"run.adaptive_time_step": [False, True]}, ("e4", "e1")),
     # the fixed spheres step adaptively by default: the target Courant number
     "courant": ({"run.cfl": [0.5, 0.7, 0.9]}, ("re20",)),
+    # the cheap settings of the families above together, with one and two PISO correctors
+    "lean": ({"solver.pressure.final_relative_tolerance": [0.05], "solver.pressure.n_cells_coarsest": [200],
+              "solver.n_correctors": [1, 2]}, ("e4", "e1", "re20", "re100")),
 }
 
 FAMILIES = {

@@ -151,7 +151,7 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
     solvers = solution["solvers"]
     assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.1
-    assert solvers["pFinal"]["relTol"] == 0.01
+    assert solvers["pFinal"]["relTol"] == 0.05
     assert solvers["U"]["relTol"] == 0.1 and solvers["UFinal"]["relTol"] == 0
     assert solvers["U"]["solver"] == "PBiCGStab" and solvers["U"]["preconditioner"] == "DILU"
     assert solvers["U"]["tolerance"] == 1e-8

@@ -494,7 +494,7 @@ class PressureSolverSpec(_Model):
     tolerance: Number = _absolute_tolerance("pressure")
     relative_tolerance: Number = _relative_tolerance(0.1, "the pressure solves before the final corrector")
     final_relative_tolerance: Number = _relative_tolerance(
-        0.01, "the final pressure corrector of a step; 0: to the tolerance"
+        0.05, "the final pressure corrector of a step; 0: to the tolerance"
     )
 
 
