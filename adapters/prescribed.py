@@ -22,19 +22,14 @@ from __future__ import annotations
 import numpy as np
 
 from adapters.base import FLAG_FIXED, HydroForces, ParticleParticipant, ParticleStates
+from workflow.scene.arrays import DEM_MOVED, ParticleArrays
 
 __all__ = ["PrescribedMotion", "KINDS"]
 
 KINDS = ("fixed", "constant", "sine", "table")
 
 
-def _vector(value: object) -> np.ndarray:
-    if value is None:
-        return np.zeros(3)
-    return np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).copy()
-
-
-def _integrated_table(table: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+def _table_motion(table: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
     """Displacement ∫_0^t v dt and velocity v(t) of a piecewise-linear table."""
     times, velocities = table[:, 0], table[:, 1:]
     velocity = np.array([np.interp(t, times, velocities[:, k]) for k in range(3)])
@@ -47,80 +42,79 @@ def _integrated_table(table: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarr
 
 
 class PrescribedMotion(ParticleParticipant):
-    """``PrescribedMotion(scene, time_step)``: the motion of ``scene.particle_list()``.
+    """``PrescribedMotion(particles, time_step)``: the motions of a scene's spheres.
 
-    ``time_step`` is the fluid time step dt; when omitted it is taken from
-    ``workflow.derived.derive(scene)``.
+    ``particles`` is the scene's ParticleArrays (``derive(scene).particles``):
+    each sphere's motion is an index into its few distinct motions. The
+    per-sphere parameters are gathered once into arrays by kind (velocity,
+    angular velocity, amplitude, frequency), so a step is a handful of numpy
+    operations whatever the number of spheres; a table is integrated once per
+    distinct table, and its displacement added to all its spheres at once.
     """
 
     name = "prescribed"
     staggered = False  # step n imposes the exact motion at t(n)
 
-    def __init__(self, scene: object, time_step: float | None = None) -> None:
+    def __init__(self, particles: ParticleArrays, time_step: float) -> None:
         super().__init__()
-        particles = list(scene.particle_list())
-        self._time_step = time_step
-        self._scene = scene
-        count = len(particles)
-        self.id = np.array([p.id for p in particles], dtype=np.int64)
-        self.radius = np.array([p.radius for p in particles], dtype=np.float64)
-        self.initial_position = np.array([_vector(p.position) for p in particles]).reshape(count, 3)
-        kinds = np.array([p.motion.kind for p in particles], dtype=object)
+        self._time_step = float(time_step)
+        count = particles.count
+        if np.any(particles.motion == DEM_MOVED):
+            raise ValueError("dem.backend: got prescribed with spheres the DEM moves; accepted: a motion per sphere")
+        motions = particles.motions
+        kinds = np.array([m.kind for m in motions] or ["fixed"], dtype=object)
         unknown = sorted(set(kinds) - set(KINDS))
         if unknown:
             raise ValueError(f"motion.kind: got {unknown[0]!r}; accepted: {', '.join(KINDS)}")
-        fixed = np.array([bool(p.fixed) for p in particles], dtype=bool) | (kinds == "fixed")
-        self.kinds = np.where(fixed, "fixed", kinds).astype(str)
+        index = particles.motion
+
+        def per_motion(name: str) -> np.ndarray:
+            values = [np.broadcast_to(np.asarray(getattr(m, name, (0.0, 0.0, 0.0)), dtype=float), (3,)) for m in motions]
+            return np.array(values or [np.zeros(3)]).reshape(-1, 3)
+
+        sphere_kinds = kinds[index] if count else np.empty(0, dtype=object)
+        fixed = np.asarray(particles.fixed, dtype=bool) | (sphere_kinds == "fixed")
+        self.id = np.asarray(particles.id, dtype=np.int64)
+        self.radius = np.asarray(particles.radius, dtype=np.float64)
+        self.initial_position = np.asarray(particles.position, dtype=np.float64).reshape(count, 3)
+        self.kinds = np.where(fixed, "fixed", sphere_kinds).astype(str)
         self.flags = np.where(fixed, FLAG_FIXED, 0).astype(np.uint32)
-
-        def field(name: str) -> np.ndarray:
-            return np.array(
-                [_vector(getattr(p.motion, name, None)) for p in particles]
-            ).reshape(count, 3)
-
-        self.velocity = field("velocity")
-        self.angular_velocity = np.where(fixed[:, None], 0.0, field("angular_velocity"))
-        self.amplitude = field("amplitude")
-        self.frequency = np.array(
-            [float(getattr(p.motion, "frequency", None) or 0.0) for p in particles]
-        )
-        self.tables = {
-            index: np.asarray(p.motion.table, dtype=np.float64).reshape(-1, 4)
-            for index, p in enumerate(particles)
-            if self.kinds[index] == "table"
-        }
-        for index, table in self.tables.items():
-            if table.shape[0] == 0 or np.any(np.diff(table[:, 0]) < 0):
-                raise ValueError(
-                    f"particles[{self.id[index]}].motion.table: got {table.shape[0]} rows; "
-                    "accepted: at least one row [t, vx, vy, vz], times ascending"
-                )
+        self.velocity = per_motion("velocity")[index]
+        self.angular_velocity = np.where(fixed[:, None], 0.0, per_motion("angular_velocity")[index])
+        self.amplitude = per_motion("amplitude")[index]
+        frequencies = np.array([float(getattr(m, "frequency", 0.0) or 0.0) for m in motions] or [0.0])
+        self.frequency = frequencies[index]
+        # One table per distinct table motion, with the spheres that follow it.
+        self.tables = [
+            (np.asarray(m.table, dtype=np.float64).reshape(-1, 4), np.flatnonzero((index == k) & ~fixed))
+            for k, m in enumerate(motions)
+            if m.kind == "table"
+        ]
+        self._constant = self.kinds == "constant"
+        self._sine = self.kinds == "sine"
 
     @property
     def time_step(self) -> float:
-        if self._time_step is None:
-            from workflow.derived import derive
-
-            self._time_step = float(derive(self._scene).time_step)
         return self._time_step
 
     def states_at(self, t: float) -> ParticleStates:
-        """Position and velocity of every particle at time ``t``."""
+        """Position and velocity of every sphere at time ``t``."""
         position = self.initial_position.copy()
         velocity = np.zeros_like(position)
 
-        constant = self.kinds == "constant"
+        constant = self._constant
         position[constant] += self.velocity[constant] * t
         velocity[constant] = self.velocity[constant]
 
-        sine = self.kinds == "sine"
+        sine = self._sine
         phase = 2.0 * np.pi * self.frequency[sine, None] * t
         position[sine] += self.amplitude[sine] * np.sin(phase)
         velocity[sine] = 2.0 * np.pi * self.frequency[sine, None] * self.amplitude[sine] * np.cos(phase)
 
-        for index, table in self.tables.items():
-            displacement, velocity[index] = _integrated_table(table, t)
-            position[index] += displacement
+        for table, spheres in self.tables:
+            displacement, table_velocity = _table_motion(table, t)
+            position[spheres] += displacement
+            velocity[spheres] = table_velocity
 
         return ParticleStates(
             id=self.id,

@@ -13,7 +13,7 @@ the client's process group.
 Coupling in time is explicit and staggered: the fluid advances from t(n−1) to
 t(n) around the particle states at t(n−1); YADE then advances the spheres over
 the same interval under the hydrodynamic force of that step, held constant,
-in ``substeps`` DEM steps (``workflow.derived``).
+in ``substeps`` DEM steps (``workflow.scene.derived``).
 
 Where each force comes from (docs/architecture.md): gravity from YADE's
 ``NewtonIntegrator``; buoyancy −ρ_f V g from the client; the hydrodynamic force
@@ -31,6 +31,7 @@ import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,7 +39,12 @@ from adapters.base import HydroForces, ParticleParticipant, ParticleStates, rais
 from workflow import processes
 from workflow.errors import CouplingError
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
+from workflow.scene.arrays import ParticleArrays
+from workflow.scene.motions import MaterialSpec
 from workflow.transport import SocketTransport
+
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
 
 __all__ = ["YadeParticipant", "render_input", "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT"]
 
@@ -59,7 +65,32 @@ _PYTHON_VARIABLES = ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
 """Left out of the client's environment: it runs Debian's Python, not the project's venv."""
 
 
-def render_input(scene: object, derived: object) -> dict:
+def _material(material: MaterialSpec) -> dict:
+    return {
+        "model": material.model,
+        "contact_time": float(material.contact_time),
+        "restitution": float(material.restitution),
+        "friction": float(material.friction),
+        "young_modulus": None if material.young_modulus is None else float(material.young_modulus),
+        "poisson_ratio": None if material.poisson_ratio is None else float(material.poisson_ratio),
+    }
+
+
+def _spheres(particles: ParticleArrays) -> list[dict]:
+    """One record per sphere, from the scene's arrays (columns turned into rows once, at prepare)."""
+    columns = {
+        "id": particles.id.astype(int).tolist(),
+        "radius": particles.radius.astype(float).tolist(),
+        "density": particles.density.astype(float).tolist(),
+        "position": particles.position.astype(float).tolist(),
+        "velocity": particles.initial_velocity.astype(float).tolist(),
+        "fixed": particles.fixed.astype(bool).tolist(),
+        "material": particles.material.astype(int).tolist(),
+    }
+    return [dict(zip(columns, row)) for row in zip(*columns.values())]
+
+
+def render_input(scene: Scene, derived: Derived) -> dict:
     """The client's input (``yade_input.json``) for ``scene``; SI units, scene coordinates.
 
     Walls stand on every non-periodic face of the domain. With a periodic axis
@@ -70,13 +101,13 @@ def render_input(scene: object, derived: object) -> dict:
     bounding box, which along a periodic axis stops a quarter of the smallest
     radius (at most 1 % of the length) short of the cell faces.
     """
-    particles = list(scene.particle_list())
-    if not particles:
+    particles = derived.particles
+    if not particles.count:
         raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
     domain = scene.domain
     lo, hi = np.array(domain.min, dtype=float), np.array(domain.max, dtype=float)
     periodic = np.array(domain.periodic, dtype=bool)
-    radii = np.array([p.radius for p in particles])
+    radii = particles.radius
 
     if periodic.any():
         pad = np.where(periodic, 0.0, _CELL_PAD_DIAMETERS * 2.0 * radii.max())
@@ -104,7 +135,7 @@ def render_input(scene: object, derived: object) -> dict:
                 }
             )
 
-    material = scene.particle.material
+    used = particles.used_materials()
     return {
         "format": INPUT_FORMAT[0],
         "version": INPUT_FORMAT[1],
@@ -122,27 +153,19 @@ def render_input(scene: object, derived: object) -> dict:
             if getattr(derived, "max_time_step", None) else None
         ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
-        "material": {
-            "model": material.model,
-            "contact_time": float(material.contact_time),
-            "restitution": float(material.restitution),
-            "friction": float(material.friction),
-            "young_modulus": None if material.young_modulus is None else float(material.young_modulus),
-            "poisson_ratio": None if material.poisson_ratio is None else float(material.poisson_ratio),
-        },
+        # Every material of the table, by index; each sphere names its own
+        # ("material"). "material" alone is the first one in use (one-material clients).
+        "materials": [
+            {"name": name, **_material(material)}
+            for name, material in zip(particles.material_names, particles.materials)
+        ],
+        "material": _material(particles.materials[used[0]]),
         "frame_origin": origin.tolist(),
         "periodic_cell": cell,
         "walls": walls,
-        "spheres": [
-            {
-                "id": int(p.id),
-                "radius": float(p.radius),
-                "density": float(p.density),
-                "position": np.asarray(p.position, dtype=float).tolist(),
-                "velocity": np.asarray(p.initial_velocity, dtype=float).tolist(),
-            }
-            for p in particles
-        ],
+        # Per sphere: id, radius, density, position, velocity (initial), fixed
+        # (held by YADE), material (index into "materials").
+        "spheres": _spheres(particles),
     }
 
 
@@ -156,7 +179,7 @@ class YadeParticipant(ParticleParticipant):
 
     name = "yade"
 
-    def __init__(self, scene: object, derived: object, command: Sequence[str] | None = None) -> None:
+    def __init__(self, scene: Scene, derived: Derived, command: Sequence[str] | None = None) -> None:
         super().__init__()
         if getattr(derived, "dem_time_step", None) is None:
             raise ValueError(
@@ -167,7 +190,7 @@ class YadeParticipant(ParticleParticipant):
         self.derived = derived
         self.command = list(command) if command is not None else None
         self.timeout = float(scene.coupling.timeout)
-        self.ids = np.array([p.id for p in scene.particle_list()], dtype=np.int64)
+        self.ids = np.asarray(derived.particles.id, dtype=np.int64)
         self.run_dir: Path | None = None
         self.program: processes.Program | None = None
         self._transport: SocketTransport | None = None

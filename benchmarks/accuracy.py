@@ -37,12 +37,12 @@ E4_6 = ["mesh.cells_per_diameter=6"]
 FLUID_DENSITY = 960.0
 DENSITY_RATIOS = (2.65, 1.5, 1.16, 1.05, 0.5)
 STABILITY = {
-    "stability-dt5ms": ["mesh.cells_per_diameter=6", "run.end_time=0.4", "particle.position=[0,0,0.07]"],
+    "stability-dt5ms": ["mesh.cells_per_diameter=6", "run.end_time=0.4", "particles.spheres.0.position=[0,0,0.07]"],
     "stability-dt2ms": ["mesh.cells_per_diameter=6", "run.end_time=0.15", "run.time_step=0.002",
-                        "particle.position=[0,0,0.08]"],
+                        "particles.spheres.0.position=[0,0,0.08]"],
 }
 STABILITY_PARAMS = {
-    "particle.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
+    "particles.defaults.density": [round(r * FLUID_DENSITY, 3) for r in DENSITY_RATIOS],
     "ibm.internal_fluid": ["eulerian", "rigid"],
     "ibm.forcing_iterations": [1, 3],
 }
@@ -134,7 +134,7 @@ def _stability_map(results: dict[str, list[dict]]) -> None:
         for r in results.get(name, []):
             table.append({
                 "sweep": name,
-                "density_ratio": round(r["particle.density"] / FLUID_DENSITY, 3),
+                "density_ratio": round(r["particles.defaults.density"] / FLUID_DENSITY, 3),
                 "internal_fluid": r["ibm.internal_fluid"],
                 "forcing_iterations": r["ibm.forcing_iterations"],
                 "status": r["status"],

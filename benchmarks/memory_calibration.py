@@ -1,4 +1,4 @@
-"""pimpleFoam's peak memory against the cost guard's estimate (workflow/derived.py).
+"""pimpleFoam's peak memory against the cost guard's estimate (workflow/scene/derived.py).
 
     .venv/bin/python benchmarks/memory_calibration.py [--cpd 6 8 12 16 24 32] [--steps 3]
 
@@ -8,7 +8,7 @@ few fluid steps (serial, prescribed motion) and polls pimpleFoam's VmHWM
 Writes ``benchmarks/results/memory_calibration.csv``: cells, the measured
 peak, the estimate ``MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells``
 and their ratio, and prints the least-squares line through the points; the
-constants in workflow/derived.py and docs/scene-schema.md quote this table.
+constants in workflow/scene/derived.py and docs/scene-schema.md quote this table.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from workflow.derived import MEMORY_OVERHEAD_BYTES, MEMORY_PER_CELL_BYTES, derive  # noqa: E402
+from workflow.scene.derived import MEMORY_OVERHEAD_BYTES, MEMORY_PER_CELL_BYTES, derive  # noqa: E402
 from workflow.scene import load_scene  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"

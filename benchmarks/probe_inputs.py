@@ -49,7 +49,7 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 ENTRAIN = ROOT / ".venv" / "bin" / "entrain"
 BASE_SCENES = ("fixed-sphere-re20", "tencate-e4")
-_DEM_KEYS = ("dem.", "particle.material.", "particle.initial_velocity")
+_DEM_KEYS = ("dem.", "particles.materials.nylon.", "particles.defaults.initial_velocity")
 CHECK_BOUND_S = 2.0
 MEMORY_LIMIT_BYTES = 2 << 30
 
@@ -116,13 +116,13 @@ def _table_scene(rows: int) -> bytes:
 ODD_ARGS = [
     ["fixed-sphere-re20", "--set", "mesh.cells_per_diameter=1000000000"],
     ["fixed-sphere-re20", "--set", "domain.min=[-1000,-1000,-1000]", "--set", "domain.max=[1000,1000,1000]"],
-    ["moving-sphere", "--set", "particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
-    ["fixed-sphere-re20", "--set", "particle.diameter=1e-308"],
+    ["moving-sphere", "--set", "particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
+    ["fixed-sphere-re20", "--set", "particles.defaults.diameter=1e-308"],
     ["fixed-sphere-re20", "--set", "run.end_time=1e308"],
     ["fixed-sphere-re20", "--set", "flow.inflow_velocity=1e308"],
     ["fixed-sphere-re20", "--set", "run.cfl=5e-324"],
     ["tencate-e4", "--set", "fluid.kinematic_viscosity=1e308"],
-    ["tencate-e4", "--set", "particle.material={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"],
+    ["tencate-e4", "--set", "particles.materials.nylon={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"],
     ["fixed-sphere-re20", "--set", "coupling.timeout=1e308"],
     ["fixed-sphere-re20", "--set", "="],
     ["fixed-sphere-re20", "--set", "nokey"],

@@ -18,7 +18,7 @@ import pytest
 from foamlib import FoamFile
 
 from workflow.case import PATCHES, patch_kinds, write_case
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.paths import openfoam_env
 from workflow.scene import builtin_scenes, load_scene
 

@@ -9,7 +9,7 @@ import yaml
 from fakes.cli import one_error_line, stand_in_coupler
 
 from workflow.cli import cli
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.errors import ProgramFailed
 from workflow.scene import builtin_scenes, load_scene
 
@@ -51,7 +51,11 @@ def test_check_prints_the_derived_numbers(runner):
     assert f"cells               {derived.cells}" in out
     # D/2 + 0.3 D = 8 mm beyond the centre, snapped outward to 10 cells of D/12
     assert "refined box         (-0.00833333, -0.00833333, -0.00833333) to (0.00833333, 0.00833333, 0.00833333) m" in out
-    assert "markers / particle  394" in out
+    assert "spheres             1  (0 free, 1 fixed; diameter 0.01 m)" in out
+    assert "markers             394  (total; 394 on the largest sphere)" in out
+    assert "memory per rank     1 rank " in out and "cost per step" in out
+    # 400 steps, 401 rows of 16 doubles and 4 scalars: 64 kB
+    assert "particles.h5        0.0614 MiB" in out
     # adaptive at Courant number 0.9: the first step half of 0.9 h / U = 7.5 ms
     assert "time step           0.00375 s" in out
     assert "steps               400" in out
@@ -85,10 +89,10 @@ BAD_INPUT = [
     (["check", "no-such-scene"], "scene: got 'no-such-scene'"),
     (["check", "moving-sphere", "--set", "mesh.cells_per_diameter=4"], "mesh.cells_per_diameter: got 4"),
     (["check", "moving-sphere", "--set", "dem.backend=liggghts"], "dem.backend: got 'liggghts'"),
-    (["check", "moving-sphere", "--set", "dem.backend=yade"], "particle.motion: got {kind: 'constant'"),
+    (["check", "moving-sphere", "--set", "dem.backend=yade"], "particles.defaults.motion: got {kind: 'constant'"),
     (["check", "moving-sphere", "--set", "particle.colour=red"], "--set particle.colour:"),
     (["check", "moving-sphere", "--set", "nonsense"], "--set: got 'nonsense'"),
-    (["check", "moving-sphere", "--set", "particle.position=[0,0,1]"], "particle.position: got [0, 0, 1]"),
+    (["check", "moving-sphere", "--set", "particles.spheres.0.position=[0,0,1]"], "particles.spheres[0].position: got [0, 0, 1]"),
     (["check", "sphere-at-rest", "--set", "run.time_step=null"], "run.time_step: got null"),
     (["check"], "Missing argument 'SCENE'"),
     (["check", "moving-sphere", "--bogus"], "No such option '--bogus'"),

@@ -27,10 +27,10 @@ def write_run(run_dir, scene_name, overrides, scale):
     t_ref, u_ref = load_curve(scene.reference.curve)
     times = np.union1d(np.linspace(0.0, t_ref[-1], 400), t_ref)  # the data times included
     uz = scale * np.interp(times, t_ref, u_ref)
-    with ParticleHistory(run_dir / "particles.h5", scene) as history:
+    with ParticleHistory(run_dir / "particles.h5", scene, scene.derived.particles) as history:
         for step, (t, u) in enumerate(zip(times, uz), 1):
             states = ParticleStates(
-                id=[0], flags=[0], radius=[scene.particle.radius], position=[[0.0, 0.0, 0.1]],
+                id=[0], flags=[0], radius=scene.derived.particles.radius, position=[[0.0, 0.0, 0.1]],
                 velocity=[[0.0, 0.0, u]], angular_velocity=np.zeros((1, 3)),
             )
             forces = HydroForces(id=[0], force=np.zeros((1, 3)), torque=np.zeros((1, 3)), slip_rms=[0.0])
@@ -114,7 +114,7 @@ def test_curve_is_compared_only_while_the_sphere_is_a_diameter_above_the_floor(t
     assert until == first_close and until == pytest.approx(0.875 * times[-1], abs=0.01)
     run_dir = tmp_path / "run"
     run_dir.mkdir()
-    with ParticleHistory(run_dir / "particles.h5", scene) as out:
+    with ParticleHistory(run_dir / "particles.h5", scene, scene.derived.particles) as out:
         for step, (t, zi, ui) in enumerate(zip(times, z, history["velocity"][:, 0, 2]), 1):
             states = ParticleStates(id=[0], flags=[0], radius=[0.0075], position=[[0.0, 0.0, zi]],
                                     velocity=[[0.0, 0.0, ui]], angular_velocity=np.zeros((1, 3)))

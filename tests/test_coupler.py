@@ -212,8 +212,8 @@ class InterruptedAt(PrescribedMotion):
 
 @pytest.mark.parametrize("signum", [None, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_interrupt_stops_the_fluid_with_stop_and_is_reraised(tmp_path, signum):
-    scene, _ = stand_in_scene()
-    particles = InterruptedAt(scene, 1e-3, step=3, signum=signum)
+    scene, derived = stand_in_scene()
+    particles = InterruptedAt(derived.particles, 1e-3, step=3, signum=signum)
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path, particles=particles)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -238,7 +238,7 @@ def test_reference_scene_gets_results(tmp_path):
 
 
 def test_a_real_scene_runs_with_the_fake_fluid(tmp_path):
-    from workflow.derived import derive
+    from workflow.scene.derived import derive
     from workflow.scene import load_scene
 
     scene = load_scene("moving-sphere", ["coupling.transport=file", "coupling.timeout=10"])
@@ -248,6 +248,6 @@ def test_a_real_scene_runs_with_the_fake_fluid(tmp_path):
     assert summary["steps"] == derived.steps and summary["cells"] == derived.cells
     with h5py.File(tmp_path / "run" / "particles.h5", "r") as history:
         assert history.attrs["scene"] == scene.to_yaml()
-        velocity = np.asarray(scene.particle.motion.velocity)
+        velocity = np.asarray(scene.particles.defaults.motion.velocity)
         np.testing.assert_allclose(history["particles/hydro_force"][:, 0], [-DRAG * velocity] * derived.steps)
     assert (tmp_path / "run" / "scene.yaml").read_text() == scene.to_yaml()

@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 from workflow.coupler import run_scene
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.scene import load_scene
 
 pytestmark = pytest.mark.system

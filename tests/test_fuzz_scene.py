@@ -34,7 +34,7 @@ from hypothesis import event, given
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
-from workflow.derived import Derived, derive
+from workflow.scene.derived import Derived, derive
 from workflow.errors import SceneError
 from workflow.scene import Scene, builtin_scenes, load_scene, validate_scene
 

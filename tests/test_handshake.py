@@ -501,7 +501,7 @@ def test_run_with_a_symlinked_exchange_dir_fails_before_the_fluid_starts(tmp_pat
 @pytest.mark.system
 def test_real_pimplefoam_over_files_completes_without_the_token_on_disk(tmp_path):
     from adapters.openfoam import OpenFOAMFluid
-    from workflow.derived import derive
+    from workflow.scene.derived import derive
     from workflow.scene import load_scene
 
     tokens = []
@@ -526,7 +526,7 @@ def test_real_pimplefoam_over_files_completes_without_the_token_on_disk(tmp_path
 @pytest.mark.system
 def test_real_pimplefoam_connects_past_a_silent_and_an_oversized_tcp_client(tmp_path):
     from adapters.openfoam import OpenFOAMFluid
-    from workflow.derived import derive
+    from workflow.scene.derived import derive
     from workflow.scene import load_scene
 
     intruders = []

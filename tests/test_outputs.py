@@ -13,6 +13,7 @@ import pytest
 
 from adapters.base import HydroForces, ParticleStates
 from workflow import metrics
+from workflow.scene import ParticleArrays
 from workflow.outputs import UNITS, ParticleHistory, ParticleSeries, write_summary
 
 
@@ -21,6 +22,10 @@ def particle(pid, radius, density, fixed):
         id=pid, radius=radius, diameter=2 * radius, density=density, fixed=fixed,
         position=np.zeros(3), motion=SimpleNamespace(kind="fixed" if fixed else "constant"),
     )
+
+
+# The same two spheres as arrays, what ParticleHistory reads.
+PARTICLES = ParticleArrays.of(np.zeros((2, 3)), [0.01, 0.004], [2650.0, 1050.0], fixed=[True, False], id=[4, 9])
 
 
 def make_scene(inflow=0.1, reference=None):
@@ -53,7 +58,7 @@ def forces_at(step: int) -> HydroForces:
 
 def test_particles_h5_layout_units_and_attributes(tmp_path):
     path = tmp_path / "particles.h5"
-    with ParticleHistory(path, make_scene()) as history:
+    with ParticleHistory(path, make_scene(), PARTICLES) as history:
         for step in (1, 2, 3):
             history.append(step, step * 0.5e-3, states_at(step), forces_at(step))
             # what is on disk after every step is a readable file (as if the run died now)
@@ -87,7 +92,7 @@ def test_particles_h5_layout_units_and_attributes(tmp_path):
 
 
 def test_append_refuses_the_wrong_particle_count(tmp_path):
-    with ParticleHistory(tmp_path / "p.h5", make_scene()) as history:
+    with ParticleHistory(tmp_path / "p.h5", make_scene(), PARTICLES) as history:
         one = ParticleStates([4], [1], [0.005], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
         with pytest.raises(ValueError, match="for 2 particles"):
             history.append(1, 1e-3, one, HydroForces.zeros([4]))
@@ -157,7 +162,7 @@ def test_drag_coefficient_of_a_towed_sphere_uses_the_relative_velocity():
 def test_results_for_compares_with_the_reference(tmp_path):
     reference = SimpleNamespace(name="Clift", quantity="drag_coefficient", value=2.0, source="book")
     scene = make_scene(inflow=0.1, reference=reference)
-    with ParticleHistory(tmp_path / "particles.h5", scene) as history:
+    with ParticleHistory(tmp_path / "particles.h5", scene, PARTICLES) as history:
         for step in range(1, 11):
             history.append(step, step * 1e-3, states_at(step), forces_at(step))
     results = metrics.results_for(scene, tmp_path)

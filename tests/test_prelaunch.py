@@ -18,7 +18,7 @@ from fakes.cli import one_error_line
 
 from workflow import prelaunch
 from workflow.cli import cli
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.errors import SceneError
 from workflow.scene import builtin_scenes, load_scene
 from workflow.sweep import Sweep, parse_param
@@ -328,9 +328,9 @@ def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, roomy_machine, fake_cou
 
 
 def test_each_further_mpi_rank_adds_the_fixed_part_of_the_memory_estimate():
-    # pimpleFoam's memory: 100 MB + 1450 B per cell serial (workflow/derived.py); every
+    # pimpleFoam's memory: 100 MB + 1450 B per cell serial (workflow/scene/derived.py); every
     # further rank loads the libraries and dictionaries again: + 100 MB each.
-    from workflow.derived import MEMORY_OVERHEAD_BYTES
+    from workflow.scene.derived import MEMORY_OVERHEAD_BYTES
 
     derived = derive(load_scene("fixed-sphere-re20"))
     serial, four = prelaunch.estimate(derived), prelaunch.estimate(derived, n_procs=4)

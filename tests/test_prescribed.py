@@ -111,8 +111,8 @@ def test_unknown_kind_is_refused_naming_the_key():
 def test_motion_of_a_real_scene_matches_the_scene_model(motion):
     from workflow.scene import load_scene
 
-    scene = load_scene("moving-sphere", [f"particle.motion={motion}", "run.time_step=0.005"])
-    prescribed = PrescribedMotion(scene)  # dt from workflow.derived
+    scene = load_scene("moving-sphere", [f"particles.defaults.motion={motion}", "run.time_step=0.005"])
+    prescribed = PrescribedMotion(scene)  # dt from workflow.scene.derived
     assert prescribed.time_step == 0.005
     spec = scene.particle_list()[0]
     for t in (0.0, 0.013, 0.05, 0.1):

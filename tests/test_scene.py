@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from workflow.derived import derive, stencil_reach
+from workflow.scene.derived import derive, stencil_reach
 from workflow.errors import SceneError
 from workflow.scene import (
     ConstantMotion,
@@ -67,7 +67,7 @@ def test_exponent_without_dot_is_a_number(tmp_path):
 def test_overrides_are_yaml_values():
     scene = load_scene(
         "moving-sphere",
-        ["particle.position=[0,0,0.001]", "run.time_step=1e-3", "flow.inflow_velocity=0.01"],
+        ["particles.spheres.0.position=[0,0,0.001]", "run.time_step=1e-3", "flow.inflow_velocity=0.01"],
     )
     assert scene.particle.position == (0.0, 0.0, 0.001)
     assert scene.run.time_step == 1e-3
@@ -85,8 +85,8 @@ def test_override_into_absent_optional_section():
 
 def test_override_switches_motion_kind():
     scene = load_scene(
-        "sphere-at-rest", ["particle.motion.kind=sine", "particle.motion.amplitude=[0.001,0,0]",
-                           "particle.motion.frequency=2"]
+        "sphere-at-rest", ["particles.defaults.motion.kind=sine", "particles.defaults.motion.amplitude=[0.001,0,0]",
+                           "particles.defaults.motion.frequency=2"]
     )
     assert isinstance(scene.particle.motion, SineMotion)
 
@@ -131,8 +131,8 @@ BAD_VALUES = [
     ("fluid.density=-1", "fluid.density: got -1;", "> 0"),
     ("fluid.density=abc", "fluid.density: got 'abc';", "> 0"),
     ("fluid.kinematic_viscosity=true", "fluid.kinematic_viscosity: got true;", "> 0"),
-    ("particle.position=[0,0]", "particle.position: got [0, 0];", "three numbers"),
-    ("particle.position=[0,x,0]", "particle.position: got [0, 'x', 0];", "three numbers"),
+    ("particles.spheres.0.position=[0,0]", "particles.spheres[0].position: got [0, 0];", "three numbers"),
+    ("particles.spheres.0.position=[0,x,0]", "particles.spheres[0].position: got [0, 'x', 0];", "three numbers"),
     ("mesh.max_expansion=1.5", "mesh.max_expansion: got 1.5;", "1 < r <= 1.3"),
     ("mesh.refinement_margin=-1", "mesh.refinement_margin: got -1;", ">= 0"),
     ("ibm.kernel=peskin", "ibm.kernel: got 'peskin';", "roma3 or peskin4"),
@@ -153,15 +153,15 @@ BAD_VALUES = [
     ("solver.turbulence=kOmegaSST", "solver.turbulence: got 'kOmegaSST';", "laminar"),
     ("solver.n_correctors=0", "solver.n_correctors: got 0;", ">= 1"),
     ("name=a/b", "name: got 'a/b';", "letters"),
-    ("particle.motion.kind=spin", "particle.motion.kind: got 'spin';", "fixed, constant, sine or table"),
-    ("particle.motion.velocity=[1,0,0]", "particle.motion.velocity: got [1, 0, 0];",
+    ("particles.defaults.motion.kind=spin", "particles.defaults.motion.kind: got 'spin';", "fixed, constant, sine or table"),
+    ("particles.defaults.motion.velocity=[1,0,0]", "particles.defaults.motion.velocity: got [1, 0, 0];",
      "no such key (particle.motion of kind fixed takes kind)"),
-    ("particle.motion={kind: constant, amplitude: [1, 0, 0]}", "particle.motion.amplitude: got [1, 0, 0];",
+    ("particles.defaults.motion={kind: constant, amplitude: [1, 0, 0]}", "particles.defaults.motion.amplitude: got [1, 0, 0];",
      "no such key (particle.motion of kind constant takes kind, velocity, angular_velocity)"),
-    ("particle.motion={kind: sine, amplitude: [0.001, 0, 0]}",
-     "particle.motion.frequency: got nothing (the key is required);", "Hz"),
-    ("particle.motion={kind: table, table: [[0, 0, 0, 0], [0, 1, 0, 0]]}",
-     "particle.motion.table: got [[0, 0, 0, 0], [0, 1, 0, 0]];", "t strictly increasing"),
+    ("particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0]}",
+     "particles.defaults.motion.frequency: got nothing (the key is required);", "Hz"),
+    ("particles.defaults.motion={kind: table, table: [[0, 0, 0, 0], [0, 1, 0, 0]]}",
+     "particles.defaults.motion.table: got [[0, 0, 0, 0], [0, 1, 0, 0]];", "t strictly increasing"),
     ("reference={name: a, quantity: lift, value: 1, source: b}", "reference.quantity: got 'lift';",
      "drag_coefficient"),
     ("run=5", "run: got 5;", "end_time"),
@@ -181,7 +181,7 @@ def test_missing_required_key(tmp_path):
     del raw["particle"]["diameter"]
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(raw))
-    assert refused(str(path)).startswith("particle.diameter: got nothing (the key is required); accepted:")
+    assert refused(str(path)).startswith("particles.defaults.diameter: got nothing (the key is required); accepted:")
 
 
 def test_unknown_key_in_file(tmp_path):
@@ -204,13 +204,13 @@ def test_domain_max_must_exceed_min():
 
 
 def test_particle_cutting_a_wall():
-    message = refused("sphere-at-rest", "particle.position=[0, 0, 0.028]")
-    assert message.startswith("particle.position: got [0, 0, 0.028]; accepted:")
+    message = refused("sphere-at-rest", "particles.spheres.0.position=[0, 0, 0.028]")
+    assert message.startswith("particles.spheres[0].position: got [0, 0, 0.028]; accepted:")
     assert "radius 0.005 m" in message
 
 
 def test_particle_outside_domain():
-    assert refused("sphere-at-rest", "particle.position=[1, 0, 0]").startswith("particle.position: got [1, 0, 0]")
+    assert refused("sphere-at-rest", "particles.spheres.0.position=[1, 0, 0]").startswith("particles.spheres[0].position: got [1, 0, 0]")
 
 
 def test_marker_stencil_may_cross_a_wall_when_the_uniform_box_reaches_it():
@@ -218,14 +218,14 @@ def test_marker_stencil_may_cross_a_wall_when_the_uniform_box_reaches_it():
     # centre 6 mm from the wall at z = 0.03: the stencil crosses the wall, which
     # the library handles (it drops the points beyond), so the scene is
     # accepted and the uniform box extends to that wall.
-    scene = load_scene("sphere-at-rest", ["particle.position=[0, 0, 0.024]"])
+    scene = load_scene("sphere-at-rest", ["particles.spheres.0.position=[0, 0, 0.024]"])
     lo, hi = derive(scene).refined_box
     assert hi[2] == pytest.approx(scene.domain.max[2], abs=1e-12)
 
 
 def test_given_refined_box_must_reach_the_wall_the_stencil_crosses():
     message = refused(
-        "sphere-at-rest", "particle.position=[0, 0, 0.024]",
+        "sphere-at-rest", "particles.spheres.0.position=[0, 0, 0.024]",
         "mesh.refined_box={min: [-0.01, -0.01, 0.01], max: [0.01, 0.01, 0.0275]}",
     )
     assert message.startswith("mesh.refined_box: got z from 0.01 to 0.0275 m; accepted:")
@@ -235,7 +235,7 @@ def test_given_refined_box_must_reach_the_wall_the_stencil_crosses():
 def test_motion_path_must_stay_inside():
     # 0.05 m/s for 1 s takes the centre 50 mm along x; the wall is 35 mm away.
     message = refused("moving-sphere", "run.end_time=1.0")
-    assert message.startswith("particle.motion: got a path reaching x = ")
+    assert message.startswith("particles.defaults.motion: got a path reaching x = ")
     assert "run.end_time" in message
 
 
@@ -415,8 +415,8 @@ def test_cost_estimate_formula():
     ("fixed-sphere-re20", [], 1),  # fixed
     ("rotating-sphere", [], 1),  # constant spin
     ("moving-sphere", [], 2),  # constant velocity: the markers move through the mesh
-    ("moving-sphere", ["particle.motion={kind: constant, angular_velocity: [0, 0, 1]}"], 1),
-    ("moving-sphere", ["particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1}"], 2),
+    ("moving-sphere", ["particles.defaults.motion={kind: constant, angular_velocity: [0, 0, 1]}"], 1),
+    ("moving-sphere", ["particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1}"], 2),
     ("tencate-e4", [], 2),  # moved by YADE
     ("tencate-e4", ["solver.n_outer_correctors=3"], 3),  # a number is taken as it is
 ])
@@ -464,7 +464,7 @@ def test_yade_scene_has_a_free_particle_with_default_material():
 
 
 def test_yade_resolved_yaml_has_no_motion_and_round_trips(tmp_path):
-    scene = load_scene(SETTLING, ["particle.initial_velocity=[0.01, 0, 0]"])
+    scene = load_scene(SETTLING, ["particles.defaults.initial_velocity=[0.01, 0, 0]"])
     path = tmp_path / "scene.yaml"
     path.write_text(scene.to_yaml())
     resolved = yaml.safe_load(path.read_text())
@@ -475,18 +475,18 @@ def test_yade_resolved_yaml_has_no_motion_and_round_trips(tmp_path):
 
 
 DEM_BAD_VALUES = [
-    ("particle.material.restitution=0", "particle.material.restitution: got 0;", "0 < e <= 1"),
-    ("particle.material.restitution=1.5", "particle.material.restitution: got 1.5;", "0 < e <= 1"),
-    ("particle.material.friction=-0.1", "particle.material.friction: got -0.1;", ">= 0"),
-    ("particle.material.contact_time=0", "particle.material.contact_time: got 0;", "> 0"),
-    ("particle.initial_velocity=[0, 0]", "particle.initial_velocity: got [0, 0];", "three numbers"),
+    ("particles.materials.default.restitution=0", "particles.materials.default.restitution: got 0;", "0 < e <= 1"),
+    ("particles.materials.default.restitution=1.5", "particles.materials.default.restitution: got 1.5;", "0 < e <= 1"),
+    ("particles.materials.default.friction=-0.1", "particles.materials.default.friction: got -0.1;", ">= 0"),
+    ("particles.materials.default.contact_time=0", "particles.materials.default.contact_time: got 0;", "> 0"),
+    ("particles.defaults.initial_velocity=[0, 0]", "particles.defaults.initial_velocity: got [0, 0];", "three numbers"),
     ("dem.time_step=-1", "dem.time_step: got -1;", "> 0"),
     ("dem.substeps=0", "dem.substeps: got 0;", ">= 1"),
     ("dem.substeps=2.5", "dem.substeps: got 2.5;", "integer"),
-    ("particle.motion={kind: constant, velocity: [0.01, 0, 0]}",
-     "particle.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]};",
+    ("particles.defaults.motion={kind: constant, velocity: [0.01, 0, 0]}",
+     "particles.defaults.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]};",
      "no particle.motion with dem.backend yade"),
-    ("particle.motion.kind=fixed", "particle.motion: got {kind: 'fixed'};", "the DEM moves the particle"),
+    ("particles.defaults.motion.kind=fixed", "particles.defaults.motion: got {kind: 'fixed'};", "the DEM moves the particle"),
 ]
 
 
@@ -498,8 +498,8 @@ def test_bad_dem_value_is_one_line(override, start, accepted):
 
 
 def test_prescribed_backend_refuses_dem_only_keys():
-    assert refused("moving-sphere", "particle.initial_velocity=[0.1, 0, 0]").startswith(
-        "particle.initial_velocity: got [0.1, 0, 0]; accepted: [0, 0, 0] with dem.backend prescribed"
+    assert refused("moving-sphere", "particles.defaults.initial_velocity=[0.1, 0, 0]").startswith(
+        "particles.defaults.initial_velocity: got [0.1, 0, 0]; accepted: [0, 0, 0] with dem.backend prescribed"
     )
     assert refused("moving-sphere", "dem.substeps=10").startswith(
         "dem.substeps: got 10; accepted: null with dem.backend prescribed"
@@ -518,7 +518,7 @@ def test_default_dem_step_resolves_a_contact_with_20_steps():
     assert derived.dem_substeps == 10
     assert derived.dem_time_step == pytest.approx(5e-5, rel=1e-15)
     # a shorter contact: 0.5 ms / (0.3 ms / 20) = 33.3 -> 34 substeps
-    derived = derive(load_scene(SETTLING, ["particle.material.contact_time=3e-4"]))
+    derived = derive(load_scene(SETTLING, ["particles.materials.default.contact_time=3e-4"]))
     assert derived.dem_substeps == 34
     assert derived.dem_time_step <= 3e-4 / 20
 
@@ -545,7 +545,7 @@ def test_yade_needs_a_time_step_unless_a_velocity_is_known():
     assert message.startswith("run.time_step: got null; accepted: a time step > 0")
     assert "the DEM moves the particle from rest" in message
     derived = derive(load_scene(
-        SETTLING, ["run.time_step=null", "run.end_time=0.1", "particle.initial_velocity=[0, 0, -0.05]"]
+        SETTLING, ["run.time_step=null", "run.end_time=0.1", "particles.defaults.initial_velocity=[0, 0, -0.05]"]
     ))
     assert derived.velocity_scale == pytest.approx(0.05)
     assert derived.time_step == pytest.approx(0.5 * 1.25e-3 / 0.05)  # CFL 0.5, h = 1.25 mm: 8 steps
@@ -569,7 +569,7 @@ def test_yade_mesh_is_uniform_from_wall_to_wall():
 def test_yade_particle_may_start_next_to_the_floor():
     # The centre 6 mm above the floor at z = -0.03: its stencil crosses the
     # floor; with YADE the mesh is uniform from wall to wall anyway.
-    scene = load_scene(SETTLING, ["particle.position=[0, 0, -0.024]"])
+    scene = load_scene(SETTLING, ["particles.spheres.0.position=[0, 0, -0.024]"])
     lo, hi = derive(scene).refined_box
     assert lo[2] == pytest.approx(scene.domain.min[2], abs=1e-12)
 

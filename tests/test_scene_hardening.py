@@ -32,7 +32,7 @@ import pytest
 from click.testing import CliRunner
 
 from workflow.cli import cli
-from workflow.derived import (
+from workflow.scene.derived import (
     MAX_CELLS,
     derive,
 )
@@ -129,9 +129,9 @@ def test_number_viscosity_1e308_is_refused_before_auto_correctors():
 
 def test_number_hertz_young_modulus_1e300_is_refused_before_the_contact_time():
     message = refused(
-        "tencate-e4", "particle.material={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"
+        "tencate-e4", "particles.materials.nylon={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"
     )
-    assert message.startswith("particle.material.young_modulus: got 1e+300; accepted:")
+    assert message.startswith("particles.materials.nylon.young_modulus: got 1e+300; accepted:")
     assert "from 1e3 to 1e13" in message
 
 
@@ -139,23 +139,23 @@ def test_number_stiffest_hertz_material_gives_finite_dem_steps():
     # E = 1e13 Pa (twice diamond's): the Rayleigh step of a 15 mm sphere is ~1e-7 s;
     # finite, and within the DEM-step limit for E4's 260 fluid steps.
     derived = derive(load_scene(
-        "tencate-e4", ["particle.material={model: hertz, young_modulus: 1e13, poisson_ratio: 0.3}"]))
+        "tencate-e4", ["particles.materials.nylon={model: hertz, young_modulus: 1e13, poisson_ratio: 0.3}"]))
     assert 0 < derived.dem_time_step < 1e-6 and derived.dem_substeps * derived.steps < 1e10
 
 
 def test_number_diameter_1e_minus_308_is_refused_at_once():
-    assert bounded_check("fixed-sphere-re20", "particle.diameter=1e-308").startswith(
-        "particle.diameter: got 1e-308; accepted: a diameter > 0, m, from 1e-6 to 1000")
+    assert bounded_check("fixed-sphere-re20", "particles.defaults.diameter=1e-308").startswith(
+        "particles.defaults.diameter: got 1e-308; accepted: a diameter > 0, m, from 1e-6 to 1000")
 
 
 @pytest.mark.parametrize("override, key", [
     ("gravity=[0, 0, -1e5]", "gravity"),
     ("fluid.density=1e-9", "fluid.density"),
     ("fluid.density=1e9", "fluid.density"),
-    ("particle.density=1e300", "particle.density"),
-    ("particle.material.friction=1e3", "particle.material.friction"),
-    ("particle.material.contact_time=1e-12", "particle.material.contact_time"),
-    ("particle.initial_velocity=[0, 0, -1e4]", "particle.initial_velocity"),
+    ("particles.defaults.density=1e300", "particles.defaults.density"),
+    ("particles.materials.default.friction=1e3", "particles.materials.default.friction"),
+    ("particles.materials.default.contact_time=1e-12", "particles.materials.default.contact_time"),
+    ("particles.defaults.initial_velocity=[0, 0, -1e4]", "particles.defaults.initial_velocity"),
     ("coupling.timeout=1e308", "coupling.timeout"),
     ("domain.min=[-1e4, -0.05, -0.05]", "domain.min"),
     ("run.time_step=1e-300", "run.time_step"),
@@ -171,14 +171,14 @@ def test_number_out_of_its_physical_range_is_refused_naming_the_key(override, ke
 
 
 @pytest.mark.parametrize("motion, key", [
-    ("{kind: sine, amplitude: [1e308, 0, 0], frequency: 1}", "particle.motion.amplitude"),
-    ("{kind: sine, amplitude: [0.001, 0, 0], frequency: 5e-324}", "particle.motion.frequency"),
-    ("{kind: table, table: [[0, 0, 0, 0], [1e308, 1, 0, 0]]}", "particle.motion.table"),
-    ("{kind: table, table: [[0, 1e308, 0, 0], [1, 1, 0, 0]]}", "particle.motion.table"),
-    ("{kind: constant, angular_velocity: [0, 0, 1e300]}", "particle.motion.angular_velocity"),
+    ("{kind: sine, amplitude: [1e308, 0, 0], frequency: 1}", "particles.defaults.motion.amplitude"),
+    ("{kind: sine, amplitude: [0.001, 0, 0], frequency: 5e-324}", "particles.defaults.motion.frequency"),
+    ("{kind: table, table: [[0, 0, 0, 0], [1e308, 1, 0, 0]]}", "particles.defaults.motion.table"),
+    ("{kind: table, table: [[0, 1e308, 0, 0], [1, 1, 0, 0]]}", "particles.defaults.motion.table"),
+    ("{kind: constant, angular_velocity: [0, 0, 1e300]}", "particles.defaults.motion.angular_velocity"),
 ])
 def test_number_motion_amplitude_frequency_and_table_rows_are_bounded(motion, key):
-    assert refused("sphere-at-rest", f"particle.motion={motion}").startswith(f"{key}: got ")
+    assert refused("sphere-at-rest", f"particles.defaults.motion={motion}").startswith(f"{key}: got ")
 
 
 def test_number_tiny_gravity_is_accepted_and_finite():
@@ -227,7 +227,7 @@ def test_derived_steps_beyond_a_billion_are_refused_naming_end_time():
 
 def test_derived_courant_number_beyond_100_is_refused_naming_time_step():
     # surface speed 100 rad/s x 5 mm = 0.5 m/s; 0.3 s steps on 1.25 mm cells: Courant 120
-    message = refused("rotating-sphere", "particle.motion.angular_velocity=[0, 0, 100]", "run.time_step=0.3")
+    message = refused("rotating-sphere", "particles.defaults.motion.angular_velocity=[0, 0, 100]", "run.time_step=0.3")
     assert message.startswith("run.time_step: got 0.3 s, a Courant number of 120 at 0.5 m/s")
 
 
@@ -238,15 +238,15 @@ def test_derived_viscous_number_beyond_1e6_is_refused():
 
 
 def test_derived_dem_steps_beyond_1e10_are_refused_naming_the_contact_time():
-    message = refused("tencate-e4", "particle.material.contact_time=1e-8", "run.end_time=100", "run.time_step=0.005")
-    assert message.startswith("particle.material.contact_time: got 1e-08 s, which takes ")
+    message = refused("tencate-e4", "particles.materials.nylon.contact_time=1e-8", "run.end_time=100", "run.time_step=0.005")
+    assert message.startswith("particles.materials.nylon.contact_time: got 1e-08 s, which takes ")
     assert "at most 1e+10 DEM steps" in message
 
 
 def test_derived_peak_surface_speed_beyond_1000_m_s_is_refused():
-    message = refused("sphere-at-rest", "particle.motion={kind: constant, angular_velocity: [0, 0, 1e4]}",
-                      "domain.min=[-100, -100, -100]", "domain.max=[100, 100, 100]", "particle.diameter=1")
-    assert message.startswith("particle.motion: got a peak surface speed |v| + |omega| R of 5000 m/s")
+    message = refused("sphere-at-rest", "particles.defaults.motion={kind: constant, angular_velocity: [0, 0, 1e4]}",
+                      "domain.min=[-100, -100, -100]", "domain.max=[100, 100, 100]", "particles.defaults.diameter=1")
+    assert message.startswith("particles.defaults.motion: got a peak surface speed |v| + |omega| R of 5000 m/s")
 
 
 @pytest.mark.parametrize("name", ["fixed-sphere-re20", "tencate-e4"])
@@ -454,10 +454,10 @@ ABSURD = [
     ("domain_2_km", "fixed-sphere-re20", ["domain.min=[-1000, -1000, -1000]", "domain.max=[1000, 1000, 1000]"], "domain"),
     ("domain_2_km_uniform_dem", SETTLING, ["domain.min=[-1000, -1000, -1000]", "domain.max=[1000, 1000, 1000]"],
      "domain"),
-    ("diameter_1e-308", "fixed-sphere-re20", ["particle.diameter=1e-308"], "particle.diameter"),
-    ("diameter_1e-6", "fixed-sphere-re20", ["particle.diameter=1e-6"], "domain"),
-    ("sine_1e12_hz", "moving-sphere", ["particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
-     "particle.motion.frequency"),
+    ("diameter_1e-308", "fixed-sphere-re20", ["particles.defaults.diameter=1e-308"], "particles.defaults.diameter"),
+    ("diameter_1e-6", "fixed-sphere-re20", ["particles.defaults.diameter=1e-6"], "domain"),
+    ("sine_1e12_hz", "moving-sphere", ["particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
+     "particles.defaults.motion.frequency"),
     ("expansion_1_plus_1e-16", "fixed-sphere-re20", ["mesh.max_expansion=1.0000000000000002"], None),
     ("max_cell_one_uniform_cell", "fixed-sphere-re20", ["mesh.max_cell_size=0.08333333333333333"], None),
     ("end_time_1e6_cfl_0.001", "fixed-sphere-re20", ["run.end_time=1e6", "run.cfl=0.001"], "run.end_time"),
@@ -473,7 +473,7 @@ def test_bounds_check_of_an_absurd_scene_is_fast_and_small(source, overrides, ke
 
 def test_bounds_sine_at_1_mhz_over_a_long_run_is_judged_in_closed_form():
     # 1e6 Hz for 1000 s: 4e9 quarter periods, which the check once enumerated.
-    overrides = ["particle.motion={kind: sine, amplitude: [1e-9, 0, 0], frequency: 1e6}",
+    overrides = ["particles.defaults.motion={kind: sine, amplitude: [1e-9, 0, 0], frequency: 1e6}",
                  "run.end_time=1000", "run.time_step=0.001"]
     assert bounded_check("sphere-at-rest", *overrides) is None
 
@@ -486,8 +486,8 @@ def test_bounds_table_motion_of_10000_rows_is_judged_vectorised(tmp_path):
 
 def test_bounds_table_of_more_than_10000_rows_is_refused():
     rows = ", ".join(f"[{i}, 0, 0, 0]" for i in range(10_001))
-    assert refused("sphere-at-rest", f"particle.motion={{kind: table, table: [{rows}]}}").startswith(
-        "particle.motion.table: got [[0, 0, 0, 0], [1, 0, 0, 0]")
+    assert refused("sphere-at-rest", f"particles.defaults.motion={{kind: table, table: [{rows}]}}").startswith(
+        "particles.defaults.motion.table: got [[0, 0, 0, 0], [1, 0, 0, 0]")
 
 
 def test_bounds_sine_path_bounds_match_dense_sampling():
@@ -573,12 +573,12 @@ CLI_PROBES = [
     (["fixed-sphere-re20", "--set", "flow.inflow_velocity=1e308"], "flow.inflow_velocity"),
     (["fixed-sphere-re20", "--set", "run.cfl=5e-324"], "run.cfl"),
     (["tencate-e4", "--set", "fluid.kinematic_viscosity=1e308"], "fluid.kinematic_viscosity"),
-    (["tencate-e4", "--set", "particle.material={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"],
-     "particle.material.young_modulus"),
-    (["fixed-sphere-re20", "--set", "particle.diameter=1e-308"], "particle.diameter"),
+    (["tencate-e4", "--set", "particles.materials.nylon={model: hertz, young_modulus: 1e300, poisson_ratio: 0.3}"],
+     "particles.materials.nylon.young_modulus"),
+    (["fixed-sphere-re20", "--set", "particles.defaults.diameter=1e-308"], "particles.defaults.diameter"),
     (["fixed-sphere-re20", "--set", "mesh.cells_per_diameter=1000000000"], "mesh.cells_per_diameter"),
-    (["moving-sphere", "--set", "particle.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
-     "particle.motion.frequency"),
+    (["moving-sphere", "--set", "particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0], frequency: 1e12}"],
+     "particles.defaults.motion.frequency"),
     (["fixed-sphere-re20", "--set", "domain.min=[-1000,-1000,-1000]", "--set", "domain.max=[1000,1000,1000]"], "domain"),
     (["fixed-sphere-re20", "--set", "coupling.timeout=1e308"], "coupling.timeout"),
     (["fixed-sphere-re20", "--set", "run.end_time=1:30"], "run.end_time"),

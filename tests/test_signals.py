@@ -308,9 +308,9 @@ def test_second_signal_in_a_slow_cleanup_skips_no_stop_and_the_summary_says_inte
 
 
 def test_ctrl_c_in_the_cleanup_of_a_failed_run_keeps_failed_and_is_raised(tmp_path):
-    scene, _ = stand_in_scene()
+    scene, derived = stand_in_scene()
     with pytest.raises(processes.Interrupted) as caught:
-        run_with(tmp_path, SlowStopFluid, PrescribedMotion(scene, 1e-3), [SIGINT], "--crash-at", "4")
+        run_with(tmp_path, SlowStopFluid, PrescribedMotion(derived.particles, 1e-3), [SIGINT], "--crash-at", "4")
     assert caught.value.signum == SIGINT
     summary = summary_of(tmp_path)
     assert summary["status"] == "failed"  # what ended the run came first
@@ -319,9 +319,9 @@ def test_ctrl_c_in_the_cleanup_of_a_failed_run_keeps_failed_and_is_raised(tmp_pa
 
 
 def test_ctrl_c_in_the_cleanup_of_a_completed_run_keeps_completed_and_is_raised(tmp_path):
-    scene, _ = stand_in_scene()
+    scene, derived = stand_in_scene()
     with pytest.raises(processes.Interrupted):
-        run_with(tmp_path, SlowStopFluid, PrescribedMotion(scene, 1e-3), [SIGINT])
+        run_with(tmp_path, SlowStopFluid, PrescribedMotion(derived.particles, 1e-3), [SIGINT])
     summary = summary_of(tmp_path)
     assert (summary["status"], summary["steps"]) == ("completed", 12)
     assert_nothing_left(tmp_path / "pids")
@@ -348,10 +348,10 @@ class SlowStartParticles(PrescribedMotion):
 
 @pytest.mark.parametrize("signum", [SIGINT, SIGTERM], ids=["sigint", "sigterm"])
 def test_interrupt_while_meshing_leaves_nothing_and_interrupted(tmp_path, signum):
-    scene, _ = stand_in_scene()
+    scene, derived = stand_in_scene()
     signal_later(0.5, signum)
     with pytest.raises(processes.Interrupted) as caught:
-        run_with(tmp_path, MeshingFluid, PrescribedMotion(scene, 1e-3))
+        run_with(tmp_path, MeshingFluid, PrescribedMotion(derived.particles, 1e-3))
     assert caught.value.signum == signum
     summary = summary_of(tmp_path)
     assert summary["status"] == "interrupted"
@@ -362,8 +362,8 @@ def test_interrupt_while_meshing_leaves_nothing_and_interrupted(tmp_path, signum
 
 
 def test_interrupt_while_the_particle_code_starts_leaves_nothing_and_interrupted(tmp_path):
-    scene, _ = stand_in_scene()
-    particles = SlowStartParticles(scene, 1e-3)
+    scene, derived = stand_in_scene()
+    particles = SlowStartParticles(derived.particles, 1e-3)
     particles.log_path = tmp_path / "yade.log"
     signal_later(0.5, SIGTERM, SIGINT)
     with pytest.raises(processes.Interrupted):

@@ -18,8 +18,8 @@ from workflow.sweep import Sweep, parse_param, plan
 
 def test_param_values_split_at_top_level_commas_only():
     assert parse_param("mesh.cells_per_diameter=6,8,12").values == ("6", "8", "12")
-    vectors = parse_param("particle.position=[0,0,0.1],[0, 0, 0.2]")
-    assert vectors.key == "particle.position"
+    vectors = parse_param("particles.spheres.0.position=[0,0,0.1],[0, 0, 0.2]")
+    assert vectors.key == "particles.spheres.0.position"
     assert vectors.values == ("[0,0,0.1]", "[0, 0, 0.2]")
 
 
@@ -35,7 +35,7 @@ def test_bad_param_is_one_line_naming_param(text):
 def test_plan_is_the_product_first_parameter_slowest():
     points = plan([parse_param("mesh.cells_per_diameter=6,8"), parse_param("ibm.kernel=roma3,peskin4")])
     assert [p.label for p in points] == ["6_roma3", "6_peskin4", "8_roma3", "8_peskin4"]
-    vectors = plan([parse_param("particle.position=[0,0,0.1],[0, 0, 0.2]")])
+    vectors = plan([parse_param("particles.spheres.0.position=[0,0,0.1],[0, 0, 0.2]")])
     assert [p.label for p in vectors] == ["0-0-0.1", "0-0-0.2"]
     assert points[1].overrides == ["mesh.cells_per_diameter=6", "ibm.kernel=peskin4"]
     with pytest.raises(SceneError, match="twice"):

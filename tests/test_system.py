@@ -13,7 +13,7 @@ import pytest
 
 from adapters.openfoam import OpenFOAMFluid
 from workflow.coupler import run_scene
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.scene import load_scene
 
 pytestmark = pytest.mark.system
@@ -136,8 +136,8 @@ def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
     # contact oscillation — recorded in the issue notes, not hidden here.)
     summary, run_dir, scene, derived = run(
         tmp_path, SETTLING,
-        "particle.position=[0, 0, -0.02499]", "run.end_time=0.03", "run.time_step=0.001",
-        "particle.material.restitution=0.1",
+        "particles.spheres.0.position=[0, 0, -0.02499]", "run.end_time=0.03", "run.time_step=0.001",
+        "particles.materials.default.restitution=0.1",
     )
     assert summary["status"] == "completed", summary.get("reason")
     with h5py.File(run_dir / "particles.h5", "r") as f:
@@ -157,7 +157,7 @@ def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
     # their kernel stencils and its covered cells wrap across the cyclic pair.
     summary, run_dir, scene, derived = run(
         tmp_path, "moving-sphere",
-        "domain.periodic=[true, false, false]", "particle.position=[0.028, 0, 0]",
+        "domain.periodic=[true, false, false]", "particles.spheres.0.position=[0.028, 0, 0]",
         "run.end_time=0.2",
     )
     assert summary["status"] == "completed", summary.get("reason")

@@ -35,7 +35,7 @@ class SlowMotion(PrescribedMotion):
 def fake_run(tmp_path, *options):
     scene, derived = stand_in_scene(steps=STEPS)
     fluid = FakeFluid(scene, derived, *options)
-    particles = SlowMotion(scene, time_step=float(derived.time_step))
+    particles = SlowMotion(derived.particles, time_step=float(derived.time_step))
     return run_scene(scene, tmp_path / "run", fluid=fluid, particles=particles, progress=False,
                      derived=derived)
 
@@ -185,7 +185,7 @@ def test_split_arithmetic_and_its_line():
 @pytest.mark.parametrize("n_procs", [1, 2])
 def test_a_real_run_splits_its_fluid_time(tmp_path, n_procs):
     from adapters.openfoam import OpenFOAMFluid
-    from workflow.derived import derive
+    from workflow.scene.derived import derive
     from workflow.scene import load_scene
 
     scene = load_scene("rotating-sphere", ["mesh.cells_per_diameter=6", "run.end_time=0.05"])

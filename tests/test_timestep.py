@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from adapters.base import ParticleStates
 from workflow.cli import cli
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.errors import SceneError
 from workflow.scene import load_scene
 from workflow.stability import Unstable

@@ -29,7 +29,7 @@ from adapters.yade import SOCKET_NAME, YadeParticipant, render_input
 from workflow import processes
 from workflow.cli import cli
 from workflow.coupler import _particle_participant, run_scene
-from workflow.derived import dem_step_limit, derive
+from workflow.scene.derived import dem_step_limit, derive
 from workflow.errors import PeerTimeout, ProgramFailed, SceneError
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.scene import load_scene
@@ -55,7 +55,7 @@ def client_wire():
 
 
 def test_closed_box_renders_six_walls_in_the_scene_frame():
-    scene, derived = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
+    scene, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
     spec = render_input(scene, derived)
     assert (spec["format"], spec["version"]) == ("entrain-yade-input", 1)
     assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
@@ -131,8 +131,8 @@ def test_client_environment_is_debian_python_with_the_token(tmp_path, monkeypatc
         ("dem.time_step=3e-5", "dem.time_step: got 3e-05 s; accepted: a step that divides the fluid time step 0.0005 s"),
         ("dem.time_step=1e-4", "dem.time_step: got 0.0001 s; accepted: at most contact_time / 20 = 5e-05 s"),
         ("dem.substeps=4", "dem.substeps: got 4; accepted: at least 10"),
-        ("particle.motion={kind: constant, velocity: [0.01, 0, 0]}",
-         "particle.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
+        ("particles.defaults.motion={kind: constant, velocity: [0.01, 0, 0]}",
+         "particles.defaults.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
          "accepted: no particle.motion with dem.backend yade"),
     ],
 )
@@ -259,7 +259,7 @@ def inet_inodes():
 
 @pytest.mark.system
 def test_released_sphere_accelerates_at_reduced_gravity_exactly(alone):
-    scene = load_scene(SETTLING, ["particle.density=2650"])
+    scene = load_scene(SETTLING, ["particles.defaults.density=2650"])
     derived = derive(scene)
     driven = alone(scene, derived)
     driven.advance(10)
@@ -290,7 +290,7 @@ def test_sphere_resting_on_the_floor_stays_at_rest(alone):
 @pytest.mark.system
 def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
-                                       "particle.initial_velocity=[0, 0, -0.1]")
+                                       "particles.defaults.initial_velocity=[0, 0, -0.1]")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived)
     final = driven.advance(derived.steps)
     # Reference: linear spring-dashpot of contact time t_c and restitution e
@@ -312,8 +312,8 @@ def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     assert final.velocity[0, 2] == pytest.approx(0.1 * e_cut, rel=5e-3)
 
 
-HERTZ = ("particle.material.model=hertz", "particle.material.young_modulus=1e8",
-         "particle.material.poisson_ratio=0.3")
+HERTZ = ("particles.materials.default.model=hertz", "particles.materials.default.young_modulus=1e8",
+         "particles.materials.default.poisson_ratio=0.3")
 
 
 def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
@@ -334,7 +334,7 @@ def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
 
 @pytest.mark.parametrize("override, message", [
     ("dem.time_step=2.5e-5", "dem.time_step: got 2.5e-05 s; accepted: at most 1.82729e-05 s"),
-    ("particle.material.poisson_ratio=0.5", "particle.material.poisson_ratio: got 0.5;"),
+    ("particles.materials.default.poisson_ratio=0.5", "particles.materials.default.poisson_ratio: got 0.5;"),
 ])
 def test_hertz_refuses_a_dem_step_beyond_its_limits(override, message):
     with pytest.raises(SceneError) as caught:
@@ -344,15 +344,15 @@ def test_hertz_refuses_a_dem_step_beyond_its_limits(override, message):
 
 def test_elastic_moduli_belong_to_the_hertz_model_only():
     with pytest.raises(SceneError, match="young_modulus: got null; accepted: a Young modulus > 0, Pa"):
-        scene_and_derived("particle.material.model=hertz", "particle.material.poisson_ratio=0.3")
+        scene_and_derived("particles.materials.default.model=hertz", "particles.materials.default.poisson_ratio=0.3")
     with pytest.raises(SceneError, match="poisson_ratio: got 0.3; accepted: null with model linear"):
-        scene_and_derived("particle.material.poisson_ratio=0.3")
+        scene_and_derived("particles.materials.default.poisson_ratio=0.3")
 
 
 @pytest.mark.system
 def test_hertz_bounce_and_rest_on_the_floor(alone):
     scene, derived = scene_and_derived(*HERTZ, "gravity=[0, 0, 0]", "run.end_time=0.01",
-                                       "particle.initial_velocity=[0, 0, -0.1]")
+                                       "particles.defaults.initial_velocity=[0, 0, -0.1]")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived, label="bounce")
     final = driven.advance(derived.steps)
     # Reference: the restitution asked for, 0.9; YADE's Mindlin damping is set from it
@@ -370,7 +370,7 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
 @pytest.mark.system
 def test_sphere_crosses_a_periodic_boundary_freely(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, false, false]", "gravity=[0, 0, 0]",
-                                       "run.end_time=0.2", "particle.initial_velocity=[0.2, 0, 0]")
+                                       "run.end_time=0.2", "particles.defaults.initial_velocity=[0.2, 0, 0]")
     driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), derived)
     final = driven.advance(derived.steps)
     # No wall on a periodic face: x = x0 + v t, past x max = 0.03 (positions are not wrapped)
@@ -381,8 +381,8 @@ def test_sphere_crosses_a_periodic_boundary_freely(alone):
 @pytest.mark.system
 def test_periodic_cell_floor_holds_a_sphere_rolling_across_the_boundary(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, true, false]", "run.end_time=0.3",
-                                       "particle.initial_velocity=[0.2, 0, 0]",
-                                       "particle.material.friction=0")
+                                       "particles.defaults.initial_velocity=[0.2, 0, 0]",
+                                       "particles.materials.default.friction=0")
     driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), derived)
     final = driven.advance(derived.steps)
     # Frictionless, resting on the floor: it slides 60 mm, one whole period, and
@@ -452,7 +452,7 @@ def test_client_refuses_forces_for_other_particles_and_exits(alone):
 
 @pytest.mark.system
 def test_coupled_with_a_linear_drag_fluid_follows_the_staggered_recursion(tmp_path):
-    scene, derived = scene_and_derived("particle.density=2650")
+    scene, derived = scene_and_derived("particles.defaults.density=2650")
     fluid = FakeFluid(scene, derived, "--drag", "0.5")
     summary = run_scene(scene, tmp_path / "run", fluid=fluid, progress=False, derived=derived)
     assert summary["status"] == "completed", summary["reason"]

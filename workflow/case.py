@@ -45,7 +45,7 @@ import numpy as np
 from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
 if TYPE_CHECKING:
-    from .derived import Derived
+    from .scene.derived import Derived
     from .scene import Scene
 
 __all__ = ["render_case", "write_case", "patch_kinds", "PATCHES"]

@@ -21,14 +21,14 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import click
+import numpy as np
 import yaml
 
 from . import prelaunch, rundir
 from .case import write_case
-from .derived import Derived, derive
 from .errors import CouplingError, ProgramFailed, SceneError
 from .paths import library_path
-from .scene import Scene, builtin_scenes, load_scene
+from .scene import Derived, Scene, builtin_scenes, derive, load_scene
 
 __all__ = ["main", "cli"]
 
@@ -112,7 +112,8 @@ def _check_n_procs(n_procs: int, derived: Derived) -> None:
 
 _SET = click.option(
     "--set", "overrides", multiple=True, metavar="KEY=VALUE",
-    help="Override a scene key, e.g. --set particle.position=[0,0,0.01] (repeatable).",
+    help="Override a scene key, e.g. --set particles.defaults.diameter=0.01 or "
+         "--set particles.spheres.0.position=[0,0,0.01] (repeatable).",
 )
 _NP = click.option("--np", "n_procs", type=int, default=1, show_default=True, help="MPI ranks for pimpleFoam.")
 _SCENE = click.argument("scene", metavar="SCENE")
@@ -156,7 +157,6 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"cells per axis      {nx} x {ny} x {nz}",
         f"cells               {derived.cells}",
         f"refined box         {vec(lo)} to {vec(hi)} m  ({rx} x {ry} x {rz} = {derived.cells_refined} cells)",
-        f"markers / particle  {derived.markers_per_particle}",
         f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})"
         + (f"; adaptive: the first, then up to {derived.max_time_step:.6g} s at a largest cell "
            f"Courant number of {scene.run.cfl:g}" if derived.adaptive else ""),
@@ -170,9 +170,9 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"resident memory, serial)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "
         f"rough: ~10 us per cell per step and outer corrector, serial)",
-    ] + (
+    ] + _spheres(scene, derived) + (
         [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "
-         f"step; {scene.dem.backend}, {_contact(scene)})"]
+         f"step; {scene.dem.backend}, {_contact(derived)})"]
         if derived.dem_time_step is not None else []
     ) + (
         [f"reference           {scene.reference.quantity} {scene.reference.value:g}  "
@@ -181,11 +181,37 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
     )
 
 
-def _contact(scene: Scene) -> str:
-    material = scene.particle.material
-    if material.model == "hertz":
-        return f"Hertz-Mindlin, E {material.young_modulus:.6g} Pa, nu {material.poisson_ratio:.6g}"
-    return f"contact time {material.contact_time:.6g} s"
+def _contact(derived: Derived) -> str:
+    particles = derived.particles
+    texts = []
+    for index in particles.used_materials():
+        material, name = particles.materials[index], particles.material_names[index]
+        if material.model == "hertz":
+            texts.append(f"{name}: Hertz-Mindlin, E {material.young_modulus:.6g} Pa, nu {material.poisson_ratio:.6g}")
+        else:
+            texts.append(f"{name}: contact time {material.contact_time:.6g} s")
+    return "; ".join(texts)
+
+
+def _spheres(scene: Scene, derived: Derived) -> list[str]:
+    particles = derived.particles
+    fixed = int(particles.fixed.sum())
+    diameters = particles.diameter
+    size = (f"diameter {diameters[0]:.6g} m" if np.ptp(diameters) == 0
+            else f"diameters {diameters.min():.6g} to {diameters.max():.6g} m")
+    ranks = "; ".join(
+        f"{n} rank{'s' if n > 1 else ''} {prelaunch.format_bytes(prelaunch.memory_per_rank(derived, n))}"
+        for n in (1, 2, 4)
+    )
+    return [
+        f"spheres             {particles.count}  ({particles.count - fixed} free, {fixed} fixed; {size})",
+        f"markers             {derived.markers}  (total; {derived.markers_per_particle} on the largest sphere)",
+        f"memory per rank     {ranks}  (pimpleFoam's peak resident memory, estimated)",
+        f"cost per step       {derived.estimated_step_cost_s:.3g} s of CPU time  (cells and markers, "
+        f"all outer correctors)",
+        f"particles.h5        {prelaunch.format_bytes(derived.estimated_output_bytes)}  (every "
+        f"{scene.run.output_every} steps, uncompressed)",
+    ]
 
 
 @cli.command()

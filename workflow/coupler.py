@@ -32,6 +32,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from adapters.base import FluidParticipant, ParticleParticipant
 from workflow import processes, timesplit
@@ -42,6 +43,9 @@ from workflow.stability import Unstable, check_forces, check_states
 from workflow.timestep import AdaptiveSteps, FixedSteps, surface_speed
 from workflow.transport import open_transport
 
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
+
 __all__ = ["run_scene"]
 
 log = logging.getLogger(__name__)
@@ -50,13 +54,13 @@ _LOGGERS = ("workflow", "adapters")
 
 
 def run_scene(
-    scene: object,
+    scene: Scene,
     run_dir: Path,
     n_procs: int = 1,
     fluid: FluidParticipant | None = None,
     particles: ParticleParticipant | None = None,
     progress: bool = True,
-    derived: object | None = None,
+    derived: Derived | None = None,
 ) -> dict:
     """Run ``scene`` in ``run_dir`` and return its summary (also in ``summary.json``).
 
@@ -74,7 +78,7 @@ def run_scene(
     clock.span("startup")
     run_dir = Path(run_dir).resolve()
     if derived is None:
-        from workflow.derived import derive
+        from workflow.scene.derived import derive
 
         derived = derive(scene)
     if fluid is None:
@@ -102,7 +106,7 @@ def run_scene(
         "time_step": dt,
         "adaptive_time_step": adaptive,
         "cells": int(derived.cells),
-        "particles": len(scene.particle_list()),
+        "particles": int(derived.particles.count),
         "n_procs": n_procs,
         "transport": _transport_name(scene),
         "fluid": fluid.name,
@@ -130,7 +134,7 @@ def run_scene(
             particles.prepare(run_dir)
             particles.start()
             fluid.start(transport)
-            history = ParticleHistory(run_dir / "particles.h5", scene)
+            history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
             series = ParticleSeries(run_dir)
             states = particles.initial_states()
             bar = _ProgressLine(
@@ -263,12 +267,12 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _particle_participant(scene: object, derived: object) -> ParticleParticipant:
+def _particle_participant(scene: Scene, derived: Derived) -> ParticleParticipant:
     backend = scene.dem.backend
     if backend == "prescribed":
         from adapters.prescribed import PrescribedMotion
 
-        return PrescribedMotion(scene, time_step=float(derived.time_step))
+        return PrescribedMotion(derived.particles, time_step=float(derived.time_step))
     if backend == "yade":
         from adapters.yade import YadeParticipant
 
@@ -276,7 +280,7 @@ def _particle_participant(scene: object, derived: object) -> ParticleParticipant
     raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed, yade")
 
 
-def _results(scene: object, run_dir: Path) -> dict:
+def _results(scene: Scene, run_dir: Path) -> dict:
     """The reference comparison; a run that completed stays completed if it cannot be made."""
     try:
         return results_for(scene, run_dir)
@@ -285,7 +289,7 @@ def _results(scene: object, run_dir: Path) -> dict:
         return {"error": str(error)}
 
 
-def _transport_name(scene: object) -> str:
+def _transport_name(scene: Scene) -> str:
     coupling = scene.coupling
     return f"socket/{coupling.socket}" if coupling.transport == "socket" else coupling.transport
 

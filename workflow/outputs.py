@@ -22,12 +22,16 @@ import platform
 import re
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
 
 from adapters.base import HydroForces, ParticleStates
+
+if TYPE_CHECKING:
+    from workflow.scene import ParticleArrays, Scene
 
 __all__ = [
     "UNITS",
@@ -86,22 +90,18 @@ def software_versions() -> dict[str, str]:
     }
 
 
-def _fixed(particle: object) -> bool:
-    return bool(particle.fixed) or getattr(particle.motion, "kind", None) == "fixed"
-
-
 class ParticleHistory:
     """``particles.h5``: one row per completed fluid step, flushed as it is written.
 
-    ``ParticleHistory(path, scene)`` creates the file with the per-particle
-    constants of ``scene.particle_list()``; ``append(step, time, states,
+    ``ParticleHistory(path, scene, particles)`` creates the file with the
+    per-sphere constants of ``particles`` (the scene's ParticleArrays,
+    ``derive(scene).particles``); ``append(step, time, states,
     forces)`` adds a step; ``close()`` (or the ``with`` block) finishes it.
     """
 
-    def __init__(self, path: Path, scene: object) -> None:
-        particles = list(scene.particle_list())
+    def __init__(self, path: Path, scene: Scene, particles: ParticleArrays) -> None:
         self.path = Path(path)
-        self.count = len(particles)
+        self.count = int(particles.count)
         self.steps_written = 0
         self._file = h5py.File(self.path, "w")
         root = self._file
@@ -119,10 +119,10 @@ class ParticleHistory:
         self._create("courant", (0,), (None,), np.float64, (rows,))
         self._last_time = 0.0
         constants = {
-            "id": np.array([p.id for p in particles], dtype=np.int64),
-            "radius": np.array([p.radius for p in particles], dtype=np.float64),
-            "density": np.array([p.density for p in particles], dtype=np.float64),
-            "fixed": np.array([_fixed(p) for p in particles], dtype=bool),
+            "id": np.asarray(particles.id, dtype=np.int64),
+            "radius": np.asarray(particles.radius, dtype=np.float64),
+            "density": np.asarray(particles.density, dtype=np.float64),
+            "fixed": np.asarray(particles.fixed, dtype=bool),
         }
         for name, values in constants.items():
             dataset = root.create_dataset(f"particles/{name}", data=values)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from adapters.yade import SOCKET_NAME as YADE_SOCKET_NAME
-from .derived import Derived
+from .scene.derived import Derived
 from .errors import SceneError
 from .transport import SOCKET_NAME as FLUID_SOCKET_NAME
 from .transport import _UNIX_PATH_MAX as UNIX_PATH_MAX  # the transport's own limit: one number
@@ -250,15 +250,25 @@ class Estimate:
 
 
 def estimate(derived: Derived, n_procs: int = 1) -> Estimate:
-    """The estimate in ``workflow.derived.derive``'s numbers: ``estimated_memory_bytes``
+    """The estimate in ``workflow.scene.derived.derive``'s numbers: ``estimated_memory_bytes``
     (pimpleFoam's peak resident memory, serial) plus the fixed part of it once more for
     every further MPI rank (each rank loads its own libraries and dictionaries), and
     ``estimated_cost_s``."""
-    from .derived import MEMORY_OVERHEAD_BYTES
+    from .scene.derived import MEMORY_OVERHEAD_BYTES
 
     ranks = (max(1, int(n_procs)) - 1) * MEMORY_OVERHEAD_BYTES
     return Estimate(int(derived.cells), float(derived.estimated_memory_bytes) + ranks,
                     float(derived.estimated_cost_s))
+
+
+def memory_per_rank(derived: Derived, n_procs: int) -> float:
+    """pimpleFoam's estimated peak resident memory on each of ``n_procs`` ranks, bytes: the
+    fixed part on every rank, the cells' and markers' part shared out (a rank holds the
+    markers of its own spheres)."""
+    from .scene.derived import MEMORY_OVERHEAD_BYTES
+
+    ranks = max(1, int(n_procs))
+    return MEMORY_OVERHEAD_BYTES + (float(derived.estimated_memory_bytes) - MEMORY_OVERHEAD_BYTES) / ranks
 
 
 def format_bytes(value: float | None) -> str:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import prelaunch, processes, rundir
-from .derived import derive
+from .scene.derived import derive
 from .errors import SceneError
 from .metrics import result_columns, results_for
 from .timesplit import columns

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from adapters.openfoam import OpenFOAMFluid
+from workflow.scene import ConstantMotion, FixedMotion, ParticleArrays
 
 FAKE_FLUID = Path(__file__).with_name("fake_fluid.py")
 
@@ -54,6 +55,19 @@ def _particle(pid: int, position, velocity, angular_velocity=(0.0, 0.0, 0.0), fi
     )
 
 
+def arrays_of(particles) -> ParticleArrays:
+    """The ParticleArrays of the stand-in records (each with its own motion)."""
+    motions = [
+        FixedMotion() if p.fixed else ConstantMotion(
+            kind="constant", velocity=tuple(p.motion.velocity), angular_velocity=tuple(p.motion.angular_velocity))
+        for p in particles
+    ]
+    return ParticleArrays.of(
+        [p.position for p in particles], [p.diameter for p in particles], [p.density for p in particles],
+        fixed=[p.fixed for p in particles], id=[p.id for p in particles], motions=motions,
+    )
+
+
 def stand_in_scene(
     transport: str = "socket",
     socket: str = "unix",
@@ -89,5 +103,6 @@ def stand_in_scene(
     derived = SimpleNamespace(
         time_step=time_step, steps=steps, cells=1000, cell_size=1e-3, reynolds=1.0,
         velocity_scale=0.1, adaptive=adaptive, max_time_step=max_time_step,
+        particles=arrays_of(particles),
     )
     return scene, derived

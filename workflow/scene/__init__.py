@@ -11,16 +11,28 @@ rendered from these objects. Every key is documented in
 SI units throughout. The modules, each needing only those above it:
 
 - ``messages``: the bounded formatter of values and keys in the one-line errors;
-- ``models``: the schema, the pydantic models from Domain to Scene, the
-  motions, MaterialSpec, Particle and the bounded number types;
+- ``base``: the bounded number types, the limits, the frozen base model;
+- ``motions``: the prescribed motions and MaterialSpec;
+- ``particles``: the ``particles:`` block (defaults, materials, sources);
+- ``models``: the schema, the pydantic models from Domain to Scene;
+- ``arrays``: ParticleArrays, the spheres as a struct of arrays;
+- ``neighbours``, ``generators``: close pairs by a cell list; lattice and
+  random arrangements;
+- ``sources``: the spheres of every source (inline, CSV, particles.h5,
+  generators) into one ParticleArrays;
+- ``checks``: the vectorised checks on the spheres;
+- ``derived``: :func:`derive`, every number that follows from a scene;
 - ``reader``: the strict YAML reader (core schema; no anchors, aliases or
   tags; bounded size, depth, node count and integer length);
 - ``loading``: built-in scenes, ``--set`` overrides, :func:`load_scene`,
-  :func:`validate_scene`, and pydantic's errors turned into one line.
+  :func:`validate_scene` (each returns the scene with its derived numbers),
+  and pydantic's errors turned into one line.
 """
 
 from __future__ import annotations
 
+from .arrays import ParticleArrays
+from .derived import Derived, derive
 from .loading import builtin_scenes, load_scene, validate_scene
 from .messages import _fmt as _fmt  # tests check the formatter's bounds
 from .models import MAX_ACCELERATION as MAX_ACCELERATION
@@ -35,7 +47,6 @@ from .models import (
     ConstantMotion,
     FixedMotion,
     MaterialSpec,
-    Particle,
     Scene,
     SineMotion,
     TableMotion,
@@ -43,7 +54,9 @@ from .models import (
 
 __all__ = [
     "Scene",
-    "Particle",
+    "Derived",
+    "ParticleArrays",
+    "derive",
     "MaterialSpec",
     "FixedMotion",
     "ConstantMotion",

@@ -1,8 +1,10 @@
 """Loading: a scene from a built-in name or a file, ``--set`` overrides, validation.
 
 :func:`load_scene` reads the YAML strictly (workflow/scene/reader.py), applies
-the overrides and validates the data into a :class:`Scene`
-(workflow/scene/models.py); the first problem becomes one SceneError line.
+the overrides, validates the data into a :class:`Scene`
+(workflow/scene/models.py) and derives its numbers, spheres included
+(workflow/scene/derived.py), so the scene it returns carries them
+(``scene.derived``); the first problem becomes one SceneError line.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ from typing import Annotated, Any, Union
 from pydantic import BaseModel, ValidationError
 
 from ..errors import SceneError
-from .messages import _cut, _fmt, _key_text
+from .derived import derive
+from .messages import HERE, _cut, _fmt, _key_text
 from .models import _MOTION_KINDS, Scene, _Refused
+from .particles import SOURCE_KINDS, SOURCE_TEXT, replacement_key
 from .reader import MAX_YAML_BYTES, _check_data, _parse_yaml
 
 _SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
@@ -41,21 +45,50 @@ def _unwrap(annotation: Any) -> list[Any]:
     return []
 
 
-def _field_info(loc: Sequence[Any]) -> tuple[list[str], Any, type[BaseModel] | None]:
+def _items(annotation: Any) -> tuple[str, list[Any]] | None:
+    """``("list", models)`` for a tuple/list of models, ``("table", models)`` for a dict of them."""
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _items(typing.get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            found = _items(arg)
+            if found:
+                return found
+        return None
+    if origin in (tuple, list) and typing.get_args(annotation):
+        models = _unwrap(typing.get_args(annotation)[0])
+        return ("list", models) if models else None
+    if origin is dict:
+        models = _unwrap(typing.get_args(annotation)[1])
+        return ("table", models) if models else None
+    return None
+
+
+_TAGGED = [_MOTION_KINDS, SOURCE_KINDS]  # the discriminated unions: tag -> model
+
+
+def _field_info(loc: Sequence[Any]) -> tuple[list[str | int], Any, type[BaseModel] | None]:
     """Follow a pydantic error location through the models.
 
-    Returns the dotted key parts (list indices and union tags dropped), the
-    FieldInfo of the deepest field reached, and the model that holds it.
+    Returns the key parts (field names, list indices and table keys; union
+    tags dropped), the FieldInfo of the deepest field reached, and the model
+    that holds it.
     """
     models: list[type[BaseModel]] = [Scene]
-    keys: list[str] = []
+    keys: list[str | int] = []
     info, owner = None, None
+    container: str | None = None  # the field just passed holds a list or a table of models
     for part in loc:
+        if container is not None:
+            keys.append(part)
+            container = None
+            continue
         if not isinstance(part, str):
-            break  # an index into a list: the field itself is what is reported
-        at_union = len(models) > 1 and all(m in _MOTION_KINDS.values() for m in models)
-        if at_union and part in _MOTION_KINDS:
-            models = [_MOTION_KINDS[part]]
+            break  # an index into a list of plain values: the field itself is reported
+        union = next((kinds for kinds in _TAGGED if len(models) > 1 and set(models) <= set(kinds.values())), None)
+        if union is not None and part in union:
+            models = [union[part]]
             continue
         holders = [m for m in models if part in m.model_fields]
         if not holders:
@@ -65,16 +98,40 @@ def _field_info(loc: Sequence[Any]) -> tuple[list[str], Any, type[BaseModel] | N
         owner = holders[0]
         info = owner.model_fields[part]
         keys.append(part)
-        models = [m for holder in holders for m in _unwrap(holder.model_fields[part].annotation)]
+        items = _items(holders[0].model_fields[part].annotation)
+        if items is not None:
+            container, models = items
+        else:
+            models = [m for holder in holders for m in _unwrap(holder.model_fields[part].annotation)]
     return keys, info, owner
 
 
-def _lookup(raw: Any, keys: Sequence[str]) -> tuple[bool, Any]:
+def _lookup(raw: Any, keys: Sequence[str | int]) -> tuple[bool, Any]:
     for key in keys:
-        if not isinstance(raw, Mapping) or key not in raw:
+        if isinstance(key, int) and isinstance(raw, list) and 0 <= key < len(raw):
+            raw = raw[key]
+        elif isinstance(raw, Mapping) and key in raw:
+            raw = raw[key]
+        else:
             return False, None
-        raw = raw[key]
     return True, raw
+
+
+def _dotted(keys: Sequence[str | int]) -> str:
+    """``particles.spheres[2].lattice`` from its parts (table keys quoted when odd)."""
+    text = ""
+    for key in keys:
+        text += f"[{key}]" if isinstance(key, int) else (("." if text else "") + _key_text(str(key)))
+    return text
+
+
+def _located(error: SceneError, loc: Sequence[Any]) -> SceneError:
+    """A SceneError raised inside a model, its ``<here>`` replaced by the model's key."""
+    text = str(error)
+    if HERE not in text:
+        return error
+    keys, _, _ = _field_info(loc)
+    return SceneError(text.replace(HERE, _dotted(keys) or "scene"))
 
 
 def _scene_error(error: ValidationError, raw: Any) -> SceneError:
@@ -82,16 +139,18 @@ def _scene_error(error: ValidationError, raw: Any) -> SceneError:
     first = error.errors(include_url=False)[0]
     context = first.get("ctx") or {}
     if isinstance(context.get("error"), SceneError):
-        return context["error"]
+        return _located(context["error"], first["loc"])
     keys, info, owner = _field_info(first["loc"])
     found, value = _lookup(raw, keys)
-    key = _key_text(".".join(keys)) if keys else "scene"
+    key = _dotted(keys) if keys else "scene"
     kind = first["type"]
     if kind == "union_tag_invalid" or kind == "union_tag_not_found":
+        if keys and keys[-1] != "motion" and isinstance(keys[-1], int):
+            return SceneError(f"{key}: got {_fmt(value)}; accepted: {SOURCE_TEXT}")
         _, tag = _lookup(raw, [*keys, "kind"])
         return SceneError(f"{key}.kind: got {_fmt(tag)}; accepted: fixed, constant, sine or table")
     if kind == "extra_forbidden":
-        parent = ".".join(keys[:-1]) or "the scene"
+        parent = _dotted(keys[:-1]) or "the scene"
         allowed = ", ".join(owner.model_fields) if owner else "none"
         where = parent
         if owner in _MOTION_KINDS.values():
@@ -131,8 +190,8 @@ def _regular_file(path: Path) -> os.stat_result | None:
     return status if stat.S_ISREG(status.st_mode) else None
 
 
-def _source_text(source: str | Path) -> tuple[str, str]:
-    """The YAML text of a scene and how to name it in messages.
+def _source_text(source: str | Path) -> tuple[str, str, Path]:
+    """The YAML text of a scene, how to name it in messages, and its folder.
 
     The file's size is judged from its status before a byte is read, and at
     most ``MAX_YAML_BYTES`` + 1 bytes are read in any case.
@@ -160,38 +219,54 @@ def _source_text(source: str | Path) -> tuple[str, str]:
             data = stream.read(MAX_YAML_BYTES + 1)
         if len(data) > MAX_YAML_BYTES:
             raise too_big
-        return data.decode("utf-8"), where
+        return data.decode("utf-8"), where, path.resolve().parent
     except (OSError, UnicodeDecodeError) as error:
         why = _cut(getattr(error, "strerror", None) or str(error), 60)
         raise SceneError(f"scene: got {_fmt(str(source))}; accepted: a readable UTF-8 file ({why})") from None
 
 
-def _is_schema_key(keys: Sequence[str]) -> bool:
-    """Whether a dotted key names a field of the schema."""
+def _walk(keys: Sequence[str]) -> tuple[int, list[type[BaseModel]]]:
+    """How many leading parts of a dotted key name the schema, and the models reached.
+
+    A part after a list field (``particles.spheres``) is an index, one after a
+    table (``particles.materials``) a name; the models of the entries follow.
+    """
     models: list[type[BaseModel]] = [Scene]
+    container: str | None = None
     for index, key in enumerate(keys):
+        if container is not None:
+            if container == "list" and not key.isdigit():
+                return index, models
+            container = None
+            continue
         holders = [m for m in models if key in m.model_fields]
         if not holders:
-            return False
-        models = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
-        if index < len(keys) - 1 and not models:
-            return False
-    return True
+            return index, models
+        annotation = holders[0].model_fields[key].annotation
+        items = _items(annotation)
+        if items is not None:
+            container, models = items
+            continue
+        nested = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
+        if index < len(keys) - 1 and not nested:
+            return index + 1, []
+        models = nested
+    return len(keys), models
+
+
+def _is_schema_key(keys: Sequence[str]) -> bool:
+    """Whether a dotted key names a field of the schema (or an entry of a list or table)."""
+    matched, models = _walk(keys)
+    return matched == len(keys)
 
 
 def _known_keys(keys: Sequence[str]) -> str:
     """The keys accepted next to the last valid prefix of ``keys``, for a message."""
-    models: list[type[BaseModel]] = [Scene]
-    prefix: list[str] = []
-    for key in keys:
-        holders = [m for m in models if key in m.model_fields]
-        nested = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
-        if not holders or not nested:
-            break
-        prefix.append(key)
-        models = nested
+    matched, models = _walk(keys)
     names = list(dict.fromkeys(name for m in models for name in m.model_fields))
-    where = ".".join(prefix) or "the scene"
+    where = ".".join(keys[:matched]) or "the scene"
+    if not names:
+        return f"{where} takes no keys"
     return f"{where} takes {', '.join(names)}"
 
 
@@ -201,21 +276,45 @@ def _apply_override(raw: dict[str, Any], override: str) -> None:
     if not sep or not key:
         raise SceneError(
             f"--set: got {_fmt(override)}; accepted: KEY=VALUE with a dotted key, "
-            f"e.g. particle.position=[0,0,0.01]"
+            f"e.g. particles.defaults.diameter=0.01"
         )
     keys = key.split(".")
+    if keys[0] == "particle" and all(keys):
+        raise SceneError(
+            f"--set {_key_text(key)}: got a key of the one-particle form; accepted: "
+            f"{_key_text(replacement_key(keys))} (the particle block became particles: "
+            f"{{defaults, materials, spheres}}; docs/scene-schema.md)"
+        )
     if not all(keys) or not _is_schema_key(keys):
         raise SceneError(
             f"--set {_key_text(key)}: got an unknown key; accepted: a key of the scene schema "
             f"({_known_keys(keys)})"
         )
     value = _parse_yaml(text, f"--set {key}", keys, "--set ")
-    node = raw
-    for part in keys[:-1]:
-        if not isinstance(node.get(part), dict):
-            node[part] = {}
-        node = node[part]
-    node[keys[-1]] = value
+    node: Any = raw
+    for depth, part in enumerate(keys[:-1]):
+        node = _child(node, part, keys[: depth + 1])
+    if isinstance(node, list):
+        _child(node, keys[-1], keys)  # the index must exist
+        node[int(keys[-1])] = value
+    else:
+        node[keys[-1]] = value
+
+
+def _child(node: Any, part: str, keys: Sequence[str]) -> Any:
+    """The entry ``part`` of ``node`` for ``--set`` (a mapping made if missing; an index must exist)."""
+    if isinstance(node, list):
+        index = int(part)
+        if index >= len(node):
+            where = ".".join(keys[:-1])
+            raise SceneError(
+                f"--set {_key_text('.'.join(keys))}: got index {index}; accepted: an index of the "
+                f"{len(node)} entries of {_key_text(where)} (0 to {len(node) - 1})"
+            )
+        return node[index]
+    if not isinstance(node.get(part), (dict, list)):
+        node[part] = {}
+    return node[part]
 
 
 def load_scene(source: str | Path, overrides: Sequence[str] = ()) -> Scene:
@@ -223,24 +322,31 @@ def load_scene(source: str | Path, overrides: Sequence[str] = ()) -> Scene:
 
     ``source`` is a built-in scene name or a YAML path; ``overrides`` are
     ``"dotted.key=VALUE"`` strings whose VALUE is read as YAML, so
-    ``particle.position=[0,0,0.01]`` sets a vector. Raises :class:`SceneError`
-    (one line) on any problem.
+    ``particles.spheres.0.position=[0,0,0.01]`` sets a vector (an index picks
+    an entry of a list, a name one of a table: ``particles.materials.NAME.friction``).
+    A sphere file's relative path is taken from the scene file's folder.
+    The scene returned carries its derived numbers (``scene.derived``).
+    Raises :class:`SceneError` (one line) on any problem.
     """
     if len(overrides) > MAX_OVERRIDES:
         raise SceneError(f"--set: got {len(overrides)} overrides; accepted: at most {MAX_OVERRIDES}")
-    text, where = _source_text(source)
+    text, where, base_dir = _source_text(source)
     raw = _parse_yaml(text, f"scene {where}")
     if not isinstance(raw, dict):
         raise SceneError(f"scene {where}: got {_fmt(raw)}; accepted: a YAML mapping of scene keys")
     for override in overrides:
         _apply_override(raw, override)
-    return validate_scene(raw)
+    return validate_scene(raw, base_dir)
 
 
-def validate_scene(raw: Mapping[str, Any]) -> Scene:
-    """A Scene from plain data (as read from YAML); :class:`SceneError` if invalid."""
+def validate_scene(raw: Mapping[str, Any], base_dir: str | Path | None = None) -> Scene:
+    """A Scene from plain data (as read from YAML), with its derived numbers;
+    :class:`SceneError` if invalid. Relative sphere files are taken from ``base_dir``
+    (by default the working directory)."""
     _check_data(raw, [])
     try:
-        return Scene.model_validate(raw)
+        scene = Scene.model_validate(raw, context={"base_dir": base_dir})
     except ValidationError as error:
         raise _scene_error(error, raw) from None
+    derive(scene)
+    return scene

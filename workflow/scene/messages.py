@@ -15,6 +15,11 @@ import numpy as np
 
 _FMT_WIDTH = 100
 
+HERE = "<here>"
+"""Stands, in a SceneError raised inside a model, for that model's dotted key
+(workflow/scene/loading.py puts the key in): a material's checks do not know
+the name it has in ``particles.materials``."""
+
 
 class _Full(Exception):
     """The line being written by :func:`_fmt` is long enough."""

@@ -2,90 +2,66 @@
 
 Every key is documented in ``docs/scene-schema.md``; the ``description`` of
 each field below is the "accepted" half of the one-line error a bad value
-produces. SI units throughout.
+produces. SI units throughout. The building blocks are in ``base``, the
+motions and materials in ``motions``, the ``particles:`` block in
+``particles``; the checks that need the spheres themselves (overlap, walls,
+the uniform box) run on their arrays (``checks``, ``derived``).
 """
 
 from __future__ import annotations
 
-import math
-import unicodedata
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from ..errors import SceneError
-from .messages import _fmt
-
-_AXES = "xyz"
-
-# Strict numbers: YAML ``true`` or ``"0.1"`` is not a number; ints are fine.
-# Every number is finite, and every field below bounds it to a range a
-# sediment-transport user would accept (stated in its description, the
-# "accepted" text), so that no derived quantity can overflow, underflow to
-# zero or divide by zero (workflow/derived.py guards what follows from them).
-Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Count = Annotated[int, Field(strict=True)]
-Flag = Annotated[bool, Field(strict=True)]
-
-MAX_COORDINATE = 1e3  # m: domains up to 2 km across
-MAX_SPEED = 1e3  # m/s: any velocity component, and a particle's peak surface speed
-MAX_ANGULAR_VELOCITY = 1e4  # rad/s
-MAX_ACCELERATION = 1e4  # m/s2: about 1000 g (geotechnical centrifuges reach ~200 g)
-MAX_TIME = 1e6  # s: end times, time steps, table times (11.6 days)
-MIN_TIME = 1e-9  # s: the shortest time step or end time
-MAX_TIMEOUT = 86400.0  # s: a day; below threading.TIMEOUT_MAX and a C++ int of ms
-MAX_TABLE_ROWS = 10_000
-
-Coordinate = Annotated[Number, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
-Velocity = Annotated[Number, Field(ge=-MAX_SPEED, le=MAX_SPEED)]
-Rate = Annotated[Number, Field(ge=-MAX_ANGULAR_VELOCITY, le=MAX_ANGULAR_VELOCITY)]
-Acceleration = Annotated[Number, Field(ge=-MAX_ACCELERATION, le=MAX_ACCELERATION)]
-TableTime = Annotated[Number, Field(ge=-MAX_TIME, le=MAX_TIME)]
-Vector = tuple[Coordinate, Coordinate, Coordinate]
-
-_VECTOR = "three numbers [x, y, z]"
-_POSITION = f"{_VECTOR}, m, each from -1000 to 1000"
-_VELOCITY = f"{_VECTOR}, m/s, each from -1000 to 1000"
-_ZERO = (0.0, 0.0, 0.0)
-_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
-_TEXT = "one line of text, at most 300 characters"
-_TABLE = (
-    "rows [t, vx, vy, vz] (t in s from -1e6 to 1e6, v in m/s from -1000 to 1000), "
-    "2 to 10000 of them, t increasing"
+from .base import (
+    MAX_ACCELERATION,
+    MAX_ANGULAR_VELOCITY,
+    MAX_COORDINATE,
+    MAX_SPEED,
+    MAX_TABLE_ROWS,
+    MAX_TIME,
+    MAX_TIMEOUT,
+    MIN_TIME,
+    Acceleration,
+    Count,
+    Flag,
+    Number,
+    Vector,
+    _AXES,
+    _Model,
+    _Refused,
+    _check_max_above_min,
+    _one_line,
+    _POSITION,
+    _TEXT,
+    _VECTOR,
 )
-_TABLE_ROWS = "rows [t, vx, vy, vz] (s, m/s), at least two and at most 10000, t strictly increasing"
+from .messages import _fmt
+from .motions import (
+    _MOTION_KINDS,
+    ConstantMotion,
+    FixedMotion,
+    MaterialSpec,
+    Motion,
+    SineMotion,
+    TableMotion,
+)
+from .particles import ParticlesSpec, refuse_one_particle_block
 
+if TYPE_CHECKING:
+    from .derived import Derived
 
-class _Refused(ValueError):
-    """Raised by a field validator; its message is the 'accepted' text."""
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _one_line(text: str) -> str:
-    """``text`` unless it breaks a line or runs past 300 characters (raises _Refused)."""
-    if len(text) > 300 or any(c in _LINE_BREAKS or unicodedata.category(c) == "Cc" for c in text):
-        raise _Refused(_TEXT)
-    return text
-
-
-# --------------------------------------------------------------------------- models
-
-
-def _check_max_above_min(low: Sequence[float], high: Sequence[float], key: str) -> None:
-    """``KEY.max`` above ``KEY.min`` on every axis, or one SceneError line."""
-    for axis in range(3):
-        if high[axis] <= low[axis]:
-            raise SceneError(
-                f"{key}.max: got {_fmt(high)}; accepted: above {key}.min "
-                f"{_fmt(low)} on every axis (not on {_AXES[axis]})"
-            )
+__all__ = [
+    "Scene", "Domain", "Box", "Fluid", "Flow", "MeshSpec", "IBMSpec", "CouplingSpec", "DEMSpec",
+    "RunSpec", "SolverSpec", "Reference", "ParticlesSpec", "MaterialSpec", "Motion", "FixedMotion",
+    "ConstantMotion", "SineMotion", "TableMotion", "MAX_ACCELERATION", "MAX_ANGULAR_VELOCITY",
+    "MAX_COORDINATE", "MAX_SPEED", "MAX_TABLE_ROWS", "MAX_TIME", "MAX_TIMEOUT", "MIN_TIME",
+    "_MOTION_KINDS", "_Refused", "_AXES",
+]
 
 
 class Domain(_Model):
@@ -127,246 +103,6 @@ class Flow(_Model):
         None, ge=0, le=MAX_SPEED,
         description="a speed >= 0 along +x, m/s, at most 1000, or null for a closed box",
     )
-
-
-class _Motion(_Model):
-    """What every prescribed motion answers; positions are relative to ``origin``."""
-
-    def velocity_at(self, t: float) -> np.ndarray:
-        return np.zeros(3)
-
-    def angular_velocity_at(self, t: float) -> np.ndarray:
-        return np.zeros(3)
-
-    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
-        return np.asarray(origin, dtype=float).copy()
-
-    def _extreme_times(self, end_time: float) -> list[float]:
-        """Times in [0, end_time] among which every coordinate has its extremes."""
-        return [0.0, end_time]
-
-    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
-        """Smallest and largest centre coordinates over ``[0, end_time]``."""
-        points = np.array([self.position_at(origin, t) for t in self._extreme_times(end_time)])
-        return points.min(axis=0), points.max(axis=0)
-
-    def peak_speed(self, end_time: float, radius: float) -> float:
-        """Largest surface speed ``|v| + |omega| R`` over ``[0, end_time]``, m/s."""
-        times = self._extreme_times(end_time)
-        return max(
-            float(np.linalg.norm(self.velocity_at(t)) + np.linalg.norm(self.angular_velocity_at(t)) * radius)
-            for t in times
-        )
-
-
-class FixedMotion(_Motion):
-    """The particle never moves."""
-
-    kind: Literal["fixed"] = Field("fixed", description="fixed, constant, sine or table")
-
-
-class ConstantMotion(_Motion):
-    """Constant translation and rotation: x(t) = position + velocity t."""
-
-    kind: Literal["constant"] = Field(description="fixed, constant, sine or table")
-    velocity: tuple[Velocity, Velocity, Velocity] = Field(_ZERO, description=_VELOCITY)
-    angular_velocity: tuple[Rate, Rate, Rate] = Field(
-        _ZERO, description=f"{_VECTOR}, rad/s, each from -1e4 to 1e4"
-    )
-
-    def velocity_at(self, t: float) -> np.ndarray:
-        return np.array(self.velocity)
-
-    def angular_velocity_at(self, t: float) -> np.ndarray:
-        return np.array(self.angular_velocity)
-
-    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
-        return np.asarray(origin, dtype=float) + np.array(self.velocity) * t
-
-
-class SineMotion(_Motion):
-    """Oscillation: x(t) = position + amplitude sin(2 pi f t)."""
-
-    kind: Literal["sine"] = Field(description="fixed, constant, sine or table")
-    amplitude: Vector = Field(description=_POSITION)
-    frequency: Number = Field(ge=1e-6, le=1e6, description="a frequency > 0, Hz, from 1e-6 to 1e6")
-
-    def velocity_at(self, t: float) -> np.ndarray:
-        omega = 2 * math.pi * self.frequency
-        return np.array(self.amplitude) * omega * math.cos(omega * t)
-
-    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
-        omega = 2 * math.pi * self.frequency
-        return np.asarray(origin, dtype=float) + np.array(self.amplitude) * math.sin(omega * t)
-
-    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
-        # In closed form, whatever the number of periods: sin over [0, phase]
-        # reaches 1 once phase passes pi/2 and -1 once it passes 3 pi/2; before
-        # that its extremes are its ends, 0 and sin(phase).
-        phase = 2 * math.pi * self.frequency * end_time
-        high = 1.0 if phase >= 0.5 * math.pi else math.sin(phase)
-        low = -1.0 if phase >= 1.5 * math.pi else min(0.0, math.sin(phase))
-        amplitude = np.array(self.amplitude)
-        reach = np.array([amplitude * low, amplitude * high])
-        centre = np.asarray(origin, dtype=float)
-        return centre + reach.min(axis=0), centre + reach.max(axis=0)
-
-    def peak_speed(self, end_time: float, radius: float) -> float:
-        # |cos| is largest, 1, at t = 0; the motion does not rotate.
-        return float(np.linalg.norm(self.velocity_at(0.0)))
-
-
-class TableMotion(_Motion):
-    """Piecewise-linear velocity through rows [t, vx, vy, vz], held outside the table."""
-
-    kind: Literal["table"] = Field(description="fixed, constant, sine or table")
-    table: tuple[tuple[TableTime, Velocity, Velocity, Velocity], ...] = Field(
-        description=_TABLE
-    )
-
-    @field_validator("table", mode="before")
-    @classmethod
-    def _not_too_long(cls, table: Any) -> Any:
-        if isinstance(table, Sequence) and not isinstance(table, str) and len(table) > MAX_TABLE_ROWS:
-            raise _Refused(_TABLE_ROWS)
-        return table
-
-    @field_validator("table")
-    @classmethod
-    def _times_increase(cls, table: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
-        times = np.array([row[0] for row in table])
-        if len(table) < 2 or not np.all(np.diff(times) > 0):
-            raise _Refused(_TABLE_ROWS)
-        return table
-
-    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
-        rows = np.array(self.table)
-        return rows[:, 0], rows[:, 1:]
-
-    def _velocities(self, times_at: np.ndarray) -> np.ndarray:
-        times, velocities = self._columns()
-        return np.column_stack([np.interp(times_at, times, velocities[:, axis]) for axis in range(3)])
-
-    def velocity_at(self, t: float) -> np.ndarray:
-        return self._velocities(np.array([t]))[0]
-
-    def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
-        # The velocity is linear between the knots, so the trapezoid rule on
-        # [0, knots inside, t] integrates it exactly.
-        times, _ = self._columns()
-        knots = np.unique(np.concatenate(([0.0, t], times[(times > 0.0) & (times < t)])))
-        velocity = self._velocities(knots)
-        steps = np.diff(knots)[:, None]
-        travelled = (0.5 * (velocity[1:] + velocity[:-1]) * steps).sum(axis=0)
-        return np.asarray(origin, dtype=float) + travelled
-
-    def _path(self, end_time: float) -> tuple[np.ndarray, np.ndarray]:
-        """Times in [0, end_time] among which every coordinate and speed has its
-        extremes (the ends, the knots, the zero crossings of each velocity
-        component), and the velocities there; O(rows log rows), vectorised."""
-        times, velocities = self._columns()
-        v0, v1 = velocities[:-1], velocities[1:]
-        crossing = (v0 * v1) < 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fractions = np.where(crossing, v0 / np.where(crossing, v0 - v1, 1.0), 0.0)
-        crossings = (times[:-1, None] + fractions * np.diff(times)[:, None])[crossing]
-        candidates = np.unique(np.concatenate(([0.0, end_time], times, crossings)))
-        candidates = candidates[(candidates >= 0.0) & (candidates <= end_time)]
-        return candidates, self._velocities(candidates)
-
-    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
-        # Between consecutive candidates the velocity is linear (every knot is
-        # one), so the cumulative trapezoid rule gives the positions exactly.
-        candidates, velocity = self._path(end_time)
-        steps = np.diff(candidates)[:, None]
-        travelled = np.cumsum(0.5 * (velocity[1:] + velocity[:-1]) * steps, axis=0)
-        points = np.asarray(origin, dtype=float) + np.vstack((np.zeros(3), travelled))
-        return points.min(axis=0), points.max(axis=0)
-
-    def peak_speed(self, end_time: float, radius: float) -> float:
-        # |v| is convex along each linear piece: its maximum is at a candidate.
-        _, velocity = self._path(end_time)
-        return float(np.linalg.norm(velocity, axis=1).max())
-
-
-Motion = Annotated[
-    Union[FixedMotion, ConstantMotion, SineMotion, TableMotion], Field(discriminator="kind")
-]
-_MOTION_KINDS = {"fixed": FixedMotion, "constant": ConstantMotion, "sine": SineMotion, "table": TableMotion}
-
-
-class MaterialSpec(_Model):
-    """Contact properties: a linear spring-dashpot, or Hertz-Mindlin.
-
-    ``linear`` (YADE ViscElMat) is set by its contact time and restitution; for
-    a contact of effective mass m* (REFERENCE.md section 8)
-    k_n = m* (pi^2 + ln^2 e) / t_c^2, c_n = -2 m* ln(e) / t_c. The default
-    contact time, 1 ms, is short against the settling and collision times of
-    millimetre-to-centimetre grains in water and keeps the DEM step (t_c / 20)
-    at 50 us. ``hertz`` (YADE FrictMat + MindlinPhys) is set by the Young
-    modulus and Poisson ratio of the grains (the walls are of the same
-    material) and the restitution; its DEM step is bounded by the Rayleigh
-    time and the Hertz contact time (workflow/derived.py).
-    """
-
-    model: Literal["linear", "hertz"] = Field("linear", description="linear or hertz")
-    contact_time: Number = Field(
-        1e-3, ge=1e-8, le=1e2,
-        description="a contact time > 0, s, from 1e-8 to 100 (model linear; hertz ignores it)",
-    )
-    restitution: Number = Field(
-        0.9, gt=0, le=1, description="a restitution coefficient 0 < e <= 1"
-    )
-    friction: Number = Field(0.4, ge=0, le=10, description="a Coulomb friction coefficient >= 0, at most 10")
-    young_modulus: Number | None = Field(
-        None, ge=1e3, le=1e13,
-        description="null, or with model hertz a Young modulus > 0, Pa, from 1e3 to 1e13",
-    )
-    poisson_ratio: Number | None = Field(
-        None, ge=0, lt=0.5, description="null, or with model hertz a Poisson ratio 0 <= nu < 0.5"
-    )
-
-    @model_validator(mode="after")
-    def _model_parameters(self) -> MaterialSpec:
-        elastic = {"young_modulus": self.young_modulus, "poisson_ratio": self.poisson_ratio}
-        for key, value in elastic.items():
-            if self.model == "hertz" and value is None:
-                raise SceneError(
-                    f"particle.material.{key}: got null; accepted: "
-                    f"{type(self).model_fields[key].description.split('with model hertz ')[1]} "
-                    f"(model hertz needs it)"
-                )
-            if self.model == "linear" and value is not None:
-                raise SceneError(
-                    f"particle.material.{key}: got {_fmt(value)}; accepted: null with model linear "
-                    f"(set particle.material.model: hertz to use it)"
-                )
-        return self
-
-
-class ParticleSpec(_Model):
-    diameter: Number = Field(ge=1e-6, le=1e3, description="a diameter > 0, m, from 1e-6 to 1000")
-    density: Number = Field(ge=1e-3, le=1e5, description="a density > 0, kg/m3, from 0.001 to 1e5")
-    position: Vector = Field(description=f"{_POSITION}: the centre at t = 0")
-    motion: Motion = Field(default_factory=FixedMotion, description="kind fixed, constant, sine or table")
-    initial_velocity: tuple[Velocity, Velocity, Velocity] = Field(
-        _ZERO, description=f"{_VELOCITY}: the velocity at t = 0 (a DEM backend only)"
-    )
-    material: MaterialSpec = Field(
-        default_factory=MaterialSpec,
-        description="{model, contact_time, restitution, friction, young_modulus, poisson_ratio}",
-    )
-
-    @field_validator("motion", mode="before")
-    @classmethod
-    def _fixed_by_default(cls, motion: Any) -> Any:
-        if isinstance(motion, Mapping) and "kind" not in motion:
-            return {"kind": "fixed", **motion}
-        return motion
-
-    @property
-    def radius(self) -> float:
-        return 0.5 * self.diameter
 
 
 class MeshSpec(_Model):
@@ -590,21 +326,6 @@ class Reference(_Model):
         return curve
 
 
-@dataclass(frozen=True, eq=False)
-class Particle:
-    """One particle as the coupler and the prescribed adapter see it."""
-
-    id: int
-    diameter: float
-    radius: float
-    density: float
-    position: np.ndarray
-    fixed: bool
-    motion: FixedMotion | ConstantMotion | SineMotion | TableMotion | None  # None: the DEM moves it
-    initial_velocity: np.ndarray
-    material: MaterialSpec
-
-
 class Scene(_Model):
     name: str = Field(
         pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$", max_length=100,
@@ -617,9 +338,7 @@ class Scene(_Model):
     )
     fluid: Fluid = Field(description="{density, kinematic_viscosity}")
     flow: Flow = Field(default_factory=Flow, description="{inflow_velocity}")
-    particle: ParticleSpec = Field(
-        description="{diameter, density, position, motion, initial_velocity, material}"
-    )
+    particles: ParticlesSpec = Field(description="{defaults, materials, spheres}")
     mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
     ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
@@ -628,6 +347,17 @@ class Scene(_Model):
     solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
     reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
 
+    # The derived numbers, spheres included (workflow/scene/derived.py), set
+    # once by workflow/scene/loading.py; typed Any only because pydantic
+    # would otherwise resolve Derived at class creation (see ``derived``).
+    _derived: Any = PrivateAttr(None)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_form(cls, data: Any) -> Any:
+        refuse_one_particle_block(data)
+        return data
+
     @field_validator("description")
     @classmethod
     def _single_line(cls, text: str) -> str:
@@ -635,63 +365,44 @@ class Scene(_Model):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scene:
+        # What needs the spheres themselves (walls, overlaps, speeds, the
+        # refined box, the periodic lattice) is checked on their arrays when
+        # the scene is loaded (workflow/scene/checks.py, derived.py).
         self._check_inflow()
         self._check_dem()
-        self._check_speed()
-        self._check_particle_inside()
         self._check_mesh()
-        self._check_time_step()
         self._check_adaptive()
-        # The refined box and the periodic lattice are checked where they are
-        # computed, so that a Scene is always derivable.
-        from ..derived import derive
-
-        derive(self)
         return self
+
+    @property
+    def derived(self) -> Derived:
+        """The derived numbers, spheres included, computed when the scene was loaded."""
+        if self._derived is None:
+            raise RuntimeError(
+                "scene: its derived numbers are computed by workflow.scene.load_scene / "
+                "validate_scene (or workflow.scene.derived.derive)"
+            )
+        return self._derived
+
+    def __eq__(self, other: Any) -> bool:
+        """Scenes are equal when their keys are (whether their numbers were derived aside)."""
+        if not isinstance(other, Scene):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    __hash__ = None  # a materials table is a dict
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> Scene:
+        """A copy; its derived numbers are computed again (by ``derive``) when asked for."""
+        copied = super().model_copy(update=update, deep=deep)
+        copied._derived = None
+        return copied
 
     def _check_inflow(self) -> None:
         if self.flow.inflow_velocity is not None and self.domain.periodic[0]:
             raise SceneError(
                 f"flow.inflow_velocity: got {_fmt(self.flow.inflow_velocity)}; accepted: null "
                 f"when domain.periodic[0] is true (a periodic x axis has no inlet)"
-            )
-
-    def _check_particle_inside(self) -> None:
-        radius = self.particle.radius
-        position = self.particle.position
-        lo, hi = self.particle.motion.path_bounds(position, self.run.end_time)
-        for axis in range(3):
-            if self.domain.periodic[axis]:
-                if not self.domain.min[axis] <= position[axis] <= self.domain.max[axis]:
-                    raise SceneError(
-                        f"particle.position: got {_fmt(position)}; accepted: a centre inside "
-                        f"the domain ({_AXES[axis]} from {self.domain.min[axis]:.6g} to "
-                        f"{self.domain.max[axis]:.6g} m)"
-                    )
-                continue
-            low, high = self.domain.min[axis] + radius, self.domain.max[axis] - radius
-            if not low <= position[axis] <= high:
-                raise SceneError(
-                    f"particle.position: got {_fmt(position)}; accepted: a centre at least the "
-                    f"radius {radius:.6g} m from every wall ({_AXES[axis]} from {low:.6g} to {high:.6g} m)"
-                )
-            if lo[axis] < low or hi[axis] > high:
-                reach = lo[axis] if lo[axis] < low else hi[axis]
-                raise SceneError(
-                    f"particle.motion: got a path reaching {_AXES[axis]} = {reach:.6g} m before "
-                    f"run.end_time; accepted: a path whose centre stays in {_AXES[axis]} from "
-                    f"{low:.6g} to {high:.6g} m (one radius from the walls)"
-                )
-
-    def _check_speed(self) -> None:
-        if self.dem.moves_particles:
-            return  # the initial velocity is bounded component by component
-        speed = self.known_peak_speed()
-        if speed > MAX_SPEED:
-            raise SceneError(
-                f"particle.motion: got a peak surface speed |v| + |omega| R of {speed:.6g} m/s "
-                f"before run.end_time; accepted: a motion whose surface speed stays at most "
-                f"{MAX_SPEED:g} m/s"
             )
 
     def _check_mesh(self) -> None:
@@ -703,13 +414,8 @@ class Scene(_Model):
             )
 
     def _check_dem(self) -> None:
-        particle, dem = self.particle, self.dem
+        dem = self.dem
         if not dem.moves_particles:
-            if any(particle.initial_velocity):
-                raise SceneError(
-                    f"particle.initial_velocity: got {_fmt(particle.initial_velocity)}; accepted: "
-                    f"[0, 0, 0] with dem.backend {dem.backend} (particle.motion sets the velocity)"
-                )
             for key in ("time_step", "substeps"):
                 value = getattr(dem, key)
                 if value is not None:
@@ -718,42 +424,10 @@ class Scene(_Model):
                         f"{dem.backend} (no DEM steps are taken)"
                     )
             return
-        if "motion" in particle.model_fields_set:
-            raise SceneError(
-                f"particle.motion: got {_fmt(particle.motion.model_dump(mode='json'))}; accepted: "
-                f"no particle.motion with dem.backend {dem.backend} (the DEM moves the particle; "
-                f"particle.initial_velocity sets its velocity at t = 0)"
-            )
         if dem.time_step is not None and dem.substeps is not None:
             raise SceneError(
                 f"dem.substeps: got {dem.substeps}; accepted: null when dem.time_step is given "
                 f"(one of the two sets the DEM step)"
-            )
-
-    def known_peak_speed(self) -> float:
-        """The largest particle surface speed known before the run, m/s.
-
-        That of the prescribed motion over ``[0, run.end_time]``; with a DEM
-        backend, the speed of ``particle.initial_velocity``.
-        """
-        particle = self.particle
-        if self.dem.moves_particles:
-            return float(np.linalg.norm(particle.initial_velocity))
-        return particle.motion.peak_speed(self.run.end_time, particle.radius)
-
-    def _check_time_step(self) -> None:
-        if self.run.time_step is not None:
-            return
-        inflow = self.flow.inflow_velocity or 0.0
-        if max(inflow, self.known_peak_speed()) <= 0.0:
-            why = (
-                "the DEM moves the particle from rest, so no velocity is known before the run"
-                if self.dem.moves_particles
-                else "nothing moves"
-            )
-            raise SceneError(
-                f"run.time_step: got null; accepted: a time step > 0 in s ({why}, "
-                f"so the CFL number cannot set one)"
             )
 
     def _check_adaptive(self) -> None:
@@ -776,36 +450,13 @@ class Scene(_Model):
                 "run.adaptive_time_step (the DEM step follows the fluid step: set dem.substeps)"
             )
 
-    def particle_list(self) -> list[Particle]:
-        """The particles of the scene (one, id 0, for now).
-
-        With a DEM backend a particle has no ``motion`` (None) and is never fixed.
-        """
-        spec = self.particle
-        free = self.dem.moves_particles
-        return [
-            Particle(
-                id=0,
-                diameter=spec.diameter,
-                radius=spec.radius,
-                density=spec.density,
-                position=np.array(spec.position, dtype=float),
-                fixed=not free and spec.motion.kind == "fixed",
-                motion=None if free else spec.motion,
-                initial_velocity=np.array(spec.initial_velocity, dtype=float),
-                material=spec.material,
-            )
-        ]
-
     def to_yaml(self) -> str:
         """The resolved scene, every default filled in, as YAML that loads back to it.
 
-        With a DEM backend ``particle.motion`` is left out: it is refused there.
+        A sphere file's path is written absolute (it was resolved against the
+        scene file's folder), so the copy in a run directory loads the same spheres.
         """
         header = f"# entrain scene {self.name!r}, resolved: every default filled in\n"
         data = self.model_dump(mode="json")
-        if self.dem.moves_particles:
-            del data["particle"]["motion"]
         body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
         return header + body
-

@@ -20,11 +20,13 @@ fluid:
   kinematic_viscosity: 1.0e-5
 flow:
   inflow_velocity: 0.1
-particle:
-  diameter: 0.01
-  density: 2650.0
-  position: [0.0, 0.0, 0.0]
-  motion: {kind: fixed}
+particles:
+  defaults:
+    diameter: 0.01
+    density: 2650.0
+    motion: {kind: fixed}
+  spheres:
+    - position: [0.0, 0.0, 0.0]
 mesh:
   cells_per_diameter: 12
   # Uniform cells 0.3 D beyond the surface, graded outside. Measured at 8

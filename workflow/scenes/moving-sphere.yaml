@@ -9,13 +9,15 @@ gravity: [0.0, 0.0, -9.81]
 fluid:
   density: 1000.0
   kinematic_viscosity: 1.0e-5
-particle:
-  diameter: 0.01
-  density: 2650.0
-  position: [0.0, 0.0, 0.0]
-  motion:
-    kind: constant
-    velocity: [0.05, 0.0, 0.0]
+particles:
+  defaults:
+    diameter: 0.01
+    density: 2650.0
+    motion:
+      kind: constant
+      velocity: [0.05, 0.0, 0.0]
+  spheres:
+    - position: [0.0, 0.0, 0.0]
 mesh:
   cells_per_diameter: 8
 dem:

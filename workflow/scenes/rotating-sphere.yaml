@@ -14,11 +14,13 @@ gravity: [0.0, 0.0, 0.0]
 fluid:
   density: 1000.0
   kinematic_viscosity: 1.0e-3
-particle:
-  diameter: 0.01
-  density: 2650.0
-  position: [0.0, 0.0, 0.0]
-  motion: {kind: constant, angular_velocity: [0.0, 0.0, 1.0]}
+particles:
+  defaults:
+    diameter: 0.01
+    density: 2650.0
+    motion: {kind: constant, angular_velocity: [0.0, 0.0, 1.0]}
+  spheres:
+    - position: [0.0, 0.0, 0.0]
 mesh:
   cells_per_diameter: 8
   refinement_margin: 0.3

@@ -10,11 +10,13 @@ gravity: [0.0, 0.0, -9.81]
 fluid:
   density: 1000.0
   kinematic_viscosity: 1.0e-6
-particle:
-  diameter: 0.01
-  density: 2650.0
-  position: [0.0, 0.0, 0.0]
-  motion: {kind: fixed}
+particles:
+  defaults:
+    diameter: 0.01
+    density: 2650.0
+    motion: {kind: fixed}
+  spheres:
+    - position: [0.0, 0.0, 0.0]
 mesh:
   cells_per_diameter: 8
 dem:

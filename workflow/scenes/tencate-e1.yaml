@@ -11,17 +11,20 @@ gravity: [0.0, 0.0, -9.81]
 fluid:
   density: 970
   kinematic_viscosity: 0.000384536
-particle:
-  diameter: 0.015
-  density: 1120.0
-  position: [0.0, 0.0, 0.1275]
-  material:
-    # A wet landing: impact Stokes numbers below 10 do not rebound
-    # (Gondret et al. 2002); ten Cate's sphere stops on the floor. The contact
-    # is stretched over several fluid steps (Kempe & Froehlich 2012 practice).
-    contact_time: 0.02
-    restitution: 0.1
-    friction: 0.4
+particles:
+  defaults:
+    diameter: 0.015
+    density: 1120.0
+  materials:
+    nylon:
+      # A wet landing: impact Stokes numbers below 10 do not rebound
+      # (Gondret et al. 2002); ten Cate's sphere stops on the floor. The contact
+      # is stretched over several fluid steps (Kempe & Froehlich 2012 practice).
+      contact_time: 0.02
+      restitution: 0.1
+      friction: 0.4
+  spheres:
+    - position: [0.0, 0.0, 0.1275]
 mesh:
   cells_per_diameter: 8
   # Uniform cells in a column 2 D wide down the sphere's path, from the floor

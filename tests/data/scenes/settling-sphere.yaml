@@ -10,10 +10,12 @@ gravity: [0.0, 0.0, -9.81]
 fluid:
   density: 1000.0
   kinematic_viscosity: 1.0e-4
-particle:
-  diameter: 0.01
-  density: 2000.0
-  position: [0.0, 0.0, 0.0]
+particles:
+  defaults:
+    diameter: 0.01
+    density: 2000.0
+  spheres:
+    - position: [0.0, 0.0, 0.0]
 mesh:
   cells_per_diameter: 8
 dem:

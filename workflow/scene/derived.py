@@ -1,8 +1,10 @@
-"""Numbers that follow from a scene: Reynolds number, mesh, markers, time step.
+"""Numbers that follow from a scene: its spheres, Reynolds number, mesh, markers, time step.
 
-:func:`derive` is the one place these are computed; the CLI prints them, the
-case writer renders them, and the scene validator calls it so that a scene
-whose refined box cannot be placed is refused at load time.
+:func:`derive` is the one place these are computed: it loads the spheres
+into arrays (workflow/scene/sources.py), checks them (checks.py) and derives
+the rest. ``load_scene`` calls it, so a loaded scene carries its derived
+numbers (``scene.derived``) and a scene whose spheres or refined box cannot
+be placed is refused at load time; later calls return the same object.
 """
 
 from __future__ import annotations
@@ -13,11 +15,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import SceneError
-from .mesh import AxisGrading, grade_axis, place_refined_box
+from ..errors import SceneError
+from ..mesh import AxisGrading, grade_axis, place_refined_box
+from . import checks
+from .arrays import ParticleArrays
+from .sources import build_particles
 
 if TYPE_CHECKING:
-    from .scene import Scene
+    from .models import Scene
 
 __all__ = [
     "Derived",
@@ -32,6 +37,7 @@ __all__ = [
     "MAX_COURANT",
     "MAX_VISCOUS_NUMBER",
     "STEPS_PER_CONTACT",
+    "OUTPUT_BYTES_PER_SPHERE_ROW",
 ]
 
 _AXES = "xyz"
@@ -58,6 +64,23 @@ COST_PER_CELL_STEP_S = 1e-5
 # overhead (workflow/prelaunch.estimate).
 MEMORY_PER_CELL_BYTES = 1450.0
 MEMORY_OVERHEAD_BYTES = 100e6
+
+# The IBM library's share: ten Cate's E4 at 8 cells per diameter spent 0.9 s of
+# about 100 in it (docs/accuracy.md, "time_split"): 260 steps x 2 outer
+# correctors x 163 markers, so about 1.1e-5 CPU s per marker per outer
+# corrector. Rounded to 1e-5; with one sphere it is 0.03 % of a step's cost,
+# with thousands (markers comparable to cells) it matters.
+COST_PER_MARKER_STEP_S = 1e-5
+# Markers' memory in the library (position, weights, stencil of 64 cells:
+# about 1 kB each), per rank that holds them.
+MEMORY_PER_MARKER_BYTES = 1024.0
+
+# particles.h5 per row: 5 vectors (position, velocity, angular velocity,
+# force, torque) and slip_rms per sphere, as doubles; time, step, time_step
+# and courant per row; id, radius, density, fixed once per sphere.
+OUTPUT_BYTES_PER_SPHERE_ROW = 16 * 8
+_OUTPUT_BYTES_PER_ROW = 4 * 8
+_OUTPUT_CONSTANT_BYTES = 4 * 8
 
 # Derived limits, each refused with one line naming the key behind it.
 MAX_CELLS = 2**31 - 1  # OpenFOAM's label: Debian's build has WM_LABEL_SIZE=32
@@ -89,7 +112,7 @@ def auto_correctors(viscous_number: float) -> int:
     return 2 + math.ceil(math.log(viscous_number, 4))
 
 
-def auto_outer_correctors(scene: Scene) -> int:
+def auto_outer_correctors(scene: Scene, particles: ParticleArrays) -> int:
     """PIMPLE outer correctors for ``solver.n_outer_correctors: auto``.
 
     1 when no particle's markers move through the mesh (every particle fixed,
@@ -104,11 +127,9 @@ def auto_outer_correctors(scene: Scene) -> int:
     settings").
     """
     if scene.dem.moves_particles:
-        return 2
+        return 1 if particles.fixed.all() else 2
     in_place = all(
-        p.motion is None or p.motion.kind == "fixed"
-        or (p.motion.kind == "constant" and not any(p.motion.velocity))
-        for p in scene.particle_list()
+        m.kind == "fixed" or (m.kind == "constant" and not any(m.velocity)) for m in particles.motions
     )
     return 1 if in_place else 2
 
@@ -117,14 +138,15 @@ def auto_outer_correctors(scene: Scene) -> int:
 class Derived:
     """Derived numbers of one scene (SI units)."""
 
-    velocity_scale: float  # m/s: max(inflow, peak surface speed of the particle)
-    reynolds: float  # velocity_scale D / nu
-    cell_size: float  # h = D / cells_per_diameter, m
+    particles: ParticleArrays  # every sphere, as arrays (workflow/scene/arrays.py)
+    velocity_scale: float  # m/s: max(inflow, peak surface speed of the particles)
+    reynolds: float  # velocity_scale D / nu, D the largest diameter
+    cell_size: float  # h = D_min / cells_per_diameter, m (the smallest sphere's diameter)
     refined_box: tuple[np.ndarray, np.ndarray]  # (min, max), nodes at min + i h
     cells_per_axis: tuple[int, int, int]
     cells: int
     cells_refined: int
-    markers_per_particle: int
+    markers_per_particle: int  # of the largest sphere
     time_step: float  # s
     steps: int
     courant: float  # velocity_scale time_step / h
@@ -140,6 +162,9 @@ class Derived:
     # estimate) an estimate at that step; the coupler picks each step up to max_time_step
     adaptive: bool = False
     max_time_step: float | None = None  # s; None with a fixed step
+    markers: int = 0  # every sphere's markers
+    estimated_step_cost_s: float = 0.0  # CPU s of one fluid step (all outer correctors)
+    estimated_output_bytes: float = 0.0  # particles.h5 at run.output_every, uncompressed
 
     @property
     def end_time(self) -> float:
@@ -155,20 +180,23 @@ def _fmt_vector(values) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
 
 
-def stencil_reach(scene: Scene, h: float) -> float:
-    """How far from a particle centre its marker stencils reach, m.
+def stencil_reach(scene: Scene, h: float, radius: float | np.ndarray | None = None) -> float | np.ndarray:
+    """How far from a sphere's centre its marker stencils reach, m (per sphere for an array).
 
-    The radius, plus the kernel half-width (1.5 cells roma3, 2 peskin4), plus
-    one cell; the inward marker retraction is ignored (conservative). Where
-    this crosses a wall, the uniform box must reach the wall.
+    The radius (by default the largest sphere's), plus the kernel half-width
+    (1.5 cells roma3, 2 peskin4), plus one cell; the inward marker retraction
+    is ignored (conservative). Where this crosses a wall, the uniform box must
+    reach the wall.
     """
-    return scene.particle.radius + (scene.ibm.kernel_half_width + 1.0) * h
+    if radius is None:
+        radius = float(derive(scene).particles.radius.max())
+    return radius + (scene.ibm.kernel_half_width + 1.0) * h
 
 
-def _markers(diameter: float, h: float, retraction: float) -> int:
-    # The C++ library uses exactly this count (Fibonacci points on the
-    # retracted shell, spacing about h).
-    return int(round(math.pi * ((diameter - 2.0 * retraction * h) / h) ** 2))
+def _markers(diameter: np.ndarray, h: float, retraction: float) -> np.ndarray:
+    # The C++ library uses exactly this count per sphere (Fibonacci points on
+    # the retracted shell, spacing about h).
+    return np.round(np.pi * ((np.asarray(diameter) - 2.0 * retraction * h) / h) ** 2).astype(np.int64)
 
 
 def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
@@ -180,20 +208,26 @@ def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
         )
 
 
-def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
+def _refined_box(
+    scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The uniform box: the given mesh.refined_box (checked to cover every stencil), or
+    one covering every sphere's path plus mesh.refinement_margin diameters (never less
+    than the stencil); uniform from wall to wall when the DEM moves a free sphere."""
     domain, mesh = scene.domain, scene.mesh
-    path_lo, path_hi = scene.particle.motion.path_bounds(scene.particle.position, scene.run.end_time)
-    reach = stencil_reach(scene, h)
-    stencil_lo, stencil_hi = path_lo - reach, path_hi + reach
-    # Uniform cells beyond the particle surface: the margin, never less than the stencil.
-    beyond_surface = max(mesh.refinement_margin * scene.particle.diameter, reach - scene.particle.radius)
-    half_width = scene.particle.radius + beyond_surface
-    max_cell = mesh.max_cell_size * scene.particle.diameter
+    radius = particles.radius
+    reach = stencil_reach(scene, h, radius)
+    # Uniform cells beyond each sphere's surface: the margin, never less than the stencil.
+    half_width = radius + np.maximum(mesh.refinement_margin * particles.diameter, reach - radius)
+    path_lo, path_hi = (paths[0] - half_width[:, None]).min(axis=0), (paths[1] + half_width[:, None]).max(axis=0)
+    max_cell = mesh.max_cell_size * float(particles.diameter.min())
 
     given = mesh.refined_box
-    # A particle the DEM moves may go anywhere: unless told otherwise, the
-    # mesh is uniform from wall to wall.
-    uniform_everywhere = scene.dem.moves_particles and given is None
+    if given is not None:
+        checks.check_in_uniform_box(scene, particles, paths[0], paths[1], reach, given)
+    # A sphere the DEM moves may go anywhere: unless told otherwise, the mesh
+    # is uniform from wall to wall (fixed spheres alone: their extent and margin).
+    uniform_everywhere = scene.dem.moves_particles and bool(particles.free.any()) and given is None
     box_lo, box_hi = np.zeros(3), np.zeros(3)
     for axis in range(3):
         lo, hi = domain.min[axis], domain.max[axis]
@@ -207,14 +241,12 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
             continue
         # A stencil may cross a wall: the library drops the lattice points
         # beyond it (no fluid there), provided the uniform box reaches that
-        # wall. (That the particle itself stays inside is checked by the scene.)
-        stencil_lo[axis] = max(stencil_lo[axis], lo)
-        stencil_hi[axis] = min(stencil_hi[axis], hi)
+        # wall (checks.check_in_uniform_box clips the stencils there too).
         if uniform_everywhere:
             _check_whole_cells(
                 hi - lo, h, f"a {name} length",
                 f"along every axis with dem.backend {scene.dem.backend} (the DEM may take the "
-                f"particle anywhere, so the mesh is uniform from wall to wall; change domain or "
+                f"spheres anywhere, so the mesh is uniform from wall to wall; change domain or "
                 f"mesh.cells_per_diameter, or give mesh.refined_box)",
             )
             box_lo[axis], box_hi[axis] = lo, hi
@@ -226,17 +258,10 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
                     f"{given.max[axis]:.6g} m; accepted: a box inside the domain "
                     f"({name} from {lo:.6g} to {hi:.6g} m)"
                 )
-            if given.min[axis] > stencil_lo[axis] or given.max[axis] < stencil_hi[axis]:
-                raise SceneError(
-                    f"mesh.refined_box: got {name} from {given.min[axis]:.6g} to "
-                    f"{given.max[axis]:.6g} m; accepted: a box covering the particle path and "
-                    f"its marker stencils ({name} from {stencil_lo[axis]:.6g} to "
-                    f"{stencil_hi[axis]:.6g} m at least)"
-                )
             need_lo, need_hi, anchor = given.min[axis], given.max[axis], given.min[axis]
         else:
-            need_lo = max(lo, path_lo[axis] - half_width)
-            need_hi = min(hi, path_hi[axis] + half_width)
+            need_lo = max(lo, path_lo[axis])
+            need_hi = min(hi, path_hi[axis])
             anchor = None
         try:
             box_lo[axis], box_hi[axis] = place_refined_box(
@@ -251,17 +276,19 @@ def _refined_box(scene: Scene, h: float) -> tuple[np.ndarray, np.ndarray]:
     return box_lo, box_hi
 
 
-def impact_speed_bound(scene: Scene) -> float:
+def impact_speed_bound(scene: Scene, particles: ParticleArrays | None = None) -> float:
     """An upper bound of a contact's impact speed, m/s: the scene's velocity scale, or free fall
     in vacuum over the domain's extent along gravity if that is larger."""
+    particles = derive(scene).particles if particles is None else particles
     g = np.asarray(scene.gravity, dtype=float)
     extent = np.asarray(scene.domain.max, dtype=float) - np.asarray(scene.domain.min, dtype=float)
     fall = math.sqrt(2.0 * float(np.abs(g) @ extent)) if g.any() else 0.0
-    speed = max(fall, float(np.linalg.norm(scene.particle.initial_velocity)), scene.flow.inflow_velocity or 0.0)
+    initial = float(np.linalg.norm(particles.initial_velocity, axis=1).max())
+    speed = max(fall, initial, scene.flow.inflow_velocity or 0.0)
     return max(speed, 1e-3)
 
 
-def dem_step_limit(scene: Scene) -> tuple[float, str]:
+def dem_step_limit(scene: Scene, particles: ParticleArrays | None = None) -> tuple[float, str]:
     """The largest DEM step the contact law allows, s, and the reason as text.
 
     ``linear``: contact_time / STEPS_PER_CONTACT. ``hertz`` (REFERENCE.md section 8):
@@ -269,30 +296,46 @@ def dem_step_limit(scene: Scene) -> tuple[float, str]:
     (0.1631 nu + 0.8766), G = E / (2 (1 + nu)), and t_H / STEPS_PER_CONTACT, the Hertz
     contact time t_H = 2.87 (m*^2 / (R* Y*^2 v))^0.2 of two equal spheres (m* = m / 2,
     R* = R / 2, Y* = E / (2 (1 - nu^2))) at the impact-speed bound v (the shortest,
-    since t_H falls with v).
+    since t_H falls with v). With many spheres: the smallest limit over the materials in
+    use, each at the smallest radius and density among its spheres (both shorten either
+    time).
     """
-    material, particle = scene.particle.material, scene.particle
+    particles = derive(scene).particles if particles is None else particles
+    found = [_material_step_limit(scene, particles, index) for index in particles.used_materials()]
+    return min(found, key=lambda item: item[0])[:2]
+
+
+def _limiting_material(scene: Scene, particles: ParticleArrays) -> int:
+    found = [(_material_step_limit(scene, particles, i)[0], i) for i in particles.used_materials()]
+    return min(found)[1]
+
+
+def _material_step_limit(scene: Scene, particles: ParticleArrays, index: int) -> tuple[float, str, int]:
+    material, name = particles.materials[index], particles.material_names[index]
+    key = f"particles.materials.{name}"
     if material.model == "linear":
         limit = material.contact_time / STEPS_PER_CONTACT
         return limit, (
             f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
-            f"particle.material.contact_time {material.contact_time:.6g} s takes at least "
+            f"{key}.contact_time {material.contact_time:.6g} s takes at least "
             f"{STEPS_PER_CONTACT} DEM steps"
-        )
-    E, nu, R = material.young_modulus, material.poisson_ratio, particle.radius
+        ), index
+    mine = particles.material == index
+    R, density = float(particles.radius[mine].min()), float(particles.density[mine].min())
+    E, nu = material.young_modulus, material.poisson_ratio
     shear = E / (2.0 * (1.0 + nu))
-    rayleigh = math.pi * R * math.sqrt(particle.density / shear) / (0.1631 * nu + 0.8766)
-    mass = particle.density * 4.0 / 3.0 * math.pi * R**3
-    v = impact_speed_bound(scene)
+    rayleigh = math.pi * R * math.sqrt(density / shear) / (0.1631 * nu + 0.8766)
+    mass = density * 4.0 / 3.0 * math.pi * R**3
+    v = impact_speed_bound(scene, particles)
     hertz = 2.87 * ((mass / 2) ** 2 / ((R / 2) * (E / (2 * (1 - nu**2))) ** 2 * v)) ** 0.2
     limit = min(0.2 * rayleigh, hertz / STEPS_PER_CONTACT)
     return limit, (
         f"{limit:.6g} s: the smaller of 0.2 x the Rayleigh time {rayleigh:.6g} s and the Hertz "
         f"contact time {hertz:.6g} s (at an impact speed of {v:.3g} m/s) / {STEPS_PER_CONTACT}"
-    )
+    ), index
 
 
-def _max_time_step(scene: Scene, initial: float, h: float) -> float:
+def _max_time_step(scene: Scene, particles: ParticleArrays, initial: float, h: float) -> float:
     """The adaptive step's cap, s: ``run.max_time_step``, by default 4 x the initial step.
 
     Never beyond the viscous-number limit, nor, with ``dem.substeps`` given, that many
@@ -303,7 +346,7 @@ def _max_time_step(scene: Scene, initial: float, h: float) -> float:
     if run.max_time_step is None:
         cap = min(4.0 * initial, viscous_cap)
         if scene.dem.moves_particles and scene.dem.substeps is not None:
-            cap = min(cap, dem_step_limit(scene)[0] * scene.dem.substeps)
+            cap = min(cap, dem_step_limit(scene, particles)[0] * scene.dem.substeps)
         return max(cap, initial)
     cap = float(run.max_time_step)
     if cap < initial * (1 - 1e-12):
@@ -319,7 +362,7 @@ def _max_time_step(scene: Scene, initial: float, h: float) -> float:
     return cap
 
 
-def _dem_steps(scene: Scene, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
+def _dem_steps(scene: Scene, particles: ParticleArrays, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
     """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
 
     ``dem.time_step`` must divide the fluid step a whole number of times,
@@ -330,7 +373,7 @@ def _dem_steps(scene: Scene, fluid_step: float, steps: int) -> tuple[float | Non
     dem = scene.dem
     if not dem.moves_particles:
         return None, None
-    limit, resolves = dem_step_limit(scene)
+    limit, resolves = dem_step_limit(scene, particles)
     if dem.time_step is not None:
         ratio = fluid_step / dem.time_step
         substeps = round(ratio)
@@ -354,15 +397,16 @@ def _dem_steps(scene: Scene, fluid_step: float, steps: int) -> tuple[float | Non
         substeps = max(1, math.ceil(fluid_step / limit * (1 - 1e-12)))
     total = substeps * steps
     if total > MAX_DEM_STEPS:
-        material = scene.particle.material
+        index = _limiting_material(scene, particles)
+        material, name = particles.materials[index], particles.material_names[index]
         if dem.time_step is not None:
             key, value = "dem.time_step", f"{dem.time_step:.6g} s"
         elif dem.substeps is not None:
             key, value = "dem.substeps", f"{dem.substeps}"
         elif material.model == "linear":
-            key, value = "particle.material.contact_time", f"{material.contact_time:.6g} s"
+            key, value = f"particles.materials.{name}.contact_time", f"{material.contact_time:.6g} s"
         else:
-            key, value = "particle.material.young_modulus", f"{material.young_modulus:.6g} Pa"
+            key, value = f"particles.materials.{name}.young_modulus", f"{material.young_modulus:.6g} Pa"
         raise SceneError(
             f"{key}: got {value}, which takes {float(total):.3g} DEM steps ({substeps} per fluid "
             f"step, {steps} fluid steps); accepted: at most {MAX_DEM_STEPS:.0e} DEM steps in a run "
@@ -400,15 +444,53 @@ def _check_cells(scene: Scene, cells_per_axis: tuple[int, ...], refined: int) ->
     )
 
 
-def derive(scene: Scene) -> Derived:
-    """Every derived number of ``scene``; :class:`SceneError` if the mesh cannot be built."""
-    particle, mesh, run = scene.particle, scene.mesh, scene.run
-    h = particle.diameter / mesh.cells_per_diameter
-    inflow = scene.flow.inflow_velocity or 0.0
-    velocity_scale = max(inflow, scene.known_peak_speed())
+def _check_time_step(scene: Scene, velocity_scale: float) -> None:
+    if scene.run.time_step is not None or velocity_scale > 0.0:
+        return
+    why = (
+        "the DEM moves the spheres from rest, so no velocity is known before the run"
+        if scene.dem.moves_particles
+        else "nothing moves"
+    )
+    raise SceneError(
+        f"run.time_step: got null; accepted: a time step > 0 in s ({why}, "
+        f"so the CFL number cannot set one)"
+    )
 
-    box_lo, box_hi = _refined_box(scene, h)
-    max_cell = mesh.max_cell_size * particle.diameter
+
+def output_bytes(count: int, steps: int, output_every: int) -> float:
+    """The size of ``particles.h5`` written every ``output_every`` steps, uncompressed, bytes."""
+    rows = steps // output_every + 1
+    return float(rows) * (count * OUTPUT_BYTES_PER_SPHERE_ROW + _OUTPUT_BYTES_PER_ROW) + count * _OUTPUT_CONSTANT_BYTES
+
+
+def derive(scene: Scene) -> Derived:
+    """Every derived number of ``scene``, its spheres first; :class:`SceneError` if a sphere
+    or the mesh is refused. Computed once per scene (``scene.derived`` after loading)."""
+    if scene._derived is not None:
+        return scene._derived
+    derived = _derive(scene)
+    scene._derived = derived
+    return derived
+
+
+def _derive(scene: Scene) -> Derived:
+    mesh, run = scene.mesh, scene.run
+    particles = build_particles(scene)
+    checks.check_velocities(scene, particles)
+    checks.check_speed(scene, particles)
+    paths = checks.path_bounds(particles, run.end_time)
+    checks.check_inside(scene, particles, *paths)
+    checks.check_overlap(scene, particles)
+    smallest = float(particles.diameter.min())
+    h = smallest / mesh.cells_per_diameter
+    checks.check_cells_per_diameter(particles, h)
+    inflow = scene.flow.inflow_velocity or 0.0
+    velocity_scale = max(inflow, checks.peak_speed(scene, particles))
+    _check_time_step(scene, velocity_scale)
+
+    box_lo, box_hi = _refined_box(scene, particles, h, paths)
+    max_cell = mesh.max_cell_size * smallest
     grading = tuple(
         grade_axis(
             scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
@@ -445,12 +527,12 @@ def derive(scene: Scene) -> Derived:
         )
     max_time_step = None
     if run.adaptive_time_step:
-        max_time_step = _max_time_step(scene, time_step, h)
+        max_time_step = _max_time_step(scene, particles, time_step, h)
         # The DEM takes the same substeps every fluid step: enough for the largest
-        _, dem_substeps = _dem_steps(scene, max_time_step, steps)
+        _, dem_substeps = _dem_steps(scene, particles, max_time_step, steps)
         dem_time_step = None if dem_substeps is None else time_step / dem_substeps
     else:
-        dem_time_step, dem_substeps = _dem_steps(scene, time_step, steps)
+        dem_time_step, dem_substeps = _dem_steps(scene, particles, time_step, steps)
 
     viscous_number = scene.fluid.kinematic_viscosity * time_step / h**2
     if viscous_number > MAX_VISCOUS_NUMBER:
@@ -469,21 +551,25 @@ def derive(scene: Scene) -> Derived:
         )
     n_outer = scene.solver.n_outer_correctors
     if n_outer == "auto":
-        n_outer = auto_outer_correctors(scene)
+        n_outer = auto_outer_correctors(scene, particles)
+    markers = _markers(particles.diameter, h, scene.ibm.retraction)
+    step_cost = (cells * COST_PER_CELL_STEP_S + int(markers.sum()) * COST_PER_MARKER_STEP_S) * n_outer
     return Derived(
+        particles=particles,
         velocity_scale=velocity_scale,
-        reynolds=velocity_scale * particle.diameter / scene.fluid.kinematic_viscosity,
+        reynolds=velocity_scale * float(particles.diameter.max()) / scene.fluid.kinematic_viscosity,
         cell_size=h,
         refined_box=(box_lo, box_hi),
         cells_per_axis=cells_per_axis,  # type: ignore[arg-type]
         cells=cells,
         cells_refined=math.prod(refined),
-        markers_per_particle=_markers(particle.diameter, h, scene.ibm.retraction),
+        markers_per_particle=int(markers.max()),
         time_step=time_step,
         steps=steps,
         courant=courant,
-        estimated_cost_s=cells * steps * COST_PER_CELL_STEP_S * n_outer,
-        estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells,
+        estimated_cost_s=steps * step_cost,
+        estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells
+        + MEMORY_PER_MARKER_BYTES * int(markers.sum()),
         grading=grading,  # type: ignore[arg-type]
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,
@@ -492,4 +578,7 @@ def derive(scene: Scene) -> Derived:
         n_outer_correctors=int(n_outer),
         adaptive=bool(run.adaptive_time_step),
         max_time_step=max_time_step,
+        markers=int(markers.sum()),
+        estimated_step_cost_s=step_cost,
+        estimated_output_bytes=output_bytes(particles.count, steps, scene.run.output_every),
     )

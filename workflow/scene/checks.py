@@ -1,0 +1,203 @@
+"""Checks on the spheres' arrays, vectorised, each refused with one line naming the sphere(s).
+
+Run by ``derive`` (workflow/scene/derived.py) once the spheres are loaded:
+velocities that fit the backend, the prescribed speed, every sphere (and its
+prescribed path) inside the domain and clear of the non-periodic walls, no
+two spheres overlapping (periodic axes by minimum image), enough cells per
+diameter for the smallest sphere, every stencil inside a given uniform box.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import SceneError
+from .arrays import DEM_MOVED, ParticleArrays
+from .base import _AXES, MAX_SPEED
+from .messages import _fmt
+from .neighbours import close_pairs
+
+if TYPE_CHECKING:
+    from .models import Box, Scene
+
+__all__ = [
+    "path_bounds",
+    "peak_speed",
+    "check_velocities",
+    "check_speed",
+    "check_inside",
+    "check_overlap",
+    "check_cells_per_diameter",
+    "check_in_uniform_box",
+    "MIN_CELLS_PER_DIAMETER",
+    "OVERLAP_TOLERANCE",
+]
+
+MIN_CELLS_PER_DIAMETER = 6
+"""The IBM kernel needs at least this many cells across a sphere (mesh.cells_per_diameter's bound)."""
+OVERLAP_TOLERANCE = 1e-9
+"""Two spheres closer than the sum of their radii by more than this fraction of it overlap."""
+
+
+def _vec(values: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def path_bounds(particles: ParticleArrays, end_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest centre of each sphere over ``[0, end_time]`` (N x 3 each).
+
+    One ``path_bounds`` per distinct motion (a motion's path is relative to
+    its sphere's centre), spread to its spheres by index; a sphere the DEM
+    moves is bounded by its centre at t = 0 (where it goes is not known).
+    """
+    low = particles.position.copy()
+    high = particles.position.copy()
+    if particles.motions:
+        reach = np.array([m.path_bounds((0.0, 0.0, 0.0), end_time) for m in particles.motions])  # (M, 2, 3)
+        moved = particles.motion != DEM_MOVED
+        low[moved] += reach[particles.motion[moved], 0]
+        high[moved] += reach[particles.motion[moved], 1]
+    return low, high
+
+
+def peak_speed(scene: Scene, particles: ParticleArrays) -> float:
+    """The largest surface speed known before the run, m/s: that of the prescribed motions
+    over ``[0, run.end_time]`` (each at its largest sphere), or with a DEM backend the
+    largest initial speed."""
+    if scene.dem.moves_particles:
+        return float(np.linalg.norm(particles.initial_velocity, axis=1).max())
+    largest = np.zeros(len(particles.motions))
+    np.maximum.at(largest, particles.motion, particles.radius)
+    return max(
+        (m.peak_speed(scene.run.end_time, float(r)) for m, r in zip(particles.motions, largest)), default=0.0
+    )
+
+
+def check_velocities(scene: Scene, particles: ParticleArrays) -> None:
+    """Initial velocities only where a DEM starts the spheres, and never on a fixed one."""
+    moving = np.any(particles.initial_velocity != 0.0, axis=1)
+    if not scene.dem.moves_particles:
+        bad = moving
+        why = f"[0, 0, 0] with dem.backend {scene.dem.backend} (the motion sets the velocity)"
+    else:
+        bad = moving & particles.fixed
+        why = "[0, 0, 0] for a fixed sphere"
+    if bad.any():
+        index = int(np.argmax(bad))
+        raise SceneError(
+            f"{particles.key(index, 'initial_velocity')}: got {_vec(particles.initial_velocity[index])}; "
+            f"accepted: {why}"
+        )
+
+
+def check_speed(scene: Scene, particles: ParticleArrays) -> None:
+    if scene.dem.moves_particles:
+        return  # the initial velocity is bounded component by component
+    speed = peak_speed(scene, particles)
+    if speed > MAX_SPEED:
+        raise SceneError(
+            f"particles: got a motion whose peak surface speed |v| + |omega| R is {speed:.6g} m/s "
+            f"before run.end_time; accepted: motions whose surface speed stays at most {MAX_SPEED:g} m/s"
+        )
+
+
+def check_inside(scene: Scene, particles: ParticleArrays, low: np.ndarray, high: np.ndarray) -> None:
+    """Every centre inside the domain; on a non-periodic axis every sphere, all along its
+    prescribed path, at least its radius from the walls."""
+    domain = scene.domain
+    radius = particles.radius
+    for axis in range(3):
+        lo, hi = domain.min[axis], domain.max[axis]
+        centre = particles.position[:, axis]
+        name = _AXES[axis]
+        if domain.periodic[axis]:
+            bad = (centre < lo) | (centre > hi)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise SceneError(
+                    f"{particles.key(i, 'position')}: got {_vec(particles.position[i])}; accepted: a centre "
+                    f"inside the domain ({name} from {lo:.6g} to {hi:.6g} m)"
+                )
+            continue
+        cuts = (centre - radius < lo) | (centre + radius > hi)
+        if cuts.any():
+            i = int(np.argmax(cuts))
+            wall = lo if centre[i] - radius[i] < lo else hi
+            raise SceneError(
+                f"{particles.key(i, 'position')}: got {_vec(particles.position[i])} with radius {radius[i]:.6g} m, "
+                f"which cuts the wall {name} = {wall:.6g} m; accepted: a sphere inside the domain, its centre "
+                f"at least its radius from every non-periodic wall ({name} from {lo + radius[i]:.6g} to "
+                f"{hi - radius[i]:.6g} m)"
+            )
+        leaves = (low[:, axis] - radius < lo) | (high[:, axis] + radius > hi)
+        if leaves.any():
+            i = int(np.argmax(leaves))
+            reach = low[i, axis] if low[i, axis] - radius[i] < lo else high[i, axis]
+            raise SceneError(
+                f"{particles.key(i, 'motion')}: got a path reaching {name} = {reach:.6g} m before "
+                f"run.end_time; accepted: a path whose centre stays in {name} from {lo + radius[i]:.6g} to "
+                f"{hi - radius[i]:.6g} m (one radius from the walls)"
+            )
+
+
+def check_overlap(scene: Scene, particles: ParticleArrays) -> None:
+    """No two spheres closer than the sum of their radii (touching is allowed)."""
+    if particles.count < 2:
+        return
+    domain = scene.domain
+    low = np.asarray(domain.min, dtype=float)
+    period = np.where(domain.periodic, np.asarray(domain.max) - low, 0.0)
+    # Below every centre, periodic axes' centres within the period (checked by check_inside).
+    corner = np.minimum(low, particles.position.min(axis=0))
+    corner = np.where(domain.periodic, low, corner)
+    i, j, distance = close_pairs(particles.position, float(particles.diameter.max()), corner, period)
+    gap = distance - (particles.radius[i] + particles.radius[j])
+    bad = gap < -OVERLAP_TOLERANCE * (particles.radius[i] + particles.radius[j])
+    if bad.any():
+        worst = int(np.argmin(np.where(bad, gap, np.inf)))
+        a, b = int(i[worst]), int(j[worst])
+        more = int(bad.sum()) - 1
+        raise SceneError(
+            f"{particles.name(a)} and {particles.name(b)}: got spheres that overlap, gap {gap[worst]:.6g} m "
+            f"(centres {_vec(particles.position[a])} and {_vec(particles.position[b])})"
+            + (f", and {more} more overlapping pairs" if more else "")
+            + "; accepted: spheres apart (a gap >= 0 between every two)"
+        )
+
+
+def check_cells_per_diameter(particles: ParticleArrays, h: float) -> None:
+    """At least MIN_CELLS_PER_DIAMETER cells of ``h`` across every sphere (the smallest decides)."""
+    cells = particles.diameter / h
+    if cells.min() < MIN_CELLS_PER_DIAMETER * (1 - 1e-12):
+        i = int(np.argmin(cells))
+        raise SceneError(
+            f"{particles.key(i, 'diameter')}: got {particles.diameter[i]:.6g} m, {cells[i]:.3g} cells of "
+            f"h = {h:.6g} m; accepted: at least {MIN_CELLS_PER_DIAMETER} cells per diameter (h comes from the "
+            f"smallest sphere: mesh.cells_per_diameter)"
+        )
+
+
+def check_in_uniform_box(
+    scene: Scene, particles: ParticleArrays, low: np.ndarray, high: np.ndarray, reach: np.ndarray, box: Box,
+) -> None:
+    """Every sphere's path and its marker stencils (``reach`` from the centre) inside the given
+    ``mesh.refined_box`` along each non-periodic axis (clipped at the walls)."""
+    domain = scene.domain
+    for axis in range(3):
+        if domain.periodic[axis]:
+            continue
+        lo, hi = domain.min[axis], domain.max[axis]
+        need_lo = np.maximum(low[:, axis] - reach, lo)
+        need_hi = np.minimum(high[:, axis] + reach, hi)
+        bad = (need_lo < box.min[axis] - 1e-12) | (need_hi > box.max[axis] + 1e-12)
+        if bad.any():
+            i = int(np.argmax(bad))
+            name = _AXES[axis]
+            raise SceneError(
+                f"mesh.refined_box: got {name} from {box.min[axis]:.6g} to {box.max[axis]:.6g} m, which leaves out "
+                f"{particles.name(i)} at {_vec(particles.position[i])}; accepted: a box covering every sphere's "
+                f"path and its marker stencils ({name} from {need_lo.min():.6g} to {need_hi.max():.6g} m at least)"
+            )
+
