@@ -54,8 +54,8 @@ def test_check_prints_the_derived_numbers(runner):
     assert "spheres             1  (0 free, 1 fixed; diameter 0.01 m)" in out
     assert "markers             394  (total; 394 on the largest sphere)" in out
     assert "memory per rank     1 rank " in out and "cost per step" in out
-    # 400 steps, 401 rows of 16 doubles and 4 scalars: 64 kB
-    assert "particles.h5        0.0614 MiB" in out
+    # 400 steps: 401 rows of 16 doubles and 4 scalars, 64 kB = 0.0612 MiB
+    assert "particles.h5        0.0612 MiB" in out
     # adaptive at Courant number 0.9: the first step half of 0.9 h / U = 7.5 ms
     assert "time step           0.00375 s" in out
     assert "steps               400" in out

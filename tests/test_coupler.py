@@ -197,8 +197,8 @@ def test_garbage_is_reported_naming_the_field(tmp_path):
 class InterruptedAt(PrescribedMotion):
     """Prescribed motion that, at one step, behaves as if the user pressed Ctrl-C (or kill)."""
 
-    def __init__(self, scene, time_step, step, signum=None):
-        super().__init__(scene, time_step)
+    def __init__(self, particles, time_step, step, signum=None):
+        super().__init__(particles, time_step)
         self.at, self.signum = step, signum
 
     def advance(self, step, t, dt, forces, next_time=None):

@@ -7,24 +7,25 @@ import pytest
 
 from adapters.base import HydroForces
 from adapters.prescribed import PrescribedMotion
+from workflow.scene import ConstantMotion, FixedMotion, ParticleArrays, SineMotion, TableMotion
 
 
-def particle(pid, kind, position=(0.0, 0.0, 0.0), fixed=False, **motion):
-    fields = dict(velocity=None, angular_velocity=None, amplitude=None, frequency=None, table=None)
-    fields.update(motion)
-    return SimpleNamespace(
-        id=pid,
-        diameter=0.01,
-        radius=0.005,
-        density=2500.0,
-        position=np.asarray(position, dtype=float),
-        fixed=fixed,
-        motion=SimpleNamespace(kind=kind, **fields),
-    )
+def particle(pid, kind, position=(0.0, 0.0, 0.0), fixed=False, **fields):
+    """One sphere's record: its id, centre, fixed flag and a real motion model of ``kind``."""
+    models = {"fixed": FixedMotion, "constant": ConstantMotion, "sine": SineMotion, "table": TableMotion}
+    if kind in models:
+        given = {k: (tuple(map(tuple, v)) if k == "table" else tuple(v)) if k != "frequency" else v
+                 for k, v in fields.items()}
+        motion = models[kind](kind=kind, **given)
+    else:
+        motion = SimpleNamespace(kind=kind)
+    return pid, position, fixed, motion
 
 
 def scene_of(*particles):
-    return SimpleNamespace(particle_list=lambda: list(particles))
+    """The spheres as the scene's arrays (what PrescribedMotion reads)."""
+    ids, positions, fixed, motions = zip(*particles)
+    return ParticleArrays.of(positions, 0.01, 2500.0, fixed=fixed, id=ids, motions=motions)
 
 
 DT = 1e-3
@@ -112,13 +113,35 @@ def test_motion_of_a_real_scene_matches_the_scene_model(motion):
     from workflow.scene import load_scene
 
     scene = load_scene("moving-sphere", [f"particles.defaults.motion={motion}", "run.time_step=0.005"])
-    prescribed = PrescribedMotion(scene)  # dt from workflow.scene.derived
+    particles = scene.derived.particles
+    prescribed = PrescribedMotion(particles, scene.derived.time_step)
     assert prescribed.time_step == 0.005
-    spec = scene.particle_list()[0]
+    spec, origin = particles.motions[0], particles.position[0]
     for t in (0.0, 0.013, 0.05, 0.1):
         states = prescribed.states_at(t)
-        np.testing.assert_allclose(states.position[0], spec.motion.position_at(spec.position, t),
-                                   rtol=1e-13, atol=1e-16)
-        np.testing.assert_allclose(states.velocity[0], spec.motion.velocity_at(t), rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(states.position[0], spec.position_at(origin, t), rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(states.velocity[0], spec.velocity_at(t), rtol=1e-13, atol=1e-16)
     np.testing.assert_allclose(prescribed.initial_states().position[0],
-                               spec.motion.position_at(spec.position, 0.005), rtol=1e-13, atol=1e-16)
+                               spec.position_at(origin, 0.005), rtol=1e-13, atol=1e-16)
+
+
+def test_many_spheres_sharing_kinds_match_each_ones_scene_model():
+    # 300 spheres: 100 of their own constant velocity, 100 of their own sine, 100
+    # sharing one table; each against its motion model's closed form (to 1e-13).
+    rng = np.random.default_rng(7)
+    table = ((0.0, 0.0, 0.0, 0.0), (0.05, 0.02, -0.01, 0.0), (0.1, 0.0, 0.0, 0.03))
+    shared = TableMotion(kind="table", table=table)
+    motions = (
+        [ConstantMotion(kind="constant", velocity=tuple(v)) for v in rng.uniform(-0.1, 0.1, (100, 3))]
+        + [SineMotion(kind="sine", amplitude=tuple(a), frequency=float(f))
+           for a, f in zip(rng.uniform(-1e-3, 1e-3, (100, 3)), rng.uniform(0.5, 5.0, 100))]
+        + [shared] * 100
+    )
+    positions = rng.uniform(-1.0, 1.0, (300, 3))
+    prescribed = PrescribedMotion(ParticleArrays.of(positions, 0.01, motions=motions), DT)
+    assert len(prescribed.tables) == 1  # the shared table is integrated once per step
+    for t in (0.0, 0.03, 0.07, 0.2):
+        states = prescribed.states_at(t)
+        expected = np.array([m.position_at(x, t) for m, x in zip(motions, positions)])
+        np.testing.assert_allclose(states.position, expected, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(states.velocity, [m.velocity_at(t) for m in motions], rtol=1e-13, atol=1e-15)

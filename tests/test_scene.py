@@ -11,6 +11,7 @@ import yaml
 
 from workflow.scene.derived import derive, stencil_reach
 from workflow.errors import SceneError
+from workflow.scene.arrays import DEM_MOVED
 from workflow.scene import (
     ConstantMotion,
     FixedMotion,
@@ -69,7 +70,8 @@ def test_overrides_are_yaml_values():
         "moving-sphere",
         ["particles.spheres.0.position=[0,0,0.001]", "run.time_step=1e-3", "flow.inflow_velocity=0.01"],
     )
-    assert scene.particle.position == (0.0, 0.0, 0.001)
+    assert scene.particles.spheres[0].position == (0.0, 0.0, 0.001)
+    np.testing.assert_array_equal(scene.derived.particles.position, [[0.0, 0.0, 0.001]])
     assert scene.run.time_step == 1e-3
     assert scene.flow.inflow_velocity == 0.01
 
@@ -88,13 +90,23 @@ def test_override_switches_motion_kind():
         "sphere-at-rest", ["particles.defaults.motion.kind=sine", "particles.defaults.motion.amplitude=[0.001,0,0]",
                            "particles.defaults.motion.frequency=2"]
     )
-    assert isinstance(scene.particle.motion, SineMotion)
+    assert isinstance(scene.particles.defaults.motion, SineMotion)
+    assert isinstance(scene.derived.particles.motions[0], SineMotion)
 
 
 def test_unknown_override_key_is_named():
-    message = refused("moving-sphere", "particle.colour=red")
-    assert message.startswith("--set particle.colour:")
-    assert "diameter, density, position, motion" in message
+    message = refused("moving-sphere", "particles.colour=red")
+    assert message.startswith("--set particles.colour: got an unknown key;")
+    assert "defaults, materials, spheres" in message
+
+
+def test_old_particle_keys_are_refused_naming_what_replaces_them():
+    message = refused("moving-sphere", "particle.position=[0, 0, 0]")
+    assert message.startswith("--set particle.position: got a key of the one-particle form; accepted: "
+                              "particles.spheres.0.position")
+    assert refused("moving-sphere", "particle.density=2000").split("accepted: ")[1].startswith(
+        "particles.defaults.density")
+    assert "particles.materials.NAME.friction" in refused("tencate-e4", "particle.material.friction=0.1")
 
 
 def test_override_without_equals_sign():
@@ -155,9 +167,9 @@ BAD_VALUES = [
     ("name=a/b", "name: got 'a/b';", "letters"),
     ("particles.defaults.motion.kind=spin", "particles.defaults.motion.kind: got 'spin';", "fixed, constant, sine or table"),
     ("particles.defaults.motion.velocity=[1,0,0]", "particles.defaults.motion.velocity: got [1, 0, 0];",
-     "no such key (particle.motion of kind fixed takes kind)"),
+     "no such key (particles.defaults.motion of kind fixed takes kind)"),
     ("particles.defaults.motion={kind: constant, amplitude: [1, 0, 0]}", "particles.defaults.motion.amplitude: got [1, 0, 0];",
-     "no such key (particle.motion of kind constant takes kind, velocity, angular_velocity)"),
+     "no such key (particles.defaults.motion of kind constant takes kind, velocity, angular_velocity)"),
     ("particles.defaults.motion={kind: sine, amplitude: [0.001, 0, 0]}",
      "particles.defaults.motion.frequency: got nothing (the key is required);", "Hz"),
     ("particles.defaults.motion={kind: table, table: [[0, 0, 0, 0], [0, 1, 0, 0]]}",
@@ -178,10 +190,10 @@ def test_bad_value_is_one_line_naming_key_value_and_accepted(override, start, ac
 
 def test_missing_required_key(tmp_path):
     raw = yaml.safe_load(Path(builtin_scenes()["sphere-at-rest"]).read_text())
-    del raw["particle"]["diameter"]
+    del raw["particles"]["defaults"]["diameter"]
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(raw))
-    assert refused(str(path)).startswith("particles.defaults.diameter: got nothing (the key is required); accepted:")
+    assert refused(str(path)).startswith("particles.spheres[0].diameter: got nothing; accepted: a diameter")
 
 
 def test_unknown_key_in_file(tmp_path):
@@ -235,7 +247,7 @@ def test_given_refined_box_must_reach_the_wall_the_stencil_crosses():
 def test_motion_path_must_stay_inside():
     # 0.05 m/s for 1 s takes the centre 50 mm along x; the wall is 35 mm away.
     message = refused("moving-sphere", "run.end_time=1.0")
-    assert message.startswith("particles.defaults.motion: got a path reaching x = ")
+    assert message.startswith("particles.spheres[0].motion: got a path reaching x = ")
     assert "run.end_time" in message
 
 
@@ -281,15 +293,16 @@ def test_max_cell_size_at_least_one_cell():
 # --------------------------------------------------------------------------- particles and motion
 
 
-def test_particle_list():
-    (particle,) = load_scene("moving-sphere").particle_list()
-    assert particle.id == 0
-    assert particle.diameter == 0.01 and particle.radius == 0.005 and particle.density == 2650.0
-    np.testing.assert_array_equal(particle.position, [0.0, 0.0, 0.0])
-    assert particle.fixed is False
-    assert isinstance(particle.motion, ConstantMotion)
-    (at_rest,) = load_scene("sphere-at-rest").particle_list()
-    assert at_rest.fixed is True and isinstance(at_rest.motion, FixedMotion)
+def test_particle_arrays_of_a_builtin_scene():
+    particles = load_scene("moving-sphere").derived.particles
+    assert particles.count == 1 and particles.id.tolist() == [0]
+    assert particles.diameter.tolist() == [0.01] and particles.radius.tolist() == [0.005]
+    assert particles.density.tolist() == [2650.0]
+    np.testing.assert_array_equal(particles.position, [[0.0, 0.0, 0.0]])
+    assert particles.fixed.tolist() == [False]
+    assert isinstance(particles.motions[particles.motion[0]], ConstantMotion)
+    at_rest = load_scene("sphere-at-rest").derived.particles
+    assert at_rest.fixed.tolist() == [True] and isinstance(at_rest.motions[at_rest.motion[0]], FixedMotion)
 
 
 def test_constant_motion():
@@ -408,7 +421,9 @@ def test_periodic_axis_is_uniform_end_to_end():
 def test_cost_estimate_formula():
     scene = load_scene("moving-sphere", ["solver.n_outer_correctors=3"])
     derived = derive(scene)
-    assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * 3)
+    # 10 us per cell and 10 us per marker, per step and outer corrector (workflow/scene/derived.py)
+    assert derived.estimated_cost_s == pytest.approx((derived.cells + derived.markers) * derived.steps * 1e-5 * 3)
+    assert derived.estimated_step_cost_s == pytest.approx((derived.cells + derived.markers) * 1e-5 * 3)
 
 
 @pytest.mark.parametrize("name, overrides, outer", [
@@ -423,7 +438,7 @@ def test_cost_estimate_formula():
 def test_auto_outer_correctors_follow_whether_particles_accelerate(name, overrides, outer):
     derived = derive(load_scene(name, overrides))
     assert derived.n_outer_correctors == outer
-    assert derived.estimated_cost_s == pytest.approx(derived.cells * derived.steps * 1e-5 * outer)
+    assert derived.estimated_cost_s == pytest.approx((derived.cells + derived.markers) * derived.steps * 1e-5 * outer)
 
 
 def test_adaptive_first_step_is_half_the_cfl_step_and_the_cap_four_times_it():
@@ -456,10 +471,11 @@ SETTLING = str(Path(__file__).parent / "data" / "scenes" / "settling-sphere.yaml
 def test_yade_scene_has_a_free_particle_with_default_material():
     scene = load_scene(SETTLING)
     assert scene.dem.backend == "yade"
-    (particle,) = scene.particle_list()
-    assert particle.fixed is False and particle.motion is None
-    np.testing.assert_array_equal(particle.initial_velocity, [0.0, 0.0, 0.0])
-    material = particle.material
+    particles = scene.derived.particles
+    assert particles.fixed.tolist() == [False] and particles.motion.tolist() == [DEM_MOVED]
+    np.testing.assert_array_equal(particles.initial_velocity, [[0.0, 0.0, 0.0]])
+    assert particles.material_names == ("default",)
+    material = particles.materials[particles.material[0]]
     assert (material.contact_time, material.restitution, material.friction) == (1e-3, 0.9, 0.4)
 
 
@@ -468,9 +484,10 @@ def test_yade_resolved_yaml_has_no_motion_and_round_trips(tmp_path):
     path = tmp_path / "scene.yaml"
     path.write_text(scene.to_yaml())
     resolved = yaml.safe_load(path.read_text())
-    assert "motion" not in resolved["particle"]
-    assert resolved["particle"]["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9,
-                                                "friction": 0.4, "young_modulus": None, "poisson_ratio": None}
+    assert resolved["particles"]["defaults"]["motion"] is None
+    assert resolved["particles"]["materials"] == {"default": {
+        "model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4, "young_modulus": None,
+        "poisson_ratio": None}}
     assert load_scene(path) == scene
 
 
@@ -485,8 +502,8 @@ DEM_BAD_VALUES = [
     ("dem.substeps=2.5", "dem.substeps: got 2.5;", "integer"),
     ("particles.defaults.motion={kind: constant, velocity: [0.01, 0, 0]}",
      "particles.defaults.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]};",
-     "no particle.motion with dem.backend yade"),
-    ("particles.defaults.motion.kind=fixed", "particles.defaults.motion: got {kind: 'fixed'};", "the DEM moves the particle"),
+     "null with dem.backend yade"),
+    ("particles.defaults.motion.kind=fixed", "particles.defaults.motion: got {kind: 'fixed'};", "the DEM moves the spheres"),
 ]
 
 
@@ -499,7 +516,7 @@ def test_bad_dem_value_is_one_line(override, start, accepted):
 
 def test_prescribed_backend_refuses_dem_only_keys():
     assert refused("moving-sphere", "particles.defaults.initial_velocity=[0.1, 0, 0]").startswith(
-        "particles.defaults.initial_velocity: got [0.1, 0, 0]; accepted: [0, 0, 0] with dem.backend prescribed"
+        "particles.spheres[0].initial_velocity: got [0.1, 0, 0]; accepted: [0, 0, 0] with dem.backend prescribed"
     )
     assert refused("moving-sphere", "dem.substeps=10").startswith(
         "dem.substeps: got 10; accepted: null with dem.backend prescribed"
@@ -543,7 +560,7 @@ def test_dem_step_must_resolve_a_contact():
 def test_yade_needs_a_time_step_unless_a_velocity_is_known():
     message = refused(SETTLING, "run.time_step=null")
     assert message.startswith("run.time_step: got null; accepted: a time step > 0")
-    assert "the DEM moves the particle from rest" in message
+    assert "the DEM moves the spheres from rest" in message
     derived = derive(load_scene(
         SETTLING, ["run.time_step=null", "run.end_time=0.1", "particles.defaults.initial_velocity=[0, 0, -0.05]"]
     ))

@@ -53,7 +53,7 @@ ENTRAIN = ROOT / ".venv" / "bin" / "entrain"
 CHECK_BOUND_S = 2.0  # issue 9: `entrain check` answers any scene within 2 s
 MEMORY_BOUND_BYTES = 64 << 20  # the check of any scene: far below the 18 GiB it once tried
 SETTLING = str(ROOT / "tests" / "data" / "scenes" / "settling-sphere.yaml")
-TOP_KEYS = ("name", "description", "domain", "gravity", "fluid", "flow", "particle", "mesh", "ibm",
+TOP_KEYS = ("name", "description", "domain", "gravity", "fluid", "flow", "particles", "mesh", "ibm",
             "coupling", "dem", "run", "solver", "reference")
 
 
@@ -145,7 +145,7 @@ def test_number_stiffest_hertz_material_gives_finite_dem_steps():
 
 def test_number_diameter_1e_minus_308_is_refused_at_once():
     assert bounded_check("fixed-sphere-re20", "particles.defaults.diameter=1e-308").startswith(
-        "particles.defaults.diameter: got 1e-308; accepted: a diameter > 0, m, from 1e-6 to 1000")
+        "particles.defaults.diameter: got 1e-308; accepted: null or a diameter > 0, m, from 1e-6 to 1000")
 
 
 @pytest.mark.parametrize("override, key", [
@@ -246,7 +246,7 @@ def test_derived_dem_steps_beyond_1e10_are_refused_naming_the_contact_time():
 def test_derived_peak_surface_speed_beyond_1000_m_s_is_refused():
     message = refused("sphere-at-rest", "particles.defaults.motion={kind: constant, angular_velocity: [0, 0, 1e4]}",
                       "domain.min=[-100, -100, -100]", "domain.max=[100, 100, 100]", "particles.defaults.diameter=1")
-    assert message.startswith("particles.defaults.motion: got a peak surface speed |v| + |omega| R of 5000 m/s")
+    assert message.startswith("particles.spheres[0].motion: got a peak surface speed |v| + |omega| R of 5000 m/s")
 
 
 @pytest.mark.parametrize("name", ["fixed-sphere-re20", "tencate-e4"])
@@ -605,7 +605,7 @@ def test_cli_real_process_refuses_a_5000_digit_integer_in_one_line(tmp_path):
     done = subprocess.run([str(ENTRAIN), "check", str(path)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert done.stderr.splitlines() == [
-        "entrain: error: mesh.cells_per_diameter: got an integer of 5000 digits at line 27, column 23; "
+        "entrain: error: mesh.cells_per_diameter: got an integer of 5000 digits at line 29, column 23; "
         "accepted: at most 30 digits"]
 
 

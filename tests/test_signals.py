@@ -291,8 +291,8 @@ def summary_of(tmp_path) -> dict:
 
 @pytest.mark.parametrize(("first", "code"), [(SIGINT, 130), (SIGTERM, 143)], ids=["sigint", "sigterm"])
 def test_second_signal_in_a_slow_cleanup_skips_no_stop_and_the_summary_says_interrupted(tmp_path, first, code):
-    scene, _ = stand_in_scene()
-    particles = RecordedStop(scene, 1e-3, step=3, signum=first)
+    scene, derived = stand_in_scene()
+    particles = RecordedStop(derived.particles, 1e-3, step=3, signum=first)
     started = time.monotonic()
     with pytest.raises(processes.Interrupted) as caught:
         run_with(tmp_path, SlowStopFluid, particles, [first, SIGINT, SIGTERM, SIGINT])

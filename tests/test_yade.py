@@ -65,9 +65,10 @@ def test_closed_box_renders_six_walls_in_the_scene_frame():
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
     assert spec["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
                                 "young_modulus": None, "poisson_ratio": None}
+    assert spec["materials"] == [{"name": "default", **spec["material"]}]
     assert spec["spheres"] == [
         {"id": 0, "radius": 0.005, "density": 2000.0, "position": [0.0, 0.0, 0.0],
-         "velocity": [0.01, 0.0, -0.02]}
+         "velocity": [0.01, 0.0, -0.02], "fixed": False, "material": 0}
     ]
     walls = {w["face"]: w for w in spec["walls"]}
     assert sorted(walls) == ["x-max", "x-min", "y-max", "y-min", "z-max", "z-min"]
@@ -133,7 +134,7 @@ def test_client_environment_is_debian_python_with_the_token(tmp_path, monkeypatc
         ("dem.substeps=4", "dem.substeps: got 4; accepted: at least 10"),
         ("particles.defaults.motion={kind: constant, velocity: [0.01, 0, 0]}",
          "particles.defaults.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
-         "accepted: no particle.motion with dem.backend yade"),
+         "accepted: null with dem.backend yade"),
     ],
 )
 def test_cli_refuses_a_bad_yade_scene_before_launch_with_exit_2(override, start, tmp_path):

@@ -101,7 +101,7 @@ def parse_param(text: str) -> Param:
     key, sep, rest = text.partition("=")
     key = key.strip()
     values = _split_top_level(rest) if sep else []
-    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+", key) or not all(values):
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.([A-Za-z_][A-Za-z0-9_-]*|[0-9]{1,9}))+", key) or not all(values):
         raise SceneError(
             f"--param: got {_shown(text)}; accepted: KEY=V1,V2,... with KEY a dotted scene key "
             f"(e.g. mesh.cells_per_diameter=6,8,12) and no empty value"

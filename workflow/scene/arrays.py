@@ -9,6 +9,7 @@ holds an index into ``materials`` and ``motions``.
 
 from __future__ import annotations
 
+import builtins
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -57,11 +58,17 @@ class ParticleArrays:
         material: MaterialSpec | None = None,
         motions: Sequence[Motion] | None = None,
     ) -> ParticleArrays:
-        """Spheres from plain arrays (one material; ``motions``: one per sphere, or none: DEM-moved)."""
+        """Spheres from plain arrays (one material; ``motions``: one per sphere, the same object
+        for spheres that share one, or none: DEM-moved)."""
         position = np.asarray(position, dtype=float).reshape(-1, 3)
         count = len(position)
         full = lambda value, dtype: np.broadcast_to(np.asarray(value, dtype=dtype), (count,)).copy()  # noqa: E731
-        motion = np.arange(count) if motions is not None else np.full(count, DEM_MOVED)
+        distinct: dict[int, int] = {}  # a motion object shared by spheres is kept once
+        if motions is not None:
+            motion = np.array([distinct.setdefault(builtins.id(m), len(distinct)) for m in motions], dtype=np.int64)
+            kept = list({builtins.id(m): m for m in motions}.values())
+        else:
+            motion, kept = np.full(count, DEM_MOVED), []
         return cls(
             id=np.arange(count, dtype=np.int64) if id is None else np.asarray(id, dtype=np.int64),
             position=position,
@@ -74,7 +81,7 @@ class ParticleArrays:
             materials=(material or MaterialSpec(),),
             material_names=("default",),
             motion=motion,
-            motions=tuple(motions or ()),
+            motions=tuple(kept),
             source=np.zeros(count, dtype=np.int64),
             source_row=np.arange(count, dtype=np.int64),
             source_kinds=("inline",),

@@ -95,11 +95,15 @@ def check_velocities(scene: Scene, particles: ParticleArrays) -> None:
 def check_speed(scene: Scene, particles: ParticleArrays) -> None:
     if scene.dem.moves_particles:
         return  # the initial velocity is bounded component by component
-    speed = peak_speed(scene, particles)
-    if speed > MAX_SPEED:
+    largest = np.zeros(len(particles.motions))
+    np.maximum.at(largest, particles.motion, particles.radius)
+    speeds = np.array([m.peak_speed(scene.run.end_time, float(r)) for m, r in zip(particles.motions, largest)])
+    if len(speeds) and speeds.max() > MAX_SPEED:
+        fastest = int(np.argmax(speeds))
+        i = int(np.argmax(particles.motion == fastest))
         raise SceneError(
-            f"particles: got a motion whose peak surface speed |v| + |omega| R is {speed:.6g} m/s "
-            f"before run.end_time; accepted: motions whose surface speed stays at most {MAX_SPEED:g} m/s"
+            f"{particles.key(i, 'motion')}: got a peak surface speed |v| + |omega| R of {speeds[fastest]:.6g} m/s "
+            f"before run.end_time; accepted: a motion whose surface speed stays at most {MAX_SPEED:g} m/s"
         )
 
 
@@ -126,10 +130,9 @@ def check_inside(scene: Scene, particles: ParticleArrays, low: np.ndarray, high:
             i = int(np.argmax(cuts))
             wall = lo if centre[i] - radius[i] < lo else hi
             raise SceneError(
-                f"{particles.key(i, 'position')}: got {_vec(particles.position[i])} with radius {radius[i]:.6g} m, "
-                f"which cuts the wall {name} = {wall:.6g} m; accepted: a sphere inside the domain, its centre "
-                f"at least its radius from every non-periodic wall ({name} from {lo + radius[i]:.6g} to "
-                f"{hi - radius[i]:.6g} m)"
+                f"{particles.key(i, 'position')}: got {_vec(particles.position[i])}; accepted: a centre at least "
+                f"the radius {radius[i]:.6g} m from every non-periodic wall ({name} from {lo + radius[i]:.6g} to "
+                f"{hi - radius[i]:.6g} m; this sphere cuts the wall {name} = {wall:.6g} m)"
             )
         leaves = (low[:, axis] - radius < lo) | (high[:, axis] + radius > hi)
         if leaves.any():
@@ -196,8 +199,8 @@ def check_in_uniform_box(
             i = int(np.argmax(bad))
             name = _AXES[axis]
             raise SceneError(
-                f"mesh.refined_box: got {name} from {box.min[axis]:.6g} to {box.max[axis]:.6g} m, which leaves out "
-                f"{particles.name(i)} at {_vec(particles.position[i])}; accepted: a box covering every sphere's "
-                f"path and its marker stencils ({name} from {need_lo.min():.6g} to {need_hi.max():.6g} m at least)"
+                f"mesh.refined_box: got {name} from {box.min[axis]:.6g} to {box.max[axis]:.6g} m; accepted: a box "
+                f"covering every sphere's path and its marker stencils ({name} from {need_lo.min():.6g} to "
+                f"{need_hi.max():.6g} m at least; it leaves out {particles.name(i)} at {_vec(particles.position[i])})"
             )
 

@@ -95,7 +95,7 @@ def _fmt(value: Any) -> str:
     return text
 
 
-_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*|[0-9]{1,9}")
 
 
 def _key_text(key: str) -> str:
