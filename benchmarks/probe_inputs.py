@@ -106,7 +106,7 @@ def _table_scene(rows: int) -> bytes:
     import yaml
 
     data = yaml.safe_load(_scene_text("moving-sphere"))
-    data["particle"]["motion"] = {
+    data["particles"]["defaults"]["motion"] = {
         "kind": "table",
         "table": [[0.001 * k, 0.01 * (-1) ** k, 0.0, 0.0] for k in range(rows)],
     }

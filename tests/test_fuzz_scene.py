@@ -174,7 +174,7 @@ FRAGMENTS = [
     "9" * 5000, "'" + "x" * 300 + "'", '"a\\nb"', '"\\u2028"', "|\n  two\n  lines", ">\n  folded",
     "[1, 2, 3]", "[1e308, 1e308, 1e308]", "{}", "[]", "''", "? [a, b]\n: 1", "\t1", '"\\x00"',
 ]
-TOP_KEYS = ["name", "description", "domain", "fluid", "particle", "mesh", "run", "extra", "1", "<<"]
+TOP_KEYS = ["name", "description", "domain", "fluid", "particles", "mesh", "run", "extra", "1", "<<"]
 
 
 @st.composite

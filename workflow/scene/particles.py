@@ -193,9 +193,9 @@ class RandomArrangement(_Model):
 
     box: Region = Field(description="{min: [x, y, z], max: [x, y, z]}, m: the spheres lie inside it")
     solid_fraction: Number | None = Field(
-        None, gt=0, le=0.5,
-        description="null, or a target solid fraction 0 < phi <= 0.5 of the box (random sequential "
-                    "addition jams near 0.38: denser beds want a lattice or a file)",
+        None, gt=0, le=0.38,
+        description="null, or a target solid fraction 0 < phi <= 0.38 of the box (random sequential "
+                    "addition jams at 0.383, less beside walls: denser beds want a lattice or a file)",
     )
     count: Count | None = Field(None, ge=1, le=MAX_SPHERES, description=f"null or a count 1..{MAX_SPHERES}")
     seed: Count = Field(0, ge=0, le=2**32 - 1, description=_SEED)
