@@ -293,23 +293,23 @@ def _apply_override(raw: dict[str, Any], override: str) -> None:
     value = _parse_yaml(text, f"--set {key}", keys, "--set ")
     node: Any = raw
     for depth, part in enumerate(keys[:-1]):
-        node = _child(node, part, keys[: depth + 1])
+        node = _child(node, part, keys[:depth], key)
     if isinstance(node, list):
-        _child(node, keys[-1], keys)  # the index must exist
+        _child(node, keys[-1], keys[:-1], key)  # the index must exist
         node[int(keys[-1])] = value
     else:
         node[keys[-1]] = value
 
 
-def _child(node: Any, part: str, keys: Sequence[str]) -> Any:
-    """The entry ``part`` of ``node`` for ``--set`` (a mapping made if missing; an index must exist)."""
+def _child(node: Any, part: str, parents: Sequence[str], key: str) -> Any:
+    """The entry ``part`` of ``node`` (under ``parents``) for ``--set key=...`` (a mapping
+    made if missing; an index must exist)."""
     if isinstance(node, list):
         index = int(part)
         if index >= len(node):
-            where = ".".join(keys[:-1])
             raise SceneError(
-                f"--set {_key_text('.'.join(keys))}: got index {index}; accepted: an index of the "
-                f"{len(node)} entries of {_key_text(where)} (0 to {len(node) - 1})"
+                f"--set {_key_text(key)}: got index {index}; accepted: an index of the "
+                f"{len(node)} entries of {_key_text('.'.join(parents))} (0 to {len(node) - 1})"
             )
         return node[index]
     if not isinstance(node.get(part), (dict, list)):
