@@ -14,6 +14,8 @@ A solver that dies surfaces as ``ProgramFailed`` with the tail of
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +26,9 @@ from adapters.base import HydroForces, ParticleStates, raise_if_exited
 from workflow import processes
 from workflow.errors import CouplingError
 from workflow.transport import Transport
+
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
 
 __all__ = ["OpenFOAMFluid"]
 
@@ -44,8 +49,8 @@ class OpenFOAMFluid:
 
     def __init__(
         self,
-        scene: object,
-        derived: object,
+        scene: Scene,
+        derived: Derived,
         n_procs: int = 1,
         command: Sequence[str] | None = None,
     ) -> None:

@@ -63,9 +63,9 @@ def test_moving_sphere_feels_a_drag_opposed_to_its_motion(tmp_path):
     # (the history force adds to it). Clift-Grace-Weber at Re = U D / nu = 50:
     # Cd = 1.574, F = Cd rho U^2 pi R^2 / 2. Lower bound 0.9 F for the
     # discretisation; upper bound 5 F (early times and the closed box).
-    p = scene.particle_list()[0]
+    radius = float(derived.particles.radius[0])
     u = 0.05
-    steady = 1.574 * 0.5 * scene.fluid.density * u**2 * np.pi * p.radius**2
+    steady = 1.574 * 0.5 * scene.fluid.density * u**2 * np.pi * radius**2
     assert 0.9 * steady < -fx[-1] < 5 * steady, (-fx[-1], steady)
     # The forcing imposes the rigid-body velocity at the markers: slip under
     # 5 % of the speed by the end of the run.
@@ -148,7 +148,7 @@ def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
     # and it does not sink more than 1 % of its radius into the floor.
     assert np.abs(velocity[-10:]).max() < 1e-5
     floor = scene.domain.min[2]
-    assert position[-1, 2] - floor > 0.99 * scene.particle.radius
+    assert position[-1, 2] - floor > 0.99 * float(scene.derived.particles.radius[0])
 
 
 def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
@@ -179,13 +179,13 @@ def test_rotating_sphere_torque_against_stokes(tmp_path):
     summary, run_dir, scene, derived = run(tmp_path, "rotating-sphere")
     assert summary["status"] == "completed", summary.get("reason")
     mu = scene.fluid.density * scene.fluid.kinematic_viscosity
-    omega = scene.particle.motion.angular_velocity[2]
+    omega = scene.particles.defaults.motion.angular_velocity[2]
     # Reference: Stokes flow (omega R^2 / nu = 0.025), T = -8 pi mu R^3 omega
     # about the rotation axis (Lamb 1932, art. 334); the walls 3 D away raise
     # it by < 0.5 %. Tolerance 7 % at 8 cells per diameter: the diffuse
     # interface puts the effective surface within about 0.1 h of R, and the
     # torque goes as R^3 (3 x 0.1 / 4 = 7.5 %). Measured: -4.7 %.
-    stokes = 8 * np.pi * mu * scene.particle.radius**3 * omega
+    stokes = 8 * np.pi * mu * float(scene.derived.particles.radius[0])**3 * omega
     torque = history(run_dir)["torque"]
     window = torque[-max(1, len(torque) // 10):].mean(axis=0)
     assert -window[2] == pytest.approx(stokes, rel=0.07)

@@ -194,8 +194,9 @@ def test_client_codec_names_the_bad_field():
 def sphere_at(scene, position):
     """``scene`` with the sphere elsewhere, unvalidated: the IBM's stencil check refuses a
     sphere touching a wall, but YADE alone does not need it."""
-    particle = scene.particle.model_copy(update={"position": tuple(position)})
-    return scene.model_copy(update={"particle": particle})
+    sphere = scene.particles.spheres[0].model_copy(update={"position": tuple(position)})
+    particles = scene.particles.model_copy(update={"spheres": (sphere,)})
+    return scene.model_copy(update={"particles": particles})
 
 
 class Alone:

@@ -30,6 +30,8 @@ absolute value, so that runs can be ranked and charted by it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -38,6 +40,9 @@ import h5py
 import numpy as np
 
 from .timesplit import columns
+
+if TYPE_CHECKING:
+    from workflow.scene import Scene
 
 __all__ = [
     "AVERAGED_FRACTION",
@@ -92,7 +97,7 @@ def _read_history(source: Path | str | History) -> History:
         }
 
 
-def drag_coefficient(source: Path | str | History, scene: object) -> float:
+def drag_coefficient(source: Path | str | History, scene: Scene) -> float:
     """C_d of the particles of a run (``particles.h5`` path or its arrays); see the module doc."""
     history = _read_history(source)
     window = averaging_window(len(history["time"]))
@@ -129,7 +134,7 @@ def resisting_torque(source: Path | str | History) -> float:
     return float(-torque @ omega / rate)
 
 
-def time_of_gap(source: Path | str | History, scene: object, diameters: float) -> float:
+def time_of_gap(source: Path | str | History, scene: Scene, diameters: float) -> float:
     """The first recorded time at which the first particle's gap to the floor is below
     ``diameters`` of its diameter (the run's last time if never); the floor is the domain
     face that gravity points at (gravity along one axis)."""
@@ -167,7 +172,7 @@ def _get(reference: object, key: str) -> object:
     return getattr(reference, key, None)
 
 
-def results_for(scene: object, run_dir: Path) -> dict:
+def results_for(scene: Scene, run_dir: Path) -> dict:
     """The scene's reference quantity measured in ``run_dir``, and its error; {} if none."""
     reference = scene.reference
     quantity = _get(reference, "quantity") if reference is not None else None

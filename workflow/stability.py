@@ -16,7 +16,12 @@ fluid step:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from workflow.scene import Scene
 
 __all__ = ["Unstable", "check_forces", "check_states"]
 
@@ -47,7 +52,7 @@ def check_forces(step: int, forces: object, cell_size: float, dt: float) -> None
         )
 
 
-def check_states(step: int, states: object, scene: object, cell_size: float, dt: float) -> None:
+def check_states(step: int, states: object, scene: Scene, cell_size: float, dt: float) -> None:
     """Non-finite states, more than one cell per step, or leaving the domain raise ``Unstable``."""
     position = np.asarray(states.position)
     velocity = np.asarray(states.velocity)
