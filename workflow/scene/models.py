@@ -60,7 +60,6 @@ __all__ = [
     "RunSpec", "SolverSpec", "Reference", "ParticlesSpec", "MaterialSpec", "Motion", "FixedMotion",
     "ConstantMotion", "SineMotion", "TableMotion", "MAX_ACCELERATION", "MAX_ANGULAR_VELOCITY",
     "MAX_COORDINATE", "MAX_SPEED", "MAX_TABLE_ROWS", "MAX_TIME", "MAX_TIMEOUT", "MIN_TIME",
-    "_MOTION_KINDS", "_Refused", "_AXES",
 ]
 
 
@@ -458,5 +457,11 @@ class Scene(_Model):
         """
         header = f"# entrain scene {self.name!r}, resolved: every default filled in\n"
         data = self.model_dump(mode="json")
+        # A sphere source's null keys mean "from the defaults": left out, so that
+        # thousands of inline spheres stay one short line each.
+        data["particles"]["spheres"] = [
+            {key: value for key, value in source.items() if value is not None}
+            for source in data["particles"]["spheres"]
+        ]
         body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
         return header + body

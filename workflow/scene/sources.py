@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -67,7 +67,8 @@ class _Batch:
     fixed: np.ndarray | None = None
     material: list[str] | None = None
     initial_velocity: np.ndarray | None = None
-    where: dict[str, str] = field(default_factory=dict)  # column -> what named it, for messages
+    lines: np.ndarray | None = None  # a file's line of each sphere, for messages
+    file_name: str = ""
 
 
 # --------------------------------------------------------------------------- files
@@ -170,8 +171,7 @@ def read_csv_spheres(key: str, path: Path) -> _Batch:
         batch.fixed = np.isin(flags, _TRUE)
     if "material" in header:
         batch.material = columns["material"]
-        batch.where["material"] = f"{_cut(file, 60)}, line"
-        batch.where["lines"] = ",".join(map(str, lines))
+    batch.lines, batch.file_name = line_numbers, _cut(file, 60)
     return batch
 
 
@@ -321,10 +321,9 @@ def build_particles(scene: Scene) -> ParticleArrays:
             material_index = np.array([lookup.get(name, -1) for name in material], dtype=np.int64)
             if (material_index < 0).any():
                 row = int(np.argmax(material_index < 0))
-                line = batch.where["lines"].split(",")[row]
                 raise SceneError(
-                    f"particles.spheres[{index}].file: got material {_fmt(material[row])} on line {line} of "
-                    f"{batch.where['material'].rsplit(',', 1)[0]}; accepted: a name in particles.materials "
+                    f"particles.spheres[{index}].file: got material {_fmt(material[row])} on line "
+                    f"{int(batch.lines[row])} of {batch.file_name}; accepted: a name in particles.materials "
                     f"({', '.join(names)})"
                 )
         else:
