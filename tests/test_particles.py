@@ -129,17 +129,23 @@ def write_csv(path: Path, text: str) -> Path:
 
 
 def test_csv_spheres_with_their_own_columns(tmp_path):
-    write_csv(tmp_path / "bed.csv", "x,y,z,diameter,fixed,material,vx,vy,vz\n"
-              "0.01,0.01,0.01,0.004,true,glass,0,0,0\n0.03,0.03,0.03,0.006,0,steel,0.1,0,0\n")
-    data = scene_data([{"file": "bed.csv"}], backend="yade", materials={"glass": {}, "steel": {}})
+    motion = {"kind": "constant", "velocity": [0.0, 0.0, 0.01]}
+    data = scene_data([{"file": "bed.csv", "motion": motion}], materials={"glass": {}, "steel": {}})
+    write_csv(tmp_path / "bed.csv", "x,y,z,diameter,fixed,material\n"
+              "0.01,0.01,0.01,0.004,false,glass\n0.03,0.03,0.03,0.006,0,steel\n")
     scene = validate_scene(data, tmp_path)
     p = scene.derived.particles
     np.testing.assert_array_equal(p.position, [[0.01, 0.01, 0.01], [0.03, 0.03, 0.03]])
     assert p.diameter.tolist() == [0.004, 0.006] and p.density.tolist() == [2500.0, 2500.0]
-    assert p.fixed.tolist() == [True, False]
+    assert p.fixed.tolist() == [False, False]
     assert [p.material_names[m] for m in p.material] == ["glass", "steel"]
-    np.testing.assert_array_equal(p.initial_velocity, [[0, 0, 0], [0.1, 0, 0]])
     assert scene.particles.spheres[0].file == str((tmp_path / "bed.csv").resolve())  # absolute in scene.yaml
+    write_csv(tmp_path / "bed.csv", "x,y,z,fixed\n0.01,0.01,0.01,1\n0.03,0.03,0.03,no\n")
+    fixed = validate_scene(scene_data([{"file": "bed.csv"}]), tmp_path).derived.particles
+    assert fixed.fixed.tolist() == [True, True]  # prescribed, no motion: fixed either way
+    write_csv(tmp_path / "bed.csv", "x,y,z,vx,vy,vz\n0.01,0.01,0.01,0,0,0\n0.03,0.03,0.03,0.1,0,0\n")
+    moving = validate_scene(scene_data([{"file": "bed.csv"}], backend="yade"), tmp_path).derived.particles
+    np.testing.assert_array_equal(moving.initial_velocity, [[0, 0, 0], [0.1, 0, 0]])
 
 
 @pytest.mark.parametrize("text, start", [
@@ -355,7 +361,7 @@ def test_check_of_a_generated_bed_of_10000_spheres_prints_the_many_sphere_number
     from workflow.cli import cli
 
     data = scene_data([{"random": {"box": {"min": [0, 0, 0], "max": [0.32, 0.16, 0.024]}, "count": 10000,
-                                   "seed": 1}}], backend="yade", defaults={"diameter": 0.004, "fixed": True})
+                                   "seed": 1}}], defaults={"diameter": 0.004})
     data["domain"] = {"min": [0, 0, 0], "max": [0.32, 0.16, 0.08], "periodic": [True, True, False]}
     data["mesh"]["cells_per_diameter"] = 8
     path = tmp_path / "bed.yaml"
@@ -368,3 +374,15 @@ def test_check_of_a_generated_bed_of_10000_spheres_prints_the_many_sphere_number
     assert "memory per rank     1 rank " in out and "cost per step " in out
     # 10 steps: 11 rows x (10 000 x 128 + 32) B + 10 000 x 32 B = 13.7 MiB
     assert "particles.h5        13.7 MiB" in out
+
+
+def test_yade_refuses_what_its_client_cannot_do_yet():
+    # yade_input.json carries them; the client does not hold fixed spheres or read
+    # per-sphere materials yet (workflow/scene/checks.py, check_dem_client)
+    message = refused(scene_data([{"position": [0.01, 0.01, 0.01]}, {"position": [0.03, 0.03, 0.03],
+                                                                   "fixed": True}], backend="yade"))
+    assert message.startswith("particles.spheres[1].fixed: got true with dem.backend yade; accepted: false")
+    message = refused(scene_data([{"position": [0.01, 0.01, 0.01]}, {"position": [0.03, 0.03, 0.03],
+                                                                   "material": "steel"}],
+                                 backend="yade", materials={"glass": {}, "steel": {}}))
+    assert message.startswith("particles.materials: got spheres of 2 materials (glass, steel) with dem.backend yade")

@@ -31,6 +31,7 @@ __all__ = [
     "check_overlap",
     "check_cells_per_diameter",
     "check_in_uniform_box",
+    "check_dem_client",
     "MIN_CELLS_PER_DIAMETER",
     "OVERLAP_TOLERANCE",
 ]
@@ -204,3 +205,28 @@ def check_in_uniform_box(
                 f"{need_hi.max():.6g} m at least; it leaves out {particles.name(i)} at {_vec(particles.position[i])})"
             )
 
+
+
+def check_dem_client(scene: Scene, particles: ParticleArrays) -> None:
+    """What today's YADE client cannot do yet, refused before anything is launched.
+
+    yade_input.json carries ``fixed`` and ``material`` per sphere and the table
+    of ``materials`` (adapters/yade.py), but yade_scripts/entrain_yade_client.py
+    still moves every sphere and gives all of them ``material``. Remove this
+    check when the client holds fixed spheres and reads per-sphere materials.
+    """
+    if scene.dem.backend != "yade":
+        return
+    if particles.fixed.any():
+        i = int(np.argmax(particles.fixed))
+        raise SceneError(
+            f"{particles.key(i, 'fixed')}: got true with dem.backend yade; accepted: false (the YADE client "
+            f"does not hold fixed spheres yet)"
+        )
+    used = particles.used_materials()
+    if len(used) > 1:
+        names = ", ".join(particles.material_names[m] for m in used)
+        raise SceneError(
+            f"particles.materials: got spheres of {len(used)} materials ({names}) with dem.backend yade; "
+            f"accepted: one material (the YADE client reads one for every sphere yet)"
+        )

@@ -478,6 +478,7 @@ def _derive(scene: Scene) -> Derived:
     mesh, run = scene.mesh, scene.run
     particles = build_particles(scene)
     checks.check_velocities(scene, particles)
+    checks.check_dem_client(scene, particles)
     checks.check_speed(scene, particles)
     paths = checks.path_bounds(particles, run.end_time)
     checks.check_inside(scene, particles, *paths)
