@@ -192,8 +192,8 @@ def test_client_codec_names_the_bad_field():
 
 
 def sphere_at(scene, position):
-    """``scene`` with the sphere elsewhere, unvalidated: the IBM's stencil check refuses a
-    sphere touching a wall, but YADE alone does not need it."""
+    """``scene`` with the sphere elsewhere (its derived numbers, the spheres' arrays
+    included, are derived again for it)."""
     sphere = scene.particles.spheres[0].model_copy(update={"position": tuple(position)})
     particles = scene.particles.model_copy(update={"spheres": (sphere,)})
     return scene.model_copy(update={"particles": particles})
@@ -282,7 +282,7 @@ def test_sphere_resting_on_the_floor_stays_at_rest(alone):
     scene, derived = scene_and_derived("run.end_time=0.1")
     # Centre one radius above the floor (no overlap yet): it settles into the
     # equilibrium overlap m g / k ~ 0.5 um and the dashpot damps the rest.
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived)
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), None)
     final = driven.advance(derived.steps)  # 0.1 s
     assert np.linalg.norm(final.velocity) < 1e-6
     assert abs(final.position[0, 2] - (-0.025)) < 1e-5  # a small overlap only
@@ -293,7 +293,7 @@ def test_sphere_resting_on_the_floor_stays_at_rest(alone):
 def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
                                        "particles.defaults.initial_velocity=[0, 0, -0.1]")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived)
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), None)
     final = driven.advance(derived.steps)
     # Reference: linear spring-dashpot of contact time t_c and restitution e
     # against a wall of infinite mass (m* = m), REFERENCE.md section 8, with
@@ -355,7 +355,7 @@ def test_elastic_moduli_belong_to_the_hertz_model_only():
 def test_hertz_bounce_and_rest_on_the_floor(alone):
     scene, derived = scene_and_derived(*HERTZ, "gravity=[0, 0, 0]", "run.end_time=0.01",
                                        "particles.defaults.initial_velocity=[0, 0, -0.1]")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived, label="bounce")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), None, label="bounce")
     final = driven.advance(derived.steps)
     # Reference: the restitution asked for, 0.9; YADE's Mindlin damping is set from it
     # (REFERENCE.md section 8: without attraction clipping the realised e equals the
@@ -363,7 +363,7 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
     # force when it turns attractive (Schwager & Poeschel 2008). Measured: 0.9013.
     assert final.velocity[0, 2] == pytest.approx(0.1 * 0.9, rel=0.01)
     scene, derived = scene_and_derived(*HERTZ, "run.end_time=0.1")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived, label="rest")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), None, label="rest")
     final = driven.advance(derived.steps)
     assert np.linalg.norm(final.velocity) < 1e-6
     assert abs(final.position[0, 2] - (-0.025)) < 1e-5
@@ -373,7 +373,7 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
 def test_sphere_crosses_a_periodic_boundary_freely(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, false, false]", "gravity=[0, 0, 0]",
                                        "run.end_time=0.2", "particles.defaults.initial_velocity=[0.2, 0, 0]")
-    driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), derived)
+    driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), None)
     final = driven.advance(derived.steps)
     # No wall on a periodic face: x = x0 + v t, past x max = 0.03 (positions are not wrapped)
     assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2, rel=1e-12)
@@ -385,7 +385,7 @@ def test_periodic_cell_floor_holds_a_sphere_rolling_across_the_boundary(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, true, false]", "run.end_time=0.3",
                                        "particles.defaults.initial_velocity=[0.2, 0, 0]",
                                        "particles.materials.default.friction=0")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), derived)
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), None)
     final = driven.advance(derived.steps)
     # Frictionless, resting on the floor: it slides 60 mm, one whole period, and
     # neither falls through nor bounces at the cell faces.

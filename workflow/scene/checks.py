@@ -40,6 +40,8 @@ MIN_CELLS_PER_DIAMETER = 6
 """The IBM kernel needs at least this many cells across a sphere (mesh.cells_per_diameter's bound)."""
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres closer than the sum of their radii by more than this fraction of it overlap."""
+WALL_TOLERANCE = 1e-9
+"""A sphere reaching past a wall by more than this fraction of its radius cuts it."""
 
 
 def _vec(values: np.ndarray) -> str:
@@ -126,19 +128,20 @@ def check_inside(scene: Scene, particles: ParticleArrays, low: np.ndarray, high:
                     f"inside the domain ({name} from {lo:.6g} to {hi:.6g} m)"
                 )
             continue
-        cuts = (centre - radius < lo) | (centre + radius > hi)
+        slack = WALL_TOLERANCE * radius  # touching a wall, to round-off, is allowed
+        cuts = (centre - radius < lo - slack) | (centre + radius > hi + slack)
         if cuts.any():
             i = int(np.argmax(cuts))
-            wall = lo if centre[i] - radius[i] < lo else hi
+            wall = lo if centre[i] - radius[i] < lo - slack[i] else hi
             raise SceneError(
                 f"{particles.key(i, 'position')}: got {_vec(particles.position[i])}; accepted: a centre at least "
                 f"the radius {radius[i]:.6g} m from every non-periodic wall ({name} from {lo + radius[i]:.6g} to "
                 f"{hi - radius[i]:.6g} m; this sphere cuts the wall {name} = {wall:.6g} m)"
             )
-        leaves = (low[:, axis] - radius < lo) | (high[:, axis] + radius > hi)
+        leaves = (low[:, axis] - radius < lo - slack) | (high[:, axis] + radius > hi + slack)
         if leaves.any():
             i = int(np.argmax(leaves))
-            reach = low[i, axis] if low[i, axis] - radius[i] < lo else high[i, axis]
+            reach = low[i, axis] if low[i, axis] - radius[i] < lo - slack[i] else high[i, axis]
             raise SceneError(
                 f"{particles.key(i, 'motion')}: got a path reaching {name} = {reach:.6g} m before "
                 f"run.end_time; accepted: a path whose centre stays in {name} from {lo + radius[i]:.6g} to "
