@@ -21,6 +21,7 @@ SI units throughout. The modules, each needing only those above it:
 - ``sources``: the spheres of every source (inline, CSV, particles.h5,
   generators) into one ParticleArrays;
 - ``checks``: the vectorised checks on the spheres;
+- ``dem_step``: the contact law's DEM step limit and the substeps;
 - ``derived``: :func:`derive`, every number that follows from a scene;
 - ``reader``: the strict YAML reader (core schema; no anchors, aliases or
   tags; bounded size, depth, node count and integer length);

@@ -16,7 +16,6 @@ import numpy as np
 from ..errors import SceneError
 from .arrays import DEM_MOVED, ParticleArrays
 from .base import _AXES, MAX_SPEED
-from .messages import _fmt
 from .neighbours import close_pairs
 
 if TYPE_CHECKING:

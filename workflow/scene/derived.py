@@ -19,6 +19,9 @@ from ..errors import SceneError
 from ..mesh import AxisGrading, grade_axis, place_refined_box
 from . import checks
 from .arrays import ParticleArrays
+from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, dem_steps
+from .dem_step import dem_step_limit as _dem_step_limit
+from .dem_step import impact_speed_bound as _impact_speed_bound
 from .sources import build_particles
 
 if TYPE_CHECKING:
@@ -38,12 +41,13 @@ __all__ = [
     "MAX_VISCOUS_NUMBER",
     "STEPS_PER_CONTACT",
     "OUTPUT_BYTES_PER_SPHERE_ROW",
+    "dem_step_limit",
+    "impact_speed_bound",
+    "output_bytes",
 ]
 
 _AXES = "xyz"
 
-STEPS_PER_CONTACT = 20
-"""A DEM step resolves a contact with at least this many steps (REFERENCE.md section 8)."""
 
 # Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
 # about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
@@ -85,7 +89,6 @@ _OUTPUT_CONSTANT_BYTES = 4 * 8
 # Derived limits, each refused with one line naming the key behind it.
 MAX_CELLS = 2**31 - 1  # OpenFOAM's label: Debian's build has WM_LABEL_SIZE=32
 MAX_STEPS = 10**9  # fluid time steps in one run
-MAX_DEM_STEPS = 10**10  # DEM steps in one run
 MAX_COURANT = 100.0  # with a given run.time_step: the particle would cross 100 cells a step
 # With run.adaptive_time_step and no run.time_step, the first step is this
 # fraction of run.cfl h / velocity scale: the velocity scale underestimates the
@@ -277,62 +280,13 @@ def _refined_box(
 
 
 def impact_speed_bound(scene: Scene, particles: ParticleArrays | None = None) -> float:
-    """An upper bound of a contact's impact speed, m/s: the scene's velocity scale, or free fall
-    in vacuum over the domain's extent along gravity if that is larger."""
-    particles = derive(scene).particles if particles is None else particles
-    g = np.asarray(scene.gravity, dtype=float)
-    extent = np.asarray(scene.domain.max, dtype=float) - np.asarray(scene.domain.min, dtype=float)
-    fall = math.sqrt(2.0 * float(np.abs(g) @ extent)) if g.any() else 0.0
-    initial = float(np.linalg.norm(particles.initial_velocity, axis=1).max())
-    speed = max(fall, initial, scene.flow.inflow_velocity or 0.0)
-    return max(speed, 1e-3)
+    """workflow/scene/dem_step.py's bound, for ``scene``'s own spheres by default."""
+    return _impact_speed_bound(scene, derive(scene).particles if particles is None else particles)
 
 
 def dem_step_limit(scene: Scene, particles: ParticleArrays | None = None) -> tuple[float, str]:
-    """The largest DEM step the contact law allows, s, and the reason as text.
-
-    ``linear``: contact_time / STEPS_PER_CONTACT. ``hertz`` (REFERENCE.md section 8):
-    the smaller of 0.2 dt_R, the Rayleigh time dt_R = pi R sqrt(rho / G) /
-    (0.1631 nu + 0.8766), G = E / (2 (1 + nu)), and t_H / STEPS_PER_CONTACT, the Hertz
-    contact time t_H = 2.87 (m*^2 / (R* Y*^2 v))^0.2 of two equal spheres (m* = m / 2,
-    R* = R / 2, Y* = E / (2 (1 - nu^2))) at the impact-speed bound v (the shortest,
-    since t_H falls with v). With many spheres: the smallest limit over the materials in
-    use, each at the smallest radius and density among its spheres (both shorten either
-    time).
-    """
-    particles = derive(scene).particles if particles is None else particles
-    found = [_material_step_limit(scene, particles, index) for index in particles.used_materials()]
-    return min(found, key=lambda item: item[0])[:2]
-
-
-def _limiting_material(scene: Scene, particles: ParticleArrays) -> int:
-    found = [(_material_step_limit(scene, particles, i)[0], i) for i in particles.used_materials()]
-    return min(found)[1]
-
-
-def _material_step_limit(scene: Scene, particles: ParticleArrays, index: int) -> tuple[float, str, int]:
-    material, name = particles.materials[index], particles.material_names[index]
-    key = f"particles.materials.{name}"
-    if material.model == "linear":
-        limit = material.contact_time / STEPS_PER_CONTACT
-        return limit, (
-            f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
-            f"{key}.contact_time {material.contact_time:.6g} s takes at least "
-            f"{STEPS_PER_CONTACT} DEM steps"
-        ), index
-    mine = particles.material == index
-    R, density = float(particles.radius[mine].min()), float(particles.density[mine].min())
-    E, nu = material.young_modulus, material.poisson_ratio
-    shear = E / (2.0 * (1.0 + nu))
-    rayleigh = math.pi * R * math.sqrt(density / shear) / (0.1631 * nu + 0.8766)
-    mass = density * 4.0 / 3.0 * math.pi * R**3
-    v = impact_speed_bound(scene, particles)
-    hertz = 2.87 * ((mass / 2) ** 2 / ((R / 2) * (E / (2 * (1 - nu**2))) ** 2 * v)) ** 0.2
-    limit = min(0.2 * rayleigh, hertz / STEPS_PER_CONTACT)
-    return limit, (
-        f"{limit:.6g} s: the smaller of 0.2 x the Rayleigh time {rayleigh:.6g} s and the Hertz "
-        f"contact time {hertz:.6g} s (at an impact speed of {v:.3g} m/s) / {STEPS_PER_CONTACT}"
-    ), index
+    """workflow/scene/dem_step.py's limit, for ``scene``'s own spheres by default."""
+    return _dem_step_limit(scene, derive(scene).particles if particles is None else particles)
 
 
 def _max_time_step(scene: Scene, particles: ParticleArrays, initial: float, h: float) -> float:
@@ -360,59 +314,6 @@ def _max_time_step(scene: Scene, particles: ParticleArrays, initial: float, h: f
             f"accepted: at most {viscous_cap:.6g} s (a viscous number of {MAX_VISCOUS_NUMBER:.0e})"
         )
     return cap
-
-
-def _dem_steps(scene: Scene, particles: ParticleArrays, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
-    """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
-
-    ``dem.time_step`` must divide the fluid step a whole number of times,
-    ``dem.substeps`` gives that number directly, and by default it is the
-    fewest steps within the contact law's limit (``dem_step_limit``). Either way
-    the DEM step is at most that limit.
-    """
-    dem = scene.dem
-    if not dem.moves_particles:
-        return None, None
-    limit, resolves = dem_step_limit(scene, particles)
-    if dem.time_step is not None:
-        ratio = fluid_step / dem.time_step
-        substeps = round(ratio)
-        if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
-            raise SceneError(
-                f"dem.time_step: got {dem.time_step:.6g} s; accepted: a step that divides the "
-                f"fluid time step {fluid_step:.6g} s a whole number of times (the ratio is "
-                f"{ratio:.6g})"
-            )
-        if dem.time_step > limit * (1 + 1e-12):
-            raise SceneError(f"dem.time_step: got {dem.time_step:.6g} s; accepted: at most {resolves}")
-    elif dem.substeps is not None:
-        substeps = dem.substeps
-        if fluid_step / substeps > limit * (1 + 1e-12):
-            needed = math.ceil(fluid_step / limit * (1 - 1e-12))
-            raise SceneError(
-                f"dem.substeps: got {substeps}; accepted: at least {needed} with the fluid time "
-                f"step {fluid_step:.6g} s (a DEM step of at most {resolves})"
-            )
-    else:
-        substeps = max(1, math.ceil(fluid_step / limit * (1 - 1e-12)))
-    total = substeps * steps
-    if total > MAX_DEM_STEPS:
-        index = _limiting_material(scene, particles)
-        material, name = particles.materials[index], particles.material_names[index]
-        if dem.time_step is not None:
-            key, value = "dem.time_step", f"{dem.time_step:.6g} s"
-        elif dem.substeps is not None:
-            key, value = "dem.substeps", f"{dem.substeps}"
-        elif material.model == "linear":
-            key, value = f"particles.materials.{name}.contact_time", f"{material.contact_time:.6g} s"
-        else:
-            key, value = f"particles.materials.{name}.young_modulus", f"{material.young_modulus:.6g} Pa"
-        raise SceneError(
-            f"{key}: got {value}, which takes {float(total):.3g} DEM steps ({substeps} per fluid "
-            f"step, {steps} fluid steps); accepted: at most {MAX_DEM_STEPS:.0e} DEM steps in a run "
-            f"(a longer DEM step, or a shorter run.end_time)"
-        )
-    return fluid_step / substeps, substeps
 
 
 def _check_cells(scene: Scene, cells_per_axis: tuple[int, ...], refined: int) -> None:
@@ -530,10 +431,10 @@ def _derive(scene: Scene) -> Derived:
     if run.adaptive_time_step:
         max_time_step = _max_time_step(scene, particles, time_step, h)
         # The DEM takes the same substeps every fluid step: enough for the largest
-        _, dem_substeps = _dem_steps(scene, particles, max_time_step, steps)
+        _, dem_substeps = dem_steps(scene, particles, max_time_step, steps)
         dem_time_step = None if dem_substeps is None else time_step / dem_substeps
     else:
-        dem_time_step, dem_substeps = _dem_steps(scene, particles, time_step, steps)
+        dem_time_step, dem_substeps = dem_steps(scene, particles, time_step, steps)
 
     viscous_number = scene.fluid.kinematic_viscosity * time_step / h**2
     if viscous_number > MAX_VISCOUS_NUMBER:

@@ -31,7 +31,6 @@ from .base import (
     Flag,
     Number,
     Vector,
-    _AXES,
     _Model,
     _Refused,
     _check_max_above_min,
@@ -41,7 +40,7 @@ from .base import (
     _VECTOR,
 )
 from .messages import _fmt
-from .motions import (
+from .motions import (  # _MOTION_KINDS: for loading's error locations
     _MOTION_KINDS,
     ConstantMotion,
     FixedMotion,

@@ -8,7 +8,7 @@ keeps one index per sphere into the scene's distinct motions).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np

@@ -1,0 +1,135 @@
+"""The DEM step: the contact law's limit and the substeps of a fluid step.
+
+Pure functions of the scene and its spheres' arrays (no derivation of their
+own); workflow/scene/derived.py calls them and re-exports the public ones.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import SceneError
+from .arrays import ParticleArrays
+
+if TYPE_CHECKING:
+    from .models import Scene
+
+__all__ = ["STEPS_PER_CONTACT", "MAX_DEM_STEPS", "impact_speed_bound", "dem_step_limit", "dem_steps"]
+
+STEPS_PER_CONTACT = 20
+"""A DEM step resolves a contact with at least this many steps (REFERENCE.md section 8)."""
+MAX_DEM_STEPS = 10**10
+"""DEM steps in one run."""
+
+
+def impact_speed_bound(scene: Scene, particles: ParticleArrays) -> float:
+    """An upper bound of a contact's impact speed, m/s: the scene's velocity scale, or free fall
+    in vacuum over the domain's extent along gravity if that is larger."""
+    g = np.asarray(scene.gravity, dtype=float)
+    extent = np.asarray(scene.domain.max, dtype=float) - np.asarray(scene.domain.min, dtype=float)
+    fall = math.sqrt(2.0 * float(np.abs(g) @ extent)) if g.any() else 0.0
+    initial = float(np.linalg.norm(particles.initial_velocity, axis=1).max())
+    speed = max(fall, initial, scene.flow.inflow_velocity or 0.0)
+    return max(speed, 1e-3)
+
+
+def dem_step_limit(scene: Scene, particles: ParticleArrays) -> tuple[float, str]:
+    """The largest DEM step the contact law allows, s, and the reason as text.
+
+    ``linear``: contact_time / STEPS_PER_CONTACT. ``hertz`` (REFERENCE.md section 8):
+    the smaller of 0.2 dt_R, the Rayleigh time dt_R = pi R sqrt(rho / G) /
+    (0.1631 nu + 0.8766), G = E / (2 (1 + nu)), and t_H / STEPS_PER_CONTACT, the Hertz
+    contact time t_H = 2.87 (m*^2 / (R* Y*^2 v))^0.2 of two equal spheres (m* = m / 2,
+    R* = R / 2, Y* = E / (2 (1 - nu^2))) at the impact-speed bound v (the shortest,
+    since t_H falls with v). With many spheres: the smallest limit over the materials in
+    use, each at the smallest radius and density among its spheres (both shorten either
+    time).
+    """
+    found = [_material_step_limit(scene, particles, index) for index in particles.used_materials()]
+    return min(found, key=lambda item: item[0])[:2]
+
+
+def _limiting_material(scene: Scene, particles: ParticleArrays) -> int:
+    found = [(_material_step_limit(scene, particles, i)[0], i) for i in particles.used_materials()]
+    return min(found)[1]
+
+
+def _material_step_limit(scene: Scene, particles: ParticleArrays, index: int) -> tuple[float, str, int]:
+    material, name = particles.materials[index], particles.material_names[index]
+    key = f"particles.materials.{name}"
+    if material.model == "linear":
+        limit = material.contact_time / STEPS_PER_CONTACT
+        return limit, (
+            f"contact_time / {STEPS_PER_CONTACT} = {limit:.6g} s, so that a contact of "
+            f"{key}.contact_time {material.contact_time:.6g} s takes at least "
+            f"{STEPS_PER_CONTACT} DEM steps"
+        ), index
+    mine = particles.material == index
+    R, density = float(particles.radius[mine].min()), float(particles.density[mine].min())
+    E, nu = material.young_modulus, material.poisson_ratio
+    shear = E / (2.0 * (1.0 + nu))
+    rayleigh = math.pi * R * math.sqrt(density / shear) / (0.1631 * nu + 0.8766)
+    mass = density * 4.0 / 3.0 * math.pi * R**3
+    v = impact_speed_bound(scene, particles)
+    hertz = 2.87 * ((mass / 2) ** 2 / ((R / 2) * (E / (2 * (1 - nu**2))) ** 2 * v)) ** 0.2
+    limit = min(0.2 * rayleigh, hertz / STEPS_PER_CONTACT)
+    return limit, (
+        f"{limit:.6g} s: the smaller of 0.2 x the Rayleigh time {rayleigh:.6g} s and the Hertz "
+        f"contact time {hertz:.6g} s (at an impact speed of {v:.3g} m/s) / {STEPS_PER_CONTACT}"
+    ), index
+
+
+def dem_steps(scene: Scene, particles: ParticleArrays, fluid_step: float, steps: int) -> tuple[float | None, int | None]:
+    """The DEM time step and the DEM steps per fluid step; (None, None) without a DEM.
+
+    ``dem.time_step`` must divide the fluid step a whole number of times,
+    ``dem.substeps`` gives that number directly, and by default it is the
+    fewest steps within the contact law's limit (``dem_step_limit``). Either way
+    the DEM step is at most that limit.
+    """
+    dem = scene.dem
+    if not dem.moves_particles:
+        return None, None
+    limit, resolves = dem_step_limit(scene, particles)
+    if dem.time_step is not None:
+        ratio = fluid_step / dem.time_step
+        substeps = round(ratio)
+        if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
+            raise SceneError(
+                f"dem.time_step: got {dem.time_step:.6g} s; accepted: a step that divides the "
+                f"fluid time step {fluid_step:.6g} s a whole number of times (the ratio is "
+                f"{ratio:.6g})"
+            )
+        if dem.time_step > limit * (1 + 1e-12):
+            raise SceneError(f"dem.time_step: got {dem.time_step:.6g} s; accepted: at most {resolves}")
+    elif dem.substeps is not None:
+        substeps = dem.substeps
+        if fluid_step / substeps > limit * (1 + 1e-12):
+            needed = math.ceil(fluid_step / limit * (1 - 1e-12))
+            raise SceneError(
+                f"dem.substeps: got {substeps}; accepted: at least {needed} with the fluid time "
+                f"step {fluid_step:.6g} s (a DEM step of at most {resolves})"
+            )
+    else:
+        substeps = max(1, math.ceil(fluid_step / limit * (1 - 1e-12)))
+    total = substeps * steps
+    if total > MAX_DEM_STEPS:
+        index = _limiting_material(scene, particles)
+        material, name = particles.materials[index], particles.material_names[index]
+        if dem.time_step is not None:
+            key, value = "dem.time_step", f"{dem.time_step:.6g} s"
+        elif dem.substeps is not None:
+            key, value = "dem.substeps", f"{dem.substeps}"
+        elif material.model == "linear":
+            key, value = f"particles.materials.{name}.contact_time", f"{material.contact_time:.6g} s"
+        else:
+            key, value = f"particles.materials.{name}.young_modulus", f"{material.young_modulus:.6g} Pa"
+        raise SceneError(
+            f"{key}: got {value}, which takes {float(total):.3g} DEM steps ({substeps} per fluid "
+            f"step, {steps} fluid steps); accepted: at most {MAX_DEM_STEPS:.0e} DEM steps in a run "
+            f"(a longer DEM step, or a shorter run.end_time)"
+        )
+    return fluid_step / substeps, substeps
