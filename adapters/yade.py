@@ -32,6 +32,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,7 +41,12 @@ from workflow import processes
 from workflow.errors import CouplingError
 from workflow.exchange import HydroForces, ParticleStates
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
+from workflow.scene.arrays import ParticleArrays
+from workflow.scene.motions import MaterialSpec
 from workflow.transport import SocketTransport
+
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
 
 __all__ = [
     "YadeParticipant", "YadeSpheres", "spheres_from_particles", "render_input",
@@ -110,31 +116,22 @@ class YadeSpheres:
         return self.id.shape[0]
 
 
-def spheres_from_particles(particles: Sequence[object]) -> YadeSpheres:
-    """The arrays of ``scene.particle_list()``; equal materials share one table entry."""
-    materials: list = []
-    index = []
-    for particle in particles:
-        match = next((k for k, m in enumerate(materials) if m == particle.material), None)
-        if match is None:
-            materials.append(particle.material)
-            match = len(materials) - 1
-        index.append(match)
-    count = len(particles)
+def spheres_from_particles(particles: ParticleArrays) -> YadeSpheres:
+    """The YADE arrays of the scene's spheres (``derived.particles``), in the scene's order."""
     return YadeSpheres(
-        id=[p.id for p in particles],
-        position=[np.asarray(p.position, dtype=float) for p in particles],
-        radius=[p.radius for p in particles],
-        density=[p.density for p in particles],
-        fixed=[bool(p.fixed) for p in particles],
-        material=index,
-        velocity=[np.asarray(p.initial_velocity, dtype=float) for p in particles],
-        angular_velocity=np.zeros((count, 3)),
-        materials=materials,
+        id=particles.id,
+        position=particles.position,
+        radius=particles.radius,
+        density=particles.density,
+        fixed=particles.fixed,
+        material=particles.material,
+        velocity=particles.initial_velocity,
+        angular_velocity=np.zeros((particles.count, 3)),
+        materials=particles.materials,
     )
 
 
-def _material_entry(material: object) -> dict:
+def _material_entry(material: MaterialSpec) -> dict:
     return {
         "model": material.model,
         "contact_time": float(material.contact_time),
@@ -145,10 +142,10 @@ def _material_entry(material: object) -> dict:
     }
 
 
-def render_input(scene: object, derived: object, spheres: YadeSpheres | None = None) -> dict:
+def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = None) -> dict:
     """The client's input (``yade_input.json``) for ``scene``; SI units, scene coordinates.
 
-    ``spheres`` defaults to the arrays of ``scene.particle_list()``; the input
+    ``spheres`` defaults to the scene's spheres (``derived.particles``); the input
     carries them as arrays (``spheres.id``, ``spheres.position``, ...) and the
     materials as a table that ``spheres.material`` indexes; the walls are of
     the first material.
@@ -162,12 +159,12 @@ def render_input(scene: object, derived: object, spheres: YadeSpheres | None = N
     radius (at most 1 % of the length) short of the cell faces.
     """
     if spheres is None:
-        spheres = spheres_from_particles(list(scene.particle_list()))
+        spheres = spheres_from_particles(derived.particles)
     if not len(spheres):
         raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
-    models = sorted({m.model for m in spheres.materials})
+    models = sorted({spheres.materials[m].model for m in np.unique(spheres.material)})
     if len(models) > 1:
-        raise ValueError(f"particle.material.model: got {', '.join(models)}; accepted: one model per scene")
+        raise ValueError(f"particles.materials: got models {', '.join(models)}; accepted: one model per scene")
     domain = scene.domain
     lo, hi = np.array(domain.min, dtype=float), np.array(domain.max, dtype=float)
     periodic = np.array(domain.periodic, dtype=bool)
@@ -241,14 +238,14 @@ class YadeParticipant(ParticleParticipant):
     ``derived`` must carry the DEM step (``dem.backend: yade``). ``command``
     replaces the client's argv before ``--input``/``--socket`` (tests only);
     ``spheres`` (``YadeSpheres``) replaces the scene's particles (tests and
-    benchmarks of many spheres, until the scene lists them).
+    benchmarks of the client alone).
     ``timeout`` (``coupling.timeout``) bounds every receive.
     """
 
     name = "yade"
 
     def __init__(
-        self, scene: object, derived: object, command: Sequence[str] | None = None,
+        self, scene: Scene, derived: Derived, command: Sequence[str] | None = None,
         spheres: YadeSpheres | None = None,
     ) -> None:
         super().__init__()
@@ -261,7 +258,7 @@ class YadeParticipant(ParticleParticipant):
         self.derived = derived
         self.command = list(command) if command is not None else None
         self.timeout = float(scene.coupling.timeout)
-        self.spheres = spheres if spheres is not None else spheres_from_particles(scene.particle_list())
+        self.spheres = spheres if spheres is not None else spheres_from_particles(derived.particles)
         self.ids = self.spheres.id
         self.run_dir: Path | None = None
         self.program: processes.Program | None = None

@@ -34,7 +34,7 @@ from hypothesis import event, given
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
-from workflow.derived import Derived, derive
+from workflow.scene.derived import Derived, derive
 from workflow.errors import SceneError
 from workflow.scene import Scene, builtin_scenes, load_scene, validate_scene
 
@@ -174,7 +174,7 @@ FRAGMENTS = [
     "9" * 5000, "'" + "x" * 300 + "'", '"a\\nb"', '"\\u2028"', "|\n  two\n  lines", ">\n  folded",
     "[1, 2, 3]", "[1e308, 1e308, 1e308]", "{}", "[]", "''", "? [a, b]\n: 1", "\t1", '"\\x00"',
 ]
-TOP_KEYS = ["name", "description", "domain", "fluid", "particle", "mesh", "run", "extra", "1", "<<"]
+TOP_KEYS = ["name", "description", "domain", "fluid", "particles", "mesh", "run", "extra", "1", "<<"]
 
 
 @st.composite

@@ -30,7 +30,7 @@ def spheres(position, velocity=None, fixed=None, density=2000.0, radius=0.005, i
     position = np.asarray(position, dtype=float)
     count = len(position)
     if materials is None:
-        materials = [scene_and_derived()[0].particle.material]
+        materials = [scene_and_derived()[1].particles.materials[0]]
     return YadeSpheres(
         id=np.arange(count) if ids is None else ids,
         position=position,
@@ -48,18 +48,19 @@ def spheres(position, velocity=None, fixed=None, density=2000.0, radius=0.005, i
 
 
 def test_the_scenes_particle_becomes_arrays_of_one():
-    scene, _ = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
-    arrays = spheres_from_particles(scene.particle_list())
-    assert len(arrays) == 1 and arrays.materials == (scene.particle.material,)
+    _, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
+    arrays = spheres_from_particles(derived.particles)
+    assert len(arrays) == 1 and arrays.materials == derived.particles.materials
     np.testing.assert_array_equal(arrays.velocity, [[0.01, 0.0, -0.02]])
     np.testing.assert_array_equal(arrays.fixed, [False])
 
 
 def test_many_spheres_render_as_arrays_with_a_materials_table():
     scene, derived = scene_and_derived()
-    soft = scene.particle.material.model_copy(update={"restitution": 0.5})
+    material = derived.particles.materials[0]
+    soft = material.model_copy(update={"restitution": 0.5})
     many = spheres([[0, 0, 0], [0.012, 0, 0], [0, 0.012, 0]], fixed=[False, True, False], ids=[7, 3, 11],
-                   materials=[scene.particle.material, soft], material=[0, 1, 1])
+                   materials=[material, soft], material=[0, 1, 1])
     spec = render_input(scene, derived, many)
     assert [m["restitution"] for m in spec["materials"]] == [0.9, 0.5]
     arrays = spec["spheres"]
@@ -77,17 +78,17 @@ def test_many_spheres_render_as_arrays_with_a_materials_table():
 def test_bad_sphere_arrays_are_refused_naming_the_array(change, message):
     fields = dict(id=[0, 1, 2], position=np.zeros((3, 3)), radius=[0.005] * 3, density=[2000.0] * 3,
                   fixed=[False] * 3, material=[0] * 3, velocity=np.zeros((3, 3)),
-                  angular_velocity=np.zeros((3, 3)), materials=[scene_and_derived()[0].particle.material])
+                  angular_velocity=np.zeros((3, 3)), materials=[scene_and_derived()[1].particles.materials[0]])
     with pytest.raises(ValueError, match=message):
         YadeSpheres(**{**fields, **change})
 
 
 def test_one_contact_model_per_scene():
     scene, derived = scene_and_derived()
-    hertz = scene.particle.material.model_copy(update={"model": "hertz", "young_modulus": 1e8,
-                                                       "poisson_ratio": 0.3})
-    mixed = spheres([[0, 0, 0], [0.012, 0, 0]], materials=[scene.particle.material, hertz], material=[0, 1])
-    with pytest.raises(ValueError, match="particle.material.model: got hertz, linear; accepted: one model"):
+    material = derived.particles.materials[0]
+    hertz = material.model_copy(update={"model": "hertz", "young_modulus": 1e8, "poisson_ratio": 0.3})
+    mixed = spheres([[0, 0, 0], [0.012, 0, 0]], materials=[material, hertz], material=[0, 1])
+    with pytest.raises(ValueError, match="particles.materials: got models hertz, linear; accepted: one model"):
         render_input(scene, derived, mixed)
 
 
