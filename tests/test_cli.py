@@ -54,8 +54,11 @@ def test_check_prints_the_derived_numbers(runner):
     assert "spheres             1  (0 free, 1 fixed; diameter 0.01 m)" in out
     assert "markers             394  (total; 394 on the largest sphere)" in out
     assert "memory per rank     1 rank " in out and "cost per step" in out
-    # 400 steps: 401 rows of 16 doubles and 4 scalars, 64 kB = 0.0612 MiB
-    assert "particles.h5        0.0612 MiB" in out
+    # 400 steps: 401 rows of 19 doubles and 4 scalars, 73.8 kB = 0.0704 MiB
+    assert "particles.h5        0.0704 MiB" in out
+    # the probe 0.75 D upstream lies beyond the refined box of 0.3 D margin: NaN, and said so
+    assert ("probe               (-0.75, 0, 0.65) D from each centre: in the uniform box for 0 of 1 spheres; "
+            "elsewhere probe_velocity is NaN (the uniform box ends)") in out
     # adaptive at Courant number 0.9: the first step half of 0.9 h / U = 7.5 ms
     assert "time step           0.00375 s" in out
     assert "steps               400" in out

@@ -350,7 +350,7 @@ def test_many_spheres_derive_their_markers_cost_and_output_size():
     assert d.markers == 64 * 85 and d.markers_per_particle == 85
     assert d.estimated_step_cost_s == pytest.approx((d.cells + d.markers) * 1e-5 * d.n_outer_correctors)
     # 10 steps: 11 rows of 16 doubles per sphere and 4 per row, and 4 constants per sphere
-    assert d.estimated_output_bytes == 11 * (64 * 128 + 32) + 64 * 32
+    assert d.estimated_output_bytes == 11 * (64 * 152 + 32) + 64 * 32
 
 
 def test_check_of_a_generated_bed_of_10000_spheres_prints_the_many_sphere_numbers(tmp_path):
@@ -372,8 +372,9 @@ def test_check_of_a_generated_bed_of_10000_spheres_prints_the_many_sphere_number
     assert "spheres             10000  (0 free, 10000 fixed; diameter 0.004 m)" in out
     assert "markers             1630000  (total; 163 on the largest sphere)" in out  # round(pi 7.2^2) each
     assert "memory per rank     1 rank " in out and "cost per step " in out
-    # 10 steps: 11 rows x (10 000 x 128 + 32) B + 10 000 x 32 B = 13.7 MiB
-    assert "particles.h5        13.7 MiB" in out
+    # 10 steps: 11 rows x (10 000 x 152 + 32) B + 10 000 x 32 B = 16.3 MiB
+    assert "particles.h5        16.3 MiB" in out
+    assert "in the uniform box for 10000 of 10000 spheres\n" in out  # the bed's box is wall to wall
 
 
 def test_yade_takes_fixed_spheres_and_materials_but_one_contact_model():

@@ -79,10 +79,10 @@ COST_PER_MARKER_STEP_S = 1e-5
 # about 1 kB each), per rank that holds them.
 MEMORY_PER_MARKER_BYTES = 1024.0
 
-# particles.h5 per row: 5 vectors (position, velocity, angular velocity,
-# force, torque) and slip_rms per sphere, as doubles; time, step, time_step
-# and courant per row; id, radius, density, fixed once per sphere.
-OUTPUT_BYTES_PER_SPHERE_ROW = 16 * 8
+# particles.h5 per row: 6 vectors (position, velocity, angular velocity,
+# force, torque, probe velocity) and slip_rms per sphere, as doubles; time,
+# step, time_step and courant per row; id, radius, density, fixed once per sphere.
+OUTPUT_BYTES_PER_SPHERE_ROW = 19 * 8
 _OUTPUT_BYTES_PER_ROW = 4 * 8
 _OUTPUT_CONSTANT_BYTES = 4 * 8
 
