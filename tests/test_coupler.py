@@ -137,7 +137,7 @@ def test_run_directory_and_summary(tmp_path):
     # the split itself: tests/test_timesplit.py
     assert on_disk["wall_s"] == {"total": on_disk["time_split"]["total_s"]}
     assert "results" not in on_disk
-    # a .vtp every output_every = 5 steps and at the last one
+    # a .vtp every vtp_every = 5 steps and at the last one
     collection = ElementTree.parse(run_dir / "particles.pvd").getroot()
     files = [dataset.get("file") for dataset in collection.iter("DataSet")]
     assert files == [f"particles/particles_{n:08d}.vtp" for n in (5, 10, 12)]

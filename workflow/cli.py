@@ -14,6 +14,7 @@ status 1.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -209,10 +210,18 @@ def _spheres(scene: Scene, derived: Derived) -> list[str]:
         f"memory per rank     {ranks}  (pimpleFoam's peak resident memory, estimated)",
         f"cost per step       {derived.estimated_step_cost_s:.3g} s of CPU time  (cells and markers, "
         f"all outer correctors)",
-        f"particles.h5        {prelaunch.format_bytes(derived.estimated_output_bytes)}  (every "
-        f"{scene.run.output_every} steps, uncompressed)",
+        f"particles.h5        {prelaunch.format_bytes(derived.estimated_output_bytes)}  (a row "
+        f"{_every(derived.output_every, scene.run.output_every)}, uncompressed; gzip makes it smaller)",
+        f".vtp series         {math.ceil(derived.steps / derived.vtp_every)} files  (one "
+        f"{_every(derived.vtp_every, scene.run.vtp_every)} and at the last)",
         _probe(scene, derived),
     ]
+
+
+def _every(steps: int, key: int | str) -> str:
+    """'every step', 'every 71 steps (auto)': a resolved output interval and whether auto chose it."""
+    text = "every step" if steps == 1 else f"every {steps} steps"
+    return f"{text} (auto)" if key == "auto" else text
 
 
 def _probe(scene: Scene, derived: Derived) -> str:

@@ -7,14 +7,15 @@
       exchange  send STATES(n) (FINAL on step N), receive FORCES(n)
       step      choose dt(n+1) from FORCES(n)'s Courant number (adaptive)
       advance   the particle participant to t(n) under FORCES(n)
-      output    append step n to particles.h5 (flushed): the particles at t(n)
-                and FORCES(n); a .vtp every run.output_every steps and at step N
+      output    every run.output_every steps and at step N, append step n to
+                particles.h5 (flushed): the particles at t(n) and FORCES(n); a
+                .vtp every run.vtp_every steps and at step N
     finish    wait for the fluid to exit; close the outputs; summary.json
 
 On any error (a participant exits or hangs past ``coupling.timeout``, a
 malformed message) the peers are told to stop, every program is stopped, and
 ``summary.json`` records ``status: failed`` with a one-line ``reason`` and the
-fluid's log tail; ``particles.h5`` keeps every completed step. Ctrl-C (SIGINT)
+fluid's log tail; ``particles.h5`` keeps every row written. Ctrl-C (SIGINT)
 and SIGTERM, in any phase, do the same with ``status: interrupted``; any
 number of them during the clean-up only wait for it (``processes.Supervision``),
 then the first one is raised again (``Interrupted``; the CLI exits 128 +
@@ -107,6 +108,8 @@ def run_scene(
         "adaptive_time_step": adaptive,
         "cells": int(derived.cells),
         "particles": int(derived.particles.count),
+        "output_every": int(derived.output_every),  # steps between rows of particles.h5
+        "vtp_every": int(derived.vtp_every),  # steps between .vtp files
         "n_procs": n_procs,
         "transport": _transport_name(scene),
         "fluid": fluid.name,
@@ -135,6 +138,7 @@ def run_scene(
             particles.start()
             fluid.start(transport)
             history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
+            output_every, vtp_every = derived.output_every, derived.vtp_every
             series = ParticleSeries(run_dir)
             states = particles.initial_states()
             bar = _ProgressLine(
@@ -175,8 +179,9 @@ def run_scene(
                     at_t = next_states if particles.staggered else states
                 # ---- output: the state at t(n) and the load of step n -------------------
                 with clock.phase("output"):
-                    history.append(step, t, at_t, forces, time_step=dt)
-                    if step % scene.run.output_every == 0 or current.final:
+                    if step % output_every == 0 or current.final:
+                        history.append(step, t, at_t, forces, time_step=dt)
+                    if step % vtp_every == 0 or current.final:
                         series.write(step, t, at_t, forces)
                 with clock.phase("coupler"):
                     summary.update(steps=step, sim_time=t)

@@ -34,8 +34,12 @@ if TYPE_CHECKING:
     from workflow.scene import ParticleArrays, Scene
 
 __all__ = [
+    "CHUNK_ROWS",
+    "COMPRESSION",
     "UNITS",
     "ParticleHistory",
+    "chunk_shape",
+    "written_rows",
     "ParticleSeries",
     "software_versions",
     "write_summary",
@@ -61,7 +65,22 @@ UNITS = {
 """Unit of every dataset of ``particles.h5`` (also each dataset's ``units`` attribute)."""
 
 _VECTORS = ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque", "probe_velocity")
-_CHUNK_BYTES = 1 << 16
+_PER_STEP = (
+    "time", "step", "time_step", "courant",
+    "particles/position", "particles/velocity", "particles/angular_velocity",
+    "particles/hydro_force", "particles/hydro_torque", "particles/probe_velocity", "particles/slip_rms",
+)
+_FILTERS = {
+    "gzip": {"compression": "gzip", "compression_opts": 4, "shuffle": True},
+    "lzf": {"compression": "lzf", "shuffle": True},
+    None: {},
+}
+COMPRESSION = "gzip"
+"""The filter of ``particles.h5``'s per-step datasets (``docs/outputs.md`` says why)."""
+CHUNK_ROWS = 4
+"""Rows per chunk and per growth block of ``particles.h5`` (fewer for very many spheres)."""
+_CHUNK_BYTES = 1 << 16  # a vector chunk: 64 KiB
+_BAND_BYTES = 4 << 20  # one band of rows across every sphere, per vector dataset: at most 4 MiB
 _OPENFOAM_BASHRC = Path("/usr/share/openfoam/etc/bashrc")
 
 
@@ -92,32 +111,48 @@ def software_versions() -> dict[str, str]:
 
 
 class ParticleHistory:
-    """``particles.h5``: one row per completed fluid step, flushed as it is written.
+    """``particles.h5``: one row per written fluid step, flushed as it is written.
 
     ``ParticleHistory(path, scene, particles)`` creates the file with the
     per-sphere constants of ``particles`` (the scene's ParticleArrays,
     ``derive(scene).particles``); ``append(step, time, states,
-    forces)`` adds a step; ``close()`` (or the ``with`` block) finishes it.
+    forces)`` adds a row; ``close()`` (or the ``with`` block) finishes it.
+
+    The per-step datasets are compressed (``COMPRESSION``) in chunks of
+    ``chunk_rows`` rows by ``chunk_spheres`` spheres: an append touches one
+    band of chunks (O(spheres)), kept whole in the chunk cache, and one
+    sphere's history is read from its own column of chunks. The datasets grow
+    in blocks of ``chunk_rows`` rows; the root attribute ``rows`` counts the
+    rows written (``written_rows``), and ``close()`` trims the datasets to it.
     """
 
-    def __init__(self, path: Path, scene: Scene, particles: ParticleArrays) -> None:
+    def __init__(
+        self, path: Path, scene: Scene, particles: ParticleArrays, compression: str | None = COMPRESSION,
+        chunk_rows: int = CHUNK_ROWS,
+    ) -> None:
         self.path = Path(path)
         self.count = int(particles.count)
         self.steps_written = 0
-        self._file = h5py.File(self.path, "w")
+        self.chunk_rows, self.chunk_spheres = chunk_shape(self.count, chunk_rows)
+        self._capacity = 0
+        band = self.chunk_rows * self.count * 3 * 8  # the bytes of one band of a vector dataset
+        self._file = h5py.File(
+            self.path, "w", rdcc_nbytes=max(1 << 20, 2 * band), rdcc_nslots=10007, rdcc_w0=1.0
+        )
         root = self._file
         root.attrs["scene"] = scene.to_yaml()
         root.attrs["units"] = json.dumps(UNITS)
         root.attrs["software"] = json.dumps(software_versions())
         root.attrs["description"] = (
-            "entrain particle history: per fluid step n, the particle states at its "
+            "entrain particle history: per written fluid step n, the particle states at its "
             "end time t(n) and the hydrodynamic load of step n"
         )
-        rows = max(1, _CHUNK_BYTES // max(1, self.count * 24))
-        self._create("time", (0,), (None,), np.float64, (rows,))
-        self._create("step", (0,), (None,), np.int64, (rows,))
-        self._create("time_step", (0,), (None,), np.float64, (rows,))
-        self._create("courant", (0,), (None,), np.float64, (rows,))
+        root.attrs["rows"] = 0
+        self._filters = _FILTERS[compression]
+        scalar_chunk = (self.chunk_rows * 64,)
+        for name, dtype in (("time", np.float64), ("step", np.int64), ("time_step", np.float64),
+                            ("courant", np.float64)):
+            self._create(name, (0,), (None,), dtype, scalar_chunk)
         self._last_time = 0.0
         constants = {
             "id": np.asarray(particles.id, dtype=np.int64),
@@ -128,22 +163,20 @@ class ParticleHistory:
         for name, values in constants.items():
             dataset = root.create_dataset(f"particles/{name}", data=values)
             dataset.attrs["units"] = UNITS[f"particles/{name}"]
+        rows, spheres = self.chunk_rows, self.chunk_spheres
         for name in _VECTORS:
             self._create(
-                f"particles/{name}",
-                (0, self.count, 3),
-                (None, self.count, 3),
-                np.float64,
-                (rows, self.count, 3),
+                f"particles/{name}", (0, self.count, 3), (None, self.count, 3), np.float64, (rows, spheres, 3)
             )
-        self._create(
-            "particles/slip_rms", (0, self.count), (None, self.count), np.float64, (rows, self.count)
-        )
+        self._create("particles/slip_rms", (0, self.count), (None, self.count), np.float64, (rows, spheres))
+        self._datasets = [root[name] for name in _PER_STEP]
         self._file.flush()
 
     def _create(self, name: str, shape: tuple, maxshape: tuple, dtype: type, chunks: tuple) -> None:
+        fill = -1 if dtype is np.int64 else np.nan  # rows allocated, not yet written
         dataset = self._file.create_dataset(
-            name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=chunks
+            name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=chunks, fillvalue=fill,
+            **self._filters,
         )
         dataset.attrs["units"] = UNITS[name]
 
@@ -172,30 +205,48 @@ class ParticleHistory:
         if time_step is None:
             time_step = time - self._last_time
         self._last_time = time
-        values = {
-            "time": time,
-            "step": step,
-            "time_step": time_step,
-            "courant": forces.courant,
-            "particles/position": states.position,
-            "particles/velocity": states.velocity,
-            "particles/angular_velocity": states.angular_velocity,
-            "particles/hydro_force": forces.force,
-            "particles/hydro_torque": forces.torque,
-            "particles/slip_rms": forces.slip_rms,
-            "particles/probe_velocity": forces.probe_velocity,
-        }
-        for name, value in values.items():
-            dataset = self._file[name]
-            dataset.resize(row + 1, axis=0)
+        if row == self._capacity:  # grow by one block of rows, not one row at a time
+            self._capacity += self.chunk_rows
+            for dataset in self._datasets:
+                dataset.resize(self._capacity, axis=0)
+        values = (
+            time, step, time_step, forces.courant,
+            states.position, states.velocity, states.angular_velocity,
+            forces.force, forces.torque, forces.probe_velocity, forces.slip_rms,
+        )
+        for dataset, value in zip(self._datasets, values):
             dataset[row] = value
         self.steps_written = row + 1
+        self._file.attrs["rows"] = self.steps_written
         self._file.flush()
 
     def close(self) -> None:
+        """Trim the datasets to the rows written and close the file (again: nothing)."""
         if self._file is not None and self._file.id.valid:
+            for dataset in self._datasets:
+                dataset.resize(self.steps_written, axis=0)
             self._file.close()
         self._file = None
+
+
+def chunk_shape(count: int, rows: int = CHUNK_ROWS) -> tuple[int, int]:
+    """(rows, spheres) of a chunk of ``particles.h5``'s per-sphere datasets for ``count`` spheres.
+
+    Up to ``rows`` rows, fewer when a band of rows across every sphere would
+    pass ``_BAND_BYTES`` (so the chunk cache holds the band being written);
+    the spheres cut into equal chunks of at most ``_CHUNK_BYTES`` a vector.
+    """
+    rows = max(1, min(rows, _BAND_BYTES // max(1, count * 24)))
+    widest = max(1, _CHUNK_BYTES // (rows * 24))
+    count = max(1, count)
+    return rows, -(-count // -(-count // widest))  # ceil(count / the number of chunks)
+
+
+def written_rows(history: h5py.File) -> int:
+    """Rows of ``particles.h5`` holding written steps: its ``rows`` attribute (a file left
+    by a killed coupler holds allocated rows past it), or the length of ``time``."""
+    rows = history.attrs.get("rows")
+    return int(rows) if rows is not None else int(history["time"].shape[0])
 
 
 class ParticleSeries:

@@ -74,7 +74,8 @@ def stand_in_scene(
     timeout: float = 10.0,
     steps: int = 12,
     time_step: float = 1e-3,
-    output_every: int = 5,
+    output_every: int = 1,
+    vtp_every: int = 5,
     reference: dict | None = None,
     inflow_velocity: float | None = None,
     adaptive: bool = False,
@@ -94,7 +95,7 @@ def stand_in_scene(
         flow=SimpleNamespace(inflow_velocity=inflow_velocity),
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
-        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, cfl=cfl),
+        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, vtp_every=vtp_every, cfl=cfl),
         dem=SimpleNamespace(backend="prescribed"),
         reference=reference,
         particle_list=lambda: particles,
@@ -103,6 +104,6 @@ def stand_in_scene(
     derived = SimpleNamespace(
         time_step=time_step, steps=steps, cells=1000, cell_size=1e-3, reynolds=1.0,
         velocity_scale=0.1, adaptive=adaptive, max_time_step=max_time_step,
-        particles=arrays_of(particles),
+        particles=arrays_of(particles), output_every=output_every, vtp_every=vtp_every,
     )
     return scene, derived

@@ -41,6 +41,10 @@ __all__ = [
     "MAX_VISCOUS_NUMBER",
     "STEPS_PER_CONTACT",
     "OUTPUT_BYTES_PER_SPHERE_ROW",
+    "OUTPUT_BUDGET_BYTES",
+    "VTP_FILES",
+    "auto_output_every",
+    "auto_vtp_every",
     "dem_step_limit",
     "impact_speed_bound",
     "output_bytes",
@@ -85,6 +89,10 @@ MEMORY_PER_MARKER_BYTES = 1024.0
 OUTPUT_BYTES_PER_SPHERE_ROW = 19 * 8
 _OUTPUT_BYTES_PER_ROW = 4 * 8
 _OUTPUT_CONSTANT_BYTES = 4 * 8
+# run.output_every: auto keeps every step unless the uncompressed estimate passes this budget
+# (a few GB on disk for a day-long run of 10 000 spheres; gzip takes it lower: docs/outputs.md)
+OUTPUT_BUDGET_BYTES = 2 * 1024**3
+VTP_FILES = 100  # run.vtp_every: auto writes about this many .vtp files over a run
 
 # Derived limits, each refused with one line naming the key behind it.
 MAX_CELLS = 2**31 - 1  # OpenFOAM's label: Debian's build has WM_LABEL_SIZE=32
@@ -167,7 +175,9 @@ class Derived:
     max_time_step: float | None = None  # s; None with a fixed step
     markers: int = 0  # every sphere's markers
     estimated_step_cost_s: float = 0.0  # CPU s of one fluid step (all outer correctors)
-    estimated_output_bytes: float = 0.0  # particles.h5 at run.output_every, uncompressed
+    estimated_output_bytes: float = 0.0  # particles.h5 at output_every, uncompressed
+    output_every: int = 1  # run.output_every resolved ("auto": auto_output_every)
+    vtp_every: int = 1  # run.vtp_every resolved ("auto": auto_vtp_every)
 
     @property
     def end_time(self) -> float:
@@ -360,9 +370,33 @@ def _check_time_step(scene: Scene, velocity_scale: float) -> None:
 
 
 def output_bytes(count: int, steps: int, output_every: int) -> float:
-    """The size of ``particles.h5`` written every ``output_every`` steps, uncompressed, bytes."""
+    """The size of ``particles.h5`` written every ``output_every`` steps, uncompressed, bytes
+    (a row every ``output_every`` steps and one at the last step: at most steps // k + 1)."""
     rows = steps // output_every + 1
     return float(rows) * (count * OUTPUT_BYTES_PER_SPHERE_ROW + _OUTPUT_BYTES_PER_ROW) + count * _OUTPUT_CONSTANT_BYTES
+
+
+def auto_output_every(count: int, steps: int, budget: float = OUTPUT_BUDGET_BYTES) -> int:
+    """``run.output_every: auto``: 1 when every step fits ``budget`` (uncompressed), else the
+    smallest interval whose estimate does (every step's row at the least: ``steps``)."""
+    if output_bytes(count, steps, 1) <= budget:
+        return 1
+    per_row = count * OUTPUT_BYTES_PER_SPHERE_ROW + _OUTPUT_BYTES_PER_ROW
+    rows = int((budget - count * _OUTPUT_CONSTANT_BYTES) // per_row)  # rows that fit, >= steps // k + 1
+    if rows < 2:
+        return max(1, steps)
+    every = max(1, math.ceil(steps / (rows - 1)))
+    while every > 1 and output_bytes(count, steps, every - 1) <= budget:  # the smallest that fits
+        every -= 1
+    while output_bytes(count, steps, every) > budget and every < steps:
+        every += 1
+    return every
+
+
+def auto_vtp_every(steps: int, output_every: int) -> int:
+    """``run.vtp_every: auto``: about ``VTP_FILES`` files over ``steps``, and no more often
+    than ``particles.h5``'s rows."""
+    return max(output_every, math.ceil(steps / VTP_FILES))
 
 
 def derive(scene: Scene) -> Derived:
@@ -455,6 +489,12 @@ def _derive(scene: Scene) -> Derived:
     if n_outer == "auto":
         n_outer = auto_outer_correctors(scene, particles)
     markers = _markers(particles.diameter, h, scene.ibm.retraction)
+    output_every = run.output_every
+    if output_every == "auto":
+        output_every = auto_output_every(particles.count, steps)
+    vtp_every = run.vtp_every
+    if vtp_every == "auto":
+        vtp_every = auto_vtp_every(steps, output_every)
     step_cost = (cells * COST_PER_CELL_STEP_S + int(markers.sum()) * COST_PER_MARKER_STEP_S) * n_outer
     return Derived(
         particles=particles,
@@ -482,5 +522,7 @@ def _derive(scene: Scene) -> Derived:
         max_time_step=max_time_step,
         markers=int(markers.sum()),
         estimated_step_cost_s=step_cost,
-        estimated_output_bytes=output_bytes(particles.count, steps, scene.run.output_every),
+        estimated_output_bytes=output_bytes(particles.count, steps, output_every),
+        output_every=output_every,
+        vtp_every=vtp_every,
     )

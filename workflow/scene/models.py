@@ -191,7 +191,16 @@ class RunSpec(_Model):
         None, ge=MIN_TIME, le=MAX_TIME,
         description="null (fields only at the end) or an interval > 0, s, from 1e-9 to 1e6",
     )
-    output_every: Count = Field(1, ge=1, le=10**9, description="an integer >= 1, time steps, at most 1e9")
+    output_every: Count | Literal["auto"] = Field(
+        "auto",
+        description="an integer >= 1 (at most 1e9), time steps between rows of particles.h5, or auto "
+                    "(1, or the smallest interval whose estimate fits 2 GiB)",
+    )
+    vtp_every: Count | Literal["auto"] = Field(
+        "auto",
+        description="an integer >= 1 (at most 1e9), time steps between .vtp files, or auto "
+                    "(about 100 files over the run, never more often than particles.h5)",
+    )
     adaptive_time_step: Flag = Field(
         False,
         description="true (the coupler sets each step from the fluid's largest cell Courant number, "
@@ -202,6 +211,14 @@ class RunSpec(_Model):
         description="null (4 x the initial step, within the DEM and viscous limits) or a time step "
                     "> 0, s, from 1e-9 to 1e6: the adaptive step's cap",
     )
+
+
+    @field_validator("output_every", "vtp_every", mode="before")
+    @classmethod
+    def _interval_or_auto(cls, value: Any, info: ValidationInfo) -> Any:
+        if value == "auto" or (type(value) is int and 1 <= value <= 10**9):
+            return value
+        raise _Refused(cls.model_fields[info.field_name].description)
 
 
 def _absolute_tolerance(field: str) -> Any:
@@ -347,7 +364,7 @@ class Scene(_Model):
     ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid, probe_offset}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
     dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend, time_step, substeps}")
-    run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every}")
+    run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every, vtp_every}")
     solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
     reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
 

@@ -187,7 +187,9 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
     _file_text(key, path)  # size and readability, one line if not
     try:
         with h5py.File(path, "r") as history:
-            times = np.asarray(history["time"][:], dtype=float)
+            # the rows written (its "rows" attribute: a killed run's file holds allocated rows past it)
+            rows = int(history.attrs.get("rows", history["time"].shape[0]))
+            times = np.asarray(history["time"][:rows], dtype=float)
             if not len(times):
                 raise SceneError(f"{key}: got a particles.h5 with no rows; accepted: one with at least one written step")
             row = len(times) - 1 if time is None else int(np.argmin(np.abs(times - time)))
