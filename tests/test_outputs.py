@@ -14,7 +14,7 @@ import pytest
 from workflow.exchange import HydroForces, ParticleStates
 from workflow import metrics
 from workflow.scene import ParticleArrays
-from workflow.outputs import UNITS, ParticleHistory, ParticleSeries, write_summary
+from workflow.outputs import UNITS, ParticleHistory, ParticleSeries, write_summary, written_rows
 
 
 def particle(pid, radius, density, fixed):
@@ -64,8 +64,8 @@ def test_particles_h5_layout_units_and_attributes(tmp_path):
             # what is on disk after every step is a readable file (as if the run died now)
             snapshot = shutil.copy(path, tmp_path / "snapshot.h5")
             with h5py.File(snapshot, "r") as reader:
-                assert reader["time"].shape == (step,)
-                np.testing.assert_array_equal(reader["particles/hydro_force"][-1], forces_at(step).force)
+                assert written_rows(reader) == step  # grown in blocks: tests/test_many_outputs.py
+                np.testing.assert_array_equal(reader["particles/hydro_force"][step - 1], forces_at(step).force)
 
     with h5py.File(path, "r") as h5:
         np.testing.assert_array_equal(h5["step"][:], [1, 2, 3])

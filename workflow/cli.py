@@ -378,9 +378,12 @@ def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, 
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_DIR...")
 @click.option("--reference", "reference", default=None, metavar="NAME",
               help="Judge every run by this built-in scene's reference [default: each run's own].")
+@click.option("--spheres", "spheres", default=None, metavar="IDS",
+              help="The spheres the quantity is about: all, an id (3) or ids (0,4,7); a set is "
+                   "judged by its mean [default: the reference's spheres].")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path), default=Path("compare.png"),
               show_default=True, help="Where to write the plot.")
-def compare(run_dirs: tuple[Path, ...], reference: str | None, plot_path: Path) -> None:
+def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | None, plot_path: Path) -> None:
     """Several runs side by side against the reference: a table, and a plot of their curves."""
     from . import compare as comparing
 
@@ -388,7 +391,7 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, plot_path: Path) 
         for run_dir in run_dirs:
             prelaunch.check_path_limits("RUN_DIR", run_dir)
         prelaunch.check_path_limits("--plot", plot_path)
-        records = comparing.load_runs(run_dirs, reference)
+        records = comparing.load_runs(run_dirs, reference, spheres)
     if plot_path.exists() and plot_path.is_dir():
         raise _BadInput(f"--plot: got {str(plot_path)!r}; accepted: a file path (this is a directory)")
     click.echo(comparing.format_table(comparing.table(records)))

@@ -3,7 +3,9 @@
 Each run directory must hold ``scene.yaml``, ``summary.json`` and
 ``particles.h5`` (what ``entrain run`` writes). The reference is each run's
 own scene reference unless ``reference`` names a built-in scene, whose
-reference block is then used for every run. The metrics are recomputed from
+reference block is then used for every run; ``spheres`` (an id, ids, or all)
+replaces the reference's ``spheres`` for every run, and the curve plotted is
+the set's mean. The metrics are recomputed from
 ``particles.h5`` (workflow.metrics), so runs written before a metric changed
 are judged alike.
 """
@@ -14,7 +16,6 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-import h5py
 import numpy as np
 import yaml
 
@@ -22,17 +23,22 @@ from .errors import SceneError
 from .metrics import result_columns, results_for
 from .scene import Scene, builtin_scenes, load_scene
 
-__all__ = ["RunRecord", "load_runs", "table", "plot"]
+__all__ = ["RunRecord", "load_runs", "parse_spheres", "table", "plot"]
 
 
 class RunRecord:
     """One run directory, read: its scene, summary, metrics against the reference."""
 
-    def __init__(self, run_dir: Path, scene: Scene, summary: dict, reference_scene: Scene | None) -> None:
+    def __init__(
+        self, run_dir: Path, scene: Scene, summary: dict, reference_scene: Scene | None,
+        spheres: int | list[int] | str | None = None,
+    ) -> None:
         self.run_dir = run_dir
         self.scene = scene
         self.summary = summary
         judged = scene if reference_scene is None else scene.model_copy(update={"reference": reference_scene.reference})
+        if spheres is not None and judged.reference is not None:
+            judged = judged.model_copy(update={"reference": judged.reference.model_copy(update={"spheres": spheres})})
         self.judged = judged
         self.results: dict = {}
         if judged.reference is not None and (run_dir / "particles.h5").is_file():
@@ -59,9 +65,36 @@ def _reference_scene(name: str | None) -> Scene | None:
     return load_scene(scenes[name])
 
 
-def load_runs(run_dirs: Sequence[Path], reference: str | None = None) -> list[RunRecord]:
-    """Read every run directory; SceneError (one line) on a directory that is not a run."""
+def parse_spheres(text: str | None) -> int | list[int] | str | None:
+    """``--spheres``: ``all``, an id (``3``) or ids (``0,4,7``); SceneError (one line) otherwise."""
+    if text is None or text == "all":
+        return text
+    parts = text.split(",")
+    if not all(p.strip().isdigit() for p in parts) or len(set(parts)) != len(parts):
+        raise SceneError(f"--spheres: got {text!r}; accepted: all, a sphere id (3) or distinct ids (0,4,7)")
+    ids = [int(p) for p in parts]
+    return ids[0] if len(ids) == 1 else ids
+
+
+def _check_spheres(run_dir: Path, scene: Scene, spheres: int | list[int] | str | None) -> None:
+    if spheres is None or spheres == "all":
+        return
+    ids = scene.derived.particles.id
+    missing = [i for i in ([spheres] if isinstance(spheres, int) else spheres) if i not in set(ids.tolist())]
+    if missing:
+        raise SceneError(
+            f"--spheres: got id {missing[0]}; accepted: ids of the spheres of {str(run_dir)!r} "
+            f"({int(ids.min())} to {int(ids.max())}) or all"
+        )
+
+
+def load_runs(
+    run_dirs: Sequence[Path], reference: str | None = None, spheres: str | None = None,
+) -> list[RunRecord]:
+    """Read every run directory; SceneError (one line) on a directory that is not a run,
+    or ``spheres`` (``--spheres``) naming a sphere a run does not have."""
     reference_scene = _reference_scene(reference)
+    chosen = parse_spheres(spheres)
     records = []
     for run_dir in map(Path, run_dirs):
         scene_file, summary_file = run_dir / "scene.yaml", run_dir / "summary.json"
@@ -71,8 +104,9 @@ def load_runs(run_dirs: Sequence[Path], reference: str | None = None) -> list[Ru
                 f"(with scene.yaml and summary.json)"
             )
         scene = load_scene(str(scene_file))
+        _check_spheres(run_dir, scene, chosen)
         summary = json.loads(summary_file.read_text())
-        records.append(RunRecord(run_dir, scene, summary, reference_scene))
+        records.append(RunRecord(run_dir, scene, summary, reference_scene, chosen))
     if reference_scene is None and not any(r.judged.reference for r in records):
         raise SceneError("--reference: none given and no run's scene has one; accepted: a built-in scene "
                          "name with a reference (see `entrain scenes`)")
@@ -108,6 +142,10 @@ def table(records: Sequence[RunRecord]) -> list[dict]:
         row = {"run": r.name, "scene": r.scene.name}
         row.update({k: flat.get(k) for k in settings})
         row.update(result_columns(r.summary, r.results))
+        if any("spheres" in other.results for other in records):  # a set: how many, and their spread
+            found = r.results.get("set") or {}
+            row["spheres"] = found.get("count", 1 if r.results.get("value") is not None else None)
+            row["min"], row["max"] = found.get("min"), found.get("max")
         rows.append(row)
     return rows
 
@@ -131,23 +169,29 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def _series(record: RunRecord) -> tuple[np.ndarray, np.ndarray, str]:
-    """The run's time series of the reference quantity: (t, y, y label)."""
-    quantity = record.judged.reference.quantity
-    with h5py.File(record.run_dir / "particles.h5", "r") as f:
-        t = f["time"][:]
-        if quantity == "peak_settling_speed":
-            return t, -f["particles/velocity"][:, 0, 2], "settling speed -u_z, m/s"
-        if quantity == "torque":
-            omega = f["particles/angular_velocity"][:, 0]
-            axis = omega / np.maximum(np.linalg.norm(omega, axis=1, keepdims=True), 1e-300)
-            torque = -np.einsum("ij,ij->i", f["particles/hydro_torque"][:, 0], axis)
-            return t, torque, "resisting torque, N m"
-        scene = record.scene
-        radius = f["particles/radius"][0]
-        relative = np.array([scene.flow.inflow_velocity or 0.0, 0, 0]) - f["particles/velocity"][:, 0]
-        speed = np.maximum(np.linalg.norm(relative, axis=1), 1e-300)
-        drag = np.einsum("ij,ij->i", f["particles/hydro_force"][:, 0], relative) / speed
-        return t, drag / (0.5 * scene.fluid.density * speed**2 * np.pi * radius**2), "C_d"
+    """The run's time series of the reference quantity, the mean over its spheres: (t, y, y label)."""
+    from .metrics import read_history, sphere_columns
+
+    reference = record.judged.reference
+    quantity = reference.quantity
+    history = read_history(record.run_dir / "particles.h5")
+    columns = sphere_columns(history, reference.spheres, quantity)
+    t = history["time"]
+    velocity = history["velocity"][:, columns]
+    if quantity == "peak_settling_speed":
+        return t, -velocity[:, :, 2].mean(axis=1), "settling speed -u_z, m/s"
+    if quantity == "torque":
+        omega = history["angular_velocity"][:, columns]
+        axis = omega / np.maximum(np.linalg.norm(omega, axis=2, keepdims=True), 1e-300)
+        torque = -np.einsum("tij,tij->ti", history["hydro_torque"][:, columns], axis)
+        return t, torque.mean(axis=1), "resisting torque, N m"
+    scene = record.scene
+    radius = history["radius"][columns]
+    relative = np.array([scene.flow.inflow_velocity or 0.0, 0, 0]) - velocity
+    speed = np.maximum(np.linalg.norm(relative, axis=2), 1e-300)
+    drag = np.einsum("tij,tij->ti", history["hydro_force"][:, columns], relative) / speed
+    cd = drag / (0.5 * scene.fluid.density * speed**2 * np.pi * radius**2)
+    return t, cd.mean(axis=1), "C_d"
 
 
 def plot(records: Sequence[RunRecord], path: Path) -> Path:

@@ -23,6 +23,14 @@ The torque of a prescribed rotation is -T̄ · ω̂, the time-averaged
 hydrodynamic torque (last 10 % of the steps) against the rotation axis ω̂
 of the first particle: positive when it resists the rotation.
 
+Every quantity is computed per sphere, vectorised over the spheres of the
+history. The reference's ``spheres`` (or ``entrain compare --spheres``) says
+which the result is about: an id, a list of ids, or ``all``; by default all
+for the drag coefficient and the first sphere otherwise (as for one sphere).
+Over a set of spheres ``value`` is the set's mean, and the results gain
+``spheres`` (the ids), ``per_sphere`` (each one's value, and time of peak)
+and ``set`` (count, mean, min, max, std); one sphere keeps the keys it had.
+
 Each result names its ``error``: the metric the scene's reference declares
 (``relative_error`` of the quantity, or ``curve_l2_error`` of u_z(t)), as an
 absolute value, so that runs can be ranked and charted by it.
@@ -39,6 +47,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .outputs import written_rows
 from .timesplit import columns
 
 if TYPE_CHECKING:
@@ -47,11 +56,16 @@ if TYPE_CHECKING:
 __all__ = [
     "AVERAGED_FRACTION",
     "averaging_window",
+    "read_history",
     "curve_l2_error",
     "drag_coefficient",
+    "drag_coefficients",
     "peak_settling_speed",
+    "peak_settling_speeds",
     "results_for",
     "resisting_torque",
+    "resisting_torques",
+    "sphere_columns",
     "time_of_gap",
     "result_columns",
 ]
@@ -81,25 +95,70 @@ def _window_mean(values: np.ndarray, history: History, window: slice) -> np.ndar
     return values.mean(axis=0)
 
 
-def _read_history(source: Path | str | History) -> History:
+def read_history(source: Path | str | History) -> History:
+    """The arrays of ``particles.h5`` (its written rows) the metrics use; a mapping is returned as is."""
     if isinstance(source, Mapping):
         return source
     with h5py.File(source, "r") as history:
-        varying = {"time_step": history["time_step"][:]} if "time_step" in history else {}
+        rows = written_rows(history)
+        varying = {"time_step": history["time_step"][:rows]} if "time_step" in history else {}
         return varying | {
-            "time": history["time"][:],
+            "time": history["time"][:rows],
+            "id": history["particles/id"][:],
             "radius": history["particles/radius"][:],
-            "velocity": history["particles/velocity"][:],
-            "position": history["particles/position"][:],
-            "hydro_force": history["particles/hydro_force"][:],
-            "angular_velocity": history["particles/angular_velocity"][:],
-            "hydro_torque": history["particles/hydro_torque"][:],
+            "velocity": history["particles/velocity"][:rows],
+            "position": history["particles/position"][:rows],
+            "hydro_force": history["particles/hydro_force"][:rows],
+            "angular_velocity": history["particles/angular_velocity"][:rows],
+            "hydro_torque": history["particles/hydro_torque"][:rows],
         }
 
 
-def drag_coefficient(source: Path | str | History, scene: Scene) -> float:
-    """C_d of the particles of a run (``particles.h5`` path or its arrays); see the module doc."""
-    history = _read_history(source)
+def sphere_columns(history: History, spheres: int | str | list[int] | None, quantity: str) -> np.ndarray:
+    """The columns (per-sphere axis) of the spheres a result is about.
+
+    ``spheres``: an id, a list of ids, ``"all"``, or None (all for
+    ``drag_coefficient``, else the first sphere). ValueError naming an id the
+    history does not hold.
+    """
+    ids = np.asarray(history.get("id", np.arange(len(np.asarray(history["radius"])))))
+    if spheres is None:
+        spheres = "all" if quantity == "drag_coefficient" else [int(ids[0])]
+    if spheres == "all":
+        return np.arange(len(ids))
+    wanted = np.atleast_1d(np.asarray(spheres, dtype=np.int64))
+    order = np.argsort(ids)
+    at = np.searchsorted(ids, wanted, sorter=order)
+    at = np.minimum(at, len(ids) - 1)
+    columns = order[at]
+    missing = wanted[ids[columns] != wanted]
+    if missing.size:
+        raise ValueError(
+            f"spheres: got id {int(missing[0])}; accepted: ids of the run's spheres "
+            f"({int(ids.min())} to {int(ids.max())}) or all"
+        )
+    return columns
+
+
+_PER_SPHERE_ROWS = ("velocity", "position", "hydro_force", "angular_velocity", "hydro_torque")
+
+
+def _of_spheres(source: Path | str | History, columns: np.ndarray | None) -> History:
+    """The history with its per-sphere axes cut to ``columns`` (None: every sphere)."""
+    history = read_history(source)
+    if columns is None:
+        return history
+    return {
+        key: (np.asarray(value)[:, columns] if key in _PER_SPHERE_ROWS
+              else np.asarray(value)[columns] if key in ("id", "radius") else value)
+        for key, value in history.items()
+    }
+
+
+def drag_coefficients(source: Path | str | History, scene: Scene, columns: np.ndarray | None = None) -> np.ndarray:
+    """C_d of the particles of a run (``particles.h5`` path or its arrays) in ``columns``
+    (None: all), one per sphere; see the module doc."""
+    history = _of_spheres(source, columns)
     window = averaging_window(len(history["time"]))
     inflow = scene.flow.inflow_velocity or 0.0
     relative_velocity = np.array([inflow, 0.0, 0.0]) - np.asarray(history["velocity"])[window]
@@ -111,40 +170,60 @@ def drag_coefficient(source: Path | str | History, scene: Scene) -> float:
     radius = np.asarray(history["radius"])
     drag = np.einsum("ij,ij->i", mean_force, mean_velocity) / speed
     dynamic_pressure = 0.5 * scene.fluid.density * speed**2
-    return float(np.mean(drag / (dynamic_pressure * np.pi * radius**2)))
+    return drag / (dynamic_pressure * np.pi * radius**2)
+
+
+def drag_coefficient(source: Path | str | History, scene: Scene) -> float:
+    """The mean C_d of the particles of a run; see the module doc."""
+    return float(np.mean(drag_coefficients(source, scene)))
+
+
+def peak_settling_speeds(
+    source: Path | str | History, columns: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each particle's (in ``columns``; None: all) largest |u_z| and the time it occurs (m/s, s)."""
+    history = _of_spheres(source, columns)
+    uz = np.abs(np.asarray(history["velocity"])[:, :, 2])
+    rows = np.argmax(uz, axis=0)
+    columns = np.arange(uz.shape[1])
+    return uz[rows, columns], np.asarray(history["time"])[rows]
 
 
 def peak_settling_speed(source: Path | str | History) -> tuple[float, float]:
     """The largest |u_z| of the first particle and the time it occurs, (m/s, s)."""
-    history = _read_history(source)
-    uz = np.asarray(history["velocity"])[:, 0, 2]
-    i = int(np.argmax(np.abs(uz)))
-    return float(abs(uz[i])), float(history["time"][i])
+    speeds, times = peak_settling_speeds(source, np.array([0]))
+    return float(speeds[0]), float(times[0])
+
+
+def resisting_torques(source: Path | str | History, columns: np.ndarray | None = None) -> np.ndarray:
+    """-T̄ · ω̂ of the particles in ``columns`` (None: all), N m, one per sphere, averaged over
+    the last 10 % of the steps."""
+    history = _of_spheres(source, columns)
+    window = averaging_window(len(history["time"]))
+    omega = _window_mean(np.asarray(history["angular_velocity"])[window], history, window)  # (np, 3)
+    rate = np.linalg.norm(omega, axis=1)
+    if np.any(rate == 0.0):
+        raise ValueError(f"resisting_torque: {int(np.count_nonzero(rate == 0.0))} of the particles do not rotate")
+    torque = _window_mean(np.asarray(history["hydro_torque"])[window], history, window)
+    return -np.einsum("ij,ij->i", torque, omega) / rate
 
 
 def resisting_torque(source: Path | str | History) -> float:
     """-T̄ · ω̂ of the first particle (N m), averaged over the last 10 % of the steps."""
-    history = _read_history(source)
-    window = averaging_window(len(history["time"]))
-    omega = _window_mean(np.asarray(history["angular_velocity"])[window, 0], history, window)
-    rate = np.linalg.norm(omega)
-    if rate == 0.0:
-        raise ValueError("resisting_torque: the first particle does not rotate")
-    torque = _window_mean(np.asarray(history["hydro_torque"])[window, 0], history, window)
-    return float(-torque @ omega / rate)
+    return float(resisting_torques(source, np.array([0]))[0])
 
 
-def time_of_gap(source: Path | str | History, scene: Scene, diameters: float) -> float:
-    """The first recorded time at which the first particle's gap to the floor is below
+def time_of_gap(source: Path | str | History, scene: Scene, diameters: float, column: int = 0) -> float:
+    """The first recorded time at which the particle's (``column``; the first) gap to the floor is below
     ``diameters`` of its diameter (the run's last time if never); the floor is the domain
     face that gravity points at (gravity along one axis)."""
-    history = _read_history(source)
+    history = read_history(source)
     g = np.asarray(scene.gravity, dtype=float)
     axis = int(np.argmax(np.abs(g)))
     if not g[axis] or np.count_nonzero(g) != 1:
         raise ValueError("curve_min_gap: gravity must point along one axis")
-    radius = float(np.asarray(history["radius"])[0])
-    centre = np.asarray(history["position"])[:, 0, axis]
+    radius = float(np.asarray(history["radius"])[column])
+    centre = np.asarray(history["position"])[:, column, axis]
     if g[axis] < 0:
         gap = centre - scene.domain.min[axis] - radius
     else:
@@ -173,12 +252,21 @@ def _get(reference: object, key: str) -> object:
 
 
 def results_for(scene: Scene, run_dir: Path) -> dict:
-    """The scene's reference quantity measured in ``run_dir``, and its error; {} if none."""
+    """The scene's reference quantity measured in ``run_dir``, and its error; {} if none.
+
+    About the reference's ``spheres`` (the module doc): one sphere gives the
+    value itself; a set its mean, with ``spheres``, ``per_sphere`` and ``set``.
+    """
     reference = scene.reference
     quantity = _get(reference, "quantity") if reference is not None else None
     if quantity not in ("drag_coefficient", "peak_settling_speed", "torque"):
         return {}
-    history = _read_history(Path(run_dir) / "particles.h5")
+    history = read_history(Path(run_dir) / "particles.h5")
+    columns = sphere_columns(history, _get(reference, "spheres"), quantity)
+    several = len(columns) > 1
+    curve = _get(reference, "curve")
+    if curve and several:
+        raise ValueError(f"reference.curve: a curve is one sphere's u_z(t), not {len(columns)} spheres'")
     expected = float(_get(reference, "value"))
     results: dict = {
         "quantity": quantity,
@@ -186,9 +274,11 @@ def results_for(scene: Scene, run_dir: Path) -> dict:
         "reference_name": _get(reference, "name"),
         "source": _get(reference, "source"),
     }
+    per_sphere: dict = {}
     if quantity in ("drag_coefficient", "torque"):
         window = averaging_window(len(history["time"]))
-        value = drag_coefficient(history, scene) if quantity == "drag_coefficient" else resisting_torque(history)
+        values = (drag_coefficients(history, scene, columns) if quantity == "drag_coefficient"
+                  else resisting_torques(history, columns))
         times = history["time"][window]
         results["averaging_window"] = {
             "start_time": float(times[0]),
@@ -196,24 +286,34 @@ def results_for(scene: Scene, run_dir: Path) -> dict:
             "steps": int(len(times)),
         }
     else:
-        value, at = peak_settling_speed(history)
-        results["time_of_peak"] = at
-        curve = _get(reference, "curve")
+        values, at = peak_settling_speeds(history, columns)
+        if several:
+            per_sphere["time_of_peak"] = at
+        else:
+            results["time_of_peak"] = float(at[0])
         if curve:
             from workflow.reference_data import load_curve
 
             t_ref, uz_ref = load_curve(curve)
             time = np.asarray(history["time"])
-            uz = np.asarray(history["velocity"])[:, 0, 2]
+            uz = np.asarray(history["velocity"])[:, columns[0], 2]
             min_gap = _get(reference, "curve_min_gap")
             until = float(time[-1])
             if min_gap is not None:
-                until = time_of_gap(history, scene, float(min_gap))
+                until = time_of_gap(history, scene, float(min_gap), int(columns[0]))
                 keep = t_ref <= until
                 t_ref, uz_ref = t_ref[keep], uz_ref[keep]
             error, points = curve_l2_error(time, uz, t_ref, uz_ref)
             results["curve"] = {"file": curve, "l2_relative_error": error, "points": points,
                                 "until_time": until, "min_gap_diameters": min_gap}
+    value = float(np.mean(values))
+    if several:
+        ids = np.asarray(history.get("id", np.arange(len(history["radius"]))))[columns]
+        results["spheres"] = ids.tolist()
+        results["per_sphere"] = {"id": ids.tolist(), "value": np.asarray(values).tolist(),
+                                 **{k: np.asarray(v).tolist() for k, v in per_sphere.items()}}
+        results["set"] = {"count": len(columns), "mean": value, "min": float(np.min(values)),
+                          "max": float(np.max(values)), "std": float(np.std(values))}
     results["value"] = value
     results["relative_error"] = (value - expected) / expected
     metric = _get(reference, "metric") or "relative_error"

@@ -31,6 +31,7 @@ __all__ = [
     "check_cells_per_diameter",
     "check_in_uniform_box",
     "check_dem_client",
+    "check_reference_spheres",
     "MIN_CELLS_PER_DIAMETER",
     "OVERLAP_TOLERANCE",
 ]
@@ -225,4 +226,23 @@ def check_dem_client(scene: Scene, particles: ParticleArrays) -> None:
         raise SceneError(
             f"particles.materials: got spheres of the contact models {' and '.join(models)} ({names}) with "
             f"dem.backend yade; accepted: one model (linear or hertz) for every sphere in contact"
+        )
+
+def check_reference_spheres(scene: Scene, particles: ParticleArrays) -> None:
+    """``reference.spheres`` names spheres of the scene, and one sphere when there is a curve."""
+    reference = scene.reference
+    if reference is None or reference.spheres is None:
+        return
+    ids = np.asarray(particles.id)
+    wanted = ids if reference.spheres == "all" else np.atleast_1d(np.asarray(reference.spheres))
+    missing = wanted[~np.isin(wanted, ids)]
+    if missing.size:
+        raise SceneError(
+            f"reference.spheres: got id {int(missing[0])}; accepted: ids of the scene's spheres "
+            f"({int(ids.min())} to {int(ids.max())}), a list of them, or all"
+        )
+    if reference.curve is not None and wanted.size > 1:
+        raise SceneError(
+            f"reference.spheres: got {wanted.size} spheres; accepted: one sphere with reference.curve "
+            f"(a curve is one sphere's u_z(t))"
         )

@@ -414,6 +414,7 @@ def _derive(scene: Scene) -> Derived:
     particles = build_particles(scene)
     checks.check_velocities(scene, particles)
     checks.check_dem_client(scene, particles)
+    checks.check_reference_spheres(scene, particles)
     checks.check_speed(scene, particles)
     paths = checks.path_bounds(particles, run.end_time)
     checks.check_inside(scene, particles, *paths)

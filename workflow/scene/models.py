@@ -51,7 +51,7 @@ from .motions import (  # _MOTION_KINDS: for loading's error locations
     SineMotion,
     TableMotion,
 )
-from .particles import ParticlesSpec, refuse_one_particle_block
+from .particles import MAX_SPHERES, ParticlesSpec, refuse_one_particle_block
 
 if TYPE_CHECKING:
     from .derived import Derived
@@ -314,6 +314,25 @@ class Reference(_Model):
         "relative_error",
         description="relative_error (of the quantity) or curve_l2_error (of u_z(t), needs a curve)",
     )
+    spheres: Count | list[Count] | Literal["all"] | None = Field(
+        None,
+        description="null (all for drag_coefficient, else the first sphere), a sphere id >= 0, a list "
+                    "of distinct ids (at most 200000), or all: the spheres the quantity is about "
+                    "(a set: their mean)",
+    )
+
+    @field_validator("spheres", mode="before")
+    @classmethod
+    def _sphere_ids(cls, value: Any) -> Any:
+        def is_id(v: Any) -> bool:
+            return type(v) is int and 0 <= v < MAX_SPHERES
+
+        if value is None or value == "all" or is_id(value):
+            return value
+        if (isinstance(value, list) and 0 < len(value) <= MAX_SPHERES and all(map(is_id, value))
+                and len(set(value)) == len(value)):
+            return value
+        raise _Refused(cls.model_fields["spheres"].description)
 
     @model_validator(mode="after")
     def _metric_has_data(self) -> Reference:
