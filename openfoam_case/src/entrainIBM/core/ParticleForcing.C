@@ -11,9 +11,6 @@ ParticleForcing::ParticleForcing
     std::shared_ptr<const SphereMarkers> markers
 )
 :
-    previousLinear{0, 0, 0},
-    previousAngular{0, 0, 0},
-    hasPrevious(false),
     state_(state),
     markers_(std::move(markers)),
     built_(false),
@@ -207,6 +204,15 @@ void ParticleForcing::solidMomentum(const Vec3* U, Vec3& linear, Vec3& angular) 
         const Vec3 m = solidAlphaV_[e]*U[solidCell_[e]];
         linear += m;
         angular += cross(solidOffset_[e], m);
+    }
+}
+
+
+void ParticleForcing::addSolidFraction(double* alpha) const
+{
+    for (std::size_t e = 0; e < solidCell_.size(); ++e)
+    {
+        alpha[solidCell_[e]] += solidAlphaV_[e]/h3_;
     }
 }
 

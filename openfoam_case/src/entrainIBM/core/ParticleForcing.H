@@ -77,6 +77,10 @@ public:
     //- Local parts of int alpha u dV and int alpha (x - x_p) x u dV
     void solidMomentum(const Vec3* U, Vec3& linear, Vec3& angular) const;
 
+    //- alpha[cell] += the fraction of each local covered cell inside the
+    //  sphere
+    void addSolidFraction(double* alpha) const;
+
     //- Blend the rigid-body velocity into covered cells,
     //  U = alpha u_rigid + (1 - alpha) U: the fluid inside a sphere moves
     //  with it (used for the initial condition)
@@ -88,11 +92,6 @@ public:
 
     //- sum_l F_l dV and sum_l r_l x F_l dV (kinematic)
     void forcingSums(Vec3& force, Vec3& torque) const;
-
-    //- Solid momentum at the end of the previous step (all processors)
-    Vec3 previousLinear;
-    Vec3 previousAngular;
-    bool hasPrevious;
 
 private:
     void build(const UniformLattice& lattice, const DeltaKernel& kernel);

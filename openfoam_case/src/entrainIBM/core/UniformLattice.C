@@ -20,7 +20,10 @@ UniformLattice::UniformLattice
     periodic_(periodic),
     wallBelow_{{false, false, false}},
     wallAbove_{{false, false, false}},
-    cells_()
+    pending_(),
+    box_{{{0, 0, 0}}, {{0, 0, 0}}},
+    span_{{0, 0, 0}},
+    dense_()
 {
     if (!(h > 0))
     {
@@ -40,17 +43,6 @@ UniformLattice::UniformLattice
         }
         n_[a] = n;
     }
-}
-
-bool UniformLattice::wrap(long& i, int axis) const
-{
-    if (periodic_[axis])
-    {
-        i %= n_[axis];
-        if (i < 0) i += n_[axis];
-        return true;
-    }
-    return i >= 0 && i < n_[axis];
 }
 
 void UniformLattice::setWalls
@@ -81,11 +73,6 @@ bool UniformLattice::beyondWall(long i, long j, long k) const
 }
 
 
-std::int64_t UniformLattice::key(long i, long j, long k) const
-{
-    return (static_cast<std::int64_t>(i)*n_[1] + j)*n_[2] + k;
-}
-
 bool UniformLattice::insert(int cellLabel, const Vec3& centre, const Vec3& extent)
 {
     const double tol = 1e-6*h_;
@@ -98,15 +85,40 @@ bool UniformLattice::insert(int cellLabel, const Vec3& centre, const Vec3& exten
         if (std::fabs(s - idx[a])*h_ > tol) return false;
         if (idx[a] < 0 || idx[a] >= n_[a]) return false;
     }
-    cells_[key(idx[0], idx[1], idx[2])] = cellLabel;
+    pending_.push_back(Entry{idx[0], idx[1], idx[2], cellLabel});
     return true;
 }
 
-int UniformLattice::cell(long i, long j, long k) const
+void UniformLattice::finish()
 {
-    if (!wrap(i, 0) || !wrap(j, 1) || !wrap(k, 2)) return -1;
-    const auto it = cells_.find(key(i, j, k));
-    return it == cells_.end() ? -1 : it->second;
+    if (pending_.empty())
+    {
+        box_ = IndexBox{{{0, 0, 0}}, {{0, 0, 0}}};
+        span_ = {{0, 0, 0}};
+        dense_.clear();
+        return;
+    }
+    box_.lo = {{pending_[0].i, pending_[0].j, pending_[0].k}};
+    box_.hi = box_.lo;
+    for (const Entry& e : pending_)
+    {
+        const long idx[3] = {e.i, e.j, e.k};
+        for (int a = 0; a < 3; ++a)
+        {
+            if (idx[a] < box_.lo[a]) box_.lo[a] = idx[a];
+            if (idx[a] + 1 > box_.hi[a]) box_.hi[a] = idx[a] + 1;
+        }
+    }
+    for (int a = 0; a < 3; ++a) span_[a] = box_.hi[a] - box_.lo[a];
+    dense_.assign(span_[0]*span_[1]*span_[2], -1);
+    for (const Entry& e : pending_)
+    {
+        dense_
+        [
+            ((e.i - box_.lo[0])*span_[1] + (e.j - box_.lo[1]))*span_[2]
+          + (e.k - box_.lo[2])
+        ] = e.cell;
+    }
 }
 
 Vec3 UniformLattice::centre(long i, long j, long k) const

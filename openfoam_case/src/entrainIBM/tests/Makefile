@@ -7,14 +7,16 @@ SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
 LDLIBS := -lcrypto -pthread
 SOURCES := testMain.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C \
+    testOwnership.C testSphereSet.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
     $(SRC)/core/UniformLattice.C $(SRC)/core/ParticleForcing.C \
+    $(SRC)/core/SphereOwnership.C $(SRC)/core/SphereSet.C \
     $(SRC)/wire/WireFormat.C $(SRC)/exchange/ExchangeClient.C
 DATA ?= $(abspath ../../../../tests/data/wire)
 
 all: $(BIN)/entrainIBM-tests $(BIN)/wireVerdict
 
-$(BIN)/entrainIBM-tests: $(SOURCES) $(wildcard $(SRC)/*/*.H) testing.H
+$(BIN)/entrainIBM-tests: $(SOURCES) $(wildcard $(SRC)/*/*.H) testing.H StandInRanks.H
 	@mkdir -p $(BIN)
 	$(CXX) $(CXXFLAGS) -pthread -I$(SRC) -o $@ $(SOURCES) $(LDLIBS)
 

@@ -15,6 +15,7 @@ static UniformLattice fullLattice(double h, long n, std::array<bool, 3> periodic
     {
         CHECK(lat.insert(label++, lat.centre(i, j, k), {h, h, h}));
     }
+    lat.finish();
     return lat;
 }
 

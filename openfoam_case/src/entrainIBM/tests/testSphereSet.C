@@ -1,0 +1,240 @@
+// The forcing of several spheres split among 2 and 4 stand-in ranks gives
+// the one-rank result to round-off: forces, spread forcing, solid fraction,
+// with spheres across rank boundaries, across the periodic face, at a wall,
+// and one moving from one rank's cells to another's (its forcing handed on).
+#include "testing.H"
+#include "StandInRanks.H"
+#include "core/SphereSet.H"
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+
+using namespace entrain;
+
+namespace
+{
+
+const long nx = 24, ny = 16, nz = 12;
+const double h = 1.0/8;           // box 3 x 2 x 1.5, periodic in x, floor at z = 0
+const double pi = 3.14159265358979323846;
+
+long globalCell(long i, long j, long k) { return (i*ny + j)*nz + k; }
+
+// The rank of cell (i, j, k) when split in px x py blocks
+int rankOf(long i, long j, int px, int py)
+{
+    return static_cast<int>((i*px/nx)*py + j*py/ny);
+}
+
+UniformLattice rankLattice(int rank, int px, int py, std::vector<long>& globalOfLocal)
+{
+    UniformLattice lat({0, 0, 0}, {nx*h, ny*h, nz*h}, h, {{true, false, false}});
+    lat.setWalls({{false, false, true}}, {{false, false, false}});
+    globalOfLocal.clear();
+    for (long i = 0; i < nx; ++i)
+    for (long j = 0; j < ny; ++j)
+    for (long k = 0; k < nz; ++k)
+    {
+        if (rankOf(i, j, px, py) != rank) continue;
+        lat.insert(static_cast<int>(globalOfLocal.size()), lat.centre(i, j, k), {h, h, h});
+        globalOfLocal.push_back(globalCell(i, j, k));
+    }
+    lat.finish();
+    return lat;
+}
+
+Vec3 flow(const Vec3& x, double t)
+{
+    const double kx = 2*pi/(nx*h);
+    return Vec3
+    {
+        std::sin(kx*x.x + t) + 0.2*x.y,
+        std::cos(kx*x.x)*x.z*(1 + t),
+        0.1*x.y*x.z - 0.05*t
+    };
+}
+
+wire::ParticleState sphere(std::int64_t id, Vec3 c, Vec3 v, bool fixed)
+{
+    return wire::ParticleState{id, fixed ? wire::flagFixed : 0u, 0.3, c, v, Vec3{0, 0, 0.5}};
+}
+
+struct Result
+{
+    std::vector<std::vector<wire::ParticleForce>> forces;   // per step
+    std::vector<Vec3> su;        // by global cell, the last step
+    std::vector<double> alpha;   // by global cell
+    std::vector<std::size_t> localSpheres;   // per step
+    std::vector<std::vector<int>> sharersOfPeriodic;   // sphere 1's sharers (if local)
+};
+
+// Two steps of two correctors each over every stand-in rank
+Result run(int px, int py)
+{
+    const int n = px*py;
+    std::vector<wire::ParticleState> step1 =
+    {
+        sphere(10, {1.5, 1.0, 0.7}, {0, 0, 0}, true),     // on both split planes
+        sphere(11, {0.1, 0.5, 0.7}, {0, 0, 0}, true),     // across the periodic face
+        sphere(12, {2.4, 1.5, 0.6}, {0, 0, 0}, true),
+        sphere(13, {0.8, 1.2, 0.35}, {0, 0, 0}, true),    // 0.05 above the floor
+        sphere(14, {0.9, 0.4, 0.75}, {0.4, 0, 0}, false)  // moves into rank 1
+    };
+    std::vector<wire::ParticleState> step2 = step1;
+    step2[4].position = Vec3{1.9, 0.45, 0.75};   // now shared by ranks 0 and 1
+    const std::vector<std::vector<wire::ParticleState>> steps = {step1, step2};
+
+    Result result;
+    result.forces.assign(steps.size(), std::vector<wire::ParticleForce>());
+    result.su.assign(nx*ny*nz, Vec3{0, 0, 0});
+    result.alpha.assign(nx*ny*nz, 0.0);
+    result.localSpheres.assign(n*steps.size(), 0);
+    std::mutex lock;
+
+    // Every rank's box first (gathered once at the start in the library)
+    std::vector<IndexBox> boxes;
+    for (int r = 0; r < n; ++r)
+    {
+        std::vector<long> g;
+        boxes.push_back(rankLattice(r, px, py, g).localBox());
+    }
+
+    testing::runRanks(n, [&](testing::StandInRank& comm)
+    {
+        std::vector<long> globalOf;
+        const UniformLattice lat = rankLattice(comm.rank(), px, py, globalOf);
+        const DeltaKernel kernel(DeltaKernel::Type::roma3);
+        const SphereOwnership own(lat, kernel, boxes);
+        SphereSet set(lat, kernel, 0.4, own, comm);
+        const std::size_t cells = globalOf.size();
+        auto field = [&](double t)
+        {
+            std::vector<Vec3> f(cells);
+            for (std::size_t c = 0; c < cells; ++c)
+            {
+                const long g = globalOf[c];
+                const long i = g/(ny*nz), j = (g/nz)%ny, k = g%nz;
+                f[c] = flow(lat.centre(i, j, k), t);
+            }
+            return f;
+        };
+        std::vector<Vec3> scratch(cells, Vec3{0, 0, 0});
+        const double dt = 0.01;
+        std::vector<Vec3> previous = field(-1.0);
+        for (std::size_t s = 0; s < steps.size(); ++s)
+        {
+            set.update(steps[s], static_cast<long>(s) + 1);
+            set.checkStencils();
+            const std::vector<Vec3> u0 = field(0.1*s);
+            set.startMomentum(u0.data(), false);
+            set.refineForcing(u0.data(), previous.data(), s == 0 ? 1.0 : 0.5, dt, 2, scratch.data());
+            const std::vector<Vec3> u1 = field(0.1*s + 0.03);
+            set.refineForcing(u1.data(), nullptr, 0, dt, 2, scratch.data());
+            previous = u0;
+            const std::vector<Vec3> u2 = field(0.1*s + 0.05);
+            const auto forces = set.forces(u2.data(), dt, 1000.0, false);
+            std::vector<Vec3> su(cells, Vec3{0, 0, 0});
+            set.spreadForcing(su.data());
+            std::vector<double> alpha(cells, 0.0);
+            set.addSolidFraction(alpha.data());
+            std::lock_guard<std::mutex> guard(lock);
+            if (comm.rank() == 0) result.forces[s] = forces;
+            result.localSpheres[n*s + comm.rank()] = set.localSpheres();
+            for (std::size_t c = 0; c < cells; ++c)
+            {
+                if (s + 1 == steps.size()) result.su[globalOf[c]] = su[c];
+                if (s + 1 == steps.size()) result.alpha[globalOf[c]] = alpha[c];
+            }
+            for (std::size_t l = 0; l < set.localSpheres(); ++l)
+            {
+                if (s == 0 && set.globalIndex(l) == 1)
+                {
+                    result.sharersOfPeriodic.push_back(set.sharersOf(l));
+                }
+            }
+        }
+    });
+    return result;
+}
+
+void compare(const Result& one, const Result& many)
+{
+    double scale = 0;
+    for (const auto& step : one.forces)
+    {
+        for (const auto& f : step) scale = std::max(scale, norm(f.force));
+    }
+    CHECK(scale > 0);
+    for (std::size_t s = 0; s < one.forces.size(); ++s)
+    {
+        CHECK(one.forces[s].size() == 5 && many.forces[s].size() == 5);
+        for (std::size_t p = 0; p < one.forces[s].size() && p < many.forces[s].size(); ++p)
+        {
+            const auto& a = one.forces[s][p];
+            const auto& b = many.forces[s][p];
+            CHECK(a.id == b.id);
+            // Round-off of the regrouped partial sums: 1e-12 of the largest force
+            CHECK_NEAR(norm(a.force - b.force), 0.0, 1e-12*scale);
+            CHECK_NEAR(norm(a.torque - b.torque), 0.0, 1e-12*scale);
+            CHECK_NEAR(a.slipRms, b.slipRms, 1e-12);
+        }
+    }
+    double suScale = 0, suDiff = 0, alphaDiff = 0;
+    for (std::size_t c = 0; c < one.su.size(); ++c)
+    {
+        suScale = std::max(suScale, norm(one.su[c]));
+        suDiff = std::max(suDiff, norm(one.su[c] - many.su[c]));
+        alphaDiff = std::max(alphaDiff, std::fabs(one.alpha[c] - many.alpha[c]));
+    }
+    CHECK(suScale > 0);
+    CHECK_NEAR(suDiff, 0.0, 1e-12*suScale);
+    CHECK_NEAR(alphaDiff, 0.0, 1e-14);    // no sum across ranks: the same bits
+}
+
+const Result& oneRank()
+{
+    static const Result r = run(1, 1);
+    return r;
+}
+
+}
+
+TEST(sphere_set_one_rank_sees_every_sphere)
+{
+    const Result& one = oneRank();
+    CHECK(one.localSpheres[0] == 5);
+    // The solid fraction integrates to the five spheres' volume 4/3 pi R^3
+    // each, 5.6 to 5.9 % short at this coarse 4.8 cells per diameter (the
+    // corner level-set estimate, measured per sphere): between 0.93 and 0.96
+    double volume = 0;
+    for (double a : one.alpha) volume += a*h*h*h;
+    const double expected = 5*4.0/3.0*pi*0.3*0.3*0.3;
+    CHECK(volume/expected > 0.93 && volume/expected < 0.96);
+    double most = 0;
+    for (double a : one.alpha) most = std::max(most, a);
+    CHECK_NEAR(most, 1.0, 1e-12);      // cells inside a sphere are solid
+    // The fluid is not at rest in the spheres: forces are not zero
+    CHECK(norm(one.forces[0][0].force) > 0);
+}
+
+TEST(sphere_set_two_ranks_equal_one_rank)
+{
+    const Result two = run(2, 1);
+    compare(oneRank(), two);
+    // Memory per rank: neither rank holds all five spheres (12 only on rank 1)
+    CHECK(two.localSpheres[0] < 5 && two.localSpheres[1] < 5);
+    // The sphere across the periodic face x = 0 is shared by both ranks
+    CHECK(two.sharersOfPeriodic.size() == 2);
+    for (const auto& s : two.sharersOfPeriodic) CHECK(s == std::vector<int>({0, 1}));
+}
+
+TEST(sphere_set_four_ranks_equal_one_rank)
+{
+    const Result four = run(2, 2);
+    compare(oneRank(), four);
+    std::size_t held = 0;
+    for (int r = 0; r < 4; ++r) held += four.localSpheres[r];
+    CHECK(held > 5);     // shared spheres are held by each sharer
+    for (int r = 0; r < 4; ++r) CHECK(four.localSpheres[r] < 5);
+}
