@@ -119,7 +119,7 @@ def test_control_dict_adaptive(tmp_path):
     assert control["adjustTimeStep"] is False  # pimpleFoam's own adjustment stays off
     assert control["entrainAdaptiveTimeStep"] is True
     fixed = read(render(tmp_path / "fixed", "moving-sphere"), "system/controlDict")
-    assert "entrainAdaptiveTimeStep" not in fixed
+    assert fixed["entrainAdaptiveTimeStep"] is False  # written always: the library requires it
     written = read(
         render(tmp_path / "w", "moving-sphere", "run.adaptive_time_step=true", "run.write_interval=0.05"),
         "system/controlDict",

@@ -165,6 +165,9 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
         # ESI's profiling: the pressure and velocity solve times in
         # <time>/uniform/profiling, read by workflow/timesplit.py
         "profiling": {"active": True, "cpuInfo": False, "memInfo": False, "sysInfo": False},
+        # The library requires the key (no default in C++): the coupler's
+        # STATES times set the step only when true (_control_dict)
+        "entrainAdaptiveTimeStep": False,
     }
 
 

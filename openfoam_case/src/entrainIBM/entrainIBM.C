@@ -54,6 +54,65 @@ inline Foam::vector toVector(const entrain::Vec3& v)
 // Doubles per particle when states are broadcast to all processors
 const int stateWidth = 14;
 
+// Message tag of the spheres' point-to-point exchanges (apart from
+// OpenFOAM's own)
+const int sphereTag = 4711;
+
+//- SphereReduction over Pstream: non-blocking messages with the neighbours
+//  named, and a sum over all ranks (gathered to the master, scattered back)
+class PstreamReduction
+:
+    public entrain::SphereReduction
+{
+public:
+    int rank() const { return Foam::Pstream::myProcNo(); }
+    int ranks() const { return Foam::Pstream::nProcs(); }
+
+    void exchange
+    (
+        const std::vector<int>& neighbours,
+        const std::vector<std::vector<double>>& send,
+        std::vector<std::vector<double>>& recv
+    )
+    {
+        using namespace Foam;
+        if (neighbours.empty()) return;
+        const label start = UPstream::nRequests();
+        for (std::size_t i = 0; i < neighbours.size(); ++i)
+        {
+            if (recv[i].empty()) continue;     // both sides know the sizes
+            UIPstream::read
+            (
+                UPstream::commsTypes::nonBlocking, neighbours[i],
+                reinterpret_cast<char*>(recv[i].data()),
+                recv[i].size()*sizeof(double), sphereTag
+            );
+        }
+        for (std::size_t i = 0; i < neighbours.size(); ++i)
+        {
+            if (send[i].empty()) continue;
+            UOPstream::write
+            (
+                UPstream::commsTypes::nonBlocking, neighbours[i],
+                reinterpret_cast<const char*>(send[i].data()),
+                send[i].size()*sizeof(double), sphereTag
+            );
+        }
+        UPstream::waitRequests(start);
+    }
+
+    void sumAll(std::vector<double>& values)
+    {
+        using namespace Foam;
+        if (!Pstream::parRun()) return;
+        List<scalar> list(values.size());
+        std::copy(values.begin(), values.end(), list.begin());
+        Pstream::listCombineGather(list, plusEqOp<scalar>());
+        Pstream::listCombineScatter(list);
+        std::copy(list.begin(), list.end(), values.begin());
+    }
+};
+
 } // namespace
 
 
@@ -78,11 +137,13 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     {
         fail(e.what());
     }
-    forcingIterations_ = dict.lookupOrDefault<label>("forcingIterations", 2);
-    retraction_ = dict.lookupOrDefault<scalar>("retraction", 0.4);
-    courantLimit_ = dict.lookupOrDefault<scalar>("courantLimit", 0);
+    // Every key required: the case writer writes them all (the defaults
+    // are the scene's, workflow/scene/models.py)
+    forcingIterations_ = dict.get<label>("forcingIterations");
+    retraction_ = dict.get<scalar>("retraction");
+    courantLimit_ = dict.get<scalar>("courantLimit");
     {
-        const word interior = dict.lookupOrDefault<word>("internalFluid", "eulerian");
+        const word interior = dict.get<word>("internalFluid");
         if (interior != "eulerian" && interior != "rigid")
         {
             fail("internalFluid: got '" + interior + "'; accepted: eulerian or rigid");
@@ -94,14 +155,11 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     boxMax_ = dict.get<vector>("uniformBoxMax");
     domainMin_ = dict.get<vector>("domainMin");
     domainMax_ = dict.get<vector>("domainMax");
-    timeout_ = dict.lookupOrDefault<scalar>("exchangeTimeout", 120);
-    adaptive_ = mesh_.time().controlDict().lookupOrDefault<bool>
-    (
-        "entrainAdaptiveTimeStep", false
-    );
+    timeout_ = dict.get<scalar>("exchangeTimeout");
+    adaptive_ = mesh_.time().controlDict().get<bool>("entrainAdaptiveTimeStep");
 
     periodic_ = {{false, false, false}};
-    for (const word& axis : dict.lookupOrDefault<wordList>("periodicAxes", wordList()))
+    for (const word& axis : dict.get<wordList>("periodicAxes"))
     {
         if (axis == "x") periodic_[0] = true;
         else if (axis == "y") periodic_[1] = true;
@@ -181,6 +239,7 @@ void Foam::fv::entrainIBM::buildLattice()
         }
     }
 
+    lattice_->finish();
     label found = lattice_->localCells();
     reduce(found, sumOp<label>());
     reduce(rejected, sumOp<label>());
@@ -199,6 +258,43 @@ void Foam::fv::entrainIBM::buildLattice()
         << ", " << found << " cells of " << cellSize_ << " m, kernel "
         << kernel_.name().c_str() << ", " << forcingIterations_
         << " forcing iterations per corrector" << endl;
+}
+
+
+void Foam::fv::entrainIBM::buildSpheres()
+{
+    // Every rank's box of uniform cells, gathered once
+    List<labelList> boxes(Pstream::nProcs());
+    const entrain::IndexBox& mine = lattice_->localBox();
+    boxes[Pstream::myProcNo()] = labelList
+    ({
+        label(mine.lo[0]), label(mine.lo[1]), label(mine.lo[2]),
+        label(mine.hi[0]), label(mine.hi[1]), label(mine.hi[2])
+    });
+    Pstream::gatherList(boxes);
+    Pstream::scatterList(boxes);
+    std::vector<entrain::IndexBox> rankBoxes(boxes.size());
+    forAll(boxes, r)
+    {
+        for (int a = 0; a < 3; ++a)
+        {
+            rankBoxes[r].lo[a] = boxes[r][a];
+            rankBoxes[r].hi[a] = boxes[r][3 + a];
+        }
+    }
+    ownership_.reset(new entrain::SphereOwnership(*lattice_, kernel_, rankBoxes));
+    if (Pstream::parRun())
+    {
+        reduction_.reset(new PstreamReduction());
+    }
+    else
+    {
+        reduction_.reset(new entrain::SerialReduction());
+    }
+    spheres_.reset
+    (
+        new entrain::SphereSet(*lattice_, kernel_, retraction_, *ownership_, *reduction_)
+    );
 }
 
 
@@ -310,190 +406,48 @@ void Foam::fv::entrainIBM::beginStep()
     }
     entrain::PhaseTimes::Scope markersTimer(times_, entrain::PhaseTimes::markers);
     times_.countStep();
-    bool initialiseInterior = false;
+    const bool first = spheres_->spheres() == 0;
+    try
+    {
+        spheres_->update(states, step_);
+        spheres_->checkStencils();
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+    if (first)
+    {
+        const label local = spheres_->localMarkers();
+        Info<< "entrainIBM: " << label(spheres_->spheres()) << " particles, "
+            << label(spheres_->totalMarkers()) << " markers, at most "
+            << returnReduce(local, maxOp<label>()) << " on one rank" << endl;
 
-    if (particles_.empty())
-    {
-        for (const auto& s : states)
-        {
-            auto& shape = shapes_[s.radius];
-            if (!shape)
-            {
-                try
-                {
-                    shape = std::make_shared<const entrain::SphereMarkers>
-                    (
-                        s.radius, cellSize_, retraction_
-                    );
-                }
-                catch (const std::exception& e)
-                {
-                    fail(e.what());
-                }
-            }
-            particles_.emplace_back(s, shape);
-        }
-        Info<< "entrainIBM: " << label(particles_.size()) << " particles, "
-            << totalMarkers() << " markers" << endl;
-        initialiseInterior = true;
-    }
-    else if (states.size() != particles_.size())
-    {
-        fail
-        (
-            "count: STATES of step " + std::to_string(step_) + " has "
-          + std::to_string(states.size()) + " particles; expected "
-          + std::to_string(particles_.size())
-        );
-    }
-
-    bool rebuilt = false;
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        if (states[p].id != particles_[p].state().id)
-        {
-            fail("id: particle order changed in STATES of step " + std::to_string(step_));
-        }
-        rebuilt = particles_[p].update(states[p], *lattice_, kernel_) || rebuilt;
-    }
-    if (rebuilt)
-    {
-        checkStencils();
-    }
-
-    // Initial condition: the fluid inside each sphere moves with it (at the
-    // current and the old time level, so that no impulse appears in ddt)
-    if (initialiseInterior)
-    {
+        // Initial condition: the fluid inside each sphere moves with it (at
+        // the current and the old time level, so that no impulse appears in
+        // ddt)
         volVectorField& U =
             const_cast<volVectorField&>(mesh_.lookupObject<volVectorField>("U"));
-        for (const auto& p : particles_)
-        {
-            p.imposeRigidMotion(asVec3(U.primitiveFieldRef().data()));
-            p.imposeRigidMotion(asVec3(U.oldTime().primitiveFieldRef().data()));
-        }
+        spheres_->imposeRigidMotion(asVec3(U.primitiveFieldRef().data()));
+        spheres_->imposeRigidMotion(asVec3(U.oldTime().primitiveFieldRef().data()));
         U.correctBoundaryConditions();
     }
 
-    // Solid momentum at the start of the first step
+    // Solid momentum at the start of the first step (collective, once)
     const volVectorField& U = mesh_.lookupObject<volVectorField>("U");
-    List<vector> momentum;
-    solidMomenta(asVec3(U.primitiveField().cdata()), momentum);
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        if (particles_[p].hasPrevious) continue;
-        particles_[p].previousLinear = toVec3(momentum[2*p]);
-        particles_[p].previousAngular = toVec3(momentum[2*p + 1]);
-        particles_[p].hasPrevious = true;
-    }
-}
+    spheres_->startMomentum(asVec3(U.primitiveField().cdata()), rigidInterior_);
 
-
-void Foam::fv::entrainIBM::checkStencils() const
-{
-    List<scalar> sums(2*particles_.size(), Zero);
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        sums[2*p] = particles_[p].localWeightSum();
-        sums[2*p + 1] = particles_[p].localSolidVolume();
-    }
-    Pstream::listCombineGather(sums, plusEqOp<scalar>());
-    Pstream::listCombineScatter(sums);
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        const auto& s = particles_[p].state();
-        const scalar expected = particles_[p].markerCount();
-        const scalar volume = 4.0/3.0*constant::mathematical::pi*pow3(s.radius);
-        // All stencil weights found (beyond-wall points renormalised away);
-        // the covered volume may fall short only where a wall cuts the sphere
-        if
-        (
-            mag(sums[2*p] - expected) > 1e-8*expected
-         || sums[2*p + 1] > 1.1*volume
-         || sums[2*p + 1] < 0.5*volume
-        )
-        {
-            fail
-            (
-                "particle " + std::to_string(s.id) + " at ("
-              + std::to_string(s.position.x) + ", " + std::to_string(s.position.y)
-              + ", " + std::to_string(s.position.z) + "): its markers' kernel "
-                "stencils reach cells outside the uniform box (refined_box); "
-                "enlarge mesh.refinement_margin or mesh.refined_box"
-            );
-        }
-    }
-}
-
-
-void Foam::fv::entrainIBM::solidMomenta
-(
-    const entrain::Vec3* u,
-    List<vector>& momentum
-) const
-{
-    momentum.setSize(2*particles_.size());
-    momentum = Zero;
-    if (rigidInterior_)
-    {
-        // Uhlmann (2005): the fluid inside moves with the particle, so its
-        // momentum per unit density is V u_p and (2/5) R^2 V omega_p
-        for (std::size_t p = 0; p < particles_.size(); ++p)
-        {
-            const auto& s = particles_[p].state();
-            const scalar volume = 4.0/3.0*constant::mathematical::pi*pow3(s.radius);
-            momentum[2*p] = volume*toVector(s.velocity);
-            momentum[2*p + 1] = 0.4*sqr(s.radius)*volume*toVector(s.angularVelocity);
-        }
-        return;
-    }
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        entrain::Vec3 lin, ang;
-        particles_[p].solidMomentum(u, lin, ang);
-        momentum[2*p] = toVector(lin);
-        momentum[2*p + 1] = toVector(ang);
-    }
-    Pstream::listCombineGather(momentum, plusEqOp<vector>());
-    Pstream::listCombineScatter(momentum);
-}
-
-
-Foam::label Foam::fv::entrainIBM::totalMarkers() const
-{
-    label n = 0;
-    for (const auto& p : particles_) n += p.markerCount();
-    return n;
-}
-
-
-void Foam::fv::entrainIBM::interpolateAll
-(
-    const entrain::Vec3* field,
-    List<vector>& out
-) const
-{
-    out = Zero;
-    label offset = 0;
-    for (const auto& p : particles_)
-    {
-        p.interpolate(field, asVec3(out.data() + offset));
-        offset += p.markerCount();
-    }
-    Pstream::listCombineGather(out, plusEqOp<vector>());
-    Pstream::listCombineScatter(out);
+    // The solid fraction at the spheres' current positions
+    scalarField& alpha = alphaSolid_.primitiveFieldRef();
+    alpha = 0;
+    spheres_->addSolidFraction(alpha.data());
 }
 
 
 void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
 {
     const scalar dt = mesh_.time().deltaTValue();
-    const label nm = totalMarkers();
     const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
-
-    // Velocity at the markers from the latest iterate of U
-    List<vector> uBase(nm);
-    interpolateAll(u, uBase);
 
     // In the first corrector of a step U is still the last step's velocity,
     // and the forcing kept from that step will change it again by about as
@@ -503,63 +457,17 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // kept forcing and its correction e/dt form an undamped double
     // integrator (the slip oscillates over several steps after a change of
     // the rigid velocity).
+    const bool extrapolate = firstCorrector_ && step_ > 1;
+    const scalar r = extrapolate ? dt/mesh_.time().deltaT0Value() : 0;
+    spheres_->refineForcing
+    (
+        u, extrapolate ? previousU_.data() : nullptr, r, dt, forcingIterations_,
+        scratch_.data()
+    );
     if (firstCorrector_)
     {
-        if (step_ > 1)
-        {
-            List<vector> uOlder(nm);
-            interpolateAll(previousU_.data(), uOlder);
-            const scalar r = dt/mesh_.time().deltaT0Value();
-            forAll(uBase, m)
-            {
-                uBase[m] = (1 + r)*uBase[m] - r*uOlder[m];
-            }
-        }
         std::copy(u, u + mesh_.nCells(), previousU_.begin());
     }
-
-    // Forcing increments of this corrector, refined by sweeps in which the
-    // effect of the increment on u is taken as dt*spread(dF)
-    List<vector> dF(nm, Zero);
-    List<vector> uCorr(nm, Zero);
-    entrain::Vec3* scratch = scratch_.data();
-
-    for (label sweep = 0; sweep < forcingIterations_; ++sweep)
-    {
-        if (sweep > 0)
-        {
-            for (const auto& p : particles_) p.clear(scratch);
-            label offset = 0;
-            for (const auto& p : particles_)
-            {
-                p.spread(asVec3(dF.cdata() + offset), dt, scratch);
-                offset += p.markerCount();
-            }
-            interpolateAll(scratch, uCorr);
-        }
-        label offset = 0;
-        for (const auto& p : particles_)
-        {
-            for (int l = 0; l < p.markerCount(); ++l)
-            {
-                const vector ud = toVector(p.desiredVelocity(l));
-                dF[offset + l] += (ud - uBase[offset + l] - uCorr[offset + l])/dt;
-            }
-            offset += p.markerCount();
-        }
-    }
-
-    label offset = 0;
-    for (auto& p : particles_)
-    {
-        auto& F = p.forcing();
-        for (int l = 0; l < p.markerCount(); ++l)
-        {
-            F[l] += toVec3(dF[offset + l]);
-        }
-        offset += p.markerCount();
-    }
-    for (const auto& p : particles_) p.clear(scratch);
 }
 
 
@@ -600,42 +508,10 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     courant_ = checkCourant(dt);
     entrain::PhaseTimes::Scope forcesTimer(times_, entrain::PhaseTimes::forces);
 
-    // Slip left at the markers
-    List<vector> uMarkers(totalMarkers());
-    interpolateAll(u, uMarkers);
-
-    // Solid momentum now
-    List<vector> momentum;
-    solidMomenta(u, momentum);
-
-    std::vector<entrain::wire::ParticleForce> forces(particles_.size());
-    label offset = 0;
+    const std::vector<entrain::wire::ParticleForce> forces =
+        spheres_->forces(u, dt, rhoFluid_, rigidInterior_);
     scalar maxSlip = 0;
-    for (std::size_t p = 0; p < particles_.size(); ++p)
-    {
-        auto& P = particles_[p];
-        entrain::Vec3 fSum, tSum;
-        P.forcingSums(fSum, tSum);
-        const entrain::Vec3 lin = toVec3(momentum[2*p]);
-        const entrain::Vec3 ang = toVec3(momentum[2*p + 1]);
-
-        scalar slip2 = 0;
-        for (int l = 0; l < P.markerCount(); ++l)
-        {
-            slip2 += magSqr(toVector(P.desiredVelocity(l)) - uMarkers[offset + l]);
-        }
-        offset += P.markerCount();
-
-        auto& f = forces[p];
-        f.id = P.state().id;
-        f.force = rhoFluid_*(-1.0*fSum + (1.0/dt)*(lin - P.previousLinear));
-        f.torque = rhoFluid_*(-1.0*tSum + (1.0/dt)*(ang - P.previousAngular));
-        f.slipRms = std::sqrt(slip2/P.markerCount());
-        maxSlip = max(maxSlip, f.slipRms);
-
-        P.previousLinear = lin;
-        P.previousAngular = ang;
-    }
+    for (const auto& f : forces) maxSlip = max(maxSlip, f.slipRms);
 
     forcesTimer.stop();
     if (Pstream::master())
@@ -772,12 +648,26 @@ Foam::fv::entrainIBM::entrainIBM
         ),
         mesh,
         dimensionedVector(dimAcceleration, Zero)
+    ),
+    alphaSolid_
+    (
+        IOobject
+        (
+            "alphaSolid",
+            mesh.time().timeName(),
+            mesh,
+            IOobject::NO_READ,
+            IOobject::AUTO_WRITE
+        ),
+        mesh,
+        dimensionedScalar(dimless, Zero)
     )
 {
     coeffs_.readEntry("fields", fieldNames_);
     applied_.setSize(fieldNames_.size(), false);
     readSettings(coeffs_);
     buildLattice();
+    buildSpheres();
 
     if (Pstream::master())
     {
@@ -822,11 +712,7 @@ void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
         mesh_,
         dimensionedVector(eqn.dimensions()/dimVolume, Zero)
     );
-    entrain::Vec3* su = asVec3(Su.field().data());
-    for (const auto& p : particles_)
-    {
-        p.spread(p.forcing().data(), 1.0, su);
-    }
+    spheres_->spreadForcing(asVec3(Su.field().data()));
     ibmForce_.primitiveFieldRef() = Su.field();
     eqn += Su;
 }

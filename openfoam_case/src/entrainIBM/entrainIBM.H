@@ -31,9 +31,22 @@ Description
     motion, rho V du_p/dt (Uhlmann 2005; internalFluid rigid), and sent
     back as FORCES.
 
+    In parallel each rank keeps markers and stencils only for the spheres
+    whose stencils or covered cells reach its uniform cells (the boxes of
+    every rank's uniform cells are gathered once at the start); a sphere's
+    partial sums are combined only among the ranks sharing it, by
+    non-blocking point-to-point messages, and the per-sphere forces are
+    summed as one array per step (core/SphereSet.H).
+
+    The covered-cell solid fraction of the spheres is written as the field
+    alphaSolid at OpenFOAM's write times (docs/outputs.md), the spread
+    forcing as ibmForce.
+
     This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
-    parallel reductions) and forwards to plain C++ classes: DeltaKernel,
-    SphereMarkers, UniformLattice, ParticleForcing, ExchangeClient.
+    Pstream) and forwards to plain C++ classes: DeltaKernel, UniformLattice,
+    SphereOwnership, SphereSet (over SphereMarkers and ParticleForcing),
+    ExchangeClient. Every key is required: the case writer (workflow/case.py)
+    writes them all, so the defaults live in one place, the scene.
 
 Usage
     \verbatim
@@ -46,8 +59,8 @@ Usage
         forcingIterations 2;
         retraction        0.4;         // cells
         courantLimit      1;           // stop, "unstable", above this Courant number (0: off)
-        // controlDict: entrainAdaptiveTimeStep yes; (default no) makes the
-        // coupler's STATES times set the time step (setDeltaT)
+        // controlDict: entrainAdaptiveTimeStep yes; (or no, required) makes
+        // the coupler's STATES times set the time step (setDeltaT)
         internalFluid     eulerian;    // or rigid: the fluid inside as the particle moves
         cellSize          6.25e-4;     // m
         uniformBoxMin     (-0.01 -0.01 -0.01);
@@ -71,13 +84,13 @@ SourceFiles
 #include "volFields.H"
 
 #include "core/DeltaKernel.H"
-#include "core/ParticleForcing.H"
 #include "core/PhaseTimes.H"
-#include "core/SphereMarkers.H"
+#include "core/SphereOwnership.H"
+#include "core/SphereReduction.H"
+#include "core/SphereSet.H"
 #include "core/UniformLattice.H"
 #include "exchange/ExchangeClient.H"
 
-#include <map>
 #include <memory>
 #include <vector>
 
@@ -116,9 +129,10 @@ class entrainIBM
     // State
 
         std::unique_ptr<entrain::UniformLattice> lattice_;
+        std::unique_ptr<entrain::SphereOwnership> ownership_;
+        std::unique_ptr<entrain::SphereReduction> reduction_;
+        std::unique_ptr<entrain::SphereSet> spheres_;
         std::unique_ptr<entrain::ExchangeClient> exchange_;
-        std::map<scalar, std::shared_ptr<const entrain::SphereMarkers>> shapes_;
-        std::vector<entrain::ParticleForcing> particles_;
 
         //- Time index of the step in progress (-1 before the first)
         label timeIndex_;
@@ -149,6 +163,9 @@ class entrainIBM
         //- The spread forcing, written for viewing (kinematic, m/s^2)
         volVectorField ibmForce_;
 
+        //- Covered-cell solid fraction of the spheres (0 to 1)
+        volScalarField alphaSolid_;
+
         //- Wall time of the library's parts
         entrain::PhaseTimes times_;
 
@@ -157,6 +174,8 @@ class entrainIBM
 
         void readSettings(const dictionary& dict);
         void buildLattice();
+        //- Every rank's uniform-cell box, then the ownership and the sphere set
+        void buildSpheres();
         void beginStep();
         //- STATES(step) from the coupler, broadcast to all processors with
         //  its time and FINAL flag
@@ -167,12 +186,6 @@ class entrainIBM
             scalar& time,
             bool& final
         );
-        void checkStencils() const;
-        label totalMarkers() const;
-
-        //- Linear and angular momentum of the fluid inside each sphere,
-        //  int alpha u dV and int alpha (x - x_p) x u dV, over all processors
-        void solidMomenta(const entrain::Vec3* u, List<vector>& momentum) const;
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
 
@@ -184,9 +197,6 @@ class entrainIBM
         //  processors); stop the run (fail, "unstable: ...") when it exceeds
         //  courantLimit_ > 0
         scalar checkCourant(scalar dt) const;
-
-        //- Interpolate a field at all markers, summed over processors
-        void interpolateAll(const entrain::Vec3* field, List<vector>& out) const;
 
         [[noreturn]] void fail(const std::string& reason) const;
 
