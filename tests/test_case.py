@@ -260,8 +260,37 @@ def test_decompose_par_dict_only_in_parallel(tmp_path):
 def test_too_many_procs_is_refused(tmp_path):
     scene = load_scene("moving-sphere")
     derived = derive(scene)
-    with pytest.raises(ValueError, match="n_procs: got 100"):
+    with pytest.raises(ValueError, match="--np: got 100"):
         write_case(scene, derived, tmp_path, LIBRARY, 100)
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "choice, n_procs, method, blocks",
+    [("y", 2, "simple", [1, 2, 1]), ("z", 3, "simple", [1, 1, 3]), ([2, 1, 2], 4, "simple", [2, 1, 2]),
+     ("scotch", 3, "scotch", None)],
+)
+def test_decomposition_is_the_scenes(tmp_path, choice, n_procs, method, blocks):
+    value = choice if isinstance(choice, str) else "[" + ", ".join(map(str, choice)) + "]"
+    case_dir = render(tmp_path, "moving-sphere", f"run.decomposition={value}", n_procs=n_procs)
+    decompose = read(case_dir, "system/decomposeParDict")
+    assert decompose["numberOfSubdomains"] == n_procs and decompose["method"] == method
+    if blocks is not None:
+        assert list(decompose["simpleCoeffs"]["n"]) == blocks
+
+
+@pytest.mark.parametrize(
+    "choice, n_procs, message",
+    [("[2, 2, 1]", 2, "run.decomposition: got [2, 2, 1]; accepted: blocks whose product is --np (2)"),
+     ("[1000, 1, 1]", 1000, "run.decomposition: got [1000, 1, 1]; accepted: at most "),
+     ("y", 0, "--np: got 0; accepted: 1 to ")],
+)
+def test_decomposition_that_does_not_fit_is_refused(tmp_path, choice, n_procs, message):
+    scene = load_scene("moving-sphere", overrides=[f"run.decomposition={choice}"])
+    with pytest.raises(ValueError) as refused:
+        write_case(scene, derive(scene), tmp_path, LIBRARY, n_procs)
+    assert str(refused.value).startswith(message)
+    assert "\n" not in str(refused.value)
     assert not any(tmp_path.iterdir())
 
 

@@ -31,7 +31,7 @@ The case layout::
       constant/fvOptions             the entrainIBM dictionary (docs/architecture.md)
       system/blockMeshDict           one graded hex block
       system/controlDict, fvSchemes, fvSolution
-      system/decomposeParDict        only with n_procs > 1
+      system/decomposeParDict        only with n_procs > 1 (run.decomposition)
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ if TYPE_CHECKING:
     from .derived import Derived
     from .scene import Scene
 
-__all__ = ["render_case", "write_case", "patch_kinds", "PATCHES"]
+__all__ = ["render_case", "write_case", "patch_kinds", "decomposition_blocks", "PATCHES"]
 
 PATCHES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
 _AXES = "xyz"
@@ -238,11 +238,53 @@ def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
     }
 
 
-def _decompose(n_procs: int) -> dict[str, Any]:
+def decomposition_blocks(scene: Scene, derived: Derived, n_procs: int) -> tuple[int, int, int] | None:
+    """The blocks per axis of ``run.decomposition`` on ``n_procs`` ranks (None: scotch).
+
+    Raises ``ValueError`` (one line naming ``--np`` or ``run.decomposition``)
+    when the ranks do not fit: a slab or block must hold at least one cell.
+    """
+    choice = scene.run.decomposition
+    cells = [int(c) for c in derived.cells_per_axis]
+    if choice == "scotch":
+        most, why = cells[0] * cells[1] * cells[2], "run.decomposition scotch: one cell per rank at least"
+    elif isinstance(choice, str):
+        axis = _AXES.index(choice)
+        most, why = cells[axis], f"run.decomposition {choice}: the mesh splits into slabs across {choice}"
+    else:
+        most, why = cells[0] * cells[1] * cells[2], f"run.decomposition {list(choice)}"
+    if not 1 <= n_procs <= most:
+        raise ValueError(f"--np: got {n_procs}; accepted: 1 to {most} ({why})")
+    if choice == "scotch":
+        return None
+    if isinstance(choice, str):
+        blocks = [1, 1, 1]
+        blocks[_AXES.index(choice)] = n_procs
+        return (blocks[0], blocks[1], blocks[2])
+    blocks = tuple(int(b) for b in choice)
+    if blocks[0] * blocks[1] * blocks[2] != n_procs:
+        raise ValueError(
+            f"run.decomposition: got {list(blocks)}; accepted: blocks whose product is --np ({n_procs})"
+        )
+    for axis in range(3):
+        if blocks[axis] > cells[axis]:
+            raise ValueError(
+                f"run.decomposition: got {list(blocks)}; accepted: at most {cells[axis]} blocks across "
+                f"{_AXES[axis]} (its cells)"
+            )
+    return (blocks[0], blocks[1], blocks[2])
+
+
+def _decompose(scene: Scene, derived: Derived, n_procs: int) -> dict[str, Any]:
+    # simple: even blocks of cells; scotch: graph partitioning, fewest
+    # processor faces, for meshes whose particles gather on one side
+    blocks = decomposition_blocks(scene, derived, n_procs)
+    if blocks is None:
+        return {"numberOfSubdomains": n_procs, "method": "scotch"}
     return {
         "numberOfSubdomains": n_procs,
         "method": "simple",
-        "simpleCoeffs": {"n": [n_procs, 1, 1], "delta": 0.001},
+        "simpleCoeffs": {"n": list(blocks), "delta": 0.001},
     }
 
 
@@ -298,11 +340,7 @@ def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
-    if n_procs < 1 or n_procs > derived.cells_per_axis[0]:
-        raise ValueError(
-            f"n_procs: got {n_procs}; accepted: 1 to {derived.cells_per_axis[0]} "
-            f"(the case splits into slabs along x)"
-        )
+    decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
     u, p = _initial_fields(scene)
     files: CaseFiles = {
         "system/blockMeshDict": _block_mesh(scene, derived),
@@ -319,7 +357,7 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
         "0/p": p,
     }
     if n_procs > 1:
-        files["system/decomposeParDict"] = _decompose(n_procs)
+        files["system/decomposeParDict"] = _decompose(scene, derived, n_procs)
     return files
 
 

@@ -24,7 +24,7 @@ import click
 import yaml
 
 from . import prelaunch, rundir
-from .case import write_case
+from .case import decomposition_blocks, write_case
 from .derived import Derived, derive
 from .errors import CouplingError, ProgramFailed, SceneError
 from .paths import library_path
@@ -102,12 +102,11 @@ def _cost_guard(derived: Derived, max_cpu_hours: float, n_procs: int = 1) -> Non
         prelaunch.check_cost(found, max_cpu_hours, memory)
 
 
-def _check_n_procs(n_procs: int, derived: Derived) -> None:
-    if not 1 <= n_procs <= derived.cells_per_axis[0]:
-        raise _BadInput(
-            f"--np: got {n_procs}; accepted: 1 to {derived.cells_per_axis[0]} "
-            f"(the mesh splits into slabs along x)"
-        )
+def _check_n_procs(n_procs: int, derived: Derived, scene: Scene) -> None:
+    try:
+        decomposition_blocks(scene, derived, n_procs)
+    except ValueError as error:
+        raise _BadInput(str(error)) from None
 
 
 _SET = click.option(
@@ -207,7 +206,7 @@ def check(scene: str, overrides: tuple[str, ...]) -> None:
 def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> None:
     """Write the resolved scene.yaml and the OpenFOAM case/ into --out; run nothing."""
     resolved, derived = _scene(scene, overrides)
-    _check_n_procs(n_procs, derived)
+    _check_n_procs(n_procs, derived, resolved)
     with _bad_input():
         rundir.create(out, "run", overwrite)
     library = library_path()
@@ -239,7 +238,7 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
         max_cpu_hours: float) -> int:
     """Validate SCENE (default: tencate-e4), then run the coupled simulation in --out."""
     resolved, derived = _scene(scene, overrides)
-    _check_n_procs(n_procs, derived)
+    _check_n_procs(n_procs, derived, resolved)
     run_dir = out if out is not None else Path("runs") / resolved.name
     with _bad_input():  # every limit before anything is written or launched
         rundir.check(run_dir, "run", overwrite)

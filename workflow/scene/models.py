@@ -46,6 +46,7 @@ Rate = Annotated[Number, Field(ge=-MAX_ANGULAR_VELOCITY, le=MAX_ANGULAR_VELOCITY
 Acceleration = Annotated[Number, Field(ge=-MAX_ACCELERATION, le=MAX_ACCELERATION)]
 TableTime = Annotated[Number, Field(ge=-MAX_TIME, le=MAX_TIME)]
 Vector = tuple[Coordinate, Coordinate, Coordinate]
+Blocks = Annotated[Count, Field(ge=1, le=1000)]
 
 _VECTOR = "three numbers [x, y, z]"
 _POSITION = f"{_VECTOR}, m, each from -1000 to 1000"
@@ -461,6 +462,11 @@ class RunSpec(_Model):
         None, ge=MIN_TIME, le=MAX_TIME,
         description="null (4 x the initial step, within the DEM and viscous limits) or a time step "
                     "> 0, s, from 1e-9 to 1e6: the adaptive step's cap",
+    )
+    decomposition: Literal["x", "y", "z", "scotch"] | tuple[Blocks, Blocks, Blocks] = Field(
+        "x",
+        description="how the --np ranks split the mesh: x, y or z (slabs across that axis), scotch, or "
+                    "three integers [nx, ny, nz] from 1 to 1000 (blocks; their product is --np)",
     )
 
 
