@@ -416,6 +416,12 @@ void Foam::fv::entrainIBM::beginStep()
     {
         fail(e.what());
     }
+    if (spheres_->handedOver())
+    {
+        Info<< "entrainIBM: step " << step_ << ": forcing of "
+            << label(spheres_->handedOver()) << " sphere(s) handed to ranks newly"
+               " sharing them" << endl;
+    }
     if (first)
     {
         const label local = spheres_->localMarkers();
@@ -430,7 +436,12 @@ void Foam::fv::entrainIBM::beginStep()
             const_cast<volVectorField&>(mesh_.lookupObject<volVectorField>("U"));
         spheres_->imposeRigidMotion(asVec3(U.primitiveFieldRef().data()));
         spheres_->imposeRigidMotion(asVec3(U.oldTime().primitiveFieldRef().data()));
+        // Both levels' boundaries: on processor patches they hold the
+        // neighbour's cells, which ddtCorr reads at the old level (left
+        // stale, a sphere on a processor boundary saw a different first
+        // step on 2 ranks: 0.5 % of its drag)
         U.correctBoundaryConditions();
+        U.oldTime().correctBoundaryConditions();
     }
 
     // Solid momentum at the start of the first step (collective, once)

@@ -49,6 +49,7 @@ SphereSet::SphereSet
     reduction_(reduction),
     hasPrevious_(false),
     totalMarkers_(0),
+    handedOver_(0),
     markerStart_(1, 0)
 {
     if (ownership.ranks() != reduction.ranks())
@@ -103,6 +104,7 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
         }
     }
     const int me = reduction_.rank();
+    handedOver_ = 0;
 
     // Spheres whose sharers may have changed: all the first time, then the
     // moving ones that moved (the rule of ParticleForcing::update)
@@ -147,9 +149,11 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
         ownership_.sharers(old.position, old.radius, oldS);
         if (oldS.empty()) continue;
         const int sender = oldS.front();
+        bool handed = false;
         for (int r : now)
         {
             if (contains(oldS, r)) continue;
+            handed = true;
             if (me == sender)
             {
                 const auto& F = local_[localOf_[g]].forcing();
@@ -161,6 +165,7 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
                 expected[sender].push_back(static_cast<int>(g));
             }
         }
+        handedOver_ += handed ? 1 : 0;
     }
 
     // The hand-over: one exchange with the ranks that send or receive

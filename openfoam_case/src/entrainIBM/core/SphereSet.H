@@ -80,6 +80,11 @@ public:
     //- Markers of all spheres (from their count formula, nothing built)
     long totalMarkers() const { return totalMarkers_; }
 
+    //- Spheres of the last update that came into the reach of a rank not
+    //  sharing them before (their forcing handed over); the same on every
+    //  rank, no communication
+    long handedOver() const { return handedOver_; }
+
     //- The kernel interpolation of field (local cells) at every local
     //  marker, combined among sharers: localMarkers() entries
     void interpolate(const Vec3* field, std::vector<Vec3>& atMarkers);
@@ -160,6 +165,7 @@ private:
     std::vector<Vec3> previousAngular_;
     bool hasPrevious_;
     long totalMarkers_;
+    long handedOver_;
 
     // Local spheres: O(local markers)
     std::vector<int> global_;

@@ -1,0 +1,155 @@
+"""System tests of the IBM library in parallel: several spheres, spheres across processor
+boundaries and periodic faces (real pimpleFoam, tiny meshes, the prescribed participant).
+
+Every solve is converged to round-off (``TIGHT``): at the default relative
+tolerances two decompositions differ by ~6e-5 for solver reasons
+(benchmarks/results/speed.md), which would hide what is tested here, that the
+library's sums do not depend on how the mesh is split.
+
+Until the scene holds a list of particles, ``_Spheres`` stands in for a scene
+with several: the scene with its ``particle_list()`` replaced (the first
+particle is the scene's own, the others copies of it at other positions).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import h5py
+import numpy as np
+import pytest
+
+from adapters.openfoam import OpenFOAMFluid
+from adapters.prescribed import PrescribedMotion
+from workflow.coupler import run_scene
+from workflow.derived import derive
+from workflow.scene import load_scene
+
+pytestmark = pytest.mark.system
+
+TIGHT = [
+    "solver.pressure.tolerance=1e-13", "solver.pressure.relative_tolerance=0",
+    "solver.pressure.final_relative_tolerance=0", "solver.velocity.tolerance=1e-13",
+    "solver.velocity.relative_tolerance=0", "solver.velocity.final_relative_tolerance=0",
+]
+FIXED_SPHERES = "tests/data/scenes/fixed-spheres.yaml"
+
+
+class _Spheres:
+    """``scene`` with its particle repeated at ``positions`` (ids 0, 1, ...)."""
+
+    def __init__(self, scene, positions):
+        self._scene = scene
+        base = scene.particle_list()[0]
+        self._particles = [
+            dataclasses.replace(base, id=i, position=np.array(p, dtype=float)) for i, p in enumerate(positions)
+        ]
+
+    def __getattr__(self, name):
+        return getattr(self._scene, name)
+
+    def particle_list(self):
+        return list(self._particles)
+
+
+def _array_of_spheres():
+    """20 positions, 5 along x by 2 by 2, 1.4 D apart (the first the scene's own)."""
+    return [(0.014 * i, y, z) for i in range(5) for y in (-0.007, 0.007) for z in (-0.007, 0.007)]
+
+
+def run(tmp_path, name, *overrides, n_procs=1, label="run", positions=None):
+    scene = load_scene(name, overrides=list(overrides))
+    derived = derive(scene)
+    if positions is not None:
+        scene = _Spheres(scene, positions)
+    run_dir = tmp_path / label
+    fluid = OpenFOAMFluid(scene, derived, n_procs)
+    particles = PrescribedMotion(scene, float(derived.time_step))
+    summary = run_scene(
+        scene, run_dir, n_procs=n_procs, fluid=fluid, particles=particles, progress=False, derived=derived
+    )
+    assert summary["status"] == "completed", summary.get("reason")
+    log = (run_dir / "logs" / "pimpleFoam.log").read_text()
+    if n_procs > 1:
+        assert re.search(rf"nProcs\s*:\s*{n_procs}", log)
+    with h5py.File(run_dir / "particles.h5", "r") as f:
+        forces = {
+            "force": f["particles/hydro_force"][...],
+            "torque": f["particles/hydro_torque"][...],
+            "position": f["particles/position"][...],
+        }
+    return forces, log, run_dir
+
+
+def test_twenty_fixed_spheres_same_forces_on_one_and_two_ranks_split_along_x_and_z(tmp_path):
+    positions = _array_of_spheres()
+    serial, log, run_dir = run(tmp_path, FIXED_SPHERES, *TIGHT, label="np1", positions=positions)
+    assert serial["force"].shape == (3, 20, 3)
+    assert "20 particles" in log
+    by_x, log_x, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=x", n_procs=2, label="x",
+                         positions=positions)
+    by_z, log_z, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=z", n_procs=2, label="z",
+                         positions=positions)
+    scale = np.abs(serial["force"]).max()
+    assert scale > 0
+    for parallel in (by_x, by_z):
+        # Reference: the serial run. Tolerance 1e-8 of the largest force: the
+        # solvers converged to round-off, only the order of the sums differs.
+        assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
+        assert np.abs(parallel["torque"] - serial["torque"]).max() < 1e-8 * scale * 0.005
+    # Each rank held markers for only some of the spheres: the z split puts
+    # the lower 10 on one rank and the upper 10 on the other (their stencils
+    # 2 mm from the plane z = 0, beyond the 1.5-cell kernel and the margin)
+    markers = int(re.search(r"20 particles, (\d+) markers", log).group(1))
+    held = int(re.search(r"at most (\d+) on one rank", log_z).group(1))
+    assert held == markers // 2, (held, markers)
+    # The solid fraction is written with the fields: 20 spheres' volume
+    # (the corner level-set estimate: within 10 % at 6 cells per diameter).
+    # Only uniform cells (h^3 each) are covered.
+    alpha = _last_field(run_dir, "alphaSolid")
+    h = 0.01 / 6
+    volume = alpha.sum() * h**3
+    expected = 20 * np.pi / 6 * 0.01**3
+    assert abs(volume / expected - 1) < 0.10, volume / expected
+
+
+def test_sphere_crossing_a_periodic_face_between_ranks_feels_the_force_of_one_inside(tmp_path):
+    # Periodic in x (uniform cells wall to wall, 52 of h = 1.25 mm). Run A, on
+    # 2 ranks split along x at x = 2.5 mm: the sphere starts at x = 0.025 on
+    # rank 1 and its front half moves through the periodic face x = 0.035
+    # into rank 0's cells (its forcing handed to rank 0 on the way). Run B,
+    # serial: the same motion 20 cells (0.025 m) to the left, away from the
+    # face. The flow is invariant under that shift, so the forces agree to
+    # the solvers' round-off (1e-8 relative): no jump where A crosses.
+    periodic = ["domain.periodic=[true, false, false]", "run.end_time=0.15", *TIGHT]
+    crossing, log, _ = run(tmp_path, "moving-sphere", *periodic, "particle.position=[0.025, 0, 0]",
+                           n_procs=2, label="crossing")
+    inside, _, _ = run(tmp_path, "moving-sphere", *periodic, "particle.position=[0, 0, 0]", label="inside")
+    assert crossing["position"][-1, 0, 0] + 0.005 > 0.035     # its body went through the face
+    assert re.search(r"forcing of 1 sphere\(s\) handed", log)  # and into rank 0's reach
+    f_a, f_b = crossing["force"][:, 0, :], inside["force"][:, 0, :]
+    scale = np.abs(f_b).max()
+    assert np.abs(f_a - f_b).max() < 1e-8 * scale, np.abs(f_a - f_b).max() / scale
+
+
+def test_sphere_crossing_a_processor_boundary_feels_the_serial_force(tmp_path):
+    # Serial against 2 ranks split along x: the sphere's centre moves from
+    # x = -7.5 mm to +7.5 mm through the plane between the ranks, and comes
+    # into rank 1's reach on the way (its forcing handed over). Reference:
+    # the serial run, to 1e-8 relative (the solvers' round-off).
+    moving = ["run.end_time=0.15", "particle.position=[-0.0075, 0, 0]", "particle.motion.velocity=[0.1, 0, 0]",
+              *TIGHT]
+    serial, _, _ = run(tmp_path, "moving-sphere", *moving, label="np1")
+    parallel, log, _ = run(tmp_path, "moving-sphere", *moving, n_procs=2, label="np2")
+    assert re.search(r"forcing of 1 sphere\(s\) handed", log)
+    scale = np.abs(serial["force"]).max()
+    assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
+
+
+def _last_field(run_dir, name):
+    times = [p for p in (run_dir / "case").iterdir() if p.is_dir() and re.fullmatch(r"[0-9.e+-]+", p.name)]
+    latest = max((p for p in times if float(p.name) > 0), key=lambda p: float(p.name))
+    from foamlib import FoamFieldFile
+
+    return np.asarray(FoamFieldFile(latest / name).internal_field, dtype=float)
