@@ -98,12 +98,12 @@ def test_twenty_fixed_spheres_same_forces_on_one_and_two_ranks_split_along_x_and
         # solvers converged to round-off, only the order of the sums differs.
         assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
         assert np.abs(parallel["torque"] - serial["torque"]).max() < 1e-8 * scale * 0.005
-    # Each rank held markers for only some of the spheres: the z split puts
-    # the lower 10 on one rank and the upper 10 on the other (their stencils
-    # 2 mm from the plane z = 0, beyond the 1.5-cell kernel and the margin)
+    # Each rank held markers for only some of the spheres: the x split (at
+    # x = 0.03 m) puts the columns x = 0 and 0.014 on rank 0, 0.042 and 0.056
+    # on rank 1, and the column x = 0.028 on both: 12 of 20 spheres per rank
     markers = int(re.search(r"20 particles, (\d+) markers", log).group(1))
-    held = int(re.search(r"at most (\d+) on one rank", log_z).group(1))
-    assert held == markers // 2, (held, markers)
+    held = int(re.search(r"at most (\d+) on one rank", log_x).group(1))
+    assert held == markers * 12 // 20, (held, markers)
     # The solid fraction is written with the fields: 20 spheres' volume
     # (the corner level-set estimate: within 10 % at 6 cells per diameter).
     # Only uniform cells (h^3 each) are covered.
