@@ -6,14 +6,13 @@ tolerances two decompositions differ by ~6e-5 for solver reasons
 (benchmarks/results/speed.md), which would hide what is tested here, that the
 library's sums do not depend on how the mesh is split.
 
-Until the scene holds a list of particles, ``_Spheres`` stands in for a scene
-with several: the scene with its ``particle_list()`` replaced (the first
-particle is the scene's own, the others copies of it at other positions).
+Until the scene holds a list of particles, ``fakes.spheres.SceneWithSpheres``
+stands in for a scene with several: the scene's one particle repeated at
+other positions.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import re
 
 import h5py
@@ -21,6 +20,7 @@ import numpy as np
 import pytest
 
 from adapters.openfoam import OpenFOAMFluid
+from fakes.spheres import SceneWithSpheres
 from adapters.prescribed import PrescribedMotion
 from workflow.coupler import run_scene
 from workflow.derived import derive
@@ -36,23 +36,6 @@ TIGHT = [
 FIXED_SPHERES = "tests/data/scenes/fixed-spheres.yaml"
 
 
-class _Spheres:
-    """``scene`` with its particle repeated at ``positions`` (ids 0, 1, ...)."""
-
-    def __init__(self, scene, positions):
-        self._scene = scene
-        base = scene.particle_list()[0]
-        self._particles = [
-            dataclasses.replace(base, id=i, position=np.array(p, dtype=float)) for i, p in enumerate(positions)
-        ]
-
-    def __getattr__(self, name):
-        return getattr(self._scene, name)
-
-    def particle_list(self):
-        return list(self._particles)
-
-
 def _array_of_spheres():
     """20 positions, 5 along x by 2 by 2, 1.4 D apart (the first the scene's own)."""
     return [(0.014 * i, y, z) for i in range(5) for y in (-0.007, 0.007) for z in (-0.007, 0.007)]
@@ -62,7 +45,7 @@ def run(tmp_path, name, *overrides, n_procs=1, label="run", positions=None):
     scene = load_scene(name, overrides=list(overrides))
     derived = derive(scene)
     if positions is not None:
-        scene = _Spheres(scene, positions)
+        scene = SceneWithSpheres(scene, positions)
     run_dir = tmp_path / label
     fluid = OpenFOAMFluid(scene, derived, n_procs)
     particles = PrescribedMotion(scene, float(derived.time_step))

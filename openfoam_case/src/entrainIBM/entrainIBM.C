@@ -64,7 +64,11 @@ class PstreamReduction
 :
     public entrain::SphereReduction
 {
+    entrain::PhaseTimes& times_;
+
 public:
+    explicit PstreamReduction(entrain::PhaseTimes& times) : times_(times) {}
+
     int rank() const { return Foam::Pstream::myProcNo(); }
     int ranks() const { return Foam::Pstream::nProcs(); }
 
@@ -77,6 +81,7 @@ public:
     {
         using namespace Foam;
         if (neighbours.empty()) return;
+        entrain::PhaseTimes::Scope timer(times_, entrain::PhaseTimes::reduce);
         const label start = UPstream::nRequests();
         for (std::size_t i = 0; i < neighbours.size(); ++i)
         {
@@ -105,6 +110,7 @@ public:
     {
         using namespace Foam;
         if (!Pstream::parRun()) return;
+        entrain::PhaseTimes::Scope timer(times_, entrain::PhaseTimes::reduce);
         List<scalar> list(values.size());
         std::copy(values.begin(), values.end(), list.begin());
         Pstream::listCombineGather(list, plusEqOp<scalar>());
@@ -285,7 +291,7 @@ void Foam::fv::entrainIBM::buildSpheres()
     ownership_.reset(new entrain::SphereOwnership(*lattice_, kernel_, rankBoxes));
     if (Pstream::parRun())
     {
-        reduction_.reset(new PstreamReduction());
+        reduction_.reset(new PstreamReduction(times_));
     }
     else
     {

@@ -14,6 +14,10 @@ Description
         forces    force and torque sums and slip (endStep, not the send)
         exchange  sending FORCES and receiving STATES, the wait for the
                   coupler included
+        reduce    the part of markers, forcing and forces spent combining
+                  sums with the other ranks (SphereReduction), the wait for
+                  them included: in parallel it holds the ranks' load
+                  imbalance, not the library's own work
 
     A Scope adds the time from its construction to stop() or its end.
     json() gives the figures as one JSON object; writeFile() writes a text
@@ -40,12 +44,12 @@ class PhaseTimes
 {
 public:
 
-    enum Phase { markers = 0, forcing, forces, exchange, nPhases };
+    enum Phase { markers = 0, forcing, forces, exchange, reduce, nPhases };
 
     static const char* name(Phase phase)
     {
         static const char* const names[nPhases] =
-            {"markers", "forcing", "forces", "exchange"};
+            {"markers", "forcing", "forces", "exchange", "reduce"};
         return names[phase];
     }
 

@@ -63,7 +63,7 @@ TEST(phase_times_steps_and_json)
     (
         t.json(4)
      == "{\"steps\": 2, \"ranks\": 4, \"markers_s\": 0.5, \"forcing_s\": 1.25, "
-        "\"forces_s\": 2e-06, \"exchange_s\": 3}\n"
+        "\"forces_s\": 2e-06, \"exchange_s\": 3, \"reduce_s\": 0}\n"
     );
 }
 
