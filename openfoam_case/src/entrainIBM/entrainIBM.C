@@ -3,6 +3,7 @@
 \*---------------------------------------------------------------------------*/
 
 #include "entrainIBM.H"
+#include "PstreamReduction.H"
 #include "fvMatrices.H"
 #include "addToRunTimeSelectionTable.H"
 #include "boundBox.H"
@@ -53,71 +54,6 @@ inline Foam::vector toVector(const entrain::Vec3& v)
 
 // Doubles per particle when states are broadcast to all processors
 const int stateWidth = 14;
-
-// Message tag of the spheres' point-to-point exchanges (apart from
-// OpenFOAM's own)
-const int sphereTag = 4711;
-
-//- SphereReduction over Pstream: non-blocking messages with the neighbours
-//  named, and a sum over all ranks (gathered to the master, scattered back)
-class PstreamReduction
-:
-    public entrain::SphereReduction
-{
-    entrain::PhaseTimes& times_;
-
-public:
-    explicit PstreamReduction(entrain::PhaseTimes& times) : times_(times) {}
-
-    int rank() const { return Foam::Pstream::myProcNo(); }
-    int ranks() const { return Foam::Pstream::nProcs(); }
-
-    void exchange
-    (
-        const std::vector<int>& neighbours,
-        const std::vector<std::vector<double>>& send,
-        std::vector<std::vector<double>>& recv
-    )
-    {
-        using namespace Foam;
-        if (neighbours.empty()) return;
-        entrain::PhaseTimes::Scope timer(times_, entrain::PhaseTimes::reduce);
-        const label start = UPstream::nRequests();
-        for (std::size_t i = 0; i < neighbours.size(); ++i)
-        {
-            if (recv[i].empty()) continue;     // both sides know the sizes
-            UIPstream::read
-            (
-                UPstream::commsTypes::nonBlocking, neighbours[i],
-                reinterpret_cast<char*>(recv[i].data()),
-                recv[i].size()*sizeof(double), sphereTag
-            );
-        }
-        for (std::size_t i = 0; i < neighbours.size(); ++i)
-        {
-            if (send[i].empty()) continue;
-            UOPstream::write
-            (
-                UPstream::commsTypes::nonBlocking, neighbours[i],
-                reinterpret_cast<const char*>(send[i].data()),
-                send[i].size()*sizeof(double), sphereTag
-            );
-        }
-        UPstream::waitRequests(start);
-    }
-
-    void sumAll(std::vector<double>& values)
-    {
-        using namespace Foam;
-        if (!Pstream::parRun()) return;
-        entrain::PhaseTimes::Scope timer(times_, entrain::PhaseTimes::reduce);
-        List<scalar> list(values.size());
-        std::copy(values.begin(), values.end(), list.begin());
-        Pstream::listCombineGather(list, plusEqOp<scalar>());
-        Pstream::listCombineScatter(list);
-        std::copy(list.begin(), list.end(), values.begin());
-    }
-};
 
 } // namespace
 
@@ -291,7 +227,7 @@ void Foam::fv::entrainIBM::buildSpheres()
     ownership_.reset(new entrain::SphereOwnership(*lattice_, kernel_, rankBoxes));
     if (Pstream::parRun())
     {
-        reduction_.reset(new PstreamReduction(times_));
+        reduction_.reset(new entrain::PstreamReduction(times_));
     }
     else
     {
