@@ -390,10 +390,14 @@ void Foam::fv::entrainIBM::beginStep()
     const volVectorField& U = mesh_.lookupObject<volVectorField>("U");
     spheres_->startMomentum(asVec3(U.primitiveField().cdata()), rigidInterior_);
 
-    // The solid fraction at the spheres' current positions
-    scalarField& alpha = alphaSolid_.primitiveFieldRef();
-    alpha = 0;
-    spheres_->addSolidFraction(alpha.data());
+    // The solid fraction at the spheres' current positions (when a local
+    // sphere's cells changed: fixed spheres' once)
+    if (spheres_->localCellsChanged())
+    {
+        scalarField& alpha = alphaSolid_.primitiveFieldRef();
+        alpha = 0;
+        spheres_->addSolidFraction(alpha.data());
+    }
 }
 
 
@@ -652,22 +656,12 @@ void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
     refineForcing(U);
     firstCorrector_ = false;
 
-    DimensionedField<vector, volMesh> Su
-    (
-        IOobject
-        (
-            name_ + fieldNames_[fieldi] + "Sup",
-            mesh_.time().timeName(),
-            mesh_,
-            IOobject::NO_READ,
-            IOobject::NO_WRITE
-        ),
-        mesh_,
-        dimensionedVector(eqn.dimensions()/dimVolume, Zero)
-    );
-    spheres_->spreadForcing(asVec3(Su.field().data()));
-    ibmForce_.primitiveFieldRef() = Su.field();
-    eqn += Su;
+    // Spread into the viewing field itself and add that (m/s^2, which is
+    // eqn.dimensions()/dimVolume): no second field of nCells per corrector
+    vectorField& su = ibmForce_.primitiveFieldRef();
+    su = Zero;
+    spheres_->spreadForcing(asVec3(su.data()));
+    eqn += ibmForce_();
 }
 
 

@@ -50,6 +50,7 @@ SphereSet::SphereSet
     hasPrevious_(false),
     totalMarkers_(0),
     handedOver_(0),
+    localCellsChanged_(false),
     markerStart_(1, 0)
 {
     if (ownership.ranks() != reduction.ranks())
@@ -253,6 +254,7 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
         }
     }
     std::fill(localOf_.begin(), localOf_.end(), -1);
+    const bool setChanged = global != global_;
     global_.swap(global);
     local_.swap(local);
     sharerStart_.swap(sharerStart);
@@ -269,6 +271,7 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
         }
         markerStart_.push_back(markerStart_.back() + local_[s].markerCount());
     }
+    localCellsChanged_ = setChanged || !rebuilt_.empty();
     states_ = states;
 }
 

@@ -74,6 +74,10 @@ public:
     void checkStencils();
 
     std::size_t spheres() const { return states_.size(); }
+
+    //- Whether the last update rebuilt a local sphere's stencils or changed
+    //  the set of local spheres (then the solid fraction changed here)
+    bool localCellsChanged() const { return localCellsChanged_; }
     std::size_t localSpheres() const { return local_.size(); }
     long localMarkers() const { return markerStart_.empty() ? 0 : markerStart_.back(); }
 
@@ -166,6 +170,7 @@ private:
     bool hasPrevious_;
     long totalMarkers_;
     long handedOver_;
+    bool localCellsChanged_;
 
     // Local spheres: O(local markers)
     std::vector<int> global_;

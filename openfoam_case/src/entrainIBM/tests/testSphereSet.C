@@ -66,6 +66,7 @@ struct Result
     std::vector<Vec3> su;        // by global cell, the last step
     std::vector<double> alpha;   // by global cell
     std::vector<std::size_t> localSpheres;   // per step
+    std::vector<int> cellsChanged;           // per step and rank
     std::vector<std::vector<int>> sharersOfPeriodic;   // sphere 1's sharers (if local)
 };
 
@@ -83,13 +84,15 @@ Result run(int px, int py)
     };
     std::vector<wire::ParticleState> step2 = step1;
     step2[4].position = Vec3{1.9, 0.45, 0.75};   // now shared by ranks 0 and 1
-    const std::vector<std::vector<wire::ParticleState>> steps = {step1, step2};
+    // Step 3: nothing moves (the moving sphere holds still)
+    const std::vector<std::vector<wire::ParticleState>> steps = {step1, step2, step2};
 
     Result result;
     result.forces.assign(steps.size(), std::vector<wire::ParticleForce>());
     result.su.assign(nx*ny*nz, Vec3{0, 0, 0});
     result.alpha.assign(nx*ny*nz, 0.0);
     result.localSpheres.assign(n*steps.size(), 0);
+    result.cellsChanged.assign(n*steps.size(), -1);
     std::mutex lock;
 
     // Every rank's box first (gathered once at the start in the library)
@@ -141,6 +144,7 @@ Result run(int px, int py)
             std::lock_guard<std::mutex> guard(lock);
             if (comm.rank() == 0) result.forces[s] = forces;
             result.localSpheres[n*s + comm.rank()] = set.localSpheres();
+            result.cellsChanged[n*s + comm.rank()] = set.localCellsChanged() ? 1 : 0;
             for (std::size_t c = 0; c < cells; ++c)
             {
                 if (s + 1 == steps.size()) result.su[globalOf[c]] = su[c];
@@ -216,6 +220,9 @@ TEST(sphere_set_one_rank_sees_every_sphere)
     CHECK_NEAR(most, 1.0, 1e-12);      // cells inside a sphere are solid
     // The fluid is not at rest in the spheres: forces are not zero
     CHECK(norm(one.forces[0][0].force) > 0);
+    // The solid fraction changes with the first build and the moving
+    // sphere's step, not when nothing moves
+    CHECK(one.cellsChanged == std::vector<int>({1, 1, 0}));
 }
 
 TEST(sphere_set_two_ranks_equal_one_rank)
@@ -224,6 +231,8 @@ TEST(sphere_set_two_ranks_equal_one_rank)
     compare(oneRank(), two);
     // Memory per rank: neither rank holds all five spheres (12 only on rank 1)
     CHECK(two.localSpheres[0] < 5 && two.localSpheres[1] < 5);
+    // Step 2 rebuilds the moving sphere on both ranks; step 3 nothing
+    CHECK(two.cellsChanged == std::vector<int>({1, 1, 1, 1, 0, 0}));
     // The sphere across the periodic face x = 0 is shared by both ranks
     CHECK(two.sharersOfPeriodic.size() == 2);
     for (const auto& s : two.sharersOfPeriodic) CHECK(s == std::vector<int>({0, 1}));
