@@ -65,7 +65,7 @@ def run(tmp_path, name, *overrides, n_procs=1, label="run", positions=None):
     return forces, log, run_dir
 
 
-def test_twenty_fixed_spheres_same_forces_on_one_and_two_ranks_split_along_x_and_z(tmp_path):
+def test_twenty_fixed_spheres_same_forces_on_one_two_and_four_ranks_split_along_x_and_z(tmp_path):
     positions = _array_of_spheres()
     serial, log, run_dir = run(tmp_path, FIXED_SPHERES, *TIGHT, label="np1", positions=positions)
     assert serial["force"].shape == (3, 20, 3)
@@ -74,9 +74,12 @@ def test_twenty_fixed_spheres_same_forces_on_one_and_two_ranks_split_along_x_and
                          positions=positions)
     by_z, log_z, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=z", n_procs=2, label="z",
                          positions=positions)
+    # Both directions at once: 4 ranks (2 cores, oversubscribed), 2 x 1 x 2 blocks
+    by_xz, _, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=[2, 1, 2]", n_procs=4, label="xz",
+                      positions=positions)
     scale = np.abs(serial["force"]).max()
     assert scale > 0
-    for parallel in (by_x, by_z):
+    for parallel in (by_x, by_z, by_xz):
         # Reference: the serial run. Tolerance 1e-8 of the largest force: the
         # solvers converged to round-off, only the order of the sums differs.
         assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
