@@ -116,6 +116,15 @@ def test_np_below_one_is_refused(runner, tmp_path, command, fake_coupler):
 
 
 @pytest.mark.parametrize("command", ["case", "run"])
+def test_np_that_does_not_fit_the_scenes_decomposition_is_refused(runner, tmp_path, command, fake_coupler):
+    out = tmp_path / "out"
+    args = [command, "moving-sphere", "--out", str(out), "--np", "3", "--set", "run.decomposition=[2, 1, 2]"]
+    message = one_error_line(runner.invoke(cli, args))
+    assert message == "run.decomposition: got [2, 1, 2]; accepted: blocks whose product is --np (3)"
+    assert not out.exists() and fake_coupler.calls == []
+
+
+@pytest.mark.parametrize("command", ["case", "run"])
 def test_bad_scene_writes_nothing(runner, tmp_path, command, fake_coupler):
     out = tmp_path / "out"
     args = [command, "moving-sphere", "--out", str(out), "--set", "run.cfl=3"]
