@@ -27,13 +27,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
 from adapters.openfoam import OpenFOAMFluid  # noqa: E402
-from adapters.prescribed import PrescribedMotion  # noqa: E402
-from fakes.spheres import SceneWithSpheres  # noqa: E402
 from workflow.coupler import run_scene  # noqa: E402
-from workflow.derived import derive  # noqa: E402
 from workflow.scene import load_scene  # noqa: E402
 
 RUNS = ROOT / "benchmarks" / "runs" / "ibm_markers"
@@ -45,25 +41,27 @@ SPACING = 0.014
 MESH = [
     "domain.min=[-0.03, -0.03, -0.03]", "domain.max=[0.09, 0.072, 0.072]",
     "mesh.refined_box.min=[-0.012, -0.012, -0.012]", "mesh.refined_box.max=[0.054, 0.054, 0.054]",
-    "particle.position=[0, 0, 0]",
 ]
 
 
-def positions(count: int) -> list[tuple[float, float, float]]:
+def spheres(count: int) -> str:
+    """The override of a side^3 lattice of spheres SPACING apart from the origin."""
     side = round(count ** (1 / 3))
     assert side**3 == count
-    return [(SPACING * i, SPACING * j, SPACING * k) for i in range(side) for j in range(side) for k in range(side)]
+    low, high = -SPACING / 2, -SPACING / 2 + SPACING * side
+    box = f"{{min: [{low}, {low}, {low}], max: [{high}, {high}, {high}]}}"
+    return f"particles.spheres=[{{lattice: {{box: {box}, spacing: {SPACING}}}}}]"
 
 
 def one_run(count: int, n_procs: int, steps: int) -> dict:
-    scene = load_scene(str(SCENE), overrides=[*MESH, f"run.end_time={0.005 * steps}"])
-    derived = derive(scene)
-    scene = SceneWithSpheres(scene, positions(count))
+    scene = load_scene(str(SCENE), overrides=[*MESH, spheres(count), f"run.end_time={0.005 * steps}"])
+    derived = scene.derived
+    assert len(derived.particles.radius) == count
     run_dir = RUNS / f"n{count}-np{n_procs}"
     shutil.rmtree(run_dir, ignore_errors=True)
     summary = run_scene(
-        scene, run_dir, n_procs=n_procs, fluid=OpenFOAMFluid(scene, derived, n_procs),
-        particles=PrescribedMotion(scene, float(derived.time_step)), progress=False, derived=derived,
+        scene, run_dir, n_procs=n_procs, fluid=OpenFOAMFluid(scene, derived, n_procs), progress=False,
+        derived=derived,
     )
     if summary["status"] != "completed":
         raise SystemExit(f"n{count}-np{n_procs}: {summary['status']}: {summary.get('reason')}")

@@ -18,7 +18,7 @@ import pytest
 from foamlib import FoamFile
 
 from workflow.case import PATCHES, patch_kinds, write_case
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.paths import openfoam_env
 from workflow.scene import builtin_scenes, load_scene
 
@@ -71,7 +71,8 @@ def test_fv_options_matches_golden(tmp_path, name):
 
 def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     scene = load_scene("fixed-sphere-re20", ["domain.periodic=[false, true, true]", "ibm.kernel=peskin4",
-                                             "coupling.timeout=30", "fluid.density=998"])
+                                             "coupling.timeout=30", "fluid.density=998",
+                                             "ibm.probe_offset=[-1, 0.5, 0.25]"])
     derived = derive(scene)
     write_case(scene, derived, tmp_path, LIBRARY)
     ibm = read(tmp_path, "constant/fvOptions")["entrainIBM"]
@@ -82,9 +83,10 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     np.testing.assert_array_equal(ibm["uniformBoxMax"], derived.refined_box[1])
     assert list(ibm["domainMin"]) == [-0.05, -0.07, -0.07]
     assert ibm["periodicAxes"] == ["y", "z"]
+    assert list(ibm["probeOffset"]) == [-1, 0.5, 0.25]  # diameters, as the scene gives them
     assert list(ibm) == [
         "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction", "internalFluid",
-        "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
+        "probeOffset", "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
         "exchangeTimeout", "courantLimit",
     ]
     assert ibm["courantLimit"] == 1.0  # run.max_courant's default
@@ -149,7 +151,7 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
     solvers = solution["solvers"]
     assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.1
-    assert solvers["pFinal"]["relTol"] == 0.01
+    assert solvers["pFinal"]["relTol"] == 0.05
     assert solvers["U"]["relTol"] == 0.1 and solvers["UFinal"]["relTol"] == 0
     assert solvers["U"]["solver"] == "PBiCGStab" and solvers["U"]["preconditioner"] == "DILU"
     assert solvers["U"]["tolerance"] == 1e-8

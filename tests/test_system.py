@@ -13,7 +13,7 @@ import pytest
 
 from adapters.openfoam import OpenFOAMFluid
 from workflow.coupler import run_scene
-from workflow.derived import derive
+from workflow.scene.derived import derive
 from workflow.scene import load_scene
 
 pytestmark = pytest.mark.system
@@ -35,6 +35,7 @@ def history(run_dir):
             "torque": f["particles/hydro_torque"][:, 0, :],
             "slip": f["particles/slip_rms"][:, 0],
             "position": f["particles/position"][:, 0, :],
+            "probe": f["particles/probe_velocity"][:, 0, :],
         }
 
 
@@ -63,9 +64,9 @@ def test_moving_sphere_feels_a_drag_opposed_to_its_motion(tmp_path):
     # (the history force adds to it). Clift-Grace-Weber at Re = U D / nu = 50:
     # Cd = 1.574, F = Cd rho U^2 pi R^2 / 2. Lower bound 0.9 F for the
     # discretisation; upper bound 5 F (early times and the closed box).
-    p = scene.particle_list()[0]
+    radius = float(derived.particles.radius[0])
     u = 0.05
-    steady = 1.574 * 0.5 * scene.fluid.density * u**2 * np.pi * p.radius**2
+    steady = 1.574 * 0.5 * scene.fluid.density * u**2 * np.pi * radius**2
     assert 0.9 * steady < -fx[-1] < 5 * steady, (-fx[-1], steady)
     # The forcing imposes the rigid-body velocity at the markers: slip under
     # 5 % of the speed by the end of the run.
@@ -80,6 +81,9 @@ def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
     tight = ["solver.pressure.tolerance=1e-13", "solver.pressure.relative_tolerance=0",
              "solver.pressure.final_relative_tolerance=0", "solver.velocity.tolerance=1e-13",
              "solver.velocity.relative_tolerance=0", "solver.velocity.final_relative_tolerance=0"]
+    # The probe (x_p + 0.25 D, 0.65 D above) starts on the plane x = 2.5 mm too: its
+    # stencil's partial sums come from both ranks
+    tight.append("ibm.probe_offset=[0.25, 0, 0.65]")
     serial, serial_dir, scene, derived = run(tmp_path, "moving-sphere", *tight, label="np1")
     parallel, parallel_dir, _, _ = run(tmp_path, "moving-sphere", *tight, n_procs=2, label="np2")
     assert serial["status"] == "completed", serial.get("reason")
@@ -91,6 +95,11 @@ def test_forces_do_not_depend_on_the_number_of_ranks(tmp_path):
     # Same forces to 1e-8 relative (round-off of the solvers' parallel sums)
     assert np.abs(a["force"] - b["force"]).max() < 1e-8 * scale
     assert np.abs(a["torque"] - b["torque"]).max() < 1e-8 * scale * 0.005 + 1e-15
+    # The probe velocity likewise (its stencil lies in the uniform box: finite on both)
+    assert np.isfinite(a["probe"]).all() and np.isfinite(b["probe"]).all()
+    speed = np.abs(a["probe"]).max()
+    assert speed > 1e-3  # the moving sphere stirs the fluid at the probe
+    assert np.abs(a["probe"] - b["probe"]).max() < 1e-8 * speed
 
 
 def test_socket_and_file_transports_give_the_same_forces(tmp_path):
@@ -99,6 +108,31 @@ def test_socket_and_file_transports_give_the_same_forces(tmp_path):
     assert by_socket["status"] == by_file["status"] == "completed"
     # Binary float64 on both transports: identical to the last bit
     np.testing.assert_array_equal(history(socket_dir)["force"], history(file_dir)["force"])
+
+
+def test_fixed_sphere_probe_upstream_sees_the_inflow_slowed(tmp_path):
+    # Fixed sphere D = 10 mm at the origin in uniform inflow U = 0.1 m/s along x
+    # (Re 20), 6 cells per diameter; a refinement margin of 0.75 D puts the probe
+    # (0.75 D upstream, 0.65 D above the centre: about a diameter from it) and its
+    # stencil inside the uniform box.
+    summary, run_dir, scene, derived = run(
+        tmp_path, "fixed-sphere-re20", "mesh.cells_per_diameter=6", "mesh.refinement_margin=0.75",
+        "run.end_time=0.3",
+    )
+    assert summary["status"] == "completed", summary.get("reason")
+    probe = history(run_dir)["probe"]
+    assert probe.shape == (summary["steps"], 3) and np.isfinite(probe).all()
+    u = scene.flow.inflow_velocity
+    ux, uy, uz = probe[-1]
+    # References at the probe (r = 1.985 R, 139 degrees from the downstream axis):
+    # Stokes flow gives u = (0.43, 0, 0.14) U, potential flow (0.95, 0, 0.10) U; at
+    # Re 20 the upstream flow lies between the two in x (measured 0.855 U at 6 cells
+    # per diameter, t = 0.3 s) and is deflected up over the sphere (measured
+    # 0.20 U: the coarse boundary layer displaces it more than either limit).
+    assert 0.43 * u < ux < 0.95 * u, probe[-1]
+    assert 0.05 * u < uz < 0.4 * u, probe[-1]
+    # The probe lies in the plane of symmetry y = 0 (measured 2e-5 U: solver tolerances)
+    assert abs(uy) < 1e-3 * u, probe[-1]
 
 
 class _WrongBoxFluid(OpenFOAMFluid):
@@ -136,8 +170,8 @@ def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
     # contact oscillation — recorded in the issue notes, not hidden here.)
     summary, run_dir, scene, derived = run(
         tmp_path, SETTLING,
-        "particle.position=[0, 0, -0.02499]", "run.end_time=0.03", "run.time_step=0.001",
-        "particle.material.restitution=0.1",
+        "particles.spheres.0.position=[0, 0, -0.02499]", "run.end_time=0.03", "run.time_step=0.001",
+        "particles.materials.default.restitution=0.1",
     )
     assert summary["status"] == "completed", summary.get("reason")
     with h5py.File(run_dir / "particles.h5", "r") as f:
@@ -148,7 +182,7 @@ def test_sphere_resting_on_the_floor_stays_at_rest(tmp_path):
     # and it does not sink more than 1 % of its radius into the floor.
     assert np.abs(velocity[-10:]).max() < 1e-5
     floor = scene.domain.min[2]
-    assert position[-1, 2] - floor > 0.99 * scene.particle.radius
+    assert position[-1, 2] - floor > 0.99 * float(scene.derived.particles.radius[0])
 
 
 def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
@@ -157,7 +191,7 @@ def test_sphere_crossing_a_cyclic_boundary_feels_a_smooth_drag(tmp_path):
     # their kernel stencils and its covered cells wrap across the cyclic pair.
     summary, run_dir, scene, derived = run(
         tmp_path, "moving-sphere",
-        "domain.periodic=[true, false, false]", "particle.position=[0.028, 0, 0]",
+        "domain.periodic=[true, false, false]", "particles.spheres.0.position=[0.028, 0, 0]",
         "run.end_time=0.2",
     )
     assert summary["status"] == "completed", summary.get("reason")
@@ -179,13 +213,13 @@ def test_rotating_sphere_torque_against_stokes(tmp_path):
     summary, run_dir, scene, derived = run(tmp_path, "rotating-sphere")
     assert summary["status"] == "completed", summary.get("reason")
     mu = scene.fluid.density * scene.fluid.kinematic_viscosity
-    omega = scene.particle.motion.angular_velocity[2]
+    omega = scene.particles.defaults.motion.angular_velocity[2]
     # Reference: Stokes flow (omega R^2 / nu = 0.025), T = -8 pi mu R^3 omega
     # about the rotation axis (Lamb 1932, art. 334); the walls 3 D away raise
     # it by < 0.5 %. Tolerance 7 % at 8 cells per diameter: the diffuse
     # interface puts the effective surface within about 0.1 h of R, and the
     # torque goes as R^3 (3 x 0.1 / 4 = 7.5 %). Measured: -4.7 %.
-    stokes = 8 * np.pi * mu * scene.particle.radius**3 * omega
+    stokes = 8 * np.pi * mu * float(scene.derived.particles.radius[0])**3 * omega
     torque = history(run_dir)["torque"]
     window = torque[-max(1, len(torque) // 10):].mean(axis=0)
     assert -window[2] == pytest.approx(stokes, rel=0.07)

@@ -6,9 +6,8 @@ tolerances two decompositions differ by ~6e-5 for solver reasons
 (benchmarks/results/speed.md), which would hide what is tested here, that the
 library's sums do not depend on how the mesh is split.
 
-Until the scene holds a list of particles, ``fakes.spheres.SceneWithSpheres``
-stands in for a scene with several: the scene's one particle repeated at
-other positions.
+The 20 spheres come from ``tests/data/scenes/fixed-spheres.yaml`` (a lattice
+of the ``particles:`` block).
 """
 
 from __future__ import annotations
@@ -20,10 +19,7 @@ import numpy as np
 import pytest
 
 from adapters.openfoam import OpenFOAMFluid
-from fakes.spheres import SceneWithSpheres
-from adapters.prescribed import PrescribedMotion
 from workflow.coupler import run_scene
-from workflow.derived import derive
 from workflow.scene import load_scene
 
 pytestmark = pytest.mark.system
@@ -36,22 +32,12 @@ TIGHT = [
 FIXED_SPHERES = "tests/data/scenes/fixed-spheres.yaml"
 
 
-def _array_of_spheres():
-    """20 positions, 5 along x by 2 by 2, 1.4 D apart (the first the scene's own)."""
-    return [(0.014 * i, y, z) for i in range(5) for y in (-0.007, 0.007) for z in (-0.007, 0.007)]
-
-
-def run(tmp_path, name, *overrides, n_procs=1, label="run", positions=None):
+def run(tmp_path, name, *overrides, n_procs=1, label="run"):
     scene = load_scene(name, overrides=list(overrides))
-    derived = derive(scene)
-    if positions is not None:
-        scene = SceneWithSpheres(scene, positions)
+    derived = scene.derived
     run_dir = tmp_path / label
     fluid = OpenFOAMFluid(scene, derived, n_procs)
-    particles = PrescribedMotion(scene, float(derived.time_step))
-    summary = run_scene(
-        scene, run_dir, n_procs=n_procs, fluid=fluid, particles=particles, progress=False, derived=derived
-    )
+    summary = run_scene(scene, run_dir, n_procs=n_procs, fluid=fluid, progress=False, derived=derived)
     assert summary["status"] == "completed", summary.get("reason")
     log = (run_dir / "logs" / "pimpleFoam.log").read_text()
     if n_procs > 1:
@@ -61,22 +47,19 @@ def run(tmp_path, name, *overrides, n_procs=1, label="run", positions=None):
             "force": f["particles/hydro_force"][...],
             "torque": f["particles/hydro_torque"][...],
             "position": f["particles/position"][...],
+            "probe": f["particles/probe_velocity"][...],
         }
     return forces, log, run_dir
 
 
 def test_twenty_fixed_spheres_same_forces_on_one_two_and_four_ranks_split_along_x_and_z(tmp_path):
-    positions = _array_of_spheres()
-    serial, log, run_dir = run(tmp_path, FIXED_SPHERES, *TIGHT, label="np1", positions=positions)
+    serial, log, run_dir = run(tmp_path, FIXED_SPHERES, *TIGHT, label="np1")
     assert serial["force"].shape == (3, 20, 3)
     assert "20 particles" in log
-    by_x, log_x, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=x", n_procs=2, label="x",
-                         positions=positions)
-    by_z, log_z, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=z", n_procs=2, label="z",
-                         positions=positions)
+    by_x, log_x, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=x", n_procs=2, label="x")
+    by_z, log_z, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=z", n_procs=2, label="z")
     # Both directions at once: 4 ranks (2 cores, oversubscribed), 2 x 1 x 2 blocks
-    by_xz, _, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=[2, 1, 2]", n_procs=4, label="xz",
-                      positions=positions)
+    by_xz, _, _ = run(tmp_path, FIXED_SPHERES, *TIGHT, "run.decomposition=[2, 1, 2]", n_procs=4, label="xz")
     scale = np.abs(serial["force"]).max()
     assert scale > 0
     for parallel in (by_x, by_z, by_xz):
@@ -84,6 +67,9 @@ def test_twenty_fixed_spheres_same_forces_on_one_two_and_four_ranks_split_along_
         # solvers converged to round-off, only the order of the sums differs.
         assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
         assert np.abs(parallel["torque"] - serial["torque"]).max() < 1e-8 * scale * 0.005
+        # The probes (held by the ranks their stencils reach, which need not
+        # share the sphere): the same velocities, NaN where not sampled
+        np.testing.assert_allclose(parallel["probe"], serial["probe"], rtol=0, atol=1e-8 * 0.1, equal_nan=True)
     # Each rank held markers for only some of the spheres: the x split (at
     # x = 0.03 m) puts the columns x = 0 and 0.014 on rank 0, 0.042 and 0.056
     # on rank 1, and the column x = 0.028 on both: 12 of 20 spheres per rank
@@ -109,9 +95,9 @@ def test_sphere_crossing_a_periodic_face_between_ranks_feels_the_force_of_one_in
     # face. The flow is invariant under that shift, so the forces agree to
     # the solvers' round-off (1e-8 relative): no jump where A crosses.
     periodic = ["domain.periodic=[true, false, false]", "run.end_time=0.15", *TIGHT]
-    crossing, log, _ = run(tmp_path, "moving-sphere", *periodic, "particle.position=[0.025, 0, 0]",
+    crossing, log, _ = run(tmp_path, "moving-sphere", *periodic, "particles.spheres.0.position=[0.025, 0, 0]",
                            n_procs=2, label="crossing")
-    inside, _, _ = run(tmp_path, "moving-sphere", *periodic, "particle.position=[0, 0, 0]", label="inside")
+    inside, _, _ = run(tmp_path, "moving-sphere", *periodic, "particles.spheres.0.position=[0, 0, 0]", label="inside")
     assert crossing["position"][-1, 0, 0] + 0.005 > 0.035     # its body went through the face
     assert re.search(r"forcing of 1 sphere\(s\) handed", log)  # and into rank 0's reach
     f_a, f_b = crossing["force"][:, 0, :], inside["force"][:, 0, :]
@@ -124,7 +110,8 @@ def test_sphere_crossing_a_processor_boundary_feels_the_serial_force(tmp_path):
     # x = -7.5 mm to +7.5 mm through the plane between the ranks, and comes
     # into rank 1's reach on the way (its forcing handed over). Reference:
     # the serial run, to 1e-8 relative (the solvers' round-off).
-    moving = ["run.end_time=0.15", "particle.position=[-0.0075, 0, 0]", "particle.motion.velocity=[0.1, 0, 0]",
+    moving = ["run.end_time=0.15", "particles.spheres.0.position=[-0.0075, 0, 0]",
+              "particles.defaults.motion.velocity=[0.1, 0, 0]",
               *TIGHT]
     serial, _, _ = run(tmp_path, "moving-sphere", *moving, label="np1")
     parallel, log, _ = run(tmp_path, "moving-sphere", *moving, n_procs=2, label="np2")

@@ -1,8 +1,8 @@
-"""The YADE participant: rendering, the client's wire format, YADE alone, YADE in the coupler.
+"""The YADE participant: rendering, YADE alone, YADE in the coupler.
 
-Unit tier: the scene-to-YADE input (adapters/yade.py) and the client's own
-codec against tests/data/wire/ (the client runs under Debian's Python, not
-this venv, so it implements docs/wire-format.md itself). System tier
+Unit tier: the scene-to-YADE input (adapters/yade.py); the client's codec is
+the package workflow.exchange, tested under Debian's Python by
+tests/test_exchange.py. System tier
 (``-m system``): the real client in Debian's YADE, alone with zero
 hydrodynamic force, inside the coupler with the fake fluid, and with the real
 pimpleFoam.
@@ -10,7 +10,6 @@ pimpleFoam.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import signal
@@ -24,18 +23,17 @@ from click.testing import CliRunner
 from fakes.participants import FakeFluid
 from test_processes import gone_soon
 
-from adapters.base import HydroForces
 from adapters.yade import SOCKET_NAME, YadeParticipant, render_input
 from workflow import processes
 from workflow.cli import cli
 from workflow.coupler import _particle_participant, run_scene
-from workflow.derived import dem_step_limit, derive
+from workflow.scene.derived import dem_step_limit, derive
 from workflow.errors import PeerTimeout, ProgramFailed, SceneError
+from workflow.exchange import HydroForces
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.scene import load_scene
 
 SETTLING = str(Path(__file__).parent / "data" / "scenes" / "settling-sphere.yaml")
-EXAMPLES = Path(__file__).parent / "data" / "wire"
 
 
 def scene_and_derived(*overrides: str):
@@ -43,32 +41,25 @@ def scene_and_derived(*overrides: str):
     return scene, derive(scene)
 
 
-def client_wire():
-    """The client's wire format module (standard library and numpy only), loaded by path."""
-    spec = importlib.util.spec_from_file_location("entrain_wire", yade_client().with_name("entrain_wire.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 # --------------------------------------------------------------------------- rendering (unit)
 
 
 def test_closed_box_renders_six_walls_in_the_scene_frame():
-    scene, derived = scene_and_derived("particle.initial_velocity=[0.01, 0, -0.02]")
+    scene, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
     spec = render_input(scene, derived)
-    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 1)
+    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 2)
     assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
     assert spec["gravity"] == [0.0, 0.0, -9.81] and spec["fluid_density"] == 1000.0
     assert spec["fluid_time_step"] == derived.time_step == 5e-4
     assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
-    assert spec["material"] == {"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
-                                "young_modulus": None, "poisson_ratio": None}
-    assert spec["spheres"] == [
-        {"id": 0, "radius": 0.005, "density": 2000.0, "position": [0.0, 0.0, 0.0],
-         "velocity": [0.01, 0.0, -0.02]}
-    ]
+    assert spec["materials"] == [{"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
+                                  "young_modulus": None, "poisson_ratio": None}]
+    assert spec["wall_material"] == 0
+    assert spec["spheres"] == {
+        "count": 1, "id": [0], "position": [[0.0, 0.0, 0.0]], "radius": [0.005], "density": [2000.0],
+        "fixed": [False], "material": [0], "velocity": [[0.01, 0.0, -0.02]], "angular_velocity": [[0.0, 0.0, 0.0]],
+    }
     walls = {w["face"]: w for w in spec["walls"]}
     assert sorted(walls) == ["x-max", "x-min", "y-max", "y-min", "z-max", "z-min"]
     floor = walls["z-min"]
@@ -83,6 +74,7 @@ def test_periodic_axes_render_a_cell_and_no_walls_across_them():
     # two largest diameters (20 mm) of room beyond the z walls; the cell's corner at YADE's origin
     np.testing.assert_allclose(spec["periodic_cell"]["size"], [0.06, 0.06, 0.1])
     np.testing.assert_allclose(spec["frame_origin"], [-0.03, -0.03, -0.05])
+    assert spec["periodic_cell"]["periodic"] == [True, True, False]
     assert sorted(w["face"] for w in spec["walls"]) == ["z-max", "z-min"]
     floor = next(w for w in spec["walls"] if w["face"] == "z-min")
     # the box stops short of the periodic faces by min(R/4, 1 % of 60 mm) = 0.6 mm:
@@ -131,9 +123,9 @@ def test_client_environment_is_debian_python_with_the_token(tmp_path, monkeypatc
         ("dem.time_step=3e-5", "dem.time_step: got 3e-05 s; accepted: a step that divides the fluid time step 0.0005 s"),
         ("dem.time_step=1e-4", "dem.time_step: got 0.0001 s; accepted: at most contact_time / 20 = 5e-05 s"),
         ("dem.substeps=4", "dem.substeps: got 4; accepted: at least 10"),
-        ("particle.motion={kind: constant, velocity: [0.01, 0, 0]}",
-         "particle.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
-         "accepted: no particle.motion with dem.backend yade"),
+        ("particles.defaults.motion={kind: constant, velocity: [0.01, 0, 0]}",
+         "particles.defaults.motion: got {kind: 'constant', velocity: [0.01, 0, 0], angular_velocity: [0, 0, 0]}; "
+         "accepted: null with dem.backend yade"),
     ],
 )
 def test_cli_refuses_a_bad_yade_scene_before_launch_with_exit_2(override, start, tmp_path):
@@ -144,75 +136,37 @@ def test_cli_refuses_a_bad_yade_scene_before_launch_with_exit_2(override, start,
     assert not (tmp_path / "run").exists()  # nothing written, nothing launched
 
 
-# --------------------------------------------------------------------------- the client's wire format (unit)
-# yade_scripts/entrain_wire.py implements docs/wire-format.md a second time in
-# Python (the client cannot use this venv); it answers to the same example bytes.
-
-
-def test_client_codec_reads_and_writes_the_example_bytes():
-    client = client_wire()
-    header, payload = client.decode((EXAMPLES / "hello.bin").read_bytes())
-    assert header["kind"] == client.HELLO and payload == b"0123456789abcdef0123456789abcdef"
-    assert client.encode_hello(payload.decode()) == (EXAMPLES / "hello.bin").read_bytes()
-
-    data = (EXAMPLES / "states.bin").read_bytes()
-    header, payload = client.decode(data)
-    assert (header["kind"], header["step"], header["time"], header["count"]) == (client.STATES, 12, 0.006, 2)
-    records = np.frombuffer(payload, client.STATE_RECORD)
-    np.testing.assert_array_equal(records["id"], [7, 42])
-    np.testing.assert_array_equal(records["position"][0], [0.01, -0.02, 0.03])
-    np.testing.assert_array_equal(records["angular_velocity"][0], [0.0, 5.0, 0.0])
-    # the example carries the FINAL header flag, which only the coupler sets
-    assert client.encode(client.STATES, 12, 0.006, 2, payload, flags=1) == data
-    assert client.encode_states(12, 0.006, records)[8:12] == b"\0\0\0\0"
-
-    header, payload = client.decode((EXAMPLES / "forces.bin").read_bytes())
-    forces = np.frombuffer(payload, client.FORCE_RECORD)
-    assert header["kind"] == client.FORCES
-    np.testing.assert_array_equal(forces["hydro_force"][1], [0.0, 0.0, -9.80665])
-    assert forces["slip_rms"][0] == 1.5e-4
-
-    header, payload = client.decode((EXAMPLES / "stop.bin").read_bytes())
-    assert (header["kind"], header["step"], payload) == (client.STOP, 13, b"")
-    assert client.encode_error(13, 0.0065, "DEM: particle 7 left the domain") == (EXAMPLES / "error.bin").read_bytes()
-
-
-def test_client_codec_names_the_bad_field():
-    client = client_wire()
-    data = bytearray((EXAMPLES / "forces.bin").read_bytes())
-    with pytest.raises(client.ClientError, match="magic"):
-        client.decode(b"XXXX" + bytes(data[4:]))
-    data[32] += 1  # payload_bytes
-    with pytest.raises(client.ClientError, match="payload_bytes"):
-        client.decode(bytes(data))
-
-
 # --------------------------------------------------------------------------- YADE alone (system)
 
 
 def sphere_at(scene, position):
-    """``scene`` with the sphere elsewhere, unvalidated: the IBM's stencil check refuses a
-    sphere touching a wall, but YADE alone does not need it."""
-    particle = scene.particle.model_copy(update={"position": tuple(position)})
-    return scene.model_copy(update={"particle": particle})
+    """``scene`` with the sphere elsewhere (its derived numbers, the spheres' arrays
+    included, are derived again for it)."""
+    sphere = scene.particles.spheres[0].model_copy(update={"position": tuple(position)})
+    particles = scene.particles.model_copy(update={"spheres": (sphere,)})
+    return scene.model_copy(update={"particles": particles})
 
 
 class Alone:
-    """A YADE participant driven with zero hydrodynamic force, as the coupler would."""
+    """A YADE participant driven as the coupler would, by default with zero hydrodynamic force.
 
-    def __init__(self, run_dir, scene, derived):
+    ``spheres`` (``YadeSpheres``) replaces the scene's one particle.
+    """
+
+    def __init__(self, run_dir, scene, derived, spheres=None):
         self.scene, self.derived = scene, derived
-        self.participant = YadeParticipant(scene, derived)
+        self.participant = YadeParticipant(scene, derived, spheres=spheres)
         self.dt = float(derived.time_step)
         self.participant.prepare(run_dir)
         self.participant.start()
         self.states = [self.participant.initial_states()]
 
-    def advance(self, steps):
+    def advance(self, steps, forces=None):
+        """``steps`` fluid steps; ``forces(states)`` gives each step's ``HydroForces``."""
         for _ in range(steps):
             step = len(self.states)
-            zero = HydroForces.zeros(self.states[-1].id)
-            self.states.append(self.participant.advance(step, step * self.dt, self.dt, zero))
+            load = forces(self.states[-1]) if forces is not None else HydroForces.zeros(self.states[-1].id)
+            self.states.append(self.participant.advance(step, step * self.dt, self.dt, load))
         return self.states[-1]
 
     @property
@@ -224,8 +178,8 @@ class Alone:
 def alone(tmp_path):
     started = []
 
-    def start(scene, derived=None, label="run"):
-        driven = Alone(tmp_path / label, scene, derived or derive(scene))
+    def start(scene, derived=None, label="run", spheres=None):
+        driven = Alone(tmp_path / label, scene, derived or derive(scene), spheres)
         started.append(driven)
         return driven
 
@@ -259,7 +213,7 @@ def inet_inodes():
 
 @pytest.mark.system
 def test_released_sphere_accelerates_at_reduced_gravity_exactly(alone):
-    scene = load_scene(SETTLING, ["particle.density=2650"])
+    scene = load_scene(SETTLING, ["particles.defaults.density=2650"])
     derived = derive(scene)
     driven = alone(scene, derived)
     driven.advance(10)
@@ -280,31 +234,38 @@ def test_sphere_resting_on_the_floor_stays_at_rest(alone):
     scene, derived = scene_and_derived("run.end_time=0.1")
     # Centre one radius above the floor (no overlap yet): it settles into the
     # equilibrium overlap m g / k ~ 0.5 um and the dashpot damps the rest.
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived)
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), None)
     final = driven.advance(derived.steps)  # 0.1 s
     assert np.linalg.norm(final.velocity) < 1e-6
     assert abs(final.position[0, 2] - (-0.025)) < 1e-5  # a small overlap only
     np.testing.assert_array_equal(final.position[0, :2], 0.0)
 
 
-@pytest.mark.system
-def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
-    scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
-                                       "particle.initial_velocity=[0, 0, -0.1]")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived)
-    final = driven.advance(derived.steps)
-    # Reference: linear spring-dashpot of contact time t_c and restitution e
-    # against a wall of infinite mass (m* = m), REFERENCE.md section 8, with
-    # YADE's cut of the attractive force at the end of the contact: the sphere
-    # leaves when k delta + c delta' = 0, slightly before delta = 0, so the
-    # realised restitution is that of the damped oscillator at that instant.
-    e, tc = 0.9, 1e-3
+def realised_restitution(e, tc):
+    """The restitution YADE's linear contact of contact time ``tc`` and restitution ``e`` realises.
+
+    Linear spring-dashpot of effective mass m* (REFERENCE.md section 8), with
+    YADE's cut of the attractive force at the end of the contact: the spheres
+    part when k delta + c delta' = 0, slightly before delta = 0, so the
+    realised restitution is that of the damped oscillator at that instant.
+    """
     log_e = -math.log(e)
     zeta = log_e / math.sqrt(math.pi**2 + log_e**2)
     omega0 = math.sqrt(math.pi**2 + log_e**2) / tc
     omega = omega0 * math.sqrt(1 - zeta**2)
     cut = (math.pi / 2 + math.atan((1 / (2 * zeta) - zeta) * omega0 / omega)) / omega
-    e_cut = -math.exp(-zeta * omega0 * cut) * (math.cos(omega * cut) - zeta * omega0 / omega * math.sin(omega * cut))
+    return -math.exp(-zeta * omega0 * cut) * (math.cos(omega * cut) - zeta * omega0 / omega * math.sin(omega * cut))
+
+
+@pytest.mark.system
+def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
+    scene, derived = scene_and_derived("gravity=[0, 0, 0]", "run.end_time=0.02",
+                                       "particles.defaults.initial_velocity=[0, 0, -0.1]")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), None)
+    final = driven.advance(derived.steps)
+    # Reference: linear spring-dashpot against a wall of infinite mass (m* = m),
+    # with YADE's cut of the attractive force (realised_restitution).
+    e_cut = realised_restitution(0.9, 1e-3)
     assert e_cut == pytest.approx(0.90203, abs=1e-5)
     # Tolerance 0.5 %, the error of 20 DEM steps per contact (measured: 0.8999
     # here, 0.9019 with 1000 steps per contact). A wall of YADE's default zero
@@ -312,15 +273,16 @@ def test_bounce_off_the_floor_has_the_contact_laws_restitution(alone):
     assert final.velocity[0, 2] == pytest.approx(0.1 * e_cut, rel=5e-3)
 
 
-HERTZ = ("particle.material.model=hertz", "particle.material.young_modulus=1e8",
-         "particle.material.poisson_ratio=0.3")
+HERTZ = ("particles.materials.default.model=hertz", "particles.materials.default.young_modulus=1e8",
+         "particles.materials.default.poisson_ratio=0.3")
 
 
 def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
     scene, derived = scene_and_derived(*HERTZ)
     spec = render_input(scene, derived)
-    assert spec["material"]["model"] == "hertz"
-    assert spec["material"]["young_modulus"] == 1e8 and spec["material"]["poisson_ratio"] == 0.3
+    (material,) = spec["materials"]
+    assert material["model"] == "hertz"
+    assert material["young_modulus"] == 1e8 and material["poisson_ratio"] == 0.3
     # By hand (REFERENCE.md section 8), R = 5 mm, rho = 2000, E = 1e8, nu = 0.3:
     # G = 3.846e7 Pa; Rayleigh time pi R sqrt(rho/G) / (0.1631 nu + 0.8766) = 1.2239e-4 s,
     # 0.2 of it 2.4477e-5 s. Hertz contact time of two such spheres at the impact-speed
@@ -334,7 +296,7 @@ def test_hertz_material_renders_its_moduli_and_bounds_the_dem_step():
 
 @pytest.mark.parametrize("override, message", [
     ("dem.time_step=2.5e-5", "dem.time_step: got 2.5e-05 s; accepted: at most 1.82729e-05 s"),
-    ("particle.material.poisson_ratio=0.5", "particle.material.poisson_ratio: got 0.5;"),
+    ("particles.materials.default.poisson_ratio=0.5", "particles.materials.default.poisson_ratio: got 0.5;"),
 ])
 def test_hertz_refuses_a_dem_step_beyond_its_limits(override, message):
     with pytest.raises(SceneError) as caught:
@@ -344,16 +306,16 @@ def test_hertz_refuses_a_dem_step_beyond_its_limits(override, message):
 
 def test_elastic_moduli_belong_to_the_hertz_model_only():
     with pytest.raises(SceneError, match="young_modulus: got null; accepted: a Young modulus > 0, Pa"):
-        scene_and_derived("particle.material.model=hertz", "particle.material.poisson_ratio=0.3")
+        scene_and_derived("particles.materials.default.model=hertz", "particles.materials.default.poisson_ratio=0.3")
     with pytest.raises(SceneError, match="poisson_ratio: got 0.3; accepted: null with model linear"):
-        scene_and_derived("particle.material.poisson_ratio=0.3")
+        scene_and_derived("particles.materials.default.poisson_ratio=0.3")
 
 
 @pytest.mark.system
 def test_hertz_bounce_and_rest_on_the_floor(alone):
     scene, derived = scene_and_derived(*HERTZ, "gravity=[0, 0, 0]", "run.end_time=0.01",
-                                       "particle.initial_velocity=[0, 0, -0.1]")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), derived, label="bounce")
+                                       "particles.defaults.initial_velocity=[0, 0, -0.1]")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005 + 0.0005)), None, label="bounce")
     final = driven.advance(derived.steps)
     # Reference: the restitution asked for, 0.9; YADE's Mindlin damping is set from it
     # (REFERENCE.md section 8: without attraction clipping the realised e equals the
@@ -361,7 +323,7 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
     # force when it turns attractive (Schwager & Poeschel 2008). Measured: 0.9013.
     assert final.velocity[0, 2] == pytest.approx(0.1 * 0.9, rel=0.01)
     scene, derived = scene_and_derived(*HERTZ, "run.end_time=0.1")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), derived, label="rest")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.03 + 0.005)), None, label="rest")
     final = driven.advance(derived.steps)
     assert np.linalg.norm(final.velocity) < 1e-6
     assert abs(final.position[0, 2] - (-0.025)) < 1e-5
@@ -370,26 +332,34 @@ def test_hertz_bounce_and_rest_on_the_floor(alone):
 @pytest.mark.system
 def test_sphere_crosses_a_periodic_boundary_freely(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, false, false]", "gravity=[0, 0, 0]",
-                                       "run.end_time=0.2", "particle.initial_velocity=[0.2, 0, 0]")
-    driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), derived)
+                                       "run.end_time=0.2", "particles.defaults.initial_velocity=[0.2, 0, 0]")
+    driven = alone(sphere_at(scene, (0.02, 0.0, 0.0)), None)
     final = driven.advance(derived.steps)
-    # No wall on a periodic face: x = x0 + v t, past x max = 0.03 (positions are not wrapped)
-    assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2, rel=1e-12)
+    # No wall on a periodic face: x = x0 + v t = 0.06 m, past x max = 0.03, reported
+    # wrapped into the cell [-0.03, 0.03) where the IBM builds its stencils: 0.0
+    # (tolerance round-off of the wrap, 1e-12 m); the velocity is kept exactly.
+    x = np.array([s.position[0, 0] for s in driven.states])
+    assert ((x >= -0.03) & (x < 0.03)).all()
+    assert final.position[0, 0] == pytest.approx(0.02 + 0.2 * 0.2 - 0.06, abs=1e-12)
     np.testing.assert_array_equal(final.velocity, [[0.2, 0.0, 0.0]])
+    # Every step moves it v dt, across the boundary too (the wrap takes one period off)
+    step = np.diff(x)
+    np.testing.assert_allclose(np.where(step < 0, step + 0.06, step), 0.2 * derived.time_step, rtol=1e-9)
 
 
 @pytest.mark.system
 def test_periodic_cell_floor_holds_a_sphere_rolling_across_the_boundary(alone):
     scene, derived = scene_and_derived("domain.periodic=[true, true, false]", "run.end_time=0.3",
-                                       "particle.initial_velocity=[0.2, 0, 0]",
-                                       "particle.material.friction=0")
-    driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), derived)
+                                       "particles.defaults.initial_velocity=[0.2, 0, 0]",
+                                       "particles.materials.default.friction=0")
+    driven = alone(sphere_at(scene, (0.0, 0.0, -0.025)), None)
     final = driven.advance(derived.steps)
-    # Frictionless, resting on the floor: it slides 60 mm, one whole period, and
-    # neither falls through nor bounces at the cell faces.
+    # Frictionless, resting on the floor: it slides 60 mm, one whole period, back to
+    # x = 0 (wrapped, tolerance 1e-9 of the period), and neither falls through nor
+    # bounces at the cell faces.
     z = np.array([s.position[0, 2] for s in driven.states])
     assert np.abs(z + 0.025).max() < 1e-5
-    assert final.position[0, 0] == pytest.approx(0.06, rel=1e-9)
+    assert final.position[0, 0] == pytest.approx(0.0, abs=6e-11)
 
 
 @pytest.mark.system
@@ -452,7 +422,7 @@ def test_client_refuses_forces_for_other_particles_and_exits(alone):
 
 @pytest.mark.system
 def test_coupled_with_a_linear_drag_fluid_follows_the_staggered_recursion(tmp_path):
-    scene, derived = scene_and_derived("particle.density=2650")
+    scene, derived = scene_and_derived("particles.defaults.density=2650")
     fluid = FakeFluid(scene, derived, "--drag", "0.5")
     summary = run_scene(scene, tmp_path / "run", fluid=fluid, progress=False, derived=derived)
     assert summary["status"] == "completed", summary["reason"]

@@ -45,7 +45,7 @@ import numpy as np
 from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
 if TYPE_CHECKING:
-    from .derived import Derived
+    from .scene.derived import Derived
     from .scene import Scene
 
 __all__ = ["render_case", "write_case", "patch_kinds", "decomposition_blocks", "PATCHES"]
@@ -300,6 +300,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "forcingIterations": scene.ibm.forcing_iterations,
             "retraction": scene.ibm.retraction,
             "internalFluid": scene.ibm.internal_fluid,
+            "probeOffset": [float(v) for v in scene.ibm.probe_offset],
             "cellSize": derived.cell_size,
             "uniformBoxMin": [float(v) for v in box_lo],
             "uniformBoxMax": [float(v) for v in box_hi],

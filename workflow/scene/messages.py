@@ -15,6 +15,11 @@ import numpy as np
 
 _FMT_WIDTH = 100
 
+HERE = "<here>"
+"""Stands, in a SceneError raised inside a model, for that model's dotted key
+(workflow/scene/loading.py puts the key in): a material's checks do not know
+the name it has in ``particles.materials``."""
+
 
 class _Full(Exception):
     """The line being written by :func:`_fmt` is long enough."""
@@ -90,7 +95,7 @@ def _fmt(value: Any) -> str:
     return text
 
 
-_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*|[0-9]{1,9}")
 
 
 def _key_text(key: str) -> str:

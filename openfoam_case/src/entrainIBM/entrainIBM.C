@@ -97,6 +97,7 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     boxMax_ = dict.get<vector>("uniformBoxMax");
     domainMin_ = dict.get<vector>("domainMin");
     domainMax_ = dict.get<vector>("domainMax");
+    probeOffset_ = dict.get<vector>("probeOffset");
     timeout_ = dict.get<scalar>("exchangeTimeout");
     adaptive_ = mesh_.time().controlDict().get<bool>("entrainAdaptiveTimeStep");
 
@@ -233,9 +234,14 @@ void Foam::fv::entrainIBM::buildSpheres()
     {
         reduction_.reset(new entrain::SerialReduction());
     }
+    const entrain::PointProbe::Domain domain{toVec3(domainMin_), toVec3(domainMax_), periodic_};
     spheres_.reset
     (
-        new entrain::SphereSet(*lattice_, kernel_, retraction_, *ownership_, *reduction_)
+        new entrain::SphereSet
+        (
+            *lattice_, kernel_, retraction_, *ownership_, *reduction_,
+            toVec3(probeOffset_), domain
+        )
     );
 }
 
@@ -577,6 +583,7 @@ Foam::fv::entrainIBM::entrainIBM
     domainMin_(Zero),
     domainMax_(Zero),
     periodic_{{false, false, false}},
+    probeOffset_(Zero),
     timeout_(120),
     adaptive_(false),
     nCorrectors_(1),

@@ -29,7 +29,9 @@ Description
     the second term from the Eulerian velocity inside the sphere (Kempe &
     Froehlich 2012; internalFluid eulerian) or from the particle's own
     motion, rho V du_p/dt (Uhlmann 2005; internalFluid rigid), and sent
-    back as FORCES.
+    back as FORCES, with each sphere's probe velocity: the fluid velocity at
+    x_p + D probeOffset, interpolated with the markers' kernel at the end of
+    the step (NaN outside the domain or the uniform box).
 
     In parallel each rank keeps markers and stencils only for the spheres
     whose stencils or covered cells reach its uniform cells (the boxes of
@@ -44,8 +46,8 @@ Description
 
     This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
     Pstream) and forwards to plain C++ classes: DeltaKernel, UniformLattice,
-    SphereOwnership, SphereSet (over SphereMarkers and ParticleForcing),
-    ExchangeClient. Every key is required: the case writer (workflow/case.py)
+    SphereOwnership, SphereSet (over SphereMarkers, ParticleForcing and
+    PointProbe), ExchangeClient. Every key is required: the case writer (workflow/case.py)
     writes them all, so the defaults live in one place, the scene.
 
 Usage
@@ -68,6 +70,7 @@ Usage
         domainMin         (-0.1 -0.1 -0.1);
         domainMax         ( 0.2  0.1  0.1);
         periodicAxes      ();          // subset of (x y z)
+        probeOffset       (-0.75 0 0.65); // probe point from the centre, in diameters
         exchangeTimeout   120;         // s
     }
     \endverbatim
@@ -117,6 +120,7 @@ class entrainIBM
         vector domainMin_;
         vector domainMax_;
         std::array<bool, 3> periodic_;
+        vector probeOffset_;        // probe point from the centre, in diameters
         scalar timeout_;
         bool adaptive_;             // controlDict entrainAdaptiveTimeStep: the coupler's STATES
                                     // times set the step (setDeltaT); else the fixed deltaT

@@ -14,8 +14,9 @@ namespace
 const double pi = 3.14159265358979323846;
 
 // Per-sphere row of the end-of-step array: force, torque, slip, linear and
-// angular solid momentum
-const int rowWidth = 13;
+// angular solid momentum (written by the sphere's lowest sharer), and the
+// probe's partial sums sum w u, sum w (added by every rank holding it)
+const int rowWidth = 17;
 
 bool contains(const std::vector<int>& sorted, int value)
 {
@@ -39,7 +40,9 @@ SphereSet::SphereSet
     const DeltaKernel& kernel,
     double retraction,
     const SphereOwnership& ownership,
-    SphereReduction& reduction
+    SphereReduction& reduction,
+    const Vec3& probeOffset,
+    const PointProbe::Domain& domain
 )
 :
     lattice_(lattice),
@@ -47,6 +50,8 @@ SphereSet::SphereSet
     retraction_(retraction),
     ownership_(ownership),
     reduction_(reduction),
+    probeOffset_(probeOffset),
+    domain_(domain),
     hasPrevious_(false),
     totalMarkers_(0),
     handedOver_(0),
@@ -272,6 +277,24 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
         markerStart_.push_back(markerStart_.back() + local_[s].markerCount());
     }
     localCellsChanged_ = setChanged || !rebuilt_.empty();
+
+    // Probes of the spheres that moved (all the first time), held where
+    // their stencils can reach
+    std::vector<int> probeSharers;
+    for (int g : changed)
+    {
+        const auto& s = states[g];
+        const Vec3 X = s.position + (2*s.radius)*probeOffset_;
+        ownership_.sharers(X, 0.0, probeSharers);
+        if (contains(probeSharers, me))
+        {
+            probes_[g].build(X, lattice_, kernel_, domain_);
+        }
+        else
+        {
+            probes_.erase(g);
+        }
+    }
     states_ = states;
 }
 
@@ -580,6 +603,15 @@ std::vector<wire::ParticleForce> SphereSet::forces
         }
         row[6] = std::sqrt(slip2/p.markerCount());
     }
+    for (const auto& kv : probes_)
+    {
+        Vec3 weighted;
+        double weight;
+        kv.second.partialSums(u, weighted, weight);
+        double* row = &rows[rowWidth*kv.first];
+        for (int a = 0; a < 3; ++a) row[13 + a] = weighted[a];
+        row[16] = weight;
+    }
     reduction_.sumAll(rows);
 
     std::vector<wire::ParticleForce> result(states_.size());
@@ -591,6 +623,7 @@ std::vector<wire::ParticleForce> SphereSet::forces
         f.force = Vec3{row[0], row[1], row[2]};
         f.torque = Vec3{row[3], row[4], row[5]};
         f.slipRms = row[6];
+        f.probeVelocity = PointProbe::fromSums(Vec3{row[13], row[14], row[15]}, row[16]);
         previousLinear_[g] = Vec3{row[7], row[8], row[9]};
         previousAngular_[g] = Vec3{row[10], row[11], row[12]};
     }

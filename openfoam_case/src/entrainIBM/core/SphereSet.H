@@ -21,9 +21,11 @@ Description
     lowest sharer. Per step O(local markers x stencil + covered cells) plus
     O(spheres) for the scan of the states.
 
-    A per-sphere interpolation point beyond the markers (a probe) fits the
-    same pattern: one more stencil row of the sphere, combined with its
-    markers' (reach it through SphereOwnership's `reach` distance).
+    Each sphere's probe point, x_p + D probeOffset (PointProbe), is held by
+    the ranks whose boxes its stencil can reach (SphereOwnership of the
+    point, reach 0), which need not share the sphere; their partial sums go
+    out in the sphere's row of the per-step array, so the probe costs no
+    message of its own.
 
 SourceFiles
     SphereSet.C
@@ -33,6 +35,7 @@ SourceFiles
 
 #include "DeltaKernel.H"
 #include "ParticleForcing.H"
+#include "PointProbe.H"
 #include "SphereMarkers.H"
 #include "SphereOwnership.H"
 #include "SphereReduction.H"
@@ -50,14 +53,17 @@ class SphereSet
 {
 public:
     //- lattice: this rank's cells; ownership: every rank's boxes. Both and
-    //  the reduction must outlive the set.
+    //  the reduction must outlive the set. probeOffset: the probe point
+    //  from the centre, in diameters; domain: where a probe can sample.
     SphereSet
     (
         const UniformLattice& lattice,
         const DeltaKernel& kernel,
         double retraction,
         const SphereOwnership& ownership,
-        SphereReduction& reduction
+        SphereReduction& reduction,
+        const Vec3& probeOffset,
+        const PointProbe::Domain& domain
     );
 
     //- Take STATES of every sphere (same count and ids as the first time).
@@ -122,8 +128,9 @@ public:
     void startMomentum(const Vec3* u, bool rigidInterior);
 
     //- Hydrodynamic force and torque of every sphere (N, N m) at the end
-    //  of a step, F = rho (-sum_l F_l dV + d/dt int_Vp u dV), on every rank
-    //  (collective: sumAll once)
+    //  of a step, F = rho (-sum_l F_l dV + d/dt int_Vp u dV), and its probe
+    //  velocity (NaN where not sampled), on every rank (collective: sumAll
+    //  once)
     std::vector<wire::ParticleForce> forces
     (
         const Vec3* u,
@@ -139,6 +146,9 @@ public:
     std::vector<int> sharersOf(std::size_t s) const;
 
     const ParticleForcing& local(std::size_t s) const { return local_[s]; }
+
+    //- Probes held here (their stencils reach this rank's box)
+    std::size_t localProbes() const { return probes_.size(); }
 
 private:
     std::shared_ptr<const SphereMarkers> shape(double radius);
@@ -160,6 +170,8 @@ private:
     double retraction_;
     const SphereOwnership& ownership_;
     SphereReduction& reduction_;
+    Vec3 probeOffset_;
+    PointProbe::Domain domain_;
     std::map<double, std::shared_ptr<const SphereMarkers>> shapes_;
 
     // Every sphere: O(spheres)
@@ -179,6 +191,7 @@ private:
     std::vector<int> sharerRank_;
     std::vector<long> markerStart_;     // markers of local sphere s from here
     std::vector<int> rebuilt_;          // local spheres built by the last update
+    std::map<int, PointProbe> probes_;  // by global sphere: probes held here
 };
 
 } // namespace entrain

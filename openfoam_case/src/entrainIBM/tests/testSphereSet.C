@@ -109,7 +109,8 @@ Result run(int px, int py)
         const UniformLattice lat = rankLattice(comm.rank(), px, py, globalOf);
         const DeltaKernel kernel(DeltaKernel::Type::roma3);
         const SphereOwnership own(lat, kernel, boxes);
-        SphereSet set(lat, kernel, 0.4, own, comm);
+        const PointProbe::Domain domain{{0, 0, 0}, {nx*h, ny*h, nz*h}, {{true, false, false}}};
+        SphereSet set(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain);
         const std::size_t cells = globalOf.size();
         auto field = [&](double t)
         {
@@ -182,6 +183,8 @@ void compare(const Result& one, const Result& many)
             CHECK_NEAR(norm(a.force - b.force), 0.0, 1e-12*scale);
             CHECK_NEAR(norm(a.torque - b.torque), 0.0, 1e-12*scale);
             CHECK_NEAR(a.slipRms, b.slipRms, 1e-12);
+            // The probe's partial sums added over the ranks holding it
+            CHECK_NEAR(norm(a.probeVelocity - b.probeVelocity), 0.0, 1e-12);
         }
     }
     double suScale = 0, suDiff = 0, alphaDiff = 0;
@@ -220,6 +223,14 @@ TEST(sphere_set_one_rank_sees_every_sphere)
     CHECK_NEAR(most, 1.0, 1e-12);      // cells inside a sphere are solid
     // The fluid is not at rest in the spheres: forces are not zero
     CHECK(norm(one.forces[0][0].force) > 0);
+    // Every probe lies in the uniform box: sampled, and near the flow there
+    // (the kernel reproduces this smooth field to 2 % of its scale, ~1)
+    for (const auto& f : one.forces[0])
+    {
+        CHECK(std::isfinite(f.probeVelocity.x));
+    }
+    const Vec3 X0 = Vec3{1.5, 1.0, 0.7} + 0.6*Vec3{-0.75, 0, 0.65};
+    CHECK_NEAR(norm(one.forces[0][0].probeVelocity - flow(X0, 0.05)), 0.0, 0.02);
     // The solid fraction changes with the first build and the moving
     // sphere's step, not when nothing moves
     CHECK(one.cellsChanged == std::vector<int>({1, 1, 0}));
