@@ -42,6 +42,7 @@ from .base import (
 from .messages import _fmt
 
 ProbeOffset = Annotated[Number, Field(ge=-10, le=10)]  # diameters: the probe samples the sphere's neighbourhood
+Blocks = Annotated[Count, Field(ge=1, le=1000)]  # decomposition blocks per axis
 from .motions import (  # _MOTION_KINDS: for loading's error locations
     _MOTION_KINDS,
     ConstantMotion,
@@ -210,6 +211,11 @@ class RunSpec(_Model):
         None, ge=MIN_TIME, le=MAX_TIME,
         description="null (4 x the initial step, within the DEM and viscous limits) or a time step "
                     "> 0, s, from 1e-9 to 1e6: the adaptive step's cap",
+    )
+    decomposition: Literal["x", "y", "z", "scotch"] | tuple[Blocks, Blocks, Blocks] = Field(
+        "x",
+        description="how the --np ranks split the mesh: x, y or z (slabs across that axis), scotch, or "
+                    "three integers [nx, ny, nz] from 1 to 1000 (blocks; their product is --np)",
     )
 
 

@@ -54,7 +54,14 @@ void PointProbe::partialSums(const Vec3* field, Vec3& weighted, double& weight) 
 
 Vec3 PointProbe::value(const Vec3& weighted, double weight) const
 {
-    if (!inDomain_ || !(std::fabs(weight - 1.0) <= 1e-8))
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    return inDomain_ ? fromSums(weighted, weight) : Vec3{nan, nan, nan};
+}
+
+
+Vec3 PointProbe::fromSums(const Vec3& weighted, double weight)
+{
+    if (!(std::fabs(weight - 1.0) <= 1e-8))
     {
         const double nan = std::numeric_limits<double>::quiet_NaN();
         return Vec3{nan, nan, nan};

@@ -66,6 +66,10 @@ public:
     //  domain, or when the weights found do not sum to one (within 1e-8)
     Vec3 value(const Vec3& weighted, double weight) const;
 
+    //- The same rule from the sums alone, on a rank that need not hold the
+    //  probe: a probe outside the domain has no stencil, so its weight is 0
+    static Vec3 fromSums(const Vec3& weighted, double weight);
+
 private:
     Vec3 point_;
     bool inDomain_;

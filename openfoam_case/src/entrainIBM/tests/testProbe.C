@@ -32,6 +32,7 @@ UniformLattice lattice
             CHECK(lat.insert(int(i*n*n + j*n + k), lat.centre(i, j, k), {h, h, h}));
         }
     }
+    lat.finish();
     return lat;
 }
 
