@@ -126,3 +126,39 @@ def _last_field(run_dir, name):
     from foamlib import FoamFieldFile
 
     return np.asarray(FoamFieldFile(latest / name).internal_field, dtype=float)
+
+
+COLLISION = "tests/data/scenes/collision-in-fluid.yaml"
+
+
+def test_two_free_spheres_collide_in_fluid_through_yade_and_part_while_a_fixed_one_stays_put(tmp_path):
+    _, log, run_dir = run(tmp_path, COLLISION)
+    with h5py.File(run_dir / "particles.h5", "r") as f:
+        velocity = f["particles/velocity"][...]
+        position = f["particles/position"][...]
+        fixed = f["particles/fixed"][...]
+        force = f["particles/hydro_force"][...]
+    gap = position[:, 1, 0] - position[:, 0, 0] - 0.01
+    approach = velocity[:, 1, 0] - velocity[:, 0, 0]  # < 0 while they close
+    touched = int(np.argmax(gap <= 0))
+    assert touched > 0 and gap.min() < 0 < gap[-1], "they must touch (overlap) and part again"
+    assert (approach[:touched] < 0).all() and (approach[touched + 5:] > 0).all()
+    assert gap[-1] > gap[touched + 5]  # parting: the gap grows after the contact
+    # Head on and mirror-symmetric: each sphere's x velocity the other's negative (the mesh is
+    # symmetric about x = 0 to round-off; the solves stop at relTol, hence 1e-3 of the speed).
+    np.testing.assert_allclose(velocity[:, 0, 0], -velocity[:, 1, 0], atol=1e-3 * 0.1)
+    # The rebound in a liquid: the impact Stokes number St = rho_p U D / (9 mu) = 2000 * 0.052
+    # * 0.01 / (9 * 0.01) = 11.6, just above the St ~ 10 below which spheres do not rebound
+    # (Gondret, Lance & Petit 2002, Phys. Fluids 14, 643; Joseph et al. 2001, J. Fluid Mech.
+    # 433, 329: e / e_dry grows from 0 near St 10 to about 0.5 near St 100). So the wet
+    # restitution is a small part of the dry 0.9: bounds 0.005 < e < 0.45 (measured 0.09).
+    impact = -approach[touched - 1]
+    rebound = approach[touched + 5:].max()
+    assert 0.005 < rebound / impact < 0.45, (impact, rebound)
+    # The fixed sphere beside their path: flagged, exactly where it was, at rest, though the
+    # liquid pushes on it.
+    assert fixed.tolist() == [False, False, True]
+    np.testing.assert_array_equal(position[:, 2], np.broadcast_to([0.0, 0.015, 0.0], position[:, 2].shape))
+    np.testing.assert_array_equal(velocity[:, 2], 0.0)
+    assert np.abs(force[:, 2]).max() > 1e-6
+    assert "3 particles" in log
