@@ -108,7 +108,20 @@ def test_clock_spans_and_phases():
 def test_library_times_file():
     times = timesplit.library_times(DATA)
     assert times == {"steps": 10, "ranks": 1, "markers_s": 0.001419679, "forcing_s": 0.009201038,
-                     "forces_s": 0.00023173, "exchange_s": 0.557919965}
+                     "forces_s": 0.00023173, "exchange_s": 0.557919965, "reduce_s": None}  # before it was timed
+
+
+def test_the_reduce_part_is_shown_inside_the_ibm_time_not_added_to_it(tmp_path):
+    (tmp_path / timesplit.LIBRARY_TIMES).write_text(
+        '{"steps": 3, "ranks": 2, "markers_s": 0.1, "forcing_s": 0.5, "forces_s": 0.2, "exchange_s": 0.3, '
+        '"reduce_s": 0.25}')
+    library = timesplit.library_times(tmp_path)
+    assert library["reduce_s"] == 0.25
+    seconds = {"total": 10.0, **{name: 1.0 for name in timesplit.PHASES}}
+    fluid = timesplit.split(seconds, {"library": library, "pressure_solve_s": 0.4, "velocity_solve_s": 0.1})["fluid"]
+    assert fluid["ibm"] == {"markers_s": 0.1, "forcing_s": 0.5, "forces_s": 0.2, "reduce_s": 0.25}
+    assert fluid["ibm_s"] == pytest.approx(0.8)  # markers + forcing + forces: the reduce is inside them
+    assert fluid["other_s"] == pytest.approx(1.0 - 0.4 - 0.1 - 0.8)
 
 
 @pytest.mark.parametrize("text", ["", "[]", '{"steps": 1, "ranks": 1, "markers_s": 0.1}',
@@ -198,7 +211,10 @@ def test_a_real_run_splits_its_fluid_time(tmp_path, n_procs):
     # the library timed every part of every step, on every rank (the file's figures are the max)
     library = timesplit.library_times(tmp_path / "run" / "case")
     assert (library["steps"], library["ranks"]) == (summary["steps"], n_procs)
-    assert all(value > 0 for value in fluid["ibm"].values()), fluid["ibm"]
+    ibm = fluid["ibm"]
+    assert all(ibm[f"{part}_s"] > 0 for part in ("markers", "forcing", "forces")), ibm
+    # the sums with the sharing rank: none on one rank, a part of the IBM time on two
+    assert (ibm["reduce_s"] == 0) if n_procs == 1 else (0 < ibm["reduce_s"] < fluid["ibm_s"]), ibm
     assert fluid["pressure_solve_s"] > 0 and fluid["velocity_solve_s"] > 0
     assert 0 < fluid["library_exchange_s"] < split["total_s"]
     # the solves and the IBM work happen while the coupler waits for FORCES: they fit inside fluid_s

@@ -98,7 +98,7 @@ def _seconds(value: object) -> float | None:
 
 
 def library_times(case_dir: Path) -> dict | None:
-    """The library's ``{steps, ranks, markers_s, forcing_s, forces_s, exchange_s}``, or None.
+    """The library's ``{steps, ranks, markers_s, forcing_s, forces_s, exchange_s, reduce_s}``, or None.
 
     None when the file is missing (a stand-in fluid; a run that ended before
     its final step) or not the library's (a figure missing or not a number ≥ 0).
@@ -113,6 +113,9 @@ def library_times(case_dir: Path) -> dict | None:
     steps, ranks = raw.get("steps"), raw.get("ranks")
     if None in figures.values() or not all(isinstance(n, int) and n >= 0 for n in (steps, ranks)):
         return None
+    # The part of the three spent in sums with the other ranks (their wait included);
+    # absent from files of libraries before it was timed
+    figures["reduce_s"] = _seconds(raw.get("reduce_s"))
     return {"steps": steps, "ranks": ranks, **figures}
 
 
@@ -218,6 +221,8 @@ def split(seconds: Mapping[str, float], figures: Mapping) -> dict:
     library = figures.get("library")
     ibm = {f"{part}_s": library[f"{part}_s"] for part in _IBM_PARTS} if library else None
     ibm_s = sum(ibm.values()) if ibm else None
+    if ibm is not None:
+        ibm["reduce_s"] = library.get("reduce_s")  # inside the three above, not added to ibm_s
     pressure, velocity = figures.get("pressure_solve_s"), figures.get("velocity_solve_s")
     parts = (pressure, velocity, ibm_s)
     other = None if None in parts else seconds["fluid"] - sum(parts)
