@@ -162,7 +162,12 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
         spheres = spheres_from_particles(derived.particles)
     if not len(spheres):
         raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
-    models = sorted({spheres.materials[m].model for m in np.unique(spheres.material)})
+    # Only the materials some sphere has go to the client, re-indexed; the walls are the
+    # first of them (the client holds one contact model, and the DEM step is sized from
+    # the materials in use: workflow/scene/dem_step.py)
+    used, material = np.unique(spheres.material, return_inverse=True)
+    materials = [spheres.materials[m] for m in used]
+    models = sorted({m.model for m in materials})
     if len(models) > 1:
         raise ValueError(f"particles.materials: got models {', '.join(models)}; accepted: one model per scene")
     domain = scene.domain
@@ -213,7 +218,7 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
             if getattr(derived, "max_time_step", None) else None
         ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
-        "materials": [_material_entry(m) for m in spheres.materials],
+        "materials": [_material_entry(m) for m in materials],
         "wall_material": 0,
         "frame_origin": origin.tolist(),
         "periodic_cell": cell,
@@ -225,7 +230,7 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
             "radius": spheres.radius.tolist(),
             "density": spheres.density.tolist(),
             "fixed": spheres.fixed.tolist(),
-            "material": spheres.material.tolist(),
+            "material": material.tolist(),
             "velocity": spheres.velocity.tolist(),
             "angular_velocity": spheres.angular_velocity.tolist(),
         },

@@ -20,7 +20,6 @@ from workflow.exchange import HydroForces, ParticleStates
 from workflow.errors import SceneError
 from workflow.outputs import ParticleHistory
 from workflow.scene import load_scene, validate_scene
-from workflow.scene.checks import check_cells_per_diameter
 from workflow.scene.generators import lattice_centres, random_spheres, solid_fraction
 from workflow.scene.neighbours import close_pairs
 
@@ -300,15 +299,6 @@ def test_a_sphere_cutting_a_wall_is_named_with_its_source_row():
     assert message.startswith("particles.spheres[1].position (lattice sphere 1): got [0.03, 0.03, 0.06]; "
                               "accepted: a centre at least the radius 0.003 m from every non-periodic wall")
     assert "cuts the wall z = 0.06 m" in message
-
-
-def test_too_few_cells_across_the_smallest_sphere_is_refused():
-    p = validate_scene(scene_data([{"position": [0.03, 0.03, 0.03]}])).derived.particles
-    check_cells_per_diameter(p, 0.001)  # 6 cells: accepted
-    with pytest.raises(SceneError) as caught:
-        check_cells_per_diameter(p, 0.0011)
-    assert str(caught.value).startswith("particles.spheres[0].diameter: got 0.006 m, 5.45 cells of h = 0.0011 m; "
-                                        "accepted: at least 6 cells per diameter")
 
 
 def test_a_sphere_outside_the_given_uniform_box_is_refused():

@@ -72,7 +72,7 @@ def test_a_stand_in_fluid_reports_no_solve_or_ibm_time(tmp_path):
     summary = fake_run(tmp_path)
     fluid = summary["time_split"]["fluid"]
     # the fake leaves no profiling, no entrainIBM-times.json and no ClockTime line
-    assert fluid == {"pressure_solve_s": None, "velocity_solve_s": None, "ibm_s": None, "ibm": None,
+    assert fluid == {"pressure_solve_s": None, "velocity_solve_s": None, "ibm_s": None, "ibm": None, "ibm_reduce_s": None,
                      "other_s": None, "library_exchange_s": None, "solver_wall_s": None}
     line = timesplit.describe(summary["time_split"])
     assert "(pressure n/a, velocity n/a, IBM n/a, other n/a)" in line
@@ -119,7 +119,8 @@ def test_the_reduce_part_is_shown_inside_the_ibm_time_not_added_to_it(tmp_path):
     assert library["reduce_s"] == 0.25
     seconds = {"total": 10.0, **{name: 1.0 for name in timesplit.PHASES}}
     fluid = timesplit.split(seconds, {"library": library, "pressure_solve_s": 0.4, "velocity_solve_s": 0.1})["fluid"]
-    assert fluid["ibm"] == {"markers_s": 0.1, "forcing_s": 0.5, "forces_s": 0.2, "reduce_s": 0.25}
+    assert fluid["ibm"] == {"markers_s": 0.1, "forcing_s": 0.5, "forces_s": 0.2}
+    assert fluid["ibm_reduce_s"] == 0.25
     assert fluid["ibm_s"] == pytest.approx(0.8)  # markers + forcing + forces: the reduce is inside them
     assert fluid["other_s"] == pytest.approx(1.0 - 0.4 - 0.1 - 0.8)
 
@@ -212,9 +213,10 @@ def test_a_real_run_splits_its_fluid_time(tmp_path, n_procs):
     library = timesplit.library_times(tmp_path / "run" / "case")
     assert (library["steps"], library["ranks"]) == (summary["steps"], n_procs)
     ibm = fluid["ibm"]
-    assert all(ibm[f"{part}_s"] > 0 for part in ("markers", "forcing", "forces")), ibm
+    assert all(value > 0 for value in ibm.values()), ibm
     # the sums with the sharing rank: none on one rank, a part of the IBM time on two
-    assert (ibm["reduce_s"] == 0) if n_procs == 1 else (0 < ibm["reduce_s"] < fluid["ibm_s"]), ibm
+    reduce = fluid["ibm_reduce_s"]
+    assert (reduce == 0) if n_procs == 1 else (0 < reduce < fluid["ibm_s"]), fluid
     assert fluid["pressure_solve_s"] > 0 and fluid["velocity_solve_s"] > 0
     assert 0 < fluid["library_exchange_s"] < split["total_s"]
     # the solves and the IBM work happen while the coupler waits for FORCES: they fit inside fluid_s

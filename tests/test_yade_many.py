@@ -207,3 +207,15 @@ def test_two_spheres_collide_across_a_periodic_boundary(alone):
     assert final.velocity[1, 0] == pytest.approx(0.05 * e, rel=1e-2)
     x = np.array([s.position[:, 0] for s in driven.states])
     assert ((x >= -0.03) & (x < 0.03)).all()
+
+
+def test_only_the_materials_in_use_go_to_the_client_and_the_walls_take_the_first():
+    # An unused Hertz entry beside the spheres' linear one: the client (one contact model a run)
+    # and the walls (material 0) see the linear one alone, re-indexed
+    scene, derived = scene_and_derived()
+    linear = derived.particles.materials[0]
+    hertz = linear.model_copy(update={"model": "hertz", "young_modulus": 1e8, "poisson_ratio": 0.3})
+    pair = spheres([[0, 0, 0], [0.012, 0, 0]], materials=[hertz, linear], material=[1, 1])
+    spec = render_input(scene, derived, pair)
+    assert [m["model"] for m in spec["materials"]] == ["linear"] and spec["wall_material"] == 0
+    assert spec["spheres"]["material"] == [0, 0]

@@ -30,6 +30,7 @@ from .case import decomposition_blocks, write_case
 from .errors import CouplingError, ProgramFailed, SceneError
 from .paths import library_path
 from .scene import Derived, Scene, builtin_scenes, derive, load_scene
+from .scene import checks
 
 __all__ = ["main", "cli"]
 
@@ -224,25 +225,11 @@ def _every(steps: int, key: int | str) -> str:
 
 
 def _probe(scene: Scene, derived: Derived) -> str:
-    """How many spheres' probe points (ibm.probe_offset) the library can sample at t = 0.
-
-    The kernel stencil of the probe must lie in the uniform box, except across a box face
-    that is a domain wall (the kernel is renormalised there) or along a periodic axis the box
-    spans (it wraps); elsewhere the library returns NaN (docs/wire-format.md).
-    """
-    particles = derived.particles
-    lo, hi = (np.asarray(v, dtype=float) for v in derived.refined_box)
-    domain_lo, domain_hi = np.asarray(scene.domain.min, float), np.asarray(scene.domain.max, float)
-    tol = 1e-9 * derived.cell_size
-    reach = scene.ibm.kernel_half_width * derived.cell_size
-    low = np.where(np.abs(lo - domain_lo) < tol, domain_lo, lo + reach)
-    high = np.where(np.abs(hi - domain_hi) < tol, domain_hi, hi - reach)
-    spans = np.asarray(scene.domain.periodic, bool) & (np.abs(lo - domain_lo) < tol) & (np.abs(hi - domain_hi) < tol)
-    probe = particles.position + np.asarray(scene.ibm.probe_offset, float) * particles.diameter[:, None]
-    inside = ((spans | ((probe >= low) & (probe <= high))).all(axis=1)).sum()
+    count = derived.particles.count
+    inside = checks.probes_in_uniform_box(scene, derived.particles, *derived.refined_box, derived.cell_size)
     offset = "(" + ", ".join(f"{v:g}" for v in scene.ibm.probe_offset) + ") D"
-    note = "" if inside == particles.count else "; elsewhere probe_velocity is NaN (the uniform box ends)"
-    return f"probe               {offset} from each centre: in the uniform box for {inside} of {particles.count} spheres{note}"
+    note = "" if inside == count else "; elsewhere probe_velocity is NaN (the uniform box ends)"
+    return f"probe               {offset} from each centre: in the uniform box for {inside} of {count} spheres{note}"
 
 
 @cli.command()

@@ -168,7 +168,7 @@ def run_scene(
                     # the next step, from this one's Courant number
                     following = None
                     if not current.final:
-                        following = clock_steps.next(current, forces.courant, surface_speed(states))
+                        following = clock_steps.next(current, forces.courant, surface_speed(states) if adaptive else 0.0)
                 # ---- advance ---------------------------------------------------------
                 with clock.phase("dem"):
                     next_states = particles.advance(

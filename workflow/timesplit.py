@@ -221,8 +221,7 @@ def split(seconds: Mapping[str, float], figures: Mapping) -> dict:
     library = figures.get("library")
     ibm = {f"{part}_s": library[f"{part}_s"] for part in _IBM_PARTS} if library else None
     ibm_s = sum(ibm.values()) if ibm else None
-    if ibm is not None:
-        ibm["reduce_s"] = library.get("reduce_s")  # inside the three above, not added to ibm_s
+
     pressure, velocity = figures.get("pressure_solve_s"), figures.get("velocity_solve_s")
     parts = (pressure, velocity, ibm_s)
     other = None if None in parts else seconds["fluid"] - sum(parts)
@@ -231,6 +230,8 @@ def split(seconds: Mapping[str, float], figures: Mapping) -> dict:
         "velocity_solve_s": _rounded(velocity),
         "ibm_s": _rounded(ibm_s),
         "ibm": None if ibm is None else {k: _rounded(v) for k, v in ibm.items()},
+        # inside the three parts of ibm (not added to ibm_s): the sums with the sharing ranks
+        "ibm_reduce_s": _rounded(library.get("reduce_s")) if library else None,
         "other_s": _rounded(other),
         "library_exchange_s": _rounded(library["exchange_s"]) if library else None,
         "solver_wall_s": figures.get("solver_wall_s"),

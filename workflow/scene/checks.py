@@ -28,15 +28,14 @@ __all__ = [
     "check_speed",
     "check_inside",
     "check_overlap",
-    "check_cells_per_diameter",
     "check_in_uniform_box",
+    "outside_uniform_box",
+    "probes_in_uniform_box",
     "check_dem_client",
     "check_reference_spheres",
-    "MIN_CELLS_PER_DIAMETER",
     "OVERLAP_TOLERANCE",
 ]
 
-MIN_CELLS_PER_DIAMETER = 6
 """The IBM kernel needs at least this many cells across a sphere (mesh.cells_per_diameter's bound)."""
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres closer than the sum of their radii by more than this fraction of it overlap."""
@@ -174,16 +173,19 @@ def check_overlap(scene: Scene, particles: ParticleArrays) -> None:
         )
 
 
-def check_cells_per_diameter(particles: ParticleArrays, h: float) -> None:
-    """At least MIN_CELLS_PER_DIAMETER cells of ``h`` across every sphere (the smallest decides)."""
-    cells = particles.diameter / h
-    if cells.min() < MIN_CELLS_PER_DIAMETER * (1 - 1e-12):
-        i = int(np.argmin(cells))
-        raise SceneError(
-            f"{particles.key(i, 'diameter')}: got {particles.diameter[i]:.6g} m, {cells[i]:.3g} cells of "
-            f"h = {h:.6g} m; accepted: at least {MIN_CELLS_PER_DIAMETER} cells per diameter (h comes from the "
-            f"smallest sphere: mesh.cells_per_diameter)"
-        )
+def outside_uniform_box(
+    scene: Scene, low: np.ndarray, high: np.ndarray, reach: float | np.ndarray, box_min, box_max,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which of the points (their extents ``low`` to ``high``, (N, 3), widened by ``reach``) leave
+    the uniform box along a non-periodic axis, clipped at the walls (a stencil is renormalised
+    there): ``(bad, need_lo, need_hi)``, each (N, 3); periodic axes never bad."""
+    domain_lo, domain_hi = np.asarray(scene.domain.min, float), np.asarray(scene.domain.max, float)
+    reach = np.reshape(reach, (-1, 1)) if np.ndim(reach) else reach
+    need_lo = np.maximum(low - reach, domain_lo)
+    need_hi = np.minimum(high + reach, domain_hi)
+    bad = (need_lo < np.asarray(box_min, float) - 1e-12) | (need_hi > np.asarray(box_max, float) + 1e-12)
+    bad[:, np.asarray(scene.domain.periodic, bool)] = False
+    return bad, need_lo, need_hi
 
 
 def check_in_uniform_box(
@@ -191,23 +193,26 @@ def check_in_uniform_box(
 ) -> None:
     """Every sphere's path and its marker stencils (``reach`` from the centre) inside the given
     ``mesh.refined_box`` along each non-periodic axis (clipped at the walls)."""
-    domain = scene.domain
+    bad, need_lo, need_hi = outside_uniform_box(scene, low, high, reach, box.min, box.max)
     for axis in range(3):
-        if domain.periodic[axis]:
-            continue
-        lo, hi = domain.min[axis], domain.max[axis]
-        need_lo = np.maximum(low[:, axis] - reach, lo)
-        need_hi = np.minimum(high[:, axis] + reach, hi)
-        bad = (need_lo < box.min[axis] - 1e-12) | (need_hi > box.max[axis] + 1e-12)
-        if bad.any():
-            i = int(np.argmax(bad))
+        if bad[:, axis].any():
+            i = int(np.argmax(bad[:, axis]))
             name = _AXES[axis]
             raise SceneError(
                 f"mesh.refined_box: got {name} from {box.min[axis]:.6g} to {box.max[axis]:.6g} m; accepted: a box "
-                f"covering every sphere's path and its marker stencils ({name} from {need_lo.min():.6g} to "
-                f"{need_hi.max():.6g} m at least; it leaves out {particles.name(i)} at {_vec(particles.position[i])})"
+                f"covering every sphere's path and its marker stencils ({name} from {need_lo[:, axis].min():.6g} "
+                f"to {need_hi[:, axis].max():.6g} m at least; it leaves out {particles.name(i)} at "
+                f"{_vec(particles.position[i])})"
             )
 
+
+def probes_in_uniform_box(scene: Scene, particles: ParticleArrays, box_min, box_max, h: float) -> int:
+    """How many spheres' probe points (``ibm.probe_offset``) the library can sample at t = 0: the
+    probe's kernel stencil (half-width ``ibm.kernel_half_width`` cells) in the uniform box, by the
+    rule of :func:`outside_uniform_box`; elsewhere its ``probe_velocity`` is NaN."""
+    probe = particles.position + np.asarray(scene.ibm.probe_offset, float) * particles.diameter[:, None]
+    bad, _, _ = outside_uniform_box(scene, probe, probe, scene.ibm.kernel_half_width * h, box_min, box_max)
+    return int((~bad.any(axis=1)).sum())
 
 
 def check_dem_client(scene: Scene, particles: ParticleArrays) -> None:

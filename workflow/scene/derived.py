@@ -21,7 +21,6 @@ from . import checks
 from .arrays import ParticleArrays
 from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
-from .dem_step import impact_speed_bound as _impact_speed_bound
 from .sources import build_particles
 
 if TYPE_CHECKING:
@@ -46,7 +45,6 @@ __all__ = [
     "auto_output_every",
     "auto_vtp_every",
     "dem_step_limit",
-    "impact_speed_bound",
     "output_bytes",
 ]
 
@@ -289,11 +287,6 @@ def _refined_box(
     return box_lo, box_hi
 
 
-def impact_speed_bound(scene: Scene, particles: ParticleArrays | None = None) -> float:
-    """workflow/scene/dem_step.py's bound, for ``scene``'s own spheres by default."""
-    return _impact_speed_bound(scene, derive(scene).particles if particles is None else particles)
-
-
 def dem_step_limit(scene: Scene, particles: ParticleArrays | None = None) -> tuple[float, str]:
     """workflow/scene/dem_step.py's limit, for ``scene``'s own spheres by default."""
     return _dem_step_limit(scene, derive(scene).particles if particles is None else particles)
@@ -421,7 +414,6 @@ def _derive(scene: Scene) -> Derived:
     checks.check_overlap(scene, particles)
     smallest = float(particles.diameter.min())
     h = smallest / mesh.cells_per_diameter
-    checks.check_cells_per_diameter(particles, h)
     inflow = scene.flow.inflow_velocity or 0.0
     velocity_scale = max(inflow, checks.peak_speed(scene, particles))
     _check_time_step(scene, velocity_scale)

@@ -31,6 +31,7 @@ from .particles import (
     LatticeSpheres,
     RandomSpheres,
     _Properties,
+    _source_kind,
 )
 
 if TYPE_CHECKING:
@@ -74,7 +75,8 @@ class _Batch:
 # --------------------------------------------------------------------------- files
 
 
-def _file_text(key: str, path: Path) -> bytes:
+def _check_file(key: str, path: Path) -> None:
+    """A file there, of at most MAX_FILE_BYTES (stat only); one line if not."""
     try:
         status = path.stat()
     except OSError as error:
@@ -83,6 +85,10 @@ def _file_text(key: str, path: Path) -> bytes:
         ) from None
     if status.st_size > MAX_FILE_BYTES:
         raise SceneError(f"{key}: got a file of {status.st_size} bytes; accepted: at most {MAX_FILE_BYTES} bytes")
+
+
+def _file_text(key: str, path: Path) -> bytes:
+    _check_file(key, path)
     try:
         return path.read_bytes()
     except OSError as error:
@@ -184,7 +190,7 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
     """
     import h5py
 
-    _file_text(key, path)  # size and readability, one line if not
+    _check_file(key, path)  # there and not too large; h5py's errors below say unreadable
     try:
         with h5py.File(path, "r") as history:
             # the rows written (its "rows" attribute: a killed run's file holds allocated rows past it)
@@ -304,9 +310,7 @@ def build_particles(scene: Scene) -> ParticleArrays:
             raise SceneError(
                 f"particles.spheres[{index}]: got {total} spheres so far; accepted: at most {MAX_SPHERES} in a scene"
             )
-        kinds.append(next(k for k, m in (("inline", InlineSphere), ("file", FileSpheres),
-                                         ("lattice", LatticeSpheres), ("random", RandomSpheres))
-                          if isinstance(source, m)))
+        kinds.append(_source_kind(source))
         diameter = _resolved("diameter", batch.diameter, source, defaults, None)
         if diameter is None:
             _refuse_missing(index, "diameter", "a diameter, m")

@@ -133,9 +133,24 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
                     "id: particle order changed in STATES of step " + std::to_string(step)
                 );
             }
-            const bool moved =
-                norm(s.position - old.position) > 0 || s.radius != old.radius;
-            if ((old.flags & wire::flagFixed) || !moved) continue;
+            // Every rank decides alone whether a sphere's sharers and stencils
+            // change (here and in ParticleForcing::update): a FIXED flag, a
+            // radius or a fixed sphere's position that changed would make the
+            // ranks disagree (and the marker shape is the first radius's), so
+            // they are refused rather than followed
+            const bool fixedNow = s.flags & wire::flagFixed;
+            const bool fixedBefore = old.flags & wire::flagFixed;
+            const bool moved = norm(s.position - old.position) > 0;
+            if (fixedNow != fixedBefore || s.radius != old.radius || (fixedBefore && moved))
+            {
+                throw std::runtime_error
+                (
+                    "flags: particle " + std::to_string(s.id) + " changed its FIXED flag, its radius"
+                    " or, fixed, its position in STATES of step " + std::to_string(step)
+                  + " (a sphere keeps its radius and FIXED flag, and a FIXED one its place)"
+                );
+            }
+            if (fixedBefore || !moved) continue;
         }
         changed.push_back(static_cast<int>(g));
         newSharers.emplace_back();

@@ -258,3 +258,40 @@ TEST(sphere_set_four_ranks_equal_one_rank)
     CHECK(held > 5);     // shared spheres are held by each sharer
     for (int r = 0; r < 4; ++r) CHECK(four.localSpheres[r] < 5);
 }
+
+
+// A sphere keeps its FIXED flag and radius, and a fixed one its place: each
+// rank decides alone whether stencils and sharers change, so such a change
+// is refused (one line naming the particle) rather than followed
+TEST(sphere_set_refuses_a_changed_flag_radius_or_fixed_position)
+{
+    const auto refused = [](wire::ParticleState changed)
+    {
+        bool threw = false;
+        testing::runRanks(1, [&](testing::StandInRank& comm)
+        {
+            std::vector<long> globalOf;
+            const UniformLattice lat = rankLattice(0, 1, 1, globalOf);
+            const DeltaKernel kernel(DeltaKernel::Type::roma3);
+            const SphereOwnership own(lat, kernel, {lat.localBox()});
+            const PointProbe::Domain domain{{0, 0, 0}, {nx*h, ny*h, nz*h}, {{true, false, false}}};
+            SphereSet set(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain);
+            set.update({sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true)}, 1);
+            try
+            {
+                set.update({changed}, 2);
+            }
+            catch (const std::runtime_error& e)
+            {
+                threw = std::string(e.what()).rfind("flags: particle 7 ", 0) == 0;
+            }
+        });
+        return threw;
+    };
+    CHECK(refused(sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, false)));    // released
+    CHECK(refused(sphere(7, {1.5, 1.0, 0.75}, {0, 0, 0}, true)));    // a fixed one moved
+    auto bigger = sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true);
+    bigger.radius = 0.31;
+    CHECK(refused(bigger));
+    CHECK(!refused(sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true)));    // unchanged: taken
+}
