@@ -107,6 +107,17 @@ class OpenFOAMFluid:
         processes.run_to_completion(
             "blockMesh", ["blockMesh"], self.case_dir, self.log_dir, env, _MESHING_TIMEOUT_S
         )
+        initial = self.scene.flow.initial
+        if initial.kind == "map":
+            # v1912's mapFieldsPar: the source's cell values interpolated onto this mesh at
+            # t = 0 (-consistent: the same geometry and patch names); the boundary
+            # conditions stay this case's own
+            source = Path(initial.run) / "case"
+            processes.run_to_completion(
+                "mapFieldsPar",
+                ["mapFieldsPar", str(source), "-consistent", "-sourceTime", f"{initial.source_time:.12g}"],
+                self.case_dir, self.log_dir, env, _MESHING_TIMEOUT_S,
+            )
         if self.n_procs > 1:
             processes.run_to_completion(
                 "decomposePar", ["decomposePar", "-force"], self.case_dir, self.log_dir, env,

@@ -56,7 +56,8 @@ EXPECTED_FILES = [
 def test_every_file_is_written(tmp_path, name):
     case_dir = render(tmp_path, name)
     written = sorted(str(p.relative_to(case_dir)) for p in case_dir.rglob("*") if p.is_file())
-    assert written == sorted(EXPECTED_FILES)
+    les = load_scene(name).solver.turbulence == "les"  # the channels: nut besides U and p
+    assert written == sorted(EXPECTED_FILES + (["0/nut"] if les else []))
     assert (case_dir / "case.foam").read_bytes() == b""
 
 
@@ -86,7 +87,7 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     assert list(ibm["probeOffset"]) == [-1, 0.5, 0.25]  # diameters, as the scene gives them
     assert list(ibm) == [
         "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction", "internalFluid",
-        "probeOffset", "cellSize", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
+        "probeOffset", "cellSize", "uniformBox", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
         "exchangeTimeout", "courantLimit",
     ]
     assert ibm["courantLimit"] == 1.0  # run.max_courant's default
@@ -343,6 +344,10 @@ def test_block_mesh_and_check_mesh(tmp_path, name):
     h = derived.cell_size
     for axis in range(3):
         coordinates = np.unique(np.round(points[:, axis], 12))
+        # every node where the grading says (stretched channel axes included)
+        np.testing.assert_allclose(coordinates, derived.grading[axis].nodes(), rtol=0, atol=1e-11)
+        if not derived.uniform_box:  # a flow without spheres: no lattice to check
+            continue
         inside = coordinates[(coordinates >= lo[axis] - 1e-9) & (coordinates <= hi[axis] + 1e-9)]
         lattice = lo[axis] + h * np.arange(len(inside))
         assert len(inside) == derived.refined_cells_per_axis[axis] + 1

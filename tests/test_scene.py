@@ -22,7 +22,8 @@ from workflow.scene import (
     load_scene,
 )
 
-BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere", "rotating-sphere", "tencate-e1", "tencate-e4"]
+BUILTINS = ["fixed-sphere-re20", "fixed-sphere-re100", "sphere-at-rest", "moving-sphere", "rotating-sphere", "tencate-e1", "tencate-e4",
+            "channel-les", "open-channel-les"]
 
 
 def refused(source: str, *overrides: str) -> str:

@@ -44,6 +44,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
+from . import flowcase
+from .initial_field import initial_velocity
+from .scene.flow import boundary_kinds
+
 if TYPE_CHECKING:
     from .scene.derived import Derived
     from .scene import Scene
@@ -76,20 +80,8 @@ _INDENTED_BLANK = re.compile(r"^[ \t]+\n", re.MULTILINE)
 
 def patch_kinds(scene: Scene) -> dict[str, str]:
     """What each boundary face is: ``inlet``, ``outlet``, ``slip``, ``wall`` or ``cyclic``."""
-    kinds = {}
-    inflow = scene.flow.inflow_velocity is not None
-    for axis, name in enumerate(_AXES):
-        for side in ("min", "max"):
-            if scene.domain.periodic[axis]:
-                kind = "cyclic"
-            elif not inflow:
-                kind = "wall"
-            elif axis == 0:
-                kind = "inlet" if side == "min" else "outlet"
-            else:
-                kind = "slip"
-            kinds[f"{name}{side}"] = kind
-    return kinds
+    # boundaries.* (workflow/scene/flow.py); a periodic face is a cyclic patch
+    return {face: "cyclic" if kind == "periodic" else kind for face, kind in boundary_kinds(scene).items()}
 
 
 def _block_mesh(scene: Scene, derived: Derived) -> dict[str, Any]:
@@ -168,6 +160,7 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
         # The library requires the key (no default in C++): the coupler's
         # STATES times set the step only when true (_control_dict)
         "entrainAdaptiveTimeStep": False,
+        **({"functions": functions} if (functions := flowcase.function_objects(scene)) else {}),
     }
 
 
@@ -233,6 +226,9 @@ def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
             "pFinal": _pressure_solver(p, p.final_relative_tolerance),
             "U": _velocity_solver(u, u.relative_tolerance),
             "UFinal": _velocity_solver(u, u.final_relative_tolerance),
+            # the k equation of the kEqn LES models: as the velocity
+            **({"k": _velocity_solver(u, u.relative_tolerance),
+                "kFinal": _velocity_solver(u, u.final_relative_tolerance)} if flowcase.needs_k(scene) else {}),
         },
         "PIMPLE": pimple,
     }
@@ -291,6 +287,7 @@ def _decompose(scene: Scene, derived: Derived, n_procs: int) -> dict[str, Any]:
 def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
     box_lo, box_hi = derived.refined_box
     return {
+        **flowcase.drive_options(scene),  # before the IBM: meanVelocityForce corrects U first
         "entrainIBM": {
             "type": "entrainIBM",
             "active": True,
@@ -302,6 +299,9 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "internalFluid": scene.ibm.internal_fluid,
             "probeOffset": [float(v) for v in scene.ibm.probe_offset],
             "cellSize": derived.cell_size,
+            # no: a scene without spheres on a stretched mesh.cells mesh (no lattice;
+            # a STATES message with a sphere then fails the run)
+            "uniformBox": bool(derived.uniform_box),
             "uniformBoxMin": [float(v) for v in box_lo],
             "uniformBoxMax": [float(v) for v in box_hi],
             "domainMin": [float(v) for v in scene.domain.min],
@@ -313,9 +313,10 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
     }
 
 
-def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
+def _initial_fields(scene: Scene, derived: Derived) -> tuple[dict[str, Any], dict[str, Any]]:
     inflow = scene.flow.inflow_velocity or 0.0
     velocity = np.array([inflow, 0.0, 0.0])
+    internal = initial_velocity(scene, derived)  # a turbulent start's cell values, else None
     u_patches: dict[str, Any] = {}
     p_patches: dict[str, Any] = {}
     for patch, kind in patch_kinds(scene).items():
@@ -334,7 +335,8 @@ def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
         else:
             u_patches[patch] = {"type": "noSlip"}
             p_patches[patch] = {"type": "zeroGradient"}
-    u = {"dimensions": _VELOCITY, "internalField": velocity, "boundaryField": u_patches}
+    u = {"dimensions": _VELOCITY, "internalField": velocity if internal is None else internal,
+         "boundaryField": u_patches}
     p = {"dimensions": _KINEMATIC_PRESSURE, "internalField": 0.0, "boundaryField": p_patches}
     return u, p
 
@@ -342,20 +344,21 @@ def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
     decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
-    u, p = _initial_fields(scene)
+    u, p = _initial_fields(scene, derived)
     files: CaseFiles = {
         "system/blockMeshDict": _block_mesh(scene, derived),
         "system/controlDict": _control_dict(scene, derived, library),
-        "system/fvSchemes": _fv_schemes(),
+        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes()),
         "system/fvSolution": _fv_solution(scene, derived),
         "constant/transportProperties": {
             "transportModel": "Newtonian",
             "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
         },
-        "constant/turbulenceProperties": {"simulationType": "laminar"},
+        "constant/turbulenceProperties": flowcase.turbulence_properties(scene),
         "constant/fvOptions": _fv_options(scene, derived),
         "0/U": u,
         "0/p": p,
+        **flowcase.turbulence_fields(scene, patch_kinds(scene)),
     }
     if n_procs > 1:
         files["system/decomposeParDict"] = _decompose(scene, derived, n_procs)

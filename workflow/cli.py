@@ -143,6 +143,10 @@ def scenes() -> None:
         click.echo(f"{name:24s} {scene.description}")
 
 
+from workflow.scene.flow import boundary_kinds, driving_gradient  # noqa: E402
+from workflow.scene.wall_units import wall_units  # noqa: E402
+
+
 def _describe(scene: Scene, derived: Derived) -> list[str]:
     lo, hi = derived.refined_box
     nx, ny, nz = derived.cells_per_axis
@@ -151,13 +155,19 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
     def vec(values: Any) -> str:
         return "(" + ", ".join(f"{v:.6g}" for v in values) + ")"
 
+    box = (f"refined box         {vec(lo)} to {vec(hi)} m  ({rx} x {ry} x {rz} = {derived.cells_refined} cells)"
+           if derived.uniform_box else "refined box         none  (no spheres: no uniform cells needed)")
     return [
         f"scene               {scene.name}",
-        f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)",
-        f"cell size h         {derived.cell_size:.6g} m  ({scene.mesh.cells_per_diameter} per diameter)",
+        f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)"
+        if derived.particles.count else
+        f"velocity scale      {derived.velocity_scale:.6g} m/s  (1.5 x the bulk velocity the drive gives)",
+        f"cell size h         {derived.cell_size:.6g} m  ("
+        + (f"{scene.mesh.cells_per_diameter} per diameter)" if scene.mesh.cells_per_diameter is not None
+           else "the smallest cell of mesh.cells)"),
         f"cells per axis      {nx} x {ny} x {nz}",
         f"cells               {derived.cells}",
-        f"refined box         {vec(lo)} to {vec(hi)} m  ({rx} x {ry} x {rz} = {derived.cells_refined} cells)",
+        box,
         f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})"
         + (f"; adaptive: the first, then up to {derived.max_time_step:.6g} s at a largest cell "
            f"Courant number of {scene.run.cfl:g}" if derived.adaptive else ""),
@@ -171,7 +181,8 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"resident memory, serial)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "
         f"rough: ~10 us per cell per step and outer corrector, serial)",
-    ] + _spheres(scene, derived) + (
+    ] + _flow(scene, derived) + (_spheres(scene, derived) if derived.particles.count else [
+        "spheres             none  (a flow without particles)"]) + (
         [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "
          f"step; {scene.dem.backend}, {_contact(derived)})"]
         if derived.dem_time_step is not None else []
@@ -180,6 +191,37 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
          f"({scene.reference.source})"]
         if scene.reference is not None else []
     )
+
+
+def _flow(scene: Scene, derived: Derived) -> list[str]:
+    """Boundaries, drive, turbulence model and the grid in wall units (channels)."""
+    kinds = boundary_kinds(scene)
+    lines = ["boundaries          " + ", ".join(f"{face} {kind}" for face, kind in kinds.items())]
+    drive = scene.flow.drive
+    if drive is not None:
+        gradient = driving_gradient(scene)
+        text = (f"bulk velocity {drive.velocity:.6g} m/s (meanVelocityForce)" if gradient is None
+                else f"pressure gradient {gradient:.6g} m/s2 (-dp/dx / rho, a body force)")
+        lines.append(f"drive               {text}")
+    turbulence = scene.solver.turbulence
+    model = (f"LES, {scene.solver.les.model}, filter {scene.solver.les.delta}" if turbulence == "les"
+             else "laminar (no model: a DNS where the grid resolves the flow)")
+    lines.append(f"turbulence          {model}")
+    units = wall_units(scene, derived)
+    if units is not None:
+        axes = "xyz"
+        lines.append(
+            f"wall units          u_tau {units.friction_velocity:.4g} m/s (estimate), Re_tau "
+            f"{units.re_tau:.4g}: dx+ {units.dx_plus:.3g}, d{axes[units.span_axis]}+ {units.span_plus:.3g}, "
+            f"d{axes[units.wall_axis]}+ {units.wall_plus:.3g} at the wall to {units.core_plus:.3g}"
+        )
+        missing = units.unresolved()
+        if turbulence == "laminar" and missing:
+            lines.append(
+                "DNS resolution      not resolved as a DNS: " + ", ".join(missing)
+                + " (docs/scene-schema.md; use solver.turbulence: les or more mesh.cells)"
+            )
+    return lines
 
 
 def _contact(derived: Derived) -> str:

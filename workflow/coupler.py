@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 
 from adapters.base import FluidParticipant, ParticleParticipant
 from workflow import processes, timesplit
+from workflow.drive_report import drive_report
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
@@ -139,7 +140,8 @@ def run_scene(
             fluid.start(transport)
             history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
             output_every, vtp_every = derived.output_every, derived.vtp_every
-            series = ParticleSeries(run_dir)
+            # no .vtp series for a flow without spheres (VTK has no empty point cloud)
+            series = ParticleSeries(run_dir) if derived.particles.count else None
             states = particles.initial_states()
             bar = _ProgressLine(
                 None if adaptive else steps, scene.run.end_time if adaptive else steps * dt,
@@ -181,7 +183,7 @@ def run_scene(
                 with clock.phase("output"):
                     if step % output_every == 0 or current.final:
                         history.append(step, t, at_t, forces, time_step=dt)
-                    if step % vtp_every == 0 or current.final:
+                    if series is not None and (step % vtp_every == 0 or current.final):
                         series.write(step, t, at_t, forces)
                 with clock.phase("coupler"):
                     summary.update(steps=step, sim_time=t)
@@ -201,6 +203,8 @@ def run_scene(
             fluid.finish(scene.coupling.timeout)
             history.close()
             summary.update(status="completed")
+            if getattr(getattr(scene, "flow", None), "drive", None) is not None:  # stand-in scenes have no flow
+                summary["drive"] = drive_report(scene, run_dir)
             if scene.reference is not None:
                 summary["results"] = _results(scene, run_dir)
             log.info("completed %d steps", summary["steps"])

@@ -34,6 +34,7 @@ __all__ = [
     "grade_axis",
     "place_refined_box",
     "growth_cells",
+    "stretched_axis",
 ]
 
 # Two lengths closer than this many cell sizes are the same length.
@@ -419,3 +420,35 @@ def grade_axis(
         return np.concatenate((low, np.full(n, (box_hi - box_lo) / n), high))
 
     return AxisGrading(lo, hi, sections, len(lower), sizes)
+
+
+# --------------------------------------------------------------------------- stretched axes
+
+
+def _geometric_sizes(length: float, cells: int, expansion: float) -> np.ndarray:
+    """``cells`` sizes growing geometrically by ``expansion`` (last over first) over ``length``."""
+    if cells == 1 or expansion == 1.0:
+        return np.full(cells, length / cells)
+    q = expansion ** (1.0 / (cells - 1))
+    sizes = q ** np.arange(cells)
+    return sizes * (length / sizes.sum())
+
+
+def stretched_axis(lo: float, hi: float, cells: int, ratio: float, wall_lo: bool, wall_hi: bool) -> AxisGrading:
+    """``cells`` cells from ``lo`` to ``hi``, the smallest at the walls: largest over smallest is
+    ``ratio`` (1: uniform). Two walls: two halves of ``cells / 2`` (``cells`` even), mirrored;
+    one wall: one section growing away from it; none: uniform. blockMesh's sections."""
+    length = hi - lo
+    if ratio == 1.0 or not (wall_lo or wall_hi) or cells == 1:
+        return AxisGrading(lo, hi, (Section(length, cells, 1.0),), 0, lambda: np.full(cells, length / cells))
+    if wall_lo and wall_hi:
+        half = cells // 2
+        lower, upper = Section(length / 2, half, ratio), Section(length / 2, cells - half, 1.0 / ratio)
+        sections: tuple[Section, ...] = (lower, upper)
+    else:
+        sections = (Section(length, cells, ratio if wall_lo else 1.0 / ratio),)
+
+    def sizes() -> np.ndarray:
+        return np.concatenate([_geometric_sizes(s.length, s.cells, s.expansion) for s in sections])
+
+    return AxisGrading(lo, hi, sections, 0, sizes)

@@ -164,11 +164,14 @@ class ParticleHistory:
             dataset = root.create_dataset(f"particles/{name}", data=values)
             dataset.attrs["units"] = UNITS[f"particles/{name}"]
         rows, spheres = self.chunk_rows, self.chunk_spheres
+        # a flow without spheres: (rows, 0) datasets; HDF5 wants chunks of at least 1, which a
+        # fixed width of 0 cannot hold, so that width is left unbounded there
+        width = self.count if self.count else None
         for name in _VECTORS:
             self._create(
-                f"particles/{name}", (0, self.count, 3), (None, self.count, 3), np.float64, (rows, spheres, 3)
+                f"particles/{name}", (0, self.count, 3), (None, width, 3), np.float64, (rows, spheres, 3)
             )
-        self._create("particles/slip_rms", (0, self.count), (None, self.count), np.float64, (rows, spheres))
+        self._create("particles/slip_rms", (0, self.count), (None, width), np.float64, (rows, spheres))
         self._datasets = [root[name] for name in _PER_STEP]
         self._file.flush()
 

@@ -34,7 +34,7 @@ def check_forces(step: int, forces: object, cell_size: float, dt: float) -> None
     """Non-finite forces, or marker slip above h/dt, raise ``Unstable``."""
     for name in ("force", "torque", "slip_rms"):
         values = np.asarray(getattr(forces, name))
-        bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+        bad = ~np.isfinite(values.reshape(len(values), -1 if values.size else 0)).all(axis=1)
         if bad.any():
             i = int(np.argmax(bad))
             raise Unstable(

@@ -22,6 +22,7 @@ from .arrays import ParticleArrays
 from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
 from .sources import build_particles
+from .cells import cells_mesh, flow_speed_scale
 
 if TYPE_CHECKING:
     from .models import Scene
@@ -176,6 +177,9 @@ class Derived:
     estimated_output_bytes: float = 0.0  # particles.h5 at output_every, uncompressed
     output_every: int = 1  # run.output_every resolved ("auto": auto_output_every)
     vtp_every: int = 1  # run.vtp_every resolved ("auto": auto_vtp_every)
+    # False in a scene without spheres on a mesh.cells mesh: no uniform box, the
+    # library is told so (refined_box then spans one cell at domain.min, unused)
+    uniform_box: bool = True
 
     @property
     def end_time(self) -> float:
@@ -412,30 +416,47 @@ def _derive(scene: Scene) -> Derived:
     paths = checks.path_bounds(particles, run.end_time)
     checks.check_inside(scene, particles, *paths)
     checks.check_overlap(scene, particles)
-    smallest = float(particles.diameter.min())
-    h = smallest / mesh.cells_per_diameter
     inflow = scene.flow.inflow_velocity or 0.0
-    velocity_scale = max(inflow, checks.peak_speed(scene, particles))
+    velocity_scale = max(inflow, checks.peak_speed(scene, particles), flow_speed_scale(scene, particles))
     _check_time_step(scene, velocity_scale)
 
-    box_lo, box_hi = _refined_box(scene, particles, h, paths)
-    max_cell = mesh.max_cell_size * smallest
-    grading = tuple(
-        grade_axis(
-            scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
-            h, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
+    if mesh.cells is not None:  # a mesh given by its cell counts (workflow/scene/cells.py)
+        given = cells_mesh(scene, particles)
+        h, (box_lo, box_hi), grading, uniform_box = given.cell_size, given.box, given.grading, given.uniform_box
+        cells_per_axis = tuple(g.cells for g in grading)
+        refined = list(cells_per_axis) if uniform_box else [0, 0, 0]
+    else:
+        if particles.count == 0:
+            raise SceneError(
+                "mesh.cells: got null; accepted: three cell counts [nx, ny, nz] in a scene without "
+                "spheres (mesh.cells_per_diameter needs a sphere to measure)"
+            )
+        uniform_box = True
+        smallest = float(particles.diameter.min())
+        h = smallest / mesh.cells_per_diameter
+        box_lo, box_hi = _refined_box(scene, particles, h, paths)
+        max_cell = mesh.max_cell_size * smallest
+        grading = tuple(
+            grade_axis(
+                scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
+                h, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
+            )
+            for axis in range(3)
         )
-        for axis in range(3)
-    )
-    cells_per_axis = tuple(g.cells for g in grading)
-    refined = [g.uniform.cells for g in grading]
+        cells_per_axis = tuple(g.cells for g in grading)
+        refined = [g.uniform.cells for g in grading]
     cells = math.prod(cells_per_axis)
     _check_cells(scene, cells_per_axis, math.prod(refined))
+    # The cell the velocity scale crosses: h, or in a flow without spheres on
+    # mesh.cells the smallest streamwise (x) cell: the flow runs along x, and the
+    # wall-normal cells shrink where the velocity falls to zero (the adaptive
+    # step then follows the real cell Courant number)
+    flow_cell = h if uniform_box else float(grading[0].cell_sizes.min())
 
     if run.time_step is not None:
         first_guess = run.time_step
     else:
-        first_guess = run.cfl * h / velocity_scale  # velocity_scale > 0: checked by Scene
+        first_guess = run.cfl * flow_cell / velocity_scale  # velocity_scale > 0: checked by Scene
         if run.adaptive_time_step:
             first_guess *= ADAPTIVE_FIRST_STEP
     steps_wanted = run.end_time / first_guess  # bounded: end_time <= 1e6 s, the step >= 1e-16 s
@@ -447,7 +468,7 @@ def _derive(scene: Scene) -> Derived:
         )
     steps = max(1, math.ceil(steps_wanted - 1e-9))
     time_step = run.end_time / steps
-    courant = velocity_scale * time_step / h
+    courant = velocity_scale * time_step / flow_cell
     if courant > MAX_COURANT:  # only a given run.time_step can do this: the CFL one is <= 1
         raise SceneError(
             f"run.time_step: got {run.time_step:.6g} s, a Courant number of {courant:.3g} at "
@@ -492,13 +513,14 @@ def _derive(scene: Scene) -> Derived:
     return Derived(
         particles=particles,
         velocity_scale=velocity_scale,
-        reynolds=velocity_scale * float(particles.diameter.max()) / scene.fluid.kinematic_viscosity,
+        reynolds=velocity_scale * float(particles.diameter.max(initial=0.0)) / scene.fluid.kinematic_viscosity,
         cell_size=h,
         refined_box=(box_lo, box_hi),
         cells_per_axis=cells_per_axis,  # type: ignore[arg-type]
         cells=cells,
         cells_refined=math.prod(refined),
-        markers_per_particle=int(markers.max()),
+        uniform_box=uniform_box,
+        markers_per_particle=int(markers.max(initial=0)),
         time_step=time_step,
         steps=steps,
         courant=courant,

@@ -23,6 +23,7 @@ from ..errors import SceneError
 from .derived import derive
 from .messages import HERE, _cut, _fmt, _key_text
 from .models import _MOTION_KINDS, Scene, _Refused
+from .flow import DRIVE_KINDS, START_KINDS
 from .particles import SOURCE_KINDS, SOURCE_TEXT, replacement_key
 from .reader import MAX_YAML_BYTES, _check_data, _parse_yaml
 
@@ -65,7 +66,7 @@ def _items(annotation: Any) -> tuple[str, list[Any]] | None:
     return None
 
 
-_TAGGED = [_MOTION_KINDS, SOURCE_KINDS]  # the discriminated unions: tag -> model
+_TAGGED = [_MOTION_KINDS, SOURCE_KINDS, DRIVE_KINDS, START_KINDS]  # the discriminated unions: tag -> model
 
 
 def _field_info(loc: Sequence[Any]) -> tuple[list[str | int], Any, type[BaseModel] | None]:

@@ -53,6 +53,8 @@ from .motions import (  # _MOTION_KINDS: for loading's error locations
     TableMotion,
 )
 from .particles import MAX_SPHERES, ParticlesSpec, refuse_one_particle_block
+from .flow import Boundaries, Drive, InitialFlow, LESSpec, RestStart, check_flow
+from .cells import check_cells_mesh
 
 if TYPE_CHECKING:
     from .derived import Derived
@@ -104,12 +106,36 @@ class Flow(_Model):
         None, ge=0, le=MAX_SPEED,
         description="a speed >= 0 along +x, m/s, at most 1000, or null for a closed box",
     )
+    drive: Drive | None = Field(
+        None,
+        description="null, {kind: pressure_gradient, gradient}, {kind: friction_velocity, "
+                    "friction_velocity} or {kind: bulk_velocity, velocity, relaxation}",
+    )
+    initial: InitialFlow = Field(
+        default_factory=lambda: RestStart(kind="rest"),
+        description="{kind: rest}, {kind: turbulent, bulk_velocity, amplitude, modes, seed} or "
+                    "{kind: map, run, time}",
+    )
+
+
+CellCount = Annotated[Count, Field(ge=1, le=100_000)]
 
 
 class MeshSpec(_Model):
-    cells_per_diameter: Count = Field(
-        ge=6, le=10_000,
-        description="an integer >= 6 (the IBM kernel needs at least 6 cells per diameter), at most 10000",
+    cells_per_diameter: Count | None = Field(
+        None, ge=6, le=10_000,
+        description="an integer >= 6 (the IBM kernel needs at least 6 cells per diameter), at most "
+                    "10000, or null (with mesh.cells)",
+    )
+    cells: tuple[CellCount, CellCount, CellCount] | None = Field(
+        None,
+        description="null (with mesh.cells_per_diameter) or three integers [nx, ny, nz] from 1 to "
+                    "100000: the cells across the domain (uniform, or stretched by mesh.wall_stretching)",
+    )
+    wall_stretching: Number = Field(
+        1.0, ge=1, le=1000,
+        description="a ratio from 1 to 1000 (with mesh.cells): largest over smallest cell along the "
+                    "wall-normal axis, the smallest at the no-slip walls",
     )
     refinement_margin: Number = Field(
         0.75, ge=0, le=1e3,
@@ -212,6 +238,11 @@ class RunSpec(_Model):
         description="null (4 x the initial step, within the DEM and viscous limits) or a time step "
                     "> 0, s, from 1e-9 to 1e6: the adaptive step's cap",
     )
+    average_from: Number | None = Field(
+        None, ge=0, le=MAX_TIME,
+        description="null (no running averages) or a time >= 0, s, from which OpenFOAM's fieldAverage "
+                    "keeps the running mean and variance of U (UMean, UPrime2Mean) and p in every written time",
+    )
     decomposition: Literal["x", "y", "z", "scotch"] | tuple[Blocks, Blocks, Blocks] = Field(
         "x",
         description="how the --np ranks split the mesh: x, y or z (slabs across that axis), scotch, or "
@@ -282,7 +313,10 @@ class SolverSpec(_Model):
         "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
     )
     momentum_predictor: Flag = Field(True, description="true or false")
-    turbulence: Literal["laminar"] = Field("laminar", description="laminar")
+    turbulence: Literal["laminar", "les"] = Field(
+        "laminar", description="laminar (DNS where the grid resolves the flow) or les (solver.les)"
+    )
+    les: LESSpec = Field(default_factory=LESSpec, description="{model, delta}")
     pressure: PressureSolverSpec = Field(
         default_factory=PressureSolverSpec,
         description="{solver, smoother, preconditioner, n_cells_coarsest, tolerance, relative_tolerance, final_relative_tolerance}",
@@ -383,8 +417,13 @@ class Scene(_Model):
         description=f"{_VECTOR}, m/s2, each from -1e4 to 1e4"
     )
     fluid: Fluid = Field(description="{density, kinematic_viscosity}")
-    flow: Flow = Field(default_factory=Flow, description="{inflow_velocity}")
-    particles: ParticlesSpec = Field(description="{defaults, materials, spheres}")
+    boundaries: Boundaries = Field(
+        default_factory=Boundaries, description="{xmin, xmax, ymin, ymax, zmin, zmax}"
+    )
+    flow: Flow = Field(default_factory=Flow, description="{inflow_velocity, drive, initial}")
+    particles: ParticlesSpec = Field(
+        default_factory=ParticlesSpec, description="{defaults, materials, spheres}"
+    )
     mesh: MeshSpec = Field(description="{cells_per_diameter, ...}")
     ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid, probe_offset}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
@@ -415,6 +454,7 @@ class Scene(_Model):
         # refined box, the periodic lattice) is checked on their arrays when
         # the scene is loaded (workflow/scene/checks.py, derived.py).
         self._check_inflow()
+        check_flow(self)
         self._check_dem()
         self._check_mesh()
         self._check_adaptive()
@@ -452,6 +492,20 @@ class Scene(_Model):
             )
 
     def _check_mesh(self) -> None:
+        mesh = self.mesh
+        if (mesh.cells is None) == (mesh.cells_per_diameter is None):
+            raise SceneError(
+                f"mesh.cells: got {_fmt(mesh.cells)}; accepted: exactly one of mesh.cells and "
+                f"mesh.cells_per_diameter (got cells_per_diameter {_fmt(mesh.cells_per_diameter)})"
+            )
+        if mesh.cells is not None:
+            check_cells_mesh(self)
+            return
+        if mesh.wall_stretching != 1:
+            raise SceneError(
+                f"mesh.wall_stretching: got {_fmt(mesh.wall_stretching)}; accepted: 1 with "
+                "mesh.cells_per_diameter (the mesh is graded around the spheres; give mesh.cells to stretch)"
+            )
         smallest = 1.0 / self.mesh.cells_per_diameter
         if self.mesh.max_cell_size < smallest:
             raise SceneError(
@@ -478,6 +532,11 @@ class Scene(_Model):
 
     def _check_adaptive(self) -> None:
         run = self.run
+        if run.average_from is not None and run.average_from >= run.end_time:
+            raise SceneError(
+                f"run.average_from: got {run.average_from:.6g} s; accepted: null or a time before "
+                f"run.end_time ({run.end_time:.6g} s)"
+            )
         if not run.adaptive_time_step:
             if run.max_time_step is not None:
                 raise SceneError(

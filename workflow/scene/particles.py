@@ -271,7 +271,7 @@ class ParticlesSpec(_Model):
                     f"poisson_ratio}}}}, NAME {_NAME_TEXT}",
     )
     spheres: tuple[SphereSource, ...] = Field(
-        min_length=1, description=f"a list of at least one source, each {SOURCE_TEXT}"
+        (), description=f"a list of sources (none: a flow without particles), each {SOURCE_TEXT}"
     )
 
     @field_validator("materials", mode="before")

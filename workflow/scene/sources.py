@@ -364,7 +364,12 @@ def build_particles(scene: Scene) -> ParticleArrays:
         parts["motion"].append(motion_index)
         parts["source"].append(np.full(count, index, dtype=np.int64))
         parts["row"].append(np.arange(count, dtype=np.int64))
-    joined = {key: np.concatenate(value) for key, value in parts.items()}
+    empty = {"position": np.empty((0, 3)), "initial_velocity": np.empty((0, 3)), "fixed": np.empty(0, bool)}
+    joined = {
+        key: np.concatenate(value) if value else empty.get(key, np.empty(0, np.int64 if key in
+                                                                          ("material", "motion", "source", "row") else float))
+        for key, value in parts.items()
+    }
     return ParticleArrays(
         id=np.arange(total, dtype=np.int64),
         position=joined["position"].astype(float).reshape(-1, 3),

@@ -93,6 +93,7 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
         rigidInterior_ = interior == "rigid";
     }
     cellSize_ = dict.get<scalar>("cellSize");
+    uniformBox_ = dict.get<bool>("uniformBox");
     boxMin_ = dict.get<vector>("uniformBoxMin");
     boxMax_ = dict.get<vector>("uniformBoxMax");
     domainMin_ = dict.get<vector>("domainMin");
@@ -150,6 +151,14 @@ void Foam::fv::entrainIBM::buildLattice()
         above[a] = mag(boxMax_[a] - domainMax_[a]) < tol;
     }
     lattice_->setWalls(below, above);
+    if (!uniformBox_)
+    {
+        // A flow without spheres: an empty lattice (no cell registered), so
+        // the ownership and the sphere set are built over nothing
+        lattice_->finish();
+        Info<< "entrainIBM: no uniform box (a flow without spheres)" << endl;
+        return;
+    }
 
     // One pass over the local cells: register those of the uniform box
     const pointField& points = mesh_.points();
@@ -355,6 +364,15 @@ void Foam::fv::entrainIBM::beginStep()
     entrain::PhaseTimes::Scope markersTimer(times_, entrain::PhaseTimes::markers);
     times_.countStep();
     const bool first = spheres_->spheres() == 0;
+    if (!uniformBox_ && !states.empty())
+    {
+        fail
+        (
+            "STATES(" + std::to_string(step_) + ") holds "
+          + std::to_string(states.size()) + " spheres; the case has no uniform"
+            " box (uniformBox no: a flow without spheres)"
+        );
+    }
     try
     {
         spheres_->update(states, step_);
@@ -578,6 +596,7 @@ Foam::fv::entrainIBM::entrainIBM
     courantLimit_(0),
     rigidInterior_(false),
     cellSize_(0),
+    uniformBox_(true),
     boxMin_(Zero),
     boxMax_(Zero),
     domainMin_(Zero),

@@ -115,6 +115,7 @@ class entrainIBM
         scalar courantLimit_;       // stop when the fluid Courant number exceeds it; 0: off
         bool rigidInterior_;        // internalFluid rigid: V u_p instead of int alpha u dV
         scalar cellSize_;
+        bool uniformBox_;           // no: a flow without spheres on a stretched mesh (no lattice)
         vector boxMin_;
         vector boxMax_;
         vector domainMin_;

@@ -1,0 +1,38 @@
+# Turbulent open channel (no-slip bed, free-slip lid) at Re_tau = u_tau d / nu = 180, LES (WALE, van Driest filter).
+# The closed channel of channel-les cut at its centre plane, the lid free-slip
+# (depth d = delta): REFERENCE.md section 7 has no open-channel DNS at hand, so
+# the near-wall and log region (y/d < 0.3) is compared with Moser, Kim &
+# Mansour (1999) and the outer region with channel-les; benchmarks/channel_les.py.
+# Water, depth delta = 20 mm: u_tau = 180 nu / delta = 9 mm/s, driving
+# gradient u_tau^2 / delta = 4.05e-3 m/s2, eddy-turnover time delta / u_tau = 2.22 s.
+# Box 4 delta x 2 delta x delta (720 x 360 x 180 wall units: wide enough for
+# the mean and rms profiles at Re_tau 180; the usual 2 pi x pi box costs 2.5 x).
+# Grid 32 x 32 x 20: dx+ 22.5, dy+ 11.3, dz+ 1.4 at the bed to 27 at the lid
+# (wall-resolved LES; a DNS would need dx+ <= 12, dy+ <= 7).
+name: open-channel-les
+description: Turbulent open channel (free-slip lid) at Re_tau 180, LES (WALE); near-wall profiles vs Moser, Kim & Mansour 1999
+domain:
+  min: [0.0, 0.0, 0.0]
+  max: [0.08, 0.04, 0.02]
+  periodic: [true, true, false]
+gravity: [0.0, 0.0, 0.0]
+fluid:
+  density: 1000.0
+  kinematic_viscosity: 1.0e-6
+boundaries: {zmin: wall, zmax: slip}
+flow:
+  drive: {kind: friction_velocity, friction_velocity: 0.009}
+  initial: {kind: turbulent, amplitude: 0.3, modes: 4, seed: 1}
+mesh:
+  cells: [32, 32, 20]
+  wall_stretching: 20
+solver:
+  turbulence: les
+  les: {model: WALE, delta: vanDriest}
+run:
+  end_time: 89.0          # 40 delta / u_tau: 20 to develop, 20 to average
+  adaptive_time_step: true
+  cfl: 0.5
+  max_courant: 1.5
+  write_interval: 2.225   # end_time / 40, about delta / u_tau
+  average_from: 44.5      # 20 delta / u_tau: the running means of the second half
