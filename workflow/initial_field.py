@@ -8,7 +8,10 @@ practice): streamwise streaks u' = A U_b (y+/40) exp(-sigma y+^2 + 1/2) cos(beta
 spaced about 200 wall units across the span, and a spanwise waviness
 w' = (A/2) U_b (y+/40) exp(-sigma y+^2 + 1/2) sin(alpha x+ + psi), about 500 wall
 units long, sigma = 0.00055 (the peak at y+ = 30). u' varies only across the
-span and w' only along x, so both are exactly divergence-free.
+span and w' only along x, so both are exactly divergence-free. Streaks and waves
+alone did not break down either on the 32 x 32 x 20 LES grid (v_rms fell to
+0.04 u_tau), so streamwise vortex pairs (peak v' = A U_b / 3 at y+ 25),
+modulated along x, sit under them (``near_wall_structures``).
 
 ``flow.initial: {kind: turbulent, bulk_velocity, amplitude, modes, seed}``
 (docs/scene-schema.md). The mean is the 1/7 power law of the distance y to the
@@ -170,6 +173,22 @@ def near_wall_structures(scene: Scene, derived: Derived, bulk: float, u_tau: flo
     u = np.zeros((*grid, 3))
     u[..., 0] = a * along(envelope, axis) * along(np.cos(2 * np.pi * streaks * s_unit + phi), span)
     u[..., span] = 0.5 * a * along(envelope, axis) * along(np.sin(2 * np.pi * waves * x_unit + psi), 0)
+    # Streamwise vortex pairs under the streaks, modulated along x so that they are
+    # three-dimensional: v' = d(psi)/ds, w' = -d(psi)/dn with
+    # psi = (V / beta) f(y) sin(beta s + chi) (1 + sin(alpha x + omega) / 2),
+    # f = (y+/25)^2 exp(1 - (y+/25)^2) (f and f' vanish at the wall; f peaks at y+ 25):
+    # exactly divergence-free for any x-dependence (dv/dn + dw/ds = psi_sn - psi_ns = 0)
+    chi, omega = rng.uniform(0, 2 * np.pi, 2)
+    beta = 2 * np.pi * streaks / (scene.domain.max[span] - scene.domain.min[span])
+    r = (y_plus / 25.0) ** 2
+    f = r * np.exp(1.0 - r)
+    dfdy = 2 * r / np.maximum(y, 1e-300) * np.exp(1.0 - r) * (1.0 - r)  # df/dy, y the wall distance
+    toward = np.where(n - lo <= hi - n, 1.0, -1.0) if len(walls) == 2 else (1.0 if f"{name}min" in walls else -1.0)
+    modulation = along(1.0 + 0.5 * np.sin(2 * np.pi * waves * x_unit + omega), 0)
+    v_amp = a / 3.0 / 1.5  # |v'| peaks at a / 3 where the modulation does
+    phase = 2 * np.pi * streaks * s_unit + chi
+    u[..., axis] = v_amp * along(f, axis) * along(np.cos(phase), span) * modulation
+    u[..., span] += -v_amp / beta * along(dfdy * toward, axis) * along(np.sin(phase), span) * modulation
     return u.reshape(-1, 3)
 
 

@@ -22,7 +22,7 @@ fluid:
 boundaries: {zmin: wall, zmax: slip}
 flow:
   drive: {kind: friction_velocity, friction_velocity: 0.009}
-  initial: {kind: turbulent, amplitude: 0.3, modes: 4, seed: 1}
+  initial: {kind: turbulent, amplitude: 1.0, modes: 4, seed: 1}
 mesh:
   cells: [32, 32, 20]
   wall_stretching: 20
