@@ -85,13 +85,13 @@ def averaging_window(steps: int) -> slice:
 
 
 def _window_mean(values: np.ndarray, history: History, window: slice) -> np.ndarray:
-    """The mean over ``window`` of ``values`` (rows), weighted by the step lengths when
-    they vary (``run.adaptive_time_step``): a time average either way."""
-    steps = history.get("time_step")
-    if steps is not None:
-        weights = np.asarray(steps)[window]
-        if weights.size and (weights != weights[0]).any():
-            return np.average(values, axis=0, weights=weights)
+    """The time average over ``window`` of ``values`` (rows): each row weighted by the time it
+    stands for, from the previous row's time to its own (the step length with a row every step;
+    ``run.output_every`` steps of it otherwise, and the varying steps of ``run.adaptive_time_step``)."""
+    times = np.asarray(history["time"], dtype=float)
+    spacing = np.diff(times, prepend=0.0)[window]
+    if spacing.size and (spacing > 0).all() and not np.allclose(spacing, spacing[0], rtol=1e-12, atol=0):
+        return np.average(values, axis=0, weights=spacing)
     return values.mean(axis=0)
 
 
