@@ -65,6 +65,7 @@ Usage
         // the coupler's STATES times set the time step (setDeltaT)
         internalFluid     eulerian;    // or rigid: the fluid inside as the particle moves
         cellSize          6.25e-4;     // m
+        uniformBox        yes;         // no: a flow without spheres (no lattice)
         uniformBoxMin     (-0.01 -0.01 -0.01);
         uniformBoxMax     ( 0.01  0.01  0.01);
         domainMin         (-0.1 -0.1 -0.1);
