@@ -14,8 +14,10 @@ Each case runs in two stages, both with ``entrain run`` on the built-in scene
    switched on only once the flow is turbulent, as the target study ran LES
    before its DNS;
 2. LES (WALE, van Driest filter), its start mapped from stage 1
-   (``flow.initial: map``), 16 delta/u_tau, fieldAverage from 6 delta/u_tau:
-   10 delta/u_tau of running means.
+   (``flow.initial: map``), 12 delta/u_tau, fieldAverage from 4 delta/u_tau:
+   8 delta/u_tau of running means (sized so that both cases fit one session
+   on two shared cores; the statistics' own convergence is judged in the
+   report by the closed channel's two halves and by the realised wall shear).
 
 The profiles (workflow/statistics) are compared with Moser, Kim & Mansour (1999)
 at Re_tau 178 and U_b+ with 15.69 (Lee & Moser 2015); the issue expects U_b+
@@ -45,7 +47,7 @@ ENTRAIN = str(ROOT / ".venv" / "bin" / "entrain")
 T = 0.02 / 0.009  # delta / u_tau, s (both scenes: delta = 20 mm, u_tau = 9 mm/s)
 CASES = {"closed": "channel-les", "open": "open-channel-les"}
 SPIN_UP = 10 * T
-LES_TIME, AVERAGE_FROM = 16 * T, 6 * T
+LES_TIME, AVERAGE_FROM = 12 * T, 4 * T
 
 
 def _completed(run: Path) -> bool:
