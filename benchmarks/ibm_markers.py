@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import shutil
 import sys
 from pathlib import Path
@@ -31,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 from adapters.openfoam import OpenFOAMFluid  # noqa: E402
 from workflow.coupler import run_scene  # noqa: E402
 from workflow.scene import load_scene  # noqa: E402
+from workflow.timesplit import library_times  # noqa: E402
 
 RUNS = ROOT / "benchmarks" / "runs" / "ibm_markers"
 TABLE = ROOT / "benchmarks" / "results" / "ibm_markers.csv"
@@ -65,7 +65,9 @@ def one_run(count: int, n_procs: int, steps: int) -> dict:
     )
     if summary["status"] != "completed":
         raise SystemExit(f"n{count}-np{n_procs}: {summary['status']}: {summary.get('reason')}")
-    times = json.loads((run_dir / "case" / "entrainIBM-times.json").read_text())
+    times = library_times(run_dir / "case")  # the one reader of entrainIBM-times.json
+    if times is None:
+        raise SystemExit(f"n{count}-np{n_procs}: {run_dir}/case/entrainIBM-times.json is missing or not the library's")
     log = (run_dir / "logs" / "pimpleFoam.log").read_text()
     line = next(l for l in log.splitlines() if "markers, at most" in l)
     markers = int(line.split(" particles, ")[1].split(" markers")[0])
@@ -77,7 +79,8 @@ def one_run(count: int, n_procs: int, steps: int) -> dict:
         "ibm_ms_per_step": 1e3 * ibm / times["steps"],
         "markers_ms": 1e3 * times["markers_s"], "forcing_ms_per_step": 1e3 * times["forcing_s"] / times["steps"],
         "forces_ms_per_step": 1e3 * times["forces_s"] / times["steps"],
-        "reduce_ms_per_step": 1e3 * times.get("reduce_s", 0.0) / times["steps"],
+        # null from a library that did not time its reductions (not 0: unknown is not none)
+        "reduce_ms_per_step": None if times["reduce_s"] is None else 1e3 * times["reduce_s"] / times["steps"],
         "fluid_ms_per_step": 1e3 * summary["time_split"]["fluid_s"] / times["steps"],
     }
 

@@ -151,15 +151,19 @@ class _Occupancy:
         cells = self.cells if cells is None else cells
         return cells[self.own(points)[:, None] + self.flat_offsets[None, :]]
 
-    def put(self, points: np.ndarray, index: np.ndarray, cells: np.ndarray | None = None) -> None:
+    def put(self, points: np.ndarray, index: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
         """Write ``index`` into the cell of each point (and its periodic images); a later
-        point of the same cell overwrites an earlier one."""
+        point of the same cell overwrites an earlier one. Returns the flat cells written."""
         cells = self.cells if cells is None else cells
         cell = self._cell(points) + self.reach
+        written = []
         for image in self.images:  # 1, 3, 9 or 27 of them: the periodic copies in the padding
             shifted = cell + image
             inside = np.all((shifted >= 0) & (shifted < self.padded), axis=1)
-            cells[shifted[inside] @ self.strides] = index[inside]
+            flat = shifted[inside] @ self.strides
+            cells[flat] = index[inside]
+            written.append(flat)
+        return np.concatenate(written)
 
 
 MAX_OCCUPANCY_CELLS = 1 << 24
@@ -200,6 +204,9 @@ def random_spheres(
     placed_d = np.empty(0)
     pending = diameters  # largest first
     tries = stalled = 0
+    # the batch's own grid, allocated once and cleared cell by cell after each round
+    # (a round writes at most 27 cells per candidate, far fewer than the grid holds)
+    scratch = np.full_like(grid.cells, -1)
     for _ in range(RANDOM_ROUNDS):
         if not len(pending) or stalled >= RANDOM_STALL_ROUNDS:
             break
@@ -224,10 +231,10 @@ def random_spheres(
         # among the batch, on a scratch grid: a candidate whose cell another took
         # overlaps it (a cell is smaller than any sphere); of two in nearby cells
         # that overlap, the later goes. Then one candidate per sphere wanted.
-        scratch = np.full_like(grid.cells, -1)
-        grid.put(candidates[free], free, scratch)
+        written = grid.put(candidates[free], free, scratch)
         free = free[scratch[grid.own(candidates[free])] == free]
         near = grid.neighbours(candidates[free], scratch)
+        scratch[written] = -1
         rows, slots = np.nonzero((near >= 0) & (near < free[:, None]))
         others = near[rows, slots]
         gap = np.linalg.norm(separation(candidates[free[rows]], candidates[others], period), axis=1) \
