@@ -50,10 +50,14 @@ def mean_field_profiles(case: Path, work: Path, closed: bool):
     }
     y = heights.copy()
     layer_volume = weight
+    halves = None
     if closed:  # fold the upper half onto the lower
         n = len(heights)
         half = n // 2
         lower, upper = slice(0, half), slice(n - 1, n - 1 - half, -1)
+        # how far the window's statistics are converged: the two halves' U+ apart (y+ > 5)
+        judged = heights[lower] * U_TAU / NU > 5
+        halves = float(np.max(np.abs(u[0][lower] - u[0][upper])[judged] / (0.5 * (u[0][lower] + u[0][upper]))[judged]))
         y = heights[lower]
         u = [0.5 * (c[lower] + c[upper]) for c in u]
         variance = {k: 0.5 * (v[lower] + (-1 if k == "uw" else 1) * v[upper]) for k, v in variance.items()}
@@ -65,7 +69,7 @@ def mean_field_profiles(case: Path, work: Path, closed: bool):
         total_stress_plus=np.gradient(u[0], y) * NU / U_TAU**2 - variance["uw"] / U_TAU**2,
         bulk_plus=bulk / U_TAU,
     )
-    return profiles, fields.times[last]
+    return profiles, fields.times[last], halves
 
 
 def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
@@ -80,7 +84,7 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
             continue
         summary = json.loads((run / "summary.json").read_text())
         closed = case == "closed"
-        wall, at = mean_field_profiles(run / "case", run / "stats-work", closed)
+        wall, at, halves = mean_field_profiles(run / "case", run / "stats-work", closed)
         compared = compare_with_reference(wall, y_plus_max=None if closed else 0.3 * 180)
         realised = (summary.get("drive") or {}).get("friction_velocity_realised")
         table[case] = {
@@ -89,6 +93,7 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
             "averaged_from": yaml.safe_load((run / "scene.yaml").read_text())["run"]["average_from"],
             "bulk_plus": wall.bulk_plus,
             "u_tau_realised_over_nominal": realised / U_TAU if realised else None,
+            "halves_u_plus_max_relative_difference": halves,
             "comparison": compared,
             "u_rms_plus_peak": float(wall.rms_plus[:, 0].max()),
             "u_rms_plus_peak_y_plus": float(wall.y_plus[np.argmax(wall.rms_plus[:, 0])]),
