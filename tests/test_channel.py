@@ -375,3 +375,17 @@ def test_a_start_mapped_from_an_earlier_run(tmp_path):
     source = velocity_profile(tmp_path / "first", 20)
     # each coarse cell centre lies between two fine ones: the mapped value is near their mean
     np.testing.assert_allclose(mapped, 0.5 * (source[0::2] + source[1::2]), rtol=0.05)
+
+
+def test_time_scheme_is_backward_without_spheres_and_euler_with_them(tmp_path):
+    schemes = FoamFile(render(tmp_path / "a", scene_of()) / "system/fvSchemes").as_dict()
+    assert schemes["ddtSchemes"]["default"] == "backward"
+    sphere = {"defaults": {"diameter": 0.002, "density": 2650, "motion": {"kind": "fixed"}},
+              "spheres": [{"position": [0.002, 0.002, 0.002]}]}
+    raw = channel(particles=sphere, **{"domain__periodic": [True, True, True], "domain__max": [0.004, 0.004, 0.004],
+                                       "mesh": {"cells": [16, 16, 16]}})
+    schemes = FoamFile(render(tmp_path / "b", validate_scene(raw)) / "system/fvSchemes").as_dict()
+    assert schemes["ddtSchemes"]["default"] == "Euler"
+    raw["solver"] = {"time_scheme": "backward"}
+    with pytest.raises(SceneError, match=r"^solver.time_scheme: got backward; accepted: auto or Euler"):
+        validate_scene(raw)

@@ -10,7 +10,8 @@ from text templates; ``tests/test_case.py`` checks that Debian's
 
 Choices made here, for every scene:
 
-- ``ddt Euler``: the IBM library's direct forcing, f = (U_target - U*) / dt,
+- ``ddt Euler`` wherever there are spheres (``solver.time_scheme``; backward
+  in a flow without them): the IBM library's direct forcing, f = (U_target - U*) / dt,
   is the Euler form, and its force sum uses d/dt of the velocity inside the
   particle over one step; backward would need a 1.5/dt factor in both and is
   less forgiving of the impulsive start. At CFL 0.5 the first-order time
@@ -164,9 +165,19 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
     }
 
 
-def _fv_schemes() -> dict[str, Any]:
+def time_scheme(scene: Scene) -> str:
+    """solver.time_scheme resolved: auto is Euler with spheres (the IBM's form), backward without
+    (second order: Euler's damping, |1 / (1 + i w dt)| per step, killed the turbulence of the
+    Re_tau 180 channel on its LES grid; OpenFOAM's channel395 runs backward too)."""
+    chosen = scene.solver.time_scheme
+    if chosen == "auto":
+        return "Euler" if scene.particles.spheres else "backward"
+    return chosen
+
+
+def _fv_schemes(scene: Scene) -> dict[str, Any]:
     return {
-        "ddtSchemes": {"default": "Euler"},
+        "ddtSchemes": {"default": time_scheme(scene)},
         "gradSchemes": {"default": ("Gauss", "linear")},
         "divSchemes": {
             "default": "none",
@@ -348,7 +359,7 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
     files: CaseFiles = {
         "system/blockMeshDict": _block_mesh(scene, derived),
         "system/controlDict": _control_dict(scene, derived, library),
-        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes()),
+        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes(scene)),
         "system/fvSolution": _fv_solution(scene, derived),
         "constant/transportProperties": {
             "transportModel": "Newtonian",

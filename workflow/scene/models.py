@@ -313,6 +313,11 @@ class SolverSpec(_Model):
         "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
     )
     momentum_predictor: Flag = Field(True, description="true or false")
+    time_scheme: Literal["auto", "Euler", "backward"] = Field(
+        "auto",
+        description="auto (backward without spheres, Euler with them), Euler or backward (the ddt "
+                    "scheme; the IBM forcing is written in Euler's form, so spheres need Euler)",
+    )
     turbulence: Literal["laminar", "les"] = Field(
         "laminar", description="laminar (DNS where the grid resolves the flow) or les (solver.les)"
     )
@@ -455,6 +460,7 @@ class Scene(_Model):
         # the scene is loaded (workflow/scene/checks.py, derived.py).
         self._check_inflow()
         check_flow(self)
+        self._check_time_scheme()
         self._check_dem()
         self._check_mesh()
         self._check_adaptive()
@@ -489,6 +495,13 @@ class Scene(_Model):
             raise SceneError(
                 f"flow.inflow_velocity: got {_fmt(self.flow.inflow_velocity)}; accepted: null "
                 f"when domain.periodic[0] is true (a periodic x axis has no inlet)"
+            )
+
+    def _check_time_scheme(self) -> None:
+        if self.solver.time_scheme == "backward" and self.particles.spheres:
+            raise SceneError(
+                "solver.time_scheme: got backward; accepted: auto or Euler in a scene with spheres (the "
+                "IBM direct forcing (U_target - U*) / dt and its force sum are written in Euler's form)"
             )
 
     def _check_mesh(self) -> None:
