@@ -196,7 +196,8 @@ def test_les_models_render(tmp_path, model, delta, fields):
         assert patches["xmin"]["type"] == "cyclic"
     assert (case / "0/k").exists() == ("0/k" in fields)
     schemes = FoamFile(case / "system/fvSchemes").as_dict()
-    assert "LUST" in str(schemes["divSchemes"]["div(phi,U)"])
+    # central convection without spheres (channel395's; linearUpwind relaminarised the channel)
+    assert list(schemes["divSchemes"]["div(phi,U)"]) == ["Gauss", "linear"]
 
 
 def test_average_from_writes_field_average(tmp_path):

@@ -18,10 +18,11 @@ Pure functions from a scene to plain dictionaries, merged into the case by
   walls (A+ 26, C_delta 0.158: the coefficients of OpenFOAM's channel395
   tutorial). nut is computed, zeroGradient on walls (wall-resolved LES, as in
   channel395); the k-equation models get a k field, 0 on the walls.
-  Convection: ``LUST`` (75 % linear, 25 % linearUpwind), the usual LES
-  choice in OpenFOAM: nearly non-dissipative, yet bounded enough for the
-  immersed boundary's sharp forcing (pure linear is what channel395 uses,
-  without particles).
+  Convection: without spheres ``Gauss linear`` (central, as channel395; a
+  DNS or LES needs it: linearUpwind relaminarised the Re_tau 180 channel);
+  with spheres and LES ``LUST`` (75 % linear, 25 % linearUpwind), the usual
+  OpenFOAM LES choice, bounded enough for the immersed boundary's sharp
+  forcing; with spheres and no model, the case's linearUpwind.
 - The realised friction velocity: ``wallShearStress`` on every no-slip face,
   its area average each step by ``surfaceFieldValue`` in
   ``postProcessing/wallShear_<face>/`` (read by workflow/drive_report.py).
@@ -115,11 +116,16 @@ def turbulence_fields(scene: Scene, kinds: dict[str, str]) -> dict[str, dict[str
 
 
 def les_schemes(scene: Scene, schemes: dict[str, Any]) -> dict[str, Any]:
-    """fvSchemes for LES: LUST convection, the k equation's, and meshWave wall distance."""
-    if scene.solver.turbulence == "laminar":
-        return schemes
+    """fvSchemes of a turbulent flow: central convection without spheres (``Gauss linear``, as
+    channel395: linearUpwind's dissipation, with Euler's, relaminarised the Re_tau 180 channel on
+    its LES grid), LUST with them; for LES the k equation's scheme and meshWave wall distance."""
     div = dict(schemes["divSchemes"])
-    div["div(phi,U)"] = ("Gauss", "LUST", "grad(U)")
+    if not scene.particles.spheres:
+        div["div(phi,U)"] = ("Gauss", "linear")
+    elif scene.solver.turbulence == "les":
+        div["div(phi,U)"] = ("Gauss", "LUST", "grad(U)")
+    if scene.solver.turbulence == "laminar":
+        return {**schemes, "divSchemes": div}
     if needs_k(scene):
         div["div(phi,k)"] = ("Gauss", "limitedLinear", 1)
     return {**schemes, "divSchemes": div, "wallDist": {"method": "meshWave"}}
