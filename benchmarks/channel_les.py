@@ -2,22 +2,16 @@
 
     .venv/bin/python benchmarks/channel_les.py [--cases closed open] [--analyse-only]
 
-Each case runs in two stages, both with ``entrain run`` on the built-in scene
-(``channel-les``, ``open-channel-les``):
-
-1. spin-up, 10 delta/u_tau, without a subgrid model (``solver.turbulence:
-   laminar`` on the LES grid: an under-resolved DNS) from the scene's
-   turbulent start. On this grid WALE damps the synthetic start before it
-   breaks down (measured on the open channel: the wall-normal rms fell from
-   2.6 to 0.2 u_tau in 9 s and the flow relaminarised; without the model it
-   stayed at 0.6 and tau_w rose to 0.94 of the drive's), so the model is
-   switched on only once the flow is turbulent, as the target study ran LES
-   before its DNS;
-2. LES (WALE, van Driest filter), its start mapped from stage 1
-   (``flow.initial: map``), 12 delta/u_tau, fieldAverage from 4 delta/u_tau:
-   8 delta/u_tau of running means (sized so that both cases fit one session
-   on two shared cores; the statistics' own convergence is judged in the
-   report by the closed channel's two halves and by the realised wall shear).
+Each case is one ``entrain run`` of the built-in scene (``channel-les``,
+``open-channel-les``): LES (WALE, van Driest filter) from the scene's
+turbulent start, 16 delta/u_tau, ``fieldAverage`` from 8 delta/u_tau (8 of
+running means; sized so that both fit one session on two shared cores).
+On the way (open channel, 32 x 32 x 20): with ``ddt Euler`` and
+``linearUpwind`` convection the flow relaminarised (wall-normal rms 0.2 u_tau,
+wall shear 0.77 of the drive's after 10 delta/u_tau, with or without the
+model); with ``backward`` and central ``linear`` (channel395's schemes, now the
+defaults without spheres) WALE keeps the wall-normal and spanwise rms at 0.7
+and 0.9 u_tau after 3 delta/u_tau.
 
 The profiles (workflow/statistics) are compared with Moser, Kim & Mansour (1999)
 at Re_tau 178 and U_b+ with 15.69 (Lee & Moser 2015); the issue expects U_b+
@@ -46,8 +40,7 @@ ENTRAIN = str(ROOT / ".venv" / "bin" / "entrain")
 
 T = 0.02 / 0.009  # delta / u_tau, s (both scenes: delta = 20 mm, u_tau = 9 mm/s)
 CASES = {"closed": "channel-les", "open": "open-channel-les"}
-SPIN_UP = 10 * T
-LES_TIME, AVERAGE_FROM = 12 * T, 4 * T
+LES_TIME, AVERAGE_FROM = 16 * T, 8 * T
 
 
 def _completed(run: Path) -> bool:
@@ -70,14 +63,11 @@ def _run(scene: str, run: Path, *overrides: str) -> None:
         raise SystemExit(f"{run.name}: did not complete (see {run}/summary.json)")
 
 
-def run_case(case: str) -> tuple[Path, Path]:
-    scene = CASES[case]
-    spin_up, les = RUNS / f"{case}-spinup", RUNS / f"{case}-les"
-    _run(scene, spin_up, "solver.turbulence=laminar", f"run.end_time={SPIN_UP:.6g}",
-         "run.average_from=null", f"run.write_interval={SPIN_UP:.6g}")
-    _run(scene, les, f"flow.initial={{kind: map, run: {spin_up}}}", f"run.end_time={LES_TIME:.6g}",
-         f"run.average_from={AVERAGE_FROM:.6g}", f"run.write_interval={LES_TIME / 8:.6g}")
-    return spin_up, les
+def run_case(case: str) -> Path:
+    les = RUNS / f"{case}-les"
+    _run(CASES[case], les, f"run.end_time={LES_TIME:.6g}", f"run.average_from={AVERAGE_FROM:.6g}",
+         f"run.write_interval={LES_TIME / 8:.6g}")
+    return les
 
 
 def main() -> None:

@@ -28,9 +28,9 @@ solver:
   turbulence: les
   les: {model: WALE, delta: vanDriest}
 run:
-  end_time: 89.0          # 40 delta / u_tau: 20 to develop, 20 to average
+  end_time: 35.6          # 16 delta / u_tau: 8 to develop, 8 to average (benchmarks/channel_les.py)
   adaptive_time_step: true
   cfl: 0.5
   max_courant: 1.5
-  write_interval: 2.225   # end_time / 40, about delta / u_tau
-  average_from: 44.5      # 20 delta / u_tau: the running means of the second half
+  write_interval: 4.45    # end_time / 8
+  average_from: 17.8      # 8 delta / u_tau: the running means of the second half
