@@ -1,0 +1,46 @@
+"""The shared statistics package: what a run's fields and particles say, averaged.
+
+Begun with the fluid profiles averaged over the homogeneous plane and over
+time (issue 12); the bed, particle, force and entrainment statistics follow
+(issue 13). Modules:
+
+- :mod:`.foam_fields`: a case's cell fields at its written times (reconstructed
+  or decomposed, ASCII or binary) and its cell centres and volumes;
+- :mod:`.profiles`: the plane- and time-averaged, fluid-weighted profiles;
+- :mod:`.wall_units`: u_tau estimates and the profiles in wall units;
+- :mod:`.reference`: the comparison with Moser, Kim & Mansour (1999);
+- :mod:`.plots`: the profile figure;
+- :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
+"""
+
+from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
+from .plots import plot_profiles
+from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
+from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
+from .run_profiles import TimeWindow, parse_window, run_fluid_profiles, write_statistics
+from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
+
+__all__ = [
+    "AXES",
+    "BULK_VELOCITY_PLUS",
+    "CaseFields",
+    "CellGeometry",
+    "ChannelReference",
+    "FluidProfiles",
+    "FrictionVelocity",
+    "ProfileAccumulator",
+    "TimeWindow",
+    "WallProfiles",
+    "cell_geometry",
+    "channel_reference",
+    "compare_with_reference",
+    "friction_velocity",
+    "height_layers",
+    "in_wall_units",
+    "parse_window",
+    "plane_time_average",
+    "plot_profiles",
+    "run_fluid_profiles",
+    "write_statistics",
+    "written_times",
+]

@@ -1,0 +1,198 @@
+"""The fluid profiles of a run directory, and the files ``entrain stats`` writes.
+
+:func:`run_fluid_profiles` reads ``RUN/case`` (reconstructed or decomposed,
+ASCII or binary: :mod:`.foam_fields`) at the written times inside a window,
+with nu from ``case/constant/transportProperties`` and the wall at the mesh's
+lowest point along the wall-normal axis (``case/constant/polyMesh/points``);
+:func:`write_statistics` writes ``RUN/stats/``:
+
+- ``profiles.csv``: one row per layer, SI and wall units (``docs/outputs.md``);
+- ``profiles.png``: U+ against log y+ with the reference and the log law, rms+;
+- ``stats.json``: the window, u_tau estimates, bulk velocity, the comparison
+  with the reference profile.
+
+The scratch case of the cell centres and volumes lives in ``RUN/stats/mesh/``
+and OpenFOAM's log in ``RUN/logs/postProcess.log``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from foamlib import FoamFile
+
+from .foam_fields import CaseFields, cell_geometry
+from .profiles import AXES, FluidProfiles, ProfileAccumulator, axis_index
+from .reference import compare_with_reference
+from .wall_units import friction_velocity, in_wall_units
+from .plots import plot_profiles
+
+__all__ = ["TimeWindow", "parse_window", "run_fluid_profiles", "write_statistics"]
+
+
+@dataclass(frozen=True)
+class TimeWindow:
+    """[start, end] in simulated seconds; None: open on that side."""
+
+    start: float | None = None
+    end: float | None = None
+
+    def select(self, times: dict[str, float]) -> dict[str, float]:
+        """The written times inside the window; with neither bound, all but the earliest
+        (the initial fields) when there are two or more."""
+        if self.start is None and self.end is None:
+            return dict(list(times.items())[1:]) if len(times) > 1 else dict(times)
+        slack = 1e-9 * max((abs(t) for t in times.values()), default=1.0)
+        low = -math.inf if self.start is None else self.start - slack
+        high = math.inf if self.end is None else self.end + slack
+        return {name: t for name, t in times.items() if low <= t <= high}
+
+
+def parse_window(text: str | None) -> TimeWindow:
+    """``T0:T1``, ``T0:`` or ``:T1`` (s) into a :class:`TimeWindow`; ValueError in one line."""
+    if text is None:
+        return TimeWindow()
+    accepted = "T0:T1 in seconds, T0 <= T1, either side may be empty (e.g. 2.5:10 or 2.5:)"
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        bounds = [float(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise ValueError(f"--window: got {text!r}; accepted: {accepted}") from None
+    if any(b is not None and not math.isfinite(b) for b in bounds) or (
+        None not in bounds and bounds[0] > bounds[1]
+    ):
+        raise ValueError(f"--window: got {text!r}; accepted: {accepted}")
+    return TimeWindow(bounds[0], bounds[1])
+
+
+def _viscosity(case_dir: Path) -> float:
+    nu = FoamFile(case_dir / "constant" / "transportProperties")["nu"]
+    return float(getattr(nu, "value", nu))
+
+
+def _lowest_point(case_dir: Path, axis: str) -> float:
+    points = np.asarray(FoamFile(case_dir / "constant" / "polyMesh" / "points")[None], dtype=float)
+    return float(points[:, AXES.index(axis)].min())
+
+
+def _times_text(times: dict[str, float]) -> str:
+    names = list(times)
+    shown = ", ".join(names[:6]) + (f", ... {names[-1]}" if len(names) > 6 else "")
+    return f"{len(names)} written times: {shown}" if names else "no written times"
+
+
+def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: str = "z",
+                       streamwise: str = "x") -> FluidProfiles:
+    """The plane- and time-averaged fluid profiles of ``run_dir`` over ``window``.
+
+    Raises ValueError (one line) for a bad axis or a window holding no written
+    time, FileNotFoundError for a directory without a case.
+    """
+    axis_index(axis, "--axis")
+    if axis_index(streamwise, "streamwise") == AXES.index(axis):
+        raise ValueError(f"--axis: got {axis!r}; accepted: an axis other than the streamwise {streamwise!r}")
+    run_dir = Path(run_dir)
+    case_dir = run_dir / "case"
+    if not (case_dir / "system" / "controlDict").is_file():
+        raise FileNotFoundError(f"RUN_DIR: got {str(run_dir)!r}; accepted: a run directory with case/ "
+                                f"(entrain run writes it)")
+    geometry = cell_geometry(case_dir, run_dir / "stats" / "mesh", run_dir / "logs")
+    fields = CaseFields(case_dir, geometry.cells)
+    chosen = window.select(fields.times)
+    if not chosen:
+        raise ValueError(f"--window: got {window.start}:{window.end}; accepted: a window holding a written "
+                         f"time of {case_dir} ({_times_text(fields.times)})")
+    accumulator = ProfileAccumulator(geometry, axis, streamwise)
+    for name in chosen:
+        velocity = fields.read(name, "U", 3)
+        accumulator.add(velocity, fields.read(name, "alphaSolid", 1))
+    return accumulator.result(_viscosity(case_dir), _lowest_point(case_dir, axis), chosen.values())
+
+
+def _plain(value):
+    """JSON-safe: NaN and infinities become null, numpy numbers plain."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+PROFILE_COLUMNS = (
+    ("height", "m"), ("wall_distance", "m"), ("cells", "1"), ("fluid_fraction", "1"),
+    ("mean_velocity_x", "m/s"), ("mean_velocity_y", "m/s"), ("mean_velocity_z", "m/s"),
+    ("rms_velocity_x", "m/s"), ("rms_velocity_y", "m/s"), ("rms_velocity_z", "m/s"),
+    ("reynolds_shear_stress", "m2/s2"), ("viscous_shear_stress", "m2/s2"), ("total_shear_stress", "m2/s2"),
+    ("y_plus", "1"), ("u_plus", "1"), ("rms_streamwise_plus", "1"), ("rms_normal_plus", "1"),
+    ("rms_spanwise_plus", "1"), ("uv_plus", "1"), ("total_shear_stress_plus", "1"),
+)
+"""The columns of ``stats/profiles.csv`` and their units (docs/outputs.md)."""
+
+
+def write_statistics(run_dir: Path, profiles: FluidProfiles, u_tau: float | None = None) -> dict:
+    """Write ``RUN/stats/profiles.csv``, ``profiles.png`` and ``stats.json``; return what stats.json holds.
+
+    ``u_tau`` (m/s) scales the wall units; None takes the wall-shear estimate,
+    or the total-stress one where the wall shear gives none.
+    """
+    out = Path(run_dir) / "stats"
+    out.mkdir(parents=True, exist_ok=True)
+    estimates = friction_velocity(profiles)
+    if u_tau is not None:
+        used, source = float(u_tau), "given"
+    elif math.isfinite(estimates.wall_shear) and estimates.wall_shear > 0:
+        used, source = estimates.wall_shear, "wall_shear"
+    else:
+        used, source = estimates.total_stress, "total_stress"
+    wall = in_wall_units(profiles, used) if math.isfinite(used) and used > 0 else None
+    layers = profiles.height.size
+    blank = np.full(layers, np.nan)
+    columns = [
+        profiles.height, profiles.wall_distance, profiles.cells_per_layer, profiles.fluid_fraction,
+        *profiles.mean_velocity.T, *profiles.rms_velocity.T, profiles.reynolds_shear_stress,
+        profiles.viscous_shear_stress, profiles.total_shear_stress,
+        *( [wall.y_plus, wall.u_plus, *wall.rms_plus.T, wall.uv_plus, wall.total_stress_plus]
+           if wall is not None else [blank] * 7 ),
+    ]
+    with (out / "profiles.csv").open("w", newline="", encoding="utf-8") as handle:
+        handle.write(f"# entrain stats: plane ({', '.join(a for a in AXES if a != profiles.axis)}) and time "
+                     f"average, fluid-weighted ((1 - alphaSolid) V), wall-normal axis {profiles.axis}, "
+                     f"streamwise {profiles.streamwise}\n")
+        handle.write(f"# window: {len(profiles.times)} snapshots from t = {min(profiles.times):.9g} to "
+                     f"{max(profiles.times):.9g} s; nu = {profiles.nu:.9g} m2/s; wall at "
+                     f"{profiles.axis} = {profiles.wall:.9g} m; u_tau = {used:.9g} m/s ({source})\n")
+        handle.write("# units: " + ", ".join(f"{name} {unit}" for name, unit in PROFILE_COLUMNS) + "\n")
+        writer = csv.writer(handle)
+        writer.writerow([name for name, _ in PROFILE_COLUMNS])
+        for row in np.column_stack([np.asarray(c, dtype=float) for c in columns]):
+            writer.writerow([f"{v:.10g}" for v in row])
+    record = {
+        "window": {"start_time": min(profiles.times), "end_time": max(profiles.times),
+                   "snapshots": len(profiles.times), "times": list(profiles.times)},
+        "axis": profiles.axis, "streamwise": profiles.streamwise, "wall": profiles.wall, "nu": profiles.nu,
+        "cells": int(profiles.cells_per_layer.sum()), "layers": int(layers),
+        "cells_per_layer": {"min": int(profiles.cells_per_layer.min()), "max": int(profiles.cells_per_layer.max())},
+        "bulk_velocity": profiles.bulk_velocity,
+        "u_tau": {"wall_shear": estimates.wall_shear, "total_stress": estimates.total_stress,
+                  "given": u_tau, "used": used, "used_from": source},
+        "bulk_velocity_plus": wall.bulk_plus if wall is not None else None,
+        "reference": compare_with_reference(wall) if wall is not None else None,
+        "files": {"profiles": "stats/profiles.csv", "figure": "stats/profiles.png" if wall is not None else None},
+    }
+    record = _plain(record)
+    if wall is not None:
+        plot_profiles(wall, out / "profiles.png",
+                      title=f"{Path(run_dir).name}: u_tau {used:.4g} m/s ({source}), U_b+ {wall.bulk_plus:.4g}")
+    (out / "stats.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    return record
