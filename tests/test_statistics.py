@@ -1,0 +1,253 @@
+"""Unit tests of workflow.statistics on synthetic fields with known answers.
+
+A structured mesh (graded across z) carries a known mean profile and known
+fluctuations, built so that their plane mean is exactly zero in every layer:
+the averages, rms and covariances must come back to round-off.
+"""
+
+import numpy as np
+import pytest
+from foamlib import FoamFieldFile, FoamFile
+
+from workflow.statistics import (
+    BULK_VELOCITY_PLUS,
+    CaseFields,
+    CellGeometry,
+    ProfileAccumulator,
+    channel_reference,
+    compare_with_reference,
+    friction_velocity,
+    height_layers,
+    in_wall_units,
+    parse_window,
+    plane_time_average,
+)
+from workflow.statistics.wall_units import WallProfiles
+
+ROUND_OFF = 1e-12
+
+
+def structured_mesh(nx=8, ny=6, nz=10, lengths=(2.0, 1.0, 1.0), growth=1.15):
+    """Cell centres and volumes of a box graded geometrically across z (index order x fastest)."""
+    edges_x = np.linspace(0, lengths[0], nx + 1)
+    edges_y = np.linspace(0, lengths[1], ny + 1)
+    widths = growth ** np.arange(nz)
+    edges_z = np.concatenate([[0], np.cumsum(widths)]) * lengths[2] / widths.sum()
+    cx, cy, cz = (0.5 * (e[1:] + e[:-1]) for e in (edges_x, edges_y, edges_z))
+    dx, dy, dz = (np.diff(e) for e in (edges_x, edges_y, edges_z))
+    z, y, x = np.meshgrid(cz, cy, cx, indexing="ij")
+    vz, vy, vx = np.meshgrid(dz, dy, dx, indexing="ij")
+    centres = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    return CellGeometry(centres=centres, volumes=(vx * vy * vz).ravel()), (nx, ny, nz), cz
+
+
+def test_layers_of_a_graded_mesh_are_found_exactly_with_round_off_in_the_centres():
+    geometry, (nx, ny, nz), cz = structured_mesh()
+    noisy = geometry.centres[:, 2] * (1 + 1e-15 * np.random.default_rng(1).standard_normal(geometry.cells))
+    layer, heights = height_layers(noisy)
+    assert heights.size == nz
+    np.testing.assert_allclose(heights, cz, rtol=ROUND_OFF)
+    assert (np.bincount(layer) == nx * ny).all()
+
+
+def _signs(shape, axis):
+    """+1/-1 alternating along one index: zero sum over every layer of an even count."""
+    nz, ny, nx = shape
+    k = np.indices((nz, ny, nx))[axis]
+    return np.where(k % 2 == 0, 1.0, -1.0).ravel()
+
+
+def test_mean_rms_and_covariances_come_back_to_round_off():
+    geometry, (nx, ny, nz), cz = structured_mesh()
+    z = geometry.centres[:, 2]
+    mean = 3.0 + 10.0 * z * (2 - z)            # a large mean beside small fluctuations
+    amp_u, amp_v, amp_w = 0.1 * (1 + z), 0.05 + 0 * z, 0.02 * (2 - z)
+    along_x = _signs((nz, ny, nx), 2)          # alternates with x
+    along_y = _signs((nz, ny, nx), 1)          # alternates with y: orthogonal to along_x in every layer
+    deltas = np.array([0.01, -0.02, 0.03, -0.02])   # a time-varying mean, zero time mean
+    snapshots = []
+    for s, delta in enumerate(deltas):
+        sign = 1.0 if s % 2 == 0 else -1.0     # fluctuations flip in time as well
+        u = mean * (1 + delta) + sign * amp_u * along_x
+        v = amp_v * along_y
+        w = sign * amp_w * along_x
+        snapshots.append((np.column_stack([u, v, w]), None))
+    profiles = plane_time_average(snapshots, geometry, nu=1e-3, wall=0.0, times=range(4))
+    layer_mean = 3.0 + 10.0 * cz * (2 - cz)
+    np.testing.assert_allclose(profiles.mean_velocity[:, 0], layer_mean, rtol=ROUND_OFF)
+    np.testing.assert_allclose(profiles.mean_velocity[:, 1:], 0, atol=ROUND_OFF)
+    a_u, a_w = 0.1 * (1 + cz), 0.02 * (2 - cz)
+    # <u'u'> = a_u^2 + U^2 <delta^2>: the plane fluctuation plus the time-varying mean
+    expected_uu = a_u**2 + layer_mean**2 * np.mean(deltas**2)
+    np.testing.assert_allclose(profiles.covariance[:, 0, 0], expected_uu, rtol=1e-11)
+    np.testing.assert_allclose(profiles.rms_velocity[:, 1], 0.05, rtol=1e-11)
+    np.testing.assert_allclose(profiles.rms_velocity[:, 2], a_w, rtol=1e-11)
+    # u' and w' move together (same signs): <u'w'> = a_u a_w; v' is orthogonal to both
+    np.testing.assert_allclose(profiles.reynolds_shear_stress, a_u * a_w, rtol=1e-11)
+    np.testing.assert_allclose(profiles.covariance[:, 0, 1], 0, atol=1e-14)
+    np.testing.assert_allclose(profiles.covariance, profiles.covariance.transpose(0, 2, 1), atol=0)
+    assert profiles.fluid_fraction == pytest.approx(np.ones(nz), abs=ROUND_OFF)
+    # viscous stress: nu dU/dz = nu 10 (2 - 2z), exact for a parabola (second-order differences)
+    np.testing.assert_allclose(profiles.viscous_shear_stress, 1e-3 * 10 * (2 - 2 * cz), rtol=1e-9)
+    # bulk: volume-weighted mean of the layer means
+    layer_volume = np.bincount(height_layers(z)[0], weights=geometry.volumes)
+    assert profiles.bulk_velocity == pytest.approx((layer_mean * layer_volume).sum() / layer_volume.sum(), rel=ROUND_OFF)
+
+
+def test_solid_cells_do_not_count_and_partly_solid_cells_count_by_their_fluid():
+    geometry, (nx, ny, nz), cz = structured_mesh(nx=4, ny=2, nz=3, growth=1.0)
+    velocity = np.zeros((geometry.cells, 3))
+    solid = np.zeros(geometry.cells)
+    layer = height_layers(geometry.centres[:, 2])[0]
+    in_layer = np.flatnonzero(layer == 1)      # 8 cells of equal volume
+    velocity[in_layer, 0] = [1, 1, 1, 1, 4, 4, 1000, 1000]
+    solid[in_layer] = [0, 0, 0, 0, 0.5, 0.5, 1.0, 1.0]
+    profiles = plane_time_average([(velocity, solid)], geometry, nu=1e-6, wall=0.0)
+    # weights 1,1,1,1,0.5,0.5,0,0: mean (4 * 1 + 2 * 0.5 * 4) / 5 = 1.6
+    assert profiles.mean_velocity[1, 0] == pytest.approx(1.6, rel=ROUND_OFF)
+    # variance (4 * 0.6^2 + 1 * 2.4^2) / 5 = 1.44
+    assert profiles.covariance[1, 0, 0] == pytest.approx(1.44, rel=ROUND_OFF)
+    assert profiles.fluid_fraction[1] == pytest.approx(5 / 8, rel=ROUND_OFF)
+    assert profiles.fluid_fraction[0] == profiles.fluid_fraction[2] == 1.0
+    # an alphaSolid above 1 (overlapping spheres summed) counts as no fluid, never as negative fluid
+    solid[in_layer[0]] = 1.7
+    again = plane_time_average([(velocity, solid)], geometry, nu=1e-6, wall=0.0)
+    assert again.fluid_fraction[1] == pytest.approx(4 / 8, rel=ROUND_OFF)
+
+
+def test_the_axis_is_an_argument():
+    geometry, (nx, ny, nz), cz = structured_mesh(nx=6, ny=8, nz=4, growth=1.0)
+    y = geometry.centres[:, 1]
+    velocity = np.column_stack([y**2, np.zeros_like(y), np.zeros_like(y)])
+    accumulator = ProfileAccumulator(geometry, axis="y", streamwise="x")
+    accumulator.add(velocity)
+    profiles = accumulator.result(nu=1.0, wall=0.0)
+    assert profiles.height.size == 8
+    np.testing.assert_allclose(profiles.streamwise_velocity, profiles.height**2, rtol=ROUND_OFF)
+    with pytest.raises(ValueError, match="^streamwise: got 'y'; accepted"):
+        ProfileAccumulator(geometry, axis="y", streamwise="y")
+    with pytest.raises(ValueError, match="^axis: got 'w'; accepted: x, y or z"):
+        ProfileAccumulator(geometry, axis="w")
+
+
+def test_friction_velocity_of_a_laminar_channel_is_exact():
+    # Plane Poiseuille flow between walls at z = 0 and 2h under a kinematic
+    # gradient G: U = G/(2 nu) z (2h - z), tau_w = G h, u_tau = sqrt(G h)
+    # (exact); the total stress nu dU/dz = G (h - z) is linear, so both
+    # estimates are exact up to round-off (the parabola through the wall and
+    # the first two layers; the fitted line extrapolated to z = 0).
+    geometry, (nx, ny, nz), cz = structured_mesh(nx=2, ny=2, nz=20, growth=1.1, lengths=(1.0, 1.0, 2.0))
+    g, nu, h = 0.5, 1e-3, 1.0
+    z = geometry.centres[:, 2]
+    velocity = np.column_stack([g / (2 * nu) * z * (2 * h - z), 0 * z, 0 * z])
+    profiles = plane_time_average([(velocity, None)], geometry, nu=nu, wall=0.0)
+    estimate = friction_velocity(profiles)
+    assert estimate.wall_shear == pytest.approx(np.sqrt(g * h), rel=1e-10)
+    assert estimate.total_stress == pytest.approx(np.sqrt(g * h), rel=1e-10)
+    wall = in_wall_units(profiles)
+    np.testing.assert_allclose(wall.y_plus, cz * np.sqrt(g * h) / nu, rtol=1e-10)
+    np.testing.assert_allclose(wall.total_stress_plus, (h - cz) / h, rtol=1e-8, atol=1e-12)
+    with pytest.raises(ValueError, match="^u_tau: got"):
+        in_wall_units(profiles, u_tau=-1.0)
+
+
+def _reference_as_ours(scale=1.0):
+    reference = channel_reference()
+    keep = slice(1, None)  # y+ > 0
+    return WallProfiles(
+        u_tau=1.0, y_plus=reference.y_plus[keep], u_plus=scale * reference.u_plus[keep],
+        rms_plus=reference.rms_plus[keep], uv_plus=reference.uv_plus[keep],
+        total_stress_plus=np.zeros(reference.y_plus.size - 1), bulk_plus=15.0,
+    )
+
+
+def test_the_reference_against_itself_has_no_error_and_a_scaled_profile_its_scale():
+    exact = compare_with_reference(_reference_as_ours())
+    assert exact["u_plus"]["max_relative_error"] == 0.0
+    assert exact["rms_plus"]["u"]["max"] == 0.0 and exact["rms_plus"]["uv"]["max"] == 0.0
+    assert exact["u_plus"]["layers"] == int((channel_reference().y_plus > 5).sum())
+    assert exact["bulk_plus"]["relative_error"] == pytest.approx((15.0 - 15.69) / 15.69, rel=ROUND_OFF)
+    assert BULK_VELOCITY_PLUS == 15.69  # Lee & Moser 2015, Re_tau 182 (REFERENCE.md §7)
+    high = compare_with_reference(_reference_as_ours(scale=1.02))
+    assert high["u_plus"]["max_relative_error"] == pytest.approx(0.02, rel=1e-9)
+    assert high["u_plus"]["mean_relative_error"] == pytest.approx(0.02, rel=1e-9)
+
+
+def test_the_reference_profile_is_moser_kim_mansour_at_re_tau_178():
+    reference = channel_reference()
+    # REFERENCE.md §7: u_rms+ peak 2.66 at y+ ~ 15; the centreline at y+ 178.12
+    peak = np.argmax(reference.rms_plus[:, 0])
+    assert reference.rms_plus[peak, 0] == pytest.approx(2.66, abs=0.01)
+    assert 12 < reference.y_plus[peak] < 18
+    assert reference.y_plus[-1] == pytest.approx(178.12)
+
+
+def _write_field(path, values, binary, cls):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FoamFieldFile(path) as field:
+        field["FoamFile"] = {"version": 2.0, "format": "binary" if binary else "ascii",
+                             "class": cls, "object": path.name}
+        field["dimensions"] = FoamFieldFile.DimensionSet(length=1, time=-1)
+        field.internal_field = values
+        field.boundary_field = {}
+
+
+@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
+def test_a_two_rank_decomposed_case_reads_in_the_whole_mesh_order(tmp_path, binary):
+    cells = 10
+    whole_u = np.arange(cells * 3, dtype=float).reshape(cells, 3) + 0.25
+    whole_alpha = np.linspace(0, 0.9, cells)
+    ranks = [np.array([7, 0, 3, 9, 4]), np.array([1, 8, 2, 6, 5])]   # each rank's cells, scattered
+    case = tmp_path / "case"
+    for rank, cell_ids in enumerate(ranks):
+        processor = case / f"processor{rank}"
+        (processor / "constant" / "polyMesh").mkdir(parents=True)
+        with FoamFile(processor / "constant" / "polyMesh" / "cellProcAddressing") as addressing:
+            addressing[None] = cell_ids.astype(np.int32)
+        for time in ("0", "0.5"):
+            _write_field(processor / time / "U", whole_u[cell_ids] * float(time != "0"), binary, "volVectorField")
+        _write_field(processor / "0.5" / "alphaSolid", whole_alpha[cell_ids], binary, "volScalarField")
+    _write_field(case / "1" / "U", 2 * whole_u, binary, "volVectorField")  # a reconstructed time beside them
+    fields = CaseFields(case, cells)
+    assert fields.times == {"0": 0.0, "0.5": 0.5, "1": 1.0}
+    assert fields.is_decomposed("0.5") and not fields.is_decomposed("1")
+    np.testing.assert_array_equal(fields.read("0.5", "U", 3), whole_u)
+    np.testing.assert_array_equal(fields.read("0.5", "alphaSolid", 1), whole_alpha)
+    np.testing.assert_array_equal(fields.read("1", "U", 3), 2 * whole_u)
+    assert fields.read("1", "alphaSolid", 1) is None  # a particle-free time: no solid
+    assert fields.read("0", "alphaSolid", 1) is None
+    # a rank whose addressing misses a cell is refused, not read with a hole
+    with FoamFile(case / "processor1" / "constant" / "polyMesh" / "cellProcAddressing") as addressing:
+        addressing[None] = np.array([1, 8, 2, 6, 6], dtype=np.int32)
+    with pytest.raises(ValueError, match="cellProcAddressing hold 10 cells; expected each of the mesh's 10 once"):
+        CaseFields(case, cells).read("0.5", "U", 3)
+
+
+def test_a_uniform_field_is_spread_over_the_cells(tmp_path):
+    path = tmp_path / "case" / "0" / "U"
+    path.parent.mkdir(parents=True)
+    with FoamFieldFile(path) as field:
+        field["dimensions"] = FoamFieldFile.DimensionSet(length=1, time=-1)
+        field.internal_field = [1.0, 2.0, 3.0]
+        field.boundary_field = {}
+    np.testing.assert_array_equal(CaseFields(tmp_path / "case", 4).read("0", "U", 3), np.tile([1.0, 2.0, 3.0], (4, 1)))
+
+
+@pytest.mark.parametrize("text, bounds", [("1:2", (1.0, 2.0)), ("1.5:", (1.5, None)), (":3", (None, 3.0)),
+                                          (None, (None, None))])
+def test_windows_are_parsed(text, bounds):
+    window = parse_window(text)
+    assert (window.start, window.end) == bounds
+
+
+@pytest.mark.parametrize("text", ["2:1", "1", "a:b", "1:2:3", "nan:1", "1:inf"])
+def test_bad_windows_are_refused_in_one_line(text):
+    with pytest.raises(ValueError, match=r"^--window: got .*; accepted: T0:T1"):
+        parse_window(text)
+
+
+def test_the_default_window_leaves_out_the_initial_fields():
+    times = {"0": 0.0, "0.1": 0.1, "0.2": 0.2}
+    assert parse_window(None).select(times) == {"0.1": 0.1, "0.2": 0.2}
+    assert parse_window("0:0.1").select(times) == {"0": 0.0, "0.1": 0.1}
+    assert parse_window(None).select({"0": 0.0}) == {"0": 0.0}
