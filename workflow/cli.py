@@ -1,4 +1,4 @@
-"""The ``entrain`` command line: scenes, check, case, run, sweep, compare.
+"""The ``entrain`` command line: scenes, check, case, run, sweep, compare, stats.
 
 Bad input of any kind (scene, ``--set``, ``--np``, ``--out``, click's own
 usage errors) prints ONE line, ``entrain: error: <message>``, on stderr and
@@ -383,6 +383,57 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
     click.echo(comparing.format_table(comparing.table(records)))
     comparing.plot(records, plot_path)
     click.echo(f"wrote {plot_path}")
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(path_type=Path), metavar="RUN_DIR")
+@click.option("--window", "window", default=None, metavar="T0:T1",
+              help="Average the fields written from T0 to T1 s (either side may be empty) "
+                   "[default: every written time but the initial fields].")
+@click.option("--axis", "axis", default="z", show_default=True, metavar="x|y|z",
+              help="The wall-normal axis; the other two are averaged over (the flow is along x).")
+@click.option("--u-tau", "u_tau", type=str, default=None, metavar="M_PER_S",
+              help="Friction velocity for the wall units [default: estimated from the wall shear].")
+def stats(run_dir: Path, window: str | None, axis: str, u_tau: str | None) -> None:
+    """Plane- and time-averaged fluid profiles of RUN_DIR into RUN_DIR/stats/."""
+    from . import statistics
+
+    try:
+        prelaunch.check_path_limits("RUN_DIR", run_dir)
+        chosen = statistics.parse_window(window)
+        friction = _positive("--u-tau", u_tau) if u_tau is not None else None
+        profiles = statistics.run_fluid_profiles(run_dir, chosen, axis=axis)
+    except (SceneError, ValueError, FileNotFoundError) as error:
+        raise _BadInput(str(error)) from None
+    except ProgramFailed as error:  # postProcess (the cell centres and volumes) failed: its log tail
+        raise _RunFailed(str(error)) from None
+    record = statistics.write_statistics(run_dir, profiles, u_tau=friction)
+    u_tau_record = record["u_tau"]
+
+    def number(value: Any) -> str:
+        return "n/a" if value is None else f"{value:.6g}"
+
+    click.echo(f"window: {record['window']['snapshots']} snapshots, t = {number(record['window']['start_time'])} "
+               f"to {number(record['window']['end_time'])} s; {record['layers']} layers of "
+               f"{record['cells_per_layer']['min']} to {record['cells_per_layer']['max']} cells across {axis}")
+    click.echo(f"U_b {number(record['bulk_velocity'])} m/s; u_tau {number(u_tau_record['wall_shear'])} m/s "
+               f"(wall shear), {number(u_tau_record['total_stress'])} m/s (total stress extrapolated); "
+               f"used {number(u_tau_record['used'])} ({u_tau_record['used_from']}); "
+               f"U_b+ {number(record['bulk_velocity_plus'])} (15.69: Lee & Moser 2015, Re_tau 182)")
+    written = [run_dir / "stats" / "profiles.csv", run_dir / "stats" / "stats.json"]
+    if record["files"]["figure"]:
+        written.append(run_dir / "stats" / "profiles.png")
+    click.echo("wrote " + ", ".join(str(p) for p in written))
+
+
+def _positive(key: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{key}: got {text!r}; accepted: a number > 0")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> NoReturn:

@@ -103,12 +103,14 @@ def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: s
     if not (case_dir / "system" / "controlDict").is_file():
         raise FileNotFoundError(f"RUN_DIR: got {str(run_dir)!r}; accepted: a run directory with case/ "
                                 f"(entrain run writes it)")
+    times = CaseFields(case_dir, 0).times
+    chosen = window.select(times)
+    if not chosen:  # judged before postProcess runs
+        shown = ":".join("" if b is None else f"{b:g}" for b in (window.start, window.end))
+        raise ValueError(f"--window: got {shown!r}; accepted: a window holding a written "
+                         f"time of {case_dir} ({_times_text(times)})")
     geometry = cell_geometry(case_dir, run_dir / "stats" / "mesh", run_dir / "logs")
     fields = CaseFields(case_dir, geometry.cells)
-    chosen = window.select(fields.times)
-    if not chosen:
-        raise ValueError(f"--window: got {window.start}:{window.end}; accepted: a window holding a written "
-                         f"time of {case_dir} ({_times_text(fields.times)})")
     accumulator = ProfileAccumulator(geometry, axis, streamwise)
     for name in chosen:
         velocity = fields.read(name, "U", 3)
