@@ -43,7 +43,9 @@ class OpenFOAMFluid:
 
     ``command`` replaces the solver's argv (the coupler's tests put a fake
     fluid there); by default it is ``pimpleFoam``, or
-    ``mpirun -np N --oversubscribe pimpleFoam -parallel`` when ``n_procs`` > 1.
+    ``mpirun -np N --oversubscribe pimpleFoam -parallel`` when ``n_procs`` > 1,
+    or ``$ENTRAIN_MPI_LAUNCHER`` (``{np}`` for N) before ``pimpleFoam -parallel``
+    when that is set (``workflow/cluster.py``).
     """
 
     name = "pimpleFoam"
@@ -77,6 +79,11 @@ class OpenFOAMFluid:
         if self.command is not None:
             return self.command
         if self.n_procs > 1:
+            from workflow.cluster import LAUNCHER_VARIABLE, launcher_argv
+
+            template = os.environ.get(LAUNCHER_VARIABLE)
+            if template:  # a cluster's launcher (the job script of `entrain case` exports it)
+                return launcher_argv(template, self.n_procs)
             return ["mpirun", "-np", str(self.n_procs), "--oversubscribe", "pimpleFoam", "-parallel"]
         return ["pimpleFoam"]
 

@@ -248,16 +248,34 @@ def check(scene: str, overrides: tuple[str, ...]) -> None:
 @_NP
 @click.option("--overwrite", is_flag=True,
               help="Empty and reuse a directory entrain made (it holds .entrain-run); nothing else.")
-def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> None:
-    """Write the resolved scene.yaml and the OpenFOAM case/ into --out; run nothing."""
+@click.option("--launcher", "launcher", default=None, metavar="COMMAND",
+              help="pimpleFoam's MPI launcher in job.slurm, {np} for the ranks "
+                   "[default: 'mpirun -np {np}'; e.g. 'srun --mpi=pmix -n {np}'].")
+def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool,
+         launcher: str | None) -> None:
+    """Write the resolved scene.yaml, the OpenFOAM case/ and the Slurm job.slurm into --out; run nothing.
+
+    With --np N > 1 the case gets its decomposeParDict (decomposePar itself runs
+    in the job, with blockMesh: docs/cluster.md says why)."""
+    from .cluster import DEFAULT_LAUNCHER, check_launcher, render_job_script
+
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived, resolved)
+    launcher = DEFAULT_LAUNCHER if launcher is None else launcher
+    try:
+        check_launcher(launcher)
+    except ValueError as error:
+        raise _BadInput(str(error)) from None
     with _bad_input():
         rundir.create(out, "run", overwrite)
     library = library_path()
     (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
     write_case(resolved, derived, out / "case", library, n_procs)
-    click.echo(f"wrote {out / 'scene.yaml'} and {out / 'case'}")
+    job = out / "job.slurm"
+    job.write_text(render_job_script(resolved.name, out, n_procs, launcher, derived.estimated_cost_s),
+                   encoding="utf-8")
+    job.chmod(0o755)
+    click.echo(f"wrote {out / 'scene.yaml'}, {out / 'case'} and {job} (sbatch {job})")
     if not library.is_file():
         click.echo(f"note: the IBM library {library} does not exist yet (run `make setup`)")
 
