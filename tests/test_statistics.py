@@ -251,3 +251,38 @@ def test_the_default_window_leaves_out_the_initial_fields():
     assert parse_window(None).select(times) == {"0.1": 0.1, "0.2": 0.2}
     assert parse_window("0:0.1").select(times) == {"0": 0.0, "0.1": 0.1}
     assert parse_window(None).select({"0": 0.0}) == {"0": 0.0}
+
+
+def _bare_run(tmp_path):
+    """A run directory with a case whose fields were written at 0 and 0.5 s (no mesh needed to refuse)."""
+    run_dir = tmp_path / "run"
+    (run_dir / "case" / "system").mkdir(parents=True)
+    (run_dir / "case" / "system" / "controlDict").write_text("FoamFile {}\n")
+    for time in ("0", "0.5"):
+        _write_field(run_dir / "case" / time / "U", np.zeros((2, 3)), False, "volVectorField")
+    return run_dir
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--window", "5:1"], "--window: got '5:1'; accepted: T0:T1"),
+    (["--window", "1:2"], "--window: got '1:2'; accepted: a window holding a written time of"),
+    (["--axis", "q"], "--axis: got 'q'; accepted: x, y or z"),
+    (["--axis", "x"], "--axis: got 'x'; accepted: an axis other than the streamwise 'x'"),
+    (["--u-tau", "0"], "--u-tau: got '0'; accepted: a number > 0"),
+])
+def test_entrain_stats_refuses_bad_flags_in_one_line_before_running_anything(runner, tmp_path, args, message):
+    from workflow.cli import cli
+
+    run_dir = _bare_run(tmp_path)
+    result = runner.invoke(cli, ["stats", str(run_dir), *args])
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"entrain: error: {message}") and result.stderr.count("\n") == 1
+    assert not (run_dir / "stats").exists() and not (run_dir / "logs").exists()  # postProcess never ran
+
+
+def test_entrain_stats_refuses_a_directory_without_a_case(runner, tmp_path):
+    from workflow.cli import cli
+
+    result = runner.invoke(cli, ["stats", str(tmp_path / "nowhere")])
+    assert result.exit_code == 2
+    assert result.stderr.startswith("entrain: error: RUN_DIR: got ") and "accepted: a run directory with case/" in result.stderr
