@@ -5,6 +5,8 @@ fluctuations, built so that their plane mean is exactly zero in every layer:
 the averages, rms and covariances must come back to round-off.
 """
 
+import gzip
+
 import numpy as np
 import pytest
 from foamlib import FoamFieldFile, FoamFile
@@ -208,6 +210,9 @@ def test_a_two_rank_decomposed_case_reads_in_the_whole_mesh_order(tmp_path, bina
             _write_field(processor / time / "U", whole_u[cell_ids] * float(time != "0"), binary, "volVectorField")
         _write_field(processor / "0.5" / "alphaSolid", whole_alpha[cell_ids], binary, "volScalarField")
     _write_field(case / "1" / "U", 2 * whole_u, binary, "volVectorField")  # a reconstructed time beside them
+    with open(case / "1" / "U", "rb") as plain, gzip.open(case / "1" / "U.gz", "wb") as packed:
+        packed.write(plain.read())  # writeCompression on: U.gz only
+    (case / "1" / "U").unlink()
     fields = CaseFields(case, cells)
     assert fields.times == {"0": 0.0, "0.5": 0.5, "1": 1.0}
     assert fields.is_decomposed("0.5") and not fields.is_decomposed("1")

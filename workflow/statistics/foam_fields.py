@@ -8,7 +8,8 @@ of each of its cells, written by ``decomposePar``), so ``reconstructPar`` is
 never needed. foamlib's ``FoamFieldFile`` parses ASCII and binary files alike
 (checked against fields and addressing that pimpleFoam and decomposePar wrote
 with ``writeFormat binary``: ``tests/test_statistics_system.py``), and a
-``uniform`` internal field is broadcast to every cell.
+``uniform`` internal field is broadcast to every cell; a field written
+compressed (``U.gz``, writeCompression on) is read as well.
 
 The cell centres and volumes come from OpenFOAM itself: :func:`cell_geometry`
 runs ``postProcess -funcs '(writeCellCentres writeCellVolumes)'`` once per case
@@ -43,13 +44,21 @@ def _time_value(name: str) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def _field_path(directory: Path, name: str) -> Path | None:
+    """``directory/name``, or ``name.gz`` (controlDict writeCompression on); None if neither."""
+    for path in (directory / name, directory / f"{name}.gz"):
+        if path.is_file():
+            return path
+    return None
+
+
 def written_times(directory: Path, field: str = "U") -> dict[str, float]:
     """The time directories of ``directory`` that hold ``field``: name -> time, in time order."""
     found = {}
     if directory.is_dir():
         for entry in directory.iterdir():
             value = _time_value(entry.name)
-            if value is not None and (entry / field).is_file():
+            if value is not None and _field_path(entry, field) is not None:
                 found[entry.name] = value
     return dict(sorted(found.items(), key=lambda item: item[1]))
 
@@ -124,12 +133,12 @@ class CaseFields:
 
     def read(self, time_name: str, name: str, components: int) -> np.ndarray | None:
         if not self.is_decomposed(time_name):
-            path = self.case_dir / time_name / name
-            return _internal_field(path, self.cells, components) if path.is_file() else None
-        paths = [processor / time_name / name for processor in self.processors]
-        if not any(path.is_file() for path in paths):
+            path = _field_path(self.case_dir / time_name, name)
+            return _internal_field(path, self.cells, components) if path is not None else None
+        paths = [_field_path(processor / time_name, name) for processor in self.processors]
+        if all(path is None for path in paths):
             return None
-        missing = [str(path) for path in paths if not path.is_file()]
+        missing = [str(p / time_name / name) for p, path in zip(self.processors, paths) if path is None]
         if missing:
             raise FileNotFoundError(f"{missing[0]}: missing, while other processors hold {name}")
         shape = (self.cells, components) if components > 1 else (self.cells,)
