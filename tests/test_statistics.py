@@ -291,3 +291,46 @@ def test_entrain_stats_refuses_a_directory_without_a_case(runner, tmp_path):
     result = runner.invoke(cli, ["stats", str(tmp_path / "nowhere")])
     assert result.exit_code == 2
     assert result.stderr.startswith("entrain: error: RUN_DIR: got ") and "accepted: a run directory with case/" in result.stderr
+
+
+def test_a_synthetic_channel_made_from_the_reference_comes_back_in_wall_units():
+    # Layers at the reference's own y (h = 1 m, Re_tau 178.12), 4 x 4 cells each; the mean U+ and
+    # fluctuations of the reference's rms and <u'v'>: streamwise u' = a e1, spanwise w' = c e2,
+    # wall-normal v' = b (r e1 + sqrt(1 - r^2) e1 e2), with e1, e2 and e1 e2 mutually orthogonal
+    # +-1 patterns of zero plane mean, so every statistic is the reference's.
+    reference = channel_reference()
+    u_tau, re_tau = 0.02, 178.12
+    nu = u_tau * 1.0 / re_tau
+    y = reference.y_plus[1:] * nu / u_tau
+    edges = np.concatenate([[0.0], 0.5 * (y[1:] + y[:-1]), [1.0]])
+    nxy = 4
+    gx, gy = np.meshgrid((np.arange(nxy) + 0.5) / nxy, (np.arange(nxy) + 0.5) / nxy, indexing="ij")
+    layer = np.repeat(np.arange(y.size), nxy * nxy)
+    centres = np.column_stack([np.tile(gx.ravel(), y.size), np.tile(gy.ravel(), y.size), y[layer]])
+    volumes = np.diff(edges)[layer] / nxy**2
+    e1 = np.tile(np.where((np.arange(nxy * nxy) // nxy) % 2 == 0, 1.0, -1.0), y.size)  # alternates in x
+    e2 = np.tile(np.where(np.arange(nxy * nxy) % 2 == 0, 1.0, -1.0), y.size)          # alternates in y
+    rms = reference.rms_plus[1:] * u_tau
+    a, b, c = rms[layer, 0], rms[layer, 1], rms[layer, 2]
+    r = np.clip(reference.uv_plus[1:][layer] * u_tau**2 / np.maximum(a * b, 1e-300), -1, 1)
+    velocity = np.column_stack([
+        reference.u_plus[1:][layer] * u_tau + a * e1,
+        c * e2,                                           # spanwise (y): its own pattern
+        b * (r * e1 + np.sqrt(1 - r**2) * e1 * e2),
+    ])
+    profiles = plane_time_average([(velocity, None)], CellGeometry(centres, volumes), nu=nu, wall=0.0)
+    wall = in_wall_units(profiles, u_tau)
+    found = compare_with_reference(wall)
+    # to round-off (the layers sit at the reference's own points)
+    assert found["u_plus"]["max_relative_error"] < 1e-9
+    assert found["rms_plus"]["u"]["max"] < 1e-9 and found["rms_plus"]["w"]["max"] < 1e-9
+    assert found["rms_plus"]["v"]["max"] < 1e-9 and found["rms_plus"]["uv"]["max"] < 1e-9
+    # U_b+ of the half channel: the file's 15.68 (REFERENCE.md §7), 0.1 % from Lee & Moser's 15.69
+    assert found["bulk_plus"]["value"] == pytest.approx(15.68, abs=0.005)
+    assert abs(found["bulk_plus"]["relative_error"]) < 2e-3
+    # u_tau back from the profile: the wall shear (U+ = y+ at the first two points, y+ 0.05 and 0.21;
+    # measured 1.1e-5) to 1e-4; the total stress, linear in the DNS only to its statistical
+    # convergence (measured 4e-4), to 2e-3
+    estimate = friction_velocity(profiles)
+    assert estimate.wall_shear == pytest.approx(u_tau, rel=1e-4)
+    assert estimate.total_stress == pytest.approx(u_tau, rel=2e-3)
