@@ -22,7 +22,7 @@ def test_the_job_script_has_the_ranks_the_launcher_and_both_ways_to_run(runner, 
     assert job.stat().st_mode & stat.S_IXUSR
     assert "#SBATCH --ntasks=4\n" in text
     assert f"export {LAUNCHER_VARIABLE}='srun --mpi=pmix -n {{np}}'\n" in text
-    assert f'exec "$ENTRAIN" run --resume "$RUN"' in text
+    assert f'exec "$ENTRAIN" run --resume "$RUN" --np "$NP"' in text
     assert f"SCENE={out.resolve() / 'scene.yaml'}\n" in text
     assert (out / "case/system/decomposeParDict").is_file()
     subprocess.run(["bash", "-n", str(job)], check=True)
@@ -44,9 +44,13 @@ def test_the_job_script_starts_a_run_then_resumes_it_once_a_checkpoint_exists(tm
     run_dir = out.resolve() / "run"
     assert first.stdout == (f"mpirun -np {{np}}|run {out.resolve() / 'scene.yaml'} --out {run_dir} --np 8 "
                             f"--overwrite --max-cpu-hours 216\n")
-    (run_dir / "checkpoints" / "000100").mkdir(parents=True)
+    (run_dir / "checkpoints" / ".partial-00000100").mkdir(parents=True)  # not sealed: start afresh
+    (run_dir / "checkpoints" / ".dem-100.yade").touch()
+    unsealed = subprocess.run(["bash", str(out / "job.slurm")], env=env, capture_output=True, text=True, check=True)
+    assert unsealed.stdout == first.stdout
+    (run_dir / "checkpoints" / "step-00000100").mkdir()
     again = subprocess.run(["bash", str(out / "job.slurm")], env=env, capture_output=True, text=True, check=True)
-    assert again.stdout == f"mpirun -np {{np}}|run --resume {run_dir}\n"
+    assert again.stdout == f"mpirun -np {{np}}|run --resume {run_dir} --np 8\n"
 
 
 @pytest.mark.parametrize("launcher", ["", "mpirun -np {n}", "mpirun -np {np} pimpleFoam", "srun '", "a {0}"])

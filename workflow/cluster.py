@@ -35,7 +35,7 @@ __all__ = [
 LAUNCHER_VARIABLE = "ENTRAIN_MPI_LAUNCHER"
 DEFAULT_LAUNCHER = "mpirun -np {np}"
 CHECKPOINTS = "checkpoints"
-"""The folder of a run directory whose entries are its checkpoints (issue 12's resume)."""
+"""The folder of a run directory holding its sealed checkpoints, ``step-<n>/`` (issue 12's resume)."""
 JOB_HOURS = 24
 """The job's wall-time limit written into job.slurm (edit it there, or pass sbatch --time)."""
 _ACCEPTED = ("a command that starts N MPI ranks, with {np} for N where it needs it "
@@ -70,7 +70,8 @@ def render_job_script(scene_name: str, out_dir: Path, n_procs: int, launcher: st
     """The text of ``job.slurm`` for the case written in ``out_dir`` (its ``scene.yaml``).
 
     The job runs ``entrain run OUT/scene.yaml --out OUT/run --np N``, or
-    ``entrain run --resume OUT/run`` once that run has a checkpoint: the same
+    ``entrain run --resume OUT/run --np N`` once that run has a sealed checkpoint
+    (``OUT/run/checkpoints/step-*/``): the same
     script, submitted again (or requeued), continues the run. ``--max-cpu-hours``
     is what the allocation can spend (ranks plus the coupler's core for the
     job's hours), since the allocation bounds the cost anyway.
@@ -101,14 +102,14 @@ NP={n_procs}
 # pimpleFoam's MPI launcher ({{np}}: the ranks); pimpleFoam -parallel follows it
 export {LAUNCHER_VARIABLE}={quote(launcher)}
 
-has_checkpoint() {{
-    [ -d "$RUN/{CHECKPOINTS}" ] && [ -n "$(ls -A "$RUN/{CHECKPOINTS}")" ]
+has_checkpoint() {{  # a sealed checkpoint (entrain run --resume takes the newest that verifies)
+    compgen -G "$RUN/{CHECKPOINTS}/step-*/" > /dev/null
 }}
 
 # --signal=B:TERM sends SIGTERM to this shell's process, which exec makes entrain itself:
 # it checkpoints at the next step boundary and stops every program (status interrupted)
 if has_checkpoint; then
-    exec "$ENTRAIN" run --resume "$RUN"
+    exec "$ENTRAIN" run --resume "$RUN" --np "$NP"
 else
     # --overwrite empties only a directory entrain made (a start killed before its first checkpoint)
     exec "$ENTRAIN" run "$SCENE" --out "$RUN" --np "$NP" --overwrite --max-cpu-hours {cpu_hours}
