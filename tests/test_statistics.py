@@ -6,6 +6,7 @@ the averages, rms and covariances must come back to round-off.
 """
 
 import gzip
+import json
 
 import numpy as np
 import pytest
@@ -334,3 +335,42 @@ def test_a_synthetic_channel_made_from_the_reference_comes_back_in_wall_units():
     estimate = friction_velocity(profiles)
     assert estimate.wall_shear == pytest.approx(u_tau, rel=1e-4)
     assert estimate.total_stress == pytest.approx(u_tau, rel=2e-3)
+
+
+def _with_phases(run_dir, phases):
+    (run_dir / "summary.json").write_text(json.dumps({"status": "completed", "phases": phases}))
+
+
+def test_a_phase_is_the_window_start_exclusive_end_inclusive(tmp_path):
+    from workflow.statistics import phase_window, select_times
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    _with_phases(run_dir, [{"name": "spin_up", "start": 0.0, "end": 0.2, "first_step": 1, "last_step": 2},
+                           {"name": "released", "start": 0.2, "end": 0.5, "first_step": 3, "last_step": 5}])
+    times = {"0": 0.0, "0.1": 0.1, "0.2": 0.2, "0.3": 0.3, "0.4": 0.4, "0.5": 0.5}
+    # docs/outputs.md: a time directory at t belongs to the phase with start < t <= end
+    assert select_times(times, parse_window(None), phase_window(run_dir, "spin_up")) == {"0.1": 0.1, "0.2": 0.2}
+    released = phase_window(run_dir, "released")
+    assert select_times(times, parse_window(None), released) == {"0.3": 0.3, "0.4": 0.4, "0.5": 0.5}
+    assert select_times(times, parse_window("0.35:"), released) == {"0.4": 0.4, "0.5": 0.5}
+    assert select_times(times, parse_window("0:0.2"), released) == {}   # a window outside its phase
+    with pytest.raises(ValueError, match=r"^--phase: got 'settled'; accepted: a phase of the run \(spin_up, released\)$"):
+        phase_window(run_dir, "settled")
+    (run_dir / "summary.json").write_text(json.dumps({"status": "completed"}))  # a run from before phases
+    with pytest.raises(ValueError, match=r"^--phase: got 'run'; accepted: a phase of the run \(none: .* records no phases\)$"):
+        phase_window(run_dir, "run")
+
+
+def test_entrain_stats_refuses_a_phase_the_run_does_not_have_or_that_holds_no_written_time(runner, tmp_path):
+    from workflow.cli import cli
+
+    run_dir = _bare_run(tmp_path)
+    _with_phases(run_dir, [{"name": "run", "start": 0.0, "end": 0.4, "first_step": 1, "last_step": 4}])
+    result = runner.invoke(cli, ["stats", str(run_dir), "--phase", "released"])
+    assert result.exit_code == 2 and result.stderr.startswith("entrain: error: --phase: got 'released'; accepted: a phase")
+    result = runner.invoke(cli, ["stats", str(run_dir), "--phase", "run"])  # fields at 0 and 0.5 only
+    assert result.exit_code == 2
+    assert result.stderr.startswith("entrain: error: --phase: got 'run'; accepted: a window holding a written "
+                                    "time inside phase run (0, 0.4] s")
+    assert not (run_dir / "logs").exists()

@@ -143,3 +143,14 @@ def test_entrain_stats_on_the_laminar_channel(channel, runner):
     assert record["reference"]["u_plus"]["layers"] > 0
     assert all(math.isfinite(v) for v in record["reference"]["rms_plus"]["u"].values())
     assert (channel / "stats/profiles.png").is_file()
+
+
+def test_entrain_stats_averages_one_phase(channel, runner):
+    (channel / "summary.json").write_text(json.dumps({"status": "completed", "phases": [
+        {"name": "spin_up", "start": 0.0, "end": 40.0, "first_step": 1, "last_step": 400},
+        {"name": "released", "start": 40.0, "end": 60.0, "first_step": 401, "last_step": 600}]}))
+    result = runner.invoke(cli, ["stats", str(channel), "--phase", "released"])
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout.startswith("window: phase released, 2 snapshots, t = 50 to 60 s")
+    record = json.loads((channel / "stats/stats.json").read_text())
+    assert record["window"]["phase"] == "released" and record["window"]["times"] == [50.0, 60.0]

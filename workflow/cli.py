@@ -408,11 +408,14 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
 @click.option("--window", "window", default=None, metavar="T0:T1",
               help="Average the fields written from T0 to T1 s (either side may be empty) "
                    "[default: every written time but the initial fields].")
+@click.option("--phase", "phase", default=None, metavar="NAME",
+              help="Only the fields written in this phase of summary.json's phases (spin_up, released, "
+                   "run), the window inside it [default: the whole phase].")
 @click.option("--axis", "axis", default="z", show_default=True, metavar="x|y|z",
               help="The wall-normal axis; the other two are averaged over (the flow is along x).")
 @click.option("--u-tau", "u_tau", type=str, default=None, metavar="M_PER_S",
               help="Friction velocity for the wall units [default: estimated from the wall shear].")
-def stats(run_dir: Path, window: str | None, axis: str, u_tau: str | None) -> None:
+def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None) -> None:
     """Plane- and time-averaged fluid profiles of RUN_DIR into RUN_DIR/stats/."""
     from . import statistics
 
@@ -420,7 +423,8 @@ def stats(run_dir: Path, window: str | None, axis: str, u_tau: str | None) -> No
         prelaunch.check_path_limits("RUN_DIR", run_dir)
         chosen = statistics.parse_window(window)
         friction = _positive("--u-tau", u_tau) if u_tau is not None else None
-        profiles = statistics.run_fluid_profiles(run_dir, chosen, axis=axis)
+        inside = statistics.phase_window(run_dir, phase) if phase is not None else None
+        profiles = statistics.run_fluid_profiles(run_dir, chosen, axis=axis, phase=inside)
     except (SceneError, ValueError, FileNotFoundError) as error:
         raise _BadInput(str(error)) from None
     except ProgramFailed as error:  # postProcess (the cell centres and volumes) failed: its log tail
@@ -431,7 +435,7 @@ def stats(run_dir: Path, window: str | None, axis: str, u_tau: str | None) -> No
     def number(value: Any) -> str:
         return "n/a" if value is None else f"{value:.6g}"
 
-    click.echo(f"window: {record['window']['snapshots']} snapshots, t = {number(record['window']['start_time'])} "
+    click.echo(f"window: {'phase ' + phase + ', ' if phase else ''}{record['window']['snapshots']} snapshots, t = {number(record['window']['start_time'])} "
                f"to {number(record['window']['end_time'])} s; {record['layers']} layers of "
                f"{record['cells_per_layer']['min']} to {record['cells_per_layer']['max']} cells across {axis}")
     click.echo(f"U_b {number(record['bulk_velocity'])} m/s; u_tau {number(u_tau_record['wall_shear'])} m/s "

@@ -17,7 +17,7 @@ from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
-from .run_profiles import TimeWindow, parse_window, run_fluid_profiles, write_statistics
+from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
 from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
 
 __all__ = [
@@ -38,9 +38,11 @@ __all__ = [
     "height_layers",
     "in_wall_units",
     "parse_window",
+    "phase_window",
     "plane_time_average",
     "plot_profiles",
     "run_fluid_profiles",
+    "select_times",
     "write_statistics",
     "written_times",
 ]

@@ -70,7 +70,8 @@ class FluidProfiles:
     """Plane- and time-averaged fluid profiles, one row per layer (SI units, per unit density).
 
     ``height`` is the layers' wall-normal coordinate and ``wall`` the wall's,
-    both m; ``mean_velocity`` and ``rms_velocity`` are (layers, 3) in x, y, z,
+    both m; ``phase`` the run's phase the window lies in, if one was asked
+    for; ``mean_velocity`` and ``rms_velocity`` are (layers, 3) in x, y, z,
     m/s; ``covariance`` (layers, 3, 3), m²/s²; stresses m²/s².
     """
 
@@ -86,6 +87,7 @@ class FluidProfiles:
     covariance: np.ndarray
     viscous_shear_stress: np.ndarray
     bulk_velocity: float
+    phase: str | None = None
 
     @property
     def wall_distance(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,25 +32,64 @@ from .reference import compare_with_reference
 from .wall_units import friction_velocity, in_wall_units
 from .plots import plot_profiles
 
-__all__ = ["TimeWindow", "parse_window", "run_fluid_profiles", "write_statistics"]
+__all__ = ["TimeWindow", "parse_window", "phase_window", "select_times", "run_fluid_profiles", "write_statistics"]
 
 
 @dataclass(frozen=True)
 class TimeWindow:
-    """[start, end] in simulated seconds; None: open on that side."""
+    """[start, end] in simulated seconds (None: open on that side); (start, end] with
+    ``start_exclusive`` (a phase's window); ``phase``: the phase's name, if it is one."""
 
     start: float | None = None
     end: float | None = None
+    start_exclusive: bool = False
+    phase: str | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self.start is None and self.end is None
 
     def select(self, times: dict[str, float]) -> dict[str, float]:
         """The written times inside the window; with neither bound, all but the earliest
         (the initial fields) when there are two or more."""
-        if self.start is None and self.end is None:
+        if self.is_open:
             return dict(list(times.items())[1:]) if len(times) > 1 else dict(times)
         slack = 1e-9 * max((abs(t) for t in times.values()), default=1.0)
-        low = -math.inf if self.start is None else self.start - slack
+        if self.start is None:
+            low_ok = lambda t: True  # noqa: E731
+        elif self.start_exclusive:
+            low_ok = lambda t: t > self.start + slack  # noqa: E731
+        else:
+            low_ok = lambda t: t >= self.start - slack  # noqa: E731
         high = math.inf if self.end is None else self.end + slack
-        return {name: t for name, t in times.items() if low <= t <= high}
+        return {name: t for name, t in times.items() if low_ok(t) and t <= high}
+
+
+def select_times(times: dict[str, float], window: TimeWindow, phase: TimeWindow | None = None) -> dict[str, float]:
+    """The written times of ``window`` inside ``phase`` (the whole phase when ``window`` is open)."""
+    if phase is None:
+        return window.select(times)
+    inside = phase.select(times)
+    return inside if window.is_open else {name: t for name, t in window.select(times).items() if name in inside}
+
+
+def phase_window(run_dir: Path, name: str) -> TimeWindow:
+    """Phase ``name`` of ``RUN/summary.json``'s ``phases`` as the window (start, end]; ValueError in one line.
+
+    A fluid time directory at t belongs to the phase with start < t <= end
+    (docs/outputs.md, "Phases and statistics windows"); the initial fields at
+    t = 0 belong to none here, as they are not the flow of any phase.
+    """
+    try:
+        phases = json.loads((Path(run_dir) / "summary.json").read_text(encoding="utf-8")).get("phases") or []
+        found = {str(p["name"]): (float(p["start"]), float(p["end"])) for p in phases}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        found = {}
+    if name not in found:
+        names = ", ".join(found) if found else f"none: {Path(run_dir) / 'summary.json'} records no phases"
+        raise ValueError(f"--phase: got {name!r}; accepted: a phase of the run ({names})")
+    start, end = found[name]
+    return TimeWindow(start, end, start_exclusive=True, phase=name)
 
 
 def parse_window(text: str | None) -> TimeWindow:
@@ -89,8 +128,11 @@ def _times_text(times: dict[str, float]) -> str:
 
 
 def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: str = "z",
-                       streamwise: str = "x") -> FluidProfiles:
-    """The plane- and time-averaged fluid profiles of ``run_dir`` over ``window``.
+                       streamwise: str = "x", phase: TimeWindow | None = None) -> FluidProfiles:
+    """The plane- and time-averaged fluid profiles of ``run_dir`` over ``window`` (inside ``phase``).
+
+    Every written time in the window counts once, whatever the spacing of the
+    written times.
 
     Raises ValueError (one line) for a bad axis or a window holding no written
     time, FileNotFoundError for a directory without a case.
@@ -104,18 +146,21 @@ def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: s
         raise FileNotFoundError(f"RUN_DIR: got {str(run_dir)!r}; accepted: a run directory with case/ "
                                 f"(entrain run writes it)")
     times = CaseFields(case_dir, 0).times
-    chosen = window.select(times)
+    chosen = select_times(times, window, phase)
     if not chosen:  # judged before postProcess runs
         shown = ":".join("" if b is None else f"{b:g}" for b in (window.start, window.end))
-        raise ValueError(f"--window: got {shown!r}; accepted: a window holding a written "
-                         f"time of {case_dir} ({_times_text(times)})")
+        key, got = ("--window", shown) if phase is None or not window.is_open else ("--phase", phase.phase)
+        inside = f" inside phase {phase.phase} ({phase.start:g}, {phase.end:g}] s" if phase is not None else ""
+        raise ValueError(f"{key}: got {got!r}; accepted: a window holding a written time{inside} of "
+                         f"{case_dir} ({_times_text(times)})")
     geometry = cell_geometry(case_dir, run_dir / "stats" / "mesh", run_dir / "logs")
     fields = CaseFields(case_dir, geometry.cells)
     accumulator = ProfileAccumulator(geometry, axis, streamwise)
     for name in chosen:
         velocity = fields.read(name, "U", 3)
         accumulator.add(velocity, fields.read(name, "alphaSolid", 1))
-    return accumulator.result(_viscosity(case_dir), _lowest_point(case_dir, axis), chosen.values())
+    profiles = accumulator.result(_viscosity(case_dir), _lowest_point(case_dir, axis), chosen.values())
+    return replace(profiles, phase=phase.phase if phase is not None else None)
 
 
 def _plain(value):
@@ -180,7 +225,7 @@ def write_statistics(run_dir: Path, profiles: FluidProfiles, u_tau: float | None
         for row in np.column_stack([np.asarray(c, dtype=float) for c in columns]):
             writer.writerow([f"{v:.10g}" for v in row])
     record = {
-        "window": {"start_time": min(profiles.times), "end_time": max(profiles.times),
+        "window": {"phase": profiles.phase, "start_time": min(profiles.times), "end_time": max(profiles.times),
                    "snapshots": len(profiles.times), "times": list(profiles.times)},
         "axis": profiles.axis, "streamwise": profiles.streamwise, "wall": profiles.wall, "nu": profiles.nu,
         "cells": int(profiles.cells_per_layer.sum()), "layers": int(layers),
