@@ -135,14 +135,16 @@ def test_the_axis_is_an_argument():
 
 def test_friction_velocity_of_a_laminar_channel_is_exact():
     # Plane Poiseuille flow between walls at z = 0 and 2h under a kinematic
-    # gradient G: U = G/(2 nu) z (2h - z), tau_w = G h, u_tau = sqrt(G h)
-    # (exact); the total stress nu dU/dz = G (h - z) is linear, so both
-    # estimates are exact up to round-off (the parabola through the wall and
-    # the first two layers; the fitted line extrapolated to z = 0).
-    geometry, (nx, ny, nz), cz = structured_mesh(nx=2, ny=2, nz=20, growth=1.1, lengths=(1.0, 1.0, 2.0))
-    g, nu, h = 0.5, 1e-3, 1.0
+    # gradient G, as a finite-volume solver has it on N uniform layers of
+    # thickness dz: U = G/(2 nu) z (2h - z) + G dz^2 / (8 nu) (derived in
+    # tests/test_statistics_channel.py, checked there against pimpleFoam).
+    # tau_w = G h, u_tau = sqrt(G h) exactly: nu U_1 / (dz / 2) is the wall
+    # flux the discrete balance holds, and the total stress nu dU/dz =
+    # G (h - z) is linear (the line extrapolated to z = 0), both to round-off.
+    geometry, (nx, ny, nz), cz = structured_mesh(nx=2, ny=2, nz=20, growth=1.0, lengths=(1.0, 1.0, 2.0))
+    g, nu, h, dz = 0.5, 1e-3, 1.0, 0.1
     z = geometry.centres[:, 2]
-    velocity = np.column_stack([g / (2 * nu) * z * (2 * h - z), 0 * z, 0 * z])
+    velocity = np.column_stack([g / (2 * nu) * z * (2 * h - z) + g * dz**2 / (8 * nu), 0 * z, 0 * z])
     profiles = plane_time_average([(velocity, None)], geometry, nu=nu, wall=0.0)
     estimate = friction_velocity(profiles)
     assert estimate.wall_shear == pytest.approx(np.sqrt(g * h), rel=1e-10)
@@ -329,11 +331,11 @@ def test_a_synthetic_channel_made_from_the_reference_comes_back_in_wall_units():
     # U_b+ of the half channel: the file's 15.68 (REFERENCE.md §7), 0.1 % from Lee & Moser's 15.69
     assert found["bulk_plus"]["value"] == pytest.approx(15.68, abs=0.005)
     assert abs(found["bulk_plus"]["relative_error"]) < 2e-3
-    # u_tau back from the profile: the wall shear (U+ = y+ at the first two points, y+ 0.05 and 0.21;
-    # measured 1.1e-5) to 1e-4; the total stress, linear in the DNS only to its statistical
-    # convergence (measured 4e-4), to 2e-3
+    # u_tau back from the profile: the wall shear (U+ = y+ at the first point, y+ 0.054, to the
+    # file's 5 digits: measured 8.5e-5) to 2e-4; the total stress, linear in the DNS only to its
+    # statistical convergence (measured 4e-4), to 2e-3
     estimate = friction_velocity(profiles)
-    assert estimate.wall_shear == pytest.approx(u_tau, rel=1e-4)
+    assert estimate.wall_shear == pytest.approx(u_tau, rel=2e-4)
     assert estimate.total_stress == pytest.approx(u_tau, rel=2e-3)
 
 

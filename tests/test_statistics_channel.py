@@ -17,8 +17,9 @@ c = G dz² / (8 nu). Hence
 - the layer means: U(z_k) + G dz² / (8 nu);
 - u_tau from the total stress (a straight line, the constant drops out):
   sqrt(G h), the exact one (force balance);
-- u_tau from the wall shear (the parabola through the wall and the first two
-  layers, which sees c): sqrt(G h (1 + dz / (3h))).
+- u_tau from the wall shear nu U_1 / (dz/2): the wall flux of that balance,
+  sqrt(G h) as well (the parabola through the wall and the first two layers
+  would see c: sqrt(G h (1 + dz / (3h))), 1.65 % high here).
 
 Tolerance 1e-4 relative: the start from rest decays as exp(−π² nu t / (2h)²),
 e^−12 by t = 50 s, the window's start, and the solvers' tolerances are 1e-10.
@@ -33,7 +34,9 @@ from foamlib import FoamFieldFile, FoamFile
 
 from workflow import processes
 from workflow.cli import cli
+from workflow.coupler import run_scene
 from workflow.paths import openfoam_env
+from workflow.scene import validate_scene
 from workflow.statistics import friction_velocity, parse_window, run_fluid_profiles
 
 pytestmark = pytest.mark.system
@@ -127,7 +130,7 @@ def test_a_laminar_channel_gives_the_discrete_poiseuille_profile_and_u_tau(chann
     assert (profiles.fluid_fraction == 1.0).all()  # no alphaSolid written: all fluid
     estimate = friction_velocity(profiles)
     assert estimate.total_stress == pytest.approx(math.sqrt(G * H), rel=1e-4)
-    assert estimate.wall_shear == pytest.approx(math.sqrt(G * H * (1 + dz / (3 * H))), rel=1e-4)
+    assert estimate.wall_shear == pytest.approx(math.sqrt(G * H), rel=1e-4)
     # U_b: the layers' mean (equal volumes) of the discrete solution, 2/3 U_max + G dz²/(24 nu) + c
     assert profiles.bulk_velocity == pytest.approx(discrete.mean(), rel=1e-4)
     assert discrete.mean() == pytest.approx(G * H**2 / (3 * NU) + G * dz**2 / (24 * NU) + G * dz**2 / (8 * NU))
@@ -154,3 +157,34 @@ def test_entrain_stats_averages_one_phase(channel, runner):
     assert result.stdout.startswith("window: phase released, 2 snapshots, t = 50 to 60 s")
     record = json.loads((channel / "stats/stats.json").read_text())
     assert record["window"]["phase"] == "released" and record["window"]["times"] == [50.0, 60.0]
+
+
+def test_a_particle_free_scene_on_a_stretched_mesh(tmp_path):
+    # The channel keys' own laminar channel (walls at z = 0 and H = 20 mm, no spheres, so no
+    # alphaSolid; 20 layers stretched 5:1 towards the walls), 5 s = 12 viscous times H²/(π² nu):
+    # reference the exact U = G z (H − z) / (2 nu), u_tau = sqrt(G H / 2) = 0.01 m/s. Tolerances:
+    # U 1 % of the peak (the stretched second-order Laplacian: measured 0.97 %); u_tau from the
+    # wall shear 1e-3 (measured 2.2e-5) and beside the drive's report of the same wall flux, which
+    # averages the run's second half (measured 2.1e-4); from the total stress 1 % (the line through
+    # a stretched mesh's one-sided differences: measured 0.25 %).
+    nu, g, depth = 1.0e-4, 0.01, 0.02
+    scene = validate_scene({
+        "name": "poiseuille", "gravity": [0, 0, 0], "fluid": {"density": 1000, "kinematic_viscosity": nu},
+        "domain": {"min": [0, 0, 0], "max": [0.004, 0.004, depth], "periodic": [True, True, False]},
+        "flow": {"drive": {"kind": "pressure_gradient", "gradient": g}},
+        "mesh": {"cells": [2, 2, 20], "wall_stretching": 5.0},
+        "run": {"end_time": 5.0, "time_step": 0.05, "write_interval": 1.0},
+    })
+    summary = run_scene(scene, tmp_path / "run", progress=False)
+    assert summary["status"] == "completed", summary.get("reason")
+    profiles = run_fluid_profiles(tmp_path / "run", parse_window("4:"))
+    assert profiles.times == (4.0, 5.0) and profiles.height.size == 20
+    assert (profiles.fluid_fraction == 1.0).all()
+    z = profiles.wall_distance
+    exact = g * z * (depth - z) / (2 * nu)
+    assert np.abs(profiles.streamwise_velocity - exact).max() < 0.01 * exact.max()
+    estimate = friction_velocity(profiles)
+    u_tau = math.sqrt(g * depth / 2)
+    assert estimate.wall_shear == pytest.approx(u_tau, rel=1e-3)
+    assert estimate.wall_shear == pytest.approx(summary["drive"]["friction_velocity_realised"], rel=1e-3)
+    assert estimate.total_stress == pytest.approx(u_tau, rel=0.01)

@@ -2,9 +2,15 @@
 
 Two estimates of u_tau (per unit density, tau_w = u_tau²):
 
-- ``wall_shear``: nu dU/dy at the wall, from the parabola through the no-slip
-  wall (y = 0, U = 0) and the first two layers (second order in the first
-  layer's distance);
+- ``wall_shear``: nu dU/dy at the wall as the finite-volume solver has it,
+  nu U_1 / y_1 (the first layer's mean over its centre's distance: the
+  no-slip patch's snGrad, which OpenFOAM's wallShearStress and the drive's
+  wall monitors report). For a solver's discrete solution it is the wall
+  flux the momentum balance holds: the laminar channel's gives u_tau =
+  sqrt(G h) exactly, where the parabola through the wall and the first two
+  layers would be 1.65 % high on 20 layers (``tests/test_statistics_channel.py``);
+  in a resolved turbulent flow the first layer lies in the viscous sublayer
+  (U+ = y+ to 1e-4 at y+ 0.05, Moser, Kim & Mansour);
 - ``total_stress``: the total shear stress nu dU/dy − <u'v'> fitted by a
   straight line in y (least squares, every layer but the first and the last,
   whose one-sided differences are less accurate) and extrapolated to the wall;
@@ -43,10 +49,8 @@ def _root(tau: float) -> float:
 def friction_velocity(profiles: FluidProfiles) -> FrictionVelocity:
     y, u = profiles.wall_distance, profiles.streamwise_velocity
     wall_shear = float("nan")
-    if y.size >= 2 and y[0] > 0 and y[1] > y[0]:
-        y1, y2, u1, u2 = y[0], y[1], u[0], u[1]
-        slope = (u1 * y2**2 - u2 * y1**2) / (y1 * y2 * (y2 - y1))
-        wall_shear = _root(profiles.nu * slope)
+    if y.size >= 1 and y[0] > 0:
+        wall_shear = _root(profiles.nu * u[0] / y[0])
     total = float("nan")
     inner = slice(1, -1) if y.size >= 4 else slice(None)
     ys, taus = y[inner], profiles.total_shear_stress[inner]
