@@ -173,6 +173,9 @@ def test_the_reference_against_itself_has_no_error_and_a_scaled_profile_its_scal
     assert exact["u_plus"]["layers"] == int((channel_reference().y_plus > 5).sum())
     assert exact["bulk_plus"]["relative_error"] == pytest.approx((15.0 - 15.69) / 15.69, rel=ROUND_OFF)
     assert BULK_VELOCITY_PLUS == 15.69  # Lee & Moser 2015, Re_tau 182 (REFERENCE.md §7)
+    near_wall = compare_with_reference(_reference_as_ours(), y_plus_max=0.3 * 178.12)  # an open channel's range
+    assert near_wall["y_plus_range"][1] == pytest.approx(53.436)
+    assert near_wall["layers"] == int((channel_reference().y_plus[1:] <= 0.3 * 178.12).sum()) < exact["layers"]
     high = compare_with_reference(_reference_as_ours(scale=1.02))
     assert high["u_plus"]["max_relative_error"] == pytest.approx(0.02, rel=1e-9)
     assert high["u_plus"]["mean_relative_error"] == pytest.approx(0.02, rel=1e-9)

@@ -69,10 +69,17 @@ def _differences(ours: np.ndarray, theirs: np.ndarray) -> dict[str, float]:
     return {"max": float(gap.max()), "mean": float(gap.mean())}
 
 
-def compare_with_reference(wall: WallProfiles, reference: ChannelReference | None = None) -> dict:
-    """Errors of ``wall`` against ``reference`` (default: :func:`channel_reference`); see the module."""
+def compare_with_reference(wall: WallProfiles, reference: ChannelReference | None = None,
+                           y_plus_max: float | None = None) -> dict:
+    """Errors of ``wall`` against ``reference`` (default: :func:`channel_reference`); see the module.
+
+    ``y_plus_max`` ends the comparison below the reference's centreline: an
+    open channel (free-slip lid) is compared near the wall and in the log
+    region only, y/d < 0.3 (REFERENCE.md §7), i.e. ``y_plus_max = 0.3 Re_tau``.
+    """
     reference = reference or channel_reference()
-    inside = (wall.y_plus >= reference.y_plus[0]) & (wall.y_plus <= reference.y_plus[-1])
+    top = reference.y_plus[-1] if y_plus_max is None else min(float(y_plus_max), reference.y_plus[-1])
+    inside = (wall.y_plus >= reference.y_plus[0]) & (wall.y_plus <= top)
     y = wall.y_plus[inside]
 
     def at(values: np.ndarray) -> np.ndarray:
@@ -89,6 +96,7 @@ def compare_with_reference(wall: WallProfiles, reference: ChannelReference | Non
     rms["uv"] = _differences(wall.uv_plus[inside], at(reference.uv_plus))
     return {
         "reference": reference.name,
+        "y_plus_range": [float(reference.y_plus[0]), float(top)],
         "layers": int(inside.sum()),
         "u_plus": {
             "above_y_plus": U_PLUS_FROM,
