@@ -202,8 +202,11 @@ def test_averages_over_varying_steps_are_time_averages():
     torque[-1, 0, 2] = -3.0
     history = {"time": np.arange(1, 21) * 1e-3, "angular_velocity": np.tile([[[0.0, 0.0, 1.0]]], (20, 1, 1)),
                "hydro_torque": torque}
-    assert resisting_torque(history) == pytest.approx(2.0, rel=1e-12)  # no time_step: rows
+    assert resisting_torque(history) == pytest.approx(2.0, rel=1e-12)  # equal spacing: the rows' mean
+    # a row each adaptive step: the rows' times follow the steps (the weights are the spacing)
     history["time_step"] = np.array([1e-3] * 18 + [3e-3, 1e-3])
+    history["time"] = np.cumsum(history["time_step"])
     assert resisting_torque(history) == pytest.approx(1.5, rel=1e-12)
     history["time_step"] = np.full(20, 1e-3)  # constant: the plain mean, as before
+    history["time"] = np.arange(1, 21) * 1e-3
     assert resisting_torque(history) == 2.0
