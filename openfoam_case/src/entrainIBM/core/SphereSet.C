@@ -134,23 +134,31 @@ void SphereSet::update(const std::vector<wire::ParticleState>& states, long step
                 );
             }
             // Every rank decides alone whether a sphere's sharers and stencils
-            // change (here and in ParticleForcing::update): a FIXED flag, a
-            // radius or a fixed sphere's position that changed would make the
-            // ranks disagree (and the marker shape is the first radius's), so
-            // they are refused rather than followed
+            // change (here and in ParticleForcing::update), from the STATES
+            // that every rank receives alike and the previous STATES: so all
+            // decide the same. A radius, a fixed sphere's position or a
+            // free sphere becoming FIXED is refused (the marker shape is the
+            // first radius's, and a FIXED sphere's stencils are built once).
+            // A release, FIXED -> free (run.release_time), is followed: the
+            // sphere is taken as a moving one in this step, its sharers
+            // found again from its new position and its forcing handed to
+            // any new sharer, collectively, whether or not it moved.
             const bool fixedNow = s.flags & wire::flagFixed;
             const bool fixedBefore = old.flags & wire::flagFixed;
             const bool moved = norm(s.position - old.position) > 0;
-            if (fixedNow != fixedBefore || s.radius != old.radius || (fixedBefore && moved))
+            const bool released = fixedBefore && !fixedNow;
+            const bool positionRefused = fixedBefore && fixedNow && moved;
+            if ((fixedNow && !fixedBefore) || s.radius != old.radius || positionRefused)
             {
                 throw std::runtime_error
                 (
-                    "flags: particle " + std::to_string(s.id) + " changed its FIXED flag, its radius"
+                    "flags: particle " + std::to_string(s.id) + " became FIXED, changed its radius"
                     " or, fixed, its position in STATES of step " + std::to_string(step)
-                  + " (a sphere keeps its radius and FIXED flag, and a FIXED one its place)"
+                  + " (a sphere keeps its radius, a FIXED one its place, and only a release"
+                    " FIXED -> free changes the flag)"
                 );
             }
-            if (fixedBefore || !moved) continue;
+            if (!released && (fixedBefore || !moved)) continue;
         }
         changed.push_back(static_cast<int>(g));
         newSharers.emplace_back();

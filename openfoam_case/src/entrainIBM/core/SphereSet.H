@@ -10,7 +10,13 @@ Description
     (SphereOwnership): memory O(local markers). A FIXED sphere's stencils
     are built once; a moving sphere's when it moves, and when it comes into
     a rank's reach its forcing is sent there by the lowest of its former
-    sharers, so the forcing persists wherever the sphere goes.
+    sharers, so the forcing persists wherever the sphere goes. A FIXED
+    sphere may be released (its flag cleared: run.release_time): every rank
+    receives the same STATES, so all see the release in the same step and
+    take the sphere as a moving one there (sharers from its new position,
+    forcing handed to new sharers, stencils rebuilt if it moved). A radius
+    that changes, a FIXED sphere that moves and a free sphere made FIXED
+    are refused.
 
     Partial sums of a sphere (the kernel interpolation at its markers in
     every forcing sweep, its solid momentum, the weight checks) are combined
@@ -68,9 +74,10 @@ public:
 
     //- Take STATES of every sphere (same count and ids as the first time).
     //  Keeps the local spheres, (re)builds their stencils, hands forcing to
-    //  new sharers. Collective among the ranks that share a moving sphere.
-    //  Throws std::runtime_error ("count: ...", "id: ...", a sphere outside
-    //  every rank's cells) on all ranks alike.
+    //  new sharers. Collective among the ranks that share a moving (or
+    //  released) sphere. Throws std::runtime_error ("count: ...", "id: ...",
+    //  "flags: ...", a sphere outside every rank's cells) on all ranks alike,
+    //  before any exchange.
     void update(const std::vector<wire::ParticleState>& states, long step);
 
     //- The stencils built by the last update reach every weight (beyond-wall

@@ -68,12 +68,14 @@ struct Result
     std::vector<std::size_t> localSpheres;   // per step
     std::vector<int> cellsChanged;           // per step and rank
     std::vector<std::vector<int>> sharersOfPeriodic;   // sphere 1's sharers (if local)
+    std::vector<long> handedOver;            // per step (the same on every rank)
 };
 
-// Two steps of two correctors each over every stand-in rank
-Result run(int px, int py)
+using Steps = std::vector<std::vector<wire::ParticleState>>;
+
+// Three steps: fixed spheres, one moving into rank 1's reach, then at rest
+Steps movingSteps()
 {
-    const int n = px*py;
     std::vector<wire::ParticleState> step1 =
     {
         sphere(10, {1.5, 1.0, 0.7}, {0, 0, 0}, true),     // on both split planes
@@ -85,14 +87,20 @@ Result run(int px, int py)
     std::vector<wire::ParticleState> step2 = step1;
     step2[4].position = Vec3{1.9, 0.45, 0.75};   // now shared by ranks 0 and 1
     // Step 3: nothing moves (the moving sphere holds still)
-    const std::vector<std::vector<wire::ParticleState>> steps = {step1, step2, step2};
+    return {step1, step2, step2};
+}
 
+// The steps, two correctors each, over every stand-in rank
+Result run(int px, int py, const Steps& steps = movingSteps())
+{
+    const int n = px*py;
     Result result;
     result.forces.assign(steps.size(), std::vector<wire::ParticleForce>());
     result.su.assign(nx*ny*nz, Vec3{0, 0, 0});
     result.alpha.assign(nx*ny*nz, 0.0);
     result.localSpheres.assign(n*steps.size(), 0);
     result.cellsChanged.assign(n*steps.size(), -1);
+    result.handedOver.assign(steps.size(), -1);
     std::mutex lock;
 
     // Every rank's box first (gathered once at the start in the library)
@@ -144,6 +152,7 @@ Result run(int px, int py)
             set.addSolidFraction(alpha.data());
             std::lock_guard<std::mutex> guard(lock);
             if (comm.rank() == 0) result.forces[s] = forces;
+            if (comm.rank() == 0) result.handedOver[s] = set.handedOver();
             result.localSpheres[n*s + comm.rank()] = set.localSpheres();
             result.cellsChanged[n*s + comm.rank()] = set.localCellsChanged() ? 1 : 0;
             for (std::size_t c = 0; c < cells; ++c)
@@ -173,7 +182,7 @@ void compare(const Result& one, const Result& many)
     CHECK(scale > 0);
     for (std::size_t s = 0; s < one.forces.size(); ++s)
     {
-        CHECK(one.forces[s].size() == 5 && many.forces[s].size() == 5);
+        CHECK(!one.forces[s].empty() && many.forces[s].size() == one.forces[s].size());
         for (std::size_t p = 0; p < one.forces[s].size() && p < many.forces[s].size(); ++p)
         {
             const auto& a = one.forces[s][p];
@@ -260,38 +269,115 @@ TEST(sphere_set_four_ranks_equal_one_rank)
 }
 
 
-// A sphere keeps its FIXED flag and radius, and a fixed one its place: each
-// rank decides alone whether stencils and sharers change, so such a change
-// is refused (one line naming the particle) rather than followed
-TEST(sphere_set_refuses_a_changed_flag_radius_or_fixed_position)
+// A sphere keeps its radius and a fixed one its place, and a free one never
+// becomes FIXED: each rank decides alone whether stencils and sharers
+// change, so such a change is refused (one line naming the particle, on
+// every rank alike, before any exchange) rather than followed. A release,
+// FIXED -> free, is taken (sphere_set_release_...)
+TEST(sphere_set_refuses_a_changed_radius_a_fixed_position_or_a_free_sphere_fixed)
 {
-    const auto refused = [](wire::ParticleState changed)
+    const auto refused = [](wire::ParticleState first, wire::ParticleState changed, int ranks)
     {
-        bool threw = false;
-        testing::runRanks(1, [&](testing::StandInRank& comm)
+        std::mutex lock;
+        int threw = 0;
+        testing::runRanks(ranks, [&](testing::StandInRank& comm)
         {
+            std::vector<IndexBox> boxes;
+            for (int r = 0; r < ranks; ++r)
+            {
+                std::vector<long> g;
+                boxes.push_back(rankLattice(r, ranks, 1, g).localBox());
+            }
             std::vector<long> globalOf;
-            const UniformLattice lat = rankLattice(0, 1, 1, globalOf);
+            const UniformLattice lat = rankLattice(comm.rank(), ranks, 1, globalOf);
             const DeltaKernel kernel(DeltaKernel::Type::roma3);
-            const SphereOwnership own(lat, kernel, {lat.localBox()});
+            const SphereOwnership own(lat, kernel, boxes);
             const PointProbe::Domain domain{{0, 0, 0}, {nx*h, ny*h, nz*h}, {{true, false, false}}};
             SphereSet set(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain);
-            set.update({sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true)}, 1);
+            set.update({first}, 1);
             try
             {
                 set.update({changed}, 2);
             }
             catch (const std::runtime_error& e)
             {
-                threw = std::string(e.what()).rfind("flags: particle 7 ", 0) == 0;
+                std::lock_guard<std::mutex> guard(lock);
+                threw += std::string(e.what()).rfind("flags: particle 7 ", 0) == 0 ? 1 : 0;
             }
         });
-        return threw;
+        return threw == ranks ? 1 : threw == 0 ? 0 : -1;   // -1: the ranks disagree
     };
-    CHECK(refused(sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, false)));    // released
-    CHECK(refused(sphere(7, {1.5, 1.0, 0.75}, {0, 0, 0}, true)));    // a fixed one moved
-    auto bigger = sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true);
-    bigger.radius = 0.31;
-    CHECK(refused(bigger));
-    CHECK(!refused(sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true)));    // unchanged: taken
+    const auto fixedAt = [](Vec3 c) { return sphere(7, c, {0, 0, 0}, true); };
+    const auto freeAt = [](Vec3 c) { return sphere(7, c, {0.1, 0, 0}, false); };
+    for (int ranks : {1, 2})
+    {
+        const Vec3 c{1.5, 1.0, 0.7};   // on the plane between the two ranks
+        CHECK(refused(fixedAt(c), fixedAt({1.5, 1.0, 0.75}), ranks) == 1);   // a fixed one moved
+        auto bigger = fixedAt(c);
+        bigger.radius = 0.31;
+        CHECK(refused(fixedAt(c), bigger, ranks) == 1);
+        CHECK(refused(freeAt(c), fixedAt(c), ranks) == 1);                   // free -> FIXED
+        CHECK(refused(fixedAt(c), fixedAt(c), ranks) == 0);                  // unchanged: taken
+        CHECK(refused(fixedAt(c), freeAt(c), ranks) == 0);                   // released: taken
+        CHECK(refused(fixedAt(c), freeAt({1.6, 1.0, 0.7}), ranks) == 0);     // released, moved
+    }
+}
+
+
+// run.release_time: spheres held FIXED for two steps, then released in
+// step 3, one where it stood (shared by every rank: on both split planes)
+// and one moved in the same step into rank 1's reach (its sharers found
+// again, its forcing handed on), then both move freely. Reference: the one-
+// rank run of the same steps, to round-off (1e-12 of the largest force).
+Steps releaseSteps()
+{
+    std::vector<wire::ParticleState> held =
+    {
+        sphere(20, {1.5, 1.0, 0.7}, {0, 0, 0}, true),     // on both split planes
+        sphere(21, {0.9, 0.4, 0.75}, {0, 0, 0}, true),    // rank 0's alone
+        sphere(22, {0.1, 0.5, 0.7}, {0, 0, 0}, true),     // stays fixed, across the periodic face
+        sphere(23, {2.4, 1.5, 0.6}, {0.1, 0, 0}, false)   // free throughout
+    };
+    std::vector<wire::ParticleState> released = held;
+    released[0] = sphere(20, {1.5, 1.0, 0.7}, {0, 0, 0}, false);      // released in place
+    released[1] = sphere(21, {1.9, 0.45, 0.75}, {0.2, 0, 0}, false);  // released and moved
+    released[3].position = Vec3{2.41, 1.5, 0.6};
+    std::vector<wire::ParticleState> moving = released;
+    moving[0].position = Vec3{1.55, 1.02, 0.7};
+    moving[1].position = Vec3{1.95, 0.45, 0.75};
+    moving[3].position = Vec3{2.42, 1.5, 0.6};
+    return {held, held, released, moving};
+}
+
+const Result& oneRankRelease()
+{
+    static const Result r = run(1, 1, releaseSteps());
+    return r;
+}
+
+TEST(sphere_set_release_on_one_rank_rebuilds_only_what_moved)
+{
+    const Result& one = oneRankRelease();
+    CHECK(one.forces.size() == 4 && one.forces[3].size() == 4);
+    // Step 1 builds everything; step 2 nothing moved; step 3 the moved
+    // release and the free sphere (the one released in place keeps its
+    // stencils: the same cells and weights); step 4 three moving spheres
+    CHECK(one.cellsChanged == std::vector<int>({1, 0, 1, 1}));
+    CHECK(one.handedOver == std::vector<long>({0, 0, 0, 0}));   // one rank: nobody to hand to
+    for (const auto& step : one.forces)
+    {
+        for (const auto& f : step) CHECK(std::isfinite(f.force.x) && norm(f.force) > 0);
+    }
+}
+
+TEST(sphere_set_release_on_two_and_four_ranks_equals_one_rank)
+{
+    const Result two = run(2, 1, releaseSteps());
+    compare(oneRankRelease(), two);
+    // The sphere released and moved in step 3 came into rank 1's reach:
+    // its forcing was handed over in that step (and the free one's never)
+    CHECK(two.handedOver == std::vector<long>({0, 0, 1, 0}));
+    const Result four = run(2, 2, releaseSteps());
+    compare(oneRankRelease(), four);
+    CHECK(four.handedOver[2] >= 1);
 }
