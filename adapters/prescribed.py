@@ -15,6 +15,12 @@ Each particle's ``motion.kind`` is one of
 ``fixed``. The states of step n are the ones at t(n) (n dt at a fixed step), the end of the
 step, since the motion is known there exactly. The forces are recorded by the
 coupler but change nothing here.
+
+With ``run.release_time`` T every moving sphere is held at x0, at rest, over
+each step that starts before T (``workflow.exchange.held_over``; the coupler
+flags it ``FIXED``), and its motion starts at the release instant T_r, the
+first step boundary at or after T: x(t) = x0 + motion(t − T_r), so a motion
+runs from its own t = 0 whenever it is released.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from adapters.base import ParticleParticipant
-from workflow.exchange import FLAG_FIXED, HydroForces, ParticleStates
+from workflow.exchange import FLAG_FIXED, HydroForces, ParticleStates, held_over
 from workflow.scene.arrays import DEM_MOVED, ParticleArrays
 
 __all__ = ["PrescribedMotion", "KINDS"]
@@ -56,9 +62,11 @@ class PrescribedMotion(ParticleParticipant):
     name = "prescribed"
     staggered = False  # step n imposes the exact motion at t(n)
 
-    def __init__(self, particles: ParticleArrays, time_step: float) -> None:
+    def __init__(self, particles: ParticleArrays, time_step: float, release_time: float | None = None) -> None:
         super().__init__()
         self._time_step = float(time_step)
+        self.release_time = release_time
+        self.released_at: float | None = None  # T_r, the start of the first free step
         count = particles.count
         if np.any(particles.motion == DEM_MOVED):
             raise ValueError("dem.backend: got prescribed with spheres the DEM moves; accepted: a motion per sphere")
@@ -126,13 +134,31 @@ class PrescribedMotion(ParticleParticipant):
             angular_velocity=self.angular_velocity,
         )
 
+    def held_states(self) -> ParticleStates:
+        """Every sphere at its initial position, at rest (the spin-up; the coupler flags them FIXED)."""
+        zero = np.zeros_like(self.initial_position)
+        return ParticleStates(
+            id=self.id, flags=self.flags, radius=self.radius, position=self.initial_position.copy(),
+            velocity=zero, angular_velocity=zero.copy(),
+        )
+
+    def states_over(self, start: float, end: float) -> ParticleStates:
+        """The states the fluid imposes over the step from ``start`` to ``end``: those at ``end``."""
+        if held_over(start, self.release_time):
+            return self.held_states()
+        if self.release_time is None:
+            return self.states_at(end)
+        if self.released_at is None:
+            self.released_at = float(start)
+        return self.states_at(end - self.released_at)
+
     def initial_states(self) -> ParticleStates:
         with self._timed():
-            return self.states_at(self.time_step)
+            return self.states_over(0.0, self.time_step)
 
     def advance(
         self, step: int, time: float, dt: float, forces: HydroForces, next_time: float | None = None
     ) -> ParticleStates:
         """The states at ``next_time`` = t(step + 1) (by default (step + 1) dt, a fixed step)."""
         with self._timed():
-            return self.states_at((step + 1) * dt if next_time is None else next_time)
+            return self.states_over(time, (step + 1) * dt if next_time is None else next_time)

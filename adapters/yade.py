@@ -55,7 +55,7 @@ __all__ = [
 
 INPUT_NAME = "yade_input.json"
 SOCKET_NAME = "yade.sock"
-INPUT_FORMAT = ("entrain-yade-input", 2)
+INPUT_FORMAT = ("entrain-yade-input", 3)
 """``format`` and ``version`` of the input; the client refuses any other."""
 
 _CELL_PAD_DIAMETERS = 2.0
@@ -218,6 +218,9 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
             if getattr(derived, "max_time_step", None) else None
         ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
+        # run.release_time: the free spheres are held (blocked, at rest) over every fluid
+        # step that starts before it (workflow.exchange.held_over), then released; null: never held
+        "release_time": None if scene.run.release_time is None else float(scene.run.release_time),
         "materials": [_material_entry(m) for m in materials],
         "wall_material": 0,
         "frame_origin": origin.tolist(),

@@ -2,6 +2,10 @@
 
     init      write scene.yaml, make logs/; prepare both participants; open the
               transport and start the fluid (HELLO); open the outputs
+    phases    with run.release_time, every step that starts before it is the
+              spin-up: the free spheres, held there by the particle participant,
+              go to the fluid flagged FIXED (workflow/phases.py); summary.json
+              lists the phases
     per fluid step n = 1 … N, t(n) = n dt (or, with run.adaptive_time_step,
     t(n) = t(n−1) + dt(n) from workflow/timestep.py, N when t(N) = end_time):
       exchange  send STATES(n) (FINAL on step N), receive FORCES(n)
@@ -41,6 +45,7 @@ from workflow.drive_report import drive_report
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
+from workflow.phases import Release
 from workflow.stability import Unstable, check_forces, check_states
 from workflow.timestep import AdaptiveSteps, FixedSteps, surface_speed
 from workflow.transport import open_transport
@@ -119,6 +124,7 @@ def run_scene(
     }
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     transport = history = None
+    release = Release(scene.run.release_time, derived.particles.free, derived.particles.position)
     outcome: BaseException | None = None
     phase = "init"
 
@@ -160,11 +166,15 @@ def run_scene(
             clock.span(None)  # the loop's parts are timed one by one
             current = clock_steps.first()
             dt_min, dt_max = float("inf"), 0.0
+            step_start = 0.0  # t(n - 1)
             while True:
                 step, t, dt = current.n, current.time, current.dt
+                # ---- phases: held spheres go to the fluid FIXED until the release ------
+                with clock.phase("coupler"):
+                    sent = release.states_to_send(step, step_start, states)
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
-                    forces = fluid.exchange(step, t, states, final=current.final)
+                    forces = fluid.exchange(step, t, sent, final=current.final)
                 with clock.phase("coupler"):
                     check_forces(step, forces, h, dt)
                     # the next step, from this one's Courant number
@@ -191,6 +201,7 @@ def run_scene(
                         dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
                         summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": t / step}
                     states = next_states
+                    step_start = t
                     bar.update(step, t)
                 if following is None:
                     break
@@ -230,6 +241,7 @@ def run_scene(
                 history.close()
             if transport is not None:
                 transport.close()
+            summary["phases"] = release.phases(summary["steps"], summary["sim_time"])
             figures = timesplit.figures_of(fluid, summary["sim_time"])
             summary["time_split"] = timesplit.split(clock.close(), figures)
             summary["wall_s"] = {"total": summary["time_split"]["total_s"]}
@@ -281,7 +293,9 @@ def _particle_participant(scene: Scene, derived: Derived) -> ParticleParticipant
     if backend == "prescribed":
         from adapters.prescribed import PrescribedMotion
 
-        return PrescribedMotion(derived.particles, time_step=float(derived.time_step))
+        return PrescribedMotion(
+            derived.particles, time_step=float(derived.time_step), release_time=scene.run.release_time
+        )
     if backend == "yade":
         from adapters.yade import YadeParticipant
 

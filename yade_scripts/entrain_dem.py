@@ -21,6 +21,12 @@ spheres: the linear contact law takes its stiffness from the pair's effective
 mass m1 m2 / (m1 + m2), so against a fixed sphere that is the free sphere's
 own mass and the restitution is the material's.
 
+With ``release_time`` every free sphere is held the same way over the fluid
+steps that start before it (``workflow.exchange.held_over``), at rest and with
+its own mass, its states those of the input (not read back: bitwise in
+place), and released once, before the first DEM step of the first free fluid
+step: degrees of freedom unblocked, velocities zero.
+
 In a periodic cell YADE keeps positions unwrapped; the states report them
 wrapped into the cell [domain.min, domain.max) along the periodic axes, where
 the IBM library builds the stencils (it wraps its cell indices itself).
@@ -37,6 +43,7 @@ import numpy as np
 
 from workflow.exchange import STATE_DTYPE as STATE_RECORD  # the repository root is on sys.path (the client puts it there)
 from workflow.exchange import CouplingError as ClientError
+from workflow.exchange import held_over
 
 __all__ = ["DemScene", "spheres_from_input", "log", "FLAG_FIXED"]
 
@@ -188,8 +195,14 @@ class DemScene:
         heaviest = float(mass.max())
         mass = np.where(fixed, WALL_MASS_FACTOR * heaviest, mass)
         inertia = 0.4 * mass * radius**2
-        velocity = np.where(fixed[:, None], 0.0, spheres["velocity"])
-        angular_velocity = np.where(fixed[:, None], 0.0, spheres["angular_velocity"])
+        # run.release_time: the free spheres are held (blocked, at rest) until then
+        self.release_time = spec.get("release_time")
+        held = ~fixed if self.release_time is not None else np.zeros(count, dtype=bool)
+        self._held_bodies = np.flatnonzero(held).tolist()
+        self.holding = bool(held.any())
+        self.fluid_time = 0.0  # t(n - 1) of the next advance, the coupler's (FORCES(n - 1)'s time)
+        velocity = np.where((fixed | held)[:, None], 0.0, spheres["velocity"])
+        angular_velocity = np.where((fixed | held)[:, None], 0.0, spheres["angular_velocity"])
         rows = zip((spheres["position"] - self.origin).tolist(), radius.tolist(), spheres["material"].tolist(),
                    mass.tolist(), inertia.tolist(), velocity.tolist(), angular_velocity.tolist())
         for k, (centre, r, index, m, i, v, omega) in enumerate(rows):  # once, at start-up
@@ -198,7 +211,7 @@ class DemScene:
             body.state.inertia = (i, i, i)
             body.state.vel = v
             body.state.angVel = omega
-            if fixed[k]:
+            if fixed[k] or held[k]:
                 body.state.blockedDOFs = "xyzXYZ"
             if O.bodies.append(body) != k:
                 raise ClientError(f"YADE gave sphere {k} another body id")
@@ -248,7 +261,9 @@ class DemScene:
         self.records["angular_velocity"] = angular_velocity
         self.hold(np.zeros((count, 3)), np.zeros((count, 3)))  # buoyancy from the first step
         log(
-            f"{count} spheres ({int(fixed.sum())} fixed), {len(spec['walls'])} walls"
+            f"{count} spheres ({int(fixed.sum())} fixed"
+            f"{f', {len(self._held_bodies)} held until {self.release_time:.6g} s' if self.holding else ''}), "
+            f"{len(spec['walls'])} walls"
             f"{', periodic cell ' + str(cell['size']) if periodic else ''}; "
             f"DEM step {self.dt:.6g} s x {self.substeps} per fluid step; contact {contact}; "
             f"gravity {gravity.tolist()}"
@@ -274,6 +289,8 @@ class DemScene:
         At an adaptive fluid step the DEM step is (target − now) / substeps, so the
         DEM follows the fluid's step; at a fixed one it stays the input's.
         """
+        if self.holding and not held_over(self.fluid_time, self.release_time):
+            self.release()
         start = self.time
         if self.adaptive:
             dt = (target - start) / self.substeps
@@ -295,11 +312,23 @@ class DemScene:
                 f"time is {self.time!r} s, not t({step}) = {target!r} s: the fluid time step is not "
                 f"substeps x the DEM step"
             )
+        self.fluid_time = target
+
+    def release(self) -> None:
+        """Unblock the held spheres, from rest (once: a loop over them, not in the per-step path)."""
+        for k in self._held_bodies:
+            state = self.O.bodies[k].state
+            state.blockedDOFs = ""
+            state.vel = (0.0, 0.0, 0.0)
+            state.angVel = (0.0, 0.0, 0.0)
+        self.holding = False
+        log(f"released {len(self._held_bodies)} spheres at t = {self.fluid_time:.6g} s (run.release_time "
+            f"{self.release_time:.6g} s)")
 
     def states(self) -> np.ndarray:
         """The state records of every sphere, in the input's order (a view reused by the next call)."""
         records = self.records
-        if len(self.free):
+        if len(self.free) and not self.holding:  # held: the input's states, at rest
             values = np.frombuffer(array("d", self._read_states(self._free_bodies)), dtype=float)
             values = values.reshape(-1, STATE_VALUES)
             position = values[:, 0:3]

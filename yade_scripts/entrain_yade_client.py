@@ -39,7 +39,11 @@ Every force on a sphere is applied exactly once per DEM step:
 
 Fixed spheres are held by YADE (blocked degrees of freedom) and flagged
 ``FIXED`` in the states; in a periodic cell the positions sent are wrapped
-into the cell. The scene and its per-step path (states gathered and forces
+into the cell. With ``release_time`` (``run.release_time``) every free sphere
+is held too, at rest, over each fluid step that starts before it
+(``workflow.exchange.held_over`` on the time of the previous ``FORCES``, the
+coupler's own t(n − 1)), and then released: its blocked degrees of freedom
+cleared, its velocities zero; the coupler flags it ``FIXED`` while held. The scene and its per-step path (states gathered and forces
 held without a Python loop over the bodies) are in ``entrain_dem.py``.
 
 ``NewtonIntegrator.damping`` is 0: no numerical damping. The integrator is
@@ -87,7 +91,7 @@ from workflow.exchange import CouplingError as ClientError  # noqa: E402
 from entrain_dem import DemScene, log, spheres_from_input  # noqa: E402 - next to this script
 
 INPUT_FORMAT = "entrain-yade-input"
-INPUT_VERSION = 2
+INPUT_VERSION = 3
 DEFAULT_YADE_MODULES = "/usr/lib/x86_64-linux-gnu/yade-double/py"
 
 BAD_INPUT, FAILED = 2, 1

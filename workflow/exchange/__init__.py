@@ -8,7 +8,8 @@ checks that importing it loads nothing else.
 - ``records``: ``ParticleStates``, ``HydroForces`` (one row per particle, numpy columns, SI);
 - ``codec``: header, records as structured dtypes, verdicts, ``HELLO`` proof;
 - ``errors``: ``CouplingError``, ``WireError`` (``field`` is the verdict);
-- ``link``: a participant's socket connection to the coupler (``Link``).
+- ``link``: a participant's socket connection to the coupler (``Link``);
+- ``release``: over which steps ``run.release_time`` holds the free spheres (``held_over``).
 
 ``python3 -m workflow.exchange FILE...`` prints each file's verdict.
 """
@@ -44,6 +45,7 @@ from .codec import (
 from .errors import CouplingError, WireError
 from .link import Link
 from .records import FLAG_FIXED, HydroForces, ParticleStates
+from .release import RELEASE_TOLERANCE, held_over
 
 __all__ = [
     "FLAG_FINAL",
@@ -55,6 +57,7 @@ __all__ = [
     "MAX_ERROR_BYTES",
     "MAX_HELLO_BYTES",
     "MAX_PAYLOAD_BYTES",
+    "RELEASE_TOLERANCE",
     "STATE_DTYPE",
     "VERDICTS",
     "VERSION",
@@ -74,6 +77,7 @@ __all__ = [
     "encode_state_records",
     "encode_states",
     "encode_stop",
+    "held_over",
     "hello_proof",
     "max_count",
     "read_header",

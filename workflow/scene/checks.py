@@ -33,6 +33,7 @@ __all__ = [
     "probes_in_uniform_box",
     "check_dem_client",
     "check_reference_spheres",
+    "check_release",
     "OVERLAP_TOLERANCE",
 ]
 
@@ -232,6 +233,32 @@ def check_dem_client(scene: Scene, particles: ParticleArrays) -> None:
             f"particles.materials: got spheres of the contact models {' and '.join(models)} ({names}) with "
             f"dem.backend yade; accepted: one model (linear or hertz) for every sphere in contact"
         )
+
+def check_release(scene: Scene, particles: ParticleArrays) -> None:
+    """``run.release_time`` needs a free sphere to hold and release, and (DEM) releases it from rest.
+
+    Refused rather than accepted without effect: a spin-up phase with every
+    sphere fixed throughout is the run without ``release_time`` (its phases
+    would differ only in name).
+    """
+    release = scene.run.release_time
+    if release is None:
+        return
+    free = particles.free
+    if not free.any():
+        raise SceneError(
+            f"run.release_time: got {release:.6g} s; accepted: null when no sphere is free (all "
+            f"{particles.count} fixed: nothing to hold and release)"
+        )
+    moving = free & np.any(particles.initial_velocity != 0.0, axis=1)
+    if moving.any():
+        index = int(np.argmax(moving))
+        raise SceneError(
+            f"{particles.key(index, 'initial_velocity')}: got {_vec(particles.initial_velocity[index])}; "
+            f"accepted: [0, 0, 0] with run.release_time (a free sphere is held at rest until then "
+            f"and released from rest)"
+        )
+
 
 def check_reference_spheres(scene: Scene, particles: ParticleArrays) -> None:
     """``reference.spheres`` names spheres of the scene, and one sphere when there is a curve."""

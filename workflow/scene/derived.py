@@ -412,6 +412,7 @@ def _derive(scene: Scene) -> Derived:
     checks.check_velocities(scene, particles)
     checks.check_dem_client(scene, particles)
     checks.check_reference_spheres(scene, particles)
+    checks.check_release(scene, particles)
     checks.check_speed(scene, particles)
     paths = checks.path_bounds(particles, run.end_time)
     checks.check_inside(scene, particles, *paths)
@@ -475,6 +476,7 @@ def _derive(scene: Scene) -> Derived:
             f"{velocity_scale:.3g} m/s on cells of {h:.3g} m; accepted: a step giving a Courant "
             f"number of at most {MAX_COURANT:g}"
         )
+    _check_release_step(scene, time_step, steps)
     max_time_step = None
     if run.adaptive_time_step:
         max_time_step = _max_time_step(scene, particles, time_step, h)
@@ -541,3 +543,19 @@ def _derive(scene: Scene) -> Derived:
         output_every=output_every,
         vtp_every=vtp_every,
     )
+
+
+def _check_release_step(scene: Scene, time_step: float, steps: int) -> None:
+    """At a fixed step the release (the first step boundary at or after run.release_time) leaves a step."""
+    release = scene.run.release_time
+    if release is None or scene.run.adaptive_time_step:
+        return
+    from workflow.phases import planned_release
+
+    last_held, _ = planned_release(release, time_step, steps)
+    if last_held >= steps:
+        raise SceneError(
+            f"run.release_time: got {release:.6g} s; accepted: at most t({steps - 1}) = "
+            f"{(steps - 1) * time_step:.6g} s at this step of {time_step:.6g} s (the spheres are "
+            f"released at the first step boundary at or after it, and the released phase needs a step)"
+        )

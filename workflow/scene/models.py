@@ -243,6 +243,12 @@ class RunSpec(_Model):
         description="null (no running averages) or a time >= 0, s, from which OpenFOAM's fieldAverage "
                     "keeps the running mean and variance of U (UMean, UPrime2Mean) and p in every written time",
     )
+    release_time: Number | None = Field(
+        None, ge=MIN_TIME, le=MAX_TIME,
+        description="null (every free sphere free from the start) or a time, s, strictly between 0 and "
+                    "run.end_time: every free sphere is held at its initial position, at rest and FIXED, "
+                    "until then (the spin-up phase), then released",
+    )
     decomposition: Literal["x", "y", "z", "scotch"] | tuple[Blocks, Blocks, Blocks] = Field(
         "x",
         description="how the --np ranks split the mesh: x, y or z (slabs across that axis), scotch, or "
@@ -433,7 +439,7 @@ class Scene(_Model):
     ibm: IBMSpec = Field(default_factory=IBMSpec, description="{kernel, forcing_iterations, retraction, internal_fluid, probe_offset}")
     coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="{transport, socket, timeout}")
     dem: DEMSpec = Field(default_factory=DEMSpec, description="{backend, time_step, substeps}")
-    run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every, vtp_every}")
+    run: RunSpec = Field(description="{end_time, cfl, time_step, write_interval, output_every, vtp_every, release_time}")
     solver: SolverSpec = Field(default_factory=SolverSpec, description="{n_outer_correctors, ...}")
     reference: Reference | None = Field(None, description="null or {name, quantity, value, source}")
 
@@ -464,6 +470,7 @@ class Scene(_Model):
         self._check_dem()
         self._check_mesh()
         self._check_adaptive()
+        self._check_release()
         return self
 
     @property
@@ -566,6 +573,17 @@ class Scene(_Model):
             raise SceneError(
                 f"dem.time_step: got {self.dem.time_step:.6g} s; accepted: null with "
                 "run.adaptive_time_step (the DEM step follows the fluid step: set dem.substeps)"
+            )
+
+    def _check_release(self) -> None:
+        # The spheres' side (is there a free sphere to release?) is checked on
+        # their arrays: workflow/scene/checks.py check_release
+        run = self.run
+        if run.release_time is not None and not run.release_time < run.end_time:
+            raise SceneError(
+                f"run.release_time: got {_fmt(run.release_time)}; accepted: null or a time > 0, s, "
+                f"below run.end_time ({_fmt(run.end_time)}), so that both phases (spin-up, released) "
+                "have steps"
             )
 
     def to_yaml(self) -> str:
