@@ -29,6 +29,7 @@ from . import prelaunch, rundir
 from .case import decomposition_blocks, write_case
 from .errors import CouplingError, ProgramFailed, SceneError
 from .paths import library_path
+from .phases import describe as describe_phases
 from .scene import Derived, Scene, builtin_scenes, derive, load_scene
 from .scene import checks
 
@@ -257,7 +258,15 @@ def _spheres(scene: Scene, derived: Derived) -> list[str]:
         f".vtp series         {math.ceil(derived.steps / derived.vtp_every)} files  (one "
         f"{_every(derived.vtp_every, scene.run.vtp_every)} and at the last)",
         _probe(scene, derived),
+        _phases(scene, derived),
     ]
+
+
+def _phases(scene: Scene, derived: Derived) -> str:
+    free = int(derived.particles.free.sum())
+    text = describe_phases(scene.run.release_time, float(derived.time_step), int(derived.steps),
+                           bool(derived.adaptive), scene.run.end_time, free)
+    return f"phases              {text}"
 
 
 def _every(steps: int, key: int | str) -> str:

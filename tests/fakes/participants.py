@@ -81,6 +81,7 @@ def stand_in_scene(
     adaptive: bool = False,
     max_time_step: float | None = None,
     cfl: float = 0.5,
+    release_time: float | None = None,
 ) -> tuple[SimpleNamespace, SimpleNamespace]:
     """A (scene, derived) pair with the attributes the coupler, outputs and metrics read."""
     particles = [
@@ -95,7 +96,8 @@ def stand_in_scene(
         flow=SimpleNamespace(inflow_velocity=inflow_velocity),
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
-        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, vtp_every=vtp_every, cfl=cfl),
+        run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, vtp_every=vtp_every, cfl=cfl,
+                            release_time=release_time),
         dem=SimpleNamespace(backend="prescribed"),
         reference=reference,
         particle_list=lambda: particles,
