@@ -47,12 +47,13 @@ def scene_and_derived(*overrides: str):
 def test_closed_box_renders_six_walls_in_the_scene_frame():
     scene, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
     spec = render_input(scene, derived)
-    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 2)
+    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 3)
     assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
     assert spec["gravity"] == [0.0, 0.0, -9.81] and spec["fluid_density"] == 1000.0
     assert spec["fluid_time_step"] == derived.time_step == 5e-4
     assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
+    assert spec["release_time"] is None  # run.release_time: null
     assert spec["materials"] == [{"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
                                   "young_modulus": None, "poisson_ratio": None}]
     assert spec["wall_material"] == 0
