@@ -231,6 +231,30 @@ def test_released_sphere_accelerates_at_reduced_gravity_exactly(alone):
 
 
 @pytest.mark.system
+def test_held_sphere_stays_bitwise_in_place_then_falls_at_reduced_gravity_from_the_release(alone):
+    # run.release_time = 2 ms = 4 fluid steps of 0.5 ms, with zero hydrodynamic force
+    scene = load_scene(SETTLING, ["particles.defaults.density=2650", "run.release_time=0.002"])
+    derived = derive(scene)
+    driven = alone(scene, derived)
+    driven.advance(10)
+    t = np.arange(11) * driven.dt
+    velocity = np.array([s.velocity[0] for s in driven.states])
+    position = np.array([s.position[0] for s in driven.states])
+    held = t <= 0.002 * (1 + 1e-9)  # the states at t(0) .. t(4) = T
+    assert held.sum() == 5
+    np.testing.assert_array_equal(position[held], 0.0)   # bitwise the initial position
+    np.testing.assert_array_equal(velocity[held], 0.0)
+    # Released from rest at T: the free fall of test_released_sphere_accelerates_at_reduced_gravity_exactly
+    # shifted by T (reference a = g (1 - rho_f / rho_p); tolerance round-off, 1e-9 relative)
+    a = -9.81 * (1.0 - 1000.0 / 2650.0)
+    s = t[~held] - 0.002
+    np.testing.assert_allclose(velocity[~held, 2], a * s, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(position[~held, 2], 0.5 * a * s * (s + derived.dem_time_step), rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(velocity[:, :2], 0.0)
+    assert "released 1 spheres at t = 0.002 s" in driven.participant.log_tail()
+
+
+@pytest.mark.system
 def test_sphere_resting_on_the_floor_stays_at_rest(alone):
     scene, derived = scene_and_derived("run.end_time=0.1")
     # Centre one radius above the floor (no overlap yet): it settles into the
