@@ -95,3 +95,38 @@ def test_sphere_held_in_fluid_stays_bitwise_in_place_until_release_then_falls_on
     for key in ("position", "velocity", "force"):
         scale = np.abs(held[key]).max()
         assert np.abs(two[key] - held[key]).max() <= 1e-8 * scale, key
+
+
+def test_prescribed_sphere_released_with_a_move_in_that_step_on_one_and_two_ranks(tmp_path):
+    # moving-sphere (0.05 m/s along +x, 8 steps of 12.5 ms) held for 4 steps: its first free
+    # STATES carry the flag cleared *and* a new position (x0 + v dt), which the library follows
+    # as a moving sphere. On 2 ranks the sphere straddles the plane x = 2.5 mm between them.
+    def moving(*overrides, n_procs=1, label):
+        scene = load_scene("moving-sphere", overrides=[*TIGHT, *overrides])
+        run_dir = tmp_path / label
+        summary = run_scene(scene, run_dir, n_procs=n_procs, fluid=OpenFOAMFluid(scene, scene.derived, n_procs),
+                            progress=False, derived=scene.derived)
+        assert summary["status"] == "completed", summary.get("reason")
+        with h5py.File(run_dir / "particles.h5", "r") as f:
+            return summary, {"time": f["time"][:], "position": f["particles/position"][:, 0, :],
+                             "force": f["particles/hydro_force"][:, 0, :]}
+
+    release = 0.05
+    summary, one = moving(f"run.release_time={release}", label="np1")
+    assert [(p["name"], p["last_step"]) for p in summary["phases"]] == [("spin_up", 4), ("released", 8)]
+    held = one["time"] <= release * (1 + 1e-9)
+    assert held.sum() == 4
+    assert (one["position"][held] == 0.0).all()
+    # At rest in fluid at rest: no force (no hydrostatics in the kinematic pressure)
+    assert np.abs(one["force"][held]).max() < 1e-12
+    # Released: the motion from T_r = 0.05 s (reference: x0 + v (t - T_r), to round-off)
+    np.testing.assert_allclose(one["position"][~held, 0], 0.05 * (one["time"][~held] - release), rtol=1e-12)
+    assert (one["force"][~held, 0] < 0).all()  # a drag opposed to the motion
+    # (No reference from the same motion started at t = 0: there the library starts the fluid
+    # inside the sphere with its rigid motion, while a release starts it impulsively from rest;
+    # measured: the first released step's drag 11 % above the first step's from t = 0.)
+    # 2 ranks: the serial forces to 1e-8 relative (the solvers' round-off)
+    scale = np.abs(one["force"]).max()
+    _, two = moving(f"run.release_time={release}", n_procs=2, label="np2")
+    assert np.abs(two["force"] - one["force"]).max() <= 1e-8 * scale
+    assert (two["position"] == one["position"]).all()
