@@ -7,10 +7,10 @@ sphere alone (no walls), so the IBM force on the sphere must equal
 rho g V_box. If the IBM force missed the fluid inside the sphere it would be
 rho g (V_box - V_s), 1.94 % less in this box; counted twice, 1.94 % more.
 
-Until ``flow.drive`` (the lead's key: a vectorSemiImplicitSource body force)
-is on main this renders the scene's case as usual and appends the drive by
-hand to ``constant/fvOptions``, beside entrainIBM (a prototype: the system
-test is to use the key). Writes ``benchmarks/results/periodic_box_drive.csv``.
+The drive is ``flow.drive: {kind: pressure_gradient, gradient: g}`` (OpenFOAM's
+vectorSemiImplicitSource on every cell, beside entrainIBM). The rows of
+``benchmarks/results/periodic_box_drive.csv`` before the key was on main were
+run with the same dictionary appended to ``constant/fvOptions`` by hand.
 
     .venv/bin/python benchmarks/periodic_box_drive.py [--np 2]     # ~15 s a run
 """
@@ -25,7 +25,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from adapters.openfoam import OpenFOAMFluid
 from workflow.coupler import run_scene
 from workflow.scene import load_scene
 
@@ -41,6 +40,7 @@ description: Fixed sphere in a triply periodic 3 D box under a constant body for
 domain: {min: [-0.015, -0.015, -0.015], max: [0.015, 0.015, 0.015], periodic: [true, true, true]}
 gravity: [0.0, 0.0, 0.0]
 fluid: {density: 1000.0, kinematic_viscosity: 1.0e-2}
+flow: {drive: {kind: pressure_gradient, gradient: 1.0}}
 particles:
   defaults: {diameter: 0.01, density: 2650.0, motion: {kind: fixed}}
   spheres:
@@ -50,39 +50,12 @@ run: {end_time: 0.2, time_step: 0.001}
 """
 
 
-class DrivenFluid(OpenFOAMFluid):
-    """pimpleFoam with a uniform body force g (kinematic, m/s2) on every cell, beside entrainIBM."""
-
-    def __init__(self, scene, derived, n_procs, drive):
-        super().__init__(scene, derived, n_procs)
-        self.drive = drive
-
-    def prepare(self, run_dir):
-        super().prepare(run_dir)
-        gx, gy, gz = self.drive
-        options = self.case_dir / "constant" / "fvOptions"
-        options.write_text(options.read_text() + f"""
-drive
-{{
-    type            vectorSemiImplicitSource;
-    active          yes;
-    selectionMode   all;
-    volumeMode      specific;
-    injectionRateSuSp
-    {{
-        U           (({gx!r} {gy!r} {gz!r}) 0);
-    }}
-}}
-""")
-
-
 def run(drive: float, n_procs: int, run_dir: Path, overrides: list[str]) -> dict:
     scene_file = run_dir.parent / "periodic-box-drive.yaml"
     scene_file.write_text(SCENE)
-    scene = load_scene(str(scene_file), overrides)
+    scene = load_scene(str(scene_file), [f"flow.drive.gradient={drive!r}", *overrides])
     derived = scene.derived
-    fluid = DrivenFluid(scene, derived, n_procs, (drive, 0.0, 0.0))
-    summary = run_scene(scene, run_dir, n_procs=n_procs, fluid=fluid, progress=False, derived=derived)
+    summary = run_scene(scene, run_dir, n_procs=n_procs, progress=False, derived=derived)
     if summary["status"] != "completed":
         raise SystemExit(f"{summary['status']}: {summary['reason']}")
     with h5py.File(run_dir / "particles.h5") as h5:

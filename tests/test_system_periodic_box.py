@@ -8,10 +8,9 @@ force sum counts it). This checks that the drive reaches the particle once:
 without the fluid inside the sphere the force would be rho g (V_box - V_s),
 1.94 % less in this box; counted twice, 1.94 % more.
 
-The drive is OpenFOAM's vectorSemiImplicitSource on all cells, written here
-into ``constant/fvOptions`` beside entrainIBM, until the scene key
-``flow.drive: {kind: pressure_gradient, ...}`` (the channel work) is on main;
-then this test is to render it from the key. ``benchmarks/periodic_box_drive.py``
+The drive is the scene's ``flow.drive: {kind: pressure_gradient, ...}``,
+rendered as OpenFOAM's vectorSemiImplicitSource on all cells beside
+entrainIBM (``workflow/flowcase.py``). ``benchmarks/periodic_box_drive.py``
 runs the same case (and 2 ranks, longer, finer) into
 ``benchmarks/results/periodic_box_drive.csv``.
 """
@@ -22,7 +21,6 @@ import h5py
 import numpy as np
 import pytest
 
-from adapters.openfoam import OpenFOAMFluid
 from workflow.coupler import run_scene
 from workflow.scene import load_scene
 
@@ -36,6 +34,7 @@ description: Fixed sphere in a triply periodic 3 D box under a constant body for
 domain: {min: [-0.015, -0.015, -0.015], max: [0.015, 0.015, 0.015], periodic: [true, true, true]}
 gravity: [0.0, 0.0, 0.0]
 fluid: {density: 1000.0, kinematic_viscosity: 1.0e-2}
+flow: {drive: {kind: pressure_gradient, gradient: 1.0}}
 particles:
   defaults: {diameter: 0.01, density: 2650.0, motion: {kind: fixed}}
   spheres:
@@ -43,28 +42,7 @@ particles:
 mesh: {cells_per_diameter: 8}
 run: {end_time: 0.2, time_step: 0.001}
 """
-DRIVE = 1.0  # m/s2 along x, kinematic (a mean pressure gradient -dp/dx / rho)
-
-
-class DrivenFluid(OpenFOAMFluid):
-    """pimpleFoam with a uniform body force on every cell (vectorSemiImplicitSource), beside entrainIBM."""
-
-    def prepare(self, run_dir):
-        super().prepare(run_dir)
-        options = self.case_dir / "constant" / "fvOptions"
-        options.write_text(options.read_text() + f"""
-drive
-{{
-    type            vectorSemiImplicitSource;
-    active          yes;
-    selectionMode   all;
-    volumeMode      specific;
-    injectionRateSuSp
-    {{
-        U           (({DRIVE!r} 0 0) 0);
-    }}
-}}
-""")
+DRIVE = 1.0  # m/s2 along x, kinematic (the mean pressure gradient -dp/dx / rho): flow.drive.gradient
 
 
 def test_fixed_sphere_in_a_periodic_box_carries_the_drive_on_the_whole_box(tmp_path):
@@ -73,10 +51,11 @@ def test_fixed_sphere_in_a_periodic_box_carries_the_drive_on_the_whole_box(tmp_p
     scene = load_scene(str(scene_file))
     derived = scene.derived
     run_dir = tmp_path / "run"
-    summary = run_scene(scene, run_dir, fluid=DrivenFluid(scene, derived, 1), progress=False, derived=derived)
+    summary = run_scene(scene, run_dir, progress=False, derived=derived)
     assert summary["status"] == "completed", summary.get("reason")
     log = (run_dir / "logs" / "pimpleFoam.log").read_text()
     assert "vectorSemiImplicitSource" in log  # the drive was selected
+    assert summary["drive"]["gradient_applied"] == DRIVE
     with h5py.File(run_dir / "particles.h5") as h5:
         force = h5["particles/hydro_force"][:, 0, :]
     rho = scene.fluid.density
