@@ -90,7 +90,13 @@ def test_release_time_with_nothing_to_release_is_refused():
     # Decided: refused, not accepted without effect (every sphere fixed: the phases would be names only)
     message = refused("run.release_time=0.002", source="sphere-at-rest")
     assert message == ("run.release_time: got 0.002 s; accepted: null when no sphere is free "
-                       "(all 1 fixed: nothing to hold and release)")
+                       "(1 sphere(s), none free: nothing to hold and release)")
+
+
+def test_release_time_in_a_flow_without_spheres_is_refused():
+    message = refused("run.release_time=1", source="channel-les")
+    assert message.endswith("accepted: null when no sphere is free (0 sphere(s), none free: nothing to "
+                            "hold and release)")
 
 
 def test_release_time_refuses_a_free_sphere_started_with_a_velocity():

@@ -247,8 +247,8 @@ def check_release(scene: Scene, particles: ParticleArrays) -> None:
     free = particles.free
     if not free.any():
         raise SceneError(
-            f"run.release_time: got {release:.6g} s; accepted: null when no sphere is free (all "
-            f"{particles.count} fixed: nothing to hold and release)"
+            f"run.release_time: got {release:.6g} s; accepted: null when no sphere is free "
+            f"({particles.count} sphere(s), none free: nothing to hold and release)"
         )
     moving = free & np.any(particles.initial_velocity != 0.0, axis=1)
     if moving.any():
