@@ -47,12 +47,13 @@ def scene_and_derived(*overrides: str):
 def test_closed_box_renders_six_walls_in_the_scene_frame():
     scene, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
     spec = render_input(scene, derived)
-    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 2)
+    assert (spec["format"], spec["version"]) == ("entrain-yade-input", 3)
     assert spec["periodic_cell"] is None and spec["frame_origin"] == [0.0, 0.0, 0.0]
     assert spec["gravity"] == [0.0, 0.0, -9.81] and spec["fluid_density"] == 1000.0
     assert spec["fluid_time_step"] == derived.time_step == 5e-4
     assert spec["dem_time_step"] == derived.dem_time_step and spec["substeps"] == 10
     assert spec["receive_timeout"] == 2 * scene.coupling.timeout
+    assert spec["release_time"] is None  # run.release_time: null
     assert spec["materials"] == [{"model": "linear", "contact_time": 1e-3, "restitution": 0.9, "friction": 0.4,
                                   "young_modulus": None, "poisson_ratio": None}]
     assert spec["wall_material"] == 0
@@ -227,6 +228,30 @@ def test_released_sphere_accelerates_at_reduced_gravity_exactly(alone):
     np.testing.assert_array_equal(velocity[:, :2], 0.0)
     # Leapfrog from rest: x(t_n) = x0 + a t_n (t_n + dt_DEM) / 2 (velocities at half steps)
     np.testing.assert_allclose(position[:, 2], 0.5 * a * t * (t + derived.dem_time_step), rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.system
+def test_held_sphere_stays_bitwise_in_place_then_falls_at_reduced_gravity_from_the_release(alone):
+    # run.release_time = 2 ms = 4 fluid steps of 0.5 ms, with zero hydrodynamic force
+    scene = load_scene(SETTLING, ["particles.defaults.density=2650", "run.release_time=0.002"])
+    derived = derive(scene)
+    driven = alone(scene, derived)
+    driven.advance(10)
+    t = np.arange(11) * driven.dt
+    velocity = np.array([s.velocity[0] for s in driven.states])
+    position = np.array([s.position[0] for s in driven.states])
+    held = t <= 0.002 * (1 + 1e-9)  # the states at t(0) .. t(4) = T
+    assert held.sum() == 5
+    np.testing.assert_array_equal(position[held], 0.0)   # bitwise the initial position
+    np.testing.assert_array_equal(velocity[held], 0.0)
+    # Released from rest at T: the free fall of test_released_sphere_accelerates_at_reduced_gravity_exactly
+    # shifted by T (reference a = g (1 - rho_f / rho_p); tolerance round-off, 1e-9 relative)
+    a = -9.81 * (1.0 - 1000.0 / 2650.0)
+    s = t[~held] - 0.002
+    np.testing.assert_allclose(velocity[~held, 2], a * s, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(position[~held, 2], 0.5 * a * s * (s + derived.dem_time_step), rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(velocity[:, :2], 0.0)
+    assert "released 1 spheres at t = 0.002 s" in driven.participant.log_tail()
 
 
 @pytest.mark.system
