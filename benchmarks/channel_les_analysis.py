@@ -78,6 +78,7 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
     results.mkdir(parents=True, exist_ok=True)
     figures.mkdir(parents=True, exist_ok=True)
     table: dict = {}
+    walls: dict = {}
     for case in cases:
         run = runs / f"{case}-les"
         if not (run / "summary.json").is_file():
@@ -85,6 +86,7 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
         summary = json.loads((run / "summary.json").read_text())
         closed = case == "closed"
         wall, at, halves = mean_field_profiles(run / "case", run / "stats-work", closed)
+        walls[case] = wall
         compared = compare_with_reference(wall, y_plus_max=None if closed else 0.3 * 180)
         realised = (summary.get("drive") or {}).get("friction_velocity_realised")
         table[case] = {
@@ -103,6 +105,12 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
         }
         plot_profiles(wall, figures / f"channel_les_{case}.png",
                       title=f"{'closed' if closed else 'open'} channel, Re_tau 180, LES (WALE)")
+    if {"open", "closed"} <= set(walls):  # the lid's effect on the outer region, y/d > 0.3
+        opened, closed_wall = walls["open"], walls["closed"]
+        outer = opened.y_plus > 0.3 * 180
+        gap = opened.u_plus[outer] - np.interp(opened.y_plus[outer], closed_wall.y_plus, closed_wall.u_plus)
+        table["open"]["outer_u_plus_minus_closed"] = {"max": float(gap.max()), "mean": float(gap.mean()),
+                                                      "at_lid": float(gap[-1])}
     (results / "channel_les.json").write_text(json.dumps(table, indent=2, default=float) + "\n")
     lines = ["# Turbulent channel at Re_tau 180 (benchmarks/channel_les.py)", "",
              "| case | U_b+ (ref 15.69) | U+ max / mean rel. error, y+ > 5 | u_rms+ peak (ref 2.66 at y+ 15) "
@@ -116,6 +124,11 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
             f"{row['u_rms_plus_peak_y_plus']:.0f} | {row['u_tau_realised_over_nominal'] or math.nan:.3f} | "
             f"{row['cpu_s'] or math.nan:.0f} |"
         )
+    if "outer_u_plus_minus_closed" in table.get("open", {}):
+        outer = table["open"]["outer_u_plus_minus_closed"]
+        lines += ["", f"Open minus closed U+ for y/d > 0.3: mean {outer['mean']:+.2f}, largest "
+                      f"{outer['max']:+.2f}, at the lid {outer['at_lid']:+.2f} (the free-slip lid lets the "
+                      "outer flow run faster than the closed channel's centre region)."]
     (results / "channel_les.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return table
