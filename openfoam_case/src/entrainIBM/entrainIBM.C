@@ -251,7 +251,8 @@ void Foam::fv::entrainIBM::receiveStates
     const label step,
     std::vector<entrain::wire::ParticleState>& states,
     scalar& time,
-    bool& final
+    bool& final,
+    bool& write
 )
 {
     entrain::PhaseTimes::Scope exchangeTimer(times_, entrain::PhaseTimes::exchange);
@@ -265,15 +266,16 @@ void Foam::fv::entrainIBM::receiveStates
             states = entrain::wire::decodeStates(m.header, m.payload.data());
             time = m.header.time;
             final = (m.header.flags & entrain::wire::flagFinal) != 0;
+            write = (m.header.flags & entrain::wire::flagWrite) != 0;
         }
         catch (const std::exception& e)
         {
             fail(e.what());
         }
-        // The time and the FINAL flag first, then the particles
+        // The time and the FINAL and WRITE flags first, then the particles
         packed.setSize(2 + stateWidth*states.size());
         packed[0] = time;
-        packed[1] = final ? 1 : 0;
+        packed[1] = (final ? 1 : 0) + (write ? 2 : 0);
         label k = 2;
         for (const auto& s : states)
         {
@@ -289,7 +291,8 @@ void Foam::fv::entrainIBM::receiveStates
     if (!Pstream::master())
     {
         time = packed[0];
-        final = packed[1] != 0;
+        final = (label(packed[1]) & 1) != 0;
+        write = (label(packed[1]) & 2) != 0;
         states.resize((packed.size() - 2)/stateWidth);
         label k = 2;
         for (auto& s : states)
@@ -317,6 +320,26 @@ void Foam::fv::entrainIBM::beginStep()
         );
     }
     timeIndex_ = mesh_.time().timeIndex();
+    if (restart_)
+    {
+        // A resumed run: the sphere set rebuilt at the saved STATES(n) with
+        // its forcing and momenta, before STATES(n+1) moves it on
+        step_ = label(restart_->step);
+        previousDt_ = restart_->previousDt;
+        std::copy(restart_->previousU.begin(), restart_->previousU.end(), previousU_.begin());
+        try
+        {
+            spheres_->resume(*restart_);
+        }
+        catch (const std::exception& e)
+        {
+            fail(e.what());
+        }
+        restart_.reset();
+        alphaStale_ = true;
+        Info<< "entrainIBM: resumed after step " << step_ << " from "
+            << mesh_.time().timePath()/"uniform"/"entrainIBM.state" << endl;
+    }
     ++step_;
     finalCorrects_ = 0;
     forcesSent_ = false;
@@ -335,7 +358,17 @@ void Foam::fv::entrainIBM::beginStep()
     }
     else
     {
-        receiveStates(step_, states, time, finalStep_);
+        bool write = false;
+        receiveStates(step_, states, time, finalStep_, write);
+        if (write)
+        {
+            // Received after the clock moved: Time::writeOnce would write
+            // the next step, not this one. The coupler never asks here.
+            WarningInFunction
+                << "entrainIBM: WRITE in the first STATES of a run (step " << step_
+                << ") ignored: only STATES received at the end of a step can ask"
+                << endl;
+        }
     }
     if (adaptive_)
     {
@@ -398,8 +431,9 @@ void Foam::fv::entrainIBM::beginStep()
 
     // The solid fraction at the spheres' current positions (when a local
     // sphere's cells changed: fixed spheres' once)
-    if (spheres_->localCellsChanged())
+    if (spheres_->localCellsChanged() || alphaStale_)
     {
+        alphaStale_ = false;
         scalarField& alpha = alphaSolid_.primitiveFieldRef();
         alpha = 0;
         spheres_->addSolidFraction(alpha.data());
@@ -421,7 +455,7 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // integrator (the slip oscillates over several steps after a change of
     // the rigid velocity).
     const bool extrapolate = firstCorrector_ && step_ > 1;
-    const scalar r = extrapolate ? dt/mesh_.time().deltaT0Value() : 0;
+    const scalar r = extrapolate ? dt/previousDt_ : 0;
     spheres_->refineForcing
     (
         u, extrapolate ? previousU_.data() : nullptr, r, dt, forcingIterations_,
@@ -496,9 +530,14 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         }
     }
     forcesSent_ = true;
+    previousDt_ = dt;
     if (finalStep_)
     {
         writeTimes();
+    }
+    if (mesh_.time().writeTime())
+    {
+        writeRestart();
     }
 
     if (!forces.empty())
@@ -512,8 +551,14 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     // time sets the next step before pimpleFoam advances the clock
     if (!finalStep_)
     {
-        receiveStates(step_ + 1, heldStates_, heldTime_, heldFinal_);
+        receiveStates(step_ + 1, heldStates_, heldTime_, heldFinal_, heldWrite_);
         held_ = true;
+        if (heldWrite_)
+        {
+            // Before the clock moves: the end-of-step runTime.write() of
+            // step n + 1 writes it (after the turbulence correction)
+            const_cast<Time&>(mesh_.time()).writeOnce();
+        }
         if (adaptive_)
         {
             const scalar now = mesh_.time().value();
@@ -531,6 +576,63 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
             Info<< "entrainIBM: step " << step_ << " Courant " << courant_
                 << ", next step " << next << " s" << endl;
         }
+    }
+}
+
+
+void Foam::fv::entrainIBM::writeRestart() const
+{
+    // Every rank its own: processorN/<time>/uniform in a decomposed case
+    entrain::RestartState state;
+    state.step = step_;
+    state.previousDt = previousDt_;
+    state.previousU = previousU_;
+    spheres_->saveTo(state);
+    const fileName dir = mesh_.time().timePath()/"uniform";
+    mkDir(dir);
+    try
+    {
+        state.write(dir/"entrainIBM.state");
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+}
+
+
+void Foam::fv::entrainIBM::readRestart()
+{
+    const fileName path = mesh_.time().timePath()/"uniform"/"entrainIBM.state";
+    const label here = isFile(path) ? 1 : 0;
+    const label ranks = returnReduce(here, sumOp<label>());
+    if (ranks == 0)
+    {
+        return;
+    }
+    if (ranks != Pstream::nProcs())
+    {
+        fail
+        (
+            "restart: " + std::to_string(ranks) + " of " + std::to_string(Pstream::nProcs())
+          + " ranks have " + std::string(path.name()) + " in the start time; resume needs all or none"
+        );
+    }
+    try
+    {
+        restart_.reset(new entrain::RestartState(entrain::RestartState::read(path)));
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+    if (label(restart_->previousU.size()) != mesh_.nCells())
+    {
+        fail
+        (
+            "restart: " + std::string(path) + " holds " + std::to_string(restart_->previousU.size())
+          + " cells; the mesh has " + std::to_string(mesh_.nCells())
+        );
     }
 }
 
@@ -596,8 +698,11 @@ Foam::fv::entrainIBM::entrainIBM
     finalStep_(false),
     held_(false),
     heldFinal_(false),
+    heldWrite_(false),
     heldTime_(0),
     courant_(0),
+    previousDt_(0),
+    alphaStale_(false),
     scratch_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     previousU_(mesh.nCells(), entrain::Vec3{0, 0, 0}),
     ibmForce_
@@ -632,6 +737,7 @@ Foam::fv::entrainIBM::entrainIBM
     readSettings(coeffs_);
     buildLattice();
     buildSpheres();
+    readRestart();
 
     if (Pstream::master())
     {

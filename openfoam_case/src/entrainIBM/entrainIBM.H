@@ -44,6 +44,14 @@ Description
     alphaSolid at OpenFOAM's write times (docs/outputs.md), the spread
     forcing as ibmForce.
 
+    Checkpoints and resume: STATES(n) with the WRITE flag (received at the
+    end of step n-1) makes OpenFOAM write step n (Time::writeOnce, so the
+    write is the end-of-step runTime.write(), after the turbulence
+    correction); at every write time the library writes what it carries
+    from step to step (core/RestartState.H) to <time>/uniform/entrainIBM.state,
+    and a run started from a time holding that file continues from it
+    exactly (docs/reliability.md, "Resume").
+
     This class only reads its dictionary, talks to OpenFOAM (fields, mesh,
     Pstream) and forwards to plain C++ classes: DeltaKernel, UniformLattice,
     SphereOwnership, SphereSet (over SphereMarkers, ParticleForcing and
@@ -88,6 +96,7 @@ SourceFiles
 
 #include "core/DeltaKernel.H"
 #include "core/PhaseTimes.H"
+#include "core/RestartState.H"
 #include "core/SphereOwnership.H"
 #include "core/SphereReduction.H"
 #include "core/SphereSet.H"
@@ -151,11 +160,23 @@ class entrainIBM
         //- STATES(n+1), received at the end of step n, for beginStep of n+1
         bool held_;
         bool heldFinal_;
+        bool heldWrite_;
         scalar heldTime_;
         std::vector<entrain::wire::ParticleState> heldStates_;
 
         //- The largest cell Courant number of the last step (sent in FORCES)
         scalar courant_;
+
+        //- The length of the last step (the first corrector's ratio
+        //  dt(n)/dt(n-1); Time's deltaT0 is not restored on a restart)
+        scalar previousDt_;
+
+        //- The state read at the start time of a resumed run, until its
+        //  first step takes it
+        std::unique_ptr<entrain::RestartState> restart_;
+
+        //- alphaSolid must be computed at the next step whatever changed
+        bool alphaStale_;
 
         //- Scratch field of forcing corrections (size nCells)
         std::vector<entrain::Vec3> scratch_;
@@ -188,8 +209,16 @@ class entrainIBM
             label step,
             std::vector<entrain::wire::ParticleState>& states,
             scalar& time,
-            bool& final
+            bool& final,
+            bool& write
         );
+
+        //- <time>/uniform/entrainIBM.state of the time being written
+        void writeRestart() const;
+
+        //- Read <startTime>/uniform/entrainIBM.state when every rank has
+        //  one (collective); fail when only some have
+        void readRestart();
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
 

@@ -575,6 +575,61 @@ void SphereSet::startMomentum(const Vec3* u, bool rigidInterior)
 }
 
 
+void SphereSet::saveTo(RestartState& state) const
+{
+    state.states = states_;
+    state.previousLinear = previousLinear_;
+    state.previousAngular = previousAngular_;
+    state.localSphere.assign(global_.begin(), global_.end());
+    state.forcing.clear();
+    for (const auto& p : local_) state.forcing.push_back(p.forcing());
+}
+
+
+void SphereSet::resume(const RestartState& state)
+{
+    if (!states_.empty())
+    {
+        throw std::runtime_error("restart: the sphere set was already in use");
+    }
+    update(state.states, static_cast<long>(state.step));
+    if (state.previousLinear.size() != states_.size() || state.previousAngular.size() != states_.size())
+    {
+        throw std::runtime_error
+        (
+            "restart: the state holds " + std::to_string(state.previousLinear.size())
+          + " spheres; STATES has " + std::to_string(states_.size())
+        );
+    }
+    if (state.localSphere.size() != global_.size()
+     || !std::equal(global_.begin(), global_.end(), state.localSphere.begin()))
+    {
+        throw std::runtime_error
+        (
+            "restart: this rank held " + std::to_string(state.localSphere.size())
+          + " spheres at the checkpoint and " + std::to_string(global_.size())
+          + " now (another decomposition?)"
+        );
+    }
+    for (std::size_t s = 0; s < local_.size(); ++s)
+    {
+        if (state.forcing[s].size() != local_[s].forcing().size())
+        {
+            throw std::runtime_error
+            (
+                "restart: sphere " + std::to_string(states_[global_[s]].id) + " had "
+              + std::to_string(state.forcing[s].size()) + " markers; now "
+              + std::to_string(local_[s].forcing().size())
+            );
+        }
+        local_[s].forcing() = state.forcing[s];
+    }
+    previousLinear_ = state.previousLinear;
+    previousAngular_ = state.previousAngular;
+    hasPrevious_ = true;
+}
+
+
 std::vector<wire::ParticleForce> SphereSet::forces
 (
     const Vec3* u,

@@ -36,6 +36,7 @@ SourceFiles
 #include "DeltaKernel.H"
 #include "ParticleForcing.H"
 #include "PointProbe.H"
+#include "RestartState.H"
 #include "SphereMarkers.H"
 #include "SphereOwnership.H"
 #include "SphereReduction.H"
@@ -138,6 +139,19 @@ public:
         double rhoFluid,
         bool rigidInterior
     );
+
+    //- The spheres' part of a restart state: the last STATES, every
+    //  sphere's solid momentum at the last step's end, each local sphere's
+    //  global index and forcing
+    void saveTo(RestartState& state) const;
+
+    //- A new set of a resumed run, before its first update: update with the
+    //  saved STATES (collective, as update), then take back the forcing
+    //  and momenta (the same spheres on this rank, as many markers each);
+    //  startMomentum then does nothing. The next update, with STATES(step +
+    //  1), moves stencils and hands forcing over as the uninterrupted run
+    //  did. Throws std::runtime_error on a mismatch
+    void resume(const RestartState& state);
 
     //- Global index (order in STATES) of local sphere s
     int globalIndex(std::size_t s) const { return global_[s]; }

@@ -8,7 +8,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <unistd.h>
+#include <memory>
 #include <mutex>
+#include <string>
 
 using namespace entrain;
 
@@ -70,8 +74,10 @@ struct Result
     std::vector<std::vector<int>> sharersOfPeriodic;   // sphere 1's sharers (if local)
 };
 
-// Two steps of two correctors each over every stand-in rank
-Result run(int px, int py)
+// Three steps of two correctors each over every stand-in rank; with
+// resumeAfter k the set is saved after step k to a file (RestartState),
+// dropped and rebuilt from it, as a resumed run does
+Result run(int px, int py, std::size_t resumeAfter = 0)
 {
     const int n = px*py;
     std::vector<wire::ParticleState> step1 =
@@ -110,8 +116,12 @@ Result run(int px, int py)
         const DeltaKernel kernel(DeltaKernel::Type::roma3);
         const SphereOwnership own(lat, kernel, boxes);
         const PointProbe::Domain domain{{0, 0, 0}, {nx*h, ny*h, nz*h}, {{true, false, false}}};
-        SphereSet set(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain);
+        std::unique_ptr<SphereSet> owned
+        (
+            new SphereSet(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain)
+        );
         const std::size_t cells = globalOf.size();
+        std::unique_ptr<RestartState> restored;
         auto field = [&](double t)
         {
             std::vector<Vec3> f(cells);
@@ -128,6 +138,13 @@ Result run(int px, int py)
         std::vector<Vec3> previous = field(-1.0);
         for (std::size_t s = 0; s < steps.size(); ++s)
         {
+            SphereSet& set = *owned;
+            if (restored)
+            {
+                set.resume(*restored);
+                previous = restored->previousU;
+                restored.reset();
+            }
             set.update(steps[s], static_cast<long>(s) + 1);
             set.checkStencils();
             const std::vector<Vec3> u0 = field(0.1*s);
@@ -157,6 +174,21 @@ Result run(int px, int py)
                 {
                     result.sharersOfPeriodic.push_back(set.sharersOf(l));
                 }
+            }
+            if (s + 1 == resumeAfter)
+            {
+                RestartState state;
+                state.step = static_cast<std::int64_t>(s) + 1;
+                state.previousDt = dt;
+                state.previousU = previous;
+                set.saveTo(state);
+                const std::string path = "/tmp/entrainIBM-test-" + std::to_string(::getpid())
+                    + "-" + std::to_string(px*py) + "-" + std::to_string(comm.rank()) + ".state";
+                state.write(path);
+                restored.reset(new RestartState(RestartState::read(path)));
+                std::remove(path.c_str());
+                CHECK(*restored == state);
+                owned.reset(new SphereSet(lat, kernel, 0.4, own, comm, Vec3{-0.75, 0, 0.65}, domain));
             }
         }
     });
@@ -294,4 +326,36 @@ TEST(sphere_set_refuses_a_changed_flag_radius_or_fixed_position)
     bigger.radius = 0.31;
     CHECK(refused(bigger));
     CHECK(!refused(sphere(7, {1.5, 1.0, 0.7}, {0, 0, 0}, true)));    // unchanged: taken
+}
+
+
+// A set saved after a step and rebuilt from the file gives the forces of the
+// set that went on: bit for bit (the same sums in the same order), on one
+// rank and with a sphere shared by two
+TEST(sphere_set_resumed_from_its_state_equals_uninterrupted)
+{
+    for (int px : {1, 2})
+    {
+        const Result straight = run(px, 1);
+        for (std::size_t after : {std::size_t(1), std::size_t(2)})
+        {
+            const Result resumed = run(px, 1, after);
+            for (std::size_t s = 0; s < straight.forces.size(); ++s)
+            {
+                CHECK(straight.forces[s].size() == resumed.forces[s].size());
+                for (std::size_t p = 0; p < straight.forces[s].size() && p < resumed.forces[s].size(); ++p)
+                {
+                    const auto& a = straight.forces[s][p];
+                    const auto& b = resumed.forces[s][p];
+                    CHECK(a.force.x == b.force.x && a.force.y == b.force.y && a.force.z == b.force.z);
+                    CHECK(a.torque.x == b.torque.x && a.torque.y == b.torque.y && a.torque.z == b.torque.z);
+                    CHECK(a.slipRms == b.slipRms);
+                }
+            }
+            for (std::size_t c = 0; c < straight.su.size(); ++c)
+            {
+                CHECK(straight.su[c].x == resumed.su[c].x && straight.su[c].z == resumed.su[c].z);
+            }
+        }
+    }
 }

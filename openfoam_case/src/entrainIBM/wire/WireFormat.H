@@ -43,6 +43,7 @@ constexpr std::uint32_t maxHello = 256;        // bytes of a HELLO (token or pro
 constexpr std::uint32_t maxErrorText = 1u << 16; // bytes of an ERROR text
 
 constexpr std::uint32_t flagFinal = 1u;      // header: last step
+constexpr std::uint32_t flagWrite = 2u;      // header of STATES(n): OpenFOAM writes step n
 constexpr std::uint32_t flagFixed = 1u;      // state record: never moves
 
 enum class Kind : std::uint16_t
