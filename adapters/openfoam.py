@@ -132,12 +132,15 @@ class OpenFOAMFluid:
             raise
 
     def exchange(
-        self, step: int, time: float, states: ParticleStates, final: bool
+        self, step: int, time: float, states: ParticleStates, final: bool, write: bool = False
     ) -> HydroForces:
-        """Send ``STATES(step)`` and return ``FORCES(step)``, checked against the states' ids."""
+        """Send ``STATES(step)`` and return ``FORCES(step)``, checked against the states' ids.
+
+        ``write``: OpenFOAM writes step ``step`` (a checkpoint's; ``WRITE``).
+        """
         transport = self._transport
         try:
-            transport.send_states(step, time, states, final)
+            transport.send_states(step, time, states, final, write)
             forces = transport.receive_forces(step, alive=self.program.alive)
         except CouplingError as error:
             self._raise_if_exited(error)

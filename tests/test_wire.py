@@ -64,6 +64,18 @@ def test_states_example():
     for field in ("radius", "position", "velocity", "angular_velocity"):
         np.testing.assert_array_equal(getattr(states, field), getattr(expected, field))
     assert exchange.encode_states(12, 0.006, expected, final=True) == example("states.bin")
+    assert not message.header.write
+
+
+def test_states_write_example():
+    """Bit 1 WRITE: the fluid writes step n (a checkpoint); FINAL unset."""
+    message = exchange.decode(example("states-write.bin"))
+    assert (message.step, message.time, message.header.flags) == (11, 0.0055, exchange.FLAG_WRITE)
+    assert message.header.write and not message.header.final
+    np.testing.assert_array_equal(message.states.id, example_states().id)
+    assert exchange.encode_states(11, 0.0055, example_states(), write=True) == example("states-write.bin")
+    both = exchange.decode(exchange.encode_states(11, 0.0055, example_states(), final=True, write=True))
+    assert both.header.flags == exchange.FLAG_FINAL | exchange.FLAG_WRITE
 
 
 def test_forces_example():

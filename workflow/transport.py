@@ -8,7 +8,7 @@ exchange directory. Both offer the same methods:
     transport.address               # ENTRAIN_EXCHANGE for the library
     transport.token                 # ENTRAIN_TOKEN for the library (never on disk)
     transport.accept(timeout, alive)               # HELLO(token) both ways
-    transport.send_states(step, time, states, final)
+    transport.send_states(step, time, states, final, write)
     transport.receive_forces(step, timeout, alive) -> HydroForces
     transport.send_stop(step, time)
     transport.close()
@@ -159,9 +159,9 @@ class Transport:
         return self.token
 
     def send_states(
-        self, step: int, time: float, states: ParticleStates, final: bool = False
+        self, step: int, time: float, states: ParticleStates, final: bool = False, write: bool = False
     ) -> None:
-        self._send(f"states-{step:08d}.bin", exchange.encode_states(step, time, states, final))
+        self._send(f"states-{step:08d}.bin", exchange.encode_states(step, time, states, final, write))
         self._records = len(states)
 
     def receive_forces(

@@ -15,6 +15,7 @@ checks that importing it loads nothing else.
 
 from .codec import (
     FLAG_FINAL,
+    FLAG_WRITE,
     FORCE_DTYPE,
     HEADER_DTYPE,
     HEADER_SIZE,
@@ -47,6 +48,7 @@ from .records import FLAG_FIXED, HydroForces, ParticleStates
 
 __all__ = [
     "FLAG_FINAL",
+    "FLAG_WRITE",
     "FLAG_FIXED",
     "FORCE_DTYPE",
     "HEADER_DTYPE",

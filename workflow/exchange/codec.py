@@ -31,6 +31,7 @@ __all__ = [
     "MAGIC",
     "VERSION",
     "FLAG_FINAL",
+    "FLAG_WRITE",
     "MAX_PAYLOAD_BYTES",
     "MAX_HELLO_BYTES",
     "MAX_ERROR_BYTES",
@@ -60,6 +61,8 @@ MAGIC = b"ENTR"
 VERSION = 3
 FLAG_FINAL = 1
 """Header ``flags`` bit 0: in ``STATES``, the last step of the run."""
+FLAG_WRITE = 2
+"""Header ``flags`` bit 1: in ``STATES(n)``, the fluid writes step n (a checkpoint)."""
 MAX_PAYLOAD_BYTES = 1 << 30
 """No payload is longer than 1 GiB (about 11 million particles of ``STATES``)."""
 MAX_HELLO_BYTES = 256
@@ -158,6 +161,10 @@ class Header:
     def final(self) -> bool:
         return bool(self.flags & FLAG_FINAL)
 
+    @property
+    def write(self) -> bool:
+        return bool(self.flags & FLAG_WRITE)
+
     def to_bytes(self) -> bytes:
         record = np.zeros(1, HEADER_DTYPE)
         record["magic"] = MAGIC
@@ -230,8 +237,13 @@ def hello_proof(token: str, side: str, address: str) -> str:
     return hmac.new(token.encode("ascii"), label, hashlib.sha256).hexdigest()
 
 
-def encode_states(step: int, time: float, states: ParticleStates, final: bool = False) -> bytes:
-    """``STATES(step)``: the states the fluid imposes from t(step − 1) to ``time``."""
+def encode_states(
+    step: int, time: float, states: ParticleStates, final: bool = False, write: bool = False
+) -> bytes:
+    """``STATES(step)``: the states the fluid imposes from t(step − 1) to ``time``.
+
+    ``final``: the last step (``FINAL``); ``write``: the fluid writes this step (``WRITE``).
+    """
     records = np.zeros(len(states), STATE_DTYPE)
     records["id"] = states.id
     records["flags"] = states.flags
@@ -239,13 +251,16 @@ def encode_states(step: int, time: float, states: ParticleStates, final: bool = 
     records["position"] = states.position
     records["velocity"] = states.velocity
     records["angular_velocity"] = states.angular_velocity
-    return encode_state_records(step, time, records, final)
+    return encode_state_records(step, time, records, final, write)
 
 
-def encode_state_records(step: int, time: float, records: np.ndarray, final: bool = False) -> bytes:
+def encode_state_records(
+    step: int, time: float, records: np.ndarray, final: bool = False, write: bool = False
+) -> bytes:
     """``STATES(step)`` of rows already in ``STATE_DTYPE`` (a participant that builds them itself)."""
     payload = np.ascontiguousarray(records, STATE_DTYPE).tobytes()
-    return _message(Kind.STATES, step, time, len(records), payload, FLAG_FINAL if final else 0)
+    flags = (FLAG_FINAL if final else 0) | (FLAG_WRITE if write else 0)
+    return _message(Kind.STATES, step, time, len(records), payload, flags)
 
 
 def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 0.0) -> bytes:

@@ -49,6 +49,8 @@ state_payload = b"".join(
     struct.pack("<qIId3d3d3d", i, f, r, rad, *p, *v, *w) for i, f, r, rad, p, v, w in states
 )
 (HERE / "states.bin").write_bytes(message(2, 1, 2, 12, 0.006, state_payload))
+# WRITE (bit 1): the fluid writes step 11 (a checkpoint); not the last step
+(HERE / "states-write.bin").write_bytes(message(2, 2, 2, 11, 0.0055, state_payload))
 
 nan = float("nan")
 forces = [

@@ -62,6 +62,19 @@ TEST(wire_states_decode_and_encode)
     CHECK(wire::encodeStates(12, 0.006, wire::flagFinal, expected) == bytes);
 }
 
+TEST(wire_states_write_flag)
+{
+    // Bit 1 WRITE: the fluid writes step 11 (tests/data/wire/README.md)
+    const wire::Bytes bytes = readExample("states-write.bin");
+    const wire::Header h = wire::decodeHeader(bytes.data(), bytes.size());
+    CHECK(h.kind == wire::Kind::states);
+    CHECK(h.flags == wire::flagWrite);
+    CHECK((h.flags & wire::flagFinal) == 0);
+    CHECK(h.step == 11);
+    CHECK(h.time == 0.0055);
+    CHECK(wire::encodeStates(11, 0.0055, wire::flagWrite, exampleStates()) == bytes);
+}
+
 TEST(wire_forces_decode_and_encode)
 {
     const wire::Bytes bytes = readExample("forces.bin");
