@@ -177,6 +177,22 @@ class DEMSpec(_Model):
         return self.backend != "prescribed"
 
 
+class CheckpointSpec(_Model):
+    """``run.checkpoint``: when the coupled state is saved (docs/reliability.md, "Checkpoints")."""
+
+    every: Count | None = Field(
+        None, ge=1, le=10**9,
+        description="null (off) or an integer from 1 to 1e9: a checkpoint every that many fluid steps",
+    )
+    every_wall: Number | None = Field(
+        None, ge=1, le=MAX_TIME,
+        description="null (off) or seconds of wall time from 1 to 1e6 between checkpoints",
+    )
+    keep: Count = Field(
+        3, ge=1, le=1000, description="an integer from 1 to 1000: the newest checkpoints kept"
+    )
+
+
 class RunSpec(_Model):
     end_time: Number = Field(ge=MIN_TIME, le=MAX_TIME, description="a time > 0, s, from 1e-9 to 1e6")
     cfl: Number = Field(0.5, ge=1e-3, le=1, description="a Courant number 0 < c <= 1, at least 0.001")
@@ -216,6 +232,9 @@ class RunSpec(_Model):
         "x",
         description="how the --np ranks split the mesh: x, y or z (slabs across that axis), scotch, or "
                     "three integers [nx, ny, nz] from 1 to 1000 (blocks; their product is --np)",
+    )
+    checkpoint: CheckpointSpec = Field(
+        default_factory=CheckpointSpec, description="{every, every_wall, keep}"
     )
 
 
