@@ -69,6 +69,17 @@ class ParticleParticipant(ABC):
         ends at ``next_time`` (None after the last step).
         """
 
+    def request_checkpoint(self, step: int) -> None:
+        """Step ``step`` will be checkpointed: keep what ``save_checkpoint`` needs; nothing by default."""
+
+    def save_checkpoint(self, step: int, directory: Path) -> None:
+        """Write the participant's state after ``advance(step)`` into ``directory``; nothing by
+        default (prescribed motion: the states are a function of time)."""
+
+    def resume_from(self, directory: Path, step: int, time: float) -> None:
+        """Before ``start()``: continue from ``save_checkpoint``'s ``directory`` of ``step`` at
+        ``time``; nothing by default."""
+
     def stop(self) -> None:
         """Stop the participant and release what it holds; nothing by default.
 

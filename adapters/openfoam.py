@@ -113,6 +113,26 @@ class OpenFOAMFluid:
                 _MESHING_TIMEOUT_S,
             )
 
+    def prepare_resume(self, run_dir: Path, checkpoint: Path) -> None:
+        """Put the case back at a checkpoint's step (``workflow.checkpoint.foam_times``): later time
+        directories removed, the checkpoint's copied back, controlDict from the scene (whose
+        end_time may have grown) with ``startFrom latestTime``; nothing is meshed again.
+
+        With the adaptive step deltaT is the step the library had set for the next step
+        (the ``deltaT`` of the checkpoint's ``uniform/time``, written at full precision).
+        """
+        from workflow.case import write_resumed_control_dict
+        from workflow.checkpoint.foam_times import FLUID, restore_step, time_dict
+        from workflow.paths import require_library
+
+        self.run_dir = Path(run_dir).resolve()
+        restore_step(self.case_dir, checkpoint)
+        delta_t = None
+        if getattr(self.derived, "adaptive", False):
+            saved = next(p for p in sorted((Path(checkpoint) / FLUID).rglob("time")) if p.parent.name == "uniform")
+            delta_t = float(time_dict(saved.parent.parent)["deltaT"])
+        write_resumed_control_dict(self.scene, self.derived, self.case_dir, require_library(), delta_t)
+
     def start(self, transport: Transport) -> None:
         """Launch the solver and wait (``coupling.timeout``) for its HELLO."""
         if self.run_dir is None:

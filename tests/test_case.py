@@ -105,8 +105,8 @@ def test_control_dict(tmp_path):
     assert control["writeControl"] == "timeStep"
     assert control["writeInterval"] == 8  # only at the end
     assert control["runTimeModifiable"] is False
-    assert control["writeFormat"] == "ascii"
-    assert control["writePrecision"] == 12 and control["timePrecision"] == 12
+    assert control["writeFormat"] == "binary"  # exact restarts (checkpoints)
+    assert control["writePrecision"] == 17 and control["timePrecision"] == 12
     assert control["libs"] == [f'"{LIBRARY}"']
     # ESI's profiling on, without the machine descriptions (workflow/timesplit.py reads it)
     assert control["profiling"] == {"active": True, "cpuInfo": False, "memInfo": False, "sysInfo": False}

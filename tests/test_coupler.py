@@ -197,32 +197,70 @@ def test_garbage_is_reported_naming_the_field(tmp_path):
 class InterruptedAt(PrescribedMotion):
     """Prescribed motion that, at one step, behaves as if the user pressed Ctrl-C (or kill)."""
 
-    def __init__(self, particles, time_step, step, signum=None):
+    def __init__(self, particles, time_step, step, signum=None, times=1):
         super().__init__(particles, time_step)
-        self.at, self.signum = step, signum
+        self.at, self.signum, self.times = step, signum, times
 
     def advance(self, step, t, dt, forces, next_time=None):
         if step == self.at:
             if self.signum is None:
                 raise KeyboardInterrupt
-            os.kill(os.getpid(), self.signum)
-            time.sleep(5)  # the SIGTERM handler raises before this ends
+            for _ in range(self.times):
+                os.kill(os.getpid(), self.signum)
+                time.sleep(0.5)  # a second signal's handler raises before this ends
         return super().advance(step, t, dt, forces)
 
 
-@pytest.mark.parametrize("signum", [None, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_interrupt_stops_the_fluid_with_stop_and_is_reraised(tmp_path, signum):
+def test_ctrl_c_raised_in_the_loop_stops_the_fluid_with_stop_and_is_reraised(tmp_path):
     scene, derived = stand_in_scene()
-    particles = InterruptedAt(derived.particles, 1e-3, step=3, signum=signum)
+    particles = InterruptedAt(derived.particles, 1e-3, step=3)
     with pytest.raises(KeyboardInterrupt):
         run(tmp_path, particles=particles)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    expected = "SIGINT (Ctrl-C)" if signum is None else "SIGTERM"
-    assert summary["reason"] == f"interrupted by {expected} at step 3"
+    assert summary["reason"] == "interrupted by SIGINT (Ctrl-C) at step 3"
     assert_nothing_left(tmp_path / "pids")
     log = (tmp_path / "run" / "logs" / "fake_fluid.log").read_text()
     assert "STOP received before step 4" in log  # interrupted while advancing step 3
+    assert not (tmp_path / "run" / "checkpoints").exists()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "sigint"])
+def test_a_signal_in_the_loop_checkpoints_at_the_next_step_boundary_then_stops(tmp_path, signum):
+    """Signalled while advancing step 3: STATES(4) asks the fluid to write step 4, the checkpoint
+    of step 4 is sealed once FORCES(5) is back, then every program stops (status interrupted)."""
+    from workflow.checkpoint import latest
+
+    scene, derived = stand_in_scene()
+    particles = InterruptedAt(derived.particles, 1e-3, step=3, signum=signum)
+    with pytest.raises(KeyboardInterrupt) as raised:
+        run(tmp_path, particles=particles)
+    assert raised.value.signum == signum
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    name = signal.Signals(signum).name
+    assert summary["reason"].startswith(f"interrupted by {name}")
+    assert summary["reason"].endswith(f"resumable from step-00000004 (entrain run --resume {tmp_path / 'run'})")
+    assert summary["steps"] == 4 and summary["checkpoint"]["step"] == 4
+    checkpoint, skipped = latest(tmp_path / "run")
+    assert checkpoint.step == 4 and skipped == []
+    assert checkpoint.time == pytest.approx(4e-3, rel=1e-12)
+    files = {entry["path"] for entry in checkpoint.manifest["files"]}
+    assert {"coupler.json", "states.npz", "scene.yaml", "fluid/0.004/U", "fluid/0.004/uniform/time"} <= files
+    assert_nothing_left(tmp_path / "pids")
+
+
+def test_a_second_signal_stops_at_once_without_a_checkpoint(tmp_path):
+    scene, derived = stand_in_scene()
+    particles = InterruptedAt(derived.particles, 1e-3, step=3, signum=signal.SIGTERM, times=2)
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, particles=particles)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["reason"] == "interrupted by SIGTERM at step 3"
+    assert "checkpoint" not in summary
+    assert not list((tmp_path / "run").glob("checkpoints/step-*"))
+    assert_nothing_left(tmp_path / "pids")
 
 
 def test_reference_scene_gets_results(tmp_path):

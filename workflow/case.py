@@ -154,8 +154,10 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
         "writeControl": "timeStep",
         "writeInterval": int(write_every),
         "purgeWrite": 0,
-        "writeFormat": "ascii",
-        "writePrecision": 12,
+        # Binary at full precision: exact restarts (checkpoints, docs/reliability.md)
+        # and a quarter of the ASCII size; the time names keep 12 digits
+        "writeFormat": "binary",
+        "writePrecision": 17,
         "writeCompression": False,
         "timeFormat": "general",
         "timePrecision": 12,
@@ -169,6 +171,19 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
         # STATES times set the step only when true (_control_dict)
         "entrainAdaptiveTimeStep": False,
     }
+
+
+def write_resumed_control_dict(
+    scene: Scene, derived: Derived, case_dir: Path, library: Path, delta_t: float | None = None
+) -> None:
+    """``system/controlDict`` of a resumed run: the scene's (its end_time may have grown),
+    starting from the latest time left in the case, and with ``delta_t`` (an adaptive run's
+    next step, which the library's setDeltaT had set) as deltaT."""
+    control = _control_dict(scene, derived, library)
+    control["startFrom"] = "latestTime"
+    if delta_t is not None:
+        control["deltaT"] = float(delta_t)
+    _write(Path(case_dir) / "system/controlDict", control)
 
 
 def _fv_schemes() -> dict[str, Any]:

@@ -272,30 +272,69 @@ DEFAULT_RUN_SCENE = "tencate-e4"
 
 
 @cli.command()
-@click.argument("scene", required=False, default=DEFAULT_RUN_SCENE)
+@click.argument("scene", required=False, default=None)
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None, help="Run directory [default: runs/<scene name>].")
 @_SET
 @_NP
 @click.option("--overwrite", is_flag=True,
               help="Empty and reuse a run directory entrain made (it holds .entrain-run); nothing else.")
 @_MAX_CPU_HOURS
-def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool,
-        max_cpu_hours: float) -> int:
+@click.option("--resume", "resume_dir", type=click.Path(path_type=Path), default=None, metavar="RUN_DIR",
+              help="Continue RUN_DIR from its last complete checkpoint (its scene.yaml; --set may change "
+                   "run.end_time only).")
+@click.option("--quiet", is_flag=True, help="No progress line on the terminal (logs/coupler.log keeps its lines).")
+def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool,
+        max_cpu_hours: float, resume_dir: Path | None, quiet: bool) -> int:
     """Validate SCENE (default: tencate-e4), then run the coupled simulation in --out."""
-    resolved, derived = _scene(scene, overrides)
-    _check_n_procs(n_procs, derived, resolved)
-    run_dir = out if out is not None else Path("runs") / resolved.name
-    with _bad_input():  # every limit before anything is written or launched
-        rundir.check(run_dir, "run", overwrite)
-        prelaunch.check_sockets("--out", resolved, run_dir)
-    _cost_guard(derived, max_cpu_hours, n_procs)
+    from .checkpoint import runlock
+
+    resume = None
+    if resume_dir is not None:
+        for name, given in (("SCENE", scene), ("--out", out), ("--overwrite", overwrite or None)):
+            if given is not None:
+                raise _BadInput(f"{name}: got {given!r} with --resume; accepted: --resume RUN_DIR alone "
+                                f"(the scene is RUN_DIR/scene.yaml; --set, --np, --quiet may be given)")
+        run_dir = resume_dir
+        with _bad_input():
+            prelaunch.check_path_limits("--resume", run_dir)
+            lock = runlock.acquire(run_dir, "--resume") if run_dir.is_dir() else None
+        try:
+            from .checkpoint import resume as resuming
+
+            with _bad_input():
+                resolved, derived, resume = resuming.prepare(run_dir, overrides, n_procs)
+                prelaunch.check_sockets("--resume", resolved, run_dir)
+        except BaseException:
+            if lock is not None:
+                lock.release()
+            raise
+        for reason in resume.skipped:
+            click.echo(f"entrain: skipped checkpoint {reason}", err=True)
+        click.echo(f"resuming {resolved.name} from {resume.checkpoint.path.name} (t = {resume.checkpoint.time!r} s)")
+    else:
+        resolved, derived = _scene(scene if scene is not None else DEFAULT_RUN_SCENE, overrides)
+        _check_n_procs(n_procs, derived, resolved)
+        run_dir = out if out is not None else Path("runs") / resolved.name
+        with _bad_input():  # every limit before anything is written or launched
+            rundir.check(run_dir, "run", overwrite)
+            prelaunch.check_sockets("--out", resolved, run_dir)
+        _cost_guard(derived, max_cpu_hours, n_procs)
+        with _bad_input():
+            # the lock before --overwrite empties anything: a directory in use is refused whole
+            lock = runlock.acquire(run_dir, "--out") if run_dir.is_dir() else None
+            try:
+                rundir.create(run_dir, "run", overwrite)
+                if lock is None:
+                    lock = runlock.acquire(run_dir, "--out")
+            except BaseException:
+                if lock is not None:
+                    lock.release()
+                raise
+        (run_dir / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
     from .coupler import run_scene  # heavy, and only needed here
 
-    with _bad_input():
-        rundir.create(run_dir, "run", overwrite)
-    (run_dir / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
     try:
-        summary = run_scene(resolved, run_dir, n_procs=n_procs)
+        summary = run_scene(resolved, run_dir, n_procs=n_procs, resume=resume, progress=not quiet)
     except SceneError as error:
         raise _BadInput(str(error)) from None
     except (ProgramFailed, CouplingError, FileNotFoundError) as error:
@@ -311,6 +350,8 @@ def run(scene: str, out: Path | None, overrides: tuple[str, ...], n_procs: int, 
         stopped = _RunFailed(f"{reason} (see {record})")
         stopped.exit_code = exit_code(error)  # 128 + signum: 130 for SIGINT, 143 for SIGTERM
         raise stopped from None
+    finally:
+        lock.release()
     summary = _plain(summary)
     results = summary.pop("results", None) if isinstance(summary, dict) else None
     time_split = summary.pop("time_split", None) if isinstance(summary, dict) else None

@@ -10,7 +10,17 @@
       output    every run.output_every steps and at step N, append step n to
                 particles.h5 (flushed): the particles at t(n) and FORCES(n); a
                 .vtp every run.vtp_every steps and at step N
+      checkpoint  on the steps run.checkpoint asks for (or after SIGINT/SIGTERM):
+                STATES(n) carries WRITE, the coupler's and the particles' state
+                at t(n) go into checkpoints/.partial-n/, sealed with the
+                fluid's time directory of step n once FORCES(n + 1) is back
+                (workflow/checkpoint/); a signal then stops the run
     finish    wait for the fluid to exit; close the outputs; summary.json
+
+``resume`` (``entrain run --resume``, ``workflow.checkpoint.resume``) starts
+the loop at step n + 1 of a checkpoint instead of step 1: the fluid from the
+time directory of step n, the particles from their saved state, the outputs
+cut back to step n.
 
 On any error (a participant exits or hangs past ``coupling.timeout``, a
 malformed message) the peers are told to stop, every program is stopped, and
@@ -35,16 +45,21 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from adapters.base import FluidParticipant, ParticleParticipant
 from workflow import processes, timesplit
+from workflow.checkpoint import CheckpointWriter, CouplerState, Schedule
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
+from workflow.scene.models import CheckpointSpec
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
 from workflow.stability import Unstable, check_forces, check_states
-from workflow.timestep import AdaptiveSteps, FixedSteps, surface_speed
+from workflow.timestep import AdaptiveSteps, FixedSteps, Step, surface_speed
 from workflow.transport import open_transport
 
 if TYPE_CHECKING:
+    from workflow.checkpoint.resume import Resume
     from workflow.scene import Derived, Scene
 
 __all__ = ["run_scene"]
@@ -62,6 +77,7 @@ def run_scene(
     particles: ParticleParticipant | None = None,
     progress: bool = True,
     derived: Derived | None = None,
+    resume: Resume | None = None,
 ) -> dict:
     """Run ``scene`` in ``run_dir`` and return its summary (also in ``summary.json``).
 
@@ -72,7 +88,10 @@ def run_scene(
     ``status`` ``"interrupted"`` and are raised again as
     ``processes.Interrupted`` once every program is stopped and the summary
     written. A signal that lands only during the clean-up of a run that had
-    completed leaves it ``"completed"`` and is raised all the same.
+    completed leaves it ``"completed"`` and is raised all the same. In the
+    step loop the first signal makes a checkpoint first (at the next step
+    boundary that can have one); a second stops at once. ``resume`` (a
+    ``workflow.checkpoint.resume.Resume``) continues a run from its checkpoint.
     """
     started, cpu_started = time.perf_counter(), _cpu_seconds()
     clock = timesplit.Clock(started)
@@ -116,6 +135,12 @@ def run_scene(
         "particle_participant": particles.name,
         "wall_s": {"total": 0.0},
     }
+    if resume is not None:
+        summary["resumed_from"] = {"step": resume.state.step, "time": resume.state.time,
+                                   "checkpoint": str(resume.checkpoint.path)}
+        summary.update(steps=resume.state.step, sim_time=resume.state.time)
+    checkpointing = getattr(scene.run, "checkpoint", None) or CheckpointSpec()  # stand-in scenes have none
+    writer = CheckpointWriter(run_dir, checkpointing.keep, scene, fluid, particles)
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     transport = history = None
     outcome: BaseException | None = None
@@ -133,17 +158,32 @@ def run_scene(
             transport = open_transport(
                 coupling.transport, run_dir, coupling.socket, coupling.timeout, peer=fluid.name
             )
-            fluid.prepare(run_dir)
+            if resume is None:
+                fluid.prepare(run_dir)
+            else:
+                fluid.prepare_resume(run_dir, resume.checkpoint.path)
             particles.prepare(run_dir)
+            if resume is not None:
+                particles.resume_from(resume.checkpoint.path / "dem", resume.state.step, resume.state.time)
             particles.start()
             fluid.start(transport)
-            history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
-            output_every, vtp_every = derived.output_every, derived.vtp_every
-            series = ParticleSeries(run_dir)
-            states = particles.initial_states()
+            if resume is None:
+                history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
+                output_every, vtp_every = derived.output_every, derived.vtp_every
+                series = ParticleSeries(run_dir)
+                states = particles.initial_states()
+            else:  # the outputs cut back to the checkpoint's step, its intervals kept
+                history = ParticleHistory.resume(run_dir / "particles.h5", resume.state.rows, scene)
+                output_every, vtp_every = resume.state.output_every, resume.state.vtp_every
+                series = ParticleSeries(run_dir, keep=resume.state.vtp)
+                states = resume.next_states
+                _check_resumed_states(particles, resume)
+            summary.update(output_every=int(output_every), vtp_every=int(vtp_every))
             bar = _ProgressLine(
                 None if adaptive else steps, scene.run.end_time if adaptive else steps * dt,
                 enabled=progress and sys.stderr.isatty(),
+                first_step=0 if resume is None else resume.state.step,
+                first_time=0.0 if resume is None else resume.state.time,
             )
             if adaptive:
                 log.info(
@@ -156,19 +196,41 @@ def run_scene(
 
             phase = "loop"
             clock.span(None)  # the loop's parts are timed one by one
-            current = clock_steps.first()
-            dt_min, dt_max = float("inf"), 0.0
+            if resume is None:
+                current = clock_steps.first()
+                dt_min, dt_max = float("inf"), 0.0
+            else:  # step n + 1, chosen as the run did (with the end_time it has now)
+                saved = resume.state
+                current = clock_steps.next(
+                    Step(saved.step, saved.time, saved.dt, False), saved.courant, saved.speed
+                )
+                dt_min = saved.dt_min if saved.dt_min is not None else float("inf")
+                dt_max = saved.dt_max if saved.dt_max is not None else 0.0
+            schedule = Schedule(checkpointing.every, checkpointing.every_wall, first_step=current.n)
+            supervision.checkpointing = True  # a first signal: checkpoint, then stop
             while True:
                 step, t, dt = current.n, current.time, current.dt
+                write = schedule.wants(step, current.final, supervision.requested is not None)
+                if write:
+                    schedule.taken()
+                    particles.request_checkpoint(step)
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
-                    forces = fluid.exchange(step, t, states, final=current.final)
+                    forces = fluid.exchange(step, t, states, final=current.final, **({"write": True} if write else {}))
+                # ---- checkpoint of step n - 1: the fluid wrote it before this step ---------
+                if writer.pending is not None:
+                    with clock.phase("output"):
+                        sealed = writer.complete()
+                    summary["checkpoint"] = {"step": sealed.step, "time": sealed.time, "path": str(sealed.path)}
+                    if supervision.requested is not None:
+                        raise processes.Interrupted(supervision.requested)
                 with clock.phase("coupler"):
                     check_forces(step, forces, h, dt)
                     # the next step, from this one's Courant number
                     following = None
+                    speed = surface_speed(states) if adaptive else 0.0
                     if not current.final:
-                        following = clock_steps.next(current, forces.courant, surface_speed(states) if adaptive else 0.0)
+                        following = clock_steps.next(current, forces.courant, speed)
                 # ---- advance ---------------------------------------------------------
                 with clock.phase("dem"):
                     next_states = particles.advance(
@@ -189,10 +251,23 @@ def run_scene(
                         dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
                         summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": t / step}
                     states = next_states
-                    bar.update(step, t)
+                    bar.update(step, t, forces.courant)
+                if write:  # ---- checkpoint: the coupler's and the particles' part at t(n) ----
+                    with clock.phase("output"):
+                        writer.start(
+                            CouplerState(
+                                step=step, time=t, dt=dt, courant=float(forces.courant), speed=speed,
+                                rows=history.steps_written, vtp=[list(e) for e in series.entries],
+                                output_every=int(output_every), vtp_every=int(vtp_every),
+                                dt_min=dt_min if adaptive else None, dt_max=dt_max if adaptive else None,
+                                n_procs=n_procs, fluid=fluid.name, particle_participant=particles.name,
+                            ),
+                            states,
+                        )
                 if following is None:
                     break
                 current = following
+            supervision.checkpointing = False
             bar.close()
 
             # ---- finish --------------------------------------------------------------
@@ -226,6 +301,9 @@ def run_scene(
                 history.close()
             if transport is not None:
                 transport.close()
+            if summary["status"] == "interrupted" and "checkpoint" in summary:
+                summary["reason"] += (f"; resumable from {Path(summary['checkpoint']['path']).name} "
+                                      f"(entrain run --resume {run_dir})")
             figures = timesplit.figures_of(fluid, summary["sim_time"])
             summary["time_split"] = timesplit.split(clock.close(), figures)
             summary["wall_s"] = {"total": summary["time_split"]["total_s"]}
@@ -343,28 +421,64 @@ def _coupler_log(path: Path) -> Iterator[None]:
         handler.close()
 
 
-class _ProgressLine:
-    """``step 12/400  t = 6.000e-03 s  ETA 1m20s`` on stderr, redrawn twice a second.
+def _check_resumed_states(particles: ParticleParticipant, resume: Resume) -> None:
+    """A DEM restored from its saved state gives back the states the checkpoint holds (or a warning)."""
+    if not particles.staggered:
+        return
+    restored, saved = particles.initial_states(), resume.next_states
+    same = all(np.array_equal(getattr(restored, f), getattr(saved, f))
+               for f in ("id", "position", "velocity", "angular_velocity"))
+    if not same:
+        log.warning("resume: %s's restored states differ from the checkpoint's; the checkpoint's are sent",
+                    particles.name)
 
-    ``steps`` is None for an adaptive step (the count is not known); the ETA
-    follows the simulated time either way.
+
+PROGRESS_LOG_S = 30.0
+"""Seconds between the progress lines in logs/coupler.log."""
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(seconds)
+    hours, rest = divmod(seconds, 3600)
+    minutes, seconds = divmod(rest, 60)
+    return f"{hours}h{minutes:02d}m{seconds:02d}s" if hours else f"{minutes}m{seconds:02d}s"
+
+
+class _ProgressLine:
+    """``step 12/400 (3.0 %)  t = 6.000e-03 s  wall 0m12s  ETA 1m20s  Co 0.41`` on stderr, redrawn twice
+    a second when ``enabled`` (a terminal, not ``--quiet``), and as a line in logs/coupler.log every
+    ``PROGRESS_LOG_S`` s whatever ``enabled`` says.
+
+    ``steps`` is None for an adaptive step (the count is not known): the fraction done is then of the
+    simulated time. The ETA follows the simulated time either way, counted from this launch's start
+    (``first_step``, ``first_time``: a resumed run's checkpoint).
     """
 
-    def __init__(self, steps: int | None, end_time: float, enabled: bool) -> None:
+    def __init__(self, steps: int | None, end_time: float, enabled: bool, first_step: int = 0,
+                 first_time: float = 0.0, log_every: float = PROGRESS_LOG_S) -> None:
         self.steps, self.end_time, self.enabled = steps, end_time, enabled
-        self.started = self.drawn = time.monotonic()
+        self.first_step, self.first_time, self.log_every = first_step, first_time, log_every
+        self.started = self.drawn = self.logged = time.monotonic()
 
-    def update(self, step: int, t: float) -> None:
+    def text(self, step: int, t: float, courant: float, now: float) -> str:
+        wall = now - self.started
+        done = t - self.first_time
+        remaining = max(0.0, wall * (self.end_time - t) / done) if done > 0 else 0.0
+        fraction = step / self.steps if self.steps else t / self.end_time
+        of = "" if self.steps is None else f"/{self.steps}"
+        return (f"step {step}{of} ({100 * fraction:.1f} %)  t = {t:.3e} s  wall {_duration(wall)}  "
+                f"ETA {_duration(remaining)}  Co {courant:.3g}")
+
+    def update(self, step: int, t: float, courant: float = 0.0) -> None:
         now = time.monotonic()
-        if not self.enabled or (now - self.drawn < 0.5 and t < self.end_time):
+        last = t >= self.end_time
+        if now - self.logged >= self.log_every:
+            self.logged = now
+            log.info("progress: %s", self.text(step, t, courant, now))
+        if not self.enabled or (now - self.drawn < 0.5 and not last):
             return
         self.drawn = now
-        remaining = max(0.0, (now - self.started) * (self.end_time - t) / t) if t > 0 else 0.0
-        minutes, seconds = divmod(int(remaining), 60)
-        of = "" if self.steps is None else f"/{self.steps}"
-        sys.stderr.write(
-            f"\rstep {step}{of}  t = {t:.3e} s  ETA {minutes}m{seconds:02d}s  "
-        )
+        sys.stderr.write(f"\r{self.text(step, t, courant, now)}  ")
         sys.stderr.flush()
 
     def close(self) -> None:

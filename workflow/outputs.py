@@ -172,6 +172,30 @@ class ParticleHistory:
         self._datasets = [root[name] for name in _PER_STEP]
         self._file.flush()
 
+    @classmethod
+    def resume(cls, path: Path, rows: int, scene: Scene) -> ParticleHistory:
+        """Reopen the ``particles.h5`` of a resumed run, cut to its first ``rows`` rows (those of
+        the checkpoint); the ``scene`` attribute becomes ``scene``'s (its end_time may have grown)."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self._file = h5py.File(self.path, "r+")
+        root = self._file
+        have = written_rows(root)
+        if have < rows:
+            self._file.close()
+            raise ValueError(f"{path}: {have} rows; the checkpoint needs {rows}")
+        self.count = int(root["particles/id"].shape[0])
+        self._datasets = [root[name] for name in _PER_STEP]
+        self.chunk_rows = int(self._datasets[0].chunks[0]) // 64 if self._datasets[0].chunks else CHUNK_ROWS
+        for dataset in self._datasets:
+            dataset.resize(rows, axis=0)
+        self._capacity = self.steps_written = int(rows)
+        self._last_time = float(root["time"][rows - 1]) if rows else 0.0
+        root.attrs["rows"] = self.steps_written
+        root.attrs["scene"] = scene.to_yaml()
+        self._file.flush()
+        return self
+
     def _create(self, name: str, shape: tuple, maxshape: tuple, dtype: type, chunks: tuple) -> None:
         fill = -1 if dtype is np.int64 else np.nan  # rows allocated, not yet written
         dataset = self._file.create_dataset(
@@ -255,15 +279,23 @@ class ParticleSeries:
     Starts an empty series: ``.vtp`` files an earlier run left in ``particles/`` are removed.
     """
 
-    def __init__(self, run_dir: Path) -> None:
+    def __init__(self, run_dir: Path, keep: list[tuple[float, str]] | None = None) -> None:
+        """``keep``: the (time, file) entries of a resumed run's checkpoint; those files stay,
+        every other ``.vtp`` goes."""
         self.run_dir = Path(run_dir)
         self.directory = self.run_dir / "particles"
         self.directory.mkdir(parents=True, exist_ok=True)
+        self._entries: list[tuple[float, str]] = [(float(t), str(f)) for t, f in (keep or [])]
+        kept = {f for _, f in self._entries}
         for stale in self.directory.glob("particles_*.vtp"):  # from an earlier run here
-            stale.unlink()
+            if stale.relative_to(self.run_dir).as_posix() not in kept:
+                stale.unlink()
         self.collection_path = self.run_dir / "particles.pvd"
-        self._entries: list[tuple[float, str]] = []
         self._write_collection()
+
+    @property
+    def entries(self) -> list[tuple[float, str]]:
+        return list(self._entries)
 
     def write(self, step: int, time: float, states: ParticleStates, forces: HydroForces) -> Path:
         """One ``.vtp`` of the particles at ``step``; the collection is rewritten to list it."""

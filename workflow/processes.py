@@ -296,7 +296,10 @@ def run_to_completion(
 class Supervision:
     """What ``supervised()`` yields: the programs started in its block and the signals it got.
 
-    The first SIGINT or SIGTERM raises ``Interrupted`` where the coupler is;
+    The first SIGINT or SIGTERM raises ``Interrupted`` where the coupler is,
+    unless ``checkpointing`` is set (the step loop): then it is only recorded
+    in ``requested`` and the coupler stops at the next step boundary after a
+    checkpoint, raising ``Interrupted`` itself; a second one raises at once;
     from then on, or from the moment the coupler sets ``deferring`` (a plain
     attribute, so that setting it cannot itself be interrupted: the first
     statement of its clean-up), every further one is only recorded in
@@ -313,6 +316,10 @@ class Supervision:
         """Whether this block's handlers are installed (only in the main thread)."""
         self.signals: list[int] = []
         self.deferring = False
+        self.checkpointing = False
+        """While True (the coupler's step loop), the first signal only sets ``requested``:
+        the coupler checkpoints at the next step boundary, then stops; a second one raises."""
+        self.requested: int | None = None
         self._held = 0
         self._pending: int | None = None
         self._noted = False
@@ -324,6 +331,11 @@ class Supervision:
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.signals.append(signum)
+        if self.checkpointing and self.requested is None and not self.deferring:
+            self.requested = signum
+            _say(f"entrain: {signal.Signals(signum).name} received: checkpoint at the next step "
+                 f"boundary, then stop (send it again to stop at once, without one)\n")
+            return
         if self.deferring:
             if not self._noted:  # one note, however many follow
                 self._noted = True

@@ -45,6 +45,8 @@ __all__ = ["RUN_MARKER", "SWEEP_MARKER", "Kind", "check", "create", "entries", "
 
 Kind = Literal["run", "sweep"]
 
+_LOCK_NAME = ".entrain-lock"
+"""workflow.checkpoint.runlock's lock file: --overwrite keeps it (its holder keeps holding it)."""
 RUN_MARKER = ".entrain-run"
 SWEEP_MARKER = ".entrain-sweep"
 _MARKER_MAX_BYTES = 4096  # a marker is ~120 bytes; a bigger file is not one of ours
@@ -130,7 +132,7 @@ def _judge(fd: int, out: Path, kind: Kind, overwrite: bool, key: str) -> bool:
     """Whether the open directory holds entries to remove; SceneError if it
     holds any that entrain may not remove."""
     try:
-        names = os.listdir(fd)
+        names = [name for name in os.listdir(fd) if name != _LOCK_NAME]  # a lock alone: empty
     except OSError as error:
         raise SceneError(f"{key}: got {show_path(out)}; accepted: a directory entrain can read ({error.strerror})") from None
     if not names:
@@ -193,7 +195,7 @@ def _empty(fd: int, out: Path, kind: Kind, key: str) -> None:
     try:
         with os.scandir(fd) as entries:
             for entry in list(entries):
-                if entry.name == marker:
+                if entry.name in (marker, _LOCK_NAME):  # the lock the caller holds stays
                     continue
                 if entry.is_dir(follow_symlinks=False):
                     shutil.rmtree(entry.name, dir_fd=fd)

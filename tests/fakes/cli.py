@@ -32,7 +32,7 @@ def stand_in_coupler(monkeypatch) -> types.ModuleType:
     module.summary = {"status": "completed", "steps": 1, "cells": 1, "wall_s": {"total": 1.0}, "cpu_s": 1.0}
     module.error = None
 
-    def run_scene(scene, run_dir, n_procs=1, progress=True):
+    def run_scene(scene, run_dir, n_procs=1, progress=True, resume=None):
         module.calls.append((scene, Path(run_dir), n_procs))
         if module.error is not None:
             raise module.error

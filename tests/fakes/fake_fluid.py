@@ -18,6 +18,13 @@ Modes (to test the coupler's failure handling):
   --grandchild    start a long-sleeping child first (to test group killing)
   --pid-file P    append this process's pid (and the grandchild's) to P
   --compute-s S   sleep S seconds per step before answering (a fluid's compute time)
+
+Checkpoints as pimpleFoam and the library make them: STATES(n) with WRITE makes
+it write the time directory of step n in its working directory (the case),
+``<t(n)>/uniform/time`` (``index n;``) and a field file ``U`` of the states, once
+STATES(n + 1) has come (pimpleFoam's write is at the end of step n, after the
+library received STATES(n + 1)). It starts after the step of the latest such
+directory it finds (a resumed run) and writes that step's ``U`` into its log.
 """
 
 from __future__ import annotations
@@ -157,9 +164,25 @@ def main() -> int:
         return 2
 
     step, before, first_dt = 0, 0.0, None
+    for directory in Path.cwd().glob("[0-9]*"):
+        index = directory / "uniform" / "time"
+        if index.is_file():
+            found = int(index.read_text().split("index")[1].split(";")[0])
+            if found > step:
+                step, before = found, float(directory.name)
+    if step:
+        print(f"fake fluid: resumed after step {step} t = {before!r}", flush=True)
+    pending_write = None
     while True:
         step += 1
         message = end.receive([f"states-{step:08d}.bin", "stop-coupler.bin"])
+        if pending_write is not None and message.kind is exchange.Kind.STATES:
+            written, when, values = pending_write
+            directory = Path.cwd() / repr(when) / "uniform"
+            directory.mkdir(parents=True)
+            (directory / "time").write_text(f"value {when!r};\nindex {written};\n")
+            (directory.parent / "U").write_bytes(values)
+            pending_write = None
         if message.kind is exchange.Kind.STOP:
             print(f"fake fluid: STOP received before step {step}", flush=True)
             return 0
@@ -193,6 +216,8 @@ def main() -> int:
         first_dt = first_dt or dt
         courant = options.courant * dt / first_dt
         end.send(f"forces-{step:08d}.bin", exchange.encode_forces(step, message.time, forces, courant))
+        if message.header.write:
+            pending_write = (step, message.time, states.velocity.tobytes())
         if message.header.final:
             print("fake fluid: final step done", flush=True)
             end.close()

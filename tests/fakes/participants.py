@@ -31,6 +31,12 @@ class FakeFluid(OpenFOAMFluid):
         self.run_dir = Path(run_dir).resolve()
         self.case_dir.mkdir(parents=True, exist_ok=True)
 
+    def prepare_resume(self, run_dir: Path, checkpoint: Path) -> None:
+        from workflow.checkpoint.foam_times import restore_step
+
+        self.run_dir = Path(run_dir).resolve()
+        restore_step(self.case_dir, checkpoint)
+
     def environment(self, transport: object) -> dict[str, str]:
         return {
             **os.environ,

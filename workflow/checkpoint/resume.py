@@ -1,0 +1,102 @@
+"""``entrain run --resume RUN_DIR``: which checkpoint, whether the scene still fits it, and the directory put back.
+
+``prepare(run_dir, overrides, n_procs)`` refuses (``SceneError``, one line)
+a directory entrain did not make, one without a checkpoint that verifies, a
+``scene.yaml`` (with ``--set`` on top) that differs from the checkpoint's in
+anything but ``run.end_time``, an end time not after the checkpoint's, one
+that changes a fixed time step, and another ``--np``. It picks the newest
+checkpoint whose manifest verifies; the newer ones that do not (partial,
+truncated, altered) are named in ``skipped`` and removed, as are the
+partial ones. The fluid's case, ``particles.h5`` and the ``.vtp`` series are
+put back by the coupler when it starts (``run_scene(resume=...)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from workflow import rundir
+from workflow.errors import SceneError
+from workflow.exchange import ParticleStates
+from workflow.prelaunch import show_path
+
+from . import state as coupler_state
+from . import store
+
+__all__ = ["Resume", "prepare", "first_difference"]
+
+
+@dataclass(frozen=True)
+class Resume:
+    checkpoint: store.Checkpoint
+    state: coupler_state.CouplerState
+    next_states: ParticleStates
+    skipped: tuple[str, ...]
+
+
+def first_difference(a: Any, b: Any, key: str = "") -> tuple[str, Any, Any] | None:
+    """The first dotted key at which two plain structures differ, with both values."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for name in sorted(set(a) | set(b), key=str):
+            found = first_difference(a.get(name), b.get(name), f"{key}.{name}" if key else str(name))
+            if found:
+                return found
+        return None
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            found = first_difference(x, y, f"{key}.{i}")
+            if found:
+                return found
+        return None
+    return None if a == b else (key, a, b)
+
+
+def _plain(scene: Any) -> dict:
+    return scene.model_dump(mode="json")
+
+
+def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int) -> tuple[Any, Any, Resume]:
+    """The scene, its derived numbers and the ``Resume`` of ``run_dir``; SceneError if it cannot resume."""
+    from workflow.scene import load_scene
+    from workflow.scene.derived import derive
+
+    run_dir = Path(run_dir)
+    shown = show_path(run_dir)
+    if not run_dir.is_dir() or rundir.read_marker(run_dir, "run") is None:
+        raise SceneError(f"--resume: got {shown}; accepted: a run directory entrain made (it holds .entrain-run)")
+    checkpoint, skipped = store.latest(run_dir)
+    if checkpoint is None:
+        why = f" ({'; '.join(skipped)})" if skipped else ""
+        raise SceneError(
+            f"--resume: got {shown}, which holds no complete checkpoint{why}; accepted: a run directory "
+            f"with one (run.checkpoint, or a run stopped by SIGINT/SIGTERM)"
+        )
+    scene = load_scene(run_dir / "scene.yaml", list(overrides))
+    saved_scene = load_scene(checkpoint.path / "scene.yaml", [])
+    now, then = _plain(scene), _plain(saved_scene)
+    now["run"].pop("end_time"), then["run"].pop("end_time")
+    found = first_difference(now, then)
+    if found is not None:
+        key, value, was = found
+        raise SceneError(
+            f"{key}: got {value!r}; accepted: {was!r}, the value of checkpoint {checkpoint.path.name} "
+            f"(a resumed run may change run.end_time only)"
+        )
+    if not scene.run.end_time > checkpoint.time:
+        raise SceneError(
+            f"run.end_time: got {scene.run.end_time!r}; accepted: later than the checkpoint's time, "
+            f"{checkpoint.time!r} s ({checkpoint.path.name})"
+        )
+    derived = derive(scene)
+    state, next_states = coupler_state.load(checkpoint.path)
+    if not getattr(derived, "adaptive", False) and abs(derived.time_step - state.dt) > 1e-12 * state.dt:
+        raise SceneError(
+            f"run.end_time: got {scene.run.end_time!r}, which makes the time step {derived.time_step!r} s; "
+            f"accepted: a whole number of the run's steps of {state.dt!r} s"
+        )
+    if n_procs != state.n_procs:
+        raise SceneError(f"--np: got {n_procs}; accepted: {state.n_procs}, the ranks of the checkpointed run")
+    store.discard_after(run_dir, checkpoint.step)
+    return scene, derived, Resume(checkpoint, state, next_states, tuple(skipped))

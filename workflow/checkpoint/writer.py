@@ -1,0 +1,69 @@
+"""Building a checkpoint while the run goes on: started at the end of step n, sealed after FORCES(n + 1).
+
+``start`` (at the end of step n, after its output) builds ``.partial-<n>/``
+with what the coupler and the particle participant hold at t(n): the
+coupler's counters and next states (``state.py``), the scene, and the
+particle participant's own state (``dem/``; YADE's saved scene). ``complete``
+(once ``FORCES(n + 1)`` is back, so the fluid has written step n) copies the
+fluid's time directories of step n (with the IBM library's
+``uniform/entrainIBM.state``), seals the checkpoint and keeps the newest
+``keep`` (``store.py``).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from workflow.exchange import ParticleStates
+
+from . import state as coupler_state
+from . import store
+from .foam_times import copy_step
+
+__all__ = ["CheckpointWriter", "DEM"]
+
+log = logging.getLogger(__name__)
+
+DEM = "dem"
+"""The checkpoint's folder for the particle participant's own state."""
+
+
+class CheckpointWriter:
+    """``CheckpointWriter(run_dir, keep, scene, fluid, particles)``: one pending checkpoint at a time."""
+
+    def __init__(self, run_dir: Path, keep: int, scene: object, fluid: object, particles: object) -> None:
+        self.run_dir, self.keep, self.scene = Path(run_dir), int(keep), scene
+        self.fluid, self.particles = fluid, particles
+        self._pending: tuple[int, float, float, Path] | None = None
+        self.last: store.Checkpoint | None = None
+
+    @property
+    def pending(self) -> int | None:
+        """The step of the checkpoint being built, or None."""
+        return None if self._pending is None else self._pending[0]
+
+    def start(self, state: coupler_state.CouplerState, next_states: ParticleStates) -> None:
+        partial = store.begin(self.run_dir, state.step)
+        coupler_state.save(partial, state, next_states)
+        (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
+        (partial / DEM).mkdir()
+        save = getattr(self.particles, "save_checkpoint", None)
+        if save is not None:
+            save(state.step, partial / DEM)
+        self._pending = (state.step, state.time, state.dt, partial)
+
+    def complete(self) -> store.Checkpoint | None:
+        """Seal the pending checkpoint (the fluid has written its step); None if there is none."""
+        if self._pending is None:
+            return None
+        step, time_s, dt, partial = self._pending
+        self._pending = None
+        case_dir = getattr(self.fluid, "case_dir", None)
+        if case_dir is not None and Path(case_dir).is_dir():
+            copy_step(Path(case_dir), step, partial)
+        sealed = store.seal(partial, step, time_s, dt)
+        store.rotate(self.run_dir, self.keep)
+        self.last = sealed
+        log.info("checkpoint %s (step %d, t = %r s)", sealed.path.name, step, time_s)
+        return sealed
