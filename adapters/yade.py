@@ -54,6 +54,8 @@ __all__ = [
 ]
 
 INPUT_NAME = "yade_input.json"
+SAVED_NAME = "yade-scene.yade"
+"""YADE's saved scene in a checkpoint's dem/ (``O.save``, boost binary: exact)."""
 SOCKET_NAME = "yade.sock"
 INPUT_FORMAT = ("entrain-yade-input", 2)
 """``format`` and ``version`` of the input; the client refuses any other."""
@@ -269,6 +271,8 @@ class YadeParticipant(ParticleParticipant):
         self.program: processes.Program | None = None
         self._transport: SocketTransport | None = None
         self._initial: ParticleStates | None = None
+        self._write_step: int | None = None
+        self._resume: tuple[Path, int, float] | None = None
 
     @property
     def input_path(self) -> Path:
@@ -285,6 +289,8 @@ class YadeParticipant(ParticleParticipant):
             "--input", str(self.input_path),
             "--socket", str(self.run_dir / SOCKET_NAME),
             "--yade-modules", YADE_MODULE_DIR,
+            "--checkpoint-dir", str(self.run_dir / "checkpoints"),
+            *(() if self._resume is None else ("--resume", str(self._resume[0]), "--resume-step", str(self._resume[1]))),
         ]
 
     def environment(self, token: str) -> dict[str, str]:
@@ -320,11 +326,28 @@ class YadeParticipant(ParticleParticipant):
             with self._reporting():
                 self._transport.accept(alive=self.program.alive)
                 self._transport.expect_records(len(self.ids))  # STATES(0): one per sphere
-                states = self._transport.receive_states(0, 0.0, alive=self.program.alive)
-            self._initial = self._checked(states, 0)
+                step, at = (0, 0.0) if self._resume is None else self._resume[1:]
+                states = self._transport.receive_states(step, at, alive=self.program.alive)
+            self._initial = self._checked(states, step)
+
+    def request_checkpoint(self, step: int) -> None:
+        """``FORCES(step)`` will carry WRITE: the client saves YADE's scene at t(step)."""
+        self._write_step = step
+
+    def save_checkpoint(self, step: int, directory: Path) -> None:
+        """The scene the client saved after step ``step`` (``O.save``), moved into ``directory``."""
+        saved = self.run_dir / "checkpoints" / f".dem-{step}.yade"
+        if not saved.is_file():
+            raise CouplingError(f"{self.name}: no saved scene {saved} after FORCES({step}) with WRITE")
+        os.replace(saved, Path(directory) / SAVED_NAME)
+
+    def resume_from(self, directory: Path, step: int, time: float) -> None:
+        """The client loads ``directory``'s saved scene (``O.load``) and answers STATES(step) at ``time``."""
+        self._resume = (Path(directory) / SAVED_NAME, int(step), float(time))
 
     def initial_states(self) -> ParticleStates:
-        """``STATES(0)``: the spheres at t = 0, which the fluid imposes during step 1."""
+        """``STATES(0)``: the spheres at t = 0, which the fluid imposes during step 1 (resumed:
+        ``STATES(n)`` of the loaded scene)."""
         if self._initial is None:
             raise RuntimeError(f"{self.name}: start() must come before initial_states()")
         return self._initial
@@ -334,7 +357,7 @@ class YadeParticipant(ParticleParticipant):
     ) -> ParticleStates:
         """``FORCES(step)`` to YADE; its ``STATES(step)`` at ``time``, imposed during step + 1."""
         with self._timed(), self._reporting():
-            self._transport.send_forces(step, time, forces)
+            self._transport.send_forces(step, time, forces, write=step == self._write_step)
             states = self._transport.receive_states(
                 step, time, timeout=self.timeout, alive=self.program.alive
             )

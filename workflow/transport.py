@@ -175,9 +175,10 @@ class Transport:
         )
         return self._expected(message, exchange.Kind.FORCES, step, what).forces
 
-    def send_forces(self, step: int, time: float, forces: HydroForces) -> None:
-        """``FORCES(step)`` to a particle participant: the load to hold up to ``time``."""
-        self._send(f"forces-{step:08d}.bin", exchange.encode_forces(step, time, forces))
+    def send_forces(self, step: int, time: float, forces: HydroForces, write: bool = False) -> None:
+        """``FORCES(step)`` to a particle participant: the load to hold up to ``time``;
+        ``write``: it saves its state at ``time`` (a checkpoint, ``WRITE``)."""
+        self._send(f"forces-{step:08d}.bin", exchange.encode_forces(step, time, forces, write=write))
         self._records = len(forces)
 
     def receive_states(

@@ -29,9 +29,11 @@ the IBM library builds the stencils (it wraps its cell indices itself).
 from __future__ import annotations
 
 import math
+import os
 import sys
 from array import array
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
@@ -151,7 +153,7 @@ class DemScene:
 
     def __init__(self, spec: dict, modules: str) -> None:
         O, utils, w = _import_yade(modules)
-        self.O = O
+        self.O, self._w = O, w
         self.step = 0  # the last fluid step completed
         self.origin = np.array(spec["frame_origin"], dtype=float)
         self.dt = float(spec["dem_time_step"])
@@ -257,6 +259,24 @@ class DemScene:
     @property
     def time(self) -> float:
         return float(self.O.time)
+
+    def save(self, path: Path) -> None:
+        """YADE's whole scene (bodies, interactions with their contact history, engines, clock)
+        to ``path`` (``O.save``; a ``.yade`` file is a boost binary archive: every double exact),
+        written beside it and renamed."""
+        partial = path.with_name(path.name + ".partial")
+        self.O.save(str(partial))
+        os.replace(partial, path)
+
+    def restore(self, path: Path, step: int) -> None:
+        """Continue from a scene ``save`` wrote after fluid step ``step``: ``O.load``, then the
+        per-step path's bound methods again (they belong to the scene loaded over)."""
+        O, w = self.O, self._w
+        O.load(str(path))
+        self.dt = float(O.dt)
+        self.step = int(step)
+        self._read_states = w.Subdomain().getStateValuesFromIds
+        self._set_force, self._set_torque = O.forces.setPermF, O.forces.setPermT
 
     def hold(self, force: np.ndarray, torque: np.ndarray) -> None:
         """Hold the hydrodynamic ``force`` and ``torque`` (plus buoyancy) on the free spheres until the next call.

@@ -76,6 +76,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: workflow.exchange
 from workflow.exchange import (  # noqa: E402 - standard library and numpy only
+    FLAG_WRITE,
     Kind,
     Link,
     encode_error,
@@ -149,9 +150,11 @@ def handshake(link: Link, token: str) -> None:
         raise ClientError("the coupler did not answer HELLO with this run's token")
 
 
-def exchange(link: Link, dem: DemScene, progress_every: int) -> int:
-    """``STATES(0)``, then FORCES → advance → STATES until ``STOP``; the steps taken."""
-    link.send(encode_state_records(0, 0.0, dem.states()))
+def exchange(link: Link, dem: DemScene, progress_every: int, checkpoints: Path | None = None) -> int:
+    """``STATES(0)`` (resumed: ``STATES(n)`` of the loaded scene), then FORCES → advance → STATES
+    until ``STOP``; the steps taken. A ``FORCES(n)`` with ``WRITE`` makes it save the scene at
+    t(n) as ``checkpoints/.dem-<n>.yade`` before ``STATES(n)`` goes out."""
+    link.send(encode_state_records(dem.step, dem.time if dem.step else 0.0, dem.states()))
     started = time.monotonic()
     while True:
         step = dem.step
@@ -174,6 +177,11 @@ def exchange(link: Link, dem: DemScene, progress_every: int) -> int:
         dem.hold(forces.force, forces.torque)
         dem.advance(step, message.time)
         dem.step = step
+        if message.header.flags & FLAG_WRITE:
+            if checkpoints is None:
+                raise ClientError(f"{what} asks for a checkpoint; accepted: a client given --checkpoint-dir")
+            checkpoints.mkdir(parents=True, exist_ok=True)
+            dem.save(checkpoints / f".dem-{step}.yade")
         link.send(encode_state_records(step, message.time, dem.states()))
         if step == 1 or step % progress_every == 0:
             log(f"step {step}: t = {message.time:.6g} s")
@@ -185,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--socket", required=True, help="the coupler's Unix socket")
     parser.add_argument("--yade-modules", default=DEFAULT_YADE_MODULES, help="directory holding yade/")
     parser.add_argument("--progress-every", type=int, default=100, help="log every N fluid steps")
+    parser.add_argument("--checkpoint-dir", type=Path, default=None,
+                        help="where a FORCES with WRITE makes it save YADE's scene (.dem-<n>.yade)")
+    parser.add_argument("--resume", type=Path, default=None, help="a scene saved at a checkpoint (O.load)")
+    parser.add_argument("--resume-step", type=int, default=0, help="the fluid step that scene was saved at")
     args = parser.parse_args(argv)
 
     token = os.environ.get("ENTRAIN_TOKEN", "")
@@ -207,7 +219,10 @@ def main(argv: list[str] | None = None) -> int:
         handshake(link, token)
         log(f"connected to {args.socket}")
         dem = DemScene(spec, args.yade_modules)
-        exchange(link, dem, max(1, args.progress_every))
+        if args.resume is not None:
+            dem.restore(args.resume, args.resume_step)
+            log(f"resumed after step {dem.step} (t = {dem.time!r} s) from {args.resume}")
+        exchange(link, dem, max(1, args.progress_every), args.checkpoint_dir)
         return 0
     except Exception as error:  # noqa: BLE001 - every failure becomes one line and ERROR
         reason = " ".join(str(error).split()) or type(error).__name__

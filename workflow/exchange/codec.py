@@ -263,11 +263,14 @@ def encode_state_records(
     return _message(Kind.STATES, step, time, len(records), payload, flags)
 
 
-def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 0.0) -> bytes:
+def encode_forces(
+    step: int, time: float, forces: HydroForces, courant: float = 0.0, write: bool = False
+) -> bytes:
     """``FORCES(step)``: the hydrodynamic load of that step, in the order of the states.
 
     ``courant``: the step's largest cell Courant number (the library's; a
-    particle participant sends 0).
+    particle participant sends 0). ``write`` (``WRITE``, from the coupler to a
+    particle participant): save your state once advanced to ``time`` (a checkpoint).
     """
     records = np.zeros(len(forces), FORCE_DTYPE)
     records["id"] = forces.id
@@ -275,7 +278,9 @@ def encode_forces(step: int, time: float, forces: HydroForces, courant: float = 
     records["hydro_torque"] = forces.torque
     records["slip_rms"] = forces.slip_rms
     records["probe_velocity"] = forces.probe_velocity
-    return _message(Kind.FORCES, step, time, len(forces), records.tobytes(), courant=courant)
+    return _message(
+        Kind.FORCES, step, time, len(forces), records.tobytes(), FLAG_WRITE if write else 0, courant=courant
+    )
 
 
 def encode_stop(step: int, time: float) -> bytes:

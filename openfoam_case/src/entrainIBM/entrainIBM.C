@@ -337,8 +337,8 @@ void Foam::fv::entrainIBM::beginStep()
         }
         restart_.reset();
         alphaStale_ = true;
-        Info<< "entrainIBM: resumed after step " << step_ << " from "
-            << mesh_.time().timePath()/"uniform"/"entrainIBM.state" << endl;
+        Info<< "entrainIBM: resumed after step " << step_
+            << " (the start time's uniform/entrainIBM.state)" << endl;
     }
     ++step_;
     finalCorrects_ = 0;
