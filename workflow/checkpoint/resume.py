@@ -4,7 +4,8 @@
 a directory entrain did not make, one without a checkpoint that verifies, a
 ``scene.yaml`` (with ``--set`` on top) that differs from the checkpoint's in
 anything but ``run.end_time``, an end time not after the checkpoint's, one
-that changes a fixed time step, and another ``--np``. It picks the newest
+that changes a fixed time step or the mesh (a prescribed path over a longer
+time widens the uniform box), and another ``--np``. It picks the newest
 checkpoint whose manifest verifies; the newer ones that do not (partial,
 truncated, altered) are named in ``skipped`` and removed, as are the
 partial ones. The fluid's case, ``particles.h5`` and the ``.vtp`` series are
@@ -57,6 +58,31 @@ def _plain(scene: Any) -> dict:
     return scene.model_dump(mode="json")
 
 
+def _check_same_case(scene: Any, derived: Any, saved_scene: Any, checkpoint: store.Checkpoint) -> None:
+    """The longer run must mesh as the run did: a prescribed path over a longer time can widen the
+    uniform box (and so the mesh), which the checkpoint's fields do not fit."""
+    from workflow.case import render_case
+    from workflow.scene.derived import derive
+
+    library = Path("/libentrainIBM.so")  # the same path for both: only the mesh and options compared
+    now = render_case(scene, derived, library)
+    then = render_case(saved_scene, derive(saved_scene), library)
+    for name in ("system/blockMeshDict", "constant/fvOptions"):
+        found = first_difference(_plain_case(now[name]), _plain_case(then[name]))
+        if found is not None:
+            raise SceneError(
+                f"run.end_time: got {scene.run.end_time!r}, which changes the case ({name} "
+                f"{found[0]}: {found[1]!r}, at the checkpoint {found[2]!r}); accepted: an end time "
+                f"that keeps the run's mesh and uniform box (e.g. a sphere that YADE moves)"
+            )
+
+
+def _plain_case(entries: Any) -> Any:
+    import json
+
+    return json.loads(json.dumps(entries, default=lambda v: repr(v)))
+
+
 def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int) -> tuple[Any, Any, Resume]:
     """The scene, its derived numbers and the ``Resume`` of ``run_dir``; SceneError if it cannot resume."""
     from workflow.scene import load_scene
@@ -90,6 +116,7 @@ def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int)
             f"{checkpoint.time!r} s ({checkpoint.path.name})"
         )
     derived = derive(scene)
+    _check_same_case(scene, derived, saved_scene, checkpoint)
     state, next_states = coupler_state.load(checkpoint.path)
     if not getattr(derived, "adaptive", False) and abs(derived.time_step - state.dt) > 1e-12 * state.dt:
         raise SceneError(

@@ -1,0 +1,174 @@
+"""Checkpoints and resume with the real programs (``-m system``): pimpleFoam with the IBM library,
+YADE, and ``entrain run`` as a user starts it, stopped by SIGTERM or killed by SIGKILL.
+
+Reference of every comparison: the same scene run uninterrupted. Tolerance: 1e-12 of the largest
+magnitude of each dataset of particles.h5 (round-off: docs/reliability.md, "Resume"; measured 0,
+the resumed runs give the uninterrupted bits). The YADE runs use the small settling sphere of
+tests/test_failures.py (24^3 cells, ~0.1 s a step); the prescribed one ``moving-sphere``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from test_failures import ENTRAIN, SETTLING, SMALL, last_fluid_step
+
+from workflow.checkpoint import store
+
+pytestmark = pytest.mark.system
+
+DATASETS = ("time", "step", "time_step", "courant", "particles/position", "particles/velocity",
+            "particles/angular_velocity", "particles/hydro_force", "particles/hydro_torque",
+            "particles/slip_rms", "particles/probe_velocity")
+ROUND_OFF = 1e-12
+YADE_END = "run.end_time=0.008"  # 16 steps of 0.5 ms
+
+
+def entrain(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run([ENTRAIN, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def settling(out: Path, *overrides: str, options: tuple[str, ...] = ()) -> list[str]:
+    argv = ["run", SETTLING, "--out", str(out), "--quiet", *options]
+    for override in [*SMALL, *overrides]:
+        argv += ["--set", override]
+    return argv
+
+
+def assert_same_history(got: Path, expected: Path) -> None:
+    with h5py.File(got) as a, h5py.File(expected) as b:
+        assert a["time"].shape == b["time"].shape
+        for name in DATASETS:
+            x, y = a[name][:], b[name][:]
+            scale = np.nanmax(np.abs(y)) if np.isfinite(y).any() else 0.0
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+            difference = np.nanmax(np.abs(x - y)) if x.size else 0.0
+            # reference: the uninterrupted run; tolerance 1e-12 of the dataset's largest value
+            assert difference <= ROUND_OFF * scale, f"{name}: {difference} against {scale}"
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> Path:
+    """The small settling sphere (YADE) over 16 steps in one go."""
+    out = tmp_path_factory.mktemp("uninterrupted") / "run"
+    done = entrain(*settling(out, YADE_END))
+    assert done.returncode == 0, done.stderr
+    return out / "particles.h5"
+
+
+def test_prescribed_motion_resumed_equals_the_run_in_one_go(tmp_path):
+    """moving-sphere, 8 steps in one go with checkpoints at 3 and 6; its particles.h5 kept, the
+    checkpoint of step 6 removed and the run resumed from step 3 to the end."""
+    run_dir = tmp_path / "run"
+    straight = entrain("run", "moving-sphere", "--out", str(run_dir), "--quiet", "--set", "run.checkpoint.every=3")
+    assert straight.returncode == 0, straight.stderr
+    os.replace(run_dir / "particles.h5", tmp_path / "straight.h5")
+    (run_dir / "particles.h5").write_bytes((tmp_path / "straight.h5").read_bytes())
+    assert [p.name for p in store.checkpoints(run_dir)] == ["step-00000003", "step-00000006"]
+    import shutil
+
+    shutil.rmtree(store.checkpoints(run_dir)[-1])
+    # a longer run would widen the prescribed path's uniform box: refused, nothing touched
+    longer = entrain("run", "--resume", str(run_dir), "--set", "run.end_time=0.2")
+    assert longer.returncode == 2
+    assert longer.stderr.startswith("entrain: error: run.end_time: got 0.2, which changes the case")
+    resumed = entrain("run", "--resume", str(tmp_path / "run"), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming moving-sphere from step-00000003" in resumed.stdout
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["steps"] == 8
+    assert summary["resumed_from"]["step"] == 3
+    log = (tmp_path / "run" / "logs" / "pimpleFoam.log").read_text()
+    assert "entrainIBM: resumed after step 3" in log
+    assert_same_history(run_dir / "particles.h5", tmp_path / "straight.h5")
+
+
+def test_yade_resumed_from_the_previous_checkpoint_when_the_last_is_corrupted(tmp_path, uninterrupted):
+    """12 of the 16 steps, checkpoints at 4 and 8; step 8's pressure field truncated: the resume
+    says so, starts from step 4, and ends where the uninterrupted run ended."""
+    run_dir = tmp_path / "run"
+    short = entrain(*settling(run_dir, "run.end_time=0.006", "run.checkpoint.every=4"))
+    assert short.returncode == 0, short.stderr
+    newest = store.checkpoints(run_dir)[-1]
+    assert newest.name == "step-00000008"
+    (field,) = newest.glob("fluid/*/p")
+    os.truncate(field, field.stat().st_size // 2)
+    resumed = entrain("run", "--resume", str(run_dir), "--set", YADE_END, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"entrain: skipped checkpoint step-00000008: fluid/{field.parent.name}/p has" in resumed.stderr
+    assert "resuming settling-sphere from step-00000004" in resumed.stdout
+    yade_log = (run_dir / "logs" / "yade.log").read_text()
+    assert "resumed after step 4" in yade_log
+    assert_same_history(run_dir / "particles.h5", uninterrupted)
+
+
+class Started:
+    """``entrain run`` in its own session, as a user starts it."""
+
+    def __init__(self, argv: list[str], output: Path) -> None:
+        self.output = output
+        with open(output, "wb") as out:
+            self.process = subprocess.Popen([ENTRAIN, *argv], stdout=out, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def wait_for_step(self, run_dir: Path, step: int, timeout: float = 120.0) -> None:
+        deadline = time.monotonic() + timeout
+        while last_fluid_step(run_dir) < step:
+            assert self.process.poll() is None, self.output.read_text(errors="replace")
+            assert time.monotonic() < deadline, f"no step {step} within {timeout} s"
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+
+
+def test_sigterm_checkpoints_at_the_next_step_boundary_and_resumes_to_the_same_end(tmp_path, uninterrupted):
+    run_dir = tmp_path / "run"
+    started = Started(settling(run_dir, YADE_END), tmp_path / "run.out")
+    try:
+        started.wait_for_step(run_dir, 5)
+        started.process.send_signal(signal.SIGTERM)
+        assert started.process.wait(60) == 128 + signal.SIGTERM
+    finally:
+        started.close()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["reason"].startswith("interrupted by SIGTERM at step ")
+    step = summary["checkpoint"]["step"]
+    assert 5 <= step < 16 and f"resumable from step-{step:08d}" in summary["reason"]
+    checkpoint, skipped = store.latest(run_dir)
+    assert checkpoint.step == step and skipped == []
+    resumed = entrain("run", "--resume", str(run_dir), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "completed"
+    assert_same_history(run_dir / "particles.h5", uninterrupted)
+
+
+def test_a_killed_coupler_resumes_from_its_last_checkpoint(tmp_path, uninterrupted):
+    run_dir = tmp_path / "run"
+    started = Started(settling(run_dir, YADE_END, "run.checkpoint.every=3"), tmp_path / "run.out")
+    try:
+        started.wait_for_step(run_dir, 8)
+        started.process.send_signal(signal.SIGKILL)  # the coupler only: its programs get SIGTERM
+        started.process.wait(10)
+    finally:
+        started.close()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "running"  # nothing of the clean-up ran
+    checkpoint, _ = store.latest(run_dir)
+    assert checkpoint is not None and checkpoint.step in (3, 6)
+    time.sleep(1.0)  # the programs end on their parent-death signal
+    resumed = entrain("run", "--resume", str(run_dir), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"from step-{checkpoint.step:08d}" in resumed.stdout
+    assert_same_history(run_dir / "particles.h5", uninterrupted)
