@@ -300,10 +300,12 @@ def test_second_signal_in_a_slow_cleanup_skips_no_stop_and_the_summary_says_inte
     assert caught.value.signum == first and caught.value.exit_code == code
     summary = summary_of(tmp_path)
     name = "SIGINT (Ctrl-C)" if first == SIGINT else "SIGTERM"
-    assert (summary["status"], summary["reason"]) == ("interrupted", f"interrupted by {name} at step 3")
+    # the first signal (at step 3, in the loop): a checkpoint of step 4, sealed after step 5, then the stop
+    assert summary["status"] == "interrupted"
+    assert summary["reason"].startswith(f"interrupted by {name} at step 5; resumable from step-00000004")
     assert particles.stopped  # the stop after the slow one ran
     log = (tmp_path / "run" / "logs" / "fake_fluid.log").read_text()
-    assert "STOP received before step 4" in log  # the slow stop itself went through
+    assert "STOP received before step 6" in log  # the slow stop itself went through
     assert_nothing_left(tmp_path / "pids")
 
 
@@ -399,7 +401,7 @@ def test_an_interrupted_command_exits_128_plus_the_signal(error, code, capsys):
 def test_interrupted_run_exits_128_plus_the_signal_naming_its_summary(tmp_path, monkeypatch, signum, code):
     module = types.ModuleType("workflow.coupler")
 
-    def run_scene(scene, run_dir, n_procs=1):  # what the coupler leaves: a summary, then the raise
+    def run_scene(scene, run_dir, n_procs=1, **_):  # what the coupler leaves: a summary, then the raise
         reason = f"interrupted by {signal.Signals(signum).name} at step 7"
         (Path(run_dir) / "summary.json").write_text(json.dumps({"status": "interrupted", "reason": reason}))
         raise processes.Interrupted(signum)
