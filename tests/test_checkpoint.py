@@ -264,3 +264,32 @@ def test_a_resumed_coupled_run_writes_what_the_uninterrupted_one_wrote(tmp_path)
         np.testing.assert_array_equal(got[name], expected[name], err_msg=name)  # bit for bit
     pvd = (run_dir / "particles.pvd").read_text()
     assert pvd == (straight_dir / "particles.pvd").read_text().replace(str(straight_dir), str(run_dir))
+
+
+# ------------------------------------------------------------------ progress
+
+
+def test_progress_says_step_fraction_wall_eta_and_courant_and_logs_periodically(caplog):
+    import logging
+
+    from workflow.coupler import _ProgressLine
+
+    bar = _ProgressLine(100, 1.0, enabled=False)
+    bar.started = 0.0
+    # 10 s of wall for 0.1 of 1.0 s simulated: 90 s to go
+    assert bar.text(10, 0.1, 0.42, now=10.0) == (
+        "step 10/100 (10.0 %)  t = 1.000e-01 s  wall 0m10s  ETA 1m30s  Co 0.42")
+    resumed = _ProgressLine(None, 2.0, enabled=False, first_step=50, first_time=1.0)
+    resumed.started = 0.0
+    # adaptive (no step count): the fraction of the simulated time; the ETA from this launch's rate
+    assert resumed.text(60, 1.5, 0.3, now=3600.0) == (
+        "step 60 (75.0 %)  t = 1.500e+00 s  wall 1h00m00s  ETA 1h00m00s  Co 0.3")
+    logged = _ProgressLine(100, 1.0, enabled=False, log_every=0.0)
+    with caplog.at_level(logging.INFO, logger="workflow.coupler"):
+        logged.update(5, 0.05, 0.2)
+    assert any(r.getMessage().startswith("progress: step 5/100 (5.0 %)") for r in caplog.records)
+    quiet = _ProgressLine(100, 1.0, enabled=False, log_every=3600.0)
+    with caplog.at_level(logging.INFO, logger="workflow.coupler"):
+        caplog.clear()
+        quiet.update(6, 0.06, 0.2)
+    assert not caplog.records  # within its 30 s (here an hour) nothing more is logged

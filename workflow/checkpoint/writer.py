@@ -13,6 +13,7 @@ fluid's time directories of step n (with the IBM library's
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
 
 from workflow.exchange import ParticleStates
@@ -36,6 +37,7 @@ class CheckpointWriter:
         self.run_dir, self.keep, self.scene = Path(run_dir), int(keep), scene
         self.fluid, self.particles = fluid, particles
         self._pending: tuple[int, float, float, Path] | None = None
+        self._seconds = 0.0
         self.last: store.Checkpoint | None = None
 
     @property
@@ -44,6 +46,7 @@ class CheckpointWriter:
         return None if self._pending is None else self._pending[0]
 
     def start(self, state: coupler_state.CouplerState, next_states: ParticleStates) -> None:
+        started = time.perf_counter()
         partial = store.begin(self.run_dir, state.step)
         coupler_state.save(partial, state, next_states)
         (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
@@ -52,11 +55,13 @@ class CheckpointWriter:
         if save is not None:
             save(state.step, partial / DEM)
         self._pending = (state.step, state.time, state.dt, partial)
+        self._seconds = time.perf_counter() - started
 
     def complete(self) -> store.Checkpoint | None:
         """Seal the pending checkpoint (the fluid has written its step); None if there is none."""
         if self._pending is None:
             return None
+        started = time.perf_counter()
         step, time_s, dt, partial = self._pending
         self._pending = None
         case_dir = getattr(self.fluid, "case_dir", None)
@@ -65,5 +70,6 @@ class CheckpointWriter:
         sealed = store.seal(partial, step, time_s, dt)
         store.rotate(self.run_dir, self.keep)
         self.last = sealed
-        log.info("checkpoint %s (step %d, t = %r s)", sealed.path.name, step, time_s)
+        seconds = self._seconds + time.perf_counter() - started
+        log.info("checkpoint %s (step %d, t = %r s) in %.3f s", sealed.path.name, step, time_s, seconds)
         return sealed
