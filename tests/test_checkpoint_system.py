@@ -64,29 +64,40 @@ def uninterrupted(tmp_path_factory) -> Path:
     return out / "particles.h5"
 
 
-def test_prescribed_motion_resumed_equals_the_run_in_one_go(tmp_path):
-    """moving-sphere, 8 steps in one go with checkpoints at 3 and 6; its particles.h5 kept, the
-    checkpoint of step 6 removed and the run resumed from step 3 to the end."""
-    run_dir = tmp_path / "run"
-    straight = entrain("run", "moving-sphere", "--out", str(run_dir), "--quiet", "--set", "run.checkpoint.every=3")
-    assert straight.returncode == 0, straight.stderr
-    os.replace(run_dir / "particles.h5", tmp_path / "straight.h5")
-    (run_dir / "particles.h5").write_bytes((tmp_path / "straight.h5").read_bytes())
-    assert [p.name for p in store.checkpoints(run_dir)] == ["step-00000003", "step-00000006"]
+@pytest.mark.parametrize("options", [(), ("--set", "run.adaptive_time_step=true"), ("--np", "2")],
+                         ids=["fixed-step", "adaptive-step", "np2"])
+def test_prescribed_motion_resumed_equals_the_run_in_one_go(tmp_path, options):
+    """moving-sphere in one go with checkpoints every 3 steps; its particles.h5 kept, every
+    checkpoint but step 3's removed and the run resumed from step 3 to the end. Adaptive: the
+    fluid's clock and the step the library set come back exactly; --np 2: processor*/ and the
+    library's state per rank."""
     import shutil
 
-    shutil.rmtree(store.checkpoints(run_dir)[-1])
-    # a longer run would widen the prescribed path's uniform box: refused, nothing touched
-    longer = entrain("run", "--resume", str(run_dir), "--set", "run.end_time=0.2")
-    assert longer.returncode == 2
-    assert longer.stderr.startswith("entrain: error: run.end_time: got 0.2, which changes the case")
-    resumed = entrain("run", "--resume", str(tmp_path / "run"), "--quiet")
+    run_dir = tmp_path / "run"
+    straight = entrain("run", "moving-sphere", "--out", str(run_dir), "--quiet",
+                       "--set", "run.checkpoint.every=3", *options)
+    assert straight.returncode == 0, straight.stderr
+    shutil.copy(run_dir / "particles.h5", tmp_path / "straight.h5")
+    found = store.checkpoints(run_dir)
+    assert [p.name for p in found[:2]] == ["step-00000003", "step-00000006"]
+    for later in found[1:]:
+        shutil.rmtree(later)
+    np_options = options if options[:1] == ("--np",) else ()
+    if not options:
+        # a longer run would widen the prescribed path's uniform box: refused, nothing touched
+        longer = entrain("run", "--resume", str(run_dir), "--set", "run.end_time=0.2")
+        assert longer.returncode == 2
+        assert longer.stderr.startswith("entrain: error: run.end_time: got 0.2, which changes the case")
+        other_np = entrain("run", "--resume", str(run_dir), "--np", "2")
+        assert other_np.returncode == 2
+        assert other_np.stderr.strip() == ("entrain: error: --np: got 2; accepted: 1, the ranks of the "
+                                           "checkpointed run")
+    resumed = entrain("run", "--resume", str(run_dir), "--quiet", *np_options)
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming moving-sphere from step-00000003" in resumed.stdout
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["status"] == "completed" and summary["steps"] == 8
-    assert summary["resumed_from"]["step"] == 3
-    log = (tmp_path / "run" / "logs" / "pimpleFoam.log").read_text()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["resumed_from"]["step"] == 3
+    log = (run_dir / "logs" / "pimpleFoam.log").read_text()
     assert "entrainIBM: resumed after step 3" in log
     assert_same_history(run_dir / "particles.h5", tmp_path / "straight.h5")
 

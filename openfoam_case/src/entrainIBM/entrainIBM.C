@@ -586,6 +586,7 @@ void Foam::fv::entrainIBM::writeRestart() const
     entrain::RestartState state;
     state.step = step_;
     state.previousDt = previousDt_;
+    state.time = mesh_.time().value();
     state.previousU = previousU_;
     spheres_->saveTo(state);
     const fileName dir = mesh_.time().timePath()/"uniform";
@@ -626,6 +627,20 @@ void Foam::fv::entrainIBM::readRestart()
     {
         fail(e.what());
     }
+    // The clock as it was, not as the directory's 12-digit name gives it
+    // back: the next step's time (value + deltaT) and an adaptive step's
+    // deltaT (next STATES time - now) then come out as uninterrupted
+    Time& runTime = const_cast<Time&>(mesh_.time());
+    const scalar named = runTime.value();
+    if (!(mag(restart_->time - named) <= 1e-9*max(mag(named), restart_->previousDt)))
+    {
+        std::ostringstream os;
+        os.precision(17);
+        os << "restart: " << std::string(path) << " is of t = " << restart_->time
+           << " s; the start time is " << named << " s";
+        fail(os.str());
+    }
+    runTime.setTime(restart_->time, runTime.timeIndex());
     if (label(restart_->previousU.size()) != mesh_.nCells())
     {
         fail

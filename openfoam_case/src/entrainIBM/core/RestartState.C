@@ -78,6 +78,7 @@ void RestartState::write(const std::string& path) const
     std::string out(magic, sizeof magic);
     putCount(out, step);
     out.append(reinterpret_cast<const char*>(&previousDt), sizeof previousDt);
+    out.append(reinterpret_cast<const char*>(&time), sizeof time);
     putCount(out, static_cast<std::int64_t>(states.size()));
     for (const auto& p : states)
     {
@@ -131,6 +132,7 @@ RestartState RestartState::read(const std::string& path)
     RestartState s;
     in.take(&s.step, sizeof s.step);
     in.take(&s.previousDt, sizeof s.previousDt);
+    in.take(&s.time, sizeof s.time);
     const std::int64_t spheres = in.count();
     for (std::int64_t k = 0; k < spheres; ++k)
     {
@@ -174,6 +176,7 @@ RestartState RestartState::read(const std::string& path)
 bool operator==(const RestartState& a, const RestartState& b)
 {
     if (a.step != b.step || std::memcmp(&a.previousDt, &b.previousDt, sizeof(double)) != 0
+     || std::memcmp(&a.time, &b.time, sizeof(double)) != 0
      || !same(a.previousU, b.previousU) || !same(a.previousLinear, b.previousLinear)
      || !same(a.previousAngular, b.previousAngular) || a.localSphere != b.localSphere
      || a.forcing.size() != b.forcing.size() || a.states.size() != b.states.size())

@@ -40,6 +40,8 @@ struct RestartState
 {
     std::int64_t step = 0;
     double previousDt = 0;
+    double time = 0;                        // the fluid's clock at the end of step (exact: a
+                                            // time directory's name has 12 digits)
     std::vector<wire::ParticleState> states; // every sphere, STATES(step)
     std::vector<Vec3> previousU;            // local cells
     std::vector<Vec3> previousLinear;       // every sphere (per unit density)

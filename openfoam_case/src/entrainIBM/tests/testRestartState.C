@@ -25,6 +25,7 @@ RestartState example()
     RestartState s;
     s.step = 41;
     s.previousDt = 1.0/3.0;
+    s.time = 0.1 + 0.2;
     s.states = {wire::ParticleState{7, 1u, 0.25, {1, 2, 3}, {4, 5, 6}, {7, 8, 9}}};
     s.previousU = {{0.1, -0.2, 1e-300}, {5, 6, 7}};
     s.previousLinear = {{1, 2, 3}};
@@ -59,9 +60,9 @@ TEST(restart_state_round_trip_and_damage)
     std::ifstream in(path, std::ios::binary);
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     in.close();
-    // 8 magic + 8 step + 8 dt + (8 + 8 + 8 + 8 + (8 + 72)) + (8 + 48) + (8 + 24) + (8 + 24)
-    // + 8 + 8 + (8 + 48)
-    CHECK(bytes.size() == 328);
+    // 8 magic + 8 step + 8 dt + 8 time + (8 + 8 + 8 + 8 + (8 + 72)) + (8 + 48) + (8 + 24)
+    // + (8 + 24) + 8 + 8 + (8 + 48)
+    CHECK(bytes.size() == 336);
 
     std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() - 5);
     CHECK(refusal(path).find("truncated") != std::string::npos);
