@@ -183,7 +183,8 @@ def test_a_run_directory_in_use_is_refused_by_overwrite_and_resume_and_nothing_i
     before = sorted(p.name for p in out.iterdir())
     with runlock.acquire(out):  # as the coupler of a live run holds it
         for args, key in ((["run", "moving-sphere", "--out", str(out), "--overwrite"], "--out"),
-                          (["run", "--resume", str(out)], "--resume")):
+                          (["run", "--resume", str(out)], "--resume"),
+                          (["case", "moving-sphere", "--out", str(out), "--overwrite"], "--out")):
             result = runner.invoke(cli, args)
             assert result.exit_code == 2, result.output
             lines = result.stderr.strip().splitlines()

@@ -250,13 +250,21 @@ def check(scene: str, overrides: tuple[str, ...]) -> None:
               help="Empty and reuse a directory entrain made (it holds .entrain-run); nothing else.")
 def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwrite: bool) -> None:
     """Write the resolved scene.yaml and the OpenFOAM case/ into --out; run nothing."""
+    from .checkpoint import runlock
+
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived, resolved)
-    with _bad_input():
-        rundir.create(out, "run", overwrite)
-    library = library_path()
-    (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
-    write_case(resolved, derived, out / "case", library, n_procs)
+    with _bad_input():  # a marked directory a live run holds is refused whole
+        lock = runlock.acquire(out) if out.is_dir() and rundir.read_marker(out, "run") else None
+    try:
+        with _bad_input():
+            rundir.create(out, "run", overwrite)
+        library = library_path()
+        (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
+        write_case(resolved, derived, out / "case", library, n_procs)
+    finally:
+        if lock is not None:
+            lock.release()
     click.echo(f"wrote {out / 'scene.yaml'} and {out / 'case'}")
     if not library.is_file():
         click.echo(f"note: the IBM library {library} does not exist yet (run `make setup`)")
