@@ -106,7 +106,10 @@ class FluidParticipant(Protocol):
     returns its forces; ``finish(timeout)`` waits for the solver to end after
     the final step; ``stop()`` ends it whatever its state, within seconds (it
     runs while Ctrl-C waits for it); ``log_tail()`` is the end of its log (""
-    before it started). A fluid may also offer ``time_figures(sim_time)``
+    before it started). ``exchange(..., write=True)`` makes it write that step
+    (a checkpoint's, ``WRITE``); ``prepare_resume(run_dir, checkpoint)``
+    replaces ``prepare`` for ``entrain run --resume`` (the case put back at the
+    checkpoint's step, nothing meshed). A fluid may also offer ``time_figures(sim_time)``
     (``workflow.timesplit.figures_of``): its solves' and IBM seconds.
     """
 

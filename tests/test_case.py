@@ -320,9 +320,8 @@ def test_foam_dictionary_parses_every_file(tmp_path):
 
 
 def read_points(case_dir: Path) -> np.ndarray:
-    text = (case_dir / "constant/polyMesh/points").read_text()
-    body = text[text.index("(\n") + 2:]
-    return np.array(re.findall(r"\(([-0-9.e+]+) ([-0-9.e+]+) ([-0-9.e+]+)\)", body), dtype=float)
+    """The mesh points, which blockMesh writes in the case's format (binary: exact restarts)."""
+    return np.asarray(FoamFile(case_dir / "constant/polyMesh/points")[None], dtype=float).reshape(-1, 3)
 
 
 @pytest.mark.system
@@ -337,7 +336,7 @@ def test_block_mesh_and_check_mesh(tmp_path, name):
     assert "Mesh OK." in report
     cells = int(re.search(r"^\s+cells:\s+(\d+)", report, re.MULTILINE).group(1))
     assert cells == derived.cells
-    # The uniform box nodes sit on box_lo + i h (to the 12 digits blockMesh writes).
+    # The uniform box nodes sit on box_lo + i h (binary: the nodes' own doubles).
     points = read_points(case_dir)
     lo, hi = derived.refined_box
     h = derived.cell_size

@@ -255,6 +255,7 @@ def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwr
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived, resolved)
     with _bad_input():  # a marked directory a live run holds is refused whole
+        rundir.check(out, "run", overwrite)
         lock = runlock.acquire(out) if out.is_dir() and rundir.read_marker(out, "run") else None
     try:
         with _bad_input():

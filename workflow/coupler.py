@@ -216,6 +216,7 @@ def run_scene(
                     particles.request_checkpoint(step)
                 # ---- exchange --------------------------------------------------------
                 with clock.exchange(transport):
+                    # write= only when set: a fluid written before checkpoints takes the call as it was
                     forces = fluid.exchange(step, t, states, final=current.final, **({"write": True} if write else {}))
                 # ---- checkpoint of step n - 1: the fluid wrote it before this step ---------
                 if writer.pending is not None:

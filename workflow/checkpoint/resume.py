@@ -117,7 +117,13 @@ def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int)
         )
     derived = derive(scene)
     _check_same_case(scene, derived, saved_scene, checkpoint)
-    state, next_states = coupler_state.load(checkpoint.path)
+    try:
+        state, next_states = coupler_state.load(checkpoint.path)
+    except (OSError, ValueError, TypeError, KeyError) as error:
+        raise SceneError(
+            f"--resume: got {shown}, whose {checkpoint.path.name}/{coupler_state.COUPLER_FILE} this entrain "
+            f"cannot read ({type(error).__name__}: {error}); accepted: a checkpoint of this version"
+        ) from None
     if not getattr(derived, "adaptive", False) and abs(derived.time_step - state.dt) > 1e-12 * state.dt:
         raise SceneError(
             f"run.end_time: got {scene.run.end_time!r}, which makes the time step {derived.time_step!r} s; "

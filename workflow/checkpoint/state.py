@@ -43,8 +43,6 @@ class CouplerState:
     n_procs: int = 1
     fluid: str = ""
     particle_participant: str = ""
-    wall_s: float = 0.0
-    """Wall seconds of the run up to this step, over every launch."""
 
 
 def save(directory: Path, state: CouplerState, next_states: ParticleStates) -> None:
