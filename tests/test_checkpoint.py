@@ -294,3 +294,15 @@ def test_progress_says_step_fraction_wall_eta_and_courant_and_logs_periodically(
         caplog.clear()
         quiet.update(6, 0.06, 0.2)
     assert not caplog.records  # within its 30 s (here an hour) nothing more is logged
+
+
+def test_a_checkpoint_that_cannot_be_written_is_reported_and_the_run_goes_on(tmp_path):
+    run_dir = tmp_path / "full"
+    run_dir.mkdir()
+    (run_dir / "checkpoints").write_text("a file where the directory should be\n")
+    summary, _ = _coupled(tmp_path, "full", every=5)
+    assert summary["status"] == "completed" and summary["steps"] == 12
+    assert "checkpoint" not in summary
+    errors = summary["checkpoint_errors"]
+    assert [e.split(":")[0] for e in errors] == ["step 5", "step 10"]
+    assert all("FileExistsError" in e or "NotADirectoryError" in e for e in errors)

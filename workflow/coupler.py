@@ -222,7 +222,8 @@ def run_scene(
                 if writer.pending is not None:
                     with clock.phase("output"):
                         sealed = writer.complete()
-                    summary["checkpoint"] = {"step": sealed.step, "time": sealed.time, "path": str(sealed.path)}
+                    if sealed is not None:
+                        summary["checkpoint"] = {"step": sealed.step, "time": sealed.time, "path": str(sealed.path)}
                     if supervision.requested is not None:
                         raise processes.Interrupted(supervision.requested)
                 with clock.phase("coupler"):
@@ -265,6 +266,8 @@ def run_scene(
                             ),
                             states,
                         )
+                if writer.errors:
+                    summary["checkpoint_errors"] = writer.errors[-10:]
                 if following is None:
                     break
                 current = following

@@ -200,6 +200,9 @@ def rotate(root: Path, keep: int) -> list[Path]:
         for partial in directory.glob(f"{_PARTIAL}*"):
             shutil.rmtree(partial)
             removed.append(partial)
+        for saved in directory.glob(".dem-*"):  # a DEM scene of a checkpoint that failed
+            saved.unlink()
+            removed.append(saved)
     return removed
 
 

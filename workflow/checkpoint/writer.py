@@ -13,9 +13,11 @@ fluid's time directories of step n (with the IBM library's
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 from pathlib import Path
 
+from workflow.errors import CouplingError
 from workflow.exchange import ParticleStates
 
 from . import state as coupler_state
@@ -39,6 +41,8 @@ class CheckpointWriter:
         self._pending: tuple[int, float, float, Path] | None = None
         self._seconds = 0.0
         self.last: store.Checkpoint | None = None
+        self.errors: list[str] = []
+        """Checkpoints that could not be made (disk full, a missing write): the run goes on."""
 
     @property
     def pending(self) -> int | None:
@@ -47,13 +51,18 @@ class CheckpointWriter:
 
     def start(self, state: coupler_state.CouplerState, next_states: ParticleStates) -> None:
         started = time.perf_counter()
-        partial = store.begin(self.run_dir, state.step)
-        coupler_state.save(partial, state, next_states)
-        (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
-        (partial / DEM).mkdir()
-        save = getattr(self.particles, "save_checkpoint", None)
-        if save is not None:
-            save(state.step, partial / DEM)
+        partial = self.run_dir / store.CHECKPOINTS / f".partial-{state.step}"
+        try:
+            partial = store.begin(self.run_dir, state.step)
+            coupler_state.save(partial, state, next_states)
+            (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
+            (partial / DEM).mkdir()
+            save = getattr(self.particles, "save_checkpoint", None)
+            if save is not None:
+                save(state.step, partial / DEM)
+        except (OSError, CouplingError) as error:
+            self._failed(state.step, partial, error)
+            return
         self._pending = (state.step, state.time, state.dt, partial)
         self._seconds = time.perf_counter() - started
 
@@ -64,12 +73,26 @@ class CheckpointWriter:
         started = time.perf_counter()
         step, time_s, dt, partial = self._pending
         self._pending = None
-        case_dir = getattr(self.fluid, "case_dir", None)
-        if case_dir is not None and Path(case_dir).is_dir():
-            copy_step(Path(case_dir), step, partial)
-        sealed = store.seal(partial, step, time_s, dt)
-        store.rotate(self.run_dir, self.keep)
+        try:
+            case_dir = getattr(self.fluid, "case_dir", None)
+            if case_dir is not None and Path(case_dir).is_dir():
+                copy_step(Path(case_dir), step, partial)
+            sealed = store.seal(partial, step, time_s, dt)
+            store.rotate(self.run_dir, self.keep)
+        except (OSError, ValueError) as error:
+            self._failed(step, partial, error)
+            return None
         self.last = sealed
         seconds = self._seconds + time.perf_counter() - started
         log.info("checkpoint %s (step %d, t = %r s) in %.3f s", sealed.path.name, step, time_s, seconds)
         return sealed
+
+    def _failed(self, step: int, partial: Path, error: Exception) -> None:
+        """A checkpoint that cannot be made is reported, its partial directory removed; the run goes on."""
+        reason = f"step {step}: {type(error).__name__}: {error}"
+        self.errors.append(reason)
+        log.error("checkpoint of %s; the run goes on without it", reason)
+        try:
+            shutil.rmtree(partial)
+        except OSError:
+            pass
