@@ -183,3 +183,33 @@ def test_a_killed_coupler_resumes_from_its_last_checkpoint(tmp_path, uninterrupt
     assert resumed.returncode == 0, resumed.stderr
     assert f"from step-{checkpoint.step:08d}" in resumed.stdout
     assert_same_history(run_dir / "particles.h5", uninterrupted)
+
+
+def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path):
+    """channel-les (no spheres: backward, adaptive step, WALE with the cube-root delta) on 8 x 8 x 12
+    cells: resumed from step 5, its fields at the end are the uninterrupted run's (U_0 and phi_0
+    come back with the time directory; the library restores the clock and deltaT0)."""
+    import shutil
+
+    from foamlib import FoamFieldFile
+
+    run_dir = tmp_path / "run"
+    sets = ["solver.les.model=WALE", "solver.les.delta=cubeRootVol", "mesh.cells=[8, 8, 12]",
+            "mesh.wall_stretching=4", "run.end_time=0.2", "run.average_from=null",
+            "run.write_interval=0.2", "run.checkpoint.every=5"]
+    argv = ["run", "channel-les", "--out", str(run_dir), "--quiet"]
+    for override in sets:
+        argv += ["--set", override]
+    straight = entrain(*argv)
+    assert straight.returncode == 0, straight.stderr
+    shutil.copytree(run_dir / "case" / "0.2", tmp_path / "straight")
+    for later in store.checkpoints(run_dir)[1:]:
+        shutil.rmtree(later)
+    resumed = entrain("run", "--resume", str(run_dir), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming channel-les from step-00000005" in resumed.stdout
+    for name in ("U", "p", "nut", "phi"):
+        got = np.asarray(FoamFieldFile(run_dir / "case" / "0.2" / name).internal_field, dtype=float)
+        expected = np.asarray(FoamFieldFile(tmp_path / "straight" / name).internal_field, dtype=float)
+        # reference: the uninterrupted run; tolerance 1e-12 of the field's largest value (measured 0)
+        assert np.max(np.abs(got - expected)) <= ROUND_OFF * np.max(np.abs(expected)), name

@@ -10,7 +10,8 @@ from text templates; ``tests/test_case.py`` checks that Debian's
 
 Choices made here, for every scene:
 
-- ``ddt Euler``: the IBM library's direct forcing, f = (U_target - U*) / dt,
+- ``ddt Euler`` wherever there are spheres (``solver.time_scheme``; backward
+  in a flow without them): the IBM library's direct forcing, f = (U_target - U*) / dt,
   is the Euler form, and its force sum uses d/dt of the velocity inside the
   particle over one step; backward would need a 1.5/dt factor in both and is
   less forgiving of the impulsive start. At CFL 0.5 the first-order time
@@ -44,6 +45,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
+from . import flowcase
+from .initial_field import initial_velocity
+from .scene.flow import boundary_kinds
+
 if TYPE_CHECKING:
     from .scene.derived import Derived
     from .scene import Scene
@@ -76,20 +81,8 @@ _INDENTED_BLANK = re.compile(r"^[ \t]+\n", re.MULTILINE)
 
 def patch_kinds(scene: Scene) -> dict[str, str]:
     """What each boundary face is: ``inlet``, ``outlet``, ``slip``, ``wall`` or ``cyclic``."""
-    kinds = {}
-    inflow = scene.flow.inflow_velocity is not None
-    for axis, name in enumerate(_AXES):
-        for side in ("min", "max"):
-            if scene.domain.periodic[axis]:
-                kind = "cyclic"
-            elif not inflow:
-                kind = "wall"
-            elif axis == 0:
-                kind = "inlet" if side == "min" else "outlet"
-            else:
-                kind = "slip"
-            kinds[f"{name}{side}"] = kind
-    return kinds
+    # boundaries.* (workflow/scene/flow.py); a periodic face is a cyclic patch
+    return {face: "cyclic" if kind == "periodic" else kind for face, kind in boundary_kinds(scene).items()}
 
 
 def _block_mesh(scene: Scene, derived: Derived) -> dict[str, Any]:
@@ -170,6 +163,7 @@ def _control_dict_fixed(scene: Scene, derived: Derived, library: Path) -> dict[s
         # The library requires the key (no default in C++): the coupler's
         # STATES times set the step only when true (_control_dict)
         "entrainAdaptiveTimeStep": False,
+        **({"functions": functions} if (functions := flowcase.function_objects(scene)) else {}),
     }
 
 
@@ -186,9 +180,19 @@ def write_resumed_control_dict(
     _write(Path(case_dir) / "system/controlDict", control)
 
 
-def _fv_schemes() -> dict[str, Any]:
+def time_scheme(scene: Scene) -> str:
+    """solver.time_scheme resolved: auto is Euler with spheres (the IBM's form), backward without
+    (second order: Euler's damping, |1 / (1 + i w dt)| per step, killed the turbulence of the
+    Re_tau 180 channel on its LES grid; OpenFOAM's channel395 runs backward too)."""
+    chosen = scene.solver.time_scheme
+    if chosen == "auto":
+        return "Euler" if scene.particles.spheres else "backward"
+    return chosen
+
+
+def _fv_schemes(scene: Scene) -> dict[str, Any]:
     return {
-        "ddtSchemes": {"default": "Euler"},
+        "ddtSchemes": {"default": time_scheme(scene)},
         "gradSchemes": {"default": ("Gauss", "linear")},
         "divSchemes": {
             "default": "none",
@@ -248,6 +252,9 @@ def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
             "pFinal": _pressure_solver(p, p.final_relative_tolerance),
             "U": _velocity_solver(u, u.relative_tolerance),
             "UFinal": _velocity_solver(u, u.final_relative_tolerance),
+            # the k equation of the kEqn LES models: as the velocity
+            **({"k": _velocity_solver(u, u.relative_tolerance),
+                "kFinal": _velocity_solver(u, u.final_relative_tolerance)} if flowcase.needs_k(scene) else {}),
         },
         "PIMPLE": pimple,
     }
@@ -306,6 +313,7 @@ def _decompose(scene: Scene, derived: Derived, n_procs: int) -> dict[str, Any]:
 def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
     box_lo, box_hi = derived.refined_box
     return {
+        **flowcase.drive_options(scene),  # before the IBM: meanVelocityForce corrects U first
         "entrainIBM": {
             "type": "entrainIBM",
             "active": True,
@@ -317,6 +325,9 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "internalFluid": scene.ibm.internal_fluid,
             "probeOffset": [float(v) for v in scene.ibm.probe_offset],
             "cellSize": derived.cell_size,
+            # no: a scene without spheres on a stretched mesh.cells mesh (no lattice;
+            # a STATES message with a sphere then fails the run)
+            "uniformBox": bool(derived.uniform_box),
             "uniformBoxMin": [float(v) for v in box_lo],
             "uniformBoxMax": [float(v) for v in box_hi],
             "domainMin": [float(v) for v in scene.domain.min],
@@ -328,9 +339,10 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
     }
 
 
-def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
+def _initial_fields(scene: Scene, derived: Derived) -> tuple[dict[str, Any], dict[str, Any]]:
     inflow = scene.flow.inflow_velocity or 0.0
     velocity = np.array([inflow, 0.0, 0.0])
+    internal = initial_velocity(scene, derived)  # a turbulent start's cell values, else None
     u_patches: dict[str, Any] = {}
     p_patches: dict[str, Any] = {}
     for patch, kind in patch_kinds(scene).items():
@@ -349,7 +361,8 @@ def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
         else:
             u_patches[patch] = {"type": "noSlip"}
             p_patches[patch] = {"type": "zeroGradient"}
-    u = {"dimensions": _VELOCITY, "internalField": velocity, "boundaryField": u_patches}
+    u = {"dimensions": _VELOCITY, "internalField": velocity if internal is None else internal,
+         "boundaryField": u_patches}
     p = {"dimensions": _KINEMATIC_PRESSURE, "internalField": 0.0, "boundaryField": p_patches}
     return u, p
 
@@ -357,20 +370,21 @@ def _initial_fields(scene: Scene) -> tuple[dict[str, Any], dict[str, Any]]:
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
     decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
-    u, p = _initial_fields(scene)
+    u, p = _initial_fields(scene, derived)
     files: CaseFiles = {
         "system/blockMeshDict": _block_mesh(scene, derived),
         "system/controlDict": _control_dict(scene, derived, library),
-        "system/fvSchemes": _fv_schemes(),
+        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes(scene)),
         "system/fvSolution": _fv_solution(scene, derived),
         "constant/transportProperties": {
             "transportModel": "Newtonian",
             "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
         },
-        "constant/turbulenceProperties": {"simulationType": "laminar"},
+        "constant/turbulenceProperties": flowcase.turbulence_properties(scene),
         "constant/fvOptions": _fv_options(scene, derived),
         "0/U": u,
         "0/p": p,
+        **flowcase.turbulence_fields(scene, patch_kinds(scene)),
     }
     if n_procs > 1:
         files["system/decomposeParDict"] = _decompose(scene, derived, n_procs)

@@ -50,6 +50,7 @@ import numpy as np
 from adapters.base import FluidParticipant, ParticleParticipant
 from workflow import processes, timesplit
 from workflow.checkpoint import CheckpointWriter, CouplerState, Schedule
+from workflow.drive_report import drive_report
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
 from workflow.scene.models import CheckpointSpec
@@ -170,12 +171,13 @@ def run_scene(
             if resume is None:
                 history = ParticleHistory(run_dir / "particles.h5", scene, derived.particles)
                 output_every, vtp_every = derived.output_every, derived.vtp_every
-                series = ParticleSeries(run_dir)
+                # no .vtp series for a flow without spheres (VTK has no empty point cloud)
+                series = ParticleSeries(run_dir) if derived.particles.count else None
                 states = particles.initial_states()
             else:  # the outputs cut back to the checkpoint's step, its intervals kept
                 history = ParticleHistory.resume(run_dir / "particles.h5", resume.state.rows, scene)
                 output_every, vtp_every = resume.state.output_every, resume.state.vtp_every
-                series = ParticleSeries(run_dir, keep=resume.state.vtp)
+                series = ParticleSeries(run_dir, keep=resume.state.vtp) if derived.particles.count else None
                 states = resume.next_states
                 _check_resumed_states(particles, resume)
             summary.update(output_every=int(output_every), vtp_every=int(vtp_every))
@@ -210,8 +212,11 @@ def run_scene(
             supervision.checkpointing = True  # a first signal: checkpoint, then stop
             while True:
                 step, t, dt = current.n, current.time, current.dt
-                write = schedule.wants(step, current.final, supervision.requested is not None)
-                if write:
+                checkpoint = schedule.wants(step, current.final, supervision.requested is not None)
+                # a resumed run's last step is written whatever OpenFOAM's write interval says (it
+                # counts from the restart's time, so the end may fall between two of its writes)
+                write = checkpoint or (resume is not None and current.final and step > schedule.first_step)
+                if checkpoint:
                     schedule.taken()
                     particles.request_checkpoint(step)
                 # ---- exchange --------------------------------------------------------
@@ -245,7 +250,7 @@ def run_scene(
                 with clock.phase("output"):
                     if step % output_every == 0 or current.final:
                         history.append(step, t, at_t, forces, time_step=dt)
-                    if step % vtp_every == 0 or current.final:
+                    if series is not None and (step % vtp_every == 0 or current.final):
                         series.write(step, t, at_t, forces)
                 with clock.phase("coupler"):
                     summary.update(steps=step, sim_time=t)
@@ -254,12 +259,13 @@ def run_scene(
                         summary["time_steps"] = {"min": dt_min, "max": dt_max, "mean": t / step}
                     states = next_states
                     bar.update(step, t, forces.courant)
-                if write:  # ---- checkpoint: the coupler's and the particles' part at t(n) ----
+                if checkpoint:  # ---- checkpoint: the coupler's and the particles' part at t(n) ----
                     with clock.phase("output"):
                         writer.start(
                             CouplerState(
                                 step=step, time=t, dt=dt, courant=float(forces.courant), speed=speed,
-                                rows=history.steps_written, vtp=[list(e) for e in series.entries],
+                                rows=history.steps_written,
+                                vtp=[list(e) for e in series.entries] if series is not None else [],
                                 output_every=int(output_every), vtp_every=int(vtp_every),
                                 dt_min=dt_min if adaptive else None, dt_max=dt_max if adaptive else None,
                                 n_procs=n_procs, fluid=fluid.name, particle_participant=particles.name,
@@ -280,6 +286,8 @@ def run_scene(
             fluid.finish(scene.coupling.timeout)
             history.close()
             summary.update(status="completed")
+            if getattr(getattr(scene, "flow", None), "drive", None) is not None:  # stand-in scenes have no flow
+                summary["drive"] = drive_report(scene, run_dir)
             if scene.reference is not None:
                 summary["results"] = _results(scene, run_dir)
             log.info("completed %d steps", summary["steps"])

@@ -73,6 +73,7 @@ Usage
         // the coupler's STATES times set the time step (setDeltaT)
         internalFluid     eulerian;    // or rigid: the fluid inside as the particle moves
         cellSize          6.25e-4;     // m
+        uniformBox        yes;         // no: a flow without spheres (no lattice)
         uniformBoxMin     (-0.01 -0.01 -0.01);
         uniformBoxMax     ( 0.01  0.01  0.01);
         domainMin         (-0.1 -0.1 -0.1);
@@ -124,6 +125,7 @@ class entrainIBM
         scalar courantLimit_;       // stop when the fluid Courant number exceeds it; 0: off
         bool rigidInterior_;        // internalFluid rigid: V u_p instead of int alpha u dV
         scalar cellSize_;
+        bool uniformBox_;           // no: a flow without spheres on a stretched mesh (no lattice)
         vector boxMin_;
         vector boxMax_;
         vector domainMin_;
