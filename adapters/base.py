@@ -69,6 +69,17 @@ class ParticleParticipant(ABC):
         ends at ``next_time`` (None after the last step).
         """
 
+    def request_checkpoint(self, step: int) -> None:
+        """Step ``step`` will be checkpointed: keep what ``save_checkpoint`` needs; nothing by default."""
+
+    def save_checkpoint(self, step: int, directory: Path) -> None:
+        """Write the participant's state after ``advance(step)`` into ``directory``; nothing by
+        default (prescribed motion: the states are a function of time)."""
+
+    def resume_from(self, directory: Path, step: int, time: float) -> None:
+        """Before ``start()``: continue from ``save_checkpoint``'s ``directory`` of ``step`` at
+        ``time``; nothing by default."""
+
     def stop(self) -> None:
         """Stop the participant and release what it holds; nothing by default.
 
@@ -95,7 +106,10 @@ class FluidParticipant(Protocol):
     returns its forces; ``finish(timeout)`` waits for the solver to end after
     the final step; ``stop()`` ends it whatever its state, within seconds (it
     runs while Ctrl-C waits for it); ``log_tail()`` is the end of its log (""
-    before it started). A fluid may also offer ``time_figures(sim_time)``
+    before it started). ``exchange(..., write=True)`` makes it write that step
+    (a checkpoint's, ``WRITE``); ``prepare_resume(run_dir, checkpoint)``
+    replaces ``prepare`` for ``entrain run --resume`` (the case put back at the
+    checkpoint's step, nothing meshed). A fluid may also offer ``time_figures(sim_time)``
     (``workflow.timesplit.figures_of``): its solves' and IBM seconds.
     """
 
@@ -106,7 +120,7 @@ class FluidParticipant(Protocol):
     def start(self, transport: Transport) -> None: ...
 
     def exchange(
-        self, step: int, time: float, states: ParticleStates, final: bool
+        self, step: int, time: float, states: ParticleStates, final: bool, write: bool = False
     ) -> HydroForces: ...
 
     def finish(self, timeout: float) -> None: ...

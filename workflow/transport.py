@@ -8,7 +8,7 @@ exchange directory. Both offer the same methods:
     transport.address               # ENTRAIN_EXCHANGE for the library
     transport.token                 # ENTRAIN_TOKEN for the library (never on disk)
     transport.accept(timeout, alive)               # HELLO(token) both ways
-    transport.send_states(step, time, states, final)
+    transport.send_states(step, time, states, final, write)
     transport.receive_forces(step, timeout, alive) -> HydroForces
     transport.send_stop(step, time)
     transport.close()
@@ -159,9 +159,9 @@ class Transport:
         return self.token
 
     def send_states(
-        self, step: int, time: float, states: ParticleStates, final: bool = False
+        self, step: int, time: float, states: ParticleStates, final: bool = False, write: bool = False
     ) -> None:
-        self._send(f"states-{step:08d}.bin", exchange.encode_states(step, time, states, final))
+        self._send(f"states-{step:08d}.bin", exchange.encode_states(step, time, states, final, write))
         self._records = len(states)
 
     def receive_forces(
@@ -175,9 +175,10 @@ class Transport:
         )
         return self._expected(message, exchange.Kind.FORCES, step, what).forces
 
-    def send_forces(self, step: int, time: float, forces: HydroForces) -> None:
-        """``FORCES(step)`` to a particle participant: the load to hold up to ``time``."""
-        self._send(f"forces-{step:08d}.bin", exchange.encode_forces(step, time, forces))
+    def send_forces(self, step: int, time: float, forces: HydroForces, write: bool = False) -> None:
+        """``FORCES(step)`` to a particle participant: the load to hold up to ``time``;
+        ``write``: it saves its state at ``time`` (a checkpoint, ``WRITE``)."""
+        self._send(f"forces-{step:08d}.bin", exchange.encode_forces(step, time, forces, write=write))
         self._records = len(forces)
 
     def receive_states(

@@ -16,6 +16,7 @@ checks that importing it loads nothing else.
 
 from .codec import (
     FLAG_FINAL,
+    FLAG_WRITE,
     FORCE_DTYPE,
     HEADER_DTYPE,
     HEADER_SIZE,
@@ -49,6 +50,7 @@ from .release import RELEASE_TOLERANCE, held_over
 
 __all__ = [
     "FLAG_FINAL",
+    "FLAG_WRITE",
     "FLAG_FIXED",
     "FORCE_DTYPE",
     "HEADER_DTYPE",
