@@ -1,0 +1,350 @@
+"""Drag in fixed random arrays of spheres against Tenneti, Garg & Subramaniam (2011).
+
+    .venv/bin/python benchmarks/tenneti_arrays.py [--cells-per-diameter 6 8 ...] [--seeds 1 2]
+                                                  [--phi 0.1 0.2] [--analyse-only]
+
+Each case is a triply periodic cube holding 24 fixed spheres at random
+(``particles.spheres: [{random: {box, solid_fraction, seed}}]``, spheres
+straddling the faces), driven along +x by a constant body force G
+(``flow.drive: {kind: pressure_gradient}``) from rest, laminar, prescribed
+backend, every sphere fixed (REFERENCE.md section 10, issue 11).
+
+Why 24 spheres: the box is 5 D on a side at phi 0.1 and 4 D at phi 0.2
+(24 spheres each: phi 0.1005 and 0.1963), the smallest whole-diameter cubes
+that hold about 25 spheres. The Brinkman screening length of the array,
+sqrt(k) = D / sqrt(18 phi F) (k the permeability from the force balance below),
+is 0.37 D at phi 0.1 and 0.19 D at phi 0.2, so the box is more than ten
+screening lengths across; at Re_m 20 the wakes reach further, which the
+second seed's scatter shows. Twice the spheres would double the cells and the
+cost (about 30 CPU min for the whole benchmark on this 2-core machine).
+
+The drive G is chosen from the correlation at the target Re_m = 20. With N
+spheres in the box V, at steady state the body force on all the fluid (inside
+the spheres too: the immersed boundary holds it there) is what the spheres
+carry, N F_d = rho G V, and F_d = 3 pi mu D (1 - phi) |W| F(Re_m, phi), so
+G = N 3 pi nu D (1 - phi) W F / V with W = Re_m nu / ((1 - phi) D).
+
+Measured: W, the fluid-phase mean velocity, the volume average over the cells
+weighted by 1 - alphaSolid (the library's solid fraction), from the last
+written U and alphaSolid (the spheres are at rest: W is the mean slip); a
+small random array is not isotropic, so W leans off x by a few degrees (the
+table gives the angle) and |W| is used; Re_m = (1 - phi) |W| D / nu; F_d the x
+force per sphere, the mean over the spheres and over the last tenth of a
+viscous time of ``particles.h5`` (weighted by the step); F = F_d / (3 pi mu D
+(1 - phi) |W|) against the correlation at the measured Re_m and phi; and the
+momentum balance N F_d / (rho G V) - 1 over the same window.
+
+Steady state: the mean momentum obeys (1 - phi) dW/dt = G - N F_d / (rho V),
+so W relaxes at the rate 1/tau with tau = D^2 / (18 phi F nu) (0.13 D^2/nu at
+phi 0.1, 0.04 at phi 0.2). The criterion: W written every tenth of a viscous
+time D^2/nu changes by less than 0.1 % over the last one (with the exponential
+approach, W is then within 0.2 % of its limit at phi 0.1 and 0.1 % at 0.2,
+far below the 10 % the comparison allows). run.end_time is 1.2 D^2/nu at
+phi 0.1 (9 tau) and 0.5 at phi 0.2 (13 tau). A run that misses the criterion
+is reported as not steady.
+
+Writes benchmarks/results/tenneti_arrays.csv and .md. Runs are resumed: a case
+whose summary.json says completed is not run again (delete
+benchmarks/runs/tenneti/ to start over).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+RUNS = ROOT / "benchmarks" / "runs" / "tenneti"
+RESULTS = ROOT / "benchmarks" / "results"
+ENTRAIN = str(ROOT / ".venv" / "bin" / "entrain")
+
+DIAMETER = 0.002  # m
+NU = 1.0e-6  # m2/s (water)
+RHO = 1000.0  # kg/m3
+RE_TARGET = 20.0
+BOX_DIAMETERS = {0.1: 5, 0.2: 4}  # cube side in diameters: 24 spheres each
+END_TIME_VISCOUS = {0.1: 1.2, 0.2: 0.5}  # run.end_time in D^2/nu (see the docstring)
+WRITE_VISCOUS = 0.1  # fields every tenth of a viscous time: W's history
+STEADY_CHANGE = 1e-3  # W's relative change over the last write interval, at most
+AVERAGE_VISCOUS = 0.1  # the force averaged over the last tenth of a viscous time
+COURANT = 0.7  # run.cfl with the adaptive step: the largest cell Courant number aimed at
+
+
+def viscous_time() -> float:
+    return DIAMETER**2 / NU
+
+
+def tenneti_drag(re_m: float, phi: float) -> float:
+    """F(Re_m, phi) of Tenneti, Garg & Subramaniam (2011), mean-pressure-gradient part included."""
+    one = 1.0 - phi
+    return ((1.0 + 0.15 * re_m**0.687) / one**3 + 5.81 * phi / one**3
+            + 0.48 * phi ** (1.0 / 3.0) / one**4 + phi**3 * re_m * (0.95 + 0.61 * phi**3 / one**2))
+
+
+def sphere_count(phi: float, box: float, diameter: float = DIAMETER) -> int:
+    """What the random generator places for a target phi: round(phi V / v)."""
+    return round(phi * box**3 / (math.pi * diameter**3 / 6.0))
+
+
+def solid_fraction(count: int, box: float, diameter: float = DIAMETER) -> float:
+    return count * math.pi * diameter**3 / 6.0 / box**3
+
+
+def drive_for(re_m: float, count: int, box: float, diameter: float = DIAMETER, nu: float = NU) -> float:
+    """G (m/s2) that carries ``count`` spheres at Re_m by the correlation: N F_d = rho G V."""
+    phi = solid_fraction(count, box, diameter)
+    slip = re_m * nu / ((1.0 - phi) * diameter)
+    drag = 3.0 * math.pi * nu * diameter * (1.0 - phi) * slip * tenneti_drag(re_m, phi)  # F_d / rho
+    return count * drag / box**3
+
+
+def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int, *,
+                box_diameters: float | None = None, end_time_viscous: float | None = None,
+                diameter: float = DIAMETER, nu: float = NU, re_m: float = RE_TARGET,
+                write_viscous: float = WRITE_VISCOUS) -> dict:
+    """The raw scene of one case: a periodic cube of fixed random spheres under G along x."""
+    side = (box_diameters or BOX_DIAMETERS[phi_target]) * diameter
+    count = sphere_count(phi_target, side, diameter)
+    gradient = drive_for(re_m, count, side, diameter, nu)
+    t_visc = diameter**2 / nu
+    end_time = (end_time_viscous or END_TIME_VISCOUS[phi_target]) * t_visc
+    cells = round(side / diameter * cells_per_diameter)
+    slip = re_m * nu / ((1.0 - solid_fraction(count, side, diameter)) * diameter)
+    first_step = 0.05 * (diameter / cells_per_diameter) / slip  # from rest: small, then adaptive
+    return {
+        "name": name,
+        "description": f"{count} fixed random spheres, phi {phi_target}, periodic box, Re_m {re_m:g} by G",
+        "domain": {"min": [0.0, 0.0, 0.0], "max": [side, side, side], "periodic": [True, True, True]},
+        "gravity": [0.0, 0.0, 0.0],
+        "fluid": {"density": RHO, "kinematic_viscosity": nu},
+        "flow": {"drive": {"kind": "pressure_gradient", "gradient": gradient}},
+        "particles": {
+            "defaults": {"diameter": diameter, "density": 2500.0, "fixed": True, "motion": {"kind": "fixed"}},
+            "spheres": [{"random": {"box": {"min": [0.0, 0.0, 0.0], "max": [side, side, side]},
+                                    "solid_fraction": phi_target, "seed": seed}}],
+        },
+        "mesh": {"cells": [cells, cells, cells]},
+        "run": {"end_time": end_time, "time_step": first_step, "adaptive_time_step": True,
+                "cfl": COURANT, "max_time_step": 40 * first_step,
+                "write_interval": write_viscous * t_visc},
+    }
+
+
+# --------------------------------------------------------------------------- measuring a run
+
+
+def _time_dirs(case: Path) -> list[Path]:
+    times = [p for p in case.iterdir() if p.is_dir() and _is_number(p.name) and float(p.name) > 0]
+    return sorted(times, key=lambda p: float(p.name))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _field(path: Path, cells: int, width: int) -> np.ndarray:
+    from foamlib import FoamFieldFile
+
+    values = np.asarray(FoamFieldFile(path).internal_field, dtype=float)
+    return np.broadcast_to(values, (cells, width) if width > 1 else (cells,))
+
+
+def fluid_mean_velocity(time_dir: Path, cells: int) -> tuple[np.ndarray, float]:
+    """(the fluid-phase mean velocity, the fluid fraction) of one written time: the cells are
+    equal cubes, so the volume average over the fluid is sum (1 - a) u / sum (1 - a)."""
+    u = _field(time_dir / "U", cells, 3)
+    alpha = _field(time_dir / "alphaSolid", cells, 1)
+    fluid = 1.0 - alpha
+    return (fluid[:, None] * u).sum(axis=0) / fluid.sum(), float(fluid.mean())
+
+
+@dataclass(frozen=True)
+class ArrayResult:
+    case: str
+    phi_target: float
+    cells_per_diameter: int
+    seed: int
+    spheres: int
+    phi: float
+    box_diameters: float
+    cells: int
+    gradient: float
+    steps: int
+    sim_time_viscous: float
+    fluid_fraction_cells: float  # mean of 1 - alphaSolid: against 1 - phi
+    slip_velocity: float  # |W|, m/s
+    slip_angle_deg: float  # between W and the drive (x): a small array is not isotropic
+    slip_change_last: float  # W's relative change over the last write interval
+    steady: bool
+    re_m: float
+    drag_per_sphere: float  # N
+    drag_spread: float  # std over the spheres / mean
+    f_measured: float
+    f_correlation: float
+    f_error: float  # (measured - correlation) / correlation
+    momentum_balance: float  # sum F_x / (rho G V) - 1
+    cpu_s: float
+    wall_s: float
+
+
+def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float("nan"),
+            cells_per_diameter: int = 0) -> ArrayResult:
+    """The measurements of one completed run directory (see the module docstring)."""
+    import h5py
+    import yaml
+
+    summary = json.loads((run / "summary.json").read_text())
+    scene = yaml.safe_load((run / "scene.yaml").read_text())
+    side = scene["domain"]["max"][0] - scene["domain"]["min"][0]
+    volume = float(np.prod(np.subtract(scene["domain"]["max"], scene["domain"]["min"])))
+    nu, rho = scene["fluid"]["kinematic_viscosity"], scene["fluid"]["density"]
+    gradient = scene["flow"]["drive"]["gradient"]
+    cells = int(summary["cells"])
+    with h5py.File(run / "particles.h5") as h5:
+        rows = int(h5.attrs["rows"])
+        time = h5["time"][:rows]
+        time_step = h5["time_step"][:rows]
+        force = h5["particles/hydro_force"][:rows, :, 0]
+        radius = h5["particles/radius"][:]
+    diameter = float(2 * radius.min())
+    count = force.shape[1]
+    t_visc = diameter**2 / nu
+    # the mean over the last tenth of a viscous time, weighted by the step (the adaptive run's
+    # last step is shortened to land on end_time, and the force answers a change of step)
+    window = time >= time[-1] - AVERAGE_VISCOUS * t_visc
+    weights = time_step[window] / time_step[window].sum()
+    per_sphere = weights @ force[window]
+    drag = float(per_sphere.mean())
+    phi = float((np.pi * (2 * radius) ** 3 / 6).sum() / volume)
+    times = _time_dirs(run / "case")
+    slips = [fluid_mean_velocity(t, cells)[0] for t in times[-2:]]
+    slip, fluid_fraction = fluid_mean_velocity(times[-1], cells)
+    w = float(np.linalg.norm(slip))
+    change = (float(np.linalg.norm(slips[-1] - slips[0]) / w) if len(slips) == 2 else float("nan"))
+    re_m = (1.0 - phi) * w * diameter / nu
+    f_measured = drag / (3.0 * math.pi * rho * nu * diameter * (1.0 - phi) * w)
+    f_corr = tenneti_drag(re_m, phi)
+    return ArrayResult(
+        case=case or run.name, phi_target=phi_target, cells_per_diameter=cells_per_diameter, seed=seed,
+        spheres=count, phi=phi, box_diameters=side / diameter, cells=cells, gradient=gradient,
+        steps=int(summary["steps"]), sim_time_viscous=float(summary["sim_time"]) / t_visc,
+        fluid_fraction_cells=fluid_fraction, slip_velocity=w,
+        slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))), slip_change_last=change,
+        steady=bool(change < STEADY_CHANGE), re_m=re_m, drag_per_sphere=drag,
+        drag_spread=float(per_sphere.std() / abs(drag)), f_measured=f_measured, f_correlation=f_corr,
+        f_error=(f_measured - f_corr) / f_corr,
+        momentum_balance=float(count * drag / (rho * gradient * volume) - 1.0),
+        cpu_s=float(summary.get("cpu_s") or float("nan")),
+        wall_s=float(summary["wall_s"]["total"]),
+    )
+
+
+# --------------------------------------------------------------------------- the benchmark
+
+
+def _completed(run: Path) -> bool:
+    try:
+        return json.loads((run / "summary.json").read_text())["status"] == "completed"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def _label(phi: float, cpd: int, seed: int) -> str:
+    return f"phi{phi:g}-cpd{cpd}-seed{seed}"
+
+
+def run_case(phi: float, cpd: int, seed: int) -> Path:
+    import yaml
+
+    label = _label(phi, cpd, seed)
+    run = RUNS / label
+    if _completed(run):
+        print(f"{label}: completed before, kept", flush=True)
+        return run
+    scene_file = RUNS / f"{label}.yaml"
+    scene_file.write_text(yaml.safe_dump(array_scene(f"tenneti-{label}", phi, cpd, seed), sort_keys=False))
+    command = ["nice", "-n", "10", ENTRAIN, "run", str(scene_file), "--out", str(run), "--overwrite"]
+    print(" ".join(command), flush=True)
+    subprocess.run(command, check=False)
+    if not _completed(run):
+        raise SystemExit(f"{label}: did not complete (see {run}/summary.json)")
+    return run
+
+
+def write_results(results: list[ArrayResult]) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    rows = [asdict(r) for r in results]
+    with open(RESULTS / "tenneti_arrays.csv", "w", newline="") as out:
+        writer = csv.DictWriter(out, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    lines = [
+        "# Drag in fixed random arrays of spheres (Tenneti et al. 2011)",
+        "",
+        "`.venv/bin/python benchmarks/tenneti_arrays.py` (module docstring: scenes, criteria).",
+        "",
+        "| case | spheres | phi | cells/D | cells | steps | t / (D^2/nu) | W change, last 0.1 | Re_m "
+        "| F measured | F correlation | error | sum F / (rho G V) - 1 | spread over spheres | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.case} | {r.spheres} | {r.phi:.4f} | {r.cells_per_diameter} | {r.cells} | {r.steps} "
+            f"| {r.sim_time_viscous:.2f} | {100 * r.slip_change_last:.3f} %{'' if r.steady else ' (not steady)'} "
+            f"| {r.re_m:.2f} | {r.f_measured:.3f} | {r.f_correlation:.3f} | {100 * r.f_error:+.1f} % "
+            f"| {100 * r.momentum_balance:+.2f} % | {100 * r.drag_spread:.0f} % | {r.cpu_s:.0f} |")
+    groups: dict[tuple[float, int], list[ArrayResult]] = {}
+    for r in results:
+        groups.setdefault((r.phi_target, r.cells_per_diameter), []).append(r)
+    lines += ["", "Mean over the seeds:", "",
+              "| phi | cells/D | seeds | Re_m | F measured | F correlation | error | seed scatter of F |",
+              "|---|---|---|---|---|---|---|---|"]
+    for (phi, cpd), group in sorted(groups.items()):
+        f = np.array([r.f_measured for r in group])
+        corr = np.array([r.f_correlation for r in group])
+        scatter = f"{100 * (f.max() - f.min()) / f.mean():.1f} %" if len(group) > 1 else "-"
+        lines.append(f"| {phi:g} | {cpd} | {len(group)} | {np.mean([r.re_m for r in group]):.2f} "
+                     f"| {f.mean():.3f} | {corr.mean():.3f} | {100 * (f.mean() / corr.mean() - 1):+.1f} % "
+                     f"| {scatter} |")
+    (RESULTS / "tenneti_arrays.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--phi", nargs="+", type=float, choices=sorted(BOX_DIAMETERS), default=[0.1, 0.2])
+    parser.add_argument("--cells-per-diameter", nargs="+", type=int, default=[8])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--analyse-only", action="store_true")
+    args = parser.parse_args()
+    RUNS.mkdir(parents=True, exist_ok=True)
+    results = []
+    for cpd in args.cells_per_diameter:
+        for phi in args.phi:
+            for seed in args.seeds:
+                run = RUNS / _label(phi, cpd, seed)
+                if not args.analyse_only:
+                    run_case(phi, cpd, seed)
+                if _completed(run):
+                    results.append(measure(run, _label(phi, cpd, seed), seed, phi, cpd))
+    if results:
+        write_results(results)
+
+
+if __name__ == "__main__":
+    main()
