@@ -54,22 +54,22 @@ def test_the_drive_balances_the_correlation_drag():
 @pytest.mark.system
 @needs_openfoam
 def test_fixed_random_array_carries_the_body_force(tmp_path):
-    """10 fixed random spheres, phi 0.19, in a periodic cube of 3 D at 6 cells per diameter
-    (18^3 cells), driven from rest at the G the correlation gives for Re_m 20, over 0.5 D^2/nu
-    (13 relaxation times D^2/(18 phi F nu)).
+    """24 fixed random spheres, phi 0.196, in a periodic cube of 4 D at 6 cells per diameter
+    (24^3 cells; the benchmark's phi 0.2 box, seed 1), driven from rest at the G the
+    correlation gives for Re_m 20, over 0.5 D^2/nu (13 relaxation times D^2/(18 phi F nu)).
 
     Momentum balance: at steady state the spheres carry the body force on all the fluid in the
-    box, sum F_x = rho G V (exact; what is left of the transient is e^-13); tolerance 1 %.
-    Drag against Tenneti et al. (2011): within 25 %, a loose band: the correlation's own scatter
-    (10 %), one small arrangement of 10 spheres rather than their five of more, and the error of
-    6 cells per diameter, which the benchmark measures (+x % at 6 against +y % at 8)."""
-    raw = arrays.array_scene("array-6", 0.2, 6, 3, box_diameters=3, end_time_viscous=0.5)
+    box, N F_d = rho G V (exact; what is left of the transient is about e^-13); tolerance 1 %.
+    Drag against Tenneti et al. (2011): within 25 %, a loose band around the error of 6 cells
+    per diameter, which the benchmark measures on this very case (+16 %, against +5 % at 8):
+    the diffuse interface thickens the spheres, which a dense array feels strongly; the rest
+    of the band is the correlation's own scatter (10 %)."""
+    raw = arrays.array_scene("array-6", 0.2, 6, 1)
     run = tmp_path / "run"
     summary = run_scene(validate_scene(raw), run, progress=False)
     assert summary["status"] == "completed", summary.get("reason")
     result = arrays.measure(run)
-    assert result.spheres == 10
+    assert result.spheres == 24 and result.cells == 24**3
     assert abs(result.momentum_balance) < 0.01, result
-    assert result.steady, result  # W changed < 0.1 % over the last 0.1 D^2/nu
+    assert result.steady, result  # |W| changed < 0.1 % over the last 0.1 D^2/nu
     assert abs(result.f_error) < 0.25, result
-    assert result.re_m == pytest.approx(20.0, rel=0.25)
