@@ -56,7 +56,7 @@ import json
 import math
 import subprocess
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +73,11 @@ NU = 1.0e-6  # m2/s (water)
 RHO = 1000.0  # kg/m3
 RE_TARGET = 20.0
 BOX_DIAMETERS = {0.1: 5, 0.2: 4}  # cube side in diameters: 24 spheres each
-END_TIME_VISCOUS = {0.1: 1.2, 0.2: 0.5}  # run.end_time in D^2/nu (see the docstring)
+END_TIME_VISCOUS = {0.1: 1.2, 0.2: 0.5}  # run.end_time in D^2/nu from rest (see the docstring)
+MAPPED_VISCOUS = {0.1: 0.8, 0.2: 0.3}  # the first part mapped from the coarser resolution
+EXTEND_VISCOUS = {0.1: 0.4, 0.2: 0.2}  # each further part, until steady
+MAX_PARTS = 5
+NICENESS = "10"  # the runs yield to the machine's other work
 WRITE_VISCOUS = 0.1  # fields every tenth of a viscous time: W's history
 STEADY_CHANGE = 1e-3  # W's relative change over the last write interval, at most
 AVERAGE_VISCOUS = 0.1  # the force averaged over the last tenth of a viscous time
@@ -111,8 +115,9 @@ def drive_for(re_m: float, count: int, box: float, diameter: float = DIAMETER, n
 def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int, *,
                 box_diameters: float | None = None, end_time_viscous: float | None = None,
                 diameter: float = DIAMETER, nu: float = NU, re_m: float = RE_TARGET,
-                write_viscous: float = WRITE_VISCOUS) -> dict:
-    """The raw scene of one case: a periodic cube of fixed random spheres under G along x."""
+                write_viscous: float = WRITE_VISCOUS, start_from: Path | None = None) -> dict:
+    """The raw scene of one case: a periodic cube of fixed random spheres under G along x, from
+    rest, or ``start_from`` an earlier run's last fields (mapFieldsPar: the same spheres)."""
     side = (box_diameters or BOX_DIAMETERS[phi_target]) * diameter
     count = sphere_count(phi_target, side, diameter)
     gradient = drive_for(re_m, count, side, diameter, nu)
@@ -127,7 +132,9 @@ def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int
         "domain": {"min": [0.0, 0.0, 0.0], "max": [side, side, side], "periodic": [True, True, True]},
         "gravity": [0.0, 0.0, 0.0],
         "fluid": {"density": RHO, "kinematic_viscosity": nu},
-        "flow": {"drive": {"kind": "pressure_gradient", "gradient": gradient}},
+        "flow": {"drive": {"kind": "pressure_gradient", "gradient": gradient},
+                 **({} if start_from is None else
+                    {"initial": {"kind": "map", "run": str(start_from), "time": "latest"}})},
         "particles": {
             "defaults": {"diameter": diameter, "density": 2500.0, "fixed": True, "motion": {"kind": "fixed"}},
             "spheres": [{"random": {"box": {"min": [0.0, 0.0, 0.0], "max": [side, side, side]},
@@ -172,6 +179,24 @@ def fluid_mean_velocity(time_dir: Path, cells: int) -> tuple[np.ndarray, float]:
     return (fluid[:, None] * u).sum(axis=0) / fluid.sum(), float(fluid.mean())
 
 
+def open_fraction(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  samples: int = 200) -> float:
+    """The fraction of straight lines along x through the periodic box that miss every sphere.
+
+    A periodic box repeats each line after one box length, so such a line is an unobstructed
+    channel for ever; in an unbounded random array it would meet a sphere within a mean free
+    path. With N spheres of projected area pi R^2 on the cross-section A, about exp(-N pi R^2/A)
+    of the lines are open (0.47 for 24 spheres at phi 0.1 in 5 D, 0.31 at phi 0.2 in 4 D; fewer where the
+    spheres, which cannot overlap, cover the section more evenly)."""
+    span = hi - lo
+    y = lo[1] + (np.arange(samples) + 0.5) * span[1] / samples
+    z = lo[2] + (np.arange(samples) + 0.5) * span[2] / samples
+    dy = (y[None, :] - positions[:, 1:2] + span[1] / 2) % span[1] - span[1] / 2  # sphere x sample
+    dz = (z[None, :] - positions[:, 2:3] + span[2] / 2) % span[2] - span[2] / 2
+    hit = (dy[:, :, None] ** 2 + dz[:, None, :] ** 2) < radii[:, None, None] ** 2
+    return float(1.0 - hit.any(axis=0).mean())
+
+
 @dataclass(frozen=True)
 class ArrayResult:
     case: str
@@ -188,6 +213,7 @@ class ArrayResult:
     fluid_fraction_cells: float  # mean of 1 - alphaSolid: against 1 - phi
     slip_velocity: float  # |W|, m/s
     slip_angle_deg: float  # between W and the drive (x): a small array is not isotropic
+    open_fraction: float  # of the straight lines along x that miss every sphere (periodic channels)
     slip_change_last: float  # W's relative change over the last write interval
     steady: bool
     re_m: float
@@ -199,6 +225,8 @@ class ArrayResult:
     momentum_balance: float  # sum F_x / (rho G V) - 1
     cpu_s: float
     wall_s: float
+    parts: int = 1  # runs, each mapped from the last, until steady
+    start: str = "rest"  # the first part's start: rest, or mapped from a coarser resolution
 
 
 def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float("nan"),
@@ -220,6 +248,7 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
         time_step = h5["time_step"][:rows]
         force = h5["particles/hydro_force"][:rows, :, 0]
         radius = h5["particles/radius"][:]
+        positions = h5["particles/position"][0]
     diameter = float(2 * radius.min())
     count = force.shape[1]
     t_visc = diameter**2 / nu
@@ -243,7 +272,10 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
         spheres=count, phi=phi, box_diameters=side / diameter, cells=cells, gradient=gradient,
         steps=int(summary["steps"]), sim_time_viscous=float(summary["sim_time"]) / t_visc,
         fluid_fraction_cells=fluid_fraction, slip_velocity=w,
-        slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))), slip_change_last=change,
+        slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))), 
+        open_fraction=open_fraction(positions, radius, np.asarray(scene["domain"]["min"], float),
+                                    np.asarray(scene["domain"]["max"], float)),
+        slip_change_last=change,
         steady=bool(change < STEADY_CHANGE), re_m=re_m, drag_per_sphere=drag,
         drag_spread=float(per_sphere.std() / abs(drag)), f_measured=f_measured, f_correlation=f_corr,
         f_error=(f_measured - f_corr) / f_corr,
@@ -267,22 +299,67 @@ def _label(phi: float, cpd: int, seed: int) -> str:
     return f"phi{phi:g}-cpd{cpd}-seed{seed}"
 
 
-def run_case(phi: float, cpd: int, seed: int) -> Path:
+def _run_part(label: str, raw: dict) -> Path:
+    """One ``entrain run`` of ``raw`` in RUNS/label, kept when it completed with the same scene."""
     import yaml
 
-    label = _label(phi, cpd, seed)
-    run = RUNS / label
-    if _completed(run):
+    run, scene_file = RUNS / label, RUNS / f"{label}.yaml"
+    text = yaml.safe_dump(raw, sort_keys=False)
+    if _completed(run) and scene_file.is_file() and scene_file.read_text() == text:
         print(f"{label}: completed before, kept", flush=True)
         return run
-    scene_file = RUNS / f"{label}.yaml"
-    scene_file.write_text(yaml.safe_dump(array_scene(f"tenneti-{label}", phi, cpd, seed), sort_keys=False))
-    command = ["nice", "-n", "10", ENTRAIN, "run", str(scene_file), "--out", str(run), "--overwrite"]
+    scene_file.write_text(text)
+    command = ["nice", "-n", NICENESS, ENTRAIN, "run", str(scene_file), "--out", str(run), "--overwrite"]
     print(" ".join(command), flush=True)
-    subprocess.run(command, check=False)
+    subprocess.run(command, check=False, stdout=subprocess.DEVNULL)
     if not _completed(run):
         raise SystemExit(f"{label}: did not complete (see {run}/summary.json)")
     return run
+
+
+def run_case(phi: float, cpd: int, seed: int, coarser: Path | None = None) -> list[Path]:
+    """The parts of one case, run until steady (at most MAX_PARTS): the first from rest, or
+    mapped from ``coarser`` (the same spheres' steady flow at a coarser resolution), each
+    further one mapped from the last."""
+    label = _label(phi, cpd, seed)
+    parts: list[Path] = []
+    while len(parts) < MAX_PARTS:
+        previous = parts[-1] if parts else coarser
+        length = (EXTEND_VISCOUS if parts else MAPPED_VISCOUS if coarser else END_TIME_VISCOUS)[phi]
+        raw = array_scene(f"tenneti-{label}", phi, cpd, seed, end_time_viscous=length,
+                          start_from=previous)
+        parts.append(_run_part(f"{label}-part{len(parts) + 1}", raw))
+        if measure(parts[-1]).steady:
+            break
+    return parts
+
+
+def _parts_on_disk(phi: float, cpd: int, seed: int) -> list[Path]:
+    """The completed parts of a case already run, up to the first steady one."""
+    parts = []
+    for k in range(1, MAX_PARTS + 1):
+        run = RUNS / f"{_label(phi, cpd, seed)}-part{k}"
+        if not _completed(run):
+            break
+        parts.append(run)
+        if measure(run).steady:
+            break
+    return parts
+
+
+def measure_case(parts: list[Path], phi: float, cpd: int, seed: int) -> ArrayResult:
+    """The last part's measurements, with the steps, time and cost of all the parts."""
+    import yaml
+
+    last = measure(parts[-1], _label(phi, cpd, seed), seed, phi, cpd)
+    summaries = [json.loads((p / "summary.json").read_text()) for p in parts]
+    first = yaml.safe_load((parts[0] / "scene.yaml").read_text())["flow"]["initial"]
+    start = "rest" if first["kind"] == "rest" else "mapped from " + Path(first["run"]).name.split("-")[1]
+    t_visc = float(summaries[-1]["sim_time"]) / last.sim_time_viscous  # D^2/nu of the run
+    return replace(last, steps=sum(int(s["steps"]) for s in summaries),
+                   sim_time_viscous=sum(float(s["sim_time"]) for s in summaries) / t_visc,
+                   cpu_s=sum(float(s["cpu_s"]) for s in summaries),
+                   wall_s=sum(float(s["wall_s"]["total"]) for s in summaries), parts=len(parts), start=start)
 
 
 def write_results(results: list[ArrayResult]) -> None:
@@ -299,15 +376,17 @@ def write_results(results: list[ArrayResult]) -> None:
         "`.venv/bin/python benchmarks/tenneti_arrays.py` (module docstring: scenes, criteria).",
         "",
         "| case | spheres | phi | cells/D | cells | steps | t / (D^2/nu) | W change, last 0.1 | Re_m "
-        "| F measured | F correlation | error | sum F / (rho G V) - 1 | spread over spheres | CPU s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| F measured | F correlation | error | sum F / (rho G V) - 1 | spread over spheres | W off x "
+        "| open lines | parts (start) | CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(
             f"| {r.case} | {r.spheres} | {r.phi:.4f} | {r.cells_per_diameter} | {r.cells} | {r.steps} "
             f"| {r.sim_time_viscous:.2f} | {100 * r.slip_change_last:.3f} %{'' if r.steady else ' (not steady)'} "
             f"| {r.re_m:.2f} | {r.f_measured:.3f} | {r.f_correlation:.3f} | {100 * r.f_error:+.1f} % "
-            f"| {100 * r.momentum_balance:+.2f} % | {100 * r.drag_spread:.0f} % | {r.cpu_s:.0f} |")
+            f"| {100 * r.momentum_balance:+.2f} % | {100 * r.drag_spread:.0f} % | {r.slip_angle_deg:.1f} deg "
+            f"| {100 * r.open_fraction:.0f} % | {r.parts} ({r.start}) | {r.cpu_s:.0f} |")
     groups: dict[tuple[float, int], list[ArrayResult]] = {}
     for r in results:
         groups.setdefault((r.phi_target, r.cells_per_diameter), []).append(r)
@@ -328,20 +407,21 @@ def write_results(results: list[ArrayResult]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--phi", nargs="+", type=float, choices=sorted(BOX_DIAMETERS), default=[0.1, 0.2])
-    parser.add_argument("--cells-per-diameter", nargs="+", type=int, default=[8])
+    parser.add_argument("--cells-per-diameter", nargs="+", type=int, default=[6, 8])
     parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--analyse-only", action="store_true")
     args = parser.parse_args()
     RUNS.mkdir(parents=True, exist_ok=True)
     results = []
-    for cpd in args.cells_per_diameter:
-        for phi in args.phi:
-            for seed in args.seeds:
-                run = RUNS / _label(phi, cpd, seed)
-                if not args.analyse_only:
-                    run_case(phi, cpd, seed)
-                if _completed(run):
-                    results.append(measure(run, _label(phi, cpd, seed), seed, phi, cpd))
+    for phi in args.phi:
+        for seed in args.seeds:
+            coarser = None
+            for cpd in sorted(args.cells_per_diameter):
+                parts = (_parts_on_disk(phi, cpd, seed) if args.analyse_only
+                         else run_case(phi, cpd, seed, coarser))
+                if parts:
+                    results.append(measure_case(parts, phi, cpd, seed))
+                    coarser = parts[-1] if results[-1].steady else None
     if results:
         write_results(results)
 
