@@ -95,41 +95,46 @@ def tenneti_drag(re_m: float, phi: float) -> float:
             + 0.48 * phi ** (1.0 / 3.0) / one**4 + phi**3 * re_m * (0.95 + 0.61 * phi**3 / one**2))
 
 
-def sphere_count(phi: float, box: float, diameter: float = DIAMETER) -> int:
-    """What the random generator places for a target phi: round(phi V / v)."""
-    return round(phi * box**3 / (math.pi * diameter**3 / 6.0))
+def sphere_count(phi: float, box: float, diameter: float = DIAMETER, stretch: float = 1.0) -> int:
+    """What the random generator places for a target phi: round(phi V / v); the box is
+    ``box`` across y and z and ``stretch`` times that along x."""
+    return round(phi * box**3 * stretch / (math.pi * diameter**3 / 6.0))
 
 
-def solid_fraction(count: int, box: float, diameter: float = DIAMETER) -> float:
-    return count * math.pi * diameter**3 / 6.0 / box**3
+def solid_fraction(count: int, box: float, diameter: float = DIAMETER, stretch: float = 1.0) -> float:
+    return count * math.pi * diameter**3 / 6.0 / (box**3 * stretch)
 
 
-def drive_for(re_m: float, count: int, box: float, diameter: float = DIAMETER, nu: float = NU) -> float:
+def drive_for(re_m: float, count: int, box: float, diameter: float = DIAMETER, nu: float = NU,
+              stretch: float = 1.0) -> float:
     """G (m/s2) that carries ``count`` spheres at Re_m by the correlation: N F_d = rho G V."""
-    phi = solid_fraction(count, box, diameter)
+    phi = solid_fraction(count, box, diameter, stretch)
     slip = re_m * nu / ((1.0 - phi) * diameter)
     drag = 3.0 * math.pi * nu * diameter * (1.0 - phi) * slip * tenneti_drag(re_m, phi)  # F_d / rho
-    return count * drag / box**3
+    return count * drag / (box**3 * stretch)
 
 
 def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int, *,
                 box_diameters: float | None = None, end_time_viscous: float | None = None,
                 diameter: float = DIAMETER, nu: float = NU, re_m: float = RE_TARGET,
-                write_viscous: float = WRITE_VISCOUS, start_from: Path | None = None) -> dict:
-    """The raw scene of one case: a periodic cube of fixed random spheres under G along x, from
-    rest, or ``start_from`` an earlier run's last fields (mapFieldsPar: the same spheres)."""
+                write_viscous: float = WRITE_VISCOUS, start_from: Path | None = None,
+                stretch: int = 1) -> dict:
+    """The raw scene of one case: a periodic cube of fixed random spheres under G along x (or a
+    box ``stretch`` times as long along x), from rest, or ``start_from`` an earlier run's last
+    fields (mapFieldsPar: the same spheres)."""
     side = (box_diameters or BOX_DIAMETERS[phi_target]) * diameter
-    count = sphere_count(phi_target, side, diameter)
-    gradient = drive_for(re_m, count, side, diameter, nu)
+    length = side * stretch
+    count = sphere_count(phi_target, side, diameter, stretch)
+    gradient = drive_for(re_m, count, side, diameter, nu, stretch)
     t_visc = diameter**2 / nu
     end_time = (end_time_viscous or END_TIME_VISCOUS[phi_target]) * t_visc
     cells = round(side / diameter * cells_per_diameter)
-    slip = re_m * nu / ((1.0 - solid_fraction(count, side, diameter)) * diameter)
+    slip = re_m * nu / ((1.0 - solid_fraction(count, side, diameter, stretch)) * diameter)
     first_step = 0.05 * (diameter / cells_per_diameter) / slip  # from rest: small, then adaptive
     return {
         "name": name,
         "description": f"{count} fixed random spheres, phi {phi_target}, periodic box, Re_m {re_m:g} by G",
-        "domain": {"min": [0.0, 0.0, 0.0], "max": [side, side, side], "periodic": [True, True, True]},
+        "domain": {"min": [0.0, 0.0, 0.0], "max": [length, side, side], "periodic": [True, True, True]},
         "gravity": [0.0, 0.0, 0.0],
         "fluid": {"density": RHO, "kinematic_viscosity": nu},
         "flow": {"drive": {"kind": "pressure_gradient", "gradient": gradient},
@@ -137,10 +142,10 @@ def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int
                     {"initial": {"kind": "map", "run": str(start_from), "time": "latest"}})},
         "particles": {
             "defaults": {"diameter": diameter, "density": 2500.0, "fixed": True, "motion": {"kind": "fixed"}},
-            "spheres": [{"random": {"box": {"min": [0.0, 0.0, 0.0], "max": [side, side, side]},
+            "spheres": [{"random": {"box": {"min": [0.0, 0.0, 0.0], "max": [length, side, side]},
                                     "solid_fraction": phi_target, "seed": seed}}],
         },
-        "mesh": {"cells": [cells, cells, cells]},
+        "mesh": {"cells": [cells * stretch, cells, cells]},
         "run": {"end_time": end_time, "time_step": first_step, "adaptive_time_step": True,
                 "cfl": COURANT, "max_time_step": 40 * first_step,
                 "write_interval": write_viscous * t_visc},
@@ -205,7 +210,8 @@ class ArrayResult:
     seed: int
     spheres: int
     phi: float
-    box_diameters: float
+    box_diameters: float  # across y and z
+    box_length_diameters: float  # along x, the drive
     cells: int
     gradient: float
     steps: int
@@ -237,7 +243,7 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
 
     summary = json.loads((run / "summary.json").read_text())
     scene = yaml.safe_load((run / "scene.yaml").read_text())
-    side = scene["domain"]["max"][0] - scene["domain"]["min"][0]
+    length, side = (scene["domain"]["max"][i] - scene["domain"]["min"][i] for i in (0, 1))
     volume = float(np.prod(np.subtract(scene["domain"]["max"], scene["domain"]["min"])))
     nu, rho = scene["fluid"]["kinematic_viscosity"], scene["fluid"]["density"]
     gradient = scene["flow"]["drive"]["gradient"]
@@ -269,7 +275,8 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
     f_corr = tenneti_drag(re_m, phi)
     return ArrayResult(
         case=case or run.name, phi_target=phi_target, cells_per_diameter=cells_per_diameter, seed=seed,
-        spheres=count, phi=phi, box_diameters=side / diameter, cells=cells, gradient=gradient,
+        spheres=count, phi=phi, box_diameters=side / diameter,
+        box_length_diameters=length / diameter, cells=cells, gradient=gradient,
         steps=int(summary["steps"]), sim_time_viscous=float(summary["sim_time"]) / t_visc,
         fluid_fraction_cells=fluid_fraction, slip_velocity=w,
         slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))), 
@@ -295,8 +302,8 @@ def _completed(run: Path) -> bool:
         return False
 
 
-def _label(phi: float, cpd: int, seed: int) -> str:
-    return f"phi{phi:g}-cpd{cpd}-seed{seed}"
+def _label(phi: float, cpd: int, seed: int, stretch: int = 1) -> str:
+    return f"phi{phi:g}-cpd{cpd}-seed{seed}" + (f"-long{stretch}" if stretch > 1 else "")
 
 
 def _run_part(label: str, raw: dict) -> Path:
@@ -317,28 +324,28 @@ def _run_part(label: str, raw: dict) -> Path:
     return run
 
 
-def run_case(phi: float, cpd: int, seed: int, coarser: Path | None = None) -> list[Path]:
+def run_case(phi: float, cpd: int, seed: int, coarser: Path | None = None, stretch: int = 1) -> list[Path]:
     """The parts of one case, run until steady (at most MAX_PARTS): the first from rest, or
     mapped from ``coarser`` (the same spheres' steady flow at a coarser resolution), each
     further one mapped from the last."""
-    label = _label(phi, cpd, seed)
+    label = _label(phi, cpd, seed, stretch)
     parts: list[Path] = []
     while len(parts) < MAX_PARTS:
         previous = parts[-1] if parts else coarser
         length = (EXTEND_VISCOUS if parts else MAPPED_VISCOUS if coarser else END_TIME_VISCOUS)[phi]
         raw = array_scene(f"tenneti-{label}", phi, cpd, seed, end_time_viscous=length,
-                          start_from=previous)
+                          start_from=previous, stretch=stretch)
         parts.append(_run_part(f"{label}-part{len(parts) + 1}", raw))
         if measure(parts[-1]).steady:
             break
     return parts
 
 
-def _parts_on_disk(phi: float, cpd: int, seed: int) -> list[Path]:
+def _parts_on_disk(phi: float, cpd: int, seed: int, stretch: int = 1) -> list[Path]:
     """The completed parts of a case already run, up to the first steady one."""
     parts = []
     for k in range(1, MAX_PARTS + 1):
-        run = RUNS / f"{_label(phi, cpd, seed)}-part{k}"
+        run = RUNS / f"{_label(phi, cpd, seed, stretch)}-part{k}"
         if not _completed(run):
             break
         parts.append(run)
@@ -347,11 +354,11 @@ def _parts_on_disk(phi: float, cpd: int, seed: int) -> list[Path]:
     return parts
 
 
-def measure_case(parts: list[Path], phi: float, cpd: int, seed: int) -> ArrayResult:
+def measure_case(parts: list[Path], phi: float, cpd: int, seed: int, stretch: int = 1) -> ArrayResult:
     """The last part's measurements, with the steps, time and cost of all the parts."""
     import yaml
 
-    last = measure(parts[-1], _label(phi, cpd, seed), seed, phi, cpd)
+    last = measure(parts[-1], _label(phi, cpd, seed, stretch), seed, phi, cpd)
     summaries = [json.loads((p / "summary.json").read_text()) for p in parts]
     first = yaml.safe_load((parts[0] / "scene.yaml").read_text())["flow"]["initial"]
     start = "rest" if first["kind"] == "rest" else "mapped from " + Path(first["run"]).name.split("-")[1]
@@ -409,6 +416,8 @@ def main() -> None:
     parser.add_argument("--phi", nargs="+", type=float, choices=sorted(BOX_DIAMETERS), default=[0.1, 0.2])
     parser.add_argument("--cells-per-diameter", nargs="+", type=int, default=[6, 8])
     parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--stretch", type=int, default=1,
+                        help="the box this many times as long along x (the drive): fewer open lines")
     parser.add_argument("--analyse-only", action="store_true")
     args = parser.parse_args()
     RUNS.mkdir(parents=True, exist_ok=True)
@@ -417,10 +426,10 @@ def main() -> None:
         for seed in args.seeds:
             coarser = None
             for cpd in sorted(args.cells_per_diameter):
-                parts = (_parts_on_disk(phi, cpd, seed) if args.analyse_only
-                         else run_case(phi, cpd, seed, coarser))
+                parts = (_parts_on_disk(phi, cpd, seed, args.stretch) if args.analyse_only
+                         else run_case(phi, cpd, seed, coarser, args.stretch))
                 if parts:
-                    results.append(measure_case(parts, phi, cpd, seed))
+                    results.append(measure_case(parts, phi, cpd, seed, args.stretch))
                     coarser = parts[-1] if results[-1].steady else None
     if results:
         write_results(results)
