@@ -1,28 +1,35 @@
 """Drag in fixed random arrays of spheres against Tenneti, Garg & Subramaniam (2011).
 
-    .venv/bin/python benchmarks/tenneti_arrays.py [--cells-per-diameter 6 8 ...] [--seeds 1 2]
-                                                  [--phi 0.1 0.2] [--analyse-only]
+    .venv/bin/python benchmarks/tenneti_arrays.py [--phi 0.1 0.2] [--cells-per-diameter 6 8]
+                                                  [--seeds 1 2] [--stretch N] [--analyse-only]
 
 Each case is a triply periodic cube holding 24 fixed spheres at random
 (``particles.spheres: [{random: {box, solid_fraction, seed}}]``, spheres
 straddling the faces), driven along +x by a constant body force G
-(``flow.drive: {kind: pressure_gradient}``) from rest, laminar, prescribed
-backend, every sphere fixed (REFERENCE.md section 10, issue 11).
+(``flow.drive: {kind: pressure_gradient}``), laminar, prescribed backend,
+every sphere fixed (REFERENCE.md section 10, issue 11). ``--stretch 2`` makes
+the box twice as long along x (48 spheres).
 
 Why 24 spheres: the box is 5 D on a side at phi 0.1 and 4 D at phi 0.2
 (24 spheres each: phi 0.1005 and 0.1963), the smallest whole-diameter cubes
-that hold about 25 spheres. The Brinkman screening length of the array,
-sqrt(k) = D / sqrt(18 phi F) (k the permeability from the force balance below),
-is 0.37 D at phi 0.1 and 0.19 D at phi 0.2, so the box is more than ten
-screening lengths across; at Re_m 20 the wakes reach further, which the
-second seed's scatter shows. Twice the spheres would double the cells and the
-cost (about 30 CPU min for the whole benchmark on this 2-core machine).
+that hold about 25 spheres, so that both solid fractions, two seeds and two
+resolutions fit in about half an hour of CPU on this 2-core machine; twice the
+spheres would double the cells and the cost. The Brinkman screening length of
+the array, sqrt(k) = D / sqrt(18 phi F) (k the permeability from the force
+balance below), is 0.37 D at phi 0.1 and 0.19 D at phi 0.2, so the box is more
+than ten screening lengths across; but at Re_m 20 the wakes reach further,
+and a periodic box repeats every straight line along the drive after one box
+length: ``open_fraction`` counts the lines that miss every sphere (43 % at
+phi 0.1 in 5 D, about 20 % at phi 0.2 in 4 D), channels an unbounded array
+does not have.
 
 The drive G is chosen from the correlation at the target Re_m = 20. With N
 spheres in the box V, at steady state the body force on all the fluid (inside
 the spheres too: the immersed boundary holds it there) is what the spheres
 carry, N F_d = rho G V, and F_d = 3 pi mu D (1 - phi) |W| F(Re_m, phi), so
-G = N 3 pi nu D (1 - phi) W F / V with W = Re_m nu / ((1 - phi) D).
+G = N 3 pi nu D (1 - phi) W F / V with W = Re_m nu / ((1 - phi) D). The Re_m
+reached is then the measure of F: a drag above the correlation's gives a
+smaller W.
 
 Measured: W, the fluid-phase mean velocity, the volume average over the cells
 weighted by 1 - alphaSolid (the library's solid fraction), from the last
@@ -35,17 +42,22 @@ viscous time of ``particles.h5`` (weighted by the step); F = F_d / (3 pi mu D
 momentum balance N F_d / (rho G V) - 1 over the same window.
 
 Steady state: the mean momentum obeys (1 - phi) dW/dt = G - N F_d / (rho V),
-so W relaxes at the rate 1/tau with tau = D^2 / (18 phi F nu) (0.13 D^2/nu at
-phi 0.1, 0.04 at phi 0.2). The criterion: W written every tenth of a viscous
-time D^2/nu changes by less than 0.1 % over the last one (with the exponential
-approach, W is then within 0.2 % of its limit at phi 0.1 and 0.1 % at 0.2,
-far below the 10 % the comparison allows). run.end_time is 1.2 D^2/nu at
-phi 0.1 (9 tau) and 0.5 at phi 0.2 (13 tau). A run that misses the criterion
-is reported as not steady.
+so W relaxes at about the rate 1/tau, tau = D^2 / (18 phi F nu) (0.13 D^2/nu
+at phi 0.1, 0.04 at phi 0.2; slower where a wide open channel carries much of
+the flow: 0.3 D^2/nu measured on phi 0.1, seed 2). The criterion: |W|, from
+the fields written every tenth of a viscous time D^2/nu, changes by less than
+0.1 % over the last one (a rate of 1 % per viscous time; with the exponential
+approach at the measured rates W is then within 0.3 % of its limit, far below
+the 10 % the comparison allows). A case runs in parts until it holds, at most
+5: the first from rest (1.2 D^2/nu at phi 0.1, 0.5 at phi 0.2) or, at the
+finer resolution, mapped (``flow.initial: map``) from the same spheres' steady
+flow at the coarser one (0.8 and 0.3 D^2/nu), each further part (0.4 and 0.2)
+mapped from the last part's fields. The table gives the parts and the total.
 
-Writes benchmarks/results/tenneti_arrays.csv and .md. Runs are resumed: a case
-whose summary.json says completed is not run again (delete
-benchmarks/runs/tenneti/ to start over).
+Writes benchmarks/results/tenneti_arrays.csv and .md (with --stretch N:
+tenneti_arrays_longN.csv and .md). Runs are resumed: a part whose
+summary.json says completed and whose scene is the one this file would write
+is not run again (delete benchmarks/runs/tenneti/ to start over).
 """
 
 from __future__ import annotations
@@ -369,10 +381,10 @@ def measure_case(parts: list[Path], phi: float, cpd: int, seed: int, stretch: in
                    wall_s=sum(float(s["wall_s"]["total"]) for s in summaries), parts=len(parts), start=start)
 
 
-def write_results(results: list[ArrayResult]) -> None:
+def write_results(results: list[ArrayResult], stem: str = "tenneti_arrays") -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     rows = [asdict(r) for r in results]
-    with open(RESULTS / "tenneti_arrays.csv", "w", newline="") as out:
+    with open(RESULTS / f"{stem}.csv", "w", newline="") as out:
         writer = csv.DictWriter(out, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
@@ -407,7 +419,7 @@ def write_results(results: list[ArrayResult]) -> None:
         lines.append(f"| {phi:g} | {cpd} | {len(group)} | {np.mean([r.re_m for r in group]):.2f} "
                      f"| {f.mean():.3f} | {corr.mean():.3f} | {100 * (f.mean() / corr.mean() - 1):+.1f} % "
                      f"| {scatter} |")
-    (RESULTS / "tenneti_arrays.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
@@ -432,7 +444,7 @@ def main() -> None:
                     results.append(measure_case(parts, phi, cpd, seed, args.stretch))
                     coarser = parts[-1] if results[-1].steady else None
     if results:
-        write_results(results)
+        write_results(results, "tenneti_arrays" + (f"_long{args.stretch}" if args.stretch > 1 else ""))
 
 
 if __name__ == "__main__":
