@@ -432,6 +432,11 @@ def main() -> None:
                         help="the box this many times as long along x (the drive): fewer open lines")
     parser.add_argument("--analyse-only", action="store_true")
     args = parser.parse_args()
+    for key, values, low in (("--cells-per-diameter", args.cells_per_diameter, 6), ("--stretch", [args.stretch], 1),
+                             ("--seeds", args.seeds, 0)):
+        bad = [v for v in values if v < low]
+        if bad:
+            sys.exit(print(f"{key}: got {bad[0]}; accepted: integers from {low}", file=sys.stderr) or 2)
     RUNS.mkdir(parents=True, exist_ok=True)
     results = []
     for phi in args.phi:
