@@ -203,8 +203,8 @@ def open_fraction(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: 
     A periodic box repeats each line after one box length, so such a line is an unobstructed
     channel for ever; in an unbounded random array it would meet a sphere within a mean free
     path. With N spheres of projected area pi R^2 on the cross-section A, about exp(-N pi R^2/A)
-    of the lines are open (0.47 for 24 spheres at phi 0.1 in 5 D, 0.31 at phi 0.2 in 4 D; fewer where the
-    spheres, which cannot overlap, cover the section more evenly)."""
+    of the lines are open (0.47 for 24 spheres at phi 0.1 in 5 D, 0.31 at phi 0.2 in 4 D;
+    measured 0.43 and 0.17-0.21: spheres that cannot overlap cover the section more evenly)."""
     span = hi - lo
     y = lo[1] + (np.arange(samples) + 0.5) * span[1] / samples
     z = lo[2] + (np.arange(samples) + 0.5) * span[2] / samples
@@ -291,7 +291,7 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
         box_length_diameters=length / diameter, cells=cells, gradient=gradient,
         steps=int(summary["steps"]), sim_time_viscous=float(summary["sim_time"]) / t_visc,
         fluid_fraction_cells=fluid_fraction, slip_velocity=w,
-        slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))), 
+        slip_angle_deg=float(np.degrees(np.arccos(min(1.0, slip[0] / w)))),
         open_fraction=open_fraction(positions, radius, np.asarray(scene["domain"]["min"], float),
                                     np.asarray(scene["domain"]["max"], float)),
         slip_change_last=change,
