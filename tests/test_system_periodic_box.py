@@ -17,6 +17,8 @@ runs the same case (and 2 ranks, longer, finer) into
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
@@ -26,29 +28,12 @@ from workflow.scene import load_scene
 
 pytestmark = pytest.mark.system
 
-# Box 3 D (D = 10 mm), 8 cells per diameter (24^3 cells), the sphere fixed at the centre;
-# nu = 1e-2 m2/s, g = 1 m/s2 along x: Re ~ 0.03, steady in ~10 viscous times of the array, 0.2 s
-SCENE = """
-name: periodic-box
-description: Fixed sphere in a triply periodic 3 D box under a constant body force
-domain: {min: [-0.015, -0.015, -0.015], max: [0.015, 0.015, 0.015], periodic: [true, true, true]}
-gravity: [0.0, 0.0, 0.0]
-fluid: {density: 1000.0, kinematic_viscosity: 1.0e-2}
-flow: {drive: {kind: pressure_gradient, gradient: 1.0}}
-particles:
-  defaults: {diameter: 0.01, density: 2650.0, motion: {kind: fixed}}
-  spheres:
-    - position: [0.0, 0.0, 0.0]
-mesh: {cells_per_diameter: 8}
-run: {end_time: 0.2, time_step: 0.001}
-"""
+SCENE = Path(__file__).resolve().parent / "data" / "scenes" / "periodic-box-drive.yaml"
 DRIVE = 1.0  # m/s2 along x, kinematic (the mean pressure gradient -dp/dx / rho): flow.drive.gradient
 
 
 def test_fixed_sphere_in_a_periodic_box_carries_the_drive_on_the_whole_box(tmp_path):
-    scene_file = tmp_path / "periodic-box.yaml"
-    scene_file.write_text(SCENE)
-    scene = load_scene(str(scene_file))
+    scene = load_scene(str(SCENE))
     derived = scene.derived
     run_dir = tmp_path / "run"
     summary = run_scene(scene, run_dir, progress=False, derived=derived)
