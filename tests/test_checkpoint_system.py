@@ -185,16 +185,24 @@ def test_a_killed_coupler_resumes_from_its_last_checkpoint(tmp_path, uninterrupt
     assert_same_history(run_dir / "particles.h5", uninterrupted)
 
 
-def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path):
-    """channel-les (no spheres: backward, adaptive step, WALE with the cube-root delta) on 8 x 8 x 12
-    cells: resumed from step 5, its fields at the end are the uninterrupted run's (U_0 and phi_0
-    come back with the time directory; the library restores the clock and deltaT0)."""
+# (delta, tolerance as a fraction of the field's largest value): the cube-root delta resumes to
+# round-off (measured 0); the van Driest delta does not (a state OpenFOAM neither writes nor
+# rebuilds identically, docs/reliability.md): measured 0.7 % of max |U|, bounded at 2 %
+LES_RESUME = [("cubeRootVol", ROUND_OFF), ("vanDriest", 0.02)]
+
+
+@pytest.mark.parametrize("delta, tolerance", LES_RESUME)
+def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path, delta, tolerance):
+    """channel-les (no spheres: backward, adaptive step, WALE) on 8 x 8 x 12 cells: resumed from
+    step 5, its fields at the end are the uninterrupted run's (U_0 and phi_0 come back with the
+    time directory; the library restores the clock and deltaT0): to round-off with the cube-root
+    delta, within 2 % of the largest value with van Driest's."""
     import shutil
 
     from foamlib import FoamFieldFile
 
     run_dir = tmp_path / "run"
-    sets = ["solver.les.model=WALE", "solver.les.delta=cubeRootVol", "mesh.cells=[8, 8, 12]",
+    sets = ["solver.les.model=WALE", f"solver.les.delta={delta}", "mesh.cells=[8, 8, 12]",
             "mesh.wall_stretching=4", "run.end_time=0.2", "run.average_from=null",
             "run.write_interval=0.2", "run.checkpoint.every=5"]
     argv = ["run", "channel-les", "--out", str(run_dir), "--quiet"]
@@ -208,8 +216,8 @@ def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path):
     resumed = entrain("run", "--resume", str(run_dir), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming channel-les from step-00000005" in resumed.stdout
-    for name in ("U", "p", "nut", "phi"):
+    for name in ("U", "p", "nut", "phi") if delta == "cubeRootVol" else ("U",):
         got = np.asarray(FoamFieldFile(run_dir / "case" / "0.2" / name).internal_field, dtype=float)
         expected = np.asarray(FoamFieldFile(tmp_path / "straight" / name).internal_field, dtype=float)
-        # reference: the uninterrupted run; tolerance 1e-12 of the field's largest value (measured 0)
-        assert np.max(np.abs(got - expected)) <= ROUND_OFF * np.max(np.abs(expected)), name
+        # reference: the uninterrupted run; tolerance (LES_RESUME) of the field's largest value
+        assert np.max(np.abs(got - expected)) <= tolerance * np.max(np.abs(expected)), name
