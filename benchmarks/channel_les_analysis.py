@@ -1,15 +1,11 @@
 """The profiles of benchmarks/channel_les.py's runs against Moser, Kim & Mansour (1999).
 
-From the LES stage's last written time: OpenFOAM's running means over the
-averaging window (``UMean``, ``UPrime2Mean`` from ``run.average_from``), averaged
-over the periodic x-y plane per layer of cells (volume-weighted, the package's
-``height_layers``); the Reynolds stresses are the plane mean of
-``UPrime2Mean`` plus the plane variance of ``UMean`` (the part of the
-fluctuation that a finite window leaves in the mean field). The closed channel
-is folded about its centre plane (its wall-normal mean, and the sign of uw,
-mirrored). Wall units use u_tau = sqrt(G delta), which the force balance of a
-statistically steady channel imposes; the realised wall shear (summary.json
-``drive``) says how steady it was.
+The profiles of the running means at the last written time
+(``workflow.statistics.running_mean_profiles``: UMean and UPrime2Mean averaged
+over the plane; the closed channel folded about its centre plane), in wall
+units at u_tau = sqrt(G delta), which the force balance of a statistically
+steady channel imposes; the realised wall shear (summary.json ``drive``) says
+how steady it was.
 """
 
 from __future__ import annotations
@@ -22,58 +18,10 @@ import numpy as np
 import yaml
 
 DELTA, U_TAU, NU = 0.02, 0.009, 1.0e-6  # both scenes
-# symmTensor components of UPrime2Mean: xx, xy, xz, yy, yz, zz
-_XX, _XY, _XZ, _YY, _YZ, _ZZ = range(6)
-
-
-def mean_field_profiles(case: Path, work: Path, closed: bool):
-    from workflow.statistics import CaseFields, WallProfiles, cell_geometry, height_layers
-
-    geometry = cell_geometry(case, work, work)
-    fields = CaseFields(case, geometry.cells)
-    last = next(name for name in reversed(list(fields.times)) if fields.read(name, "UMean", 3) is not None)
-    mean = fields.read(last, "UMean", 3)
-    stress = fields.read(last, "UPrime2Mean", 6)
-    z = geometry.centres[:, 2]
-    layer, heights = height_layers(z)
-    weight = np.bincount(layer, weights=geometry.volumes)
-
-    def plane(values: np.ndarray) -> np.ndarray:
-        return np.bincount(layer, weights=values * geometry.volumes) / weight
-
-    u = [plane(mean[:, c]) for c in range(3)]
-    variance = {
-        "uu": plane(stress[:, _XX]) + plane(mean[:, 0] ** 2) - u[0] ** 2,
-        "vv": plane(stress[:, _YY]) + plane(mean[:, 1] ** 2) - u[1] ** 2,
-        "ww": plane(stress[:, _ZZ]) + plane(mean[:, 2] ** 2) - u[2] ** 2,
-        "uw": plane(stress[:, _XZ]) + plane(mean[:, 0] * mean[:, 2]) - u[0] * u[2],
-    }
-    y = heights.copy()
-    layer_volume = weight
-    halves = None
-    if closed:  # fold the upper half onto the lower
-        n = len(heights)
-        half = n // 2
-        lower, upper = slice(0, half), slice(n - 1, n - 1 - half, -1)
-        # how far the window's statistics are converged: the two halves' U+ apart (y+ > 5)
-        judged = heights[lower] * U_TAU / NU > 5
-        halves = float(np.max(np.abs(u[0][lower] - u[0][upper])[judged] / (0.5 * (u[0][lower] + u[0][upper]))[judged]))
-        y = heights[lower]
-        u = [0.5 * (c[lower] + c[upper]) for c in u]
-        variance = {k: 0.5 * (v[lower] + (-1 if k == "uw" else 1) * v[upper]) for k, v in variance.items()}
-    bulk = float(np.sum(plane(mean[:, 0]) * layer_volume) / layer_volume.sum())
-    y_plus = y * U_TAU / NU
-    rms = np.sqrt(np.clip(np.stack([variance["uu"], variance["ww"], variance["vv"]], axis=1), 0, None)) / U_TAU
-    profiles = WallProfiles(
-        u_tau=U_TAU, y_plus=y_plus, u_plus=u[0] / U_TAU, rms_plus=rms, uv_plus=variance["uw"] / U_TAU**2,
-        total_stress_plus=np.gradient(u[0], y) * NU / U_TAU**2 - variance["uw"] / U_TAU**2,
-        bulk_plus=bulk / U_TAU,
-    )
-    return profiles, fields.times[last], halves
 
 
 def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
-    from workflow.statistics import compare_with_reference, plot_profiles
+    from workflow.statistics import compare_with_reference, plot_profiles, running_mean_profiles
 
     results.mkdir(parents=True, exist_ok=True)
     figures.mkdir(parents=True, exist_ok=True)
@@ -85,7 +33,8 @@ def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:
             continue
         summary = json.loads((run / "summary.json").read_text())
         closed = case == "closed"
-        wall, at, halves = mean_field_profiles(run / "case", run / "stats-work", closed)
+        means = running_mean_profiles(run / "case", run / "stats-work", U_TAU, NU, fold=closed)
+        wall, at, halves = means.wall, means.time, means.halves_difference
         walls[case] = wall
         compared = compare_with_reference(wall, y_plus_max=None if closed else 0.3 * 180)
         realised = (summary.get("drive") or {}).get("friction_velocity_realised")

@@ -10,6 +10,7 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.wall_units`: u_tau estimates and the profiles in wall units;
 - :mod:`.reference`: the comparison with Moser, Kim & Mansour (1999);
 - :mod:`.plots`: the profile figure;
+- :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
 - :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
 """
 
@@ -17,6 +18,7 @@ from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
+from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
 from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
 
@@ -29,6 +31,7 @@ __all__ = [
     "FluidProfiles",
     "FrictionVelocity",
     "ProfileAccumulator",
+    "RunningMeanProfiles",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
@@ -41,7 +44,9 @@ __all__ = [
     "phase_window",
     "plane_time_average",
     "plot_profiles",
+    "profiles_of_running_means",
     "run_fluid_profiles",
+    "running_mean_profiles",
     "select_times",
     "write_statistics",
     "written_times",
