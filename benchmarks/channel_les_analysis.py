@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-DELTA, U_TAU, NU = 0.02, 0.009, 1.0e-6  # both scenes
+U_TAU, NU = 0.009, 1.0e-6  # both scenes (delta = 20 mm)
 
 
 def analyse(runs: Path, cases: list[str], results: Path, figures: Path) -> dict:

@@ -298,7 +298,7 @@ def run_scene(
             fluid.finish(scene.coupling.timeout)
             history.close()
             summary.update(status="completed")
-            if getattr(getattr(scene, "flow", None), "drive", None) is not None:  # stand-in scenes have no flow
+            if scene.flow.drive is not None:
                 summary["drive"] = drive_report(scene, run_dir)
             if scene.reference is not None:
                 summary["results"] = _results(scene, run_dir)

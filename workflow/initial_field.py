@@ -44,8 +44,10 @@ import numpy as np
 from .scene.flow import (
     boundary_kinds,
     bulk_velocity_estimate,
+    dean_friction_velocity,
     depth,
     friction_velocity_estimate,
+    wall_distance,
     wall_normal,
 )
 
@@ -69,16 +71,11 @@ def cell_centres(derived: Derived) -> list[np.ndarray]:
 
 def _profile_and_shape(scene: Scene, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(U/U_b, g, g') along the wall-normal axis at the centres n."""
-    kinds = boundary_kinds(scene)
-    axis, walls = wall_normal(kinds)  # type: ignore[misc]  # checked by the scene
-    name = "xyz"[axis]
+    axis, walls = wall_normal(boundary_kinds(scene))  # type: ignore[misc]  # checked by the scene
     lo, hi = scene.domain.min[axis], scene.domain.max[axis]
     gap = hi - lo
-    to_lo = n - lo if f"{name}min" in walls else np.full_like(n, np.inf)
-    to_hi = hi - n if f"{name}max" in walls else np.full_like(n, np.inf)
-    y = np.minimum(to_lo, to_hi)
     depth = gap / 2 if len(walls) == 2 else gap
-    mean = (8.0 / 7.0) * np.clip(y / depth, 0.0, 1.0) ** (1.0 / 7.0)
+    mean = (8.0 / 7.0) * np.clip(wall_distance(scene, n) / depth, 0.0, 1.0) ** (1.0 / 7.0)
     eta = (n - lo) / gap
     g = np.sin(np.pi * eta) ** 2
     dg = 2 * np.pi / gap * np.sin(np.pi * eta) * np.cos(np.pi * eta)
@@ -107,8 +104,9 @@ def perturbation(scene: Scene, derived: Derived) -> np.ndarray:
     X, S = np.meshgrid(x, s, indexing="ij")  # (nx, ns)
     plane = np.stack([X.ravel(), S.ravel()], axis=1)
     du = np.zeros((plane.shape[0], len(g), 3))
-    for start in range(0, plane.shape[0], max(1, _CHUNK // max(1, len(waves)))):
-        block = plane[start:start + _CHUNK // max(1, len(waves))]
+    chunk = max(1, _CHUNK // len(waves))  # plane points per block of the mode sums
+    for start in range(0, plane.shape[0], chunk):
+        block = plane[start:start + chunk]
         theta = block[:, :1] * kx + block[:, 1:] * ks  # (points, modes)
         cos = [np.cos(theta + phase[c]) for c in range(3)]
         sin = [np.sin(theta + phase[c]) for c in range(3)]
@@ -151,7 +149,7 @@ def near_wall_structures(scene: Scene, derived: Derived, bulk: float, u_tau: flo
     name = "xyz"[axis]
     lo, hi = scene.domain.min[axis], scene.domain.max[axis]
     n = centres[axis]
-    y = np.minimum(n - lo if f"{name}min" in walls else np.inf, hi - n if f"{name}max" in walls else np.inf)
+    y = wall_distance(scene, n)
     nu = scene.fluid.kinematic_viscosity
     y_plus = y * u_tau / nu
     envelope = (y_plus / 40.0) * np.exp(-_SIGMA * y_plus**2 + 0.5)
@@ -198,7 +196,8 @@ def initial_velocity(scene: Scene, derived: Derived) -> np.ndarray | None:
     if spec.kind != "turbulent":
         return None
     bulk = spec.bulk_velocity if spec.bulk_velocity is not None else bulk_velocity_estimate(scene)
-    u_tau = friction_velocity_estimate(scene) or _friction_velocity_of_bulk(scene, bulk)
+    u_tau = friction_velocity_estimate(scene) or dean_friction_velocity(
+        bulk, float(depth(scene)), scene.fluid.kinematic_viscosity)
     axis = wall_normal(boundary_kinds(scene))[0]  # type: ignore[index]
     mean, _, _ = _profile_and_shape(scene, cell_centres(derived)[axis])
     u = perturbation(scene, derived)
@@ -214,8 +213,3 @@ def initial_velocity(scene: Scene, derived: Derived) -> np.ndarray | None:
     u[:, 0] += bulk * profile
     return u
 
-
-def _friction_velocity_of_bulk(scene: Scene, bulk: float) -> float:
-    """u_tau of a bulk velocity by Dean's correlation, Re_tau = 0.09 Re_b^0.88 (Pope 2000, eq. 7.63)."""
-    d, nu = float(depth(scene)), scene.fluid.kinematic_viscosity
-    return max(0.09 * (bulk * 2 * d / nu) ** 0.88, 1.0) * nu / d

@@ -99,7 +99,7 @@ def stand_in_scene(
         name="stand-in",
         fluid=SimpleNamespace(density=1000.0, kinematic_viscosity=1e-6),
         domain=SimpleNamespace(min=(-1.0, -1.0, -1.0), max=(1.0, 1.0, 1.0), periodic=(False, False, False)),
-        flow=SimpleNamespace(inflow_velocity=inflow_velocity),
+        flow=SimpleNamespace(inflow_velocity=inflow_velocity, drive=None),
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
         run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, vtp_every=vtp_every, cfl=cfl,

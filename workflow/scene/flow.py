@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pathlib import Path
 
+import numpy as np
+
 from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
 from ..errors import SceneError
@@ -28,6 +30,7 @@ __all__ = [
     "BoundaryKind", "Boundaries", "PressureGradientDrive", "FrictionVelocityDrive", "BulkVelocityDrive",
     "Drive", "RestStart", "TurbulentStart", "MappedStart", "InitialFlow", "LESSpec", "FACES",
     "boundary_kinds", "wall_normal", "check_flow", "driving_gradient", "friction_velocity_estimate",
+    "dean_friction_velocity", "wall_distance",
 ]
 
 FACES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
@@ -233,6 +236,16 @@ def wall_normal(kinds: dict[str, str]) -> tuple[int, list[str]] | None:
     return None
 
 
+def wall_distance(scene: Scene, n: np.ndarray) -> np.ndarray:
+    """Distance from each wall-normal coordinate ``n`` to the nearest no-slip wall (a lid is not one)."""
+    axis, walls = wall_normal(boundary_kinds(scene))  # type: ignore[misc]  # callers checked a wall exists
+    name = _AXES[axis]
+    lo, hi = scene.domain.min[axis], scene.domain.max[axis]
+    to_lo = n - lo if f"{name}min" in walls else np.full_like(n, np.inf)
+    to_hi = hi - n if f"{name}max" in walls else np.full_like(n, np.inf)
+    return np.minimum(to_lo, to_hi)
+
+
 def depth(scene: Scene) -> float | None:
     """The drive's length: half the gap between two walls, the whole gap under a lid."""
     normal = wall_normal(boundary_kinds(scene))
@@ -260,19 +273,17 @@ def friction_velocity_estimate(scene: Scene) -> float | None:
     drive, d = scene.flow.drive, depth(scene)
     if drive is None or d is None:
         return None
-    nu = scene.fluid.kinematic_viscosity
     if drive.kind == "friction_velocity":
         return float(drive.friction_velocity)
     if drive.kind == "pressure_gradient":
         return math.sqrt(drive.gradient * d)
-    re_b = drive.velocity * 2 * d / nu
-    return max(0.09 * re_b**0.88, 1.0) * nu / d
+    return dean_friction_velocity(drive.velocity, d, scene.fluid.kinematic_viscosity)
 
 
-def laminar_bulk_velocity(gradient: float, d: float, nu: float, open_channel: bool) -> float:
-    """Bulk velocity of the laminar flow under ``gradient``: G d^2 / (3 nu) for both the closed
-    channel of half-height d and the open channel of depth d (the half-Poiseuille profile)."""
-    return gradient * d * d / (3 * nu)
+def dean_friction_velocity(bulk: float, d: float, nu: float) -> float:
+    """u_tau of a bulk velocity by Dean's correlation Re_tau = 0.09 Re_b^0.88 (Pope 2000, eq. 7.63;
+    Re_b on the full height 2 d), Re_tau at least 1."""
+    return max(0.09 * (bulk * 2 * d / nu) ** 0.88, 1.0) * nu / d
 
 
 def turbulent_bulk_velocity(u_tau: float, d: float, nu: float) -> float:
