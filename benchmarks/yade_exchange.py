@@ -7,12 +7,12 @@ builds N free spheres on a lattice in a closed box with the client's own
 ``entrain_dem.DemScene`` and times, ``repeat`` times each (median and best):
 
 - ``states``: ``DemScene.states()`` and ``encode_states`` (the STATES payload);
-- ``forces``: ``np.frombuffer`` of a FORCES payload, the id check, ``DemScene.hold``;
+- ``forces``: ``decode`` of a FORCES message into ``HydroForces`` (as the client does), the id check, ``DemScene.hold``;
 - the options measured against them: the per-body Python loop reading
   ``O.bodies[i].state`` (pos, vel, angVel), the per-body ``for`` loop of
   ``setPermF``/``setPermT``, and one DEM step (``O.step()``, no contacts) for scale.
 
-A row at N = 6355 with 5/6 of the spheres fixed shows the cost following the
+Rows at N = 6355 with 1/3 (the study's fixed bottom layer) and 5/6 of the spheres fixed show the cost following the
 free spheres. The budget (issue 11): at most 5 ms for states + forces at 6355.
 The socket transfer and the DEM steps are not part of it.
 
@@ -90,7 +90,7 @@ def inner(n: int, fixed_fraction: float, repeat: int) -> dict:
     from entrain_dem import DemScene
 
     from workflow.exchange import FORCE_DTYPE as FORCE_RECORD
-    from workflow.exchange import encode_state_records
+    from workflow.exchange import HydroForces, decode, encode_forces, encode_state_records
 
     dem = DemScene(_spec(n, fixed_fraction), YADE_MODULES)
     O = dem.O
@@ -99,16 +99,17 @@ def inner(n: int, fixed_fraction: float, repeat: int) -> dict:
     forces["id"] = dem.ids
     forces["hydro_force"] = 1e-6 * rng.standard_normal((n, 3))
     forces["hydro_torque"] = 1e-9 * rng.standard_normal((n, 3))
-    payload = forces.tobytes()
+    message = encode_forces(1, 5e-4, HydroForces(forces["id"], forces["hydro_force"], forces["hydro_torque"],
+                                                 forces["slip_rms"], forces["probe_velocity"]))
 
     def states_out():
         encode_state_records(1, 5e-4, dem.states())
 
-    def forces_in():
-        received = np.frombuffer(payload, FORCE_RECORD)
-        if not np.array_equal(received["id"], dem.ids):
+    def forces_in():  # what the client does with a FORCES message (entrain_yade_client.exchange)
+        received = decode(message).forces
+        if not np.array_equal(received.id, dem.ids):
             raise RuntimeError("ids")
-        dem.hold(received["hydro_force"], received["hydro_torque"])
+        dem.hold(received.force, received.torque)
 
     states_out(), forces_in(), O.step()  # warm
     wall_states, wall_forces = [], []
@@ -153,6 +154,10 @@ def write_report(rows: list[dict]) -> None:
     verdict = (f"**{'within' if at[0]['exchange_ms'] <= BUDGET_MS else 'over'} the budget**: "
                f"{at[0]['exchange_ms']:.2f} ms CPU (median; best {at[0]['exchange_best_ms']:.2f} ms) at "
                f"N = {BUDGET_N}, all free, against {BUDGET_MS:g} ms") if at else "N = 6355 not measured"
+    third = [r for r in rows if r["n"] == BUDGET_N and r["fixed"] == round(BUDGET_N / 3)]
+    if third:
+        verdict += (f"; with the study's fixed third {'within' if third[0]['exchange_ms'] <= BUDGET_MS else 'over'}"
+                    f" ({third[0]['exchange_ms']:.2f} ms)")
     lines = [
         "# YADE side of one exchange (states out, forces in)",
         "",
@@ -160,7 +165,9 @@ def write_report(rows: list[dict]) -> None:
         "machine shared with other jobs). CPU milliseconds of the thread, median of the repeats (`best`:",
         "the least; `wall`: the wall-clock median, which counts the other jobs' turns). `states`: `DemScene.states()`",
         "(`Subdomain.getStateValuesFromIds` of the free spheres into numpy) + `encode_states`; `forces`:",
-        "decode + id check + `DemScene.hold` (`setPermF`/`setPermT` mapped over the free spheres).",
+        "`decode` of the FORCES message into `HydroForces` + id check + `DemScene.hold` (`setPermF`/`setPermT`",
+        "mapped over the free spheres). Rows with fixed spheres: 1/3 fixed is the study's bed (Ji et al. 2013",
+        "fix the spheres with centres below 0.1 d: the lowest of a bed's three layers), 5/6 a deeper fixed bed.",
         "`loop …`: the per-body Python loops they replace; `DEM step`: one `O.step()`, no contacts.",
         "",
         verdict + ".",
@@ -186,7 +193,7 @@ def main() -> int:
     if args.inner is not None:
         print(json.dumps(inner(args.inner, args.fixed_fraction, args.repeat)))
         return 0
-    runs = [(n, 0.0) for n in args.sizes] + ([(BUDGET_N, 5 / 6)] if BUDGET_N in args.sizes else [])
+    runs = [(n, 0.0) for n in args.sizes] + ([(BUDGET_N, 1 / 3), (BUDGET_N, 5 / 6)] if BUDGET_N in args.sizes else [])
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     env["OMP_NUM_THREADS"] = "1"  # as the adapter starts the client
     rows = []

@@ -88,7 +88,7 @@ from workflow import exchange
 examples = Path(sys.argv[1])
 forces = exchange.decode((examples / "forces.bin").read_bytes()).forces
 states = exchange.decode((examples / "states.bin").read_bytes()).states
-again = exchange.encode_forces(12, 0.006, forces, courant=0.4375) == (examples / "forces.bin").read_bytes()
+again = exchange.encode_forces(12, 0.006, forces) == (examples / "forces.bin").read_bytes()
 rows = [line.split(" ", 2) for line in (examples / "malformed" / "verdicts.txt").read_text().splitlines()
         if line and not line.startswith("#")]
 wrong = [name for name, expected, _ in rows

@@ -90,7 +90,9 @@ def test_forces_example():
     np.testing.assert_array_equal(forces.slip_rms, [1.5e-4, 0.0])
     np.testing.assert_array_equal(forces.probe_velocity[0], [0.0625, -0.125, 2.5e-3])
     assert np.isnan(forces.probe_velocity[1]).all()  # the example's probe outside the domain
-    assert exchange.encode_forces(12, 0.006, forces, courant=0.4375) == example("forces.bin")
+    assert forces.courant == 0.4375  # the header's, carried by the decoded load
+    assert exchange.encode_forces(12, 0.006, forces) == example("forces.bin")
+    forces.courant = 0.0
     assert exchange.decode(exchange.encode_forces(12, 0.006, forces)).header.courant == 0.0
 
 

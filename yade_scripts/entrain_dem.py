@@ -44,13 +44,11 @@ from pathlib import Path
 import numpy as np
 
 from workflow.exchange import STATE_DTYPE as STATE_RECORD  # the repository root is on sys.path (the client puts it there)
+from workflow.exchange import FLAG_FIXED, held_over
 from workflow.exchange import CouplingError as ClientError
-from workflow.exchange import held_over
 
 __all__ = ["DemScene", "spheres_from_input", "log", "FLAG_FIXED"]
 
-FLAG_FIXED = 1
-"""Bit 0 of a state record's ``flags`` (docs/wire-format.md): the sphere never moves."""
 WALL_MASS_FACTOR = 1e20
 """A wall or a fixed sphere weighs this many heaviest spheres: a contact's effective mass is m to round-off."""
 CLOCK_TOLERANCE = 1e-2
@@ -158,7 +156,8 @@ class DemScene:
     input's order; the walls follow.
     """
 
-    def __init__(self, spec: dict, modules: str) -> None:
+    def __init__(self, spec: dict, modules: str, spheres: dict[str, np.ndarray] | None = None) -> None:
+        """``spheres``: the input's arrays as ``spheres_from_input`` checked them (checked here when None)."""
         O, utils, w = _import_yade(modules)
         self.O, self._w = O, w
         self.step = 0  # the last fluid step completed
@@ -178,7 +177,7 @@ class DemScene:
             )
         gravity = np.array(spec["gravity"], dtype=float)
         fluid_density = float(spec["fluid_density"])
-        spheres = spheres_from_input(spec)
+        spheres = spheres_from_input(spec) if spheres is None else spheres
 
         O.reset()
         cell = spec["periodic_cell"]

@@ -133,7 +133,8 @@ def coupler_pid() -> int | None:
 # --------------------------------------------------------------------------- the exchange
 
 
-def read_input(path: Path) -> dict:
+def read_input(path: Path) -> tuple[dict, dict]:
+    """The input and its checked sphere arrays (refused here, before the connection, with exit status 2)."""
     try:
         spec = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as error:
@@ -143,8 +144,7 @@ def read_input(path: Path) -> dict:
             f"input {path}: format {spec.get('format')!r} version {spec.get('version')!r}; "
             f"this client reads {INPUT_FORMAT!r} version {INPUT_VERSION}"
         )
-    spheres_from_input(spec)  # refused here, before the connection, with exit status 2
-    return spec
+    return spec, spheres_from_input(spec)
 
 
 def handshake(link: Link, token: str) -> None:
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr, flush=True)
         return BAD_INPUT
     try:
-        spec = read_input(args.input)
+        spec, spheres = read_input(args.input)
     except ClientError as error:
         print(f"Error: {error}", file=sys.stderr, flush=True)
         return BAD_INPUT
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         link = Link(args.socket, float(spec["receive_timeout"]))
         handshake(link, token)
         log(f"connected to {args.socket}")
-        dem = DemScene(spec, args.yade_modules)
+        dem = DemScene(spec, args.yade_modules, spheres)
         if args.resume is not None:
             dem.restore(args.resume, args.resume_step)
             log(f"resumed after step {dem.step} (t = {dem.time!r} s) from {args.resume}")

@@ -214,8 +214,8 @@ def main() -> int:
             forces.force[0, 2] = float("nan")
         dt, before = message.time - before, message.time
         first_dt = first_dt or dt
-        courant = options.courant * dt / first_dt
-        end.send(f"forces-{step:08d}.bin", exchange.encode_forces(step, message.time, forces, courant))
+        forces.courant = options.courant * dt / first_dt
+        end.send(f"forces-{step:08d}.bin", exchange.encode_forces(step, message.time, forces))
         if message.header.write:
             pending_write = (step, message.time, states.velocity.tobytes())
         if message.header.final:

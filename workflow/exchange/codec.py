@@ -264,12 +264,12 @@ def encode_state_records(
 
 
 def encode_forces(
-    step: int, time: float, forces: HydroForces, courant: float = 0.0, write: bool = False
+    step: int, time: float, forces: HydroForces, write: bool = False
 ) -> bytes:
     """``FORCES(step)``: the hydrodynamic load of that step, in the order of the states.
 
-    ``courant``: the step's largest cell Courant number (the library's; a
-    particle participant sends 0). ``write`` (``WRITE``, from the coupler to a
+    The header's ``courant`` is ``forces.courant`` (the library's largest cell
+    Courant number; a particle participant's forces carry 0). ``write`` (``WRITE``, from the coupler to a
     particle participant): save your state once advanced to ``time`` (a checkpoint).
     """
     records = np.zeros(len(forces), FORCE_DTYPE)
@@ -279,7 +279,7 @@ def encode_forces(
     records["slip_rms"] = forces.slip_rms
     records["probe_velocity"] = forces.probe_velocity
     return _message(
-        Kind.FORCES, step, time, len(forces), records.tobytes(), FLAG_WRITE if write else 0, courant=courant
+        Kind.FORCES, step, time, len(forces), records.tobytes(), FLAG_WRITE if write else 0, courant=forces.courant
     )
 
 
