@@ -76,6 +76,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from workflow.statistics import CaseFields  # noqa: E402 - after the path
+
 RUNS = ROOT / "benchmarks" / "runs" / "tenneti"
 RESULTS = ROOT / "benchmarks" / "results"
 ENTRAIN = str(ROOT / ".venv" / "bin" / "entrain")
@@ -167,31 +169,11 @@ def array_scene(name: str, phi_target: float, cells_per_diameter: int, seed: int
 # --------------------------------------------------------------------------- measuring a run
 
 
-def _time_dirs(case: Path) -> list[Path]:
-    times = [p for p in case.iterdir() if p.is_dir() and _is_number(p.name) and float(p.name) > 0]
-    return sorted(times, key=lambda p: float(p.name))
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _field(path: Path, cells: int, width: int) -> np.ndarray:
-    from foamlib import FoamFieldFile
-
-    values = np.asarray(FoamFieldFile(path).internal_field, dtype=float)
-    return np.broadcast_to(values, (cells, width) if width > 1 else (cells,))
-
-
-def fluid_mean_velocity(time_dir: Path, cells: int) -> tuple[np.ndarray, float]:
+def fluid_mean_velocity(fields: CaseFields, time_name: str) -> tuple[np.ndarray, float]:
     """(the fluid-phase mean velocity, the fluid fraction) of one written time: the cells are
     equal cubes, so the volume average over the fluid is sum (1 - a) u / sum (1 - a)."""
-    u = _field(time_dir / "U", cells, 3)
-    alpha = _field(time_dir / "alphaSolid", cells, 1)
+    u = fields.read(time_name, "U", 3)
+    alpha = fields.read(time_name, "alphaSolid", 1)
     fluid = 1.0 - alpha
     return (fluid[:, None] * u).sum(axis=0) / fluid.sum(), float(fluid.mean())
 
@@ -277,9 +259,10 @@ def measure(run: Path, case: str = "", seed: int = 0, phi_target: float = float(
     per_sphere = weights @ force[window]
     drag = float(per_sphere.mean())
     phi = float((np.pi * (2 * radius) ** 3 / 6).sum() / volume)
-    times = _time_dirs(run / "case")
-    slips = [fluid_mean_velocity(t, cells)[0] for t in times[-2:]]
-    slip, fluid_fraction = fluid_mean_velocity(times[-1], cells)
+    fields = CaseFields(run / "case", cells)
+    times = [name for name, value in fields.times.items() if value > 0]
+    slips = [fluid_mean_velocity(fields, name)[0] for name in times[-2:]]
+    slip, fluid_fraction = fluid_mean_velocity(fields, times[-1])
     w = float(np.linalg.norm(slip))
     change = (float(np.linalg.norm(slips[-1] - slips[0]) / w) if len(slips) == 2 else float("nan"))
     re_m = (1.0 - phi) * w * diameter / nu
