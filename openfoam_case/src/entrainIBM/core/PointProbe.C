@@ -9,7 +9,6 @@ namespace entrain
 
 PointProbe::PointProbe()
 :
-    point_{0, 0, 0},
     inDomain_(false)
 {}
 
@@ -22,7 +21,6 @@ void PointProbe::build
     const Domain& domain
 )
 {
-    point_ = X;
     inDomain_ = true;
     for (int a = 0; a < 3; ++a)
     {
@@ -49,13 +47,6 @@ void PointProbe::partialSums(const Vec3* field, Vec3& weighted, double& weight) 
         weighted += weight_[e]*field[cell_[e]];
         weight += weight_[e];
     }
-}
-
-
-Vec3 PointProbe::value(const Vec3& weighted, double weight) const
-{
-    const double nan = std::numeric_limits<double>::quiet_NaN();
-    return inDomain_ ? fromSums(weighted, weight) : Vec3{nan, nan, nan};
 }
 
 

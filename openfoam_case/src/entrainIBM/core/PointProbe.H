@@ -9,7 +9,7 @@ Description
 
     Each processor holds the part of the stencil in its own cells and gives
     its partial sums, sum_c w_c u_c and sum_c w_c; summed over processors
-    (as the other per-particle sums), value() turns them into the velocity:
+    (as the other per-particle sums), fromSums() turns them into the velocity:
     NaN when the point lies outside the domain (beyond a non-periodic
     face), or when the stencil was not all found (it reaches cells outside
     the uniform box), since the kernel needs the uniform lattice there.
@@ -54,24 +54,19 @@ public:
         const Domain& domain
     );
 
-    const Vec3& point() const { return point_; }
-
     //- Whether the point lies inside the domain (on its non-periodic axes)
     bool inDomain() const { return inDomain_; }
 
     //- This processor's partial sums: sum w u over its stencil cells, and sum w
     void partialSums(const Vec3* field, Vec3& weighted, double& weight) const;
 
-    //- The velocity from the sums over all processors: NaN outside the
-    //  domain, or when the weights found do not sum to one (within 1e-8)
-    Vec3 value(const Vec3& weighted, double weight) const;
-
-    //- The same rule from the sums alone, on a rank that need not hold the
-    //  probe: a probe outside the domain has no stencil, so its weight is 0
+    //- The velocity from the sums over all processors, on any rank (one
+    //  that need not hold the probe too): NaN when the weights found do not
+    //  sum to one (within 1e-8); a probe outside the domain has no stencil,
+    //  so its weight is 0 and its velocity NaN
     static Vec3 fromSums(const Vec3& weighted, double weight);
 
 private:
-    Vec3 point_;
     bool inDomain_;
     std::vector<int> cell_;
     std::vector<double> weight_;

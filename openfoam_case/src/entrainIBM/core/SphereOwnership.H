@@ -52,7 +52,6 @@ public:
     void sharers(const Vec3& centre, double reach, std::vector<int>& out) const;
 
     int ranks() const { return static_cast<int>(boxes_.size()); }
-    const IndexBox& box(int rank) const { return boxes_[rank]; }
 
 private:
     Vec3 origin_;

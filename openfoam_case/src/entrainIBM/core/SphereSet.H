@@ -166,11 +166,6 @@ public:
     //- Ranks sharing local sphere s, ascending (this one included)
     std::vector<int> sharersOf(std::size_t s) const;
 
-    const ParticleForcing& local(std::size_t s) const { return local_[s]; }
-
-    //- Probes held here (their stencils reach this rank's box)
-    std::size_t localProbes() const { return probes_.size(); }
-
 private:
     std::shared_ptr<const SphereMarkers> shape(double radius);
 

@@ -21,6 +21,7 @@ UniformLattice::UniformLattice
     wallBelow_{{false, false, false}},
     wallAbove_{{false, false, false}},
     pending_(),
+    localCells_(0),
     box_{{{0, 0, 0}}, {{0, 0, 0}}},
     span_{{0, 0, 0}},
     dense_()
@@ -91,6 +92,7 @@ bool UniformLattice::insert(int cellLabel, const Vec3& centre, const Vec3& exten
 
 void UniformLattice::finish()
 {
+    localCells_ = static_cast<long>(pending_.size());
     if (pending_.empty())
     {
         box_ = IndexBox{{{0, 0, 0}}, {{0, 0, 0}}};
@@ -119,6 +121,7 @@ void UniformLattice::finish()
           + (e.k - box_.lo[2])
         ] = e.cell;
     }
+    std::vector<Entry>().swap(pending_);  // the dense index holds it all now
 }
 
 Vec3 UniformLattice::centre(long i, long j, long k) const

@@ -67,8 +67,8 @@ public:
     //  Lookups see it after finish().
     bool insert(int cellLabel, const Vec3& centre, const Vec3& extent);
 
-    //- Build the dense index of the registered cells (call once after the
-    //  inserts; again after more inserts)
+    //- Build the dense index of the registered cells, once, after the
+    //  inserts (the list of inserts is freed: the index holds them)
     void finish();
 
     //- Local cell label at lattice index (wrapped on periodic axes), or -1
@@ -107,7 +107,8 @@ public:
     double h() const { return h_; }
     const Vec3& origin() const { return origin_; }
 
-    long localCells() const { return static_cast<long>(pending_.size()); }
+    //- The cells added before finish()
+    long localCells() const { return localCells_; }
 
 private:
     bool wrap(long& i, int axis) const
@@ -128,7 +129,8 @@ private:
     std::array<bool, 3> wallBelow_;
     std::array<bool, 3> wallAbove_;
     struct Entry { long i, j, k; int cell; };
-    std::vector<Entry> pending_;
+    std::vector<Entry> pending_;  // the cells added, until finish() indexes them
+    long localCells_;
     IndexBox box_;
     std::array<long, 3> span_;
     std::vector<int> dense_;

@@ -58,7 +58,7 @@ Vec3 probe(const PointProbe& p, const std::vector<Vec3>& f)
     Vec3 s;
     double w;
     p.partialSums(f.data(), s, w);
-    return p.value(s, w);
+    return PointProbe::fromSums(s, w);
 }
 
 const PointProbe::Domain box{{0, 0, 0}, {n*h, n*h, n*h}, {{false, false, false}}};
@@ -104,8 +104,8 @@ TEST(probe_partial_sums_of_two_processors_add_to_the_whole)
     pa.partialSums(f.data(), sa, wa);
     pb.partialSums(f.data(), sb, wb);
     CHECK(wa > 0.1 && wb > 0.1);                    // both hold part of it
-    CHECK(std::isnan(pa.value(sa, wa).x));          // a part alone is no value
-    const Vec3 u = pa.value(sa + sb, wa + wb), exact = linear(X);
+    CHECK(std::isnan(PointProbe::fromSums(sa, wa).x));  // a part alone is no value
+    const Vec3 u = PointProbe::fromSums(sa + sb, wa + wb), exact = linear(X);
     for (int c = 0; c < 3; ++c) CHECK_NEAR(u[c], exact[c], 1e-12);
 }
 
