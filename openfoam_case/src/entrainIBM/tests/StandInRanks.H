@@ -11,6 +11,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <set>
 #include <stdexcept>
 #include <thread>
 #include <utility>
@@ -114,6 +115,7 @@ public:
         {
             if (neighbours[i] == rank_) throw std::logic_error("exchange with itself");
             world_.post(rank_, neighbours[i], send[i]);
+            sentTo_.insert(neighbours[i]);
         }
         for (std::size_t i = 0; i < neighbours.size(); ++i)
         {
@@ -132,10 +134,19 @@ public:
     //- Exchanges with at least one neighbour so far
     long exchanges() const { return exchanges_; }
 
+    //- The ranks sent to since the last call (and forget them)
+    std::set<int> takeSentTo()
+    {
+        std::set<int> sent;
+        sent.swap(sentTo_);
+        return sent;
+    }
+
 private:
     StandInWorld& world_;
     int rank_;
     long exchanges_;
+    std::set<int> sentTo_;
 };
 
 

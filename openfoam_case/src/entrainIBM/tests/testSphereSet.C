@@ -10,8 +10,10 @@
 #include <cmath>
 #include <cstdio>
 #include <unistd.h>
+#include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 
 using namespace entrain;
@@ -73,6 +75,8 @@ struct Result
     std::vector<int> cellsChanged;           // per step and rank
     std::vector<std::vector<int>> sharersOfPeriodic;   // sphere 1's sharers (if local)
     std::vector<long> handedOver;            // per step (the same on every rank)
+    std::vector<std::set<int>> sentTo;       // per step and rank: the ranks it sent to
+    std::vector<std::map<int, std::vector<int>>> sharers;   // per step: each sphere's sharers
 };
 
 using Steps = std::vector<std::vector<wire::ParticleState>>;
@@ -107,6 +111,8 @@ Result run(int px, int py, const Steps& steps = movingSteps(), std::size_t resum
     result.localSpheres.assign(n*steps.size(), 0);
     result.cellsChanged.assign(n*steps.size(), -1);
     result.handedOver.assign(steps.size(), -1);
+    result.sentTo.assign(n*steps.size(), std::set<int>());
+    result.sharers.assign(steps.size(), std::map<int, std::vector<int>>());
     std::mutex lock;
 
     // Every rank's box first (gathered once at the start in the library)
@@ -172,6 +178,11 @@ Result run(int px, int py, const Steps& steps = movingSteps(), std::size_t resum
             if (comm.rank() == 0) result.handedOver[s] = set.handedOver();
             result.localSpheres[n*s + comm.rank()] = set.localSpheres();
             result.cellsChanged[n*s + comm.rank()] = set.localCellsChanged() ? 1 : 0;
+            result.sentTo[n*s + comm.rank()] = comm.takeSentTo();
+            for (std::size_t l = 0; l < set.localSpheres(); ++l)
+            {
+                result.sharers[s][set.globalIndex(l)] = set.sharersOf(l);   // alike on every sharer
+            }
             for (std::size_t c = 0; c < cells; ++c)
             {
                 if (s + 1 == steps.size()) result.su[globalOf[c]] = su[c];
@@ -298,6 +309,46 @@ TEST(sphere_set_four_ranks_equal_one_rank)
     for (int r = 0; r < 4; ++r) held += four.localSpheres[r];
     CHECK(held > 5);     // shared spheres are held by each sharer
     for (int r = 0; r < 4; ++r) CHECK(four.localSpheres[r] < 5);
+}
+
+TEST(sphere_set_only_ranks_sharing_a_sphere_exchange)
+{
+    // Four strips along x, 0.75 wide (radius 0.3). A message in a step goes
+    // only between two ranks that share one sphere in that step or the one
+    // before (a moving sphere's forcing is handed from its old sharers to its
+    // new ones); ranks 0 and 2 share no sphere in steps 1 and 3, so they do
+    // not exchange then
+    const int n = 4;
+    const Result strips = run(n, 1);
+    compare(oneRank(), strips);
+    const std::size_t steps = strips.forces.size();
+    std::size_t sent = 0;
+    for (std::size_t s = 0; s < steps; ++s)
+    {
+        std::set<std::pair<int, int>> allowed;
+        for (const std::size_t t : {s, s > 0 ? s - 1 : s})
+        {
+            for (const auto& sphere : strips.sharers[t])
+            {
+                std::set<int> ranks(sphere.second.begin(), sphere.second.end());
+                if (t != s && strips.sharers[s].count(sphere.first))
+                {
+                    ranks.insert(strips.sharers[s].at(sphere.first).begin(), strips.sharers[s].at(sphere.first).end());
+                }
+                for (const int a : ranks) for (const int b : ranks) allowed.insert({a, b});
+            }
+        }
+        for (int r = 0; r < n; ++r)
+        {
+            for (const int to : strips.sentTo[n*s + r]) CHECK(allowed.count({r, to}) == 1);
+            sent += strips.sentTo[n*s + r].size();
+        }
+    }
+    CHECK(sent > 0);
+    for (const std::size_t s : {std::size_t(0), std::size_t(2)})
+    {
+        CHECK(strips.sentTo[n*s + 0].count(2) == 0 && strips.sentTo[n*s + 2].count(0) == 0);
+    }
 }
 
 
