@@ -36,18 +36,6 @@ __all__ = ["PrescribedMotion", "KINDS"]
 KINDS = ("fixed", "constant", "sine", "table")
 
 
-def _table_motion(table: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement ∫_0^t v dt and velocity v(t) of a piecewise-linear table."""
-    times, velocities = table[:, 0], table[:, 1:]
-    velocity = np.array([np.interp(t, times, velocities[:, k]) for k in range(3)])
-    lo, hi = min(0.0, t), max(0.0, t)
-    knots = np.unique(np.concatenate([[lo, hi], times[(times > lo) & (times < hi)]]))
-    values = np.stack([np.interp(knots, times, velocities[:, k]) for k in range(3)], axis=1)
-    # The trapezoidal rule is exact between consecutive knots of a linear function.
-    displacement = (0.5 * (values[1:] + values[:-1]) * np.diff(knots)[:, None]).sum(axis=0)
-    return (displacement if t >= 0 else -displacement), velocity
-
-
 class PrescribedMotion(ParticleParticipant):
     """``PrescribedMotion(particles, time_step)``: the motions of a scene's spheres.
 
@@ -93,9 +81,9 @@ class PrescribedMotion(ParticleParticipant):
         self.amplitude = per_motion("amplitude")[index]
         frequencies = np.array([float(getattr(m, "frequency", 0.0) or 0.0) for m in motions] or [0.0])
         self.frequency = frequencies[index]
-        # One table per distinct table motion, with the spheres that follow it.
+        # One table per distinct table motion (the scene's model integrates it), with its spheres.
         self.tables = [
-            (np.asarray(m.table, dtype=np.float64).reshape(-1, 4), np.flatnonzero((index == k) & ~fixed))
+            (m, np.flatnonzero((index == k) & ~fixed))
             for k, m in enumerate(motions)
             if m.kind == "table"
         ]
@@ -120,10 +108,9 @@ class PrescribedMotion(ParticleParticipant):
         position[sine] += self.amplitude[sine] * np.sin(phase)
         velocity[sine] = 2.0 * np.pi * self.frequency[sine, None] * self.amplitude[sine] * np.cos(phase)
 
-        for table, spheres in self.tables:
-            displacement, table_velocity = _table_motion(table, t)
-            position[spheres] += displacement
-            velocity[spheres] = table_velocity
+        for motion, spheres in self.tables:
+            position[spheres] += motion.position_at((0.0, 0.0, 0.0), t)
+            velocity[spheres] = motion.velocity_at(t)
 
         return ParticleStates(
             id=self.id,

@@ -30,7 +30,6 @@ import json
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -49,7 +48,7 @@ if TYPE_CHECKING:
     from workflow.scene import Derived, Scene
 
 __all__ = [
-    "YadeParticipant", "YadeSpheres", "spheres_from_particles", "render_input",
+    "YadeParticipant", "render_input",
     "INPUT_NAME", "SOCKET_NAME", "INPUT_FORMAT",
 ]
 
@@ -72,67 +71,6 @@ _PYTHON_VARIABLES = ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
 """Left out of the client's environment: it runs Debian's Python, not the project's venv."""
 
 
-@dataclass(frozen=True, eq=False)
-class YadeSpheres:
-    """The spheres YADE moves or holds, as arrays in one order (scene frame, SI units).
-
-    ``id`` int64 (n,); ``position`` m, ``velocity`` m/s and ``angular_velocity``
-    rad/s at t = 0, each (n, 3); ``radius`` m and ``density`` kg/m3 (n,);
-    ``fixed`` bool (n,): held by YADE (blocked degrees of freedom) and flagged
-    ``FIXED`` in the states; ``material`` int (n,): an index into
-    ``materials``, each with the attributes of ``MaterialSpec`` (model,
-    contact_time, restitution, friction, young_modulus, poisson_ratio).
-    """
-
-    id: np.ndarray
-    position: np.ndarray
-    radius: np.ndarray
-    density: np.ndarray
-    fixed: np.ndarray
-    material: np.ndarray
-    velocity: np.ndarray
-    angular_velocity: np.ndarray
-    materials: tuple
-
-    def __post_init__(self) -> None:
-        count = len(np.atleast_1d(self.id))
-        for name, dtype, shape in (
-            ("id", np.int64, (count,)), ("position", float, (count, 3)), ("radius", float, (count,)),
-            ("density", float, (count,)), ("fixed", bool, (count,)), ("material", np.int64, (count,)),
-            ("velocity", float, (count, 3)), ("angular_velocity", float, (count, 3)),
-        ):
-            array = np.array(getattr(self, name), dtype=dtype).reshape(-1, *shape[1:])
-            if array.shape != shape:
-                raise ValueError(f"spheres.{name}: expected shape {shape}, got {array.shape}")
-            object.__setattr__(self, name, array)
-        object.__setattr__(self, "materials", tuple(self.materials))
-        if count and not 0 <= self.material.min() <= self.material.max() < len(self.materials):
-            raise ValueError(
-                f"spheres.material: got indices {self.material.min()} to {self.material.max()}; "
-                f"accepted: 0 to {len(self.materials) - 1} (the materials table)"
-            )
-        if len(np.unique(self.id)) != count:
-            raise ValueError("spheres.id: got repeated ids; accepted: one id per sphere")
-
-    def __len__(self) -> int:
-        return self.id.shape[0]
-
-
-def spheres_from_particles(particles: ParticleArrays) -> YadeSpheres:
-    """The YADE arrays of the scene's spheres (``derived.particles``), in the scene's order."""
-    return YadeSpheres(
-        id=particles.id,
-        position=particles.position,
-        radius=particles.radius,
-        density=particles.density,
-        fixed=particles.fixed,
-        material=particles.material,
-        velocity=particles.initial_velocity,
-        angular_velocity=np.zeros((particles.count, 3)),
-        materials=particles.materials,
-    )
-
-
 def _material_entry(material: MaterialSpec) -> dict:
     return {
         "model": material.model,
@@ -144,10 +82,11 @@ def _material_entry(material: MaterialSpec) -> dict:
     }
 
 
-def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = None) -> dict:
+def render_input(scene: Scene, derived: Derived, spheres: ParticleArrays | None = None) -> dict:
     """The client's input (``yade_input.json``) for ``scene``; SI units, scene coordinates.
 
-    ``spheres`` defaults to the scene's spheres (``derived.particles``); the input
+    ``spheres`` defaults to the scene's spheres (``derived.particles``), at rest
+    in rotation and at their ``initial_velocity``; the input
     carries them as arrays (``spheres.id``, ``spheres.position``, ...) and the
     materials as a table that ``spheres.material`` indexes; the walls are of
     the first material.
@@ -161,8 +100,8 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
     radius (at most 1 % of the length) short of the cell faces.
     """
     if spheres is None:
-        spheres = spheres_from_particles(derived.particles)
-    if not len(spheres):
+        spheres = derived.particles
+    if not spheres.count:
         raise ValueError("scene: got no particles; accepted: at least one for YADE to move")
     # Only the materials some sphere has go to the client, re-indexed; the walls are the
     # first of them (the client holds one contact model, and the DEM step is sized from
@@ -229,15 +168,15 @@ def render_input(scene: Scene, derived: Derived, spheres: YadeSpheres | None = N
         "periodic_cell": cell,
         "walls": walls,
         "spheres": {
-            "count": len(spheres),
+            "count": spheres.count,
             "id": spheres.id.tolist(),
             "position": spheres.position.tolist(),
             "radius": spheres.radius.tolist(),
             "density": spheres.density.tolist(),
             "fixed": spheres.fixed.tolist(),
             "material": material.tolist(),
-            "velocity": spheres.velocity.tolist(),
-            "angular_velocity": spheres.angular_velocity.tolist(),
+            "velocity": spheres.initial_velocity.tolist(),
+            "angular_velocity": np.zeros((spheres.count, 3)).tolist(),
         },
     }
 
@@ -247,7 +186,7 @@ class YadeParticipant(ParticleParticipant):
 
     ``derived`` must carry the DEM step (``dem.backend: yade``). ``command``
     replaces the client's argv before ``--input``/``--socket`` (tests only);
-    ``spheres`` (``YadeSpheres``) replaces the scene's particles (tests and
+    ``spheres`` (``ParticleArrays``) replaces the scene's particles (tests and
     benchmarks of the client alone).
     ``timeout`` (``coupling.timeout``) bounds every receive.
     """
@@ -256,7 +195,7 @@ class YadeParticipant(ParticleParticipant):
 
     def __init__(
         self, scene: Scene, derived: Derived, command: Sequence[str] | None = None,
-        spheres: YadeSpheres | None = None,
+        spheres: ParticleArrays | None = None,
     ) -> None:
         super().__init__()
         if getattr(derived, "dem_time_step", None) is None:
@@ -268,7 +207,7 @@ class YadeParticipant(ParticleParticipant):
         self.derived = derived
         self.command = list(command) if command is not None else None
         self.timeout = float(scene.coupling.timeout)
-        self.spheres = spheres if spheres is not None else spheres_from_particles(derived.particles)
+        self.spheres = spheres if spheres is not None else derived.particles
         self.ids = self.spheres.id
         self.run_dir: Path | None = None
         self.program: processes.Program | None = None

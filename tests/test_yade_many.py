@@ -1,6 +1,7 @@
 """YADE with many spheres: the sphere arrays of the input, contacts between spheres, fixed spheres, ids.
 
-Unit tier: ``YadeSpheres`` and their rendering (adapters/yade.py). System
+Unit tier: the spheres' arrays rendered into the client's input (adapters/yade.py) and the
+client's own check of them (yade_scripts/entrain_dem.py). System
 tier (``-m system``): the real client in Debian's YADE, driven alone as the
 coupler would (``test_yade.Alone``), in vacuum (gravity 0) or with a
 prescribed hydrodynamic load.
@@ -8,6 +9,7 @@ prescribed hydrodynamic load.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -18,7 +20,8 @@ import pytest
 from test_yade import alone, realised_restitution, scene_and_derived  # noqa: F401 - alone is a fixture
 
 from workflow.exchange import FLAG_FIXED, HydroForces
-from adapters.yade import YadeSpheres, render_input, spheres_from_particles
+from adapters.yade import render_input
+from workflow.scene.arrays import ParticleArrays
 from workflow.paths import YADE_PYTHON, yade_client
 
 VACUUM = ("gravity=[0, 0, 0]",)
@@ -26,33 +29,28 @@ VACUUM = ("gravity=[0, 0, 0]",)
 
 def spheres(position, velocity=None, fixed=None, density=2000.0, radius=0.005, ids=None, materials=None,
             material=None):
-    """``YadeSpheres`` at ``position`` (n, 3), of the settling scene's material by default."""
+    """``ParticleArrays`` at ``position`` (n, 3), of the settling scene's material by default."""
     position = np.asarray(position, dtype=float)
     count = len(position)
     if materials is None:
         materials = [scene_and_derived()[1].particles.materials[0]]
-    return YadeSpheres(
-        id=np.arange(count) if ids is None else ids,
-        position=position,
-        radius=np.broadcast_to(radius, count),
-        density=np.broadcast_to(density, count),
-        fixed=np.zeros(count, bool) if fixed is None else fixed,
-        material=np.zeros(count, int) if material is None else material,
-        velocity=np.zeros((count, 3)) if velocity is None else velocity,
-        angular_velocity=np.zeros((count, 3)),
-        materials=materials,
+    arrays = ParticleArrays.of(position, 2 * np.asarray(radius, dtype=float), density,
+                               False if fixed is None else fixed, velocity, ids)
+    return dataclasses.replace(
+        arrays, materials=tuple(materials), material_names=tuple(f"m{k}" for k in range(len(materials))),
+        material=np.zeros(count, np.int64) if material is None else np.asarray(material, np.int64),
     )
 
 
 # --------------------------------------------------------------------------- rendering (unit)
 
 
-def test_the_scenes_particle_becomes_arrays_of_one():
-    _, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
-    arrays = spheres_from_particles(derived.particles)
-    assert len(arrays) == 1 and arrays.materials == derived.particles.materials
-    np.testing.assert_array_equal(arrays.velocity, [[0.01, 0.0, -0.02]])
-    np.testing.assert_array_equal(arrays.fixed, [False])
+def test_the_scenes_particle_renders_as_arrays_of_one():
+    scene, derived = scene_and_derived("particles.defaults.initial_velocity=[0.01, 0, -0.02]")
+    arrays = render_input(scene, derived)["spheres"]
+    assert arrays["count"] == 1 and arrays["fixed"] == [False]
+    np.testing.assert_array_equal(arrays["velocity"], [[0.01, 0.0, -0.02]])
+    np.testing.assert_array_equal(arrays["angular_velocity"], [[0.0, 0.0, 0.0]])
 
 
 def test_many_spheres_render_as_arrays_with_a_materials_table():
@@ -71,16 +69,26 @@ def test_many_spheres_render_as_arrays_with_a_materials_table():
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"radius": [0.005, 0.005]}, r"spheres.radius: expected shape \(3,\), got \(2,\)"),
-    ({"material": [0, 0, 1]}, "spheres.material: got indices 0 to 1; accepted: 0 to 0"),
-    ({"id": [1, 1, 2]}, "spheres.id: got repeated ids"),
+    ({"radius": [0.005, 0.005]}, r"input spheres.radius: got shape \(2,\); accepted: \(3,\)"),
+    ({"material": [0, 0, 1]}, "input spheres.material: got an index outside 0 to 0"),
+    ({"id": [1, 1, 2]}, "input spheres.id: got repeated ids"),
+    ({"density": [2000.0, 0.0, 2000.0]}, "input spheres.density: got 0.0; accepted: > 0"),
 ])
-def test_bad_sphere_arrays_are_refused_naming_the_array(change, message):
-    fields = dict(id=[0, 1, 2], position=np.zeros((3, 3)), radius=[0.005] * 3, density=[2000.0] * 3,
-                  fixed=[False] * 3, material=[0] * 3, velocity=np.zeros((3, 3)),
-                  angular_velocity=np.zeros((3, 3)), materials=[scene_and_derived()[1].particles.materials[0]])
-    with pytest.raises(ValueError, match=message):
-        YadeSpheres(**{**fields, **change})
+def test_the_client_refuses_bad_sphere_arrays_naming_the_array(change, message):
+    """The client's check of its input (yade_scripts/entrain_dem.py, before it connects)."""
+    import sys
+
+    sys.path.insert(0, str(yade_client().parent))
+    from entrain_dem import spheres_from_input
+
+    from workflow.exchange import CouplingError
+
+    scene, derived = scene_and_derived()
+    spec = render_input(scene, derived, spheres(np.zeros((3, 3)) + [[0, 0, 0], [0.012, 0, 0], [0, 0.012, 0]]))
+    spheres_from_input(spec)  # as rendered: accepted
+    spec["spheres"].update(change)
+    with pytest.raises(CouplingError, match=message):
+        spheres_from_input(spec)
 
 
 def test_one_contact_model_per_scene():

@@ -297,10 +297,9 @@ def decomposition_blocks(scene: Scene, derived: Derived, n_procs: int) -> tuple[
     return (blocks[0], blocks[1], blocks[2])
 
 
-def _decompose(scene: Scene, derived: Derived, n_procs: int) -> dict[str, Any]:
+def _decompose(n_procs: int, blocks: tuple[int, int, int] | None) -> dict[str, Any]:
     # simple: even blocks of cells; scotch: graph partitioning, fewest
     # processor faces, for meshes whose particles gather on one side
-    blocks = decomposition_blocks(scene, derived, n_procs)
     if blocks is None:
         return {"numberOfSubdomains": n_procs, "method": "scotch"}
     return {
@@ -369,7 +368,7 @@ def _initial_fields(scene: Scene, derived: Derived) -> tuple[dict[str, Any], dic
 
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
-    decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
+    blocks = decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
     u, p = _initial_fields(scene, derived)
     files: CaseFiles = {
         "system/blockMeshDict": _block_mesh(scene, derived),
@@ -387,7 +386,7 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
         **flowcase.turbulence_fields(scene, patch_kinds(scene)),
     }
     if n_procs > 1:
-        files["system/decomposeParDict"] = _decompose(scene, derived, n_procs)
+        files["system/decomposeParDict"] = _decompose(n_procs, blocks)
     return files
 
 

@@ -92,7 +92,7 @@ def spheres_from_input(spec: dict) -> dict[str, np.ndarray]:
         arrays[key] = values
     for key in ("radius", "density"):
         if not (arrays[key] > 0).all():
-            raise ClientError(f"input spheres.{key}: got {arrays[key].min()!r}; accepted: > 0")
+            raise ClientError(f"input spheres.{key}: got {float(arrays[key].min())!r}; accepted: > 0")
     if not ((arrays["material"] >= 0) & (arrays["material"] < materials)).all():
         raise ClientError(f"input spheres.material: got an index outside 0 to {materials - 1} (the materials table)")
     if len(np.unique(arrays["id"])) != count:

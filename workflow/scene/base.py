@@ -10,10 +10,10 @@ import unicodedata
 from collections.abc import Sequence
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import SceneError
-from .messages import _fmt
+from .messages import HERE, _fmt
 
 _AXES = "xyz"
 
@@ -78,3 +78,15 @@ def _check_max_above_min(low: Sequence[float], high: Sequence[float], key: str) 
                 f"{key}.max: got {_fmt(high)}; accepted: above {key}.min "
                 f"{_fmt(low)} on every axis (not on {_AXES[axis]})"
             )
+
+
+class Box(_Model):
+    """An axis-aligned box (``mesh.refined_box``, a generator's region): its errors name the key it is at."""
+
+    min: Vector = Field(description=_POSITION)
+    max: Vector = Field(description=f"{_POSITION}, each above min")
+
+    @model_validator(mode="after")
+    def _max_above_min(self) -> Box:
+        _check_max_above_min(self.min, self.max, HERE)
+        return self

@@ -65,17 +65,21 @@ def path_bounds(particles: ParticleArrays, end_time: float) -> tuple[np.ndarray,
     return low, high
 
 
+def _motion_peak_speeds(scene: Scene, particles: ParticleArrays) -> np.ndarray:
+    """Each prescribed motion's peak surface speed over ``[0, run.end_time]``, at its largest sphere, m/s."""
+    largest = np.zeros(len(particles.motions))
+    np.maximum.at(largest, particles.motion, particles.radius)
+    return np.array([m.peak_speed(scene.run.end_time, float(r)) for m, r in zip(particles.motions, largest)])
+
+
 def peak_speed(scene: Scene, particles: ParticleArrays) -> float:
     """The largest surface speed known before the run, m/s: that of the prescribed motions
     over ``[0, run.end_time]`` (each at its largest sphere), or with a DEM backend the
     largest initial speed."""
     if scene.dem.moves_particles:
         return float(np.linalg.norm(particles.initial_velocity, axis=1).max())
-    largest = np.zeros(len(particles.motions))
-    np.maximum.at(largest, particles.motion, particles.radius)
-    return max(
-        (m.peak_speed(scene.run.end_time, float(r)) for m, r in zip(particles.motions, largest)), default=0.0
-    )
+    speeds = _motion_peak_speeds(scene, particles)
+    return float(speeds.max()) if len(speeds) else 0.0
 
 
 def check_velocities(scene: Scene, particles: ParticleArrays) -> None:
@@ -98,9 +102,7 @@ def check_velocities(scene: Scene, particles: ParticleArrays) -> None:
 def check_speed(scene: Scene, particles: ParticleArrays) -> None:
     if scene.dem.moves_particles:
         return  # the initial velocity is bounded component by component
-    largest = np.zeros(len(particles.motions))
-    np.maximum.at(largest, particles.motion, particles.radius)
-    speeds = np.array([m.peak_speed(scene.run.end_time, float(r)) for m, r in zip(particles.motions, largest)])
+    speeds = _motion_peak_speeds(scene, particles)
     if len(speeds) and speeds.max() > MAX_SPEED:
         fastest = int(np.argmax(speeds))
         i = int(np.argmax(particles.motion == fastest))

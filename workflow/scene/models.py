@@ -18,6 +18,7 @@ from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_
 
 from ..errors import SceneError
 from .base import (
+    Box,
     MAX_ACCELERATION,
     MAX_ANGULAR_VELOCITY,
     MAX_COORDINATE,
@@ -82,16 +83,6 @@ class Domain(_Model):
     @property
     def lengths(self) -> np.ndarray:
         return np.subtract(self.max, self.min)
-
-
-class Box(_Model):
-    min: Vector = Field(description=_POSITION)
-    max: Vector = Field(description=f"{_POSITION}, each above min")
-
-    @model_validator(mode="after")
-    def _max_above_min(self) -> Box:
-        _check_max_above_min(self.min, self.max, "mesh.refined_box")
-        return self
 
 
 class Fluid(_Model):

@@ -158,8 +158,9 @@ class TableMotion(_Motion):
         return self._velocities(np.array([t]))[0]
 
     def position_at(self, origin: Sequence[float], t: float) -> np.ndarray:
-        # The velocity is linear between the knots, so the trapezoid rule on
-        # [0, knots inside, t] integrates it exactly.
+        # t >= 0 (a run's time from the motion's start). The velocity is linear
+        # between the knots, so the trapezoid rule on [0, knots inside, t]
+        # integrates it exactly.
         times, _ = self._columns()
         knots = np.unique(np.concatenate(([0.0, t], times[(times > 0.0) & (times < t)])))
         velocity = self._velocities(knots)

@@ -26,6 +26,7 @@ from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator,
 
 from ..errors import SceneError
 from .base import (
+    Box,
     Count,
     Flag,
     Number,
@@ -141,20 +142,10 @@ class FileSpheres(_Properties):
         return self
 
 
-class Region(_Model):
-    min: Vector = Field(description=_POSITION)
-    max: Vector = Field(description=f"{_POSITION}, each above min")
-
-    @model_validator(mode="after")
-    def _max_above_min(self) -> Region:
-        _check_max_above_min(self.min, self.max, f"{HERE}")
-        return self
-
-
 class Lattice(_Model):
     """Centres on a rectangular lattice in ``box`` (each sphere wholly inside it)."""
 
-    box: Region = Field(description="{min: [x, y, z], max: [x, y, z]}, m: the spheres lie inside it")
+    box: Box = Field(description="{min: [x, y, z], max: [x, y, z]}, m: the spheres lie inside it")
     spacing: Number | tuple[Number, Number, Number] | None = Field(
         None, description="null, or a centre-to-centre spacing > 0 (one number or [sx, sy, sz]), m, "
                           "at least the diameter: as many spheres as fit, centred in the box"
@@ -191,7 +182,7 @@ class RandomArrangement(_Model):
     domain, spheres may straddle the boundary (distances by minimum image).
     """
 
-    box: Region = Field(description="{min: [x, y, z], max: [x, y, z]}, m: the spheres lie inside it")
+    box: Box = Field(description="{min: [x, y, z], max: [x, y, z]}, m: the spheres lie inside it")
     solid_fraction: Number | None = Field(
         None, gt=0, le=0.38,
         description="null, or a target solid fraction 0 < phi <= 0.38 of the box (random sequential "
