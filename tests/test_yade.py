@@ -151,7 +151,7 @@ def sphere_at(scene, position):
 class Alone:
     """A YADE participant driven as the coupler would, by default with zero hydrodynamic force.
 
-    ``spheres`` (``YadeSpheres``) replaces the scene's one particle.
+    ``spheres`` (``ParticleArrays``) replaces the scene's one particle.
     """
 
     def __init__(self, run_dir, scene, derived, spheres=None):
