@@ -7,47 +7,70 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.foam_fields`: a case's cell fields at its written times (reconstructed
   or decomposed, ASCII or binary) and its cell centres and volumes;
 - :mod:`.profiles`: the plane- and time-averaged, fluid-weighted profiles;
-- :mod:`.wall_units`: u_tau estimates and the profiles in wall units;
+- :mod:`.wall_units`: u_tau estimates (wall shear, total stress, the drive's) and wall units;
+- :mod:`.bed`: the rough-wall log-law fit of the bed level y_b and roughness k_s;
+- :mod:`.quadrants`: the quadrant split of the Reynolds shear stress, with a hole size;
 - :mod:`.reference`: the comparison with Moser, Kim & Mansour (1999);
 - :mod:`.plots`: the profile figure;
 - :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
 - :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
 """
 
+from .bed import BedFit, fit_log_law, log_law, log_law_bulk_velocity
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
+from .quadrants import QUADRANTS, QuadrantAccumulator, QuadrantProfiles, quadrant_profiles
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
 from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
-from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
+from .wall_units import (
+    FrictionVelocity,
+    StressFrictionVelocity,
+    WallProfiles,
+    drive_friction_velocity,
+    friction_velocity,
+    in_wall_units,
+    stress_friction_velocity,
+)
 
 __all__ = [
     "AXES",
     "BULK_VELOCITY_PLUS",
+    "BedFit",
     "CaseFields",
     "CellGeometry",
     "ChannelReference",
     "FluidProfiles",
     "FrictionVelocity",
     "ProfileAccumulator",
+    "QUADRANTS",
+    "QuadrantAccumulator",
+    "QuadrantProfiles",
     "RunningMeanProfiles",
+    "StressFrictionVelocity",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
     "channel_reference",
     "compare_with_reference",
+    "drive_friction_velocity",
+    "fit_log_law",
     "friction_velocity",
     "height_layers",
     "in_wall_units",
+    "log_law",
+    "log_law_bulk_velocity",
     "parse_window",
     "phase_window",
     "plane_time_average",
     "plot_profiles",
     "profiles_of_running_means",
+    "quadrant_profiles",
     "run_fluid_profiles",
     "running_mean_profiles",
     "select_times",
+    "stress_friction_velocity",
     "write_statistics",
     "written_times",
 ]

@@ -14,6 +14,26 @@ each cell weighted by its fluid volume w = (1 − alphaSolid) V:
 - total shear stress    nu dU_s/dy − <u_s' u_n'>, per unit density
 - fluid fraction        Σ (1 − alphaSolid) V / Σ V (time mean)
 
+Double averaging (Nikora et al. 2007's decomposition, applied with the fluid
+weights): each cell's time mean first, ū_c = Σ_t w u / Σ_t w, then the plane
+average of the layer, <ū> = Σ_c W_c ū_c / Σ_c W_c with W_c = Σ_t w (the cell's
+fluid weight summed over the snapshots) — the same number as the plane-and-time
+mean U above. The covariance about this double average splits exactly into a
+turbulent (temporal) and a form-induced (dispersive) part,
+
+    <u_i' u_j'>_total = <(u_i − ū_i)(u_j − ū_j)> + <ũ_i ũ_j>,   ũ = ū_c − <ū>,
+
+since Σ_t w (u − ū_c) = 0 in every cell. ``covariance`` is the total,
+``dispersive_covariance`` the second term, ``turbulent_covariance`` their
+difference. Over a homogeneous plane (a smooth channel) the dispersive part
+is zero in the limit of a long window; from N independent snapshots it holds
+the time means' sampling noise, about 1/N of the turbulent covariance, which
+is why ``reynolds_shear_stress`` stays the total about the double average
+(the plane's Reynolds stress, converged with every snapshot's cells) and
+``turbulent_shear_stress`` and ``dispersive_shear_stress`` split it over a
+bed, where the mean flow varies in the plane. The total shear stress is the
+same either way: nu d<ū>/dy − <u'v'> − <ũṽ>.
+
 The sums are accumulated snapshot by snapshot (:class:`ProfileAccumulator`),
 about the first snapshot's layer means as a shift, so that the one-pass
 variance does not lose the fluctuations to round-off beside a large mean
@@ -88,6 +108,7 @@ class FluidProfiles:
     viscous_shear_stress: np.ndarray
     bulk_velocity: float
     phase: str | None = None
+    dispersive_covariance: np.ndarray | None = None
 
     @property
     def wall_distance(self) -> np.ndarray:
@@ -100,6 +121,25 @@ class FluidProfiles:
     @property
     def reynolds_shear_stress(self) -> np.ndarray:
         return self.covariance[:, AXES.index(self.streamwise), AXES.index(self.axis)]
+
+    @property
+    def turbulent_covariance(self) -> np.ndarray:
+        """The covariance about each cell's time mean, plane-averaged (the total less the dispersive)."""
+        if self.dispersive_covariance is None:
+            return self.covariance
+        return self.covariance - self.dispersive_covariance
+
+    @property
+    def dispersive_shear_stress(self) -> np.ndarray:
+        """<ũ_s ũ_n>: the form-induced stress, the plane covariance of the cells' time means, m²/s²."""
+        if self.dispersive_covariance is None:
+            return np.full(self.height.size, np.nan)
+        return self.dispersive_covariance[:, AXES.index(self.streamwise), AXES.index(self.axis)]
+
+    @property
+    def turbulent_shear_stress(self) -> np.ndarray:
+        """<u_s' u_n'> about each cell's time mean, plane-averaged, m²/s²."""
+        return self.reynolds_shear_stress - self.dispersive_shear_stress
 
     @property
     def total_shear_stress(self) -> np.ndarray:
@@ -133,6 +173,8 @@ class ProfileAccumulator:
         self._weight = np.zeros(self.layers)
         self._first = np.zeros((self.layers, 3))
         self._second = np.zeros((self.layers, 3, 3))
+        self._cell_weight = np.zeros(self.volumes.size)  # Σ_t w per cell
+        self._cell_first = np.zeros((self.volumes.size, 3))  # Σ_t w (u − shift) per cell
 
     def _sum(self, values: np.ndarray) -> np.ndarray:
         return np.bincount(self.layer, weights=values, minlength=self.layers)
@@ -150,6 +192,8 @@ class ProfileAccumulator:
                 self._shift = np.nan_to_num(means / layer_weight[:, None])
         deviation = velocity - self._shift[self.layer]
         self._weight += layer_weight
+        self._cell_weight += weight
+        self._cell_first += weight[:, None] * deviation
         for i in range(3):
             weighted = weight * deviation[:, i]
             self._first[:, i] += self._sum(weighted)
@@ -166,6 +210,7 @@ class ProfileAccumulator:
         upper = second - first[:, :, None] * first[:, None, :]
         covariance = np.triu(upper) + np.triu(upper, 1).transpose(0, 2, 1)
         mean = self._shift + first
+        dispersive = self._dispersive(first)
         stream = mean[:, AXES.index(self.streamwise)]
         if self.layers >= 3:
             gradient = np.gradient(stream, self.height, edge_order=2)
@@ -181,8 +226,21 @@ class ProfileAccumulator:
             cells_per_layer=self.cells_per_layer.copy(),
             fluid_fraction=self._weight / (self.snapshots * self.layer_volume),
             mean_velocity=mean, covariance=covariance, viscous_shear_stress=nu * gradient,
-            bulk_velocity=bulk,
+            bulk_velocity=bulk, dispersive_covariance=dispersive,
         )
+
+    def _dispersive(self, layer_first: np.ndarray) -> np.ndarray:
+        """<ũ_i ũ_j> per layer: Σ_c W_c (ū_c − <ū>)_i (ū_c − <ū>)_j / Σ_c W_c (module docstring)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cell_mean = np.nan_to_num(self._cell_first / self._cell_weight[:, None])  # ū_c − shift
+        spatial = cell_mean - layer_first[self.layer]  # ũ_c (a never-fluid cell has W_c = 0)
+        dispersive = np.zeros((self.layers, 3, 3))
+        for i in range(3):
+            weighted = self._cell_weight * spatial[:, i]
+            for j in range(i, 3):
+                dispersive[:, i, j] = dispersive[:, j, i] = self._sum(weighted * spatial[:, j])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return dispersive / self._weight[:, None, None]
 
 
 def plane_time_average(

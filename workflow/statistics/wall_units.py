@@ -17,6 +17,21 @@ Two estimates of u_tau (per unit density, tau_w = u_tau²):
   in a pressure-driven channel at equilibrium it is exactly linear,
   u_tau² (1 − y/δ) (e.g. Pope 2000, eq. 7.14).
 
+Over a rough bed the wall is the effective bed level y_b (:mod:`.bed`), and two
+more estimates are reported there (Ji et al. 2013 report u_tau at y_b):
+
+- :func:`drive_friction_velocity`: the drive's, sqrt(G (top − level)), G the
+  applied kinematic gradient (``summary.json`` ``drive.gradient_applied``),
+  top the lid (open channel) or the centre plane (closed channel): the force
+  per unit area that the body force puts into the column above the level,
+  carried across it by the total stress at equilibrium. The drive acts in
+  every cell, the spheres' too, so the part on the sphere caps above the level
+  reaches the bed through their drag rather than the fluid stress: over a bed
+  this estimate is an upper bound of the fluid's;
+- :func:`stress_friction_velocity`: the total stress fitted by a least-squares
+  line over a stated range of heights above the bed and extrapolated to the
+  level (sqrt of the line's value there), with the fit's range and points.
+
 :func:`in_wall_units` scales a profile by the u_tau given (or the
 ``wall_shear`` estimate): y+ = y u_tau / nu, U+ = U / u_tau,
 u_i'+ = u_i' / u_tau, <u'v'>+ = <u'v'> / u_tau².
@@ -25,13 +40,15 @@ u_i'+ = u_i' / u_tau, <u'v'>+ = <u'v'> / u_tau².
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from .profiles import AXES, FluidProfiles
 
-__all__ = ["FrictionVelocity", "WallProfiles", "friction_velocity", "in_wall_units"]
+__all__ = ["FrictionVelocity", "StressFrictionVelocity", "WallProfiles", "drive_friction_velocity",
+           "friction_velocity", "in_wall_units", "stress_friction_velocity"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +76,50 @@ def friction_velocity(profiles: FluidProfiles) -> FrictionVelocity:
         slope, intercept = np.polyfit(ys[finite], taus[finite], 1)
         total = _root(float(intercept))
     return FrictionVelocity(wall_shear=wall_shear, total_stress=total)
+
+
+def drive_friction_velocity(drive: Mapping | None, top: float, level: float) -> float:
+    """sqrt(G (top − level)) from ``summary.json``'s ``drive`` (its ``gradient_applied``, m/s²), m/s.
+
+    NaN when the run had no drive or recorded no gradient; ``top`` above
+    ``level`` (m) or ValueError in one line.
+    """
+    if not top > level:
+        raise ValueError(f"top: got {top!r}; accepted: a height above the level {level!r} (m)")
+    gradient = (drive or {}).get("gradient_applied")
+    if gradient is None or not math.isfinite(float(gradient)):
+        return float("nan")
+    return _root(float(gradient) * (top - level))
+
+
+@dataclass(frozen=True)
+class StressFrictionVelocity:
+    """u_tau from the total-stress line: ``u_tau`` (m/s), the line's ``slope`` (m/s²) and its
+    value at the level, ``stress_at_level`` (m²/s²), the ``fit_range`` (m) and ``points`` fitted."""
+
+    u_tau: float
+    stress_at_level: float
+    slope: float
+    fit_range: tuple[float, float]
+    points: int
+
+
+def stress_friction_velocity(height: np.ndarray, total_stress: np.ndarray, level: float,
+                             fit_range: tuple[float, float]) -> StressFrictionVelocity:
+    """The total stress (m²/s², per layer at ``height``, m) fitted by a straight line over the
+    layers inside ``fit_range`` (m, inclusive) and extrapolated to ``level`` (m).
+
+    Fewer than two finite points inside the range: ValueError in one line.
+    """
+    height, total_stress = np.asarray(height, dtype=float), np.asarray(total_stress, dtype=float)
+    low, high = (float(v) for v in fit_range)
+    inside = (height >= low) & (height <= high) & np.isfinite(total_stress)
+    if not low < high or inside.sum() < 2:
+        raise ValueError(f"fit_range: got {fit_range!r}; accepted: low < high (m) holding at least two layers")
+    slope, intercept = np.polyfit(height[inside], total_stress[inside], 1)
+    at_level = float(intercept + slope * level)
+    return StressFrictionVelocity(u_tau=_root(at_level), stress_at_level=at_level, slope=float(slope),
+                                  fit_range=(low, high), points=int(inside.sum()))
 
 
 @dataclass(frozen=True)
