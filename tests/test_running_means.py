@@ -47,3 +47,26 @@ def test_a_closed_channel_folds_its_halves_and_says_how_far_apart_they_are():
     np.testing.assert_allclose(wall.u_plus, (np.arange(4) + 0.5) * 1.05, rtol=1e-12)
     np.testing.assert_allclose(wall.uv_plus, -1.0, atol=1e-12)
     assert halves == pytest.approx(0.1 / 1.05, rel=1e-12)
+
+
+def test_solid_cells_of_alpha_solid_mean_do_not_count():
+    geometry, c = channel()
+    z = c[:, 2]
+    alpha = np.zeros(len(c))
+    alpha[(c[:, 0] < 1) & (z < 2)] = 1.0      # a solid block in the two lowest layers: 3 of 12 cells
+    alpha[(c[:, 0] > 3) & (z < 1)] = 0.5      # and 3 half-solid cells in the lowest layer
+    mean = np.stack([z, np.zeros(len(c)), np.zeros(len(c))], axis=1)
+    mean[alpha == 1.0, 0] = 1e3               # garbage inside the solid: weight 0
+    mean[alpha == 0.5, 0] = 2 * z[alpha == 0.5]  # twice as fast, at half the weight
+    prime2 = np.zeros((len(c), 6))
+    prime2[:, 0] = np.where(alpha == 1.0, 1e6, 1.0)
+    wall, _ = profiles_of_running_means(geometry, mean, prime2, u_tau=1.0, nu=1.0, fold=False,
+                                        solid_fraction=alpha)
+    # lowest layer: weights 6 x 1 and 3 x 0.5 of u = 0.5 and 1.0: (3 + 0.75) / 7.5 = 0.5 (1 + 1/5)
+    assert wall.u_plus[0] == pytest.approx((6 * 0.5 + 1.5 * 1.0) / 7.5, rel=1e-12)
+    np.testing.assert_allclose(wall.u_plus[1:], np.arange(1, 8) + 0.5, rtol=1e-12)
+    # <u'u'> = <R_xx> + the mean field's plane variance about the weighted mean (exact)
+    u0 = (6 * 0.5 + 1.5 * 1.0) / 7.5
+    spread = (6 * (0.5 - u0) ** 2 + 1.5 * (1.0 - u0) ** 2) / 7.5
+    assert wall.rms_plus[0, 0] ** 2 == pytest.approx(1.0 + spread, rel=1e-12)
+    np.testing.assert_allclose(wall.rms_plus[1:, 0], 1.0, rtol=1e-12)

@@ -14,9 +14,22 @@ averages the upper half onto the lower, the wall-normal mean and the shear
 stress mirrored in sign; the two halves' largest U difference (y+ > 5) says
 how converged the window is. Wall units use the u_tau given (for a
 statistically steady pressure-driven channel, sqrt(G d) by the force
-balance). These are fluid-only averages only without solid cells: the running
-means carry no solid fraction (issue 13 adds ``alphaSolidMean``), so
-:func:`running_mean_profiles` refuses a case with spheres.
+balance).
+
+With spheres, fieldAverage also keeps ``alphaSolidMean`` (the IBM library
+registers ``alphaSolid`` in the mesh's database; workflow/flowcase.py asks for
+its mean when the scene has spheres), and every plane average above weighs a
+cell by its mean fluid volume (1 − alphaSolidMean) V. That is the fluid-only
+double average exactly when the solid does not move during the window (a
+fixed bed: alphaSolid constant in time). With moving spheres the fluid-weighted
+time mean of a cell is <(1 − alpha) u>_t / <1 − alpha>_t, and fieldAverage can
+average only registered fields: OpenFOAM v1912 has no product function object
+(its fieldsExpression family is add and subtract) and Debian's build cannot
+compile a coded one (no wmake), so that product would need a field of the IBM
+library's own. :class:`RunningMeanProfiles` says how far the solid moved:
+``solid_change``, the largest |alphaSolid − alphaSolidMean| at the written
+time (0 for a fixed bed). A case with solid cells and no ``alphaSolidMean``
+(averaged before the mean was asked for) is refused.
 """
 
 from __future__ import annotations
@@ -40,23 +53,30 @@ _FOLD_FROM_Y_PLUS = 5.0
 
 @dataclass(frozen=True)
 class RunningMeanProfiles:
-    """The profiles in wall units, the time of the means, and (folded) the halves' difference."""
+    """The profiles in wall units, the time of the means, and (folded) the halves' difference;
+    with spheres the layers' mean ``fluid_fraction`` (unfolded layers, lowest first) and
+    ``solid_change`` (module docstring); None without."""
 
     wall: WallProfiles
     time: float | None
     halves_difference: float | None  # max |U_lower - U_upper| / their mean, y+ > 5; None unfolded
+    fluid_fraction: np.ndarray | None = None
+    solid_change: float | None = None
 
 
 def profiles_of_running_means(geometry: CellGeometry, mean: np.ndarray, prime2: np.ndarray, u_tau: float,
-                              nu: float, fold: bool, wall: float = 0.0) -> tuple[WallProfiles, float | None]:
+                              nu: float, fold: bool, wall: float = 0.0,
+                              solid_fraction: np.ndarray | None = None) -> tuple[WallProfiles, float | None]:
     """Wall-unit profiles along z (streamwise x, spanwise y) from UMean (n, 3) and UPrime2Mean (n, 6);
-    ``wall`` is the lower wall's z."""
+    ``wall`` is the lower wall's z; ``solid_fraction`` (n,), alphaSolidMean, weighs each cell by
+    (1 − alphaSolidMean) V (None: all fluid)."""
     z = geometry.centres[:, 2]
     layer, heights = height_layers(z)
-    weight = np.bincount(layer, weights=geometry.volumes)
+    cell_weight = _fluid_volume(geometry, solid_fraction)
+    weight = np.bincount(layer, weights=cell_weight)
 
     def plane(values: np.ndarray) -> np.ndarray:
-        return np.bincount(layer, weights=values * geometry.volumes) / weight
+        return np.bincount(layer, weights=values * cell_weight) / weight
 
     u = [plane(mean[:, c]) for c in range(3)]
     stress = {
@@ -88,6 +108,12 @@ def profiles_of_running_means(geometry: CellGeometry, mean: np.ndarray, prime2: 
     return profiles, halves
 
 
+def _fluid_volume(geometry: CellGeometry, solid_fraction: np.ndarray | None) -> np.ndarray:
+    if solid_fraction is None:
+        return np.asarray(geometry.volumes, dtype=float)
+    return np.clip(1.0 - np.asarray(solid_fraction, dtype=float), 0.0, 1.0) * geometry.volumes
+
+
 def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: float, fold: bool) -> RunningMeanProfiles:
     """The profiles of the last written time holding ``UMean`` and ``UPrime2Mean`` of ``case_dir``."""
     geometry = cell_geometry(case_dir, work_dir, work_dir)
@@ -100,8 +126,17 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
     else:
         raise FileNotFoundError(f"{case_dir}: no written time holds UMean and UPrime2Mean (run.average_from)")
     alpha = fields.read(name, "alphaSolid", 1)
-    if alpha is not None and np.any(alpha > 0):
-        raise ValueError(f"{case_dir}: solid cells; the running means carry no solid fraction (issue 13)")
+    alpha_mean = fields.read(name, "alphaSolidMean", 1)
+    if alpha_mean is None and alpha is not None and np.any(alpha > 0):
+        raise ValueError(f"{case_dir}: solid cells at {name} and no alphaSolidMean beside UMean "
+                         f"(run.average_from with spheres writes it)")
     wall, halves = profiles_of_running_means(geometry, mean, prime2, u_tau, nu, fold,
-                                             wall=_lowest_point(case_dir, "z"))
-    return RunningMeanProfiles(wall=wall, time=fields.times[name], halves_difference=halves)
+                                             wall=_lowest_point(case_dir, "z"), solid_fraction=alpha_mean)
+    fluid, change = None, None
+    if alpha_mean is not None:
+        layer, _ = height_layers(geometry.centres[:, 2])
+        fluid = (np.bincount(layer, weights=_fluid_volume(geometry, alpha_mean))
+                 / np.bincount(layer, weights=geometry.volumes))
+        change = float(np.max(np.abs(alpha - alpha_mean))) if alpha is not None else None
+    return RunningMeanProfiles(wall=wall, time=fields.times[name], halves_difference=halves,
+                               fluid_fraction=fluid, solid_change=change)

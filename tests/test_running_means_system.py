@@ -1,0 +1,53 @@
+"""System test: OpenFOAM's fieldAverage keeps alphaSolidMean beside UMean when the scene has
+spheres (the IBM library registers alphaSolid), and the running-mean profiles weigh the cells by
+it (workflow/statistics/running_means.py). The fixed sphere at Re 20, coarse (6 cells per
+diameter) and short (0.05 s, averaged from 0.02 s): about 2 s."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adapters.openfoam import OpenFOAMFluid
+from workflow.coupler import run_scene
+from workflow.scene import derive, load_scene
+from workflow.statistics import CaseFields, cell_geometry, height_layers, run_fluid_profiles, running_mean_profiles
+
+pytestmark = pytest.mark.system
+
+_INFLOW = 0.1  # fixed-sphere-re20's flow.inflow_velocity, m/s
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("means") / "run"
+    scene = load_scene("fixed-sphere-re20", ["mesh.cells_per_diameter=6", "run.end_time=0.05",
+                                             "run.write_interval=0.01", "run.average_from=0.02"])
+    derived = derive(scene)
+    summary = run_scene(scene, run, n_procs=1, fluid=OpenFOAMFluid(scene, derived, 1), progress=False,
+                        derived=derived)
+    assert summary["status"] == "completed", summary.get("reason")
+    return run
+
+
+def test_field_average_keeps_the_solid_fraction_and_the_means_count_the_fluid_only(run_dir):
+    case = run_dir / "case"
+    geometry = cell_geometry(case, run_dir / "stats" / "mesh", run_dir / "logs")
+    fields = CaseFields(case, geometry.cells)
+    last = list(fields.times)[-1]
+    alpha_mean = fields.read(last, "alphaSolidMean", 1)
+    assert alpha_mean is not None and alpha_mean.max() > 0.5  # the sphere's interior
+    means = running_mean_profiles(case, run_dir / "stats-work", u_tau=0.01, nu=1e-6, fold=False)
+    # a fixed sphere: the mean solid fraction is the instantaneous one to round-off (measured 1e-16)
+    assert means.solid_change < 1e-12
+    snapshots = run_fluid_profiles(run_dir)
+    np.testing.assert_allclose(means.fluid_fraction, snapshots.fluid_fraction, rtol=0, atol=1e-12)
+    # Continuity: the volume mean of U_x is the inflow's at every step, so the fluid-weighted bulk
+    # velocity is U_in V / V_fluid (1.5e-4 above U_in here: the sphere's share of the box). Within
+    # 5e-5 (measured 1.9e-5: the interior is not quite at rest early in the window); the unweighted
+    # mean would be 1.5e-4 off.
+    layer_volume = np.bincount(height_layers(geometry.centres[:, 2])[0], weights=geometry.volumes)
+    fluid_volume = (snapshots.fluid_fraction * layer_volume).sum()
+    expected = _INFLOW * layer_volume.sum() / fluid_volume
+    assert expected / _INFLOW - 1 > 1e-4
+    assert means.wall.bulk_plus * 0.01 == pytest.approx(expected, rel=5e-5)
