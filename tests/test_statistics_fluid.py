@@ -289,3 +289,16 @@ def test_bad_holes_are_refused_in_one_line(holes, message):
     geometry, cz = uniform_mesh()
     with pytest.raises(ValueError, match=message):
         QuadrantAccumulator(geometry, np.zeros((cz.size, 3)), np.ones((cz.size, 3)), holes=holes)
+
+
+def test_the_quadrant_reference_is_moser_kim_mansour_at_re_tau_587():
+    from workflow.statistics import channel_quadrant_reference
+
+    reference = channel_quadrant_reference()
+    assert reference.y_plus[-1] == pytest.approx(587.19) and reference.y_plus.size == 129
+    # the four contributions add up to R_uv (the file's 6 digits: within 2e-5 u_tau²)
+    np.testing.assert_allclose(reference.contribution.sum(axis=1), reference.reynolds_shear_stress, atol=2e-5)
+    # sweeps carry more than ejections near the wall, ejections more further out (REFERENCE.md §7)
+    at = {y: int(np.argmin(np.abs(reference.y_plus - y))) for y in (5, 30)}
+    assert reference.fraction[at[5], 3] > reference.fraction[at[5], 1]
+    assert reference.fraction[at[30], 1] > reference.fraction[at[30], 3]

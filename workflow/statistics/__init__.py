@@ -20,7 +20,14 @@ from .bed import BedFit, fit_log_law, log_law, log_law_bulk_velocity
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
-from .quadrants import QUADRANTS, QuadrantAccumulator, QuadrantProfiles, quadrant_profiles
+from .quadrants import (
+    QUADRANTS,
+    QuadrantAccumulator,
+    QuadrantProfiles,
+    QuadrantReference,
+    channel_quadrant_reference,
+    quadrant_profiles,
+)
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
 from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
@@ -47,11 +54,13 @@ __all__ = [
     "QUADRANTS",
     "QuadrantAccumulator",
     "QuadrantProfiles",
+    "QuadrantReference",
     "RunningMeanProfiles",
     "StressFrictionVelocity",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
+    "channel_quadrant_reference",
     "channel_reference",
     "compare_with_reference",
     "drive_friction_velocity",

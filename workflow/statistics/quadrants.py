@@ -25,19 +25,23 @@ the same mean); H = 0 keeps every sample. Per layer and hole size:
 :class:`QuadrantAccumulator` takes snapshot after snapshot (vectorised over
 cells with ``np.bincount``), given the layers' mean and rms from a first pass
 (:func:`quadrant_profiles` does both passes over a list of snapshots).
+:func:`channel_quadrant_reference` is Moser, Kim & Mansour's split at
+Re_tau 587 (no hole), from the project's reference data.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .foam_fields import CellGeometry
 from .profiles import FluidProfiles, axis_index, height_layers
 
-__all__ = ["QUADRANTS", "QuadrantAccumulator", "QuadrantProfiles", "quadrant_profiles"]
+__all__ = ["QUADRANTS", "QuadrantAccumulator", "QuadrantProfiles", "QuadrantReference", "channel_quadrant_reference",
+           "quadrant_profiles"]
 
 QUADRANTS = ("Q1", "Q2", "Q3", "Q4")
 
@@ -138,3 +142,37 @@ def quadrant_profiles(snapshots: Sequence[tuple[np.ndarray, np.ndarray | None]],
     for velocity, solid_fraction in snapshots:
         accumulator.add(velocity, solid_fraction)
     return accumulator.result()
+
+
+MKM590_QUADRANTS_FILE = "mkm1999_chan590_uv_quadrants.csv"
+
+
+@dataclass(frozen=True)
+class QuadrantReference:
+    """A reference split: ``y_plus`` (n,), ``contribution`` (n, 4: Q1..Q4, <u'v'>_q / u_tau²),
+    ``reynolds_shear_stress`` (n,, <u'v'>+), and ``fraction`` their ratio (NaN where it is 0)."""
+
+    name: str
+    y_plus: np.ndarray
+    contribution: np.ndarray
+    reynolds_shear_stress: np.ndarray
+
+    @property
+    def fraction(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.reynolds_shear_stress[:, None] != 0,
+                            self.contribution / self.reynolds_shear_stress[:, None], np.nan)
+
+
+def channel_quadrant_reference() -> QuadrantReference:
+    """Moser, Kim & Mansour (1999) at Re_tau 587, no hole (``workflow/reference_data/``)."""
+    path = Path(__file__).resolve().parent.parent / "reference_data" / MKM590_QUADRANTS_FILE
+    lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line and not line.startswith("#")]
+    names = lines[0].split(",")
+    table = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    column = {name: table[:, i] for i, name in enumerate(names)}
+    return QuadrantReference(
+        name="Moser, Kim & Mansour (1999), Re_tau 587", y_plus=column["y_plus"],
+        contribution=np.stack([column[f"Ruv_{q}"] for q in QUADRANTS], axis=1),
+        reynolds_shear_stress=column["Ruv"],
+    )
