@@ -302,3 +302,32 @@ def test_the_quadrant_reference_is_moser_kim_mansour_at_re_tau_587():
     at = {y: int(np.argmin(np.abs(reference.y_plus - y))) for y in (5, 30)}
     assert reference.fraction[at[5], 3] > reference.fraction[at[5], 1]
     assert reference.fraction[at[30], 1] > reference.fraction[at[30], 3]
+
+
+def test_the_bed_and_u_tau_are_found_together():
+    from workflow.statistics import fit_bed
+
+    # an open channel of depth 1 over the study's bed: the log law above y_b, scaled by u_tau, and the
+    # total stress u_tau² (d - z)/(d - y_b) (the force balance of a steady drive G = u_tau²/(d - y_b))
+    d, y_b, k_s, u_tau = 1.0, 0.252, 0.2421, 0.05
+    z = np.linspace(0.005, 0.995, 100)
+    velocity = np.nan_to_num(u_tau * log_law(z, y_b, k_s))
+    stress = np.where(z > 0.3, u_tau**2 * (d - z) / (d - y_b), 0.5 * u_tau**2)  # the bed below: off the line
+    drive = {"gradient_applied": u_tau**2 / (d - y_b)}
+    found = fit_bed(z, velocity, stress, top=d, fit_range=(0.3, 0.6), stress_range=(0.35, 0.9), drive=drive)
+    # to the optimiser's tolerance (1e-6); the stress line starts at the range's bottom (u_tau 3.3 %
+    # low there) and the rounds bring it to y_b (measured 9 rounds)
+    assert found.fit.y_b == pytest.approx(y_b, rel=1e-6) and found.fit.k_s == pytest.approx(k_s, rel=1e-6)
+    assert found.fit.u_tau == pytest.approx(u_tau, rel=1e-7) and found.rounds > 2
+    assert found.u_tau_stress.u_tau == pytest.approx(u_tau, rel=1e-7)
+    assert found.u_tau_drive == pytest.approx(u_tau, rel=1e-7) and found.u_tau_from == "total_stress"
+    by_drive = fit_bed(z, velocity, stress, top=d, fit_range=(0.3, 0.6), stress_range=(0.35, 0.9), drive=drive,
+                       u_tau_from="drive")
+    assert by_drive.fit.y_b == pytest.approx(y_b, rel=1e-6) and by_drive.u_tau_from == "drive"
+    given = fit_bed(z, velocity, stress, top=d, fit_range=(0.3, 0.6), stress_range=(0.35, 0.9),
+                    u_tau_from="given", u_tau=u_tau)
+    assert given.fit.k_s == pytest.approx(k_s, rel=1e-6) and given.rounds == 1 and math.isnan(given.u_tau_drive)
+    with pytest.raises(ValueError, match="^u_tau_from: got 'wall'; accepted: total_stress, drive, given"):
+        fit_bed(z, velocity, stress, top=d, fit_range=(0.3, 0.6), stress_range=(0.35, 0.9), u_tau_from="wall")
+    with pytest.raises(ValueError, match="^u_tau_from: got 'drive'; accepted: a source that gives"):
+        fit_bed(z, velocity, stress, top=d, fit_range=(0.3, 0.6), stress_range=(0.35, 0.9), u_tau_from="drive")

@@ -16,7 +16,7 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
 """
 
-from .bed import BedFit, fit_log_law, log_law, log_law_bulk_velocity
+from .bed import BedFit, BedStatistics, fit_bed, fit_log_law, log_law, log_law_bulk_velocity
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
@@ -45,6 +45,7 @@ __all__ = [
     "AXES",
     "BULK_VELOCITY_PLUS",
     "BedFit",
+    "BedStatistics",
     "CaseFields",
     "CellGeometry",
     "ChannelReference",
@@ -64,6 +65,7 @@ __all__ = [
     "channel_reference",
     "compare_with_reference",
     "drive_friction_velocity",
+    "fit_bed",
     "fit_log_law",
     "friction_velocity",
     "height_layers",

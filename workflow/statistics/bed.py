@@ -27,6 +27,15 @@ is negative; ``clip=True`` (the default) counts it as zero there (no reverse
 flow: the flow region then starts at y_b + z0), ``clip=False`` integrates the
 log law as it is. The two differ by z0 / (kappa h) (0.024 for the study's
 numbers: U_b = 8.837 clipped, 8.812 not).
+
+:func:`fit_bed` joins the fit and u_tau, which need each other: the log law
+is scaled by u_tau, and u_tau (the study's) is the total stress at y_b. It
+starts from the total-stress line extrapolated to the bottom of the fit range
+(:func:`~.wall_units.stress_friction_velocity`), fits y_b, extrapolates the
+line to that y_b, and repeats until y_b moves by less than 1e-9 of the fit
+range (a few rounds: the stress line is shallow, so y_b's effect on u_tau is
+weak). ``u_tau_from="drive"`` uses the drive's sqrt(G (top − y_b)) instead,
+"given" a number; both other estimates are reported either way.
 """
 
 from __future__ import annotations
@@ -36,7 +45,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BedFit", "KAPPA", "ROUGH_ADDITIVE", "fit_log_law", "log_law", "log_law_bulk_velocity"]
+from .wall_units import StressFrictionVelocity, drive_friction_velocity, stress_friction_velocity
+
+__all__ = ["BedFit", "BedStatistics", "KAPPA", "ROUGH_ADDITIVE", "fit_bed", "fit_log_law", "log_law",
+           "log_law_bulk_velocity"]
 
 KAPPA = 0.41
 """von Kármán's constant of the study's fit (Ji et al. 2013)."""
@@ -144,3 +156,54 @@ def log_law_bulk_velocity(y_b: float, k_s: float, top: float, kappa: float = KAP
         return 0.0
     mean = (math.log(depth / k_s) - 1.0) / kappa + additive
     return mean + (z0 / (kappa * depth) if clip else 0.0)
+
+
+@dataclass(frozen=True)
+class BedStatistics:
+    """The bed fit with the u_tau it used (``u_tau_from``: total_stress, drive or given) and the two
+    estimates at the fitted y_b: ``u_tau_stress`` (the total-stress line) and ``u_tau_drive``
+    (sqrt(G (top − y_b)), NaN without a drive), m/s; ``rounds`` of the fit."""
+
+    fit: BedFit
+    u_tau_from: str
+    u_tau_stress: StressFrictionVelocity
+    u_tau_drive: float
+    rounds: int
+
+
+_ROUNDS = 50
+_U_TAU_SOURCES = ("total_stress", "drive", "given")
+
+
+def fit_bed(height: np.ndarray, velocity: np.ndarray, total_stress: np.ndarray, top: float,
+            fit_range: tuple[float, float], stress_range: tuple[float, float], drive: dict | None = None,
+            u_tau_from: str = "total_stress", u_tau: float | None = None, kappa: float = KAPPA,
+            additive: float = ROUGH_ADDITIVE) -> BedStatistics:
+    """y_b, k_s and u_tau of a double-averaged profile (module docstring).
+
+    ``height`` (m), the mean streamwise ``velocity`` (m/s) and ``total_stress``
+    (m²/s²) per layer; ``top`` the lid or centre plane (m); ``fit_range`` the
+    log-law fit's heights, ``stress_range`` the stress line's (m); ``drive``
+    ``summary.json``'s ``drive``; ``u_tau`` with ``u_tau_from="given"``.
+    """
+    if u_tau_from not in _U_TAU_SOURCES:
+        raise ValueError(f"u_tau_from: got {u_tau_from!r}; accepted: {', '.join(_U_TAU_SOURCES)}")
+    if u_tau_from == "given" and not (u_tau is not None and math.isfinite(u_tau) and u_tau > 0):
+        raise ValueError(f"u_tau: got {u_tau!r}; accepted: a friction velocity > 0 (m/s) with u_tau_from given")
+    level = float(fit_range[0])
+    for rounds in range(1, _ROUNDS + 1):
+        stress = stress_friction_velocity(height, total_stress, level, stress_range)
+        from_drive = drive_friction_velocity(drive, top, level) if drive is not None else float("nan")
+        used = {"total_stress": stress.u_tau, "drive": from_drive, "given": u_tau}[u_tau_from]
+        if not (used is not None and math.isfinite(used) and used > 0):
+            raise ValueError(f"u_tau_from: got {u_tau_from!r}; accepted: a source that gives a u_tau > 0 here "
+                             f"(total stress {stress.u_tau:.4g}, drive {from_drive:.4g} m/s)")
+        fit = fit_log_law(height, velocity, used, fit_range, kappa, additive)
+        moved = abs(fit.y_b - level)
+        level = fit.y_b
+        if moved <= 1e-9 * (fit_range[1] - fit_range[0]) or u_tau_from == "given":
+            break
+    stress = stress_friction_velocity(height, total_stress, fit.y_b, stress_range)
+    from_drive = drive_friction_velocity(drive, top, fit.y_b) if drive is not None else float("nan")
+    return BedStatistics(fit=fit, u_tau_from=u_tau_from, u_tau_stress=stress, u_tau_drive=from_drive,
+                         rounds=rounds)
