@@ -1,0 +1,340 @@
+"""Entrainment: spheres set moving from rest, their clusters, and the fluid's quadrant before each.
+
+Definitions (the reference study's where it gives one, Ji et al. 2013; ours, said so, otherwise):
+
+- **Moving**: a sphere moves at a row when its speed |u_p| exceeds the
+  threshold, 0.1 u_tau by default (the study's).
+- **Entrainment event**: a sphere at rest at row n − 1 and moving at row n,
+  after a rest of at least ``min_rest`` (the time its rest rows stand for,
+  :mod:`.particle_history`; default 0: every rest-to-motion transition; a
+  longer one ignores a sphere flickering about the threshold). A rest begun
+  before the window is counted from the window's first row; the window's
+  first row cannot hold an event (no row before it).
+- **Clusters**: two events are linked when they lie within ``cluster_time``
+  of each other and their spheres' centres (each at its own event) within
+  ``cluster_distance`` (default 2 D; minimum image along periodic axes); the
+  clusters are the connected components of these links (union by the
+  smaller root and path halving over numpy arrays; scipy is not a
+  dependency). Two events of one sphere are not linked directly. Default
+  ``cluster_time``: 1 D/u_tau (ours).
+- **Quadrant** of the probe velocity (the fluid at x_p + D ``ibm.probe_offset``,
+  by default (−0.75, 0, 0.65) D: upstream and above the centre, as the study's
+  probe): u' = u_probe − U(z_probe), w' = w_probe − W(z_probe), streamwise and
+  wall-normal (the study's v'), with U, W the mean fluid velocity at the
+  probe's height: a fluid profile passed in (``profiles.height``,
+  ``profiles.mean_velocity`` of :mod:`.profiles`, or a callable), or else the
+  mean of the probe velocities themselves over the window in bins of 0.1 D of
+  probe height (a particle-conditioned mean: the fallback when no fluid
+  profile is at hand). Q1 u' > 0, w' > 0; Q2 ejection u' < 0, w' > 0; Q3
+  u' < 0, w' < 0; Q4 sweep u' > 0, w' < 0; 0 where the probe was not sampled
+  (NaN). ``quadrant_at_event`` is that of row n; ``quadrant_before`` that of
+  the time-weighted mean (u', w') over the rows from t(n) − ``lookback`` to
+  t(n) (default 0.5 D/u_tau, ours: a few rows of a run, shorter than the time
+  a particle-size eddy takes to pass at the bed).
+- **Sweeps and entrainment**: over the candidate samples (a sphere at rest
+  at row n − 1 after ``min_rest``, with a sampled probe at row n), the
+  probability of an event, P(E), and of an event given each quadrant of
+  ``quadrant_before``, P(E | Qk); ``sweep_correlation`` = P(E | Q4) / P(E)
+  (> 1: sweeps favour entrainment). ``fraction_preceded_by_sweep`` is the
+  share of events (with a sampled probe) whose ``quadrant_before`` is Q4.
+- **entrainment_probability**: the fraction of the counted spheres (the free
+  ones by default) entrained at least once in the window, dimensionless;
+  ``entrainment_rate`` the events per counted sphere per second.
+
+Quantities undefined for the data (no event, no sampled probe) are NaN.
+Vectorised over spheres and rows; clusters over the events.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..metrics import History
+from .particle_history import HistoryWindow, WindowLike, history_window, require, sphere_columns_of
+from .particle_scene import ParticleScene
+from .slots import slot_edges
+
+__all__ = [
+    "EntrainmentEvents", "EntrainmentStatistics", "MeanVelocity", "entrainment_events", "entrainment_statistics",
+    "event_clusters", "lookback_mean", "quadrant",
+]
+
+MeanVelocity = Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
+"""The mean fluid velocity against height: a callable (heights (...) -> (..., 3) m/s), or the
+profile (heights (m,), velocities (m, 3)), heights being coordinates along the wall-normal axis."""
+
+
+def quadrant(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The quadrant (1..4, int8) of each (u', w'); 0 where either is not finite."""
+    u, w = np.asarray(u, dtype=float), np.asarray(w, dtype=float)
+    q = np.where(w > 0, np.where(u > 0, 1, 2), np.where(u > 0, 4, 3)).astype(np.int8)
+    q[~(np.isfinite(u) & np.isfinite(w))] = 0
+    return q
+
+
+def lookback_mean(values: np.ndarray, time: np.ndarray, weight: np.ndarray, lookback: float) -> np.ndarray:
+    """Per row n and column, the ``weight``-weighted mean of ``values`` (rows, ...) over the rows with
+    t(n) − ``lookback`` <= t <= t(n), NaNs left out (NaN where every one is)."""
+    values = np.asarray(values, dtype=float)
+    time = np.asarray(time, dtype=float)
+    shape = (-1,) + (1,) * (values.ndim - 1)
+    finite = np.isfinite(values)
+    w = np.asarray(weight, dtype=float).reshape(shape) * finite
+    summed = np.cumsum(np.where(finite, values, 0.0) * w, axis=0)
+    counted = np.cumsum(w, axis=0)
+    slack = 1e-9 * max(float(np.abs(time).max()), 1e-300)
+    first = np.searchsorted(time, time - lookback - slack, side="left")
+    zero = np.zeros((1,) + values.shape[1:])
+    before_sum = np.concatenate([zero, summed])[first]
+    before_count = np.concatenate([zero, counted])[first]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = (summed - before_sum) / (counted - before_count)
+    mean[~((counted - before_count) > 0)] = np.nan
+    return mean
+
+
+def entrainment_events(
+    moving: np.ndarray, weight: np.ndarray, min_rest: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """From ``moving`` (rows, spheres) and the rows' ``weight`` (s): ``candidate`` (rows, spheres),
+    a sphere at rest at the row before for at least ``min_rest`` s; ``event`` = candidate and
+    moving; ``rest`` (rows, spheres) the rest's duration before the row, s (0 where moving before)."""
+    moving = np.asarray(moving, dtype=bool)
+    rows, spheres = moving.shape
+    weight = np.asarray(weight, dtype=float).reshape(rows)
+    index = np.arange(rows)[:, None]
+    last_moving = np.maximum.accumulate(np.where(moving, index, -1), axis=0)  # (rows, spheres)
+    elapsed = np.concatenate([[0.0], np.cumsum(weight)])  # elapsed[k]: the time rows 0..k-1 stand for
+    rest = np.zeros((rows, spheres))
+    # At row n the rest covers rows last_moving[n-1] + 1 .. n-1.
+    rest[1:] = elapsed[1:rows, None] - elapsed[last_moving[:-1] + 1]
+    candidate = np.zeros((rows, spheres), dtype=bool)
+    slack = 1e-9 * max(float(elapsed[-1]), 1e-300)
+    candidate[1:] = ~moving[:-1] & (rest[1:] >= min_rest - slack)
+    return candidate, candidate & moving, rest
+
+
+def event_clusters(
+    time: np.ndarray, position: np.ndarray, sphere: np.ndarray, max_time: float, max_distance: float,
+    period: np.ndarray | None = None,
+) -> np.ndarray:
+    """Cluster labels (0..C−1, by first event) of events at ``time`` (E,), ``position`` (E, 3), of
+    spheres ``sphere`` (E,): linked within ``max_time`` and ``max_distance`` (minimum image where
+    ``period`` (3,) is > 0), connected components of the links; one sphere's events not linked directly."""
+    time = np.asarray(time, dtype=float)
+    count = time.size
+    if count == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(time, kind="stable")
+    t, x, s = time[order], np.asarray(position, dtype=float)[order], np.asarray(sphere)[order]
+    end = np.searchsorted(t, t + max_time * (1 + 1e-12), side="right")
+    links = end - np.arange(count) - 1  # later events within max_time of each
+    a = np.repeat(np.arange(count), links)
+    b = a + 1 + np.arange(a.size) - np.repeat(np.cumsum(links) - links, links)
+    gap = x[b] - x[a]
+    if period is not None:
+        period = np.asarray(period, dtype=float)
+        wrap = period > 0
+        gap[:, wrap] -= period[wrap] * np.round(gap[:, wrap] / period[wrap])
+    keep = (np.einsum("ij,ij->i", gap, gap) <= max_distance**2 * (1 + 1e-12)) & (s[a] != s[b])
+    a, b = a[keep], b[keep]
+    parent = np.arange(count)
+    while True:
+        root_a, root_b = parent[a], parent[b]
+        differ = root_a != root_b
+        if not differ.any():
+            break
+        # Hook each larger root under the smallest root it is linked to (parent[k] <= k always: a forest).
+        np.minimum.at(parent, np.maximum(root_a, root_b)[differ], np.minimum(root_a, root_b)[differ])
+        while True:  # path halving to the roots
+            grand = parent[parent]
+            if np.array_equal(grand, parent):
+                break
+            parent = grand
+    _, labels_sorted = np.unique(parent, return_inverse=True)
+    labels = np.empty(count, dtype=np.int64)
+    labels[order] = labels_sorted
+    return labels
+
+
+@dataclass(frozen=True)
+class EntrainmentEvents:
+    """One entry per event: ``row`` (the history's row), ``time`` (s), ``column`` (the sphere's
+    column in the history) and ``id``, ``position`` (E, 3) m, ``rest_duration`` (s), ``u_fluctuation``
+    and ``w_fluctuation`` at the event row (m/s), ``quadrant_at_event``, ``quadrant_before``,
+    ``cluster`` (label)."""
+
+    row: np.ndarray
+    time: np.ndarray
+    column: np.ndarray
+    id: np.ndarray
+    position: np.ndarray
+    rest_duration: np.ndarray
+    u_fluctuation: np.ndarray
+    w_fluctuation: np.ndarray
+    quadrant_at_event: np.ndarray
+    quadrant_before: np.ndarray
+    cluster: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.row.size)
+
+
+@dataclass(frozen=True)
+class EntrainmentStatistics:
+    """The entrainment statistics of a run (the module doc defines each). ``threshold`` m/s,
+    ``u_tau`` m/s, ``spheres`` (the set, ``free`` or ``all``) and ``sphere_count``; ``time`` and
+    ``moving_fraction`` (rows of the window): the share of the counted spheres moving; ``events``;
+    ``cluster_sizes`` (events per cluster); the probabilities; the parameters (s, m); the window."""
+
+    threshold: float
+    u_tau: float
+    spheres: str
+    sphere_count: int
+    time: np.ndarray
+    moving_fraction: np.ndarray
+    events: EntrainmentEvents
+    cluster_sizes: np.ndarray
+    entrainment_probability: float
+    entrainment_rate: float
+    fraction_preceded_by_sweep: float
+    quadrant_fractions: np.ndarray
+    event_probability: float
+    event_probability_given_quadrant: np.ndarray
+    sweep_correlation: float
+    min_rest: float
+    lookback: float
+    cluster_time: float
+    cluster_distance: float
+    start: float
+    end: float
+    rows: int
+
+
+def _mean_at(mean_velocity: MeanVelocity, height: np.ndarray) -> np.ndarray:
+    if callable(mean_velocity):
+        return np.asarray(mean_velocity(height), dtype=float).reshape(height.shape + (3,))
+    heights, velocities = (np.asarray(v, dtype=float) for v in mean_velocity)
+    order = np.argsort(heights)
+    heights, velocities = heights[order], velocities.reshape(-1, 3)[order]
+    return np.stack([np.interp(height, heights, velocities[:, c]) for c in range(3)], axis=-1)
+
+
+def _probe_mean_profile(height: np.ndarray, probe: np.ndarray, weight: np.ndarray, edges: np.ndarray):
+    """The time-weighted mean probe velocity in height bins (the fallback mean): (centres, (m, 3))."""
+    h = height.ravel()
+    v = probe.reshape(-1, 3)
+    w = np.broadcast_to(weight[:, None], height.shape).ravel()
+    ok = np.isfinite(h) & np.isfinite(v).all(axis=1)
+    index = np.clip(np.searchsorted(edges, h[ok], side="right") - 1, 0, edges.size - 2)
+    bins = edges.size - 1
+    total = np.bincount(index, weights=w[ok], minlength=bins)
+    sums = np.stack([np.bincount(index, weights=w[ok] * v[ok, c], minlength=bins) for c in range(3)], axis=-1)
+    filled = total > 0
+    if not filled.any():
+        return np.array([0.0]), np.full((1, 3), np.nan)
+    return 0.5 * (edges[1:] + edges[:-1])[filled], sums[filled] / total[filled, None]
+
+
+def _ratio(numerator: float, denominator: float) -> float:
+    return numerator / denominator if denominator > 0 else float("nan")
+
+
+def entrainment_statistics(
+    history: History,
+    scene: ParticleScene,
+    window: WindowLike = None,
+    mean_fluid_velocity: MeanVelocity | None = None,
+    u_tau: float | None = None,
+    threshold: float = 0.1,
+    min_rest: float = 0.0,
+    lookback: float | None = None,
+    cluster_time: float | None = None,
+    cluster_distance: float = 2.0,
+    spheres: str = "free",
+) -> EntrainmentStatistics:
+    """The entrainment statistics of a run (``history``: ``time``, ``radius``, ``position``,
+    ``velocity``, ``probe_velocity``, ``fixed``; :func:`.read_particle_history`) over ``window``.
+
+    ``u_tau`` m/s (default ``scene.u_tau``); ``threshold`` in u_tau (0.1); ``min_rest`` s (0);
+    ``lookback`` and ``cluster_time`` s (default 0.5 and 1 D/u_tau); ``cluster_distance`` in D (2);
+    ``mean_fluid_velocity`` the fluid's mean against height (None: the probes' own mean);
+    ``spheres`` ``free`` (default: only they can be entrained) or ``all``. ValueError in one line
+    without a u_tau."""
+    require(history, ("time", "radius", "position", "velocity", "probe_velocity"), "entrainment_statistics")
+    u_tau = scene.u_tau if u_tau is None else u_tau
+    if u_tau is None or not (np.isfinite(u_tau) and u_tau > 0):
+        raise ValueError(
+            f"u_tau: got {u_tau}; accepted: a friction velocity > 0, m/s (the scene's drive gives none: pass u_tau)"
+        )
+    diameter = scene.diameter
+    time_scale = diameter / u_tau
+    lookback = 0.5 * time_scale if lookback is None else lookback
+    cluster_time = time_scale if cluster_time is None else cluster_time
+    rows: HistoryWindow = history_window(history, window)
+    columns = sphere_columns_of(history, spheres)
+    axis, stream = scene.axis, scene.streamwise
+    velocity = np.asarray(history["velocity"])[rows.rows][:, columns]
+    position = np.asarray(history["position"])[rows.rows][:, columns]
+    probe = np.asarray(history["probe_velocity"], dtype=float)[rows.rows][:, columns]
+    radius = np.asarray(history["radius"], dtype=float)[columns]
+    ids = np.asarray(history.get("id", np.arange(len(np.asarray(history["radius"])))))[columns]
+
+    speed_threshold = threshold * u_tau
+    moving = np.linalg.norm(velocity, axis=2) > speed_threshold
+    candidate, event, rest = entrainment_events(moving, rows.weight, min_rest)
+
+    probe_height = position[:, :, axis] + 2.0 * radius[None, :] * scene.probe_offset[axis]
+    if mean_fluid_velocity is None:
+        edges = slot_edges(float(scene.domain_min[axis]), float(scene.domain_max[axis]), 0.1 * diameter)
+        mean_fluid_velocity = _probe_mean_profile(probe_height, probe, rows.weight, edges)
+    fluctuation = probe - _mean_at(mean_fluid_velocity, probe_height)
+    u_prime, w_prime = fluctuation[:, :, stream], fluctuation[:, :, axis]
+    q_now = quadrant(u_prime, w_prime)
+    q_before = quadrant(lookback_mean(u_prime, rows.time, rows.weight, lookback),
+                        lookback_mean(w_prime, rows.time, rows.weight, lookback))
+
+    at_row, at_column = np.nonzero(event)
+    order = np.lexsort((at_column, at_row))
+    at_row, at_column = at_row[order], at_column[order]
+    event_position = position[at_row, at_column]
+    period = np.where(scene.periodic, scene.lengths, 0.0)
+    cluster = event_clusters(rows.time[at_row], event_position, at_column, cluster_time,
+                             cluster_distance * diameter, period)
+    events = EntrainmentEvents(
+        row=rows.rows[at_row], time=rows.time[at_row], column=columns[at_column], id=ids[at_column],
+        position=event_position, rest_duration=rest[at_row, at_column],
+        u_fluctuation=u_prime[at_row, at_column], w_fluctuation=w_prime[at_row, at_column],
+        quadrant_at_event=q_now[at_row, at_column], quadrant_before=q_before[at_row, at_column],
+        cluster=cluster,
+    )
+
+    sampled = candidate & (q_before > 0)
+    sampled_events = event & sampled
+    event_probability = _ratio(float(sampled_events.sum()), float(sampled.sum()))
+    given = np.array([_ratio(float((sampled_events & (q_before == k)).sum()), float((sampled & (q_before == k)).sum()))
+                      for k in (1, 2, 3, 4)])
+    sampled_quadrants = events.quadrant_before[events.quadrant_before > 0]
+    fractions = np.array([_ratio(float((sampled_quadrants == k).sum()), float(sampled_quadrants.size))
+                          for k in (1, 2, 3, 4)])
+    count = int(columns.size)
+    entrained = np.unique(at_column).size
+    return EntrainmentStatistics(
+        threshold=speed_threshold, u_tau=float(u_tau), spheres=spheres, sphere_count=count,
+        time=rows.time, moving_fraction=moving.mean(axis=1) if count else np.zeros(rows.rows.size),
+        events=events, cluster_sizes=np.bincount(cluster) if cluster.size else np.zeros(0, dtype=np.int64),
+        entrainment_probability=_ratio(float(entrained), float(count)),
+        entrainment_rate=_ratio(float(events.count), count * rows.duration),
+        fraction_preceded_by_sweep=float(fractions[3]),
+        quadrant_fractions=fractions,
+        event_probability=event_probability,
+        event_probability_given_quadrant=given,
+        sweep_correlation=_ratio(float(given[3]), event_probability) if np.isfinite(given[3]) else float("nan"),
+        min_rest=float(min_rest), lookback=float(lookback), cluster_time=float(cluster_time),
+        cluster_distance=float(cluster_distance * diameter),
+        start=rows.start, end=rows.end, rows=int(rows.rows.size),
+    )
