@@ -12,6 +12,17 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.plots`: the profile figure;
 - :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
 - :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
+
+The particle phase (``docs/statistics-particles.md``), each module with one run-level
+function taking the particle history and a :class:`ParticleScene`:
+
+- :mod:`.particle_history`: ``particles.h5`` with its probe velocities, the rows of a window
+  and the time each stands for; :mod:`.particle_scene`: the scene's numbers;
+- :mod:`.slots`: concentration, particle velocity and flux density in slots (``slot_statistics``);
+- :mod:`.transport`: q_s and Phi from the profile and from the particles (``transport_statistics``);
+- :mod:`.forces`: drag and lift over the submerged weight against height, the lift band's PDF and
+  P(F_L > G) (``force_statistics``);
+- :mod:`.entrainment`: events, clusters, the probe's quadrant before them (``entrainment_statistics``).
 """
 
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
@@ -21,6 +32,12 @@ from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, 
 from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
 from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
+from .entrainment import EntrainmentEvents, EntrainmentStatistics, entrainment_statistics
+from .forces import ForceProfiles, ForceStatistics, LiftBand, force_statistics
+from .particle_history import HistoryWindow, history_window, read_particle_history
+from .particle_scene import ParticleScene
+from .slots import SlotProfiles, slot_statistics
+from .transport import SedimentTransport, transport_statistics
 
 __all__ = [
     "AXES",
@@ -28,26 +45,41 @@ __all__ = [
     "CaseFields",
     "CellGeometry",
     "ChannelReference",
+    "EntrainmentEvents",
+    "EntrainmentStatistics",
     "FluidProfiles",
+    "ForceProfiles",
+    "ForceStatistics",
     "FrictionVelocity",
+    "HistoryWindow",
+    "LiftBand",
+    "ParticleScene",
     "ProfileAccumulator",
     "RunningMeanProfiles",
+    "SedimentTransport",
+    "SlotProfiles",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
     "channel_reference",
     "compare_with_reference",
+    "entrainment_statistics",
+    "force_statistics",
     "friction_velocity",
     "height_layers",
+    "history_window",
     "in_wall_units",
     "parse_window",
     "phase_window",
     "plane_time_average",
     "plot_profiles",
     "profiles_of_running_means",
+    "read_particle_history",
     "run_fluid_profiles",
     "running_mean_profiles",
     "select_times",
+    "slot_statistics",
+    "transport_statistics",
     "write_statistics",
     "written_times",
 ]

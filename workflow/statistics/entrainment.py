@@ -16,7 +16,7 @@ Definitions (the reference study's where it gives one, Ji et al. 2013; ours, sai
   clusters are the connected components of these links (union by the
   smaller root and path halving over numpy arrays; scipy is not a
   dependency). Two events of one sphere are not linked directly. Default
-  ``cluster_time``: 1 D/u_tau (ours).
+  ``cluster_time``: 1 D/u_tau (ours, the sphere-scale time unit).
 - **Quadrant** of the probe velocity (the fluid at x_p + D ``ibm.probe_offset``,
   by default (−0.75, 0, 0.65) D: upstream and above the centre, as the study's
   probe): u' = u_probe − U(z_probe), w' = w_probe − W(z_probe), streamwise and
@@ -29,8 +29,7 @@ Definitions (the reference study's where it gives one, Ji et al. 2013; ours, sai
   u' < 0, w' < 0; Q4 sweep u' > 0, w' < 0; 0 where the probe was not sampled
   (NaN). ``quadrant_at_event`` is that of row n; ``quadrant_before`` that of
   the time-weighted mean (u', w') over the rows from t(n) − ``lookback`` to
-  t(n) (default 0.5 D/u_tau, ours: a few rows of a run, shorter than the time
-  a particle-size eddy takes to pass at the bed).
+  t(n) (default 0.5 D/u_tau, ours: half the cluster time).
 - **Sweeps and entrainment**: over the candidate samples (a sphere at rest
   at row n − 1 after ``min_rest``, with a sampled probe at row n), the
   probability of an event, P(E), and of an event given each quadrant of
