@@ -195,3 +195,17 @@ def test_without_a_friction_velocity_it_is_refused_in_one_line():
         entrainment_statistics(resting_bed(rows=5), numbers(u_tau=None))
     stats = entrainment_statistics(resting_bed(rows=5), numbers(u_tau=None), u_tau=U_TAU)
     assert stats.u_tau == U_TAU
+
+
+def test_clusters_do_not_depend_on_the_block_size_of_the_pair_search(monkeypatch):
+    import workflow.statistics.entrainment as module
+
+    rng = np.random.default_rng(8)
+    time = rng.uniform(0, 1, 300)
+    position = rng.uniform(0, 1, (300, 3))
+    sphere = rng.integers(0, 50, 300)
+    whole = event_clusters(time, position, sphere, 0.1, 0.15, period=np.array([1.0, 0, 0]))
+    monkeypatch.setattr(module, "_PAIR_BLOCK", 7)
+    blocked = event_clusters(time, position, sphere, 0.1, 0.15, period=np.array([1.0, 0, 0]))
+    assert np.array_equal(whole, blocked)
+    assert 1 < np.unique(whole).size < 300  # some linked, not all

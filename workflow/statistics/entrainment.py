@@ -61,6 +61,9 @@ __all__ = [
     "event_clusters", "lookback_mean", "quadrant",
 ]
 
+_PAIR_BLOCK = 1 << 22
+"""Candidate event pairs examined at once by :func:`event_clusters` (bounds its memory)."""
+
 MeanVelocity = Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
 """The mean fluid velocity against height: a callable (heights (...) -> (..., 3) m/s), or the
 profile (heights (m,), velocities (m, 3)), heights being coordinates along the wall-normal axis."""
@@ -131,15 +134,25 @@ def event_clusters(
     t, x, s = time[order], np.asarray(position, dtype=float)[order], np.asarray(sphere)[order]
     end = np.searchsorted(t, t + max_time * (1 + 1e-12), side="right")
     links = end - np.arange(count) - 1  # later events within max_time of each
-    a = np.repeat(np.arange(count), links)
-    b = a + 1 + np.arange(a.size) - np.repeat(np.cumsum(links) - links, links)
-    gap = x[b] - x[a]
-    if period is not None:
-        period = np.asarray(period, dtype=float)
-        wrap = period > 0
-        gap[:, wrap] -= period[wrap] * np.round(gap[:, wrap] / period[wrap])
-    keep = (np.einsum("ij,ij->i", gap, gap) <= max_distance**2 * (1 + 1e-12)) & (s[a] != s[b])
-    a, b = a[keep], b[keep]
+    wrap = None if period is None else np.asarray(period, dtype=float)
+    kept_a, kept_b = [], []
+    # Candidate pairs in blocks of events of at most _PAIR_BLOCK pairs each (memory bounded).
+    bounds = np.searchsorted(np.cumsum(links), np.arange(_PAIR_BLOCK, int(links.sum()) + _PAIR_BLOCK, _PAIR_BLOCK))
+    first = 0
+    for last in np.unique(np.minimum(bounds + 1, count)):
+        block = np.arange(first, last)
+        first = last
+        a = np.repeat(block, links[block])
+        b = a + 1 + np.arange(a.size) - np.repeat(np.cumsum(links[block]) - links[block], links[block])
+        gap = x[b] - x[a]
+        if wrap is not None:
+            on = wrap > 0
+            gap[:, on] -= wrap[on] * np.round(gap[:, on] / wrap[on])
+        keep = (np.einsum("ij,ij->i", gap, gap) <= max_distance**2 * (1 + 1e-12)) & (s[a] != s[b])
+        kept_a.append(a[keep])
+        kept_b.append(b[keep])
+    a = np.concatenate(kept_a) if kept_a else np.zeros(0, dtype=np.int64)
+    b = np.concatenate(kept_b) if kept_b else np.zeros(0, dtype=np.int64)
     parent = np.arange(count)
     while True:
         root_a, root_b = parent[a], parent[b]
