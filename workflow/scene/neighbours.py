@@ -60,13 +60,15 @@ def close_pairs(
     offsets = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
     seen: set[tuple[int, ...]] = set()
     for offset in offsets:
-        neighbour = index + offset
+        # Along an axis of one cell every offset is the cell itself (bounded axes too: an offset
+        # of -1 there would look outside and find nothing).
+        effective = np.where(cells == 1, 0, offset)
+        if tuple(effective) in seen:
+            continue
+        seen.add(tuple(effective))
+        neighbour = index + effective
         if periodic.any():
             neighbour = np.where(periodic, np.mod(neighbour, cells), neighbour)
-        effective = tuple(np.where(cells == 1, 0, offset))
-        if effective in seen:  # an axis of one cell: the same cell again
-            continue
-        seen.add(effective)
         inside = np.all((neighbour >= 0) & (neighbour < cells), axis=1)
         points_in = np.nonzero(inside)[0]
         target = neighbour[points_in] @ strides
