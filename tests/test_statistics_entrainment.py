@@ -197,15 +197,25 @@ def test_without_a_friction_velocity_it_is_refused_in_one_line():
     assert stats.u_tau == U_TAU
 
 
-def test_clusters_do_not_depend_on_the_block_size_of_the_pair_search(monkeypatch):
-    import workflow.statistics.entrainment as module
-
+def test_clusters_of_random_events_match_the_components_of_every_pair_checked_by_hand():
     rng = np.random.default_rng(8)
-    time = rng.uniform(0, 1, 300)
-    position = rng.uniform(0, 1, (300, 3))
-    sphere = rng.integers(0, 50, 300)
-    whole = event_clusters(time, position, sphere, 0.1, 0.15, period=np.array([1.0, 0, 0]))
-    monkeypatch.setattr(module, "_PAIR_BLOCK", 7)
-    blocked = event_clusters(time, position, sphere, 0.1, 0.15, period=np.array([1.0, 0, 0]))
-    assert np.array_equal(whole, blocked)
-    assert 1 < np.unique(whole).size < 300  # some linked, not all
+    count = 300
+    time = rng.uniform(0, 1, count)
+    position = rng.uniform(0, 1, (count, 3))
+    sphere = rng.integers(0, 50, count)
+    labels = event_clusters(time, position, sphere, 0.1, 0.15, period=np.array([1.0, 0, 0]))
+    # Oracle: every pair tested directly (minimum image along x), components by repeated merging.
+    gap = position[:, None, :] - position[None, :, :]
+    gap[..., 0] -= np.round(gap[..., 0])
+    linked = ((np.abs(time[:, None] - time[None, :]) <= 0.1) & (np.linalg.norm(gap, axis=-1) <= 0.15)
+              & (sphere[:, None] != sphere[None, :]))
+    component = np.arange(count)
+    for _ in range(count):
+        merged = np.where(linked, component[None, :], count).min(axis=1)
+        new = np.minimum(component, merged)
+        if np.array_equal(new, component):
+            break
+        component = new
+    same_by_hand = component[:, None] == component[None, :]
+    assert np.array_equal(labels[:, None] == labels[None, :], same_by_hand)
+    assert 1 < np.unique(labels).size < count  # some linked, not all

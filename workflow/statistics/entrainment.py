@@ -13,9 +13,9 @@ Definitions (the reference study's where it gives one, Ji et al. 2013; ours, sai
 - **Clusters**: two events are linked when they lie within ``cluster_time``
   of each other and their spheres' centres (each at its own event) within
   ``cluster_distance`` (default 2 D; minimum image along periodic axes); the
-  clusters are the connected components of these links (union by the
-  smaller root and path halving over numpy arrays; scipy is not a
-  dependency). Two events of one sphere are not linked directly. Default
+  clusters are the connected components of these links (close pairs by the
+  project's cell list within time slabs, then union by the smaller root and
+  path halving over numpy arrays; scipy is not a dependency). Two events of one sphere are not linked directly. Default
   ``cluster_time``: 1 D/u_tau (ours, the sphere-scale time unit).
 - **Quadrant** of the probe velocity (the fluid at x_p + D ``ibm.probe_offset``,
   by default (−0.75, 0, 0.65) D: upstream and above the centre, as the study's
@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..metrics import History
+from ..scene.neighbours import close_pairs
 from .particle_history import HistoryWindow, WindowLike, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene
 from .slots import slot_edges
@@ -60,9 +61,6 @@ __all__ = [
     "EntrainmentEvents", "EntrainmentStatistics", "MeanVelocity", "entrainment_events", "entrainment_statistics",
     "event_clusters", "lookback_mean", "quadrant",
 ]
-
-_PAIR_BLOCK = 1 << 22
-"""Candidate event pairs examined at once by :func:`event_clusters` (bounds its memory)."""
 
 MeanVelocity = Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
 """The mean fluid velocity against height: a callable (heights (...) -> (..., 3) m/s), or the
@@ -119,6 +117,41 @@ def entrainment_events(
     return candidate, candidate & moving, rest
 
 
+def _linked_pairs(
+    t: np.ndarray, x: np.ndarray, s: np.ndarray, max_time: float, max_distance: float, period: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (a < b) of events sorted by time ``t`` linked within ``max_time`` and ``max_distance``, of
+    different spheres: events cut into time slabs ``max_time`` wide, each slab and the next searched by
+    the project's cell list (``workflow.scene.neighbours.close_pairs``), so the work follows the close
+    pairs, not the pairs in time alone. The loop is over slabs, not events."""
+    period = np.zeros(3) if period is None else np.asarray(period, dtype=float)
+    periodic = period > 0
+    x = np.where(periodic, np.mod(x, np.where(periodic, period, 1.0)), x)
+    low = np.where(periodic, 0.0, x.min(axis=0))
+    if max_time > 0:
+        slab = np.floor((t - t[0]) / max_time * (1 - 1e-12)).astype(np.int64)
+    else:
+        slab = np.unique(t, return_inverse=True)[1].astype(np.int64)
+    ids, first = np.unique(slab, return_index=True)
+    bounds = np.append(first, t.size)
+    found_a, found_b = [], []
+    for k, slab_id in enumerate(ids):
+        # This slab and, with max_time > 0, the next one when it is the adjacent slab.
+        stop = bounds[k + 2] if max_time > 0 and k + 1 < ids.size and ids[k + 1] == slab_id + 1 else bounds[k + 1]
+        members = np.arange(bounds[k], stop)
+        if members.size < 2:
+            continue
+        i, j, _ = close_pairs(x[members], max_distance * (1 + 1e-12), low, period)
+        i, j = members[i], members[j]
+        i, j = np.minimum(i, j), np.maximum(i, j)
+        keep = (i < bounds[k + 1]) & (t[j] - t[i] <= max_time * (1 + 1e-12) + 1e-300) & (s[i] != s[j])
+        found_a.append(i[keep])
+        found_b.append(j[keep])
+    if not found_a:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(found_a), np.concatenate(found_b)
+
+
 def event_clusters(
     time: np.ndarray, position: np.ndarray, sphere: np.ndarray, max_time: float, max_distance: float,
     period: np.ndarray | None = None,
@@ -132,27 +165,7 @@ def event_clusters(
         return np.zeros(0, dtype=np.int64)
     order = np.argsort(time, kind="stable")
     t, x, s = time[order], np.asarray(position, dtype=float)[order], np.asarray(sphere)[order]
-    end = np.searchsorted(t, t + max_time * (1 + 1e-12), side="right")
-    links = end - np.arange(count) - 1  # later events within max_time of each
-    wrap = None if period is None else np.asarray(period, dtype=float)
-    kept_a, kept_b = [], []
-    # Candidate pairs in blocks of events of at most _PAIR_BLOCK pairs each (memory bounded).
-    bounds = np.searchsorted(np.cumsum(links), np.arange(_PAIR_BLOCK, int(links.sum()) + _PAIR_BLOCK, _PAIR_BLOCK))
-    first = 0
-    for last in np.unique(np.minimum(bounds + 1, count)):
-        block = np.arange(first, last)
-        first = last
-        a = np.repeat(block, links[block])
-        b = a + 1 + np.arange(a.size) - np.repeat(np.cumsum(links[block]) - links[block], links[block])
-        gap = x[b] - x[a]
-        if wrap is not None:
-            on = wrap > 0
-            gap[:, on] -= wrap[on] * np.round(gap[:, on] / wrap[on])
-        keep = (np.einsum("ij,ij->i", gap, gap) <= max_distance**2 * (1 + 1e-12)) & (s[a] != s[b])
-        kept_a.append(a[keep])
-        kept_b.append(b[keep])
-    a = np.concatenate(kept_a) if kept_a else np.zeros(0, dtype=np.int64)
-    b = np.concatenate(kept_b) if kept_b else np.zeros(0, dtype=np.int64)
+    a, b = _linked_pairs(t, x, s, max_time, max_distance, period)
     parent = np.arange(count)
     while True:
         root_a, root_b = parent[a], parent[b]
