@@ -185,3 +185,25 @@ def test_particle_sum_and_profile_flux_helpers():
     assert particle_sum_flux(velocity, np.array([2.0]), 4.0) == pytest.approx([1.0, 1.0, 1.0])
     profiles = slot_profiles(np.array([[0.5]]), np.array([0.1]), velocity[:1], np.array([0.0, 0.5, 1.0]), 2.0)
     assert profile_flux(profiles) == pytest.approx(sphere_volume(0.1) * np.array([1.0, 2.0, 3.0]) / 2.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_slot_profiles_agree_with_the_dense_table_of_slot_volumes(periodic):
+    # Two implementations: the profiles' passes over the slots each sphere spans, and the dense
+    # per-plane table; random spheres and velocities, uneven slots, to 1e-12 of the largest value.
+    rng = np.random.default_rng(12)
+    rows, count = 7, 300
+    radius = rng.uniform(0.004, 0.03, count)
+    centre = rng.uniform(-0.1, 0.5, (rows, count)) if periodic else rng.uniform(0.0, 0.4, (rows, count))
+    velocity = rng.normal(0, 1, (rows, count, 3))
+    weight = rng.uniform(0.1, 1.0, rows)
+    edges = np.array([0.0, 0.013, 0.05, 0.051, 0.2, 0.33, 0.4])
+    period = (0.0, 0.4) if periodic else None
+    profiles = slot_profiles(centre, radius, velocity, edges, 2.0, weight, period)
+    table = sphere_slot_volumes(centre, np.broadcast_to(radius, centre.shape), edges, period)  # (rows, count, slots)
+    fraction = weight / weight.sum()
+    solid = np.einsum("r,rns->s", fraction, table)
+    momentum = np.einsum("r,rns,rnc->sc", fraction, table, velocity)
+    assert np.allclose(profiles.solid_volume, solid, rtol=0, atol=1e-12 * solid.max())
+    assert np.allclose(profiles.flux_density * 2.0 * np.diff(edges)[:, None], momentum, rtol=0,
+                       atol=1e-12 * np.abs(momentum).max())

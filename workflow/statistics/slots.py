@@ -30,8 +30,11 @@ So defined, Σ_k c_k u_p,k Δz_k is exactly < Σ_i V_i u_i > / A, the particle
 sum, when the slots hold the whole of every sphere (:mod:`.transport`
 computes both, each its own way).
 
-Vectorised over spheres and rows: one pass per slot plane over the (rows,
-spheres) arrays.
+Vectorised over spheres and rows: :func:`slot_profiles` makes one pass per
+slot a sphere spans (11 or 12 at 0.1 D), each over the (rows, spheres) arrays,
+and scatters the volumes into their slots, so its cost does not grow with the
+number of slots; :func:`sphere_slot_volumes` (the dense table, one pass per
+plane) is its independent check.
 """
 
 from __future__ import annotations
@@ -152,18 +155,34 @@ def slot_profiles(
     if not (plane_area > 0 and weight.sum() > 0):
         raise ValueError(f"slot_profiles: got plane area {plane_area} and weights {weight.sum()}; accepted: both > 0")
     edges = np.asarray(edges, dtype=float)
-    fraction = weight / weight.sum()
-    images = _images(centre, np.broadcast_to(radius, centre.shape), period)
-    solid = np.empty(edges.size - 1)
-    momentum = np.empty((edges.size - 1, 3))
-    below = _below(float(edges[0]), images, radius)
-    for k in range(edges.size - 1):  # one pass per plane, vectorised over rows and spheres
-        above = _below(float(edges[k + 1]), images, radius)
-        inside = above - below  # (rows, spheres): each sphere's volume in slot k
-        per_row = inside.sum(axis=1)
-        solid[k] = fraction @ per_row
-        momentum[k] = fraction @ np.einsum("ij,ijc->ic", inside, velocity)
-        below = above
+    slots = edges.size - 1
+    fraction = np.broadcast_to((weight / weight.sum())[:, None], centre.shape)
+    radius = np.broadcast_to(radius, centre.shape)
+    if period is None:
+        planes, fold = edges, np.arange(slots)
+    else:
+        # Three periods of planes: the wrapped sphere (within half a period of the domain) lies inside.
+        low, length = period
+        _images(centre, radius, period)  # the diameter check
+        centre = low + np.mod(centre - low, length)
+        planes = np.concatenate([edges[:-1] - length, edges[:-1], edges + length])
+        fold = np.tile(np.arange(slots), 3)
+    count = planes.size - 1
+    # Each sphere's slots run from the one holding its bottom to the one holding its top.
+    first = np.clip(np.searchsorted(planes, centre - radius, side="right") - 1, 0, count - 1)
+    last = np.clip(np.searchsorted(planes, centre + radius, side="right") - 1, 0, count - 1)
+    solid = np.zeros(slots)
+    momentum = np.zeros((slots, 3))
+    for step in range(int((last - first).max()) + 1 if centre.size else 0):  # passes: slots a sphere spans
+        k = first + step
+        inside = k <= last
+        kk = np.minimum(k, count - 1)
+        volume = np.where(inside, cap_volume_below(planes[kk + 1], centre, radius)
+                          - cap_volume_below(planes[kk], centre, radius), 0.0) * fraction
+        target = fold[kk].ravel()
+        solid += np.bincount(target, weights=volume.ravel(), minlength=slots)
+        for c in range(3):
+            momentum[:, c] += np.bincount(target, weights=(volume * velocity[..., c]).ravel(), minlength=slots)
     slot_volume = plane_area * np.diff(edges)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_velocity = np.where(solid[:, None] > 0, momentum / solid[:, None], np.nan)
