@@ -14,9 +14,10 @@ Definitions (the reference study's where it gives one, Ji et al. 2013; ours, sai
   of each other and their spheres' centres (each at its own event) within
   ``cluster_distance`` (default 2 D; minimum image along periodic axes); the
   clusters are the connected components of these links (close pairs by the
-  project's cell list within time slabs, then union by the smaller root and
-  path halving over numpy arrays; scipy is not a dependency). Two events of one sphere are not linked directly. Default
-  ``cluster_time``: 1 D/u_tau (ours, the sphere-scale time unit).
+  project's cell list within time slabs, then roots hooked under the smaller
+  one and pointer jumping over numpy arrays; scipy is not a dependency). Two
+  events of one sphere are not linked directly. Default ``cluster_time``:
+  1 D/u_tau (ours, the sphere-scale time unit).
 - **Quadrant** of the probe velocity (the fluid at x_p + D ``ibm.probe_offset``,
   by default (−0.75, 0, 0.65) D: upstream and above the centre, as the study's
   probe): u' = u_probe − U(z_probe), w' = w_probe − W(z_probe), streamwise and
@@ -174,7 +175,7 @@ def event_clusters(
             break
         # Hook each larger root under the smallest root it is linked to (parent[k] <= k always: a forest).
         np.minimum.at(parent, np.maximum(root_a, root_b)[differ], np.minimum(root_a, root_b)[differ])
-        while True:  # path halving to the roots
+        while True:  # pointer jumping: every event straight to its root
             grand = parent[parent]
             if np.array_equal(grand, parent):
                 break

@@ -76,18 +76,24 @@ def cap_volume_below(plane: np.ndarray | float, centre: np.ndarray, radius: np.n
     return np.pi * h * h * (3.0 * radius - h) / 3.0
 
 
-def _images(centre: np.ndarray, radius: np.ndarray, period: tuple[float, float] | None) -> tuple[np.ndarray, ...]:
-    """The centres to count: the sphere alone, or wrapped into the period and its two images."""
-    if period is None:
-        return (centre,)
+def _wrapped(centre: np.ndarray, radius: np.ndarray, period: tuple[float, float]) -> np.ndarray:
+    """The centres wrapped into [low, low + length); ValueError for a sphere wider than the period
+    (two images would not suffice)."""
     low, length = period
     if np.any(2.0 * np.asarray(radius) > length):
         raise ValueError(
             f"periodic slots: got a sphere diameter {2.0 * float(np.max(radius)):.6g} m; "
             f"accepted: diameters up to the period {length:.6g} m"
         )
-    wrapped = low + np.mod(centre - low, length)
-    return (wrapped - length, wrapped, wrapped + length)
+    return low + np.mod(centre - low, length)
+
+
+def _images(centre: np.ndarray, radius: np.ndarray, period: tuple[float, float] | None) -> tuple[np.ndarray, ...]:
+    """The centres to count: the sphere alone, or wrapped into the period and its two images."""
+    if period is None:
+        return (centre,)
+    wrapped = _wrapped(centre, radius, period)
+    return (wrapped - period[1], wrapped, wrapped + period[1])
 
 
 def _below(plane: float, images: tuple[np.ndarray, ...], radius: np.ndarray) -> np.ndarray:
@@ -163,8 +169,7 @@ def slot_profiles(
     else:
         # Three periods of planes: the wrapped sphere (within half a period of the domain) lies inside.
         low, length = period
-        _images(centre, radius, period)  # the diameter check
-        centre = low + np.mod(centre - low, length)
+        centre = _wrapped(centre, radius, period)
         planes = np.concatenate([edges[:-1] - length, edges[:-1], edges + length])
         fold = np.tile(np.arange(slots), 3)
     count = planes.size - 1
