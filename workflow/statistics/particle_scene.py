@@ -89,10 +89,13 @@ class ParticleScene:
         """The numbers of ``scene``. The wall-normal axis is the channel's (``workflow.scene.flow.wall_normal``),
         else the axis gravity lies along, else z; D the mean diameter of the free spheres (of all
         without free ones); u_tau the given one, else the drive's estimate (sqrt(G d), or Dean's
-        correlation for a bulk-velocity drive; None without a drive)."""
+        correlation for a bulk-velocity drive; None without a drive). ValueError in one line for a
+        scene without spheres."""
         from workflow.scene.flow import boundary_kinds, friction_velocity_estimate, wall_normal
 
         particles = scene.derived.particles
+        if particles.count == 0:
+            raise ValueError("particles: got none; accepted: a scene with spheres (the particle statistics need some)")
         normal = wall_normal(boundary_kinds(scene))
         gravity = np.asarray(scene.gravity, dtype=float)
         if normal is not None:
