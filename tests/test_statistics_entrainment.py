@@ -71,6 +71,9 @@ def test_no_events_when_every_sphere_rests():
     assert stats.event_probability == 0.0 and (stats.moving_fraction == 0).all()
     assert math.isnan(stats.fraction_preceded_by_sweep) and math.isnan(stats.sweep_correlation)
     assert stats.threshold == pytest.approx(0.1 * U_TAU, rel=1e-15)
+    scalars = stats.scalars()
+    assert scalars["sweep_correlation"] is None and scalars["entrainment_events"] == 0
+    assert scalars["largest_cluster"] == 0 and scalars["entrainment_probability"] == 0.0
 
 
 def test_a_planted_sweep_before_each_planted_entrainment_is_found():

@@ -10,6 +10,7 @@ release (the buoyant free fall reaches it in 1.3 ms: (rho_p − rho_f)/(rho_p + 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -93,3 +94,11 @@ def test_every_particle_statistic_is_finite_on_a_real_run(tmp_path):
     assert np.isfinite([entrainment.entrainment_rate, entrainment.event_probability]).all()
     assert np.isfinite(entrainment.moving_fraction).all()
     assert entrainment.cluster_sizes.sum() == 2
+
+    # The scalars stats.json takes: valid JSON (no NaN), the keys present and finite here
+    # (sweep_correlation is not: in fluid near rest no candidate sample saw a sweep, P(E | Q4) is 0/0).
+    scalars = transport.scalars() | forces.scalars() | entrainment.scalars()
+    json.dumps(scalars, allow_nan=False)
+    for key in ("q_s", "phi", "q_s_profile", "phi_profile", "entrainment_probability", "lift_band_mean",
+                "lift_exceeds_weight_probability", "drag_mean_peak", "event_probability", "moving_fraction"):
+        assert scalars[key] is not None and math.isfinite(scalars[key]), key

@@ -54,7 +54,7 @@ import numpy as np
 
 from ..metrics import History
 from ..scene.neighbours import close_pairs
-from .particle_history import HistoryWindow, WindowLike, history_window, require, sphere_columns_of
+from .particle_history import HistoryWindow, WindowLike, finite_or_none, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene
 from .slots import slot_edges
 
@@ -239,6 +239,24 @@ class EntrainmentStatistics:
     start: float
     end: float
     rows: int
+
+    def scalars(self) -> dict[str, float | int | None]:
+        """The scalars for ``stats.json`` (None where not finite): ``entrainment_probability``,
+        ``entrainment_rate`` (1/s), ``entrainment_events``, ``entrainment_clusters``,
+        ``largest_cluster``, ``fraction_preceded_by_sweep``, ``sweep_correlation``,
+        ``event_probability``, ``moving_fraction`` (its time mean), ``moving_threshold`` (m/s)."""
+        return {
+            "entrainment_probability": finite_or_none(self.entrainment_probability),
+            "entrainment_rate": finite_or_none(self.entrainment_rate),
+            "entrainment_events": self.events.count,
+            "entrainment_clusters": int(self.cluster_sizes.size),
+            "largest_cluster": int(self.cluster_sizes.max()) if self.cluster_sizes.size else 0,
+            "fraction_preceded_by_sweep": finite_or_none(self.fraction_preceded_by_sweep),
+            "sweep_correlation": finite_or_none(self.sweep_correlation),
+            "event_probability": finite_or_none(self.event_probability),
+            "moving_fraction": finite_or_none(self.moving_fraction.mean()) if self.moving_fraction.size else None,
+            "moving_threshold": float(self.threshold),
+        }
 
 
 def _mean_at(mean_velocity: MeanVelocity, height: np.ndarray) -> np.ndarray:

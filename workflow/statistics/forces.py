@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..metrics import History
-from .particle_history import WindowLike, history_window, require, sphere_columns_of
+from .particle_history import WindowLike, finite_or_none, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene
 from .slots import slot_edges
 
@@ -178,6 +178,25 @@ class ForceStatistics:
     start: float
     end: float
     rows: int
+
+    def scalars(self) -> dict[str, float | str | None]:
+        """The scalars for ``stats.json`` (None where not finite), in ``force_unit``: the band's
+        ``lift_band_mean``, ``lift_band_std``, ``lift_exceeds_weight_probability`` P(F_L > G) and its
+        ``..._error``, ``lift_band_samples``; the profile's largest mean drag ``drag_mean_peak`` and
+        its bin centre's height ``drag_mean_peak_height`` (m above the bottom face)."""
+        drag = self.profiles.drag_mean
+        peak = int(np.nanargmax(drag)) if np.isfinite(drag).any() else None
+        return {
+            "force_unit": self.unit,
+            "force_spheres": self.spheres,
+            "lift_band_mean": finite_or_none(self.band.mean),
+            "lift_band_std": finite_or_none(self.band.std),
+            "lift_exceeds_weight_probability": finite_or_none(self.band.exceedance),
+            "lift_exceeds_weight_probability_error": finite_or_none(self.band.exceedance_standard_error),
+            "lift_band_samples": self.band.samples,
+            "drag_mean_peak": None if peak is None else finite_or_none(drag[peak]),
+            "drag_mean_peak_height": None if peak is None else float(self.profiles.centres[peak]),
+        }
 
 
 def force_statistics(

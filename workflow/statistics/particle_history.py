@@ -35,8 +35,8 @@ from ..metrics import History, read_history
 from ..outputs import written_rows
 from .run_profiles import TimeWindow
 
-__all__ = ["HistoryWindow", "SPHERE_SETS", "WindowLike", "history_window", "read_particle_history", "require",
-           "sphere_columns_of"]
+__all__ = ["HistoryWindow", "SPHERE_SETS", "WindowLike", "finite_or_none", "history_window", "read_particle_history",
+           "require", "sphere_columns_of"]
 
 WindowLike = TimeWindow | tuple[float | None, float | None] | None
 """What a statistics function accepts as its window: a TimeWindow, (t_a, t_b) in s, or None (every row)."""
@@ -138,3 +138,9 @@ def sphere_columns_of(history: History, spheres: str) -> np.ndarray:
     if spheres == "all" or "fixed" not in history:
         return np.arange(count)
     return np.flatnonzero(~np.asarray(history["fixed"], dtype=bool).reshape(count))
+
+
+def finite_or_none(value: float) -> float | None:
+    """``value`` as a float, None when it is not finite (so a JSON scalar is valid JSON)."""
+    value = float(value)
+    return value if np.isfinite(value) else None

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..metrics import History
-from .particle_history import WindowLike, history_window, require, sphere_columns_of
+from .particle_history import WindowLike, finite_or_none, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene
 from .slots import SlotProfiles, slot_statistics
 
@@ -82,6 +82,16 @@ class SedimentTransport:
     end: float
     rows: int
     profiles: SlotProfiles
+
+    def scalars(self) -> dict[str, float | None]:
+        """The scalars for ``stats.json`` (None where not finite): ``q_s`` and ``phi`` are the
+        particle sum's (it needs no slots), ``q_s_profile`` and ``phi_profile`` the profile's,
+        ``q_s_relative_difference``, ``density_ratio``; m²/s and dimensionless."""
+        return {key: finite_or_none(value) for key, value in {
+            "q_s": self.q_s_particles, "phi": self.phi_particles, "q_s_profile": self.q_s_profile,
+            "phi_profile": self.phi_profile, "q_s_relative_difference": self.relative_difference,
+            "density_ratio": self.density_ratio,
+        }.items()}
 
 
 def transport_statistics(
