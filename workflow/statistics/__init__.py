@@ -14,6 +14,17 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.plots`: the profile figure;
 - :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
 - :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
+
+The particle phase (``docs/statistics-particles.md``), each module with one run-level
+function taking the particle history and a :class:`ParticleScene`:
+
+- :mod:`.particle_history`: ``particles.h5`` with its probe velocities, the rows of a window
+  and the time each stands for; :mod:`.particle_scene`: the scene's numbers;
+- :mod:`.slots`: concentration, particle velocity and flux density in slots (``slot_statistics``);
+- :mod:`.transport`: q_s and Phi from the profile and from the particles (``transport_statistics``);
+- :mod:`.forces`: drag and lift over the submerged weight against height, the lift band's PDF and
+  P(F_L > G) (``force_statistics``);
+- :mod:`.entrainment`: events, clusters, the probe's quadrant before them (``entrainment_statistics``).
 """
 
 from .bed import BedFit, BedStatistics, fit_bed, fit_log_law, log_law, log_law_bulk_velocity
@@ -40,6 +51,12 @@ from .wall_units import (
     in_wall_units,
     stress_friction_velocity,
 )
+from .entrainment import EntrainmentEvents, EntrainmentStatistics, entrainment_statistics
+from .forces import ForceProfiles, ForceStatistics, LiftBand, force_statistics
+from .particle_history import HistoryWindow, history_window, read_particle_history
+from .particle_scene import ParticleScene
+from .slots import SlotProfiles, slot_statistics
+from .transport import SedimentTransport, transport_statistics
 
 __all__ = [
     "AXES",
@@ -49,8 +66,15 @@ __all__ = [
     "CaseFields",
     "CellGeometry",
     "ChannelReference",
+    "EntrainmentEvents",
+    "EntrainmentStatistics",
     "FluidProfiles",
+    "ForceProfiles",
+    "ForceStatistics",
     "FrictionVelocity",
+    "HistoryWindow",
+    "LiftBand",
+    "ParticleScene",
     "ProfileAccumulator",
     "QUADRANTS",
     "QuadrantAccumulator",
@@ -58,6 +82,8 @@ __all__ = [
     "QuadrantReference",
     "RunningMeanProfiles",
     "StressFrictionVelocity",
+    "SedimentTransport",
+    "SlotProfiles",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
@@ -67,8 +93,11 @@ __all__ = [
     "drive_friction_velocity",
     "fit_bed",
     "fit_log_law",
+    "entrainment_statistics",
+    "force_statistics",
     "friction_velocity",
     "height_layers",
+    "history_window",
     "in_wall_units",
     "log_law",
     "log_law_bulk_velocity",
@@ -82,6 +111,12 @@ __all__ = [
     "running_mean_profiles",
     "select_times",
     "stress_friction_velocity",
+    "read_particle_history",
+    "run_fluid_profiles",
+    "running_mean_profiles",
+    "select_times",
+    "slot_statistics",
+    "transport_statistics",
     "write_statistics",
     "written_times",
 ]
