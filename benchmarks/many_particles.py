@@ -23,12 +23,14 @@ pressure and velocity solves (rank 0's, ESI profiling), the IBM library's work
 ``ibm.markers_s``, apart from the per-step forcing and force sums), the rest of
 the fluid, the exchange, the DEM (YADE's substeps and its own exchange), output
 and the coupler. The totals include the first step; ``step_after_first_s`` is
-rank 0's pimpleFoam ExecutionTime from the end of step 1 to the end of the last
-step over the steps between (CPU seconds of rank 0, which on this machine is
-close to its wall time).
+rank 0's pimpleFoam ExecutionTime per step over steps 2 to N - 1 (not the first,
+which builds the stencils and starts the solvers, nor the last, which writes the
+fields; CPU seconds of rank 0, which other work on the machine does not inflate,
+unlike its wall time: the library waits for the coupler in a blocking read).
 
 Fitted: the IBM time per step (forcing + forces, 1 rank) against the markers,
-t = a + b M, least squares, with R^2; and at the largest N, the IBM share of the
+t = a + b M, least squares, with R^2, and as a power law t = c M^p (p = 1 is
+linear; every point weighs alike, where the line is the largest points'); and at the largest N, the IBM share of the
 step (goal <= 10 %) and the exchange + DEM share (goal <= 5 %), the step being
 fluid + exchange + DEM + output + coupler.
 
@@ -128,7 +130,9 @@ def measure(run: Path, count: int, ranks: int) -> dict:
     log = (run / "logs" / "pimpleFoam.log").read_text()
     markers, markers_rank = _markers(log)
     execution = [float(v) for v in _EXECUTION_TIME.findall(log)]
-    step_after_first = (execution[-1] - execution[0]) / (len(execution) - 1) if len(execution) > 1 else float("nan")
+    # steps 2 to N - 1: not the first (its stencils and the solvers' start), nor the last (it writes the fields)
+    between = np.diff(execution)[:-1]
+    step_after_first = float(between.mean()) if between.size else float("nan")
     per_step = {k: split[f"{k}_s"] / steps for k in ("fluid", "exchange", "dem", "output", "coupler")}
     step = sum(per_step.values())
     ibm_per_step = (times["forcing_s"] + times["forces_s"]) / steps
@@ -158,8 +162,11 @@ def fit(rows: list[dict]) -> dict:
     t = np.array([r["ibm_s"] for r in serial], float)
     b, a = np.polyfit(m, t, 1)
     r2 = 1 - np.sum((t - (a + b * m)) ** 2) / np.sum((t - t.mean()) ** 2)
+    # the same points as a power law t = c M^p (p = 1: linear), each point weighing alike
+    p, log_c = np.polyfit(np.log(m), np.log(t), 1)
     return {"intercept_s": float(a), "slope_us_per_marker": float(1e6 * b), "r_squared": float(r2),
-            "points": len(serial)}
+            "exponent": float(p), "points": len(serial),
+            "us_per_marker": [float(1e6 * ti / mi) for ti, mi in zip(t, m)]}
 
 
 def figure(rows: list[dict], line: dict) -> None:
@@ -168,7 +175,7 @@ def figure(rows: list[dict], line: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_ibm, ax_split) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax_ibm, ax_split) = plt.subplots(1, 2, figsize=(12.5, 4.2))
     for ranks, marker in ((1, "o"), (2, "s")):
         sel = [r for r in rows if r["ranks"] == ranks]
         if sel:
@@ -191,7 +198,7 @@ def figure(rows: list[dict], line: dict) -> None:
         bottom += share
     ax_split.set_xlabel("spheres / ranks")
     ax_split.set_ylabel("share of the step (%)")
-    ax_split.legend(fontsize=7, loc="lower right")
+    ax_split.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax_split.tick_params(axis="x", labelsize=7)
     fig.suptitle("Fixed spheres on a lattice at 8 cells per diameter (benchmarks/many_particles.py)")
     fig.tight_layout()
@@ -214,7 +221,7 @@ def write(rows: list[dict], line: dict) -> None:
         "over the steps, the first included, over the steps). IBM: the library's forcing and force sums "
         "(max over ranks); the one-off build of the fixed spheres' markers and stencils is `IBM build` "
         "(s, once). `step` = fluid + exchange + DEM + output + coupler; `after 1st`: rank 0's pimpleFoam "
-        "time per step after the first (ExecutionTime). Two cores shared with other work: the 2-rank "
+        "time per step over steps 2 to N - 1 (ExecutionTime). Two cores shared with other work: the 2-rank "
         "rows are noisy.",
         "",
         "| spheres | ranks | cells | markers | steps | step | after 1st | pressure | velocity | IBM | IBM build (s) "
@@ -232,7 +239,9 @@ def write(rows: list[dict], line: dict) -> None:
     if line:
         lines += ["", f"IBM time per step against markers, 1 rank ({line['points']} points): "
                       f"{1e3 * line['intercept_s']:.3f} ms + {line['slope_us_per_marker']:.4f} us per marker, "
-                      f"R^2 = {line['r_squared']:.5f}."]
+                      f"R^2 = {line['r_squared']:.5f} (the largest points weigh most); as a power law t ~ M^p, "
+                      f"p = {line['exponent']:.3f}; per marker "
+                      + ", ".join(f"{v:.2f}" for v in line["us_per_marker"]) + " us at each N."]
     for ranks in (1, 2):
         sel = [r for r in rows if r["ranks"] == ranks]
         if sel:
