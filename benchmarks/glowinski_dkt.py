@@ -6,7 +6,7 @@ The scene is ``benchmarks/scenes/glowinski-dkt.yaml`` (REFERENCE.md section 5 in
 a closed 1 x 1 x 4 cm box, D = 1.667 mm, rho_p / rho_f = 1.5, nu = 1e-6 m2/s, both
 spheres released from rest on the axis and moved by YADE, sphere-sphere contact
 on), run at each resolution in ``--only`` (cells per diameter, default 6 and 8) to
-t = 0.25 s: past the kissing (0.155 s; 0.19 s at 6 cells per diameter) and into
+t = 0.25 s: past the kissing (0.155 s; 0.18 s at 6 and 8 cells per diameter) and into
 the tumbling, to the end of the digitised curves, before the spheres reach the
 floor (not to 0.3 s: nothing to compare with there). The uniform cells fill a
 6 mm column down the axis from the floor (3.6 D; graded towards the side walls):
@@ -18,7 +18,8 @@ resolution (``time_step``).
 A run is checkpointed every 10 minutes of wall time and, when it stopped before
 its end (interrupted, or a machine shared with other work), resumed from its last
 checkpoint by ``entrain run --resume``; a completed run is kept (``--fresh``
-starts over).
+starts over). A resumed run's CPU and wall seconds in the table are its last
+launch's (``summary.json`` counts those per launch).
 
 Measured from ``particles.h5`` (sphere 0 trails, sphere 1 leads):
 
@@ -33,9 +34,15 @@ Measured from ``particles.h5`` (sphere 0 trails, sphere 1 leads):
   kissing (0.15 s): after it the tumbling is chaotic and only compared by eye.
 
 The digitised positions (``workflow/reference_data/glowinski2001_DKT_position_
-digitized.csv``) start 0.49 cm apart, not the paper's 0.34 cm (the CFDEM tutorial
-they come from shifts the curves), so the figure shows each sphere's fall
-z(t) - z(0) against the curve's own drop from its first point.
+digitized.csv``) start 0.49 cm apart, not the paper's 0.34 cm (the file's header
+says only that the trailing curve was shifted to start at 5 cm), so the figure
+shows each sphere's fall z(t) - z(0) against the curve's own drop from its first
+point.
+
+Measured (benchmarks/results/glowinski_dkt.md): the peak 17.5 % low and the
+kissing 15.5 % late at 8 cells per diameter (22.4 % and 17.4 % at 6); the pair
+falls on as a doublet on the axis (no tumbling: everything is symmetric about
+it). docs/validation.md says why.
 
 Writes benchmarks/results/glowinski_dkt.{csv,md} and docs/figures/glowinski_dkt.png;
 runs go to benchmarks/runs/glowinski_dkt/ (not committed).
@@ -46,7 +53,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path

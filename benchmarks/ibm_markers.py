@@ -12,8 +12,9 @@ time per step, the max over ranks. Short: a few minutes in all.
     benchmarks/results/ibm_markers.csv   one row per run
     benchmarks/results/ibm_markers.md    the table the report quotes
 
-Runs go to benchmarks/runs/ibm_markers/ (not committed). The full benchmark
-(N up to 4096, benchmarks/many_particles.py in issue 11) is for later.
+Runs go to benchmarks/runs/ibm_markers/ (not committed). The full benchmark,
+N up to 4096 at 8 cells per diameter with the whole step's split, is
+benchmarks/many_particles.py.
 """
 
 from __future__ import annotations
