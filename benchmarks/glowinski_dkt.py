@@ -41,8 +41,8 @@ point.
 
 Measured (benchmarks/results/glowinski_dkt.md): the peak 17.5 % low and the
 kissing 15.5 % late at 8 cells per diameter (22.4 % and 17.4 % at 6); the pair
-falls on as a doublet on the axis (no tumbling: everything is symmetric about
-it). docs/validation.md says why.
+falls on as a doublet on the axis (no tumbling in 0.25 s: the release and the
+mesh are nearly symmetric about it). docs/validation.md says why.
 
 Writes benchmarks/results/glowinski_dkt.{csv,md} and docs/figures/glowinski_dkt.png;
 runs go to benchmarks/runs/glowinski_dkt/ (not committed).
