@@ -14,8 +14,8 @@ particles:
   materials:
     # Glowinski et al. keep the spheres apart by a short-range repulsive force along the line
     # of centres (no friction); here a frictionless linear contact stretched over four fluid
-    # steps (Kempe & Froehlich 2012 practice, as tencate-e4), its overlap ~ v t_c / pi
-    # ~ 0.05 D at the ~6 cm/s approach speed.
+    # steps (Kempe & Froehlich 2012 practice, as tencate-e4), its overlap at most ~ v t_c / pi
+    # (0.01-0.05 D at 2-6 cm/s of approach; measured 0.008 D at 8 cells per diameter).
     repulsive: {contact_time: 2.0e-3, restitution: 0.5, friction: 0.0}
   spheres:
     - position: [0.005, 0.005, 0.035]
@@ -33,5 +33,6 @@ run:
   # digitised curves (0.25 s), before the spheres reach the floor.
   end_time: 0.25
   # Released from rest: no velocity for the CFL number. 5e-4 s keeps the Courant number
-  # at 0.43 at the trailing sphere's peak 0.18 m/s at 8 cells per diameter (0.32 at 6).
+  # at 0.43 at the trailing sphere's peak 0.18 m/s at 8 cells per diameter; the benchmark
+  # sets 0.004 s / cells per diameter, the same Courant number at every resolution.
   time_step: 5.0e-4
