@@ -64,6 +64,30 @@ def test_two_steps_of_linear_drag(transport, tmp_path):
     assert transport.waiting_s > 0
 
 
+@pytest.mark.parametrize("kind", ["unix", "tcp"])
+def test_a_peer_slow_to_read_a_large_message_counts_as_waiting(kind, tmp_path):
+    """STATES of 60 000 spheres (about 6 MB, beyond a socket's buffers) sent to a fluid that
+    reads 0.5 s late: the coupler's send blocks for it, and that time is the fluid's
+    (``waiting_s``, the time split's ``fluid``), not the exchange's. Measured: the whole
+    exchange's time less ``waiting_s`` is the copying, well under 0.25 s."""
+    transport = open_transport("socket", tmp_path, kind, timeout=10.0, peer="fake_fluid")
+    try:
+        with processes.supervised(grace=1.0):
+            fake = start_fake(transport, tmp_path, "--late-read-s", "0.5")
+            transport.accept(alive=fake.alive)
+            states = states_of(60_000)
+            started, waited = time.perf_counter(), transport.waiting_s
+            transport.send_states(1, 1e-3, states, final=True)
+            transport.receive_forces(1, alive=fake.alive)
+            elapsed, waiting = time.perf_counter() - started, transport.waiting_s - waited
+            assert fake.wait(5) == 0
+    finally:
+        transport.close()
+    assert elapsed >= 0.5
+    assert waiting >= 0.45, (elapsed, waiting)  # the late read, less the scheduler's slack
+    assert elapsed - waiting < 0.25, (elapsed, waiting)
+
+
 def test_addresses_and_permissions(tmp_path):
     unix = SocketTransport(tmp_path, "unix")
     assert unix.address == f"unix:{tmp_path.resolve() / 'entrain.sock'}"

@@ -429,15 +429,37 @@ class SocketTransport(Transport):
         if self._connection is None:
             raise CouplingError(f"no connection to {self.peer} to send {name}")
         timeout = self.timeout if timeout is None else timeout
-        self._connection.settimeout(timeout)
+        deadline = time.monotonic() + timeout
+        view = memoryview(message)
         try:
-            self._connection.sendall(message)
+            while view:
+                # A message larger than the socket's buffer waits for the peer to read it
+                # (still finishing its step): that time is the peer's, not the exchange's
+                if not self._ready(deadline, write=True):
+                    raise PeerTimeout(f"{self.peer} did not read {name} within {timeout:g} s")
+                self._connection.settimeout(max(deadline - time.monotonic(), 1e-3))
+                view = view[self._connection.send(view):]
         except socket.timeout:
             raise PeerTimeout(
                 f"{self.peer} did not read {name} within {timeout:g} s"
             ) from None
         except OSError as error:
             raise CouplingError(f"could not send to {self.peer}: {error}") from error
+
+    def _ready(self, deadline: float, write: bool) -> bool:
+        """Whether the connection can be written (or read) before ``deadline``; the time
+        spent waiting for it counts in ``waiting_s`` (the peer's compute, seen from here)."""
+        started = time.monotonic()
+        try:
+            remaining = deadline - started
+            if remaining <= 0:
+                return False
+            connection = [self._connection]
+            readable, writable, _ = select.select([] if write else connection, connection if write else [],
+                                                  [], remaining)
+            return bool(readable or writable)
+        finally:
+            self.waiting_s += time.monotonic() - started
 
     def _drop_peer(self) -> None:
         if self._connection is not None:
@@ -482,7 +504,9 @@ class SocketTransport(Transport):
                 raise self._timed_out(what, timeout)
             if received == len(buffer):
                 buffer.extend(bytes(min(size - received, _RECEIVE_CHUNK)))
-            self._connection.settimeout(remaining)
+            if not self._ready(deadline, write=False):  # the rest not sent yet: the peer's time
+                raise self._timed_out(what, timeout)
+            self._connection.settimeout(max(deadline - time.monotonic(), 1e-3))
             try:
                 count = self._connection.recv_into(memoryview(buffer)[received:])
             except socket.timeout:

@@ -139,6 +139,8 @@ def main() -> int:
     parser.add_argument("--grandchild", action="store_true")
     parser.add_argument("--pid-file", type=Path)
     parser.add_argument("--compute-s", type=float, default=0.0)
+    parser.add_argument("--late-read-s", type=float, default=0.0,
+                        help="sleep this long before reading each STATES (a fluid still finishing its step)")
     options = parser.parse_args()
 
     pids = [os.getpid()]
@@ -175,6 +177,7 @@ def main() -> int:
     pending_write = None
     while True:
         step += 1
+        time.sleep(options.late_read_s)
         message = end.receive([f"states-{step:08d}.bin", "stop-coupler.bin"])
         if pending_write is not None and message.kind is exchange.Kind.STATES:
             written, when, values = pending_write
