@@ -1,7 +1,8 @@
 """Several runs side by side against one reference: a table and a plot.
 
-Each run directory must hold ``scene.yaml``, ``summary.json`` and
-``particles.h5`` (what ``entrain run`` writes). The reference is each run's
+Each run directory is read through ``workflow.run_record.RunRecord``: it
+must hold ``scene.yaml`` and ``summary.json``, and ``particles.h5`` for its
+metrics (what ``entrain run`` writes). The reference is each run's
 own scene reference unless ``reference`` names a built-in scene, whose
 reference block is then used for every run; ``spheres`` (an id, ids, or all)
 replaces the reference's ``spheres`` for every run, and the curve plotted is
@@ -21,38 +22,46 @@ import yaml
 
 from .errors import SceneError
 from .metrics import result_columns, results_for
+from .run_record import RunRecord
 from .scene import Scene, builtin_scenes, load_scene
 
-__all__ = ["RunRecord", "load_runs", "parse_spheres", "table", "plot"]
+__all__ = ["ComparedRun", "load_runs", "parse_spheres", "table", "plot"]
 
 
-class RunRecord:
-    """One run directory, read: its scene, summary, metrics against the reference."""
+class ComparedRun:
+    """One run (a :class:`workflow.run_record.RunRecord`) judged: its metrics against the reference."""
 
     def __init__(
-        self, run_dir: Path, scene: Scene, summary: dict, reference_scene: Scene | None,
-        spheres: int | list[int] | str | None = None,
+        self, run: RunRecord, reference_scene: Scene | None, spheres: int | list[int] | str | None = None,
     ) -> None:
-        self.run_dir = run_dir
-        self.scene = scene
-        self.summary = summary
+        self.run = run
+        scene = run.scene
         judged = scene if reference_scene is None else scene.model_copy(update={"reference": reference_scene.reference})
         if spheres is not None and judged.reference is not None:
             judged = judged.model_copy(update={"reference": judged.reference.model_copy(update={"spheres": spheres})})
         self.judged = judged
         self.results: dict = {}
-        if judged.reference is not None and (run_dir / "particles.h5").is_file():
+        if judged.reference is not None and run.has_particles:
             try:
-                self.results = results_for(judged, run_dir)
+                self.results = results_for(judged, run)
             except (ValueError, KeyError, OSError) as error:
                 self.results = {"error_text": str(error)}
 
     @property
+    def run_dir(self) -> Path:
+        return self.run.path
+
+    @property
+    def scene(self) -> Scene:
+        return self.run.scene
+
+    @property
+    def summary(self) -> dict:
+        return self.run.summary
+
+    @property
     def name(self) -> str:
-        """The directory's name; a sweep's run (SWEEP/runs/LABEL) as SWEEP/LABEL."""
-        if self.run_dir.parent.name == "runs" and (self.run_dir.parent.parent / "sweep.json").is_file():
-            return f"{self.run_dir.parent.parent.name}/{self.run_dir.name}"
-        return self.run_dir.name
+        return self.run.name
 
 
 def _reference_scene(name: str | None) -> Scene | None:
@@ -90,23 +99,16 @@ def _check_spheres(run_dir: Path, scene: Scene, spheres: int | list[int] | str |
 
 def load_runs(
     run_dirs: Sequence[Path], reference: str | None = None, spheres: str | None = None,
-) -> list[RunRecord]:
+) -> list[ComparedRun]:
     """Read every run directory; SceneError (one line) on a directory that is not a run,
     or ``spheres`` (``--spheres``) naming a sphere a run does not have."""
     reference_scene = _reference_scene(reference)
     chosen = parse_spheres(spheres)
     records = []
     for run_dir in map(Path, run_dirs):
-        scene_file, summary_file = run_dir / "scene.yaml", run_dir / "summary.json"
-        if not (scene_file.is_file() and summary_file.is_file()):
-            raise SceneError(
-                f"RUN_DIR: got {str(run_dir)!r}; accepted: an entrain run directory "
-                f"(with scene.yaml and summary.json)"
-            )
-        scene = load_scene(str(scene_file))
-        _check_spheres(run_dir, scene, chosen)
-        summary = json.loads(summary_file.read_text())
-        records.append(RunRecord(run_dir, scene, summary, reference_scene, chosen))
+        run = RunRecord.open(run_dir)
+        _check_spheres(run_dir, run.scene, chosen)
+        records.append(ComparedRun(run, reference_scene, chosen))
     if reference_scene is None and not any(r.judged.reference for r in records):
         raise SceneError("--reference: none given and no run's scene has one; accepted: a built-in scene "
                          "name with a reference (see `entrain scenes`)")
@@ -122,7 +124,7 @@ def _flatten(tree: object, prefix: str = "") -> dict[str, object]:
     return {prefix[:-1]: tree}
 
 
-def differing_settings(records: Sequence[RunRecord]) -> list[str]:
+def differing_settings(records: Sequence[ComparedRun]) -> list[str]:
     """Scene keys (dotted) whose values differ between the runs, reference and text aside."""
     flats = [_flatten(yaml.safe_load(r.scene.to_yaml())) for r in records]
     keys = sorted(set().union(*flats))
@@ -133,7 +135,7 @@ def differing_settings(records: Sequence[RunRecord]) -> list[str]:
     ]
 
 
-def table(records: Sequence[RunRecord]) -> list[dict]:
+def table(records: Sequence[ComparedRun]) -> list[dict]:
     """One row per run: the differing settings, status, metric, error, cost."""
     settings = differing_settings(records)
     rows = []
@@ -168,13 +170,13 @@ def format_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def _series(record: RunRecord) -> tuple[np.ndarray, np.ndarray, str]:
+def _series(record: ComparedRun) -> tuple[np.ndarray, np.ndarray, str]:
     """The run's time series of the reference quantity, the mean over its spheres: (t, y, y label)."""
-    from .metrics import read_history, sphere_columns
+    from .metrics import sphere_columns
 
     reference = record.judged.reference
     quantity = reference.quantity
-    history = read_history(record.run_dir / "particles.h5")
+    history = record.run.particles
     columns = sphere_columns(history, reference.spheres, quantity)
     t = history["time"]
     velocity = history["velocity"][:, columns]
@@ -194,7 +196,7 @@ def _series(record: RunRecord) -> tuple[np.ndarray, np.ndarray, str]:
     return t, cd.mean(axis=1), "C_d"
 
 
-def plot(records: Sequence[RunRecord], path: Path) -> Path:
+def plot(records: Sequence[ComparedRun], path: Path) -> Path:
     """Every run's time series of the reference quantity beside the reference (value or curve)."""
     import matplotlib
 
@@ -206,7 +208,7 @@ def plot(records: Sequence[RunRecord], path: Path) -> Path:
     label = ""
     for r in records:
         reference = r.judged.reference
-        if reference is None or not (r.run_dir / "particles.h5").is_file():
+        if reference is None or not r.run.has_particles:
             continue
         t, y, label = _series(r)
         ax.plot(t, y, label=f"{r.name} ({r.summary.get('status')})")

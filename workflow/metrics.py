@@ -44,10 +44,9 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from .outputs import written_rows
+from .run_record import RunRecord, read_particles
 from .timesplit import columns
 
 if TYPE_CHECKING:
@@ -96,22 +95,12 @@ def _window_mean(values: np.ndarray, history: History, window: slice) -> np.ndar
 
 
 def read_history(source: Path | str | History) -> History:
-    """The arrays of ``particles.h5`` (its written rows) the metrics use; a mapping is returned as is."""
+    """The arrays of ``particles.h5`` (its written rows) the metrics use; a mapping is returned as is.
+
+    Read by the run record's one reader (``workflow.run_record.read_particles``)."""
     if isinstance(source, Mapping):
         return source
-    with h5py.File(source, "r") as history:
-        rows = written_rows(history)
-        varying = {"time_step": history["time_step"][:rows]} if "time_step" in history else {}
-        return varying | {
-            "time": history["time"][:rows],
-            "id": history["particles/id"][:],
-            "radius": history["particles/radius"][:],
-            "velocity": history["particles/velocity"][:rows],
-            "position": history["particles/position"][:rows],
-            "hydro_force": history["particles/hydro_force"][:rows],
-            "angular_velocity": history["particles/angular_velocity"][:rows],
-            "hydro_torque": history["particles/hydro_torque"][:rows],
-        }
+    return read_particles(source)
 
 
 def sphere_columns(history: History, spheres: int | str | list[int] | None, quantity: str) -> np.ndarray:
@@ -251,17 +240,27 @@ def _get(reference: object, key: str) -> object:
     return getattr(reference, key, None)
 
 
-def results_for(scene: Scene, run_dir: Path) -> dict:
-    """The scene's reference quantity measured in ``run_dir``, and its error; {} if none.
+def results_for(scene: Scene, run: RunRecord | Path | str) -> dict:
+    """The scene's reference quantity measured in the run (a RunRecord or its directory), and
+    its error; {} if none.
 
     About the reference's ``spheres`` (the module doc): one sphere gives the
     value itself; a set its mean, with ``spheres``, ``per_sphere`` and ``set``.
+    A scalar of ``entrain stats`` (``STATISTICS_QUANTITIES``) is computed by the
+    statistics package's own code (``workflow.statistics.run_statistics.statistics_scalar``)
+    over its default window; ``value`` (and ``error``) are null where the run gives none,
+    ``why`` says why.
     """
+    from .scene.models import PARTICLE_QUANTITIES, STATISTICS_QUANTITIES
+
     reference = scene.reference
     quantity = _get(reference, "quantity") if reference is not None else None
-    if quantity not in ("drag_coefficient", "peak_settling_speed", "torque"):
+    record = run if isinstance(run, RunRecord) else RunRecord(run, scene)
+    if quantity in STATISTICS_QUANTITIES:
+        return _statistics_result(reference, quantity, record)
+    if quantity not in PARTICLE_QUANTITIES:
         return {}
-    history = read_history(Path(run_dir) / "particles.h5")
+    history = record.particles
     columns = sphere_columns(history, _get(reference, "spheres"), quantity)
     several = len(columns) > 1
     curve = _get(reference, "curve")
@@ -322,6 +321,20 @@ def results_for(scene: Scene, run_dir: Path) -> dict:
         results["curve"]["l2_relative_error"] if metric == "curve_l2_error" else results["relative_error"]
     )
     return results
+
+
+def _statistics_result(reference: object, quantity: str, record: RunRecord) -> dict:
+    from .statistics.run_statistics import statistics_scalar
+
+    value, why = statistics_scalar(record, quantity)
+    expected = float(_get(reference, "value"))
+    relative = (value - expected) / expected if value is not None else None
+    results = {
+        "quantity": quantity, "reference": expected, "reference_name": _get(reference, "name"),
+        "source": _get(reference, "source"), "value": value, "relative_error": relative,
+        "metric": "relative_error", "error": abs(relative) if relative is not None else None,
+    }
+    return results | ({"why": why} if why else {})
 
 
 def result_columns(summary: Mapping, results: Mapping | None = None) -> dict:

@@ -44,6 +44,7 @@ from . import prelaunch, processes, rundir
 from .scene.derived import derive
 from .errors import SceneError
 from .metrics import result_columns, results_for
+from .run_record import RunRecord
 from .timesplit import columns
 from .scene import Scene, load_scene
 
@@ -303,13 +304,9 @@ class Sweep:
 
     def _kept_summary(self, run_dir: Path, point: Point) -> dict | None:
         """The final summary of ``point``'s earlier run, if it is to be kept."""
-        try:
-            overrides = json.loads((run_dir / "sweep-point.json").read_text())
-            summary = json.loads((run_dir / "summary.json").read_text())
-        except (OSError, ValueError):
-            return None
-        if not isinstance(summary, dict) or overrides != self._overrides(point) \
-                or summary.get("status") not in FINAL_STATUSES:
+        run = RunRecord(run_dir)
+        summary = run.summary
+        if not summary or run.sweep_point() != self._overrides(point) or run.status not in FINAL_STATUSES:
             return None
         return summary
 
@@ -323,7 +320,7 @@ class Sweep:
         scene = self.scenes.get(point.label)
         if summary.get("status") == "completed" and scene is not None and scene.reference is not None:
             try:  # a kept run is judged by today's metrics, like a new one
-                summary["results"] = results_for(scene, run_dir)
+                summary["results"] = results_for(scene, RunRecord(run_dir, scene))
             except (ValueError, KeyError, OSError):
                 pass
         return summary

@@ -364,10 +364,21 @@ class SolverSpec(_Model):
         raise _Refused(cls.model_fields[info.field_name].description)
 
 
+PARTICLE_QUANTITIES = ("drag_coefficient", "peak_settling_speed", "torque")
+"""Reference quantities measured from ``particles.h5`` alone (``workflow.metrics``)."""
+
+STATISTICS_QUANTITIES = ("u_tau", "bulk_velocity_plus")
+"""Reference quantities that are scalars of ``stats/stats.json``, by their dotted key: the one list
+(``workflow.statistics.run_statistics`` computes each, with the same code as ``entrain stats``)."""
+
+REFERENCE_QUANTITIES = (*PARTICLE_QUANTITIES, *STATISTICS_QUANTITIES)
+
+
 class Reference(_Model):
     name: str = Field(description=f"a name: {_TEXT}")
-    quantity: Literal["drag_coefficient", "peak_settling_speed", "torque"] = Field(
-        description="drag_coefficient, peak_settling_speed or torque"
+    quantity: Literal[REFERENCE_QUANTITIES] = Field(  # type: ignore[valid-type]
+        description=f"{', '.join(PARTICLE_QUANTITIES)}, or a scalar of entrain stats: "
+                    f"{', '.join(STATISTICS_QUANTITIES)}"
     )
     value: Number = Field(description="a number other than 0 (errors are relative to it), 1e-30 <= |value| <= 1e30")
     source: str = Field(description=f"a citation: {_TEXT}")

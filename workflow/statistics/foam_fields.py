@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from foamlib import FoamFieldFile, FoamFile
 
-__all__ = ["CaseFields", "CellGeometry", "cell_geometry", "written_times"]
+__all__ = ["CaseFields", "CellGeometry", "case_viscosity", "cell_geometry", "lowest_point", "written_times"]
 
 _PROCESSOR = re.compile(r"^processor(\d+)$")
 _GEOMETRY_FIELDS = ("C", "V")
@@ -146,6 +146,18 @@ class CaseFields:
         for path, cell_ids in zip(paths, self.addressing()):
             whole[cell_ids] = _internal_field(path, cell_ids.size, components)
         return whole
+
+
+def case_viscosity(case_dir: Path) -> float:
+    """nu, m²/s, from ``case_dir/constant/transportProperties``."""
+    nu = FoamFile(Path(case_dir) / "constant" / "transportProperties")["nu"]
+    return float(getattr(nu, "value", nu))
+
+
+def lowest_point(case_dir: Path, axis: str) -> float:
+    """The lowest mesh point of ``case_dir/constant/polyMesh`` along ``axis`` (x, y or z), m."""
+    points = np.asarray(FoamFile(Path(case_dir) / "constant" / "polyMesh" / "points")[None], dtype=float)
+    return float(points[:, "xyz".index(axis)].min())
 
 
 def _write_dictionary(path: Path, entries: dict) -> None:

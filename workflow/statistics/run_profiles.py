@@ -1,9 +1,10 @@
 """The fluid profiles of a run directory, and the files ``entrain stats`` writes.
 
-:func:`run_fluid_profiles` reads ``RUN/case`` (reconstructed or decomposed,
-ASCII or binary: :mod:`.foam_fields`) at the written times inside a window,
-with nu from ``case/constant/transportProperties`` and the wall at the mesh's
-lowest point along the wall-normal axis (``case/constant/polyMesh/points``);
+:func:`run_fluid_profiles` reads ``RUN/case`` through the run's record
+(``workflow.run_record.RunRecord``: reconstructed or decomposed, ASCII or
+binary, :mod:`.foam_fields`) at the written times inside a window, with nu
+from ``case/constant/transportProperties`` and the wall at the mesh's lowest
+point along the wall-normal axis (``case/constant/polyMesh/points``);
 :func:`write_statistics` writes ``RUN/stats/``:
 
 - ``profiles.csv``: one row per layer, SI and wall units (``docs/outputs.md``);
@@ -20,17 +21,20 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from foamlib import FoamFile
 
-from .foam_fields import CaseFields, cell_geometry
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, axis_index
 from .reference import compare_with_reference
 from .wall_units import friction_velocity, in_wall_units
 from .plots import plot_profiles
+
+if TYPE_CHECKING:
+    from workflow.run_record import RunRecord
 
 __all__ = ["TimeWindow", "parse_window", "phase_window", "select_times", "run_fluid_profiles", "write_statistics"]
 
@@ -73,23 +77,16 @@ def select_times(times: dict[str, float], window: TimeWindow, phase: TimeWindow 
     return inside if window.is_open else {name: t for name, t in window.select(times).items() if name in inside}
 
 
-def phase_window(run_dir: Path, name: str) -> TimeWindow:
-    """Phase ``name`` of ``RUN/summary.json``'s ``phases`` as the window (start, end]; ValueError in one line.
+def phase_window(run: Path | RunRecord, name: str) -> TimeWindow:
+    """Phase ``name`` of the run's ``summary.json`` as the window (start, end]; ValueError in one line
+    (``workflow.run_record.RunRecord.phase``)."""
+    return _record(run).phase(name)
 
-    A fluid time directory at t belongs to the phase with start < t <= end
-    (docs/outputs.md, "Phases and statistics windows"); the initial fields at
-    t = 0 belong to none here, as they are not the flow of any phase.
-    """
-    try:
-        phases = json.loads((Path(run_dir) / "summary.json").read_text(encoding="utf-8")).get("phases") or []
-        found = {str(p["name"]): (float(p["start"]), float(p["end"])) for p in phases}
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
-        found = {}
-    if name not in found:
-        names = ", ".join(found) if found else f"none: {Path(run_dir) / 'summary.json'} records no phases"
-        raise ValueError(f"--phase: got {name!r}; accepted: a phase of the run ({names})")
-    start, end = found[name]
-    return TimeWindow(start, end, start_exclusive=True, phase=name)
+
+def _record(run: Path | RunRecord) -> RunRecord:
+    from workflow.run_record import RunRecord
+
+    return run if isinstance(run, RunRecord) else RunRecord(run)
 
 
 def parse_window(text: str | None) -> TimeWindow:
@@ -111,28 +108,20 @@ def parse_window(text: str | None) -> TimeWindow:
     return TimeWindow(bounds[0], bounds[1])
 
 
-def _viscosity(case_dir: Path) -> float:
-    nu = FoamFile(case_dir / "constant" / "transportProperties")["nu"]
-    return float(getattr(nu, "value", nu))
-
-
-def _lowest_point(case_dir: Path, axis: str) -> float:
-    points = np.asarray(FoamFile(case_dir / "constant" / "polyMesh" / "points")[None], dtype=float)
-    return float(points[:, AXES.index(axis)].min())
-
-
 def _times_text(times: dict[str, float]) -> str:
     names = list(times)
     shown = ", ".join(names[:6]) + (f", ... {names[-1]}" if len(names) > 6 else "")
     return f"{len(names)} written times: {shown}" if names else "no written times"
 
 
-def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: str = "z",
-                       streamwise: str = "x", phase: TimeWindow | None = None) -> FluidProfiles:
-    """The plane- and time-averaged fluid profiles of ``run_dir`` over ``window`` (inside ``phase``).
+def run_fluid_profiles(run: Path | RunRecord, window: TimeWindow = TimeWindow(), axis: str = "z",
+                       streamwise: str = "x", phase: TimeWindow | None = None,
+                       progress: Callable[[Iterable[str]], Iterable[str]] | None = None) -> FluidProfiles:
+    """The plane- and time-averaged fluid profiles of the run (a RunRecord or its directory) over
+    ``window`` (inside ``phase``).
 
     Every written time in the window counts once, whatever the spacing of the
-    written times.
+    written times. ``progress`` wraps the written times as they are read (a progress bar).
 
     Raises ValueError (one line) for a bad axis or a window holding no written
     time, FileNotFoundError for a directory without a case.
@@ -140,12 +129,12 @@ def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: s
     axis_index(axis, "--axis")
     if axis_index(streamwise, "streamwise") == AXES.index(axis):
         raise ValueError(f"--axis: got {axis!r}; accepted: an axis other than the streamwise {streamwise!r}")
-    run_dir = Path(run_dir)
-    case_dir = run_dir / "case"
-    if not (case_dir / "system" / "controlDict").is_file():
-        raise FileNotFoundError(f"RUN_DIR: got {str(run_dir)!r}; accepted: a run directory with case/ "
+    record = _record(run)
+    case_dir = record.case_dir
+    if not record.holds("case"):
+        raise FileNotFoundError(f"RUN_DIR: got {str(record.path)!r}; accepted: a run directory with case/ "
                                 f"(entrain run writes it)")
-    times = CaseFields(case_dir, 0).times
+    times = record.written_times
     chosen = select_times(times, window, phase)
     if not chosen:  # judged before postProcess runs
         shown = ":".join("" if b is None else f"{b:g}" for b in (window.start, window.end))
@@ -153,13 +142,13 @@ def run_fluid_profiles(run_dir: Path, window: TimeWindow = TimeWindow(), axis: s
         inside = f" inside phase {phase.phase} ({phase.start:g}, {phase.end:g}] s" if phase is not None else ""
         raise ValueError(f"{key}: got {got!r}; accepted: a window holding a written time{inside} of "
                          f"{case_dir} ({_times_text(times)})")
-    geometry = cell_geometry(case_dir, run_dir / "stats" / "mesh", run_dir / "logs")
-    fields = CaseFields(case_dir, geometry.cells)
+    geometry = record.cell_geometry()
+    fields = record.fields()
     accumulator = ProfileAccumulator(geometry, axis, streamwise)
-    for name in chosen:
+    for name in (progress or (lambda names: names))(list(chosen)):
         velocity = fields.read(name, "U", 3)
         accumulator.add(velocity, fields.read(name, "alphaSolid", 1))
-    profiles = accumulator.result(_viscosity(case_dir), _lowest_point(case_dir, axis), chosen.values())
+    profiles = accumulator.result(record.viscosity, record.lowest_point(axis), chosen.values())
     return replace(profiles, phase=phase.phase if phase is not None else None)
 
 

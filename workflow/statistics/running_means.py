@@ -26,9 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .foam_fields import CaseFields, CellGeometry, cell_geometry
+from .foam_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
 from .profiles import height_layers
-from .run_profiles import _lowest_point
 from .wall_units import WallProfiles
 
 __all__ = ["RunningMeanProfiles", "profiles_of_running_means", "running_mean_profiles"]
@@ -103,5 +102,5 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
     if alpha is not None and np.any(alpha > 0):
         raise ValueError(f"{case_dir}: solid cells; the running means carry no solid fraction (issue 13)")
     wall, halves = profiles_of_running_means(geometry, mean, prime2, u_tau, nu, fold,
-                                             wall=_lowest_point(case_dir, "z"))
+                                             wall=lowest_point(case_dir, "z"))
     return RunningMeanProfiles(wall=wall, time=fields.times[name], halves_difference=halves)
