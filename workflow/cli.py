@@ -1,4 +1,4 @@
-"""The ``entrain`` command line: scenes, check, case, run, sweep, compare, stats.
+"""The ``entrain`` command line: scenes, check, case, run, sweep, compare, stats, report.
 
 Bad input of any kind (scene, ``--set``, ``--np``, ``--out``, click's own
 usage errors) prints ONE line, ``entrain: error: <message>``, on stderr and
@@ -515,37 +515,81 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
               help="The wall-normal axis; the other two are averaged over (the flow is along x).")
 @click.option("--u-tau", "u_tau", type=str, default=None, metavar="M_PER_S",
               help="Friction velocity for the wall units [default: estimated from the wall shear].")
-def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None) -> None:
-    """Plane- and time-averaged fluid profiles of RUN_DIR into RUN_DIR/stats/."""
+@click.option("--quiet", is_flag=True, help="No progress bar on the terminal.")
+def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None,
+          quiet: bool) -> None:
+    """The run's statistics over a window into RUN_DIR/stats/: stats.json, stats.h5, profiles, figures."""
     from . import statistics
+    from .run_record import RunRecord
+    from .statistics.progress import progress_bar
 
     try:
         prelaunch.check_path_limits("RUN_DIR", run_dir)
+        record = RunRecord.open(run_dir, require=("case",))
         chosen = statistics.parse_window(window)
         friction = _positive("--u-tau", u_tau) if u_tau is not None else None
-        inside = statistics.phase_window(run_dir, phase) if phase is not None else None
-        profiles = statistics.run_fluid_profiles(run_dir, chosen, axis=axis, phase=inside)
+        inside = record.phase(phase) if phase is not None else None
+        found = statistics.compute_statistics(record, chosen, phase=inside, axis=axis, u_tau=friction,
+                                              progress=progress_bar("reading fields", quiet))
     except (SceneError, ValueError, FileNotFoundError) as error:
         raise _BadInput(str(error)) from None
     except ProgramFailed as error:  # postProcess (the cell centres and volumes) failed: its log tail
         raise _RunFailed(str(error)) from None
-    record = statistics.write_statistics(run_dir, profiles, u_tau=friction)
-    u_tau_record = record["u_tau"]
+    body = statistics.write_run_statistics(record, found)
+    click.echo(_stats_lines(body, phase, axis))
+    click.echo("wrote " + ", ".join(str(run_dir / path) for path in body["files"].values() if path))
 
-    def number(value: Any) -> str:
-        return "n/a" if value is None else f"{value:.6g}"
 
-    click.echo(f"window: {'phase ' + phase + ', ' if phase else ''}{record['window']['snapshots']} snapshots, t = {number(record['window']['start_time'])} "
-               f"to {number(record['window']['end_time'])} s; {record['layers']} layers of "
-               f"{record['cells_per_layer']['min']} to {record['cells_per_layer']['max']} cells across {axis}")
-    click.echo(f"U_b {number(record['bulk_velocity'])} m/s; u_tau {number(u_tau_record['wall_shear'])} m/s "
-               f"(wall shear), {number(u_tau_record['total_stress'])} m/s (total stress extrapolated); "
-               f"used {number(u_tau_record['used'])} ({u_tau_record['used_from']}); "
-               f"U_b+ {number(record['bulk_velocity_plus'])} (15.69: Lee & Moser 2015, Re_tau 182)")
-    written = [run_dir / "stats" / "profiles.csv", run_dir / "stats" / "stats.json"]
-    if record["files"]["figure"]:
-        written.append(run_dir / "stats" / "profiles.png")
-    click.echo("wrote " + ", ".join(str(p) for p in written))
+@cli.command()
+@click.argument("run_dir", type=click.Path(path_type=Path), metavar="RUN_DIR")
+@click.option("--reference", "reference", required=True, metavar="STUDY",
+              help="The study whose numbers stand beside the run's (workflow/reference_data/STUDY.json), e.g. ji2013.")
+@click.option("--quiet", is_flag=True, help="No progress bar (when the statistics are computed first).")
+def report(run_dir: Path, reference: str, quiet: bool) -> None:
+    """RUN_DIR/stats/report.md: the run's statistics beside a reference study's, with the figures.
+
+    Reads RUN_DIR/stats/stats.json; without it runs `entrain stats RUN_DIR` (its defaults) first."""
+    from . import statistics
+    from .reference_data import load_study
+    from .run_record import RunRecord
+    from .statistics.progress import progress_bar
+    from .statistics.report import write_report
+
+    try:
+        load_study(reference)
+        prelaunch.check_path_limits("RUN_DIR", run_dir)
+        record = RunRecord.open(run_dir, require=("case",))
+        if not (record.stats_dir / statistics.stats_files.STATS_JSON).is_file():
+            click.echo(f"no {record.stats_dir / 'stats.json'}: computing the statistics first (entrain stats)")
+            found = statistics.compute_statistics(record, progress=progress_bar("reading fields", quiet))
+            statistics.write_run_statistics(record, found)
+    except (SceneError, ValueError, FileNotFoundError) as error:
+        raise _BadInput(str(error)) from None
+    except ProgramFailed as error:
+        raise _RunFailed(str(error)) from None
+    click.echo(f"wrote {write_report(run_dir, reference)}")
+
+
+def _number(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.6g}"
+
+
+def _stats_lines(body: dict, phase: str | None, axis: str) -> str:
+    window, u_tau = body["window"], body["u_tau"]
+    lines = []
+    if body["layers"] is not None:
+        lines.append(
+            f"window: {'phase ' + phase + ', ' if phase else ''}{window['snapshots']} snapshots, t = "
+            f"{_number(window['start_time'])} to {_number(window['end_time'])} s; {body['layers']} layers of "
+            f"{body['cells_per_layer']['min']} to {body['cells_per_layer']['max']} cells across {axis}")
+    else:
+        lines.append(f"window: no fluid field ({body['why'].get('fluid')})")
+    lines.append(
+        f"U_b {_number(body['bulk_velocity'])} m/s; u_tau {_number(u_tau['wall_shear'])} m/s (wall shear), "
+        f"{_number(u_tau['total_stress'])} m/s (total stress extrapolated), {_number(u_tau['driving_force'])} m/s "
+        f"(driving force); used {_number(u_tau['used'])} ({u_tau['used_from'] or 'none'}); "
+        f"U_b+ {_number(body['bulk_velocity_plus'])} (15.69: Lee & Moser 2015, Re_tau 182)")
+    return "\n".join(lines)
 
 
 def _positive(key: str, text: str) -> float:

@@ -1,12 +1,15 @@
-"""Reference curves shipped with entrain (see README.md here for their sources)."""
+"""Reference data shipped with entrain (see README.md here for their sources): curves (CSV) and the
+numbers of reference studies (``<name>.json``: ``load_study``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import json
+
 import numpy as np
 
-__all__ = ["available", "load_curve"]
+__all__ = ["available", "load_curve", "load_study", "studies"]
 
 _HERE = Path(__file__).parent
 
@@ -34,3 +37,16 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def studies() -> list[str]:
+    """Names of the studies whose numbers are shipped (``<name>.json``), e.g. ``ji2013``."""
+    return sorted(p.stem for p in _HERE.glob("*.json"))
+
+
+def load_study(name: str) -> dict:
+    """A study's numbers with their source (``name``, ``doi``, ``source``, tables); ValueError in one
+    line naming ``--reference`` for a name not shipped."""
+    if name not in studies():
+        raise ValueError(f"--reference: got {name!r}; accepted: {', '.join(studies())}")
+    return json.loads((_HERE / f"{name}.json").read_text(encoding="utf-8"))

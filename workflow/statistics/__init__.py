@@ -11,7 +11,12 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.reference`: the comparison with Moser, Kim & Mansour (1999);
 - :mod:`.plots`: the profile figure;
 - :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
-- :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
+- :mod:`.run_profiles`: a run directory's profiles, the time windows, ``stats/profiles.csv``;
+- :mod:`.run_statistics`: every statistic of a run over a window (stats.json's scalars, stats.h5's
+  sections), and one scalar by name for the sweeps;
+- :mod:`.stats_files`, :mod:`.figures`, :mod:`.progress`: ``RUN/stats/`` (``entrain stats``), its
+  figures, the progress bar;
+- :mod:`.report`: ``stats/report.md`` against a study's numbers (``entrain report``).
 """
 
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
@@ -19,7 +24,9 @@ from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
 from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
-from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
+from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_profiles_csv
+from .run_statistics import RunStatistics, StatsSection, compute_statistics, scalar_value, statistics_scalar
+from .stats_files import write_run_statistics
 from .wall_units import FrictionVelocity, WallProfiles, friction_velocity, in_wall_units
 
 __all__ = [
@@ -48,6 +55,12 @@ __all__ = [
     "run_fluid_profiles",
     "running_mean_profiles",
     "select_times",
-    "write_statistics",
+    "write_profiles_csv",
+    "RunStatistics",
+    "StatsSection",
+    "compute_statistics",
+    "scalar_value",
+    "statistics_scalar",
+    "write_run_statistics",
     "written_times",
 ]

@@ -1,16 +1,13 @@
-"""The fluid profiles of a run directory, and the files ``entrain stats`` writes.
+"""The fluid profiles of a run directory, the time windows, and ``stats/profiles.csv``.
 
 :func:`run_fluid_profiles` reads ``RUN/case`` through the run's record
 (``workflow.run_record.RunRecord``: reconstructed or decomposed, ASCII or
 binary, :mod:`.foam_fields`) at the written times inside a window, with nu
 from ``case/constant/transportProperties`` and the wall at the mesh's lowest
 point along the wall-normal axis (``case/constant/polyMesh/points``);
-:func:`write_statistics` writes ``RUN/stats/``:
-
-- ``profiles.csv``: one row per layer, SI and wall units (``docs/outputs.md``);
-- ``profiles.png``: U+ against log y+ with the reference and the log law, rms+;
-- ``stats.json``: the window, u_tau estimates, bulk velocity, the comparison
-  with the reference profile.
+:func:`write_profiles_csv` writes ``RUN/stats/profiles.csv``, one row per
+layer, SI and wall units (``docs/outputs.md``); the rest of ``RUN/stats/`` is
+:mod:`.stats_files`'.
 
 The scratch case of the cell centres and volumes lives in ``RUN/stats/mesh/``
 and OpenFOAM's log in ``RUN/logs/postProcess.log``.
@@ -19,7 +16,6 @@ and OpenFOAM's log in ``RUN/logs/postProcess.log``.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
@@ -29,14 +25,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, axis_index
-from .reference import compare_with_reference
-from .wall_units import friction_velocity, in_wall_units
-from .plots import plot_profiles
+from .wall_units import WallProfiles
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
 
-__all__ = ["TimeWindow", "parse_window", "phase_window", "select_times", "run_fluid_profiles", "write_statistics"]
+__all__ = ["PROFILE_COLUMNS", "TimeWindow", "parse_window", "phase_window", "select_times", "run_fluid_profiles",
+           "write_profiles_csv"]
 
 
 @dataclass(frozen=True)
@@ -152,19 +147,6 @@ def run_fluid_profiles(run: Path | RunRecord, window: TimeWindow = TimeWindow(),
     return replace(profiles, phase=phase.phase if phase is not None else None)
 
 
-def _plain(value):
-    """JSON-safe: NaN and infinities become null, numpy numbers plain."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
 PROFILE_COLUMNS = (
     ("height", "m"), ("wall_distance", "m"), ("cells", "1"), ("fluid_fraction", "1"),
     ("mean_velocity_x", "m/s"), ("mean_velocity_y", "m/s"), ("mean_velocity_z", "m/s"),
@@ -176,22 +158,8 @@ PROFILE_COLUMNS = (
 """The columns of ``stats/profiles.csv`` and their units (docs/outputs.md)."""
 
 
-def write_statistics(run_dir: Path, profiles: FluidProfiles, u_tau: float | None = None) -> dict:
-    """Write ``RUN/stats/profiles.csv``, ``profiles.png`` and ``stats.json``; return what stats.json holds.
-
-    ``u_tau`` (m/s) scales the wall units; None takes the wall-shear estimate,
-    or the total-stress one where the wall shear gives none.
-    """
-    out = Path(run_dir) / "stats"
-    out.mkdir(parents=True, exist_ok=True)
-    estimates = friction_velocity(profiles)
-    if u_tau is not None:
-        used, source = float(u_tau), "given"
-    elif math.isfinite(estimates.wall_shear) and estimates.wall_shear > 0:
-        used, source = estimates.wall_shear, "wall_shear"
-    else:
-        used, source = estimates.total_stress, "total_stress"
-    wall = in_wall_units(profiles, used) if math.isfinite(used) and used > 0 else None
+def write_profiles_csv(path: Path, profiles: FluidProfiles, wall: WallProfiles | None, source: str | None) -> Path:
+    """``stats/profiles.csv``: one row per layer, SI and (where ``wall`` is given) wall units."""
     layers = profiles.height.size
     blank = np.full(layers, np.nan)
     columns = [
@@ -201,34 +169,18 @@ def write_statistics(run_dir: Path, profiles: FluidProfiles, u_tau: float | None
         *( [wall.y_plus, wall.u_plus, *wall.rms_plus.T, wall.uv_plus, wall.total_stress_plus]
            if wall is not None else [blank] * 7 ),
     ]
-    with (out / "profiles.csv").open("w", newline="", encoding="utf-8") as handle:
+    used = f"{wall.u_tau:.9g} m/s ({source})" if wall is not None else "none (no wall units)"
+    path = Path(path)
+    with path.open("w", newline="", encoding="utf-8") as handle:
         handle.write(f"# entrain stats: plane ({', '.join(a for a in AXES if a != profiles.axis)}) and time "
                      f"average, fluid-weighted ((1 - alphaSolid) V), wall-normal axis {profiles.axis}, "
                      f"streamwise {profiles.streamwise}\n")
         handle.write(f"# window: {len(profiles.times)} snapshots from t = {min(profiles.times):.9g} to "
                      f"{max(profiles.times):.9g} s; nu = {profiles.nu:.9g} m2/s; wall at "
-                     f"{profiles.axis} = {profiles.wall:.9g} m; u_tau = {used:.9g} m/s ({source})\n")
+                     f"{profiles.axis} = {profiles.wall:.9g} m; u_tau = {used}\n")
         handle.write("# units: " + ", ".join(f"{name} {unit}" for name, unit in PROFILE_COLUMNS) + "\n")
         writer = csv.writer(handle)
         writer.writerow([name for name, _ in PROFILE_COLUMNS])
         for row in np.column_stack([np.asarray(c, dtype=float) for c in columns]):
             writer.writerow([f"{v:.10g}" for v in row])
-    record = {
-        "window": {"phase": profiles.phase, "start_time": min(profiles.times), "end_time": max(profiles.times),
-                   "snapshots": len(profiles.times), "times": list(profiles.times)},
-        "axis": profiles.axis, "streamwise": profiles.streamwise, "wall": profiles.wall, "nu": profiles.nu,
-        "cells": int(profiles.cells_per_layer.sum()), "layers": int(layers),
-        "cells_per_layer": {"min": int(profiles.cells_per_layer.min()), "max": int(profiles.cells_per_layer.max())},
-        "bulk_velocity": profiles.bulk_velocity,
-        "u_tau": {"wall_shear": estimates.wall_shear, "total_stress": estimates.total_stress,
-                  "given": u_tau, "used": used, "used_from": source},
-        "bulk_velocity_plus": wall.bulk_plus if wall is not None else None,
-        "reference": compare_with_reference(wall) if wall is not None else None,
-        "files": {"profiles": "stats/profiles.csv", "figure": "stats/profiles.png" if wall is not None else None},
-    }
-    record = _plain(record)
-    if wall is not None:
-        plot_profiles(wall, out / "profiles.png",
-                      title=f"{Path(run_dir).name}: u_tau {used:.4g} m/s ({source}), U_b+ {wall.bulk_plus:.4g}")
-    (out / "stats.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
-    return record
+    return path

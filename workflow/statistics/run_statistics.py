@@ -1,0 +1,298 @@
+"""Every statistic of one run over one window: what ``entrain stats`` writes and sweeps rank by.
+
+:func:`compute_statistics` reads the run through its record
+(``workflow.run_record.RunRecord``) and returns a :class:`RunStatistics`:
+
+- ``scalars``: the body of ``stats/stats.json`` (nested; a key is named by its
+  dotted path, ``bed.k_s``); every key documented in ``docs/outputs.md`` is
+  present, and one that does not apply to the run (no no-slip wall under the
+  profile, no fluid field written in the window, no spheres) is null, with
+  the reason under ``why`` (``why["u_tau.wall_shear"]``);
+- ``sections``: the arrays of ``stats/stats.h5`` (profiles, PDFs, events), each
+  with its units;
+- ``profiles``, ``wall``: the fluid profiles (SI) and in wall units, for the figures.
+
+:func:`statistics_scalar` is one scalar by its name, from the same code: a
+sweep ranked by ``reference.quantity: u_tau`` (``STATISTICS_QUANTITIES`` of
+``workflow/scene/models.py``, the one list) charts what ``entrain stats``
+would write.
+
+u_tau, from every source the run has (m/s): ``given`` (``--u-tau``);
+``wall_shear``, nu U_1 / y_1 at the profile's wall (only where the lowest face
+along the axis is a no-slip wall); ``total_stress``, the total shear stress
+fitted by a line and extrapolated to the wall (:mod:`.wall_units`);
+``driving_force``, sqrt(G d) with G the drive's applied gradient
+(``summary.json``'s ``drive.gradient_applied``, else the scene's constant) and
+d its depth (REFERENCE.md section 7); ``wall_shear_monitor``, the drive's
+realised friction velocity (``summary.json``). ``used`` is the first of given,
+wall_shear, total_stress, driving_force that is a number > 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .profiles import FluidProfiles, axis_index
+from .reference import compare_with_reference
+from .run_profiles import TimeWindow, run_fluid_profiles, select_times
+from .wall_units import WallProfiles, friction_velocity, in_wall_units
+
+if TYPE_CHECKING:
+    from workflow.run_record import RunRecord
+
+__all__ = ["RunStatistics", "StatsSection", "compute_statistics", "scalar_value", "statistics_scalar"]
+
+Progress = Callable[[Iterable[str]], Iterable[str]]
+
+
+@dataclass(frozen=True)
+class StatsSection:
+    """One group of ``stats.h5``: arrays by name, each one's unit, and the group's attributes."""
+
+    name: str
+    arrays: dict[str, np.ndarray]
+    units: dict[str, str]
+    attrs: dict = field(default_factory=dict)
+
+
+@dataclass
+class RunStatistics:
+    """What :func:`compute_statistics` found (module doc)."""
+
+    scalars: dict
+    sections: list[StatsSection]
+    profiles: FluidProfiles | None = None
+    wall: WallProfiles | None = None
+
+    @property
+    def why(self) -> dict[str, str]:
+        return self.scalars.setdefault("why", {})
+
+
+def _number(value: object) -> float | None:
+    if isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(float(value)):
+        return float(value)
+    return None
+
+
+def _positive(value: object) -> float | None:
+    number = _number(value)
+    return number if number is not None and number > 0 else None
+
+
+def _driving_force(record: RunRecord) -> tuple[float | None, str | None]:
+    """sqrt(G d) of the drive, and why not."""
+    from workflow.scene.flow import depth, driving_gradient
+
+    scene = record.scene
+    if scene.flow.drive is None:
+        return None, "the scene has no flow.drive"
+    d = depth(scene)
+    if d is None:
+        return None, "no no-slip wall: the drive has no depth"
+    applied = _number((record.summary.get("drive") or {}).get("gradient_applied"))
+    gradient = applied if applied is not None else driving_gradient(scene)
+    if gradient is None or gradient <= 0:
+        return None, "no applied gradient recorded (summary.json drive.gradient_applied)"
+    return math.sqrt(gradient * d), None
+
+
+def _fluid(record: RunRecord, window: TimeWindow, phase: TimeWindow | None, axis: str,
+           progress: Progress | None, why: dict) -> FluidProfiles | None:
+    if not record.holds("case"):
+        why["fluid"] = "the run has no case/"
+        return None
+    if not select_times(record.written_times, window, phase):
+        why["fluid"] = "no fluid field written in the window"
+        return None
+    return run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
+
+
+def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | None, why: dict) -> dict:
+    from workflow.scene.flow import boundary_kinds
+
+    sources: dict[str, float | None] = {"given": given, "wall_shear": None, "total_stress": None}
+    if given is None:
+        why["u_tau.given"] = "no --u-tau"
+    if profiles is None:
+        why["u_tau.wall_shear"] = why["u_tau.total_stress"] = "no fluid profile"
+    else:
+        estimates = friction_velocity(profiles)
+        lowest = f"{profiles.axis}min"
+        kind = boundary_kinds(record.scene).get(lowest)
+        if kind == "wall":
+            sources["wall_shear"] = _positive(estimates.wall_shear)
+            if sources["wall_shear"] is None:
+                why["u_tau.wall_shear"] = "the first layer's mean velocity gives no shear > 0"
+        else:
+            why["u_tau.wall_shear"] = f"the profile's lowest face {lowest} is {kind}, not a no-slip wall"
+        sources["total_stress"] = _positive(estimates.total_stress)
+        if sources["total_stress"] is None:
+            why["u_tau.total_stress"] = "the total stress extrapolates to no stress > 0 at the wall"
+    sources["driving_force"], reason = _driving_force(record)
+    if reason:
+        why["u_tau.driving_force"] = reason
+    monitor = (record.summary.get("drive") or {}).get("friction_velocity_realised")
+    sources["wall_shear_monitor"] = _positive(monitor)
+    if sources["wall_shear_monitor"] is None:
+        why["u_tau.wall_shear_monitor"] = "summary.json records no drive.friction_velocity_realised"
+    used, used_from = None, None
+    for name in ("given", "wall_shear", "total_stress", "driving_force"):
+        if sources[name] is not None:
+            used, used_from = sources[name], name
+            break
+    if used is None:
+        why["u_tau.used"] = "no source gives a friction velocity"
+    return {**sources, "used": used, "used_from": used_from}
+
+
+def _scales(record: RunRecord, why: dict) -> dict:
+    """The run's scales: sphere diameter D, flow depth d, density ratio s, submerged weight G (SI)."""
+    from workflow.scene.flow import depth
+
+    scene = record.scene
+    particles = scene.derived.particles
+    d = depth(scene)
+    if d is None:
+        why["scales.depth"] = "no no-slip wall: no channel depth"
+    if not particles.count:
+        for key in ("diameter", "density_ratio", "submerged_weight"):
+            why[f"scales.{key}"] = "the run has no spheres"
+        return {"diameter": None, "depth": d, "density_ratio": None, "submerged_weight": None}
+    diameter = float(np.mean(particles.diameter))
+    density = float(np.mean(particles.density))
+    rho_f = float(scene.fluid.density)
+    g = float(np.linalg.norm(scene.gravity))
+    weight = (density - rho_f) * g * math.pi / 6 * diameter**3
+    if weight == 0:
+        why["scales.submerged_weight"] = "no gravity, or neutrally buoyant spheres"
+    return {"diameter": diameter, "depth": d, "density_ratio": density / rho_f,
+            "submerged_weight": weight if weight != 0 else None}
+
+
+def _profile_section(profiles: FluidProfiles, wall: WallProfiles | None) -> StatsSection:
+    arrays = {
+        "height": profiles.height, "wall_distance": profiles.wall_distance,
+        "cells": profiles.cells_per_layer, "fluid_fraction": profiles.fluid_fraction,
+        "mean_velocity": profiles.mean_velocity, "rms_velocity": profiles.rms_velocity,
+        "covariance": profiles.covariance, "reynolds_shear_stress": profiles.reynolds_shear_stress,
+        "viscous_shear_stress": profiles.viscous_shear_stress, "total_shear_stress": profiles.total_shear_stress,
+    }
+    units = {"height": "m", "wall_distance": "m", "cells": "1", "fluid_fraction": "1", "mean_velocity": "m/s",
+             "rms_velocity": "m/s", "covariance": "m2/s2", "reynolds_shear_stress": "m2/s2",
+             "viscous_shear_stress": "m2/s2", "total_shear_stress": "m2/s2"}
+    if wall is not None:
+        arrays |= {"y_plus": wall.y_plus, "u_plus": wall.u_plus, "rms_plus": wall.rms_plus,
+                   "uv_plus": wall.uv_plus, "total_shear_stress_plus": wall.total_stress_plus}
+        units |= {name: "1" for name in ("y_plus", "u_plus", "rms_plus", "uv_plus", "total_shear_stress_plus")}
+    attrs = {"axis": profiles.axis, "streamwise": profiles.streamwise, "wall": profiles.wall, "nu": profiles.nu,
+             "times": np.asarray(profiles.times, dtype=float), "snapshots": len(profiles.times),
+             "u_tau": wall.u_tau if wall is not None else float("nan"),
+             "description": "plane- and time-averaged fluid profiles, fluid-weighted ((1 - alphaSolid) V), "
+                            "one row per layer, lowest first; vectors x, y, z; rms_plus streamwise, "
+                            "wall-normal, spanwise"}
+    return StatsSection("fluid", arrays, units, attrs)
+
+
+def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), phase: TimeWindow | None = None,
+                       axis: str = "z", u_tau: float | None = None, progress: Progress | None = None) -> RunStatistics:
+    """The run's statistics over ``window`` (inside ``phase``); see the module doc.
+
+    ValueError (one line) for a bad axis, or a window naming no written time
+    when one was asked for (an open window over a run without fields gives
+    the particle statistics alone).
+    """
+    axis_index(axis, "--axis")
+    why: dict[str, str] = {}
+    if not window.is_open or phase is not None:
+        profiles = run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
+    else:
+        profiles = _fluid(record, window, phase, axis, progress, why)
+    speeds = _u_tau(record, profiles, u_tau, why)
+    used = speeds["used"]
+    wall = in_wall_units(profiles, used) if profiles is not None and used is not None else None
+    if profiles is not None and wall is None:
+        why["wall_units"] = "no friction velocity"
+    chosen = phase.phase if phase is not None else None
+    scalars: dict = {
+        "run": record.name,
+        "scene": record.scene.name,
+        "window": {
+            "phase": chosen,
+            "start_time": min(profiles.times) if profiles is not None else window.start,
+            "end_time": max(profiles.times) if profiles is not None else window.end,
+            "snapshots": len(profiles.times) if profiles is not None else 0,
+            "times": list(profiles.times) if profiles is not None else [],
+        },
+        "axis": axis,
+        "streamwise": profiles.streamwise if profiles is not None else "x",
+        "wall": profiles.wall if profiles is not None else None,
+        "nu": profiles.nu if profiles is not None else record.scene.fluid.kinematic_viscosity,
+        "cells": int(profiles.cells_per_layer.sum()) if profiles is not None else None,
+        "layers": int(profiles.height.size) if profiles is not None else None,
+        "cells_per_layer": ({"min": int(profiles.cells_per_layer.min()), "max": int(profiles.cells_per_layer.max())}
+                            if profiles is not None else None),
+        "bulk_velocity": profiles.bulk_velocity if profiles is not None else None,
+        "bulk_velocity_plus": wall.bulk_plus if wall is not None else None,
+        "surface_velocity": float(np.nanmax(profiles.streamwise_velocity)) if profiles is not None else None,
+        "surface_velocity_plus": (float(np.nanmax(wall.u_plus)) if wall is not None else None),
+        "peak_rms_streamwise_plus": (float(np.nanmax(wall.rms_plus[:, 0])) if wall is not None else None),
+        "u_tau": speeds,
+        "scales": _scales(record, why),
+        "reference": compare_with_reference(wall) if wall is not None else None,
+        "why": why,
+    }
+    for key in ("bulk_velocity", "surface_velocity", "reference"):
+        if scalars[key] is None and profiles is None:
+            why.setdefault(key, why.get("fluid", "no fluid profile"))
+    for key in ("bulk_velocity_plus", "surface_velocity_plus", "peak_rms_streamwise_plus", "reference"):
+        if scalars[key] is None and key not in why:
+            why[key] = why.get("fluid") if profiles is None else "no friction velocity"
+    sections = [_profile_section(profiles, wall)] if profiles is not None else []
+    return RunStatistics(scalars=_plain(scalars), sections=sections, profiles=profiles, wall=wall)
+
+
+def scalar_value(scalars: dict, name: str) -> tuple[float | None, str | None]:
+    """The number at dotted key ``name`` of ``scalars`` (stats.json's body), and why it is null.
+
+    ``u_tau`` is ``u_tau.used``; a key with an object under it and no number is refused."""
+    path = "u_tau.used" if name == "u_tau" else name
+    node: object = scalars
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise KeyError(f"reference.quantity: got {name!r}; stats.json has no {path}")
+        node = node[part]
+    value = _number(node)
+    if value is None and node is not None:
+        raise KeyError(f"reference.quantity: got {name!r}; stats.json's {path} is not a number")
+    why = scalars.get("why") or {}
+    reason = None if value is not None else (why.get(path) or why.get(name) or why.get(path.split(".")[0])
+                                             or "null in stats.json")
+    return value, reason
+
+
+def statistics_scalar(record: RunRecord, name: str) -> tuple[float | None, str | None]:
+    """Scalar ``name`` (a dotted key of stats.json) of the run over the default window, and why it is
+    null; the same code as ``entrain stats`` (:func:`compute_statistics`)."""
+    return scalar_value(compute_statistics(record).scalars, name)
+
+
+def _plain(value):
+    """JSON-safe: NaN and infinities become null, numpy numbers plain."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+

@@ -1,0 +1,99 @@
+"""``RUN/stats/``: the files ``entrain stats`` writes from a :class:`.run_statistics.RunStatistics`.
+
+- ``stats.json``: the scalars (``docs/outputs.md`` lists every key), with
+  ``files`` (what was written, relative to the run directory);
+- ``stats.h5``: one group per section (``fluid``, and the particle phase's),
+  each dataset with its ``units`` attribute; the root's attributes hold the
+  window (``window_start``, ``window_end``, ``phase``), the run, the scene, a
+  ``units`` JSON map and the software versions;
+- ``profiles.csv`` (:func:`.run_profiles.write_profiles_csv`), ``profiles.png``
+  (wall units, where a u_tau is known), ``fluid.png`` (SI), and the
+  figures the sections bring (``figures``: name -> a drawing function).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .figures import plot_fluid_profiles
+from .plots import plot_profiles
+from .run_profiles import write_profiles_csv
+from .run_statistics import RunStatistics
+
+if TYPE_CHECKING:
+    from workflow.run_record import RunRecord
+
+__all__ = ["write_run_statistics", "STATS_H5", "STATS_JSON"]
+
+STATS_H5 = "stats.h5"
+STATS_JSON = "stats.json"
+
+
+def _write_h5(path: Path, record: RunRecord, stats: RunStatistics) -> Path:
+    import h5py
+
+    from workflow.outputs import software_versions
+
+    tmp = path.with_suffix(".h5.tmp")
+    window = stats.scalars["window"]
+    units: dict[str, str] = {}
+    with h5py.File(tmp, "w") as h5:
+        for section in stats.sections:
+            group = h5.require_group(section.name)
+            for name, values in section.arrays.items():
+                data = np.asarray(values)
+                dataset = group.create_dataset(name, data=data, compression="gzip" if data.size > 1024 else None)
+                unit = section.units.get(name, "1")
+                dataset.attrs["units"] = unit
+                units[f"{section.name}/{name}"] = unit
+            for key, value in section.attrs.items():
+                group.attrs[key] = value if value is not None else "null"
+        h5.attrs["run"] = record.name
+        h5.attrs["scene"] = record.scene.name
+        h5.attrs["phase"] = window.get("phase") or "none"
+        for key in ("start_time", "end_time"):
+            value = window.get(key)
+            h5.attrs[f"window_{key.split('_')[0]}"] = float("nan") if value is None else float(value)
+        h5.attrs["units"] = json.dumps(units)
+        h5.attrs["software"] = json.dumps(software_versions())
+        h5.attrs["description"] = ("entrain stats: the run's statistics over the window (window_start, "
+                                   "window_end, s; phase); one group per section, SI units per dataset")
+    tmp.replace(path)
+    return path
+
+
+def write_run_statistics(record: RunRecord, stats: RunStatistics,
+                         figures: dict[str, Callable[[Path], Path]] | None = None) -> dict:
+    """Write ``RUN/stats/`` (module doc); return stats.json's body as written."""
+    out = record.stats_dir
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, str | None] = {}
+
+    def relative(path: Path) -> str:
+        return str(Path(path).relative_to(record.path))
+
+    u_tau = stats.scalars["u_tau"]
+    if stats.profiles is not None:
+        files["profiles"] = relative(write_profiles_csv(out / "profiles.csv", stats.profiles, stats.wall,
+                                                        u_tau.get("used_from")))
+        files["fluid_figure"] = relative(plot_fluid_profiles(
+            stats.profiles, out / "fluid.png", title=f"{record.name}: fluid profiles (SI)"))
+    if stats.wall is not None:
+        files["figure"] = relative(plot_profiles(
+            stats.wall, out / "profiles.png",
+            title=f"{record.name}: u_tau {stats.wall.u_tau:.4g} m/s ({u_tau.get('used_from')}), "
+                  f"U_b+ {stats.wall.bulk_plus:.4g}"))
+    for name, draw in (figures or {}).items():
+        files[name] = relative(draw(out))
+    files["stats_h5"] = relative(_write_h5(out / STATS_H5, record, stats))
+    files["stats_json"] = relative(out / STATS_JSON)
+    body = {**stats.scalars, "files": files}
+    tmp = out / (STATS_JSON + ".tmp")
+    tmp.write_text(json.dumps(body, indent=2) + "\n", encoding="utf-8")
+    tmp.replace(out / STATS_JSON)
+    return body
