@@ -7,6 +7,7 @@ the averages, rms and covariances must come back to round-off.
 
 import gzip
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -265,9 +266,14 @@ def test_the_default_window_leaves_out_the_initial_fields():
 
 
 def _bare_run(tmp_path):
-    """A run directory with a case whose fields were written at 0 and 0.5 s (no mesh needed to refuse)."""
+    """A run directory (scene.yaml, summary.json) with a case whose fields were written at 0 and
+    0.5 s (no mesh needed to refuse)."""
+    from workflow.scene import load_scene
+
     run_dir = tmp_path / "run"
     (run_dir / "case" / "system").mkdir(parents=True)
+    (run_dir / "scene.yaml").write_text(load_scene("fixed-sphere-re20").to_yaml())
+    (run_dir / "summary.json").write_text(json.dumps({"status": "completed"}))
     (run_dir / "case" / "system" / "controlDict").write_text("FoamFile {}\n")
     for time in ("0", "0.5"):
         _write_field(run_dir / "case" / time / "U", np.zeros((2, 3)), False, "volVectorField")
@@ -296,7 +302,14 @@ def test_entrain_stats_refuses_a_directory_without_a_case(runner, tmp_path):
 
     result = runner.invoke(cli, ["stats", str(tmp_path / "nowhere")])
     assert result.exit_code == 2
-    assert result.stderr.startswith("entrain: error: RUN_DIR: got ") and "accepted: a run directory with case/" in result.stderr
+    assert result.stderr.startswith("entrain: error: RUN_DIR: got ") and "which is not a directory" in result.stderr
+    run_dir = _bare_run(tmp_path)
+    shutil.rmtree(run_dir / "case")
+    (run_dir / "summary.json").unlink()
+    result = runner.invoke(cli, ["stats", str(run_dir)])
+    assert result.exit_code == 2 and result.stderr.count("\n") == 1
+    assert f"RUN_DIR: got {str(run_dir)!r}, which has no summary.json, case/ with system/controlDict; " \
+           f"accepted: an entrain run directory" in result.stderr
 
 
 def test_a_synthetic_channel_made_from_the_reference_comes_back_in_wall_units():

@@ -113,6 +113,15 @@ def channel(tmp_path_factory):
     env = openfoam_env()
     for program in ("blockMesh", "pimpleFoam"):
         processes.run_to_completion(program, [program], case, run_dir / "logs", env, 300.0)
+    # what makes it a run directory for entrain stats: the scene of this channel, and a summary
+    scene = validate_scene({
+        "name": "laminar-channel", "gravity": [0, 0, 0], "fluid": {"density": 1000, "kinematic_viscosity": NU},
+        "domain": {"min": [0, 0, 0], "max": [1, 1, 2 * H], "periodic": [True, True, False]},
+        "flow": {"drive": {"kind": "pressure_gradient", "gradient": G}},
+        "mesh": {"cells": list(CELLS)}, "run": {"end_time": END_TIME, "time_step": TIME_STEP},
+    })
+    (run_dir / "scene.yaml").write_text(scene.to_yaml())
+    (run_dir / "summary.json").write_text(json.dumps({"status": "completed"}))
     return run_dir
 
 

@@ -244,17 +244,46 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         "peak_rms_streamwise_plus": (float(np.nanmax(wall.rms_plus[:, 0])) if wall is not None else None),
         "u_tau": speeds,
         "scales": _scales(record, why),
-        "reference": compare_with_reference(wall) if wall is not None else None,
+        "reference": _channel_reference(record, wall, why),
         "why": why,
     }
     for key in ("bulk_velocity", "surface_velocity", "reference"):
-        if scalars[key] is None and profiles is None:
+        if scalars[key] is None and key not in why:
             why.setdefault(key, why.get("fluid", "no fluid profile"))
-    for key in ("bulk_velocity_plus", "surface_velocity_plus", "peak_rms_streamwise_plus", "reference"):
+    for key in ("bulk_velocity_plus", "surface_velocity_plus", "peak_rms_streamwise_plus"):
         if scalars[key] is None and key not in why:
             why[key] = why.get("fluid") if profiles is None else "no friction velocity"
     sections = [_profile_section(profiles, wall)] if profiles is not None else []
-    return RunStatistics(scalars=_plain(scalars), sections=sections, profiles=profiles, wall=wall)
+    scalars = _plain(scalars)
+    for key in _null_leaves(scalars.get("reference"), "reference"):
+        why.setdefault(key, "no layer of the run inside the reference's y+ range (U+ above y+ 5)")
+    return RunStatistics(scalars=scalars, sections=sections, profiles=profiles, wall=wall)
+
+
+def _null_leaves(tree: object, path: str) -> Iterable[str]:
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from _null_leaves(value, f"{path}.{key}")
+    elif tree is None:
+        yield path
+
+
+def _channel_reference(record: RunRecord, wall: WallProfiles | None, why: dict) -> dict | None:
+    """Moser, Kim & Mansour's channel against our wall units, for a channel flow only: a driven flow
+    with a no-slip wall (an open channel compared below y/d 0.3, REFERENCE.md section 7)."""
+    from workflow.scene.flow import boundary_kinds, depth
+
+    scene = record.scene
+    d = depth(scene)
+    if scene.flow.drive is None or d is None:
+        why["reference"] = "not a channel flow (no flow.drive with a no-slip wall): the channel reference does not apply"
+        return None
+    if wall is None:
+        return None
+    kinds = boundary_kinds(scene)
+    lidded = "slip" in (kinds.get("zmax"), kinds.get("ymax"))
+    y_plus_max = 0.3 * wall.u_tau * d / record.viscosity if lidded else None
+    return compare_with_reference(wall, y_plus_max=y_plus_max)
 
 
 def scalar_value(scalars: dict, name: str) -> tuple[float | None, str | None]:

@@ -1,0 +1,82 @@
+"""System test: ``entrain stats`` and ``entrain report`` on a short real run of every built-in scene.
+
+Each built-in scene runs for three fluid steps (``run.end_time`` three of its
+first time steps, a field written every step; 6 cells per diameter where the
+mesh follows the spheres), the real pimpleFoam and YADE, then ``entrain stats``
+and ``entrain report --reference ji2013``. Every output must be produced and
+every number in stats.json finite or null; a null must carry its reason under
+``why`` (docs/outputs.md, "stats/"); stats.h5 must hold the profiles with
+their units and the window. The whole test takes about a minute.
+"""
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from workflow.cli import cli
+from workflow.coupler import run_scene
+from workflow.scene import builtin_scenes, derive, load_scene
+
+pytestmark = pytest.mark.system
+
+STEPS = 3
+
+
+def _overrides(name: str) -> list[str]:
+    scene = load_scene(name)
+    overrides = ["mesh.cells_per_diameter=6"] if scene.mesh.cells_per_diameter is not None else []
+    dt = float(derive(load_scene(name, overrides)).time_step)
+    if scene.run.average_from is not None:  # OpenFOAM's running means start after three steps
+        overrides.append("run.average_from=null")
+    return [*overrides, f"run.end_time={STEPS * dt!r}", f"run.write_interval={dt!r}"]
+
+
+def _numbers(tree, path=""):
+    """(dotted key, value) of every leaf of stats.json but the text ones."""
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            if key != "why":
+                yield from _numbers(value, f"{path}{key}.")
+    elif isinstance(tree, list):
+        for value in tree:
+            yield from _numbers(value, path)
+    elif not isinstance(tree, str):
+        yield path[:-1], tree
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenes()))
+def test_every_output_of_a_short_run_is_produced_and_finite(name, tmp_path):
+    scene = load_scene(name, _overrides(name))
+    run_dir = tmp_path / name
+    summary = run_scene(scene, run_dir, progress=False)
+    assert summary["status"] == "completed", summary.get("reason")
+    runner = CliRunner()
+    result = runner.invoke(cli, ["stats", str(run_dir), "--quiet"])
+    assert result.exit_code == 0, result.output
+    body = json.loads((run_dir / "stats/stats.json").read_text())
+    why = body["why"]
+    for key, value in _numbers(body):
+        if value is None:
+            parts = {"window.phase": "window", "u_tau.used_from": "u_tau.used"}.get(key, key).split(".")
+            reasons = [why.get(".".join(parts[:n])) for n in range(1, len(parts) + 1)]
+            assert key == "window.phase" or any(reasons), f"{name}: {key} is null with no reason"
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            assert math.isfinite(value), f"{name}: {key} = {value}"
+    assert body["window"]["snapshots"] == STEPS  # every step's fields but the initial ones
+    for path in body["files"].values():
+        assert (run_dir / path).is_file() and (run_dir / path).stat().st_size > 0, path
+    with h5py.File(run_dir / "stats/stats.h5") as h5:
+        assert h5.attrs["window_end"] == pytest.approx(summary["sim_time"], rel=1e-9)
+        fluid = h5["fluid"]
+        assert fluid["mean_velocity"].attrs["units"] == "m/s"
+        assert fluid["height"].shape[0] == body["layers"]
+        assert np.isfinite(fluid["mean_velocity"][:]).all() and np.isfinite(fluid["fluid_fraction"][:]).all()
+    assert (run_dir / "stats/fluid.png").stat().st_size > 10_000
+    result = runner.invoke(cli, ["report", str(run_dir), "--reference", "ji2013"])
+    assert result.exit_code == 0, result.output
+    report = (run_dir / "stats/report.md").read_text()
+    assert "10.1063/1.4807075" in report and "| k_s+ |" in report and "](fluid.png)" in report
