@@ -416,6 +416,17 @@ class Reference(_Model):
         raise _Refused(cls.model_fields["spheres"].description)
 
     @model_validator(mode="after")
+    def _statistics_quantity_alone(self) -> Reference:
+        if self.quantity in STATISTICS_QUANTITIES:
+            for key in ("curve", "spheres"):
+                if getattr(self, key) is not None:
+                    raise SceneError(
+                        f"reference.{key}: got {_fmt(getattr(self, key))}; accepted: null with "
+                        f"reference.quantity {self.quantity} (a scalar of entrain stats, about the whole run)"
+                    )
+        return self
+
+    @model_validator(mode="after")
     def _metric_has_data(self) -> Reference:
         if self.metric == "curve_l2_error" and self.curve is None:
             raise SceneError(
