@@ -19,6 +19,17 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.stats_files`, :mod:`.figures`, :mod:`.progress`: ``RUN/stats/`` (``entrain stats``), its
   figures, the progress bar;
 - :mod:`.report`: ``stats/report.md`` against a study's numbers (``entrain report``).
+
+The particle phase (``docs/statistics-particles.md``), each module with one run-level
+function taking the particle history and a :class:`ParticleScene`:
+
+- :mod:`.particle_history`: ``particles.h5`` with its probe velocities, the rows of a window
+  and the time each stands for; :mod:`.particle_scene`: the scene's numbers;
+- :mod:`.slots`: concentration, particle velocity and flux density in slots (``slot_statistics``);
+- :mod:`.transport`: q_s and Phi from the profile and from the particles (``transport_statistics``);
+- :mod:`.forces`: drag and lift over the submerged weight against height, the lift band's PDF and
+  P(F_L > G) (``force_statistics``);
+- :mod:`.entrainment`: events, clusters, the probe's quadrant before them (``entrainment_statistics``).
 """
 
 from .bed import BedFit, BedStatistics, fit_bed, fit_log_law, log_law, log_law_bulk_velocity
@@ -47,6 +58,12 @@ from .wall_units import (
     in_wall_units,
     stress_friction_velocity,
 )
+from .entrainment import EntrainmentEvents, EntrainmentStatistics, entrainment_statistics
+from .forces import ForceProfiles, ForceStatistics, LiftBand, force_statistics
+from .particle_history import HistoryWindow, history_window, read_particle_history
+from .particle_scene import ParticleScene
+from .slots import SlotProfiles, slot_statistics
+from .transport import SedimentTransport, transport_statistics
 
 __all__ = [
     "AXES",
@@ -56,8 +73,15 @@ __all__ = [
     "CaseFields",
     "CellGeometry",
     "ChannelReference",
+    "EntrainmentEvents",
+    "EntrainmentStatistics",
     "FluidProfiles",
+    "ForceProfiles",
+    "ForceStatistics",
     "FrictionVelocity",
+    "HistoryWindow",
+    "LiftBand",
+    "ParticleScene",
     "ProfileAccumulator",
     "QUADRANTS",
     "QuadrantAccumulator",
@@ -65,6 +89,8 @@ __all__ = [
     "QuadrantReference",
     "RunningMeanProfiles",
     "StressFrictionVelocity",
+    "SedimentTransport",
+    "SlotProfiles",
     "TimeWindow",
     "WallProfiles",
     "cell_geometry",
@@ -74,8 +100,11 @@ __all__ = [
     "drive_friction_velocity",
     "fit_bed",
     "fit_log_law",
+    "entrainment_statistics",
+    "force_statistics",
     "friction_velocity",
     "height_layers",
+    "history_window",
     "in_wall_units",
     "log_law",
     "log_law_bulk_velocity",
@@ -96,5 +125,8 @@ __all__ = [
     "statistics_scalar",
     "write_run_statistics",
     "stress_friction_velocity",
+    "read_particle_history",
+    "slot_statistics",
+    "transport_statistics",
     "written_times",
 ]
