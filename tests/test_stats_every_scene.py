@@ -5,8 +5,9 @@ first time steps, a field written every step; 6 cells per diameter where the
 mesh follows the spheres), the real pimpleFoam and YADE, then ``entrain stats``
 and ``entrain report --reference ji2013``. Every output must be produced and
 every number in stats.json finite or null; a null must carry its reason under
-``why`` (docs/outputs.md, "stats/"); stats.h5 must hold the profiles with
-their units and the window. The whole test takes about a minute.
+``why`` (docs/outputs.md, "stats/"), and so must every scalar a sweep may rank
+by; stats.h5 must hold the profiles (and, with spheres, the slots and forces)
+with their units and the window. The whole test takes about a minute.
 """
 
 import json
@@ -20,6 +21,8 @@ from click.testing import CliRunner
 from workflow.cli import cli
 from workflow.coupler import run_scene
 from workflow.scene import builtin_scenes, derive, load_scene
+from workflow.scene.models import STATISTICS_QUANTITIES
+from workflow.statistics import scalar_value
 
 pytestmark = pytest.mark.system
 
@@ -66,6 +69,9 @@ def test_every_output_of_a_short_run_is_produced_and_finite(name, tmp_path):
             assert key == "window.phase" or any(reasons), f"{name}: {key} is null with no reason"
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             assert math.isfinite(value), f"{name}: {key} = {value}"
+    for quantity in STATISTICS_QUANTITIES:  # every scalar a sweep may rank by is in stats.json
+        value, reason = scalar_value(body, quantity)
+        assert (value is not None and math.isfinite(value)) or reason, (name, quantity)
     assert body["window"]["snapshots"] == STEPS  # every step's fields but the initial ones
     for path in body["files"].values():
         assert (run_dir / path).is_file() and (run_dir / path).stat().st_size > 0, path
@@ -75,6 +81,14 @@ def test_every_output_of_a_short_run_is_produced_and_finite(name, tmp_path):
         assert fluid["mean_velocity"].attrs["units"] == "m/s"
         assert fluid["height"].shape[0] == body["layers"]
         assert np.isfinite(fluid["mean_velocity"][:]).all() and np.isfinite(fluid["fluid_fraction"][:]).all()
+        if scene.derived.particles.count:
+            assert h5["slots/concentration"].attrs["units"] == "1" and h5["forces/drag_mean"].shape[0] > 0
+            # the slots hold every sphere whole: Σ c Δz A is the spheres' volume (slots.py's own check)
+            edges = h5["slots/edges"][:]
+            solid = (h5["slots/concentration"][:] * np.diff(edges)).sum() * h5["slots"].attrs["plane_area"]
+            volume = (np.pi / 6 * scene.derived.particles.diameter**3).sum()
+            assert solid == pytest.approx(volume, rel=1e-9)
+            assert body["q_s"] is not None and math.isfinite(body["q_s"])
     assert (run_dir / "stats/fluid.png").stat().st_size > 10_000
     result = runner.invoke(cli, ["report", str(run_dir), "--reference", "ji2013"])
     assert result.exit_code == 0, result.output

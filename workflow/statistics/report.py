@@ -84,6 +84,7 @@ def render_report(body: dict, study: dict) -> str:
     def in_diameters(table: dict, key: str) -> str:
         return _format(table[key] * table["roughness_height_over_d"] * d_over_D)
 
+    bed_bulk = isinstance(_lookup(body, "bed.bulk_velocity_plus"), (int, float))
     window = body.get("window") or {}
     u_tau = body.get("u_tau") or {}
     lines = [
@@ -114,7 +115,8 @@ def render_report(body: dict, study: dict) -> str:
         ("k_s+", ours("bed.k_s_plus"), _format(one["k_s_plus"]), _format(two["k_s_plus"])),
         ("h / D, flow depth above y_b", ours("bed.h", per_diameter), in_diameters(one, "h_over_k"),
          in_diameters(two, "h_over_k")),
-        ("U_b / u_tau", ours("bulk_velocity_plus"), _format(one["bulk_velocity_plus"]),
+        ("U_b / u_tau" + (" above y_b" if bed_bulk else ""),
+         ours("bed.bulk_velocity_plus" if bed_bulk else "bulk_velocity_plus"), _format(one["bulk_velocity_plus"]),
          _format(two["bulk_velocity_plus"])),
         ("U_c / u_tau, surface", ours("surface_velocity_plus"), _format(one["surface_velocity_plus"]),
          _format(two["surface_velocity_plus"])),
@@ -125,8 +127,8 @@ def render_report(body: dict, study: dict) -> str:
     transport = study["transport"]
     lines += ["## Sediment transport", ""]
     lines += _table(("quantity", "this run", "study"), [
-        ("q_s, from the profile integral", ours("q_s_profile"), _format(transport["q_s_profile"])),
-        ("q_s, from the particle sum", ours("q_s"), _format(transport["q_s_particles"])),
+        ("q_s, from the profile integral, m²/s", ours("transport.q_s_profile"), _format(transport["q_s_profile"])),
+        ("q_s, from the particle sum, m²/s", ours("q_s"), _format(transport["q_s_particles"])),
         ("Phi = q_s / sqrt((s - 1) g D^3)", ours("phi"), _format(transport["phi"])),
     ])
     forces = study["forces"]
@@ -134,12 +136,22 @@ def render_report(body: dict, study: dict) -> str:
     lines += ["## Hydrodynamic forces (G: the submerged weight)", "",
               f"In the band {band[0]} < y/d < {band[1]}:", ""]
     lines += _table(("quantity", "this run", "study"), [
-        ("mean lift F_L / G", ours("forces.band_mean_lift"), _format(forces["band_mean_lift_over_g"])),
-        ("standard deviation of F_L / G", ours("forces.band_lift_std"), _format(forces["band_lift_std_over_g"])),
-        ("P(F_L > G)", ours("entrainment_probability"),
+        ("mean lift F_L / G", ours("forces.band.mean_lift"), _format(forces["band_mean_lift_over_g"])),
+        ("standard deviation of F_L / G", ours("forces.band.lift_std"), _format(forces["band_lift_std_over_g"])),
+        ("P(F_L > G)", ours("forces.band.exceedance"),
          f"{_format(forces['lift_exceedance'])} (Wu & Chou's model: {_format(forces['lift_exceedance_wu_chou'])})"),
         ("peak of the mean drag F_D / G", ours("forces.peak_mean_drag"),
          f"{_format(forces['mean_drag_over_g_peak'])} (at {forces['mean_drag_peak_at']})"),
+    ])
+    lines += ["## Entrainment", "",
+              f"A sphere moves when its speed exceeds {study['entrainment']['moving_speed_over_u_tau']} u_tau "
+              f"(the study's); the probe at {tuple(study['entrainment']['probe_offset_over_D'])} D from its centre.",
+              ""]
+    lines += _table(("quantity", "this run"), [
+        ("spheres entrained at least once (entrainment_probability)", ours("entrainment_probability")),
+        ("entrainment events", ours("entrainment.events")),
+        ("events preceded by a sweep (Q4)", ours("entrainment.fraction_preceded_by_sweep")),
+        ("P(E | Q4) / P(E)", ours("entrainment.sweep_correlation")),
     ])
     files = body.get("files") or {}
     figures = [(name, path) for name, path in files.items() if path and str(path).endswith(".png")]

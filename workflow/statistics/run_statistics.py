@@ -33,11 +33,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .profiles import FluidProfiles, axis_index
+from .run_bed import bed_statistics
+from .run_particles import particle_statistics
 from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
 from .wall_units import WallProfiles, friction_velocity, in_wall_units
@@ -68,6 +71,7 @@ class RunStatistics:
     sections: list[StatsSection]
     profiles: FluidProfiles | None = None
     wall: WallProfiles | None = None
+    figures: dict[str, Callable[[Path], Path]] = field(default_factory=dict)
 
     @property
     def why(self) -> dict[str, str]:
@@ -113,10 +117,16 @@ def _fluid(record: RunRecord, window: TimeWindow, phase: TimeWindow | None, axis
     return run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
 
 
-def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | None, why: dict) -> dict:
+def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | None, bed: dict | None,
+           why: dict) -> dict:
     from workflow.scene.flow import boundary_kinds
 
-    sources: dict[str, float | None] = {"given": given, "wall_shear": None, "total_stress": None}
+    sources: dict[str, float | None] = {"given": given, "total_stress_at_bed": None, "wall_shear": None,
+                                        "total_stress": None}
+    if bed is not None:
+        sources["total_stress_at_bed"] = _positive(bed.get("u_tau_total_stress"))
+    if sources["total_stress_at_bed"] is None:
+        why["u_tau.total_stress_at_bed"] = why.get("bed") or "the bed fit gives no total stress > 0 at y_b"
     if given is None:
         why["u_tau.given"] = "no --u-tau"
     if profiles is None:
@@ -142,7 +152,7 @@ def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | Non
     if sources["wall_shear_monitor"] is None:
         why["u_tau.wall_shear_monitor"] = "summary.json records no drive.friction_velocity_realised"
     used, used_from = None, None
-    for name in ("given", "wall_shear", "total_stress", "driving_force"):
+    for name in ("given", "total_stress_at_bed", "wall_shear", "total_stress", "driving_force"):
         if sources[name] is not None:
             used, used_from = sources[name], name
             break
@@ -213,7 +223,8 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         profiles = run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
     else:
         profiles = _fluid(record, window, phase, axis, progress, why)
-    speeds = _u_tau(record, profiles, u_tau, why)
+    bed = bed_statistics(record, profiles, why)
+    speeds = _u_tau(record, profiles, u_tau, bed, why)
     used = speeds["used"]
     wall = in_wall_units(profiles, used) if profiles is not None and used is not None else None
     if profiles is not None and wall is None:
@@ -243,6 +254,7 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         "surface_velocity_plus": (float(np.nanmax(wall.u_plus)) if wall is not None else None),
         "peak_rms_streamwise_plus": (float(np.nanmax(wall.rms_plus[:, 0])) if wall is not None else None),
         "u_tau": speeds,
+        "bed": bed,
         "scales": _scales(record, why),
         "reference": _channel_reference(record, wall, why),
         "why": why,
@@ -254,10 +266,35 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         if scalars[key] is None and key not in why:
             why[key] = why.get("fluid") if profiles is None else "no friction velocity"
     sections = [_profile_section(profiles, wall)] if profiles is not None else []
+    channel = _is_channel(record) or u_tau is not None
+    particles, particle_sections, figures = particle_statistics(record, _rows_window(window, phase), used,
+                                                                channel, profiles, why)
+    scalars.update(particles)
+    sections += particle_sections
     scalars = _plain(scalars)
     for key in _null_leaves(scalars.get("reference"), "reference"):
         why.setdefault(key, "no layer of the run inside the reference's y+ range (U+ above y+ 5)")
-    return RunStatistics(scalars=scalars, sections=sections, profiles=profiles, wall=wall)
+    return RunStatistics(scalars=scalars, sections=sections, profiles=profiles, wall=wall, figures=figures)
+
+
+def _rows_window(window: TimeWindow, phase: TimeWindow | None) -> TimeWindow:
+    """The window of particles.h5's rows: ``window`` inside ``phase`` (start < t <= end)."""
+    if phase is None:
+        return window
+    if window.is_open:
+        return phase
+    start, exclusive = phase.start, True
+    if window.start is not None and window.start > phase.start:
+        start, exclusive = window.start, False
+    end = phase.end if window.end is None else min(window.end, phase.end)
+    return TimeWindow(start, end, start_exclusive=exclusive, phase=phase.phase)
+
+
+def _is_channel(record: RunRecord) -> bool:
+    """A drive and a no-slip wall: a channel flow, where u_tau and the channel's statistics mean something."""
+    from workflow.scene.flow import depth
+
+    return record.scene.flow.drive is not None and depth(record.scene) is not None
 
 
 def _null_leaves(tree: object, path: str) -> Iterable[str]:
@@ -293,6 +330,8 @@ def scalar_value(scalars: dict, name: str) -> tuple[float | None, str | None]:
     path = "u_tau.used" if name == "u_tau" else name
     node: object = scalars
     for part in path.split("."):
+        if node is None:  # a null section (bed, entrainment): every key inside it is null
+            break
         if not isinstance(node, dict) or part not in node:
             raise KeyError(f"reference.quantity: got {name!r}; stats.json has no {path}")
         node = node[part]
@@ -300,8 +339,9 @@ def scalar_value(scalars: dict, name: str) -> tuple[float | None, str | None]:
     if value is None and node is not None:
         raise KeyError(f"reference.quantity: got {name!r}; stats.json's {path} is not a number")
     why = scalars.get("why") or {}
-    reason = None if value is not None else (why.get(path) or why.get(name) or why.get(path.split(".")[0])
-                                             or "null in stats.json")
+    parts = path.split(".")
+    reasons = [why.get(".".join(parts[:n])) for n in range(len(parts), 0, -1)]
+    reason = None if value is not None else next((r for r in reasons if r), "null in stats.json")
     return value, reason
 
 

@@ -88,7 +88,7 @@ def write_run_statistics(record: RunRecord, stats: RunStatistics,
             stats.wall, out / "profiles.png",
             title=f"{record.name}: u_tau {stats.wall.u_tau:.4g} m/s ({u_tau.get('used_from')}), "
                   f"U_b+ {stats.wall.bulk_plus:.4g}"))
-    for name, draw in (figures or {}).items():
+    for name, draw in {**stats.figures, **(figures or {})}.items():
         files[name] = relative(draw(out))
     files["stats_h5"] = relative(_write_h5(out / STATS_H5, record, stats))
     files["stats_json"] = relative(out / STATS_JSON)
