@@ -1,0 +1,84 @@
+"""Unit test of workflow/statistics/run_bed.py: the bed of stats.json from a synthetic open channel.
+
+An open channel of depth d = 1 m (free-slip lid) over the study's bed
+(REFERENCE.md section 1: y_b = 0.84 k, k_s = 0.807 k, k = 0.3 d, i.e. y_b = 0.252 m,
+k_s = 0.2421 m), u_tau = 0.05 m/s: the fully rough log law (kappa 0.41, B 8.5)
+above y_b and the linear total stress of a steady drive u_tau² (d − z)/(d − y_b),
+solid in the layers below 0.3 d (the crests), 100 layers. The fit range is
+chosen by run_bed (the crest to half the clear depth above it). Reference: the
+planted y_b, k_s and u_tau within 1e-5 (the fit is exact on the log law;
+measured 1e-7 by stfluid's own test), and the Table I numbers from them by
+their definitions (k_s+ = k_s u_tau / nu, h = d − y_b, Re_h+ = h u_tau / nu).
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from workflow.scene import validate_scene
+from workflow.statistics.bed import log_law
+from workflow.statistics.profiles import FluidProfiles
+from workflow.statistics.run_bed import bed_statistics
+
+D_DEPTH, Y_B, K_S, U_TAU, NU = 1.0, 0.252, 0.2421, 0.05, 1e-4
+
+
+def _scene(**extra):
+    return validate_scene({
+        "name": "bed", "gravity": [0, 0, -9.81], "fluid": {"density": 1000, "kinematic_viscosity": NU},
+        "domain": {"min": [0, 0, 0], "max": [1, 0.5, D_DEPTH], "periodic": [True, True, False]},
+        "boundaries": {"zmin": "wall", "zmax": "slip"},
+        "flow": {"drive": {"kind": "pressure_gradient", "gradient": U_TAU**2 / (D_DEPTH - Y_B)}},
+        "particles": {"defaults": {"diameter": 0.1, "density": 2650}, "spheres": [{"position": [0.5, 0.25, 0.1],
+                                                                                  "fixed": True}]},
+        "mesh": {"cells_per_diameter": 6}, "run": {"end_time": 1.0, "time_step": 0.1}, **extra,
+    })
+
+
+def _profiles():
+    layers = 100
+    z = (np.arange(layers) + 0.5) / layers * D_DEPTH
+    velocity = np.nan_to_num(U_TAU * log_law(z, Y_B, K_S))
+    stress = np.where(z > 0.3, U_TAU**2 * (D_DEPTH - z) / (D_DEPTH - Y_B), 0.5 * U_TAU**2)
+    fluid = np.where(z < 0.3, 0.6, 1.0)
+    mean = np.zeros((layers, 3))
+    mean[:, 0] = velocity
+    gradient = np.gradient(velocity, z)
+    covariance = np.zeros((layers, 3, 3))
+    covariance[:, 0, 2] = covariance[:, 2, 0] = NU * gradient - stress  # total = viscous - Reynolds
+    return FluidProfiles(axis="z", streamwise="x", wall=0.0, nu=NU, times=(1.0,), height=z,
+                         cells_per_layer=np.full(layers, 16), fluid_fraction=fluid, mean_velocity=mean,
+                         covariance=covariance, viscous_shear_stress=NU * gradient, bulk_velocity=float(velocity.mean()))
+
+
+def test_the_bed_of_a_synthetic_open_channel_gives_the_studys_table_numbers():
+    profiles = _profiles()
+    np.testing.assert_allclose(profiles.total_shear_stress[profiles.height > 0.3],
+                               (U_TAU**2 * (D_DEPTH - profiles.height) / (D_DEPTH - Y_B))[profiles.height > 0.3])
+    record = SimpleNamespace(scene=_scene(), summary={"drive": {"gradient_applied": U_TAU**2 / (D_DEPTH - Y_B)}})
+    why = {}
+    bed = bed_statistics(record, profiles, why)
+    assert why == {}
+    assert bed["y_b"] == pytest.approx(Y_B, rel=1e-5) and bed["k_s"] == pytest.approx(K_S, rel=1e-5)
+    assert bed["u_tau"] == pytest.approx(U_TAU, rel=1e-5) and bed["u_tau_from"] == "total_stress"
+    assert bed["fit_range"][0] == pytest.approx(0.305)  # the first clear layer above the crests
+    assert bed["fit_range"][1] == pytest.approx(0.305 + 0.5 * (1 - 0.305))
+    assert bed["k_s_plus"] == pytest.approx(K_S * U_TAU / NU, rel=1e-5)
+    assert bed["h"] == pytest.approx(D_DEPTH - Y_B, rel=1e-5)
+    assert bed["re_h_plus"] == pytest.approx((D_DEPTH - Y_B) * U_TAU / NU, rel=1e-5)
+    assert bed["u_tau_drive"] == pytest.approx(U_TAU, rel=1e-5)  # sqrt(G (d - y_b))
+    # the layers' mean above y_b against the log law's analytic mean over h: within 2 % (measured +1.5 %:
+    # the midpoint sum of 0.01 m layers misses the law's logarithmic singularity just above y_b)
+    assert bed["bulk_velocity_plus"] == pytest.approx(bed["log_law_bulk_velocity_plus"], rel=0.02)
+
+
+def test_no_bed_where_there_is_no_channel_or_no_solid():
+    profiles = _profiles()
+    why = {}
+    assert bed_statistics(SimpleNamespace(scene=_scene(flow={}), summary={}), profiles, why) is None
+    assert why["bed"].startswith("not a channel flow")
+    clear = FluidProfiles(**{**profiles.__dict__, "fluid_fraction": np.ones(profiles.height.size)})
+    why = {}
+    assert bed_statistics(SimpleNamespace(scene=_scene(), summary={}), clear, why) is None
+    assert why["bed"] == "no layer holds solid: no bed under the flow"
