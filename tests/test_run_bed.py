@@ -82,3 +82,16 @@ def test_no_bed_where_there_is_no_channel_or_no_solid():
     why = {}
     assert bed_statistics(SimpleNamespace(scene=_scene(), summary={}), clear, why) is None
     assert why["bed"] == "no layer holds solid: no bed under the flow"
+
+
+def test_a_profile_that_is_no_log_law_over_the_bed_gives_no_bed():
+    # a laminar half-parabola over the same solid layers: the fit's y_b falls outside the bed
+    profiles = _profiles()
+    z = profiles.height
+    mean = profiles.mean_velocity.copy()
+    mean[:, 0] = np.where(z > 0.3, 0.1 * (z - 0.3) * (2 * D_DEPTH - 0.3 - z), 0.0)
+    laminar = FluidProfiles(**{**profiles.__dict__, "mean_velocity": mean})
+    why = {}
+    assert bed_statistics(SimpleNamespace(scene=_scene(), summary={}), laminar, why) is None
+    assert why["bed"].startswith("the log-law fit") and "outside the bed" in why["bed"] or \
+        why["bed"].startswith("the log-law fit failed")

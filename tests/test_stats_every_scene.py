@@ -12,6 +12,7 @@ with their units and the window. The whole test takes about a minute.
 
 import json
 import math
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -94,3 +95,29 @@ def test_every_output_of_a_short_run_is_produced_and_finite(name, tmp_path):
     assert result.exit_code == 0, result.output
     report = (run_dir / "stats/report.md").read_text()
     assert "10.1063/1.4807075" in report and "| k_s+ |" in report and "](fluid.png)" in report
+
+
+def test_a_channel_over_a_bed_gets_the_particle_phase_and_entrainment(tmp_path):
+    # tests/data/scenes/bed-channel.yaml: an open channel (u_tau 0.01 m/s drive) over 8 fixed spheres with 2
+    # free ones on them, YADE, 10 steps (~10 s): the flow has not developed, so the bed fit is refused
+    # with its reason (y_b outside the bed) and u_tau is the driving force's, sqrt(G d) = 0.01 exactly
+    scene = load_scene(str(Path(__file__).parent / "data/scenes/bed-channel.yaml"))
+    run_dir = tmp_path / "bed"
+    summary = run_scene(scene, run_dir, progress=False)
+    assert summary["status"] == "completed", summary.get("reason")
+    runner = CliRunner()
+    assert runner.invoke(cli, ["stats", str(run_dir), "--quiet"]).exit_code == 0
+    body = json.loads((run_dir / "stats/stats.json").read_text())
+    assert body["u_tau"]["driving_force"] == pytest.approx(0.01, rel=1e-12)
+    assert body["bed"] is not None or body["why"]["bed"]
+    if body["bed"] is None:
+        assert body["u_tau"]["used_from"] == "driving_force"
+    # q_s both ways agree (the 5 %; by construction to round-off, docs/statistics-particles.md)
+    assert body["transport"]["relative_difference"] == pytest.approx(0.0, abs=0.05)
+    assert math.isfinite(body["phi"]) and body["entrainment"]["sphere_count"] == 2
+    assert body["entrainment_probability"] is not None and 0.0 <= body["entrainment_probability"] <= 1.0
+    with h5py.File(run_dir / "stats/stats.h5") as h5:
+        assert h5["entrainment/moving_fraction"].shape == (summary["steps"],)
+        assert h5["entrainment"].attrs["u_tau"] == pytest.approx(body["u_tau"]["used"])
+    assert runner.invoke(cli, ["report", str(run_dir), "--reference", "ji2013"]).exit_code == 0
+    assert "| spheres entrained at least once (entrainment_probability) |" in (run_dir / "stats/report.md").read_text()

@@ -29,8 +29,11 @@ _ABSENT = object()
 
 
 def _lookup(body: dict, path: str) -> object:
+    """The value at dotted ``path``; None inside a null section (``bed``: null), _ABSENT if never computed."""
     node: object = body
     for part in path.split("."):
+        if node is None:
+            return None
         if not isinstance(node, dict) or part not in node:
             return _ABSENT
         node = node[part]
@@ -55,7 +58,9 @@ class _Ours:
         if value is _ABSENT:
             return "not computed"
         if value is None:
-            reason = self.why.get(path) or self.why.get(path.split(".")[0])
+            parts = path.split(".")
+            reason = next((self.why[key] for key in (".".join(parts[:n]) for n in range(len(parts), 0, -1))
+                           if self.why.get(key)), None)
             return f"n/a ({reason})" if reason else "n/a"
         if isinstance(value, (int, float)) and scale is not None:
             scaled = scale(float(value))
@@ -127,8 +132,10 @@ def render_report(body: dict, study: dict) -> str:
     transport = study["transport"]
     lines += ["## Sediment transport", ""]
     lines += _table(("quantity", "this run", "study"), [
-        ("q_s, from the profile integral, m²/s", ours("transport.q_s_profile"), _format(transport["q_s_profile"])),
-        ("q_s, from the particle sum, m²/s", ours("q_s"), _format(transport["q_s_particles"])),
+        ("q_s from the profile integral (ours m²/s; the study's as it reports it)", ours("transport.q_s_profile"),
+         _format(transport["q_s_profile"])),
+        ("q_s from the particle sum (ours m²/s; the study's as it reports it)", ours("q_s"),
+         _format(transport["q_s_particles"])),
         ("Phi = q_s / sqrt((s - 1) g D^3)", ours("phi"), _format(transport["phi"])),
     ])
     forces = study["forces"]
@@ -151,7 +158,7 @@ def render_report(body: dict, study: dict) -> str:
         ("spheres entrained at least once (entrainment_probability)", ours("entrainment_probability")),
         ("entrainment events", ours("entrainment.events")),
         ("events preceded by a sweep (Q4)", ours("entrainment.fraction_preceded_by_sweep")),
-        ("P(E | Q4) / P(E)", ours("entrainment.sweep_correlation")),
+        ("P(E \\| Q4) / P(E)", ours("entrainment.sweep_correlation")),
     ])
     files = body.get("files") or {}
     figures = [(name, path) for name, path in files.items() if path and str(path).endswith(".png")]

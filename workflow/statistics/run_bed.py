@@ -13,7 +13,10 @@ ranges, chosen here (``docs/outputs.md``):
   log region and the linear total stress of the flow over the bed, below the
   lid's or the centre plane's outer flow), with at least three layers.
 
-From the fit (u_tau the total stress at y_b, the study's): ``k_s_plus`` =
+A fit whose y_b lies outside the bed (below the bottom face or above the
+crest) or whose k_s exceeds the depth is no bed (a flow still developing, or
+too short a window): null, with the fit's numbers in the reason. From the
+fit (u_tau the total stress at y_b, the study's): ``k_s_plus`` =
 k_s u_tau / nu, ``h`` = d − y_b, ``re_h_plus`` = h u_tau / nu,
 ``bulk_velocity_plus`` the fluid-weighted mean streamwise velocity of the
 layers above y_b over u_tau (the study's U_b over its flow region), and
@@ -84,6 +87,11 @@ def bed_statistics(record: RunRecord, profiles: FluidProfiles | None, why: dict)
         why["bed"] = f"the log-law fit failed: {error}"
         return None
     fit, u_tau, nu = found.fit, found.fit.u_tau, profiles.nu
+    if not (0.0 <= fit.y_b < ranges[0] and 0.0 < fit.k_s < d):
+        why["bed"] = (f"the log-law fit gives y_b {fit.y_b:.4g} m, k_s {fit.k_s:.4g} m, outside the bed (y_b from "
+                      f"the bottom face to the crest at {ranges[0]:.4g} m, k_s below the depth {d:.4g} m): the "
+                      f"profile is no rough-wall log law (a developing flow, or too short a window)")
+        return None
     h = d - fit.y_b
     above = profiles.wall_distance > fit.y_b
     weight = profiles.fluid_fraction[above] * profiles.cells_per_layer[above]

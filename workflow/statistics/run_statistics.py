@@ -24,8 +24,12 @@ fitted by a line and extrapolated to the wall (:mod:`.wall_units`);
 ``driving_force``, sqrt(G d) with G the drive's applied gradient
 (``summary.json``'s ``drive.gradient_applied``, else the scene's constant) and
 d its depth (REFERENCE.md section 7); ``wall_shear_monitor``, the drive's
-realised friction velocity (``summary.json``). ``used`` is the first of given,
-wall_shear, total_stress, driving_force that is a number > 0.
+realised friction velocity (``summary.json``); ``total_stress_at_bed``, over a
+bed, the total stress line at the fitted y_b (:mod:`.run_bed`). ``used`` is the
+first that is a number > 0 of given, total_stress_at_bed, wall_shear,
+total_stress, driving_force; in a channel with spheres (a bed on the wall,
+whose shear is not the bed's) of given, total_stress_at_bed, driving_force,
+total_stress, wall_shear.
 """
 
 from __future__ import annotations
@@ -152,7 +156,10 @@ def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | Non
     if sources["wall_shear_monitor"] is None:
         why["u_tau.wall_shear_monitor"] = "summary.json records no drive.friction_velocity_realised"
     used, used_from = None, None
-    for name in ("given", "total_stress_at_bed", "wall_shear", "total_stress", "driving_force"):
+    order = ("given", "total_stress_at_bed", "wall_shear", "total_stress", "driving_force")
+    if record.scene.derived.particles.count and _is_channel(record):  # a bed on the wall: not its shear
+        order = ("given", "total_stress_at_bed", "driving_force", "total_stress", "wall_shear")
+    for name in order:
         if sources[name] is not None:
             used, used_from = sources[name], name
             break
