@@ -118,3 +118,35 @@ def test_entrain_report_refuses_a_study_not_shipped_before_reading_the_run(tmp_p
     result = CliRunner().invoke(cli, ["report", str(tmp_path / "nowhere"), "--reference", "mkm1999"])
     assert result.exit_code == 2
     assert result.output == "entrain: error: --reference: got 'mkm1999'; accepted: ji2013\n"
+
+
+class _Terminal:
+    """A stream that says it is a terminal, keeping what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+
+def test_the_progress_bar_is_drawn_on_a_terminal_only_and_not_when_quiet(monkeypatch):
+    from workflow.statistics import progress
+
+    names = [f"{t}" for t in range(5)]
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    terminal = _Terminal()
+    assert list(progress.progress_bar("reading fields", stream=terminal)(names)) == names
+    assert "reading fields:" in terminal.text and "0/5" in terminal.text  # drawn (then cleared: leave=False)
+    quiet = _Terminal()
+    assert list(progress.progress_bar("reading fields", quiet=True, stream=quiet)(names)) == names
+    assert quiet.text == ""
+    piped = _Terminal()
+    piped.isatty = lambda: False
+    assert list(progress.progress_bar("reading fields", stream=piped)(names)) == names and piped.text == ""

@@ -419,11 +419,10 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
     except KeyboardInterrupt as error:  # Ctrl-C, SIGTERM: every program is stopped, summary.json written
         from .processes import exit_code
 
+        from .run_record import RunRecord
+
         record = run_dir / "summary.json"
-        try:
-            reason = json.loads(record.read_text(encoding="utf-8"))["reason"] or str(error)
-        except (OSError, ValueError, KeyError, TypeError):
-            reason = str(error) or "interrupted by SIGINT (Ctrl-C)"
+        reason = RunRecord(run_dir).summary.get("reason") or str(error) or "interrupted by SIGINT (Ctrl-C)"
         stopped = _RunFailed(f"{reason} (see {record})")
         stopped.exit_code = exit_code(error)  # 128 + signum: 130 for SIGINT, 143 for SIGTERM
         raise stopped from None

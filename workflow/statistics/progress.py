@@ -28,6 +28,6 @@ def progress_bar(description: str, quiet: bool = False, stream=None) -> Callable
 
         items = list(items)
         yield from tqdm(items, desc=description, unit="time", file=stream, delay=DELAY_S, leave=False,
-                        dynamic_ncols=True)
+                        dynamic_ncols=True, mininterval=0.2)
 
     return wrap
