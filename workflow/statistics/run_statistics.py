@@ -266,7 +266,7 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         "reference": _channel_reference(record, wall, why),
         "why": why,
     }
-    for key in ("bulk_velocity", "surface_velocity", "reference"):
+    for key in ("wall", "cells", "layers", "cells_per_layer", "bulk_velocity", "surface_velocity", "reference"):
         if scalars[key] is None and key not in why:
             why.setdefault(key, why.get("fluid", "no fluid profile"))
     for key in ("bulk_velocity_plus", "surface_velocity_plus", "peak_rms_streamwise_plus"):
@@ -281,6 +281,7 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
     scalars = _plain(scalars)
     for key in _null_leaves(scalars.get("reference"), "reference"):
         why.setdefault(key, "no layer of the run inside the reference's y+ range (U+ above y+ 5)")
+    scalars["why"] = dict(why)
     return RunStatistics(scalars=scalars, sections=sections, profiles=profiles, wall=wall, figures=figures)
 
 
