@@ -324,9 +324,13 @@ def results_for(scene: Scene, run: RunRecord | Path | str) -> dict:
 
 
 def _statistics_result(reference: object, quantity: str, record: RunRecord) -> dict:
+    from .errors import ProgramFailed
     from .statistics.run_statistics import statistics_scalar
 
-    value, why = statistics_scalar(record, quantity)
+    try:
+        value, why = statistics_scalar(record, quantity)
+    except ProgramFailed as error:  # postProcess (the cell centres and volumes): the run is not at fault
+        value, why = None, f"the statistics could not be computed: {error}"
     expected = float(_get(reference, "value"))
     relative = (value - expected) / expected if value is not None else None
     results = {

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from . import prelaunch, processes, rundir
 from .scene.derived import derive
-from .errors import SceneError
+from .errors import ProgramFailed, SceneError
 from .metrics import result_columns, results_for
 from .run_record import RunRecord
 from .timesplit import columns
@@ -293,6 +293,8 @@ class Sweep:
                 (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
                 (run_dir / "sweep-point.json").write_text(json.dumps(self._overrides(point)))
                 summary = run_one(scene, run_dir)
+                if _statistics_reference(scene) and summary.get("status") == "completed":
+                    summary = self._judged(scene, run_dir, summary)
             else:
                 say(f"[{index}/{len(self.points)}] {point.label}: kept ({summary.get('status')})")
             rows.append(self._row(point, summary))
@@ -319,11 +321,17 @@ class Sweep:
             return None
         scene = self.scenes.get(point.label)
         if summary.get("status") == "completed" and scene is not None and scene.reference is not None:
-            try:  # a kept run is judged by today's metrics, like a new one
-                summary["results"] = results_for(scene, RunRecord(run_dir, scene))
-            except (ValueError, KeyError, OSError):
-                pass
+            summary = self._judged(scene, run_dir, summary)  # a kept run: today's metrics, like a new one
         return summary
+
+    @staticmethod
+    def _judged(scene: Scene, run_dir: Path, summary: dict) -> dict:
+        """``summary`` with its results recomputed from the run directory as it now is (a scalar of
+        ``entrain stats`` reads the final summary.json: the drive, the phases)."""
+        try:
+            return {**summary, "results": results_for(scene, RunRecord(run_dir, scene))}
+        except (ValueError, KeyError, OSError, ProgramFailed):
+            return summary
 
     def _row(self, point: Point, summary: dict) -> dict:
         row: dict = {"run": point.label, **dict(point.values), **result_columns(summary)}
@@ -346,6 +354,12 @@ class Sweep:
         """``error_vs_cost.png``: error against CPU s, log-log, each point labelled."""
         return plot_error_vs_cost(rows, self.out / "error_vs_cost.png", title=self.scene_source,
                                   keys=[p.key for p in self.params])
+
+
+def _statistics_reference(scene: Scene) -> bool:
+    from .scene.models import STATISTICS_QUANTITIES
+
+    return scene.reference is not None and scene.reference.quantity in STATISTICS_QUANTITIES
 
 
 def _round(value: object, digits: int = 2) -> float | None:
