@@ -113,8 +113,8 @@ def test_a_channel_over_a_bed_gets_the_particle_phase_and_entrainment(tmp_path):
     if body["bed"] is None:
         assert body["u_tau"]["used_from"] == "driving_force"
     # q_s both ways agree (the 5 %; by construction to round-off, docs/statistics-particles.md)
-    assert body["transport"]["relative_difference"] == pytest.approx(0.0, abs=0.05)
-    assert math.isfinite(body["phi"]) and body["entrainment"]["sphere_count"] == 2
+    assert body["q_s_relative_difference"] == pytest.approx(0.0, abs=0.05)
+    assert math.isfinite(body["phi"]) and body["entrainment_events"] == 0 and body["moving_threshold"] > 0
     assert body["entrainment_probability"] is not None and 0.0 <= body["entrainment_probability"] <= 1.0
     with h5py.File(run_dir / "stats/stats.h5") as h5:
         assert h5["entrainment/moving_fraction"].shape == (summary["steps"],)

@@ -360,7 +360,7 @@ PARTICLE_QUANTITIES = ("drag_coefficient", "peak_settling_speed", "torque")
 
 STATISTICS_QUANTITIES = (
     "u_tau", "bulk_velocity_plus", "phi", "q_s", "entrainment_probability",
-    "bed.y_b", "bed.k_s", "bed.k_s_plus", "forces.band.exceedance",
+    "bed.y_b", "bed.k_s", "bed.k_s_plus", "lift_exceeds_weight_probability",
 )
 """Reference quantities that are scalars of ``stats/stats.json``, by their dotted key: the one list
 (``workflow.statistics.run_statistics`` computes each, with the same code as ``entrain stats``)."""

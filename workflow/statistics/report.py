@@ -132,7 +132,7 @@ def render_report(body: dict, study: dict) -> str:
     transport = study["transport"]
     lines += ["## Sediment transport", ""]
     lines += _table(("quantity", "this run", "study"), [
-        ("q_s from the profile integral (ours m²/s; the study's as it reports it)", ours("transport.q_s_profile"),
+        ("q_s from the profile integral (ours m²/s; the study's as it reports it)", ours("q_s_profile"),
          _format(transport["q_s_profile"])),
         ("q_s from the particle sum (ours m²/s; the study's as it reports it)", ours("q_s"),
          _format(transport["q_s_particles"])),
@@ -143,11 +143,11 @@ def render_report(body: dict, study: dict) -> str:
     lines += ["## Hydrodynamic forces (G: the submerged weight)", "",
               f"In the band {band[0]} < y/d < {band[1]}:", ""]
     lines += _table(("quantity", "this run", "study"), [
-        ("mean lift F_L / G", ours("forces.band.mean_lift"), _format(forces["band_mean_lift_over_g"])),
-        ("standard deviation of F_L / G", ours("forces.band.lift_std"), _format(forces["band_lift_std_over_g"])),
-        ("P(F_L > G)", ours("forces.band.exceedance"),
+        ("mean lift F_L / G", ours("lift_band_mean"), _format(forces["band_mean_lift_over_g"])),
+        ("standard deviation of F_L / G", ours("lift_band_std"), _format(forces["band_lift_std_over_g"])),
+        ("P(F_L > G)", ours("lift_exceeds_weight_probability"),
          f"{_format(forces['lift_exceedance'])} (Wu & Chou's model: {_format(forces['lift_exceedance_wu_chou'])})"),
-        ("peak of the mean drag F_D / G", ours("forces.peak_mean_drag"),
+        ("peak of the mean drag F_D / G", ours("drag_mean_peak"),
          f"{_format(forces['mean_drag_over_g_peak'])} (at {forces['mean_drag_peak_at']})"),
     ])
     lines += ["## Entrainment", "",
@@ -156,9 +156,9 @@ def render_report(body: dict, study: dict) -> str:
               ""]
     lines += _table(("quantity", "this run"), [
         ("spheres entrained at least once (entrainment_probability)", ours("entrainment_probability")),
-        ("entrainment events", ours("entrainment.events")),
-        ("events preceded by a sweep (Q4)", ours("entrainment.fraction_preceded_by_sweep")),
-        ("P(E \\| Q4) / P(E)", ours("entrainment.sweep_correlation")),
+        ("entrainment events", ours("entrainment_events")),
+        ("events preceded by a sweep (Q4)", ours("fraction_preceded_by_sweep")),
+        ("P(E \\| Q4) / P(E)", ours("sweep_correlation")),
     ])
     files = body.get("files") or {}
     figures = [(name, path) for name, path in files.items() if path and str(path).endswith(".png")]

@@ -7,8 +7,9 @@
 0.1 D, the lift band 0.25 to 0.35 of the depth, free spheres for the forces
 and entrainment) on ``particles.h5`` as the run's record reads it, over the
 window's rows (a phase: start < t <= end; an open window: every row). It
-returns the scalars (``phi``, ``q_s``, ``entrainment_probability`` at the top,
-``transport``, ``forces``, ``entrainment`` beside them), the sections of
+returns the scalars (the results' own ``scalars()``, flat: ``q_s``, ``phi``,
+``lift_exceeds_weight_probability``, ``entrainment_probability``, ...; with
+``particle_window`` and ``lift_band_range``), the sections of
 ``stats.h5`` (``slots``, ``forces``, ``entrainment``) and the figures
 (``concentration_flux.png``, ``forces.png``).
 
@@ -20,7 +21,6 @@ there is one, is the mean the probe velocities' fluctuations are taken about.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -41,11 +41,16 @@ if TYPE_CHECKING:
 
     from .run_statistics import StatsSection
 
-__all__ = ["particle_statistics"]
+__all__ = ["ENTRAINMENT_KEYS", "FORCE_KEYS", "TRANSPORT_KEYS", "particle_statistics"]
 
-
-def _finite(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+TRANSPORT_KEYS = ("q_s", "phi", "q_s_profile", "phi_profile", "q_s_relative_difference", "density_ratio")
+FORCE_KEYS = ("force_unit", "force_spheres", "lift_band_mean", "lift_band_std", "lift_exceeds_weight_probability",
+              "lift_exceeds_weight_probability_error", "lift_band_samples", "drag_mean_peak", "drag_mean_peak_height",
+              "lift_band_range")
+ENTRAINMENT_KEYS = ("entrainment_probability", "entrainment_rate", "entrainment_events", "entrainment_clusters",
+                    "largest_cluster", "fraction_preceded_by_sweep", "sweep_correlation", "event_probability",
+                    "moving_fraction", "moving_threshold")
+"""stats.json's particle keys: the results' own ``scalars()`` (``docs/statistics-particles.md``), and the band."""
 
 
 def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | None, channel_u_tau: bool,
@@ -54,49 +59,35 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
     """(scalars, stats.h5 sections, figures) of the particle phase; see the module doc."""
     from .run_statistics import StatsSection
 
-    keys = ("phi", "q_s", "entrainment_probability", "transport", "forces", "entrainment")
     scene = record.scene
     if not scene.derived.particles.count or not record.has_particles:
         reason = "the run has no spheres" if not scene.derived.particles.count else "the run has no particles.h5"
-        why.update({key: reason for key in keys})
-        return dict.fromkeys(keys), [], {}
+        why.update({key: reason for key in (*TRANSPORT_KEYS, *FORCE_KEYS, *ENTRAINMENT_KEYS, "particle_window")})
+        return dict.fromkeys((*TRANSPORT_KEYS, *FORCE_KEYS, *ENTRAINMENT_KEYS, "particle_window")), [], {}
     history = record.particles
     chosen = None if window.is_open else window
     numbers = ParticleScene.of_scene(scene, u_tau=u_tau)
     transport = transport_statistics(history, numbers, chosen)
     slots = transport.profiles
     forces = force_statistics(history, numbers, chosen)
+    band = forces.band
     scalars: dict = {
-        "q_s": _finite(transport.q_s_particles),
-        "phi": _finite(transport.phi_particles),
-        "transport": {
-            "q_s_profile": transport.q_s_profile, "q_s_particles": transport.q_s_particles,
-            "phi_profile": transport.phi_profile, "phi_particles": transport.phi_particles,
-            "relative_difference": transport.relative_difference, "density_ratio": transport.density_ratio,
-            "scale": transport.scale, "start_time": transport.start, "end_time": transport.end,
-            "rows": transport.rows,
-        },
+        "particle_window": {"start_time": transport.start, "end_time": transport.end, "rows": transport.rows},
+        **transport.scalars(),
+        **forces.scalars(),
+        "lift_band_range": [band.low, band.high],
     }
     if scalars["phi"] is None:
-        why["phi"] = why["transport.phi_profile"] = why["transport.phi_particles"] = why["transport.scale"] = \
-            "no submerged weight to scale by ((s - 1) g <= 0: no gravity, or spheres as light as the fluid)"
-    band = forces.band
-    drag = forces.profiles.drag_mean
-    peak = int(np.nanargmax(drag)) if np.isfinite(drag).any() else None
-    edges = forces.profiles.edges
-    scalars["forces"] = {
-        "unit": forces.unit, "spheres": forces.spheres, "rows": forces.rows,
-        "band": {"low": band.low, "high": band.high, "samples": band.samples, "mean_lift": band.mean,
-                 "lift_std": band.std, "exceedance": band.exceedance,
-                 "exceedance_standard_error": band.exceedance_standard_error},
-        "peak_mean_drag": float(drag[peak]) if peak is not None else None,
-        "peak_mean_drag_height": float(0.5 * (edges[peak] + edges[peak + 1])) if peak is not None else None,
-    }
+        for key in ("phi", "phi_profile"):
+            why[key] = "no submerged weight to scale by ((s - 1) g <= 0: no gravity, or spheres as light as the fluid)"
     if band.samples == 0:
-        why["forces.band"] = (f"no {forces.spheres} sphere's centre in the band {band.low:.4g} to "
-                              f"{band.high:.4g} m (0.25 to 0.35 of the depth)")
-    if peak is None:
-        why["forces.peak_mean_drag"] = why["forces.peak_mean_drag_height"] = "no force sample"
+        for key in ("lift_band_mean", "lift_band_std", "lift_exceeds_weight_probability",
+                    "lift_exceeds_weight_probability_error"):
+            why[key] = (f"no {forces.spheres} sphere's centre in the lift band {band.low:.4g} to {band.high:.4g} m "
+                        f"(0.25 to 0.35 of the depth)")
+    if scalars["drag_mean_peak"] is None:
+        why["drag_mean_peak"] = why["drag_mean_peak_height"] = "no force sample"
+    drag, edges = forces.profiles.drag_mean, forces.profiles.edges
     sections = [
         StatsSection("slots", {"edges": slots.edges, "concentration": slots.concentration,
                                "mean_velocity": slots.mean_velocity, "flux_density": slots.flux_density,
@@ -122,29 +113,20 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
     if u_tau is None or not channel_u_tau:
         reason = ("no friction velocity of a channel flow (a drive with a no-slip wall) to call a sphere moving "
                   "by (0.1 u_tau): give --u-tau")
-        why["entrainment_probability"] = why["entrainment"] = reason
-        scalars.update(entrainment_probability=None, entrainment=None)
+        why.update({key: reason for key in ENTRAINMENT_KEYS})
+        scalars.update(dict.fromkeys(ENTRAINMENT_KEYS))
         return scalars, sections, figures
     mean_fluid = (profiles.height, profiles.mean_velocity) if profiles is not None else None
     found = entrainment_statistics(history, numbers, chosen, mean_fluid_velocity=mean_fluid, u_tau=u_tau)
     events = found.events
-    scalars["entrainment_probability"] = _finite(found.entrainment_probability)
-    scalars["entrainment"] = {
-        "threshold": found.threshold, "u_tau": found.u_tau, "spheres": found.spheres,
-        "sphere_count": found.sphere_count, "events": int(events.count), "clusters": int(found.cluster_sizes.size),
-        "entrainment_probability": found.entrainment_probability, "entrainment_rate": found.entrainment_rate,
-        "fraction_preceded_by_sweep": found.fraction_preceded_by_sweep,
-        "quadrant_fractions": list(found.quadrant_fractions), "event_probability": found.event_probability,
-        "event_probability_given_quadrant": list(found.event_probability_given_quadrant),
-        "sweep_correlation": found.sweep_correlation, "lookback": found.lookback,
-        "cluster_time": found.cluster_time, "cluster_distance": found.cluster_distance,
-    }
+    scalars.update(found.scalars())
     if events.count == 0:
-        for key in ("fraction_preceded_by_sweep", "quadrant_fractions", "sweep_correlation"):
-            why[f"entrainment.{key}"] = "no entrainment event in the window"
-    if not math.isfinite(found.event_probability):
-        why["entrainment.event_probability"] = why["entrainment.event_probability_given_quadrant"] = \
-            "no free sphere at rest with a sampled probe"
+        for key in ("fraction_preceded_by_sweep", "sweep_correlation"):
+            why[key] = "no entrainment event in the window"
+    if scalars.get("event_probability") is None:
+        why["event_probability"] = "no free sphere at rest with a sampled probe"
+    if scalars.get("sweep_correlation") is None and "sweep_correlation" not in why:
+        why["sweep_correlation"] = "P(E) or P(E | Q4) undefined (no event, or no sweep before a rest)"
     sections.append(StatsSection(
         "entrainment",
         {"time": found.time, "moving_fraction": found.moving_fraction, "cluster_sizes": found.cluster_sizes,
