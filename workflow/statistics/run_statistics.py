@@ -47,7 +47,7 @@ from .run_bed import bed_statistics
 from .run_particles import particle_statistics
 from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
-from .wall_units import WallProfiles, friction_velocity, in_wall_units
+from .wall_units import WallProfiles, drive_friction_velocity, friction_velocity, in_wall_units
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -94,7 +94,10 @@ def _positive(value: object) -> float | None:
 
 
 def _driving_force(record: RunRecord) -> tuple[float | None, str | None]:
-    """sqrt(G d) of the drive, and why not."""
+    """sqrt(G d) of the drive (:func:`.wall_units.drive_friction_velocity` over the whole depth), and why not.
+
+    G is ``summary.json``'s ``drive.gradient_applied``, else (a summary without the drive's report)
+    the scene's constant gradient."""
     from workflow.scene.flow import depth, driving_gradient
 
     scene = record.scene
@@ -103,11 +106,12 @@ def _driving_force(record: RunRecord) -> tuple[float | None, str | None]:
     d = depth(scene)
     if d is None:
         return None, "no no-slip wall: the drive has no depth"
-    applied = _number((record.summary.get("drive") or {}).get("gradient_applied"))
-    gradient = applied if applied is not None else driving_gradient(scene)
-    if gradient is None or gradient <= 0:
-        return None, "no applied gradient recorded (summary.json drive.gradient_applied)"
-    return math.sqrt(gradient * d), None
+    drive = record.summary.get("drive")
+    if _number((drive or {}).get("gradient_applied")) is None:
+        drive = {"gradient_applied": driving_gradient(scene)}
+    value = _positive(drive_friction_velocity(drive, d, 0.0))
+    return (value, None) if value is not None else (None, "no applied gradient > 0 recorded "
+                                                          "(summary.json drive.gradient_applied)")
 
 
 def _fluid(record: RunRecord, window: TimeWindow, phase: TimeWindow | None, axis: str,
