@@ -150,3 +150,16 @@ def test_the_progress_bar_is_drawn_on_a_terminal_only_and_not_when_quiet(monkeyp
     piped = _Terminal()
     piped.isatty = lambda: False
     assert list(progress.progress_bar("reading fields", stream=piped)(names)) == names and piped.text == ""
+
+
+def test_the_rows_window_of_a_phase_and_a_window_inside_it():
+    from workflow.statistics.run_profiles import TimeWindow
+    from workflow.statistics.run_statistics import _rows_window
+
+    released = TimeWindow(0.2, 0.5, start_exclusive=True, phase="released")
+    assert _rows_window(TimeWindow(), None) == TimeWindow()
+    assert _rows_window(TimeWindow(), released) == released  # the phase: start < t <= end
+    inside = _rows_window(TimeWindow(0.3, None), released)
+    assert (inside.start, inside.end, inside.start_exclusive) == (0.3, 0.5, False)  # the window's own start
+    early = _rows_window(TimeWindow(0.0, 0.4), released)
+    assert (early.start, early.end, early.start_exclusive) == (0.2, 0.4, True)  # never before the phase
