@@ -5,8 +5,10 @@ test (walls at z = 0 and 20 mm, G = 0.01 m/s², nu = 1e-4 m²/s, 5 s: twelve
 viscous times), at two resolutions: u_tau = sqrt(G H / 2) = 0.01 m/s exactly
 (force balance, REFERENCE.md section 7). The sweep's value must be the number
 ``entrain stats`` writes for the same run (the same code), and close to 0.01:
-within 1 % on 10 layers (measured below 0.1 %: the wall flux of the discrete
-solution is the force balance's to the solvers' tolerance).
+within 1 % (measured 0.78 % and 0.76 % low on 10 and 20 layers: the default
+window averages every written time from 1 s on, and at 1 s, 2.5 viscous times
+H²/(π² nu), the start from rest has not yet decayed; the steady wall flux is the
+force balance's, tests/test_statistics_channel.py).
 """
 
 import csv
@@ -43,6 +45,7 @@ def test_a_sweep_ranks_runs_by_a_stats_scalar(tmp_path):
         rows = list(csv.DictReader(handle))
     assert [r["quantity"] for r in rows] == ["u_tau", "u_tau"]
     for row in rows:
+        # u_tau = sqrt(G H / 2) = 0.01 m/s (force balance, REFERENCE.md section 7): within 1 %
         assert float(row["value"]) == pytest.approx(0.01, rel=0.01)
         assert float(row["error"]) == pytest.approx(abs(float(row["value"]) / 0.01 - 1), rel=1e-9)
         run_dir = out / "runs" / row["run"]
