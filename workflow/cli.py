@@ -588,6 +588,14 @@ def _stats_lines(body: dict, phase: str | None, axis: str) -> str:
         f"{_number(u_tau['total_stress'])} m/s (total stress extrapolated), {_number(u_tau['driving_force'])} m/s "
         f"(driving force); used {_number(u_tau['used'])} ({u_tau['used_from'] or 'none'}); "
         f"U_b+ {_number(body['bulk_velocity_plus'])} (15.69: Lee & Moser 2015, Re_tau 182)")
+    if body.get("bed"):
+        bed = body["bed"]
+        lines.append(f"bed: y_b {_number(bed['y_b'])} m, k_s {_number(bed['k_s'])} m, k_s+ {_number(bed['k_s_plus'])}")
+    if body.get("q_s") is not None:
+        lines.append(
+            f"q_s {_number(body['q_s'])} m2/s (profile {_number(body['q_s_profile'])}), Phi {_number(body['phi'])}; "
+            f"P(F_L > G) {_number(body['lift_exceeds_weight_probability'])}; entrainment_probability "
+            f"{_number(body['entrainment_probability'])}")
     return "\n".join(lines)
 
 
