@@ -165,5 +165,6 @@ def _forces_figure(out: Path, forces, name: str) -> Path:
         (f"standard deviation, {forces.unit}", "height, m",
          {"drag": (forces.profiles.drag_std[filled], centres[filled]),
           "lift": (forces.profiles.lift_std[filled], centres[filled])}),
-        (f"lift fluctuation in the band, {forces.unit}", "PDF", {"lift": (pdf_centres, band.pdf_density)}),
+        (f"lift fluctuation in the band ({band.samples} samples), {forces.unit}", "PDF",
+         {"lift": (pdf_centres, band.pdf_density)}),
     ], out / "forces.png", title=f"{name}: hydrodynamic forces ({forces.spheres} spheres)")
