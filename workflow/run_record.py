@@ -26,7 +26,7 @@ directory) and are not read here.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -51,8 +51,6 @@ _WHAT = {
     "particles.h5": "particles.h5",
     "case": "case/ with system/controlDict",
 }
-
-History = Mapping[str, np.ndarray]
 
 
 def read_particles(path: Path | str) -> dict[str, np.ndarray]:

@@ -1,7 +1,7 @@
 """The particle phase of a run for ``stats.json`` and ``stats.h5``, from the package's particle modules.
 
-``particle_statistics(record, window, u_tau, profiles, why)`` runs
-:func:`.slots.slot_statistics`, :func:`.transport.transport_statistics`,
+``particle_statistics(record, window, u_tau, channel_u_tau, profiles, why)`` runs
+:func:`.transport.transport_statistics` (its slots those of :func:`.slots.slot_statistics`),
 :func:`.forces.force_statistics` and :func:`.entrainment.entrainment_statistics`
 (``docs/statistics-particles.md``, their defaults: slots and force bins of
 0.1 D, the lift band 0.25 to 0.35 of the depth, free spheres for the forces
@@ -25,15 +25,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from .entrainment import entrainment_statistics
 from .figures import plot_series
 from .forces import force_statistics
 from .particle_scene import ParticleScene
 from .profiles import FluidProfiles
 from .run_profiles import TimeWindow
-from .slots import slot_statistics
 from .transport import transport_statistics
 
 if TYPE_CHECKING:
