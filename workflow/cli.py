@@ -513,7 +513,9 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
 @click.option("--axis", "axis", default="z", show_default=True, metavar="x|y|z",
               help="The wall-normal axis; the other two are averaged over (the flow is along x).")
 @click.option("--u-tau", "u_tau", type=str, default=None, metavar="M_PER_S",
-              help="Friction velocity for the wall units [default: estimated from the wall shear].")
+              help="Friction velocity for the wall units and entrainment [default: the first the run gives "
+                   "of the total stress at the bed, the wall shear, the total stress, the driving force: "
+                   "docs/outputs.md].")
 @click.option("--quiet", is_flag=True, help="No progress bar on the terminal.")
 def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None,
           quiet: bool) -> None:
