@@ -355,10 +355,24 @@ class SolverSpec(_Model):
         raise _Refused(cls.model_fields[info.field_name].description)
 
 
+PARTICLE_QUANTITIES = ("drag_coefficient", "peak_settling_speed", "torque")
+"""Reference quantities measured from ``particles.h5`` alone (``workflow.metrics``)."""
+
+STATISTICS_QUANTITIES = (
+    "u_tau", "bulk_velocity_plus", "phi", "q_s", "entrainment_probability",
+    "bed.y_b", "bed.k_s", "bed.k_s_plus", "lift_exceeds_weight_probability",
+)
+"""Reference quantities that are scalars of ``stats/stats.json``, by their dotted key: the one list
+(``workflow.statistics.run_statistics`` computes each, with the same code as ``entrain stats``)."""
+
+REFERENCE_QUANTITIES = (*PARTICLE_QUANTITIES, *STATISTICS_QUANTITIES)
+
+
 class Reference(_Model):
     name: str = Field(description=f"a name: {_TEXT}")
-    quantity: Literal["drag_coefficient", "peak_settling_speed", "torque"] = Field(
-        description="drag_coefficient, peak_settling_speed or torque"
+    quantity: Literal[REFERENCE_QUANTITIES] = Field(  # type: ignore[valid-type]
+        description=f"{', '.join(PARTICLE_QUANTITIES)}, or a scalar of entrain stats: "
+                    f"{', '.join(STATISTICS_QUANTITIES)}"
     )
     value: Number = Field(description="a number other than 0 (errors are relative to it), 1e-30 <= |value| <= 1e30")
     source: str = Field(description=f"a citation: {_TEXT}")
@@ -394,6 +408,17 @@ class Reference(_Model):
                 and len(set(value)) == len(value)):
             return value
         raise _Refused(cls.model_fields["spheres"].description)
+
+    @model_validator(mode="after")
+    def _statistics_quantity_alone(self) -> Reference:
+        if self.quantity in STATISTICS_QUANTITIES:
+            for key in ("curve", "spheres"):
+                if getattr(self, key) is not None:
+                    raise SceneError(
+                        f"reference.{key}: got {_fmt(getattr(self, key))}; accepted: null with "
+                        f"reference.quantity {self.quantity} (a scalar of entrain stats, about the whole run)"
+                    )
+        return self
 
     @model_validator(mode="after")
     def _metric_has_data(self) -> Reference:

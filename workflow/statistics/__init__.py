@@ -13,7 +13,12 @@ time (issue 12); the bed, particle, force and entrainment statistics follow
 - :mod:`.reference`: the comparison with Moser, Kim & Mansour (1999);
 - :mod:`.plots`: the profile figure;
 - :mod:`.running_means`: the profiles of OpenFOAM's running means (``UMean``, ``UPrime2Mean``);
-- :mod:`.run_profiles`: a run directory's profiles and ``RUN/stats/`` (``entrain stats``).
+- :mod:`.run_profiles`: a run directory's profiles, the time windows, ``stats/profiles.csv``;
+- :mod:`.run_statistics`: every statistic of a run over a window (stats.json's scalars, stats.h5's
+  sections), and one scalar by name for the sweeps;
+- :mod:`.stats_files`, :mod:`.figures`, :mod:`.progress`: ``RUN/stats/`` (``entrain stats``), its
+  figures, the progress bar;
+- :mod:`.report`: ``stats/report.md`` against a study's numbers (``entrain report``).
 
 The particle phase (``docs/statistics-particles.md``), each module with one run-level
 function taking the particle history and a :class:`ParticleScene`:
@@ -41,7 +46,9 @@ from .quadrants import (
 )
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
 from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
-from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_statistics
+from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_profiles_csv
+from .run_statistics import RunStatistics, StatsSection, compute_statistics, scalar_value, statistics_scalar
+from .stats_files import write_run_statistics
 from .wall_units import (
     FrictionVelocity,
     StressFrictionVelocity,
@@ -80,9 +87,11 @@ __all__ = [
     "QuadrantAccumulator",
     "QuadrantProfiles",
     "QuadrantReference",
+    "RunStatistics",
     "RunningMeanProfiles",
     "SedimentTransport",
     "SlotProfiles",
+    "StatsSection",
     "StressFrictionVelocity",
     "TimeWindow",
     "WallProfiles",
@@ -90,6 +99,7 @@ __all__ = [
     "channel_quadrant_reference",
     "channel_reference",
     "compare_with_reference",
+    "compute_statistics",
     "drive_friction_velocity",
     "entrainment_statistics",
     "fit_bed",
@@ -110,10 +120,13 @@ __all__ = [
     "read_particle_history",
     "run_fluid_profiles",
     "running_mean_profiles",
+    "scalar_value",
     "select_times",
     "slot_statistics",
+    "statistics_scalar",
     "stress_friction_velocity",
     "transport_statistics",
-    "write_statistics",
+    "write_profiles_csv",
+    "write_run_statistics",
     "written_times",
 ]

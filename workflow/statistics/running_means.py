@@ -39,9 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .foam_fields import CaseFields, CellGeometry, cell_geometry
+from .foam_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
 from .profiles import height_layers
-from .run_profiles import _lowest_point
 from .wall_units import WallProfiles
 
 __all__ = ["RunningMeanProfiles", "profiles_of_running_means", "running_mean_profiles"]
@@ -131,7 +130,7 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
         raise ValueError(f"{case_dir}: solid cells at {name} and no alphaSolidMean beside UMean "
                          f"(run.average_from with spheres writes it)")
     wall, halves = profiles_of_running_means(geometry, mean, prime2, u_tau, nu, fold,
-                                             wall=_lowest_point(case_dir, "z"), solid_fraction=alpha_mean)
+                                             wall=lowest_point(case_dir, "z"), solid_fraction=alpha_mean)
     fluid, change = None, None
     if alpha_mean is not None:
         layer, _ = height_layers(geometry.centres[:, 2])
