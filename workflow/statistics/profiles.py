@@ -63,6 +63,18 @@ def axis_index(name: str, key: str = "axis") -> int:
     return AXES.index(name)
 
 
+def fluid_weighted(
+    velocity: np.ndarray, solid_fraction: np.ndarray | None, volumes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One snapshot's cell velocities (n, 3), checked, and their fluid weights (1 − α) V
+    (α clipped to [0, 1]; no solid fraction: the cell volumes)."""
+    velocity = np.asarray(velocity, dtype=float)
+    if velocity.shape != (volumes.size, 3):
+        raise ValueError(f"velocity: got shape {velocity.shape}; expected ({volumes.size}, 3)")
+    fluid = np.ones(volumes.size) if solid_fraction is None else np.clip(1.0 - solid_fraction, 0.0, 1.0)
+    return velocity, fluid * volumes
+
+
 def height_layers(heights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each cell's layer (0 at the lowest) and each layer's height (the mean of its centres).
 
@@ -180,11 +192,7 @@ class ProfileAccumulator:
         return np.bincount(self.layer, weights=values, minlength=self.layers)
 
     def add(self, velocity: np.ndarray, solid_fraction: np.ndarray | None = None) -> None:
-        velocity = np.asarray(velocity, dtype=float)
-        if velocity.shape != (self.volumes.size, 3):
-            raise ValueError(f"velocity: got shape {velocity.shape}; expected ({self.volumes.size}, 3)")
-        fluid = np.ones(self.volumes.size) if solid_fraction is None else np.clip(1.0 - solid_fraction, 0.0, 1.0)
-        weight = fluid * self.volumes
+        velocity, weight = fluid_weighted(velocity, solid_fraction, self.volumes)
         layer_weight = self._sum(weight)
         if self._shift is None:
             with np.errstate(invalid="ignore", divide="ignore"):

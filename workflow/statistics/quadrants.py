@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .foam_fields import CellGeometry
-from .profiles import FluidProfiles, axis_index, height_layers
+from .profiles import FluidProfiles, axis_index, fluid_weighted, height_layers
 
 __all__ = ["QUADRANTS", "QuadrantAccumulator", "QuadrantProfiles", "QuadrantReference", "channel_quadrant_reference",
            "quadrant_profiles"]
@@ -102,11 +102,7 @@ class QuadrantAccumulator:
         self._count = np.zeros((len(holes), self.layers * 4))
 
     def add(self, velocity: np.ndarray, solid_fraction: np.ndarray | None = None) -> None:
-        velocity = np.asarray(velocity, dtype=float)
-        if velocity.shape != (self.volumes.size, 3):
-            raise ValueError(f"velocity: got shape {velocity.shape}; expected ({self.volumes.size}, 3)")
-        fluid = np.ones(self.volumes.size) if solid_fraction is None else np.clip(1.0 - solid_fraction, 0.0, 1.0)
-        weight = fluid * self.volumes
+        velocity, weight = fluid_weighted(velocity, solid_fraction, self.volumes)
         u = velocity[:, self.stream] - self.mean_u
         w = velocity[:, self.normal] - self.mean_w
         product = u * w
