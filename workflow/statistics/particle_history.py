@@ -1,9 +1,8 @@
 """The particle history the particle-phase statistics read, and the rows of a time window.
 
-:func:`read_particle_history` is :func:`workflow.metrics.read_history` (the
-written rows of ``particles.h5``) with the datasets the statistics need beside
-those the metrics use: ``probe_velocity`` (nt, np, 3), ``fixed`` and
-``density`` (np), ``step`` (nt). A mapping of arrays is accepted wherever a
+:func:`read_particle_history` is :func:`workflow.run_record.read_particles` (the
+written rows of ``particles.h5``, ``probe_velocity``, ``fixed``, ``density`` and
+``step`` among them). A mapping of arrays is accepted wherever a
 history is, so synthetic data go through the same functions as a run.
 
 :class:`HistoryWindow` is the rows of a time window and the time each row
@@ -28,11 +27,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from ..metrics import History, read_history
-from ..outputs import written_rows
+from ..metrics import History
 from .run_profiles import TimeWindow
 
 __all__ = ["HistoryWindow", "SPHERE_SETS", "WindowLike", "finite_or_none", "history_window", "read_particle_history",
@@ -41,22 +38,14 @@ __all__ = ["HistoryWindow", "SPHERE_SETS", "WindowLike", "finite_or_none", "hist
 WindowLike = TimeWindow | tuple[float | None, float | None] | None
 """What a statistics function accepts as its window: a TimeWindow, (t_a, t_b) in s, or None (every row)."""
 
-_EXTRA = {"probe_velocity": "particles/probe_velocity", "fixed": "particles/fixed", "density": "particles/density",
-          "step": "step"}
-
-
 def read_particle_history(source: Path | str | History) -> History:
-    """The arrays of ``particles.h5`` (its written rows) for the particle statistics; a mapping as is."""
+    """The arrays of ``particles.h5`` (its written rows) for the particle statistics
+    (:func:`workflow.run_record.read_particles`, the one reader of the file); a mapping as is."""
     if isinstance(source, Mapping):
         return source
-    history = dict(read_history(source))
-    with h5py.File(source, "r") as h5:
-        rows = written_rows(h5)
-        for key, path in _EXTRA.items():
-            if path in h5:
-                data = h5[path]
-                history[key] = data[:rows] if key in ("probe_velocity", "step") else data[:]
-    return history
+    from ..run_record import read_particles
+
+    return read_particles(source)
 
 
 def require(history: History, keys: tuple[str, ...], what: str) -> None:
