@@ -45,6 +45,10 @@ SETTINGS = {
     "outer": ({"solver.n_outer_correctors": [1, 2]}, SCENES),
     "piso": ({"solver.n_correctors": [1, 2]}, ("e4",)),
     "adaptive": ({"run.adaptive_time_step": [False, True]}, ("e4", "e1")),
+    # without the momentum predictor the PISO correctors start from the old velocity
+    "predictor": ({"solver.momentum_predictor": [True, False]}, ("e4",)),
+    # the far field's growth ratio: fewer cells outside the uniform box
+    "expansion": ({"mesh.max_expansion": [1.2, 1.3]}, ("e4", "re20")),
     # the fixed spheres step adaptively by default: the target Courant number
     "courant": ({"run.cfl": [0.5, 0.7, 0.9]}, ("re20",)),
     # the cheap settings of the families above together, with one and two PISO correctors

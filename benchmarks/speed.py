@@ -60,6 +60,10 @@ OLD = [
     "solver.velocity.final_relative_tolerance=0",
     "solver.velocity.max_iterations=50",
 ]
+# solver.n_correctors is still auto, but since issue 10 auto gives 1 where two
+# outer correctors meet a viscous number of at most 0.15 (ten Cate's E4 at 8
+# cells per diameter); before, 2 there. The other cases' auto is unchanged.
+OLD_CORRECTORS = {"tencate-e4-8": ["solver.n_correctors=2"]}
 
 # name: (scene, settings, target CPU ratio new/old, what is compared)
 CASES = {
@@ -112,7 +116,8 @@ def _entrain_run(label: str, scene: str, settings: list[str], n_procs: int = 1) 
 
 def _pair(name: str) -> list[dict]:
     scene, settings, _ = CASES[name]
-    jobs = [(f"{name}/old", scene, settings + OLD), (f"{name}/new", scene, settings)]
+    old = settings + OLD + OLD_CORRECTORS.get(name, [])
+    jobs = [(f"{name}/old", scene, old), (f"{name}/new", scene, settings)]
     with ThreadPoolExecutor(max_workers=2) as pool:
         return list(pool.map(lambda job: _entrain_run(*job), jobs))
 

@@ -146,7 +146,7 @@ def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     solution = read(render(tmp_path, "sphere-at-rest", "solver.momentum_predictor=false",
                            "solver.n_outer_correctors=3"), "system/fvSolution")
     pimple = solution["PIMPLE"]
-    assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 2  # auto, viscous number 0.00064
+    assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 1  # auto: 3 outer correctors, viscous number 0.00064
     assert pimple["nNonOrthogonalCorrectors"] == 0
     assert pimple["momentumPredictor"] is False
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
@@ -376,6 +376,10 @@ def test_pimple_foam_runs_two_steps_without_the_ibm(tmp_path):
     (["mesh.cells_per_diameter=12"], 2.461, 3),
     (["mesh.cells_per_diameter=12", "run.time_step=0.04"], 9.84, 4),
     (["mesh.cells_per_diameter=12", "solver.n_correctors=7"], 2.461, 7),
+    # two outer correctors (a translating sphere) at a viscous number of at most 0.15: one
+    (["run.time_step=0.00125"], 0.1368, 1),
+    (["run.time_step=0.0025"], 0.2735, 2),
+    (["run.time_step=0.00125", "solver.n_outer_correctors=1"], 0.1368, 2),
 ])
 def test_auto_pressure_correctors_follow_the_viscous_number(tmp_path, overrides, viscous_number, correctors):
     scene = load_scene("tencate-e1", overrides)

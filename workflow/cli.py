@@ -175,7 +175,7 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"steps               {derived.steps}  (end time {derived.end_time:.6g} s"
         + ("; an estimate at the first step" if derived.adaptive else "") + ")",
         f"viscous number      {derived.viscous_number:.3g}  (nu dt / h^2; {derived.n_correctors} "
-        f"pressure correctors)",
+        f"pressure corrector{'s' if derived.n_correctors != 1 else ''} per outer corrector)",
         f"outer correctors    {derived.n_outer_correctors}  (PIMPLE; auto: 1 unless a particle "
         f"translates)",
         f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "

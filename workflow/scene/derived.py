@@ -39,6 +39,7 @@ __all__ = [
     "MAX_DEM_STEPS",
     "MAX_COURANT",
     "MAX_VISCOUS_NUMBER",
+    "ONE_CORRECTOR_VISCOUS_NUMBER",
     "STEPS_PER_CONTACT",
     "OUTPUT_BYTES_PER_SPHERE_ROW",
     "OUTPUT_BUDGET_BYTES",
@@ -106,17 +107,31 @@ ADAPTIVE_FIRST_STEP = 0.5
 MAX_VISCOUS_NUMBER = 1e6  # nu dt / h^2: "auto" gives 12 pressure correctors there
 
 
-def auto_correctors(viscous_number: float) -> int:
+# At most this viscous number, with two or more outer correctors, one PISO
+# corrector per outer corrector is enough (auto_correctors).
+ONE_CORRECTOR_VISCOUS_NUMBER = 0.15
+
+
+def auto_correctors(viscous_number: float, n_outer: int = 1) -> int:
     """PISO pressure correctors for ``solver.n_correctors: auto``: 2, plus one per factor 4
-    of the viscous number nu dt / h^2 above 1 (1.09 and 2.46 -> 3, 7.2 and 12.8 -> 4).
+    of the viscous number nu dt / h^2 above 1 (1.09 and 2.46 -> 3, 7.2 and 12.8 -> 4);
+    1 with ``n_outer`` >= 2 outer correctors at a viscous number of at most
+    ``ONE_CORRECTOR_VISCOUS_NUMBER`` (two pressure solves a step either way).
 
     Measured (docs/accuracy.md, closed boxes): with 2 correctors pimpleFoam diverged from
     the graded far field at viscous numbers 2.46 (ten Cate E1, 12 cells per diameter) and
     3.6-7.2 (rotating sphere, 12); with 3 they ran, up to 7.2, and diverged at 12.8
     (rotating sphere, 16), which ran with 4; a 4th corrector at 7.2, or a 5th and 6th at
     12.8, changed the torque by < 1e-4 at a cost within 3 % (converged correctors are
-    cheap). Below 1 (every drag and E4 run) 2 are enough.
+    cheap). Below 1 (every drag and E4 run) 2 are enough. With two outer correctors
+    one PISO corrector ran ten Cate's E1 (8 cells per diameter) at a viscous number of
+    0.136 and E4 at 0.086 (peak speed 0.26 points closer to the measured one, u(t)
+    0.16 points, for 0.71 of the CPU), and diverged within 16 steps at 0.27, 0.55 and
+    1.09 (E1 with a shorter step): the limit 0.15 keeps a factor 1.8 from the first
+    divergence.
     """
+    if n_outer >= 2 and viscous_number <= ONE_CORRECTOR_VISCOUS_NUMBER:
+        return 1
     if viscous_number <= 1.0:
         return 2
     return 2 + math.ceil(math.log(viscous_number, 4))
@@ -495,15 +510,16 @@ def _derive(scene: Scene) -> Derived:
             f"a viscous number of at most {MAX_VISCOUS_NUMBER:.0e} (a shorter run.time_step or a "
             f"smaller run.cfl)"
         )
+    n_outer = scene.solver.n_outer_correctors
+    if n_outer == "auto":
+        n_outer = auto_outer_correctors(scene, particles)
     n_correctors = scene.solver.n_correctors
     if n_correctors == "auto":  # adaptive: enough for the largest step
         n_correctors = auto_correctors(
             viscous_number if max_time_step is None
-            else scene.fluid.kinematic_viscosity * max_time_step / h**2
+            else scene.fluid.kinematic_viscosity * max_time_step / h**2,
+            int(n_outer),
         )
-    n_outer = scene.solver.n_outer_correctors
-    if n_outer == "auto":
-        n_outer = auto_outer_correctors(scene, particles)
     markers = _markers(particles.diameter, h, scene.ibm.retraction)
     output_every = run.output_every
     if output_every == "auto":

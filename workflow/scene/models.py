@@ -326,7 +326,10 @@ class SolverSpec(_Model):
                     "place at a constant rate, else 2)",
     )
     n_correctors: Count | Literal["auto"] = Field(
-        "auto", description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous number nu dt / h^2 above 1)"
+        "auto",
+        description="an integer >= 1 (at most 100), or auto (2, and one more per factor 4 of the viscous "
+                    "number nu dt / h^2 above 1; 1 with two or more outer correctors at a viscous number "
+                    "of at most 0.15)",
     )
     momentum_predictor: Flag = Field(True, description="true or false")
     time_scheme: Literal["auto", "Euler", "backward"] = Field(
