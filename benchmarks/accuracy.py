@@ -71,6 +71,9 @@ FAMILIES: dict[str, tuple[str, dict, list[str]]] = {
     # 2.46 for E1 at 12): what solver.n_correctors: auto is based on
     "correctors-rotating": ("rotating-sphere", {"mesh.cells_per_diameter": [12, 16],
                                                 "solver.n_correctors": [2, 3, 4]}, []),
+    # the consistent formulation where two correctors diverge (7.2 at 12 cells/D)
+    "consistent-rotating": ("rotating-sphere", {"solver.consistent": [True], "solver.n_correctors": [1, 2, 3]},
+                            ["mesh.cells_per_diameter=12"]),
     "correctors-e1": ("tencate-e1", {"solver.n_correctors": [2, 3]},
                       ["mesh.cells_per_diameter=12", "run.end_time=0.5"]),
     # released from rest, rho_p / rho_f = 2, nu = 1e-6 (small history force), a 4 D box
@@ -101,7 +104,7 @@ def _plot_families(results: dict[str, list[dict]], prefix: str, path_name: str, 
         families[f"resolution{prefix}"] = (read_rows(RESULTS / "sweeps" / f"{resolution}.csv"),
                                           "mesh.cells_per_diameter")
     for name, (rows, param) in families.items():
-        if not name.endswith(prefix) or name.startswith(("stability", "correctors")):
+        if not name.endswith(prefix) or name.startswith(("stability", "correctors", "consistent")):
             continue
         done = [r for r in rows if r["status"] == "completed" and r.get("error")]
         if not done:

@@ -47,6 +47,8 @@ SETTINGS = {
     "adaptive": ({"run.adaptive_time_step": [False, True]}, ("e4", "e1")),
     # without the momentum predictor the PISO correctors start from the old velocity
     "predictor": ({"solver.momentum_predictor": [True, False]}, ("e4",)),
+    # PIMPLE's consistent formulation (SIMPLEC's rAtU) against more PISO correctors
+    "consistent": ({"solver.consistent": [False, True], "solver.n_correctors": ["auto", 1]}, ("e1", "rotating")),
     # the far field's growth ratio: fewer cells outside the uniform box
     "expansion": ({"mesh.max_expansion": [1.2, 1.3]}, ("e4", "re20")),
     # the fixed spheres step adaptively by default: the target Courant number

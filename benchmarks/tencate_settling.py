@@ -20,7 +20,7 @@ import sys
 
 import h5py
 
-from _sweeps import FIGURES, RESULTS, ROOT, base_columns, run_dir, sweeps, write_csv
+from _sweeps import FIGURES, RESULTS, ROOT, base_columns, read_rows, run_dir, sweeps, write_csv
 
 sys.path.insert(0, str(ROOT))
 
@@ -81,8 +81,12 @@ def main() -> int:
     ]
     results = sweeps(jobs, args.jobs)
     rows = [_row(case, r) for case in args.cases for r in results[f"tencate-{case}"]]
+    # the cases not run this time keep their rows (and their curves in the figure)
+    table = RESULTS / "tencate_settling.csv"
+    ran = {f"tencate-{case}" for case in args.cases}
+    rows += [r for r in (read_rows(table) if table.exists() else []) if r["scene"] not in ran]
     rows.sort(key=lambda r: (r["scene"], r["cells_per_diameter"]))
-    write_csv(RESULTS / "tencate_settling.csv", rows)
+    write_csv(table, rows)
     _plot(rows)
     print(json.dumps(rows, indent=1))
     return 0 if all(r["status"] == "completed" for r in rows) else 1

@@ -144,11 +144,12 @@ def test_schemes(tmp_path):
 
 def test_solution_closed_box_has_a_pressure_reference(tmp_path):
     solution = read(render(tmp_path, "sphere-at-rest", "solver.momentum_predictor=false",
-                           "solver.n_outer_correctors=3"), "system/fvSolution")
+                           "solver.n_outer_correctors=3", "solver.consistent=true"), "system/fvSolution")
     pimple = solution["PIMPLE"]
     assert pimple["nOuterCorrectors"] == 3 and pimple["nCorrectors"] == 1  # auto: 3 outer correctors, viscous number 0.00064
     assert pimple["nNonOrthogonalCorrectors"] == 0
     assert pimple["momentumPredictor"] is False
+    assert pimple["consistent"] is True
     assert pimple["pRefCell"] == 0 and pimple["pRefValue"] == 0
     solvers = solution["solvers"]
     assert solvers["p"]["tolerance"] == 1e-8 and solvers["p"]["relTol"] == 0.1
@@ -191,6 +192,7 @@ def test_pcg_takes_a_plain_preconditioner_and_gamg_its_smoother(tmp_path):
 def test_solution_with_outlet_has_no_pressure_reference(tmp_path):
     pimple = read(render(tmp_path, "fixed-sphere-re20"), "system/fvSolution")["PIMPLE"]
     assert "pRefCell" not in pimple and pimple["momentumPredictor"] is True
+    assert pimple["consistent"] is False  # the default
 
 
 def test_inflow_boundaries(tmp_path):

@@ -241,6 +241,7 @@ def _fv_solution(scene: Scene, derived: Derived) -> dict[str, Any]:
         "nCorrectors": derived.n_correctors,
         "nNonOrthogonalCorrectors": 0,
         "momentumPredictor": scene.solver.momentum_predictor,
+        "consistent": scene.solver.consistent,
     }
     if "outlet" not in patch_kinds(scene).values():  # no fixed pressure anywhere
         pimple.update({"pRefCell": 0, "pRefValue": 0})

@@ -332,6 +332,7 @@ class SolverSpec(_Model):
                     "of at most 0.15)",
     )
     momentum_predictor: Flag = Field(True, description="true or false")
+    consistent: Flag = Field(False, description="true or false (PIMPLE's consistent formulation, SIMPLEC's rAtU)")
     time_scheme: Literal["auto", "Euler", "backward"] = Field(
         "auto",
         description="auto (backward without spheres, Euler with them), Euler or backward (the ddt "
