@@ -338,7 +338,7 @@ def test_many_spheres_derive_their_markers_cost_and_output_size():
     d = scene.derived
     # 64 spheres of 6 cells per diameter: round(pi (6 - 0.8)^2) = 85 markers each
     assert d.markers == 64 * 85 and d.markers_per_particle == 85
-    assert d.estimated_step_cost_s == pytest.approx((d.cells + d.markers) * 1e-5 * d.n_outer_correctors)
+    assert d.estimated_step_cost_s == pytest.approx((d.cells * (d.n_correctors + 1) * 1e-6 + d.markers * 2e-6) * d.n_outer_correctors)
     # 10 steps: 11 rows of 16 doubles per sphere and 4 per row, and 4 constants per sphere
     assert d.estimated_output_bytes == 11 * (64 * 152 + 32) + 64 * 32
 

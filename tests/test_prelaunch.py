@@ -229,7 +229,7 @@ def test_run_prints_the_estimate_before_it_runs(runner, tmp_path, fake_coupler):
 
 def test_the_cost_guard_refuses_a_run_beyond_a_tiny_max_cpu_hours(runner, tmp_path, fake_coupler):
     out = tmp_path / "run"
-    hours = derive(load_scene("fixed-sphere-re20")).estimated_cost_s / 3600  # 0.128 h
+    hours = derive(load_scene("fixed-sphere-re20")).estimated_cost_s / 3600  # 0.057 h
     message = one_error_line(runner.invoke(cli, ["run", "fixed-sphere-re20", "--out", str(out),
                                                  "--max-cpu-hours", "0.01"]))
     assert message == (f"estimated CPU time: got {hours:.3g} h for {derive(load_scene('fixed-sphere-re20')).cells} "
@@ -250,10 +250,10 @@ def roomy_machine(tmp_path, monkeypatch):
 
 
 def test_the_default_max_cpu_hours_refuses_an_absurd_mesh(runner, tmp_path, roomy_machine, fake_coupler):
-    found = prelaunch.estimate(derive(load_scene("tencate-e1", ["mesh.cells_per_diameter=64"])))
+    found = prelaunch.estimate(derive(load_scene("tencate-e1", ["mesh.cells_per_diameter=80"])))
     assert found.cpu_s / 3600 > prelaunch.DEFAULT_MAX_CPU_HOURS, "the case must exceed the default to test it"
     message = one_error_line(runner.invoke(cli, ["run", "tencate-e1", "--out", str(tmp_path / "run"),
-                                                 "--set", "mesh.cells_per_diameter=64"]))
+                                                 "--set", "mesh.cells_per_diameter=80"]))
     assert message.startswith("estimated CPU time: got ") and "at most --max-cpu-hours 24:" in message
     assert fake_coupler.calls == [] and not (tmp_path / "run").exists()
 
@@ -291,9 +291,9 @@ def test_check_cost_compares_memory_with_the_limit():
 def test_a_sweep_point_beyond_max_cpu_hours_is_refused_before_any_run(tmp_path, fake_coupler):
     out = tmp_path / "sweep"
     result = CliRunner().invoke(cli, ["sweep", "fixed-sphere-re20", "--param", "mesh.cells_per_diameter=6,12",
-                                      "--out", str(out), "--max-cpu-hours", "0.1"])
+                                      "--out", str(out), "--max-cpu-hours", "0.03"])
     message = one_error_line(result)
-    # estimated: 6 per diameter 0.019 h, fits; 12 per diameter 0.128 h, beyond 0.1
+    # estimated: 6 per diameter 0.006 h, fits; 12 per diameter 0.057 h, beyond 0.03
     assert message.startswith("estimated CPU time: got ")
     assert "(in the combination mesh.cells_per_diameter=12)" in message
     assert not out.exists() and fake_coupler.calls == []
@@ -319,7 +319,7 @@ def test_a_bad_max_cpu_hours_is_one_line(runner, tmp_path, value, fake_coupler):
 
 
 def test_max_cpu_hours_inf_is_no_limit(runner, tmp_path, roomy_machine, fake_coupler):
-    args = ["run", "tencate-e1", "--out", str(tmp_path / "run"), "--set", "mesh.cells_per_diameter=64"]
+    args = ["run", "tencate-e1", "--out", str(tmp_path / "run"), "--set", "mesh.cells_per_diameter=80"]
     assert "at most --max-cpu-hours 24" in one_error_line(runner.invoke(cli, args))
     result = runner.invoke(cli, [*args, "--max-cpu-hours", "inf"])
     assert result.exit_code == 0, result.stderr

@@ -426,9 +426,12 @@ def test_periodic_axis_is_uniform_end_to_end():
 def test_cost_estimate_formula():
     scene = load_scene("moving-sphere", ["solver.n_outer_correctors=3"])
     derived = derive(scene)
-    # 10 us per cell and 10 us per marker, per step and outer corrector (workflow/scene/derived.py)
-    assert derived.estimated_cost_s == pytest.approx((derived.cells + derived.markers) * derived.steps * 1e-5 * 3)
-    assert derived.estimated_step_cost_s == pytest.approx((derived.cells + derived.markers) * 1e-5 * 3)
+    # 1 us per cell and PISO corrector + 1, 2 us per marker, per step and outer corrector
+    # (workflow/scene/derived.py; moving-sphere's viscous number 0.08 with 3 outer: 1 PISO corrector)
+    assert derived.n_correctors == 1
+    step = derived.cells * (1 + 1) * 1e-6 + derived.markers * 2e-6
+    assert derived.estimated_cost_s == pytest.approx(step * derived.steps * 3)
+    assert derived.estimated_step_cost_s == pytest.approx(step * 3)
 
 
 @pytest.mark.parametrize("name, overrides, outer", [
@@ -443,7 +446,8 @@ def test_cost_estimate_formula():
 def test_auto_outer_correctors_follow_whether_particles_accelerate(name, overrides, outer):
     derived = derive(load_scene(name, overrides))
     assert derived.n_outer_correctors == outer
-    assert derived.estimated_cost_s == pytest.approx((derived.cells + derived.markers) * derived.steps * 1e-5 * outer)
+    step = derived.cells * (derived.n_correctors + 1) * 1e-6 + derived.markers * 2e-6  # per outer corrector
+    assert derived.estimated_cost_s == pytest.approx(step * derived.steps * outer)
 
 
 def test_adaptive_first_step_is_half_the_cfl_step_and_the_cap_four_times_it():

@@ -181,7 +181,7 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
         f"resident memory, serial)",
         f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "
-        f"rough: ~10 us per cell per step and outer corrector, serial)",
+        f"rough: ~1 us per cell, step, outer corrector and pressure corrector + 1, serial)",
     ] + _flow(scene, derived) + (_spheres(scene, derived) if derived.particles.count else [
         "spheres             none  (a flow without particles)"]) + (
         [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "

@@ -53,13 +53,17 @@ __all__ = [
 _AXES = "xyz"
 
 
-# Laminar pimpleFoam, PISO with 2 correctors, serial, on this machine kind:
-# about 10 us per cell per time step (docs/TOOLCHAIN.md), before IBM work.
-# estimated_cost_s = cells x steps x this x n_outer_correctors: the CPU time
-# of pimpleFoam's steps alone (not blockMesh, start-up, the DEM or the
-# coupler). It errs high: ten Cate E1 at 6 cells per diameter took 169.85 CPU
-# s for all programs (benchmarks/results/tencate_settling.csv), estimated 335 s.
-COST_PER_CELL_STEP_S = 1e-5
+# pimpleFoam's CPU time per cell, serial, on this machine kind, for one unit of
+# cell work: estimated_cost_s = steps x outer correctors x (cells x (PISO
+# correctors + 1) x this + markers x COST_PER_MARKER_STEP_S), the momentum
+# equation of an outer corrector and each pressure corrector one unit. The
+# CPU time of pimpleFoam's steps (not blockMesh, start-up, the DEM or the
+# coupler). benchmarks/cost_model.py measures it on the runs the benchmarks
+# leave (benchmarks/results/cost_model.md): 72 runs, median 0.75 us, 90th
+# percentile 0.95 us, the largest 1.71 us; this is the 90th rounded up: the
+# estimate over the measured CPU is 1.33 at the median, 1.05 at the 10th
+# percentile, 0.58 at the least (it was 5.8-15 with 10 us before issue 10).
+COST_PER_CELL_STEP_S = 1e-6
 
 # pimpleFoam's peak resident memory (VmHWM), serial, with the IBM library
 # loaded: MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES x cells. Measured by
@@ -73,12 +77,11 @@ COST_PER_CELL_STEP_S = 1e-5
 MEMORY_PER_CELL_BYTES = 1450.0
 MEMORY_OVERHEAD_BYTES = 100e6
 
-# The IBM library's share: ten Cate's E4 at 8 cells per diameter spent 0.9 s of
-# about 100 in it (docs/accuracy.md, "time_split"): 260 steps x 2 outer
-# correctors x 163 markers, so about 1.1e-5 CPU s per marker per outer
-# corrector. Rounded to 1e-5; with one sphere it is 0.03 % of a step's cost,
-# with thousands (markers comparable to cells) it matters.
-COST_PER_MARKER_STEP_S = 1e-5
+# The IBM library's share: with 1 to 4096 fixed spheres its time grows as
+# 6.6 ms + 1.509 us per marker and step (benchmarks/results/many_particles.md,
+# R^2 0.999); rounded up to 2 us per marker per outer corrector. With one
+# sphere it is 0.1 % of a step's cost, with thousands it matters.
+COST_PER_MARKER_STEP_S = 2e-6
 # Markers' memory in the library (position, weights, stencil of 64 cells:
 # about 1 kB each), per rank that holds them.
 MEMORY_PER_MARKER_BYTES = 1024.0
@@ -175,7 +178,7 @@ class Derived:
     time_step: float  # s
     steps: int
     courant: float  # velocity_scale time_step / h
-    estimated_cost_s: float  # CPU s of pimpleFoam: cells x steps x 10 us x outer correctors
+    estimated_cost_s: float  # CPU s of pimpleFoam: steps x outer x (cells x (PISO + 1) x 1 us + markers x 2 us)
     estimated_memory_bytes: float  # pimpleFoam's peak resident memory, serial
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]
     dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
@@ -527,7 +530,8 @@ def _derive(scene: Scene) -> Derived:
     vtp_every = run.vtp_every
     if vtp_every == "auto":
         vtp_every = auto_vtp_every(steps, output_every)
-    step_cost = (cells * COST_PER_CELL_STEP_S + int(markers.sum()) * COST_PER_MARKER_STEP_S) * n_outer
+    step_cost = (cells * (int(n_correctors) + 1) * COST_PER_CELL_STEP_S
+                 + int(markers.sum()) * COST_PER_MARKER_STEP_S) * n_outer
     return Derived(
         particles=particles,
         velocity_scale=velocity_scale,
