@@ -256,6 +256,14 @@ def test_cli_sweep_runs_the_real_programs_and_resumes(tmp_path):
     assert (tmp_path / "sweep" / "error_vs_cost.png").is_file()
     again = CliRunner().invoke(cli, args)
     assert again.exit_code == 0 and again.output.count(": kept (completed)") == 2, again.output
+    # a kept run whose numerics today's settings would write otherwise (here: its PISO
+    # correctors, as when a default or an auto rule changes) runs again; the other stays kept
+    solution = next((tmp_path / "sweep" / "runs").iterdir()) / "case" / "system" / "fvSolution"
+    solution.write_text(solution.read_text().replace("nCorrectors", "nCorrectors 7;\n    nCorrectorsWas", 1))
+    third = CliRunner().invoke(cli, args)
+    assert third.exit_code == 0 and third.output.count(": kept (completed)") == 1, third.output
+    assert third.output.count("running again (its earlier run's system/fvSolution differ from today's settings)") == 1
+    assert "nCorrectorsWas" not in solution.read_text()  # re-run: the case written anew
 
 
 def _adaptive_record(run_dir):

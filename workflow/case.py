@@ -38,6 +38,7 @@ The case layout::
 from __future__ import annotations
 
 import re
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -53,7 +54,8 @@ if TYPE_CHECKING:
     from .scene.derived import Derived
     from .scene import Scene
 
-__all__ = ["render_case", "write_case", "patch_kinds", "decomposition_blocks", "PATCHES"]
+__all__ = ["render_case", "write_case", "stale_files", "patch_kinds", "decomposition_blocks", "PATCHES",
+           "NUMERICS_FILES"]
 
 PATCHES = ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
 _AXES = "xyz"
@@ -402,6 +404,33 @@ def _write(path: Path, entries: Mapping[str, Any]) -> None:
     # dictionary nested three deep; drop those lines (layout only).
     text = path.read_text(encoding="ascii")
     path.write_text(_INDENTED_BLANK.sub("", text), encoding="ascii")
+
+
+NUMERICS_FILES = ("system/blockMeshDict", "system/fvSchemes", "system/fvSolution", "constant/fvOptions")
+"""The case files that hold the mesh and the numerics (``stale_files`` compares them)."""
+
+
+def stale_files(case_dir: Path, scene: Scene, derived: Derived) -> list[str]:
+    """The files of ``NUMERICS_FILES`` in ``case_dir`` that ``scene`` would write otherwise today.
+
+    A file the case does not hold is not compared. The texts are compared as
+    ``write_case`` writes them (the same writer, in a scratch directory): a
+    changed default or ``auto`` rule (the PISO correctors, a tolerance, the
+    mesh grading) shows here while the scene's own keys stay the same.
+    """
+    case_dir = Path(case_dir)
+    files = render_case(scene, derived, Path("/nonexistent/libentrainIBM.so"))
+    stale = []
+    with tempfile.TemporaryDirectory(prefix="entrain-case-") as scratch:
+        for relative in NUMERICS_FILES:
+            stored = case_dir / relative
+            if not stored.is_file():
+                continue
+            fresh = Path(scratch) / relative
+            _write(fresh, files[relative])
+            if fresh.read_bytes() != stored.read_bytes():
+                stale.append(relative)
+    return stale
 
 
 def write_case(scene: Scene, derived: Derived, case_dir: Path, library: Path, n_procs: int = 1) -> None:

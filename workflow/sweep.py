@@ -10,8 +10,11 @@ A sweep directory holds
     error_vs_cost.png   the error metric of the scene's reference against CPU seconds
 
 A combination whose run directory holds a final summary (``completed`` or
-``unstable``) for the same overrides is not run again, so an interrupted
-sweep resumes where it stopped; a ``failed`` or interrupted run is repeated.
+``unstable``) for the same overrides, and a case with the same mesh and
+numerics as today's settings give (``case.stale_files``: blockMeshDict,
+fvSchemes, fvSolution, fvOptions, so that a changed default or ``auto`` rule
+is not mixed into the table), is not run again, so an interrupted sweep
+resumes where it stopped; a ``failed`` or interrupted run is repeated.
 A kept run's results are recomputed from its ``particles.h5`` with the
 current metrics (workflow.metrics), so that every row is judged alike.
 Every combination is validated before the first run is launched: its scene,
@@ -41,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import prelaunch, processes, rundir
+from .case import stale_files
 from .scene.derived import derive
 from .errors import ProgramFailed, SceneError
 from .metrics import result_columns, results_for
@@ -180,6 +184,7 @@ class Sweep:
         self.points = plan(self.params)
         self.scenes: dict[str, Scene] = {}
         self.estimates: dict[str, prelaunch.Estimate] = {}
+        self.stale: dict[str, list[str]] = {}  # label: the case files of an earlier run today's settings change
 
     # ---- before anything runs ---------------------------------------------------
     def validate(self, max_cpu_hours: float = prelaunch.DEFAULT_MAX_CPU_HOURS) -> None:
@@ -196,7 +201,7 @@ class Sweep:
                 run_dir = self.run_dir(point)
                 prelaunch.check_sockets("--out", scene, run_dir)
                 prelaunch.check_cost(found, max_cpu_hours, memory)
-                if not self._kept(run_dir, point):
+                if not self._kept(run_dir, point, scene):
                     rundir.check(run_dir, "run", overwrite=True)  # to be re-run: ours to empty?
             except SceneError as error:
                 raise SceneError(f"{error} (in the combination {where})") from None
@@ -287,7 +292,9 @@ class Sweep:
             run_dir = self.run_dir(point)
             summary = self._finished(run_dir, point)
             if summary is None:
-                say(f"[{index}/{len(self.points)}] {point.label}: running")
+                stale = self.stale.pop(point.label, None)
+                say(f"[{index}/{len(self.points)}] {point.label}: running"
+                    + (f" again (its earlier run's {', '.join(stale)} differ from today's settings)" if stale else ""))
                 rundir.create(run_dir, "run", overwrite=True)  # empties only a marked run directory
                 scene = self.scenes[point.label]
                 (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
@@ -304,23 +311,29 @@ class Sweep:
     def _overrides(self, point: Point) -> list[str]:
         return [*self.fixed, *point.overrides]
 
-    def _kept_summary(self, run_dir: Path, point: Point) -> dict | None:
-        """The final summary of ``point``'s earlier run, if it is to be kept."""
+    def _kept_summary(self, run_dir: Path, point: Point, scene: Scene) -> dict | None:
+        """The final summary of ``point``'s earlier run, if it is to be kept: the same
+        overrides, a final status, and the same mesh and numerics as ``scene`` gives today
+        (``case.stale_files``; a changed default or ``auto`` rule re-runs it)."""
         run = RunRecord(run_dir)
         summary = run.summary
         if not summary or run.sweep_point() != self._overrides(point) or run.status not in FINAL_STATUSES:
             return None
+        stale = stale_files(run.case_dir, scene, derive(scene))
+        if stale:
+            self.stale[point.label] = stale
+            return None
         return summary
 
-    def _kept(self, run_dir: Path, point: Point) -> bool:
-        return self._kept_summary(run_dir, point) is not None
+    def _kept(self, run_dir: Path, point: Point, scene: Scene) -> bool:
+        return self._kept_summary(run_dir, point, scene) is not None
 
     def _finished(self, run_dir: Path, point: Point) -> dict | None:
-        summary = self._kept_summary(run_dir, point)
+        scene = self.scenes[point.label]
+        summary = self._kept_summary(run_dir, point, scene)
         if summary is None:
             return None
-        scene = self.scenes.get(point.label)
-        if summary.get("status") == "completed" and scene is not None and scene.reference is not None:
+        if summary.get("status") == "completed" and scene.reference is not None:
             summary = self._judged(scene, run_dir, summary)  # a kept run: today's metrics, like a new one
         return summary
 
