@@ -369,21 +369,28 @@ def _initial_fields(scene: Scene, derived: Derived) -> tuple[dict[str, Any], dic
     return u, p
 
 
+def _numerics(scene: Scene, derived: Derived) -> CaseFiles:
+    """The files of ``NUMERICS_FILES``: the mesh, the schemes, the solvers, the IBM."""
+    return {
+        "system/blockMeshDict": _block_mesh(scene, derived),
+        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes(scene)),
+        "system/fvSolution": _fv_solution(scene, derived),
+        "constant/fvOptions": _fv_options(scene, derived),
+    }
+
+
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
     blocks = decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
     u, p = _initial_fields(scene, derived)
     files: CaseFiles = {
-        "system/blockMeshDict": _block_mesh(scene, derived),
+        **_numerics(scene, derived),
         "system/controlDict": _control_dict(scene, derived, library),
-        "system/fvSchemes": flowcase.les_schemes(scene, _fv_schemes(scene)),
-        "system/fvSolution": _fv_solution(scene, derived),
         "constant/transportProperties": {
             "transportModel": "Newtonian",
             "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
         },
         "constant/turbulenceProperties": flowcase.turbulence_properties(scene),
-        "constant/fvOptions": _fv_options(scene, derived),
         "0/U": u,
         "0/p": p,
         **flowcase.turbulence_fields(scene, patch_kinds(scene)),
@@ -419,7 +426,7 @@ def stale_files(case_dir: Path, scene: Scene, derived: Derived) -> list[str]:
     mesh grading) shows here while the scene's own keys stay the same.
     """
     case_dir = Path(case_dir)
-    files = render_case(scene, derived, Path("/nonexistent/libentrainIBM.so"))
+    files = _numerics(scene, derived)
     stale = []
     with tempfile.TemporaryDirectory(prefix="entrain-case-") as scratch:
         for relative in NUMERICS_FILES:
