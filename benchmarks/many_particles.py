@@ -274,6 +274,21 @@ def _integers(text: str, key: str, accepted: str, allowed=None) -> list[int]:
     return values
 
 
+def _table_rows() -> list[dict]:
+    """The rows of benchmarks/results/many_particles.csv (numbers parsed; empty: None)."""
+    table = RESULTS / "many_particles.csv"
+    if not table.is_file():
+        return []
+
+    def number(text: str) -> int | float | None:
+        if text == "":
+            return None
+        return int(text) if text.lstrip("-").isdigit() else float(text)
+
+    with table.open() as f:
+        return [{k: number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default=",".join(map(str, COUNTS)), help="sphere counts, comma-separated")
@@ -299,6 +314,9 @@ def main() -> None:
                 run = run_case(count, n_procs, args.steps_4096 if count == 4096 else args.steps, args.fresh)
             rows.append(measure(run, count, n_procs))
             print({k: rows[-1][k] for k in ("spheres", "ranks", "markers", "step_s", "ibm_s", "ibm_share")}, flush=True)
+    # the counts and ranks not run this time keep their rows of the table
+    done = {(r["spheres"], r["ranks"]) for r in rows}
+    rows += [r for r in _table_rows() if (r["spheres"], r["ranks"]) not in done]
     if not rows:
         raise SystemExit(f"no completed runs in {RUNS}")
     rows.sort(key=lambda r: (r["ranks"], r["spheres"]))

@@ -77,9 +77,10 @@ COST_PER_CELL_STEP_S = 1e-6
 MEMORY_PER_CELL_BYTES = 1450.0
 MEMORY_OVERHEAD_BYTES = 100e6
 
-# The IBM library's share: with 1 to 4096 fixed spheres its time grows as
-# 6.6 ms + 1.509 us per marker and step (benchmarks/results/many_particles.md,
-# R^2 0.999); rounded up to 2 us per marker per outer corrector. With one
+# The IBM library's share: with 1 to 4096 fixed spheres it took 0.56-1.87 us
+# per marker and step (benchmarks/results/many_particles.md; a linear fit over
+# them, 6.6 ms + 1.509 us per marker, R^2 0.999, before the 4096 rows' re-run
+# on a quieter machine); rounded up to 2 us per marker per outer corrector. With one
 # sphere it is 0.1 % of a step's cost, with thousands it matters.
 COST_PER_MARKER_STEP_S = 2e-6
 # Markers' memory in the library (position, weights, stencil of 64 cells:
