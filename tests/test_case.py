@@ -86,7 +86,7 @@ def test_fv_options_values_come_from_scene_and_derived(tmp_path):
     assert ibm["periodicAxes"] == ["y", "z"]
     assert list(ibm["probeOffset"]) == [-1, 0.5, 0.25]  # diameters, as the scene gives them
     assert list(ibm) == [
-        "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "retraction", "internalFluid",
+        "type", "active", "fields", "rhoFluid", "kernel", "forcingIterations", "fluidMoments", "retraction", "internalFluid",
         "probeOffset", "cellSize", "uniformBox", "uniformBoxMin", "uniformBoxMax", "domainMin", "domainMax", "periodicAxes",
         "exchangeTimeout", "courantLimit",
     ]

@@ -221,3 +221,37 @@ def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path, del
         expected = np.asarray(FoamFieldFile(tmp_path / "straight" / name).internal_field, dtype=float)
         # reference: the uninterrupted run; tolerance (LES_RESUME) of the field's largest value
         assert np.max(np.abs(got - expected)) <= tolerance * np.max(np.abs(expected)), name
+
+
+def test_running_means_of_a_moving_sphere_resume_to_the_uninterrupted_ones(tmp_path):
+    """moving-sphere with running means from 0.02 s (fieldAverage's UMean and the fluid moments
+    the library keeps: fluidUMean, fluidUUMean, alphaSolidMean), checkpoints every 3 steps, resumed
+    from step 3: the means of the last time are those of the run in one go, to 1e-12 of each
+    field's largest value (fieldAverage reads its means back from the checkpoint's time; the
+    library recomputes fluidU and fluidUU every step)."""
+    import shutil
+
+    from workflow.statistics import CaseFields, cell_geometry
+
+    run_dir = tmp_path / "run"
+    straight = entrain("run", "moving-sphere", "--out", str(run_dir), "--quiet",
+                       "--set", "run.checkpoint.every=3", "--set", "run.average_from=0.02")
+    assert straight.returncode == 0, straight.stderr
+    names = {"UMean": 3, "alphaSolidMean": 1, "fluidUMean": 3, "fluidUUMean": 6}
+
+    def last_means() -> dict[str, np.ndarray]:
+        geometry = cell_geometry(run_dir / "case", tmp_path / "mesh", tmp_path / "logs")
+        fields = CaseFields(run_dir / "case", geometry.cells)
+        last = list(fields.times)[-1]
+        assert fields.times[last] == pytest.approx(0.1)
+        return {name: fields.read(last, name, n) for name, n in names.items()}
+
+    expected = last_means()
+    assert all(v is not None for v in expected.values()), [k for k, v in expected.items() if v is None]
+    for later in store.checkpoints(run_dir)[1:]:
+        shutil.rmtree(later)
+    resumed = entrain("run", "--resume", str(run_dir), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    got = last_means()
+    for name, value in expected.items():
+        np.testing.assert_allclose(got[name], value, rtol=0, atol=ROUND_OFF * np.abs(value).max(), err_msg=name)

@@ -38,6 +38,7 @@ def test_field_average_keeps_the_solid_fraction_and_the_means_count_the_fluid_on
     alpha_mean = fields.read(last, "alphaSolidMean", 1)
     assert alpha_mean is not None and alpha_mean.max() > 0.5  # the sphere's interior
     means = running_mean_profiles(case, run_dir / "stats-work", u_tau=0.01, nu=1e-6, fold=False)
+    assert means.fluid_moments  # from the library's fluidU and fluidUU
     # a fixed sphere: the mean solid fraction is the instantaneous one to round-off (measured 1e-16)
     assert means.solid_change < 1e-12
     snapshots = run_fluid_profiles(run_dir)
@@ -51,3 +52,37 @@ def test_field_average_keeps_the_solid_fraction_and_the_means_count_the_fluid_on
     expected = _INFLOW * layer_volume.sum() / fluid_volume
     assert expected / _INFLOW - 1 > 1e-4
     assert means.wall.bulk_plus * 0.01 == pytest.approx(expected, rel=5e-5)
+
+
+def test_a_moving_sphere_s_fluid_moments_are_the_means_of_every_step_s_fluid_velocity(tmp_path):
+    # moving-sphere (0.05 m/s along x, 12.5 ms steps), every step written, averaged from 0.035 s
+    # (2.8 steps: fieldAverage samples the steps from 3 on). Its fluidUMean, fluidUUMean and
+    # alphaSolidMean at the end must be the plain means, over the same steps as its own UMean, of
+    # (1 - alphaSolid) U, (1 - alphaSolid) U U and alphaSolid at each cell as written (binary,
+    # 17 digits): to round-off
+    run = tmp_path / "run"
+    scene = load_scene("moving-sphere", ["run.write_interval=0.0125", "run.average_from=0.035"])
+    derived = derive(scene)
+    summary = run_scene(scene, run, n_procs=1, fluid=OpenFOAMFluid(scene, derived, 1), progress=False,
+                        derived=derived)
+    assert summary["status"] == "completed", summary.get("reason")
+    case = run / "case"
+    geometry = cell_geometry(case, run / "stats" / "mesh", run / "logs")
+    fields = CaseFields(case, geometry.cells)
+    window = [name for name, t in fields.times.items() if t > 0.035]
+    assert len(window) == 6
+    u = np.stack([fields.read(name, "U", 3) for name in window])
+    fluid = 1.0 - np.stack([fields.read(name, "alphaSolid", 1) for name in window])
+    assert np.ptp(fluid, axis=0).max() > 0.5  # the sphere moved through cells
+    last = window[-1]
+    scale = np.abs(u).max()
+    # the window is fieldAverage's own: UMean is the mean of U over it
+    np.testing.assert_allclose(fields.read(last, "UMean", 3), u.mean(axis=0), rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(fields.read(last, "fluidUMean", 3), (fluid[..., None] * u).mean(axis=0),
+                               rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(fields.read(last, "fluidUUMean", 6)[:, 2],  # xz
+                               (fluid * u[..., 0] * u[..., 2]).mean(axis=0), rtol=0, atol=1e-12 * scale**2)
+    np.testing.assert_allclose(fields.read(last, "alphaSolidMean", 1), (1.0 - fluid).mean(axis=0),
+                               rtol=0, atol=1e-12)
+    means = running_mean_profiles(case, run / "stats-work", u_tau=0.01, nu=1e-6, fold=False)
+    assert means.fluid_moments and means.solid_change > 0.5

@@ -323,6 +323,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "rhoFluid": scene.fluid.density,
             "kernel": scene.ibm.kernel,
             "forcingIterations": scene.ibm.forcing_iterations,
+            "fluidMoments": flowcase.fluid_moments(scene),
             "retraction": scene.ibm.retraction,
             "internalFluid": scene.ibm.internal_fluid,
             "probeOffset": [float(v) for v in scene.ibm.probe_offset],

@@ -131,6 +131,12 @@ def les_schemes(scene: Scene, schemes: dict[str, Any]) -> dict[str, Any]:
     return {**schemes, "divSchemes": div, "wallDist": {"method": "meshWave"}}
 
 
+def fluid_moments(scene: Scene) -> bool:
+    """Whether the IBM library keeps fluidU = (1 - alphaSolid) U and fluidUU = (1 - alphaSolid) U U
+    for fieldAverage: running means (``run.average_from``) of a scene with spheres."""
+    return scene.run.average_from is not None and bool(scene.particles.spheres)
+
+
 def function_objects(scene: Scene) -> dict[str, Any]:
     """Running averages from ``run.average_from``; wall-shear monitors on every no-slip face
     of a driven flow (empty when neither applies)."""
@@ -141,8 +147,11 @@ def function_objects(scene: Scene) -> dict[str, Any]:
         # written time from then on (workflow/statistics reads them)
         fields: list[Any] = ["U", {"mean": True, "prime2Mean": True, "base": "time"},
                              "p", {"mean": True, "prime2Mean": False, "base": "time"}]
-        if scene.particles.spheres:
-            fields += ["alphaSolid", {"mean": True, "prime2Mean": False, "base": "time"}]
+        if fluid_moments(scene):
+            # the fluid-weighted means of moving spheres: <(1 - a) U> / <1 - a> and the like
+            # (workflow/statistics/running_means.py)
+            fields += [name for field in ("alphaSolid", "fluidU", "fluidUU")
+                       for name in (field, {"mean": True, "prime2Mean": False, "base": "time"})]
         functions["fieldAverage"] = {
             "type": "fieldAverage", "libs": libs, "timeStart": float(scene.run.average_from),
             "writeControl": "writeTime", "fields": fields,

@@ -45,7 +45,7 @@ from .quadrants import (
     quadrant_profiles,
 )
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
-from .running_means import RunningMeanProfiles, profiles_of_running_means, running_mean_profiles
+from .running_means import RunningMeanProfiles, fluid_moments, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_profiles_csv
 from .run_statistics import RunStatistics, StatsSection, compute_statistics, scalar_value, statistics_scalar
 from .stats_files import write_run_statistics
@@ -115,6 +115,7 @@ __all__ = [
     "phase_window",
     "plane_time_average",
     "plot_profiles",
+    "fluid_moments",
     "profiles_of_running_means",
     "quadrant_profiles",
     "read_particle_history",

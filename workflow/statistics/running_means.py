@@ -19,17 +19,26 @@ balance).
 With spheres, fieldAverage also keeps ``alphaSolidMean`` (the IBM library
 registers ``alphaSolid`` in the mesh's database; workflow/flowcase.py asks for
 its mean when the scene has spheres), and every plane average above weighs a
-cell by its mean fluid volume (1 − alphaSolidMean) V. That is the fluid-only
-double average exactly when the solid does not move during the window (a
-fixed bed: alphaSolid constant in time). With moving spheres the fluid-weighted
-time mean of a cell is <(1 − alpha) u>_t / <1 − alpha>_t, and fieldAverage can
-average only registered fields: OpenFOAM v1912 has no product function object
-(its fieldsExpression family is add and subtract) and Debian's build cannot
-compile a coded one (no wmake), so that product would need a field of the IBM
-library's own. :class:`RunningMeanProfiles` says how far the solid moved:
-``solid_change``, the largest |alphaSolid − alphaSolidMean| at the written
-time (0 for a fixed bed). A case with solid cells and no ``alphaSolidMean``
-(averaged before the mean was asked for) is refused.
+cell by its mean fluid volume (1 − alphaSolidMean) V. With moving spheres the
+fluid-weighted time mean of a cell is <(1 − alpha) u>_t / <1 − alpha>_t, and
+OpenFOAM v1912 has no function object for the product (its fieldsExpression
+family is add and subtract; Debian's build cannot compile a coded one), so the
+IBM library keeps ``fluidU`` = (1 − alpha) U and ``fluidUU`` = (1 − alpha) U U
+at the end of every step (its ``fluidMoments``, on whenever
+``run.average_from`` meets spheres) and fieldAverage their means. From
+``fluidUMean``, ``fluidUUMean`` and ``alphaSolidMean`` (:func:`fluid_moments`)
+each cell's fluid-weighted mean and covariance make the plane averages above
+the exact fluid-only double averages, the solid moving or not:
+
+    <U> = sum V <(1 - a) u> / sum V <1 - a>,
+    <u_i' u_j'> = sum V <(1 - a) u_i u_j> / sum V <1 - a> - <U_i><U_j>.
+
+A case written before the library kept them falls back to UMean and
+UPrime2Mean weighted by (1 − alphaSolidMean) V, exact only while the solid
+stands still; :class:`RunningMeanProfiles` says which (``fluid_moments``) and
+how far the solid moved: ``solid_change``, the largest |alphaSolid −
+alphaSolidMean| at the written time (0 for a fixed bed). A case with solid
+cells and no ``alphaSolidMean`` is refused.
 """
 
 from __future__ import annotations
@@ -43,7 +52,7 @@ from .foam_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
 from .profiles import height_layers
 from .wall_units import WallProfiles
 
-__all__ = ["RunningMeanProfiles", "profiles_of_running_means", "running_mean_profiles"]
+__all__ = ["RunningMeanProfiles", "fluid_moments", "profiles_of_running_means", "running_mean_profiles"]
 
 # symmTensor components of UPrime2Mean
 _XX, _XY, _XZ, _YY, _YZ, _ZZ = range(6)
@@ -61,6 +70,22 @@ class RunningMeanProfiles:
     halves_difference: float | None  # max |U_lower - U_upper| / their mean, y+ > 5; None unfolded
     fluid_fraction: np.ndarray | None = None
     solid_change: float | None = None
+    fluid_moments: bool = False  # the means come from fluidUMean and fluidUUMean (module docstring)
+
+
+def fluid_moments(fluid_u_mean: np.ndarray, fluid_uu_mean: np.ndarray,
+                  solid_fraction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell's fluid-weighted time mean (n, 3) and covariance about it (n, 6, symmTensor
+    order) from <(1 − a) u> (fluidUMean), <(1 − a) u u> (fluidUUMean) and <a> (alphaSolidMean);
+    0 in a cell that was solid throughout (its weight is 0 too)."""
+    fluid = np.clip(1.0 - np.asarray(solid_fraction, dtype=float), 0.0, 1.0)
+    wet = fluid > 0
+    inverse = np.divide(1.0, fluid, out=np.zeros_like(fluid), where=wet)[:, None]
+    mean = np.asarray(fluid_u_mean, dtype=float) * inverse
+    second = np.asarray(fluid_uu_mean, dtype=float) * inverse
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # _XX .. _ZZ
+    covariance = np.stack([second[:, k] - mean[:, i] * mean[:, j] for k, (i, j) in enumerate(pairs)], axis=1)
+    return mean, covariance
 
 
 def profiles_of_running_means(geometry: CellGeometry, mean: np.ndarray, prime2: np.ndarray, u_tau: float,
@@ -129,6 +154,11 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
     if alpha_mean is None and alpha is not None and np.any(alpha > 0):
         raise ValueError(f"{case_dir}: solid cells at {name} and no alphaSolidMean beside UMean "
                          f"(run.average_from with spheres writes it)")
+    fluid_u = fields.read(name, "fluidUMean", 3) if alpha_mean is not None else None
+    fluid_uu = fields.read(name, "fluidUUMean", 6) if fluid_u is not None else None
+    moments = fluid_uu is not None
+    if moments:
+        mean, prime2 = fluid_moments(fluid_u, fluid_uu, alpha_mean)
     wall, halves = profiles_of_running_means(geometry, mean, prime2, u_tau, nu, fold,
                                              wall=lowest_point(case_dir, "z"), solid_fraction=alpha_mean)
     fluid, change = None, None
@@ -138,4 +168,4 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
                  / np.bincount(layer, weights=geometry.volumes))
         change = float(np.max(np.abs(alpha - alpha_mean))) if alpha is not None else None
     return RunningMeanProfiles(wall=wall, time=fields.times[name], halves_difference=halves,
-                               fluid_fraction=fluid, solid_change=change)
+                               fluid_fraction=fluid, solid_change=change, fluid_moments=moments)

@@ -112,6 +112,7 @@ void Foam::fv::entrainIBM::readSettings(const dictionary& dict)
     domainMax_ = dict.get<vector>("domainMax");
     probeOffset_ = dict.get<vector>("probeOffset");
     timeout_ = dict.get<scalar>("exchangeTimeout");
+    fluidMoments_ = dict.get<bool>("fluidMoments");
     adaptive_ = mesh_.time().controlDict().get<bool>("entrainAdaptiveTimeStep");
 
     periodic_ = {{false, false, false}};
@@ -561,6 +562,10 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
     }
     forcesSent_ = true;
     previousDt_ = dt;
+    if (fluidMoments_)
+    {
+        updateFluidMoments(U);
+    }
     if (finalStep_)
     {
         writeTimes();
@@ -607,6 +612,18 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
                 << ", next step " << next << " s" << endl;
         }
     }
+}
+
+
+void Foam::fv::entrainIBM::updateFluidMoments(const volVectorField& U)
+{
+    // The step's final U and the solid fraction of the step's positions;
+    // fieldAverage samples them after the step, as it samples U
+    const scalarField fluid(1.0 - alphaSolid_.primitiveField());
+    fluidU_->primitiveFieldRef() = fluid*U.primitiveField();
+    fluidUU_->primitiveFieldRef() = fluid*sqr(U.primitiveField());
+    fluidU_->correctBoundaryConditions();
+    fluidUU_->correctBoundaryConditions();
 }
 
 
@@ -734,6 +751,7 @@ Foam::fv::entrainIBM::entrainIBM
     periodic_{{false, false, false}},
     probeOffset_(Zero),
     timeout_(0),
+    fluidMoments_(false),
     adaptive_(false),
     nCorrectors_(1),
     momentumPredictor_(true),
@@ -782,6 +800,16 @@ Foam::fv::entrainIBM::entrainIBM
     coeffs_.readEntry("fields", fieldNames_);
     applied_.setSize(fieldNames_.size(), false);
     readSettings(coeffs_);
+    if (fluidMoments_)
+    {
+        auto field = [&](const word& name) { return IOobject(name, mesh.time().timeName(), mesh,
+            IOobject::NO_READ, IOobject::NO_WRITE); };
+        fluidU_.reset(new volVectorField(field("fluidU"), mesh, dimensionedVector(dimVelocity, Zero)));
+        fluidUU_.reset
+        (
+            new volSymmTensorField(field("fluidUU"), mesh, dimensionedSymmTensor(sqr(dimVelocity), Zero))
+        );
+    }
     buildLattice();
     buildSpheres();
     readRestart();

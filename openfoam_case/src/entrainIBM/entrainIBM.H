@@ -67,6 +67,7 @@ Usage
         rhoFluid          1000;        // kg/m^3
         kernel            roma3;       // roma3 | peskin4
         forcingIterations 2;
+        fluidMoments      no;          // yes: keep fluidU, fluidUU ((1 - alphaSolid) U, U U) for fieldAverage
         retraction        0.4;         // cells
         courantLimit      1;           // stop, "unstable", above this Courant number (0: off)
         // controlDict: entrainAdaptiveTimeStep yes; (or no, required) makes
@@ -133,6 +134,7 @@ class entrainIBM
         std::array<bool, 3> periodic_;
         vector probeOffset_;        // probe point from the centre, in diameters
         scalar timeout_;
+        bool fluidMoments_;         // fluidMoments yes: keep fluidU and fluidUU (see fluidU_)
         bool adaptive_;             // controlDict entrainAdaptiveTimeStep: the coupler's STATES
                                     // times set the step (setDeltaT); else the fixed deltaT
 
@@ -193,6 +195,12 @@ class entrainIBM
         //- Covered-cell solid fraction of the spheres (0 to 1)
         volScalarField alphaSolid_;
 
+        //- fluidMoments yes: (1 - alphaSolid) U and (1 - alphaSolid) U U at
+        //  the end of every step, for fieldAverage (the fluid-weighted running
+        //  means of moving spheres); null otherwise
+        std::unique_ptr<volVectorField> fluidU_;
+        std::unique_ptr<volSymmTensorField> fluidUU_;
+
         //- Wall time of the library's parts
         entrain::PhaseTimes times_;
 
@@ -223,6 +231,9 @@ class entrainIBM
         void readRestart();
         void refineForcing(const volVectorField& U);
         void endStep(const volVectorField& U);
+
+        //- fluidU_ and fluidUU_ from U and alphaSolid (fluidMoments)
+        void updateFluidMoments(const volVectorField& U);
 
         //- Write <case>/entrainIBM-times.json (rank 0): the max over ranks
         //  of each figure; collective, called by every rank
