@@ -57,6 +57,7 @@ from workflow.checkpoint import CheckpointWriter, CouplerState, Schedule
 from workflow.drive_report import drive_report
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
+from workflow.run_record import RunRecord
 from workflow.scene.models import CheckpointSpec
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
 from workflow.phases import Release
@@ -300,8 +301,11 @@ def run_scene(
             summary.update(status="completed")
             if scene.flow.drive is not None:
                 summary["drive"] = drive_report(scene, run_dir)
+            summary["phases"] = release.phases(summary["steps"], summary["sim_time"])
             if scene.reference is not None:
-                summary["results"] = _results(scene, run_dir)
+                # judged on the summary as it will be written (a scalar of entrain stats reads
+                # the drive's report and the phases)
+                summary["results"] = _results(scene, RunRecord(run_dir, scene, summary=summary))
             log.info("completed %d steps", summary["steps"])
         except BaseException as error:  # noqa: BLE001 - every failure is reported, then handled
             outcome = error
@@ -390,10 +394,10 @@ def _particle_participant(scene: Scene, derived: Derived) -> ParticleParticipant
     raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed, yade")
 
 
-def _results(scene: Scene, run_dir: Path) -> dict:
+def _results(scene: Scene, run: RunRecord) -> dict:
     """The reference comparison; a run that completed stays completed if it cannot be made."""
     try:
-        return results_for(scene, run_dir)
+        return results_for(scene, run)
     except (ValueError, KeyError, OSError) as error:
         log.warning("no results: %s", error)
         return {"error": str(error)}

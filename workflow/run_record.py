@@ -79,10 +79,14 @@ def read_particles(path: Path | str) -> dict[str, np.ndarray]:
 class RunRecord:
     """One run directory (module doc). ``RunRecord(path)`` reads without checking; ``open`` checks."""
 
-    def __init__(self, path: Path | str, scene: Scene | None = None) -> None:
+    def __init__(self, path: Path | str, scene: Scene | None = None, summary: dict | None = None) -> None:
+        """``scene`` and ``summary``, when given, stand for scene.yaml and summary.json (a run
+        still writing them: the coupler judging it before its summary is on disk)."""
         self.path = Path(path)
         if scene is not None:
             self.__dict__["scene"] = scene
+        if summary is not None:
+            self.__dict__["summary"] = summary
 
     @classmethod
     def open(cls, path: Path | str, require: Iterable[str] = (), key: str = "RUN_DIR") -> RunRecord:

@@ -300,8 +300,6 @@ class Sweep:
                 (run_dir / "scene.yaml").write_text(scene.to_yaml(), encoding="utf-8")
                 (run_dir / "sweep-point.json").write_text(json.dumps(self._overrides(point)))
                 summary = run_one(scene, run_dir)
-                if _statistics_reference(scene) and summary.get("status") == "completed":
-                    summary = self._judged(scene, run_dir, summary)
             else:
                 say(f"[{index}/{len(self.points)}] {point.label}: kept ({summary.get('status')})")
             rows.append(self._row(point, summary))
@@ -367,12 +365,6 @@ class Sweep:
         """``error_vs_cost.png``: error against CPU s, log-log, each point labelled."""
         return plot_error_vs_cost(rows, self.out / "error_vs_cost.png", title=self.scene_source,
                                   keys=[p.key for p in self.params])
-
-
-def _statistics_reference(scene: Scene) -> bool:
-    from .scene.models import STATISTICS_QUANTITIES
-
-    return scene.reference is not None and scene.reference.quantity in STATISTICS_QUANTITIES
 
 
 def _round(value: object, digits: int = 2) -> float | None:
