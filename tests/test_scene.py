@@ -423,6 +423,17 @@ def test_periodic_axis_is_uniform_end_to_end():
     assert derived.cells_per_axis[1] == 168  # 0.14 m / (0.01 m / 12)
 
 
+def test_running_means_add_their_fields_to_the_memory_estimate():
+    # fieldAverage's 10 doubles a cell, and with spheres the fluid moments' 19 (derived.py)
+    plain = derive(load_scene("moving-sphere"))
+    means = derive(load_scene("moving-sphere", ["run.average_from=0.05"]))
+    assert means.estimated_memory_bytes - plain.estimated_memory_bytes == pytest.approx(8 * (10 + 19) * plain.cells)
+    channel = derive(load_scene("channel-les"))
+    no_means = derive(load_scene("channel-les", ["run.average_from=null"]))
+    assert load_scene("channel-les").run.average_from is not None  # the scene averages
+    assert channel.estimated_memory_bytes - no_means.estimated_memory_bytes == pytest.approx(8 * 10 * channel.cells)
+
+
 def test_cost_estimate_formula():
     scene = load_scene("moving-sphere", ["solver.n_outer_correctors=3"])
     derived = derive(scene)

@@ -34,6 +34,8 @@ __all__ = [
     "COST_PER_CELL_STEP_S",
     "MEMORY_PER_CELL_BYTES",
     "MEMORY_OVERHEAD_BYTES",
+    "RUNNING_MEANS_BYTES_PER_CELL",
+    "FLUID_MOMENTS_BYTES_PER_CELL",
     "MAX_CELLS",
     "MAX_STEPS",
     "MAX_DEM_STEPS",
@@ -86,6 +88,12 @@ COST_PER_MARKER_STEP_S = 2e-6
 # Markers' memory in the library (position, weights, stencil of 64 cells:
 # about 1 kB each), per rank that holds them.
 MEMORY_PER_MARKER_BYTES = 1024.0
+# run.average_from: fieldAverage's UMean, UPrime2Mean and pMean (10 doubles a
+# cell), and with spheres alphaSolidMean plus the library's fluidU, fluidUU
+# and their means (19 more): counted, not measured (the calibration above ran
+# without running means).
+RUNNING_MEANS_BYTES_PER_CELL = 8.0 * 10
+FLUID_MOMENTS_BYTES_PER_CELL = 8.0 * 19
 
 # particles.h5 per row: 6 vectors (position, velocity, angular velocity,
 # force, torque, probe velocity) and slip_rms per sphere, as doubles; time,
@@ -114,6 +122,14 @@ MAX_VISCOUS_NUMBER = 1e6  # nu dt / h^2: "auto" gives 12 pressure correctors the
 # At most this viscous number, with two or more outer correctors, one PISO
 # corrector per outer corrector is enough (auto_correctors).
 ONE_CORRECTOR_VISCOUS_NUMBER = 0.15
+
+
+def _means_bytes(scene: Scene) -> float:
+    """Bytes a cell of the running means takes (``RUNNING_MEANS_BYTES_PER_CELL`` and, with
+    spheres, ``FLUID_MOMENTS_BYTES_PER_CELL``); 0 without ``run.average_from``."""
+    if scene.run.average_from is None:
+        return 0.0
+    return RUNNING_MEANS_BYTES_PER_CELL + (FLUID_MOMENTS_BYTES_PER_CELL if scene.particles.spheres else 0.0)
 
 
 def auto_correctors(viscous_number: float, n_outer: int = 1) -> int:
@@ -548,7 +564,7 @@ def _derive(scene: Scene) -> Derived:
         steps=steps,
         courant=courant,
         estimated_cost_s=steps * step_cost,
-        estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + MEMORY_PER_CELL_BYTES * cells
+        estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + (MEMORY_PER_CELL_BYTES + _means_bytes(scene)) * cells
         + MEMORY_PER_MARKER_BYTES * int(markers.sum()),
         grading=grading,  # type: ignore[arg-type]
         dem_time_step=dem_time_step,
