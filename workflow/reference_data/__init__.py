@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-__all__ = ["available", "load_curve", "load_study", "studies"]
+__all__ = ["available", "load_columns", "load_curve", "load_study", "studies"]
 
 _HERE = Path(__file__).parent
 
@@ -29,6 +29,15 @@ def load_curve(name: str) -> tuple[np.ndarray, np.ndarray]:
         rows.append((float(fields[0]), float(fields[1])))
     numbers = np.array(rows)
     return numbers[:, 0], numbers[:, 1]
+
+
+def load_columns(name: str) -> dict[str, np.ndarray]:
+    """Every column of a table by its name (lines starting with '#' skipped, then a name row)."""
+    lines = [line for line in (_HERE / name).read_text(encoding="utf-8").splitlines()
+             if line and not line.startswith("#")]
+    names = lines[0].split(",")
+    table = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    return {column: table[:, i] for i, column in enumerate(names)}
 
 
 def _is_number(text: str) -> bool:

@@ -33,10 +33,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from ..reference_data import load_columns
 from .foam_fields import CellGeometry
 from .profiles import FluidProfiles, axis_index, fluid_weighted, height_layers
 
@@ -162,11 +162,7 @@ class QuadrantReference:
 
 def channel_quadrant_reference() -> QuadrantReference:
     """Moser, Kim & Mansour (1999) at Re_tau 587, no hole (``workflow/reference_data/``)."""
-    path = Path(__file__).resolve().parent.parent / "reference_data" / MKM590_QUADRANTS_FILE
-    lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line and not line.startswith("#")]
-    names = lines[0].split(",")
-    table = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
-    column = {name: table[:, i] for i, name in enumerate(names)}
+    column = load_columns(MKM590_QUADRANTS_FILE)
     return QuadrantReference(
         name="Moser, Kim & Mansour (1999), Re_tau 587", y_plus=column["y_plus"],
         contribution=np.stack([column[f"Ruv_{q}"] for q in QUADRANTS], axis=1),

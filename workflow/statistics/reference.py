@@ -19,10 +19,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
+from ..reference_data import load_columns
 from .wall_units import WallProfiles
 
 __all__ = ["BULK_VELOCITY_PLUS", "ChannelReference", "channel_reference", "compare_with_reference"]
@@ -49,11 +49,7 @@ class ChannelReference:
 @lru_cache(maxsize=1)
 def channel_reference() -> ChannelReference:
     """Moser, Kim & Mansour (1999) at Re_tau 178, read from the project's reference data."""
-    path = Path(__file__).resolve().parent.parent / "reference_data" / MKM180_FILE
-    lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line and not line.startswith("#")]
-    names = lines[0].split(",")
-    table = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
-    column = {name: table[:, i] for i, name in enumerate(names)}
+    column = load_columns(MKM180_FILE)
     rms = np.sqrt(np.clip(np.stack([column["uu_plus"], column["vv_plus"], column["ww_plus"]], axis=1), 0, None))
     return ChannelReference(
         name="Moser, Kim & Mansour (1999), Re_tau 178", y_plus=column["y_plus"],
