@@ -48,7 +48,7 @@ from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
 from . import flowcase
 from .initial_field import initial_velocity
-from .scene.flow import boundary_kinds
+from .scene.flow import boundary_kinds, fluid_moments
 
 if TYPE_CHECKING:
     from .scene.derived import Derived
@@ -323,7 +323,7 @@ def _fv_options(scene: Scene, derived: Derived) -> dict[str, Any]:
             "rhoFluid": scene.fluid.density,
             "kernel": scene.ibm.kernel,
             "forcingIterations": scene.ibm.forcing_iterations,
-            "fluidMoments": flowcase.fluid_moments(scene),
+            "fluidMoments": fluid_moments(scene),
             "retraction": scene.ibm.retraction,
             "internalFluid": scene.ibm.internal_fluid,
             "probeOffset": [float(v) for v in scene.ibm.probe_offset],

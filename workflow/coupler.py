@@ -329,7 +329,8 @@ def run_scene(
                 history.close()
             if transport is not None:
                 transport.close()
-            summary["phases"] = release.phases(summary["steps"], summary["sim_time"])
+            if "phases" not in summary:  # a run that did not complete (a completed one has them)
+                summary["phases"] = release.phases(summary["steps"], summary["sim_time"])
             if summary["status"] == "interrupted" and "checkpoint" in summary:
                 summary["reason"] += (f"; resumable from {Path(summary['checkpoint']['path']).name} "
                                       f"(entrain run --resume {run_dir})")

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from foamlib import DimensionSet
 
-from .scene.flow import boundary_kinds, driving_gradient
+from .scene.flow import boundary_kinds, driving_gradient, fluid_moments
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -129,12 +129,6 @@ def les_schemes(scene: Scene, schemes: dict[str, Any]) -> dict[str, Any]:
     if needs_k(scene):
         div["div(phi,k)"] = ("Gauss", "limitedLinear", 1)
     return {**schemes, "divSchemes": div, "wallDist": {"method": "meshWave"}}
-
-
-def fluid_moments(scene: Scene) -> bool:
-    """Whether the IBM library keeps fluidU = (1 - alphaSolid) U and fluidUU = (1 - alphaSolid) U U
-    for fieldAverage: running means (``run.average_from``) of a scene with spheres."""
-    return scene.run.average_from is not None and bool(scene.particles.spheres)
 
 
 def function_objects(scene: Scene) -> dict[str, Any]:

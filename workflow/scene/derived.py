@@ -23,6 +23,7 @@ from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
 from .sources import build_particles
 from .cells import cells_mesh, flow_speed_scale
+from .flow import fluid_moments
 
 if TYPE_CHECKING:
     from .models import Scene
@@ -129,10 +130,10 @@ def _means_bytes(scene: Scene) -> float:
     spheres, ``FLUID_MOMENTS_BYTES_PER_CELL``); 0 without ``run.average_from``."""
     if scene.run.average_from is None:
         return 0.0
-    return RUNNING_MEANS_BYTES_PER_CELL + (FLUID_MOMENTS_BYTES_PER_CELL if scene.particles.spheres else 0.0)
+    return RUNNING_MEANS_BYTES_PER_CELL + (FLUID_MOMENTS_BYTES_PER_CELL if fluid_moments(scene) else 0.0)
 
 
-def auto_correctors(viscous_number: float, n_outer: int = 1) -> int:
+def auto_correctors(viscous_number: float, n_outer: int) -> int:
     """PISO pressure correctors for ``solver.n_correctors: auto``: 2, plus one per factor 4
     of the viscous number nu dt / h^2 above 1 (1.09 and 2.46 -> 3, 7.2 and 12.8 -> 4);
     1 with ``n_outer`` >= 2 outer correctors at a viscous number of at most

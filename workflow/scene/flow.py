@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "BoundaryKind", "Boundaries", "PressureGradientDrive", "FrictionVelocityDrive", "BulkVelocityDrive",
     "Drive", "RestStart", "TurbulentStart", "MappedStart", "InitialFlow", "LESSpec", "FACES",
-    "boundary_kinds", "wall_normal", "check_flow", "driving_gradient", "friction_velocity_estimate",
+    "boundary_kinds", "wall_normal", "check_flow", "driving_gradient", "fluid_moments", "friction_velocity_estimate",
     "dean_friction_velocity", "wall_distance",
 ]
 
@@ -372,3 +372,9 @@ def check_flow(scene: Scene) -> None:
                 "flow.initial.bulk_velocity: got null; accepted: a bulk velocity, m/s, when "
                 "flow.drive gives none"
             )
+
+
+def fluid_moments(scene: Scene) -> bool:
+    """Whether the IBM library keeps fluidU = (1 - alphaSolid) U and fluidUU = (1 - alphaSolid) U U
+    for fieldAverage: running means (``run.average_from``) of a scene with spheres."""
+    return scene.run.average_from is not None and bool(scene.particles.spheres)
