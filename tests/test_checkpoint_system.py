@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -20,6 +21,7 @@ import h5py
 import numpy as np
 import pytest
 from test_failures import ENTRAIN, SETTLING, SMALL, last_fluid_step
+from test_outputs import damage_chunk
 
 from workflow.checkpoint import store
 
@@ -169,7 +171,7 @@ def test_a_killed_coupler_resumes_from_its_last_checkpoint(tmp_path, uninterrupt
     run_dir = tmp_path / "run"
     started = Started(settling(run_dir, YADE_END, "run.checkpoint.every=3"), tmp_path / "run.out")
     try:
-        started.wait_for_step(run_dir, 8)
+        started.wait_for_step(run_dir, 9)
         started.process.send_signal(signal.SIGKILL)  # the coupler only: its programs get SIGTERM
         started.process.wait(10)
     finally:
@@ -177,8 +179,23 @@ def test_a_killed_coupler_resumes_from_its_last_checkpoint(tmp_path, uninterrupt
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["status"] == "running"  # nothing of the clean-up ran
     checkpoint, _ = store.latest(run_dir)
-    assert checkpoint is not None and checkpoint.step in (3, 6)
+    assert checkpoint is not None and checkpoint.step in (6, 9)
     time.sleep(1.0)  # the programs end on their parent-death signal
+    # what a kill in the middle of a write can do: the open chunk (rows 0-255 of the scalar
+    # datasets) unreadable; it comes back from the checkpoint. A chunk before it (rows 0-3 of
+    # the positions, never rewritten) damaged as well: refused in one line, the file kept
+    damage_chunk(run_dir / "particles.h5", "time", 0)
+    shutil.copytree(run_dir, tmp_path / "copy")
+    damage_chunk(tmp_path / "copy" / "particles.h5", "particles/position", 0)
+    before = (tmp_path / "copy" / "particles.h5").read_bytes()
+    refused = entrain("run", "--resume", str(tmp_path / "copy"), "--quiet")
+    assert refused.returncode == 2
+    (line,) = refused.stderr.strip().splitlines()
+    assert line.startswith(f"entrain: error: --resume: got '{tmp_path / 'copy'}', whose particles.h5: its "
+                           f"rows up to the checkpoint cannot be read (Can't synchronously read data")
+    assert line.endswith(f"; accepted: a run directory whose particles.h5 holds the rows of "
+                         f"{checkpoint.path.name} unharmed")
+    assert (tmp_path / "copy" / "particles.h5").read_bytes() == before
     resumed = entrain("run", "--resume", str(run_dir), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert f"from step-{checkpoint.step:08d}" in resumed.stdout

@@ -14,7 +14,9 @@ import pytest
 from workflow.exchange import HydroForces, ParticleStates
 from workflow import metrics
 from workflow.scene import ParticleArrays
-from workflow.outputs import UNITS, ParticleHistory, ParticleSeries, write_summary, written_rows
+from workflow.outputs import (
+    UNITS, ParticleHistory, ParticleSeries, rebuild_history, write_summary, written_rows,
+)
 
 
 def particle(pid, radius, density, fixed):
@@ -99,6 +101,66 @@ def test_append_refuses_the_wrong_particle_count(tmp_path):
         one = ParticleStates([4], [1], [0.005], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
         with pytest.raises(ValueError, match="for 2 particles"):
             history.append(1, 1e-3, one, HydroForces.zeros([4]))
+
+
+def _history_killed_after_its_checkpoint(tmp_path, checkpoint_row=6, rows=10):
+    """particles.h5 of ``rows`` steps whose checkpoint was taken after ``checkpoint_row`` (its
+    tail saved then), and its first ``checkpoint_row`` rows as written."""
+    path, tail = tmp_path / "particles.h5", tmp_path / "particles-tail.npz"
+    history = ParticleHistory(path, make_scene(), PARTICLES)
+    for step in range(1, rows + 1):
+        history.append(step, 0.01 * step, states_at(step), forces_at(step))
+        if step == checkpoint_row:
+            history.save_tail(tail)
+    written = {name: history._file[name][:checkpoint_row] for name in (
+        "time", "step", "particles/position", "particles/hydro_force", "particles/slip_rms")}
+    history.close()
+    return path, tail, written
+
+
+def damage_chunk(path, name, row):
+    """Overwrite the stored bytes of the chunk of dataset ``name`` that holds ``row``."""
+    with h5py.File(path, "r") as h5:
+        dataset = h5[name]
+        index = (row // dataset.chunks[0],) + (0,) * (dataset.ndim - 1)
+        info = dataset.id.get_chunk_info_by_coord(tuple(i * c for i, c in zip(index, dataset.chunks)))
+        offset, size = info.byte_offset, info.size
+    with open(path, "r+b") as f:
+        f.seek(offset)
+        f.write(b"\xff" * size)
+
+
+def test_a_history_damaged_after_its_checkpoint_is_rebuilt_from_the_checkpoint(tmp_path):
+    """A kill in the middle of a write can leave the open chunks unreadable (the scalar datasets'
+    chunk holds rows 0-255, so rows before the checkpoint too): those rows come back from the
+    checkpoint's tail, the earlier ones from the file, exactly, and the file then appends on."""
+    path, tail, written = _history_killed_after_its_checkpoint(tmp_path)
+    for name in ("time", "step", "particles/position", "particles/hydro_force"):
+        damage_chunk(path, name, 5)  # rows 0-255 of the scalars, 4-7 of the vectors
+    with h5py.File(path, "r") as h5, pytest.raises(OSError):
+        h5["particles/position"][:]  # the damage is real: the chunk no longer decompresses
+    assert rebuild_history(path, tail, make_scene(), PARTICLES) == 6
+    with h5py.File(path, "r") as h5:
+        assert written_rows(h5) == 6
+        for name, rows in written.items():
+            np.testing.assert_array_equal(h5[name][:], rows, err_msg=name)  # bit for bit
+    assert not list(tmp_path.glob(".*rebuilt"))
+    resumed = ParticleHistory.resume(path, 6, make_scene())
+    resumed.append(7, 0.07, states_at(7), forces_at(7))
+    resumed.close()
+    with h5py.File(path, "r") as h5:
+        assert list(h5["step"][:]) == [1, 2, 3, 4, 5, 6, 7]
+
+
+def test_a_history_damaged_before_its_checkpoint_is_refused_in_one_line_and_kept(tmp_path):
+    path, tail, _ = _history_killed_after_its_checkpoint(tmp_path)
+    damage_chunk(path, "particles/velocity", 1)  # rows 0-3: before the tail, never rewritten
+    before = path.read_bytes()
+    with pytest.raises(ValueError) as error:
+        rebuild_history(path, tail, make_scene(), PARTICLES)
+    assert len(str(error.value).splitlines()) == 1
+    assert str(error.value).startswith("particles.h5: its rows up to the checkpoint cannot be read (")
+    assert path.read_bytes() == before and not list(tmp_path.glob(".*rebuilt"))
 
 
 def test_vtp_series_and_pvd_collection(tmp_path):

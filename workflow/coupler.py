@@ -284,6 +284,7 @@ def run_scene(
                                 n_procs=n_procs, fluid=fluid.name, particle_participant=particles.name,
                             ),
                             states,
+                            history,
                         )
                 if writer.errors:
                     summary["checkpoint_errors"] = writer.errors[-10:]

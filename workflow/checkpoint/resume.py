@@ -8,8 +8,12 @@ that changes a fixed time step or the mesh (a prescribed path over a longer
 time widens the uniform box), and another ``--np``. It picks the newest
 checkpoint whose manifest verifies; the newer ones that do not (partial,
 truncated, altered) are named in ``skipped`` and removed, as are the
-partial ones. The fluid's case, ``particles.h5`` and the ``.vtp`` series are
-put back by the coupler when it starts (``run_scene(resume=...)``).
+partial ones. ``particles.h5`` is rebuilt with the checkpoint's rows (those
+before its last open chunks from the file, the rest from the checkpoint's
+``particles-tail.npz``), so a coupler killed in the middle of a write
+resumes; a file whose earlier rows cannot be read is refused. The fluid's
+case and the ``.vtp`` series are put back by the coupler when it starts
+(``run_scene(resume=...)``).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 from workflow import rundir
 from workflow.errors import SceneError
 from workflow.exchange import ParticleStates
+from workflow.outputs import HISTORY_TAIL, rebuild_history
 from workflow.prelaunch import show_path
 
 from . import state as coupler_state
@@ -132,4 +137,12 @@ def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int)
     if n_procs != state.n_procs:
         raise SceneError(f"--np: got {n_procs}; accepted: {state.n_procs}, the ranks of the checkpointed run")
     store.discard_after(run_dir, checkpoint.step)
+    if (checkpoint.path / HISTORY_TAIL).is_file():  # checkpoints before it: the file is cut back as it is
+        try:
+            rebuild_history(run_dir / "particles.h5", checkpoint.path / HISTORY_TAIL, scene, derived.particles)
+        except ValueError as error:
+            raise SceneError(
+                f"--resume: got {shown}, whose {error}; accepted: a run directory whose particles.h5 "
+                f"holds the rows of {checkpoint.path.name} unharmed"
+            ) from None
     return scene, derived, Resume(checkpoint, state, next_states, tuple(skipped))

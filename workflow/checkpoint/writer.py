@@ -2,8 +2,10 @@
 
 ``start`` (at the end of step n, after its output) builds ``.partial-<n>/``
 with what the coupler and the particle participant hold at t(n): the
-coupler's counters and next states (``state.py``), the scene, and the
-particle participant's own state (``dem/``; YADE's saved scene). ``complete``
+coupler's counters and next states (``state.py``), the scene, the rows of
+``particles.h5`` a kill mid-write could damage (``particles-tail.npz``,
+``ParticleHistory.save_tail``), and the particle participant's own state
+(``dem/``; YADE's saved scene). ``complete``
 (once ``FORCES(n + 1)`` is back, so the fluid has written step n) copies the
 fluid's time directories of step n (with the IBM library's
 ``uniform/entrainIBM.state``), seals the checkpoint and keeps the newest
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from workflow.errors import CouplingError
 from workflow.exchange import ParticleStates
+from workflow.outputs import HISTORY_TAIL
 
 from . import state as coupler_state
 from . import store
@@ -49,13 +52,18 @@ class CheckpointWriter:
         """The step of the checkpoint being built, or None."""
         return None if self._pending is None else self._pending[0]
 
-    def start(self, state: coupler_state.CouplerState, next_states: ParticleStates) -> None:
+    def start(
+        self, state: coupler_state.CouplerState, next_states: ParticleStates, history: object | None = None,
+    ) -> None:
+        """Build ``.partial-<n>/`` at the end of step n; ``history``: the run's ``ParticleHistory``."""
         started = time.perf_counter()
         partial = self.run_dir / store.CHECKPOINTS / f".partial-{state.step}"
         try:
             partial = store.begin(self.run_dir, state.step)
             coupler_state.save(partial, state, next_states)
             (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
+            if history is not None:
+                history.save_tail(partial / HISTORY_TAIL)
             (partial / DEM).mkdir()
             save = getattr(self.particles, "save_checkpoint", None)
             if save is not None:
