@@ -105,7 +105,7 @@ class OpenFOAMFluid:
 
     def prepare(self, run_dir: Path) -> None:
         """Write ``run_dir/case`` and mesh it; raises ``ProgramFailed`` if meshing fails."""
-        from workflow.case import write_case
+        from workflow.case import REFINED_SET, write_case
         from workflow.paths import openfoam_env, require_library
 
         self.run_dir = Path(run_dir).resolve()
@@ -114,6 +114,14 @@ class OpenFOAMFluid:
         processes.run_to_completion(
             "blockMesh", ["blockMesh"], self.case_dir, self.log_dir, env, _MESHING_TIMEOUT_S
         )
+        for _ in range(self.derived.refinement_levels):  # the uniform box's cells split 2 x 2 x 2
+            processes.run_to_completion(
+                "topoSet", ["topoSet"], self.case_dir, self.log_dir, env, _MESHING_TIMEOUT_S
+            )
+            processes.run_to_completion(
+                "refineHexMesh", ["refineHexMesh", REFINED_SET, "-overwrite"], self.case_dir,
+                self.log_dir, env, _MESHING_TIMEOUT_S,
+            )
         initial = self.scene.flow.initial
         if initial.kind == "map":
             # v1912's mapFieldsPar: the source's cell values interpolated onto this mesh at

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from foamlib import FoamFile
 
-from workflow.case import PATCHES, patch_kinds, write_case
+from workflow.case import PATCHES, REFINED_SET, patch_kinds, write_case
 from workflow.scene.derived import derive
 from workflow.paths import openfoam_env
 from workflow.scene import builtin_scenes, load_scene
@@ -57,7 +57,9 @@ def test_every_file_is_written(tmp_path, name):
     case_dir = render(tmp_path, name)
     written = sorted(str(p.relative_to(case_dir)) for p in case_dir.rglob("*") if p.is_file())
     les = load_scene(name).solver.turbulence == "les"  # the channels: nut besides U and p
-    assert written == sorted(EXPECTED_FILES + (["0/nut"] if les else []))
+    refined = derive(load_scene(name)).refinement_levels > 0  # the box's cells for refineHexMesh
+    assert written == sorted(EXPECTED_FILES + (["0/nut"] if les else [])
+                             + (["system/topoSetDict"] if refined else []))
     assert (case_dir / "case.foam").read_bytes() == b""
 
 
@@ -335,6 +337,10 @@ def test_block_mesh_and_check_mesh(tmp_path, name):
     derived = derive(scene)
     case_dir = render(tmp_path, name)
     run_tool(case_dir, "blockMesh")
+    block_points = read_points(case_dir)
+    for _ in range(derived.refinement_levels):  # as adapters/openfoam.py meshes
+        run_tool(case_dir, "topoSet")
+        run_tool(case_dir, "refineHexMesh", REFINED_SET, "-overwrite")
     report = run_tool(case_dir, "checkMesh")
     assert "Mesh OK." in report
     cells = int(re.search(r"^\s+cells:\s+(\d+)", report, re.MULTILINE).group(1))
@@ -345,15 +351,19 @@ def test_block_mesh_and_check_mesh(tmp_path, name):
     h = derived.cell_size
     for axis in range(3):
         coordinates = np.unique(np.round(points[:, axis], 12))
-        # every node where the grading says (stretched channel axes included)
-        np.testing.assert_allclose(coordinates, derived.grading[axis].nodes(), rtol=0, atol=1e-11)
+        # blockMesh's nodes where the grading says (stretched channel axes included)
+        blocks = np.unique(np.round(block_points[:, axis], 12))
+        np.testing.assert_allclose(blocks, derived.grading[axis].nodes(), rtol=0, atol=1e-11)
         if not derived.uniform_box:  # a flow without spheres: no lattice to check
             continue
         inside = coordinates[(coordinates >= lo[axis] - 1e-9) & (coordinates <= hi[axis] + 1e-9)]
         lattice = lo[axis] + h * np.arange(len(inside))
         assert len(inside) == derived.refined_cells_per_axis[axis] + 1
         np.testing.assert_allclose(inside, lattice, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(coordinates, derived.grading[axis].nodes(), rtol=0, atol=1e-11)
+        # outside the box, refineHexMesh adds no node
+        outside = coordinates[(coordinates < lo[axis] - 1e-9) | (coordinates > hi[axis] + 1e-9)]
+        np.testing.assert_allclose(outside, blocks[(blocks < lo[axis] - 1e-9) | (blocks > hi[axis] + 1e-9)],
+                                   rtol=0, atol=1e-11)
 
 
 @pytest.mark.system
@@ -390,3 +400,19 @@ def test_auto_pressure_correctors_follow_the_viscous_number(tmp_path, overrides,
     assert derived.n_correctors == correctors
     write_case(scene, derived, tmp_path, LIBRARY)
     assert read(tmp_path, "system/fvSolution")["PIMPLE"]["nCorrectors"] == correctors
+
+
+def test_the_topo_set_selects_the_uniform_box_for_refine_hex_mesh(tmp_path):
+    """mesh.refinement_levels 1: blockMesh's cells in the box are 2 h (half as many across it),
+    and system/topoSetDict names the box as the cellSet refineHexMesh splits."""
+    scene = load_scene("tencate-e4")
+    derived = derive(scene)
+    assert derived.refinement_levels == 1  # auto: a translating sphere in a closed box
+    topo = read(render(tmp_path, "tencate-e4"), "system/topoSetDict")
+    (action,) = topo["actions"]
+    assert (action["name"], action["type"], action["action"], action["source"]) == (
+        REFINED_SET, "cellSet", "new", "boxToCell")
+    lo, hi = derived.refined_box
+    np.testing.assert_allclose(np.array(action["boxes"], dtype=float), [lo, hi])
+    for axis in range(3):
+        assert derived.grading[axis].uniform.cells * 2 == derived.refined_cells_per_axis[axis]

@@ -610,3 +610,51 @@ def test_yade_particle_may_start_next_to_the_floor():
     lo, hi = derive(scene).refined_box
     assert lo[2] == pytest.approx(scene.domain.min[2], abs=1e-12)
 
+
+
+@pytest.mark.parametrize("name, levels", [
+    ("tencate-e4", 1), ("tencate-e1", 1), ("moving-sphere", 1),  # a sphere translates in a closed box
+    ("fixed-sphere-re20", 0), ("fixed-sphere-re100", 0),  # fixed: the wake runs out of the box
+    ("rotating-sphere", 0), ("sphere-at-rest", 0),  # spinning or resting in place
+    ("channel-les", 0), ("open-channel-les", 0),  # mesh.cells, periodic
+])
+def test_auto_refinement_levels(name, levels):
+    """mesh.refinement_levels auto (reference: the rule of derived.auto_refinement_levels and
+    its measurements in docs/accuracy.md)."""
+    derived = derive(load_scene(name))
+    assert derived.refinement_levels == levels
+
+
+def test_one_refinement_level_counts_the_split_cells_and_coarsens_the_far_field():
+    """tencate-e4 at 8 cells per diameter: the same uniform box of h either way; blockMesh's
+    cells in it are 2 h with one level, and the cells are those refineHexMesh gives
+    (34 272, its log: "Refined from 16800 to 34272 cells")."""
+    fine = derive(load_scene("tencate-e4", ["mesh.refinement_levels=0"]))
+    coarse = derive(load_scene("tencate-e4", ["mesh.refinement_levels=1"]))
+    assert fine.cell_size == coarse.cell_size
+    np.testing.assert_allclose(coarse.refined_box, fine.refined_box)
+    assert coarse.refined_cells_per_axis == fine.refined_cells_per_axis == (16, 16, 78)
+    assert coarse.cells_refined == fine.cells_refined == 16 * 16 * 78
+    assert (fine.cells, coarse.cells) == (84992, 34272)
+    assert math.prod(coarse.cells_per_axis) == 16800
+    assert coarse.estimated_cost_s < 0.5 * fine.estimated_cost_s
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["mesh.refinement_levels=2"], "mesh.refinement_levels: got 2; accepted: auto, 0 or 1"),
+    (["mesh.refinement_levels=1", "mesh.cells=[8, 8, 16]", "mesh.cells_per_diameter=null",
+      "particles.spheres=[]"],
+     "mesh.refinement_levels: got 1; accepted: 0 with mesh.cells"),
+])
+def test_refinement_levels_refused_in_one_line(overrides, message):
+    with pytest.raises(SceneError) as error:
+        derive(load_scene("tencate-e4", overrides))
+    assert str(error.value).startswith(message), str(error.value)
+    assert len(str(error.value).splitlines()) == 1
+
+
+def test_a_dem_scene_emptied_of_spheres_is_refused_in_one_line():
+    """It crashed in peak_speed (the largest initial speed of no sphere) before it was refused."""
+    with pytest.raises(SceneError) as error:
+        load_scene("tencate-e4", ["particles.spheres=[]"])
+    assert str(error.value).startswith("mesh.cells: got null; accepted: three cell counts")

@@ -31,6 +31,8 @@ The case layout::
       constant/turbulenceProperties  laminar
       constant/fvOptions             the entrainIBM dictionary (docs/architecture.md)
       system/blockMeshDict           one graded hex block
+      system/topoSetDict             only with mesh.refinement_levels: the uniform box's
+                                     cells, which refineHexMesh splits 2 x 2 x 2 after blockMesh
       system/controlDict, fvSchemes, fvSolution
       system/decomposeParDict        only with n_procs > 1 (run.decomposition)
 """
@@ -380,6 +382,20 @@ def _numerics(scene: Scene, derived: Derived) -> CaseFiles:
     }
 
 
+REFINED_SET = "uniformBox"
+"""The cellSet ``system/topoSetDict`` selects and ``refineHexMesh`` splits (mesh.refinement_levels)."""
+
+
+def _topo_set(derived: Derived) -> dict[str, Any]:
+    """The cells of blockMesh's mesh whose centres lie in the uniform box (its faces are
+    blockMesh's faces, so no centre lies on them)."""
+    box_lo, box_hi = derived.refined_box
+    return {"actions": [{
+        "name": REFINED_SET, "type": "cellSet", "action": "new", "source": "boxToCell",
+        "boxes": [[float(v) for v in box_lo], [float(v) for v in box_hi]],
+    }]}
+
+
 def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1) -> CaseFiles:
     """Every case file as a plain mapping, keyed by its path inside the case."""
     blocks = decomposition_blocks(scene, derived, n_procs)  # refuses ranks that do not fit
@@ -398,6 +414,8 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
     }
     if n_procs > 1:
         files["system/decomposeParDict"] = _decompose(n_procs, blocks)
+    if derived.refinement_levels:
+        files["system/topoSetDict"] = _topo_set(derived)
     return files
 
 

@@ -77,7 +77,7 @@ def peak_speed(scene: Scene, particles: ParticleArrays) -> float:
     over ``[0, run.end_time]`` (each at its largest sphere), or with a DEM backend the
     largest initial speed."""
     if scene.dem.moves_particles:
-        return float(np.linalg.norm(particles.initial_velocity, axis=1).max())
+        return float(np.linalg.norm(particles.initial_velocity, axis=1).max(initial=0.0))
     speeds = _motion_peak_speeds(scene, particles)
     return float(speeds.max()) if len(speeds) else 0.0
 

@@ -172,12 +172,17 @@ def auto_outer_correctors(scene: Scene, particles: ParticleArrays) -> int:
     Cate's E4 peak speed reads 0.6 points lower (docs/accuracy.md, "Solver
     settings").
     """
+    return 2 if translates(scene, particles) else 1
+
+
+def translates(scene: Scene, particles: ParticleArrays) -> bool:
+    """Whether some particle's markers move through the mesh: a free sphere the DEM moves, or a
+    prescribed motion other than fixed or spinning in place."""
     if scene.dem.moves_particles:
-        return 1 if particles.fixed.all() else 2
-    in_place = all(
+        return not particles.fixed.all()
+    return not all(
         m.kind == "fixed" or (m.kind == "constant" and not any(m.velocity)) for m in particles.motions
     )
-    return 1 if in_place else 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,7 +203,8 @@ class Derived:
     courant: float  # velocity_scale time_step / h
     estimated_cost_s: float  # CPU s of pimpleFoam: steps x outer x (cells x (PISO + 1) x 1 us + markers x 2 us)
     estimated_memory_bytes: float  # pimpleFoam's peak resident memory, serial
-    grading: tuple[AxisGrading, AxisGrading, AxisGrading]
+    grading: tuple[AxisGrading, AxisGrading, AxisGrading]  # blockMesh's (before refineHexMesh)
+    refinement_levels: int = 0  # mesh.refinement_levels resolved: refineHexMesh's passes over the box
     dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
     viscous_number: float = 0.0  # nu time_step / h^2
@@ -260,14 +266,18 @@ def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
 
 
 def _refined_box(
-    scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray]
+    scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray],
+    block_cell: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The uniform box: the given mesh.refined_box (checked to cover every stencil), or
     one covering every sphere's path plus mesh.refinement_margin diameters (never less
-    than the stencil); uniform from wall to wall when the DEM moves a free sphere."""
+    than the stencil); uniform from wall to wall when the DEM moves a free sphere.
+    ``block_cell``: the size of blockMesh's cells in the box (``h`` unless
+    mesh.refinement_levels refines them), whole numbers of which it spans."""
     domain, mesh = scene.domain, scene.mesh
     radius = particles.radius
     reach = stencil_reach(scene, h, radius)
+    h = h if block_cell is None else block_cell
     # Uniform cells beyond each sphere's surface: the margin, never less than the stencil.
     half_width = radius + np.maximum(mesh.refinement_margin * particles.diameter, reach - radius)
     path_lo, path_hi = (paths[0] - half_width[:, None]).min(axis=0), (paths[1] + half_width[:, None]).max(axis=0)
@@ -325,6 +335,73 @@ def _refined_box(
                 f"refined box and graded cells along {name} ({error})"
             ) from None
     return box_lo, box_hi
+
+
+def _block_mesh(
+    scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray], levels: int,
+) -> tuple[np.ndarray, np.ndarray, tuple[AxisGrading, AxisGrading, AxisGrading]]:
+    """The uniform box and blockMesh's grading for cells of ``h`` in the box after ``levels``
+    refinements: blockMesh's cells there are 2^levels h, and the far field grows from them."""
+    mesh, block_cell = scene.mesh, 2**levels * h
+    box_lo, box_hi = _refined_box(scene, particles, h, paths, block_cell=block_cell)
+    max_cell = mesh.max_cell_size * float(particles.diameter.min())
+    grading = tuple(
+        grade_axis(
+            scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
+            block_cell, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
+        )
+        for axis in range(3)
+    )
+    return box_lo, box_hi, grading  # type: ignore[return-value]
+
+
+def auto_refinement_levels(
+    scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray],
+) -> tuple[int, tuple]:
+    """``mesh.refinement_levels: auto``: 1 where the uniform box holds the spheres' paths and
+    their wakes, in a far field that is there only to hold the walls away; else 0. With the
+    box and blockMesh's grading it gives.
+
+    1 needs: a particle that translates (its box is its whole path, so the wake it leaves
+    stays in the box; a fixed sphere's wake runs out into the coarse far field), no periodic
+    axis (a periodic flow, a channel or an array, is resolved along it everywhere), a start
+    that is not ``turbulent`` (written in blockMesh's cell order), a box that leaves a graded
+    far field on some axis, and one that can be placed and graded from blockMesh cells of
+    2 h. Measured (docs/accuracy.md, "The far field from 2 h"), against 0: ten Cate's E4 at
+    8 cells per diameter, peak speed and u(t) within 0.04 points for 0.32 of the CPU
+    (34 272 cells against 84 992); E1 at 12, the first 0.5 s, within 0.3 points for 0.24;
+    fixed spheres at 12 cells per diameter, Cd +0.14 points at Re 20, +0.35 at Re 50 and
+    +0.62 at Re 100: why a fixed sphere keeps 0.
+    """
+    fine = _block_mesh(scene, particles, h, paths, 0)
+    if (not translates(scene, particles) or any(scene.domain.periodic)
+            or scene.flow.initial.kind == "turbulent"):
+        return 0, fine
+    try:
+        coarse = _block_mesh(scene, particles, h, paths, 1)
+    except SceneError:
+        return 0, fine
+    box_lo, box_hi, _ = coarse
+    if np.allclose(box_lo, scene.domain.min) and np.allclose(box_hi, scene.domain.max):
+        return 0, fine  # uniform wall to wall: nothing outside the box to coarsen
+    return 1, coarse
+
+
+def _check_mesh_refinement(scene: Scene) -> None:
+    """mesh.refinement_levels needs blockMesh's cell numbering nowhere: not with mesh.cells nor
+    a turbulent start (both written cell by cell in blockMesh's order)."""
+    if scene.mesh.refinement_levels in ("auto", 0):
+        return
+    if scene.mesh.cells is not None:
+        raise SceneError(
+            f"mesh.refinement_levels: got {scene.mesh.refinement_levels}; accepted: 0 with mesh.cells "
+            f"(a uniform box of spheres is what it refines)"
+        )
+    if scene.flow.initial.kind == "turbulent":
+        raise SceneError(
+            f"mesh.refinement_levels: got {scene.mesh.refinement_levels}; accepted: 0 with "
+            f"flow.initial kind turbulent (its field is written in blockMesh's cell order)"
+        )
 
 
 def dem_step_limit(scene: Scene, particles: ParticleArrays | None = None) -> tuple[float, str]:
@@ -462,6 +539,8 @@ def _derive(scene: Scene) -> Derived:
         h, (box_lo, box_hi), grading, uniform_box = given.cell_size, given.box, given.grading, given.uniform_box
         cells_per_axis = tuple(g.cells for g in grading)
         refined = list(cells_per_axis) if uniform_box else [0, 0, 0]
+        _check_mesh_refinement(scene)
+        levels = 0
     else:
         if particles.count == 0:
             raise SceneError(
@@ -469,20 +548,18 @@ def _derive(scene: Scene) -> Derived:
                 "spheres (mesh.cells_per_diameter needs a sphere to measure)"
             )
         uniform_box = True
-        smallest = float(particles.diameter.min())
-        h = smallest / mesh.cells_per_diameter
-        box_lo, box_hi = _refined_box(scene, particles, h, paths)
-        max_cell = mesh.max_cell_size * smallest
-        grading = tuple(
-            grade_axis(
-                scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
-                h, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
-            )
-            for axis in range(3)
-        )
+        h = float(particles.diameter.min()) / mesh.cells_per_diameter
+        levels = mesh.refinement_levels
+        if levels == "auto":
+            levels, block = auto_refinement_levels(scene, particles, h, paths)
+        else:
+            _check_mesh_refinement(scene)
+            block = _block_mesh(scene, particles, h, paths, levels)
+        box_lo, box_hi, grading = block
         cells_per_axis = tuple(g.cells for g in grading)
-        refined = [g.uniform.cells for g in grading]
-    cells = math.prod(cells_per_axis)
+        refined = [g.uniform.cells * 2**levels for g in grading]
+    # blockMesh's cells, of which those in the box are each split into 8 per level
+    cells = math.prod(cells_per_axis) + math.prod(refined) - math.prod(refined) // 8**levels
     _check_cells(scene, cells_per_axis, math.prod(refined))
     # The cell the velocity scale crosses: h, or in a flow without spheres on
     # mesh.cells the smallest streamwise (x) cell: the flow runs along x, and the
@@ -568,6 +645,7 @@ def _derive(scene: Scene) -> Derived:
         estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + (MEMORY_PER_CELL_BYTES + _means_bytes(scene)) * cells
         + MEMORY_PER_MARKER_BYTES * int(markers.sum()),
         grading=grading,  # type: ignore[arg-type]
+        refinement_levels=int(levels),
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,
         viscous_number=viscous_number,

@@ -139,6 +139,19 @@ class MeshSpec(_Model):
     refined_box: Box | None = Field(
         None, description="null or {min: [x, y, z], max: [x, y, z]}, m"
     )
+    refinement_levels: Count | Literal["auto"] = Field(
+        "auto",
+        description="auto, 0 or 1 (with mesh.cells_per_diameter): times OpenFOAM's refineHexMesh "
+                    "halves the uniform box's cells after blockMesh, the cells outside graded from 2 h "
+                    "(auto: 1 where a particle translates in a closed or open box, else 0)",
+    )
+
+    @field_validator("refinement_levels", mode="before")
+    @classmethod
+    def _levels(cls, value: Any, info: ValidationInfo) -> Any:
+        if value == "auto" or (type(value) is int and 0 <= value <= 1):
+            return value
+        raise _Refused(cls.model_fields[info.field_name].description)
 
 
 class IBMSpec(_Model):
