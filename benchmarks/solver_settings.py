@@ -51,6 +51,8 @@ SETTINGS = {
     "consistent": ({"solver.consistent": [False, True], "solver.n_correctors": ["auto", 1]}, ("e1", "rotating")),
     # the far field's growth ratio: fewer cells outside the uniform box
     "expansion": ({"mesh.max_expansion": [1.2, 1.3]}, ("e4", "re20")),
+    # the far field from blockMesh cells of 2 h, the uniform box split by refineHexMesh
+    "levels": ({"mesh.refinement_levels": [0, 1]}, ("e4", "e1", "re20", "re100")),
     # the fixed spheres step adaptively by default: the target Courant number
     "courant": ({"run.cfl": [0.5, 0.7, 0.9]}, ("re20",)),
     # the cheap settings of the families above together, with one and two PISO correctors

@@ -59,6 +59,8 @@ OLD = [
     "solver.velocity.relative_tolerance=0",
     "solver.velocity.final_relative_tolerance=0",
     "solver.velocity.max_iterations=50",
+    # the mesh: no key then, one level of refineHexMesh now where a sphere translates (auto)
+    "mesh.refinement_levels=0",
 ]
 # solver.n_correctors is still auto, but since issue 10 auto gives 1 where two
 # outer correctors meet a viscous number of at most 0.15 (ten Cate's E4 at 8

@@ -613,7 +613,8 @@ def test_yade_particle_may_start_next_to_the_floor():
 
 
 @pytest.mark.parametrize("name, levels", [
-    ("tencate-e4", 1), ("tencate-e1", 1), ("moving-sphere", 1),  # a sphere translates in a closed box
+    ("tencate-e4", 1), ("moving-sphere", 1),  # a sphere translates in a closed box (Re 32, 50)
+    ("tencate-e1", 0),  # Re 1.6: a far field grown by 1.1 from 2 h does not fit above its box at 8
     ("fixed-sphere-re20", 0), ("fixed-sphere-re100", 0),  # fixed: the wake runs out of the box
     ("rotating-sphere", 0), ("sphere-at-rest", 0),  # spinning or resting in place
     ("channel-les", 0), ("open-channel-les", 0),  # mesh.cells, periodic
@@ -658,3 +659,37 @@ def test_a_dem_scene_emptied_of_spheres_is_refused_in_one_line():
     with pytest.raises(SceneError) as error:
         load_scene("tencate-e4", ["particles.spheres=[]"])
     assert str(error.value).startswith("mesh.cells: got null; accepted: three cell counts")
+
+
+@pytest.mark.parametrize("name, measured", [("tencate-e1", 1.5), ("tencate-e4", 31.9)])
+def test_the_terminal_reynolds_number_estimated_before_the_run(name, measured):
+    """translation_reynolds of a settling sphere, from the Galileo number and Schiller & Naumann's
+    drag. Reference: ten Cate et al. (2002)'s measured Re (in a box, whose walls slow the sphere:
+    the unbounded estimate is higher); tolerance 10 %."""
+    from workflow.scene.derived import translation_reynolds
+
+    scene = load_scene(name)
+    estimate = translation_reynolds(scene, derive(scene).particles)
+    assert measured <= estimate <= 1.1 * measured, estimate
+
+
+def test_a_slow_sphere_grows_its_far_field_by_at_most_1_1():
+    """Below COARSE_FAR_FIELD_REYNOLDS (10) the far field from 2 h grows by at most
+    STOKES_FAR_FIELD_EXPANSION (1.1), and where that does not fit, level 0: moving-sphere at
+    0.05 m/s is Re 50 (1.2), at 0.005 m/s Re 5 (1.1); ten Cate's E1 (Re 1.6) at 12 cells per
+    diameter (1.1, 115 164 cells) and at 8 (the 13.75 mm above its box hold no cells growing
+    by 1.1 from 3.75 mm: 0); a sphere neutrally buoyant under YADE, Re 0, at 8 likewise."""
+    from workflow.scene.derived import COARSE_FAR_FIELD_REYNOLDS, STOKES_FAR_FIELD_EXPANSION, translation_reynolds
+
+    assert (COARSE_FAR_FIELD_REYNOLDS, STOKES_FAR_FIELD_EXPANSION) == (10.0, 1.1)
+    fast = derive(load_scene("moving-sphere"))
+    assert (fast.refinement_levels, fast.far_field_expansion) == (1, 1.2)
+    slow = load_scene("moving-sphere", ["particles.defaults.motion.velocity=[0.005, 0, 0]"])
+    assert translation_reynolds(slow, derive(slow).particles) == pytest.approx(5.0)
+    assert (derive(slow).refinement_levels, derive(slow).far_field_expansion) == (1, 1.1)
+    e1 = derive(load_scene("tencate-e1", ["mesh.cells_per_diameter=12"]))
+    assert (e1.refinement_levels, e1.far_field_expansion, e1.cells) == (1, 1.1, 115164)
+    assert derive(load_scene("tencate-e1")).refinement_levels == 0
+    neutral = load_scene("tencate-e4", ["particles.defaults.density=960"])
+    assert translation_reynolds(neutral, derive(neutral).particles) == 0.0
+    assert derive(neutral).refinement_levels == 0

@@ -109,9 +109,10 @@ def test_sphere_crossing_a_processor_boundary_feels_the_serial_force(tmp_path):
     # Serial against 2 ranks split along x: the sphere's centre moves from
     # x = -7.5 mm to +7.5 mm through the plane between the ranks, and comes
     # into rank 1's reach on the way (its forcing handed over). Reference:
-    # the serial run, to 1e-8 relative (the solvers' round-off).
+    # the serial run, to 1e-8 relative (the solvers' round-off). The tensor mesh
+    # (refinement_levels 0): the simple split's plane is then at x = 0, on the path.
     moving = ["run.end_time=0.15", "particles.spheres.0.position=[-0.0075, 0, 0]",
-              "particles.defaults.motion.velocity=[0.1, 0, 0]",
+              "particles.defaults.motion.velocity=[0.1, 0, 0]", "mesh.refinement_levels=0",
               *TIGHT]
     serial, _, _ = run(tmp_path, "moving-sphere", *moving, label="np1")
     parallel, log, _ = run(tmp_path, "moving-sphere", *moving, n_procs=2, label="np2")

@@ -166,7 +166,10 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"cell size h         {derived.cell_size:.6g} m  ("
         + (f"{scene.mesh.cells_per_diameter} per diameter)" if scene.mesh.cells_per_diameter is not None
            else "the smallest cell of mesh.cells)"),
-        f"cells per axis      {nx} x {ny} x {nz}",
+        f"cells per axis      {nx} x {ny} x {nz}"
+        + (f"  (blockMesh's; refineHexMesh then splits the box's cells 2 x 2 x 2, mesh.refinement_levels "
+           f"{derived.refinement_levels}; the far field grows by {derived.far_field_expansion:g})"
+           if derived.refinement_levels else ""),
         f"cells               {derived.cells}",
         box,
         f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})"

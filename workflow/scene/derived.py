@@ -205,6 +205,7 @@ class Derived:
     estimated_memory_bytes: float  # pimpleFoam's peak resident memory, serial
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]  # blockMesh's (before refineHexMesh)
     refinement_levels: int = 0  # mesh.refinement_levels resolved: refineHexMesh's passes over the box
+    far_field_expansion: float = 1.2  # the growth ratio outside the box (mesh.max_expansion, or auto's)
     dem_time_step: float | None = None  # s; None when no DEM runs (prescribed motion)
     dem_substeps: int | None = None  # DEM steps per fluid step: dem_time_step = time_step / it
     viscous_number: float = 0.0  # nu time_step / h^2
@@ -267,17 +268,19 @@ def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
 
 def _refined_box(
     scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray],
-    block_cell: float | None = None,
+    block_cell: float | None = None, expansion: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The uniform box: the given mesh.refined_box (checked to cover every stencil), or
     one covering every sphere's path plus mesh.refinement_margin diameters (never less
     than the stencil); uniform from wall to wall when the DEM moves a free sphere.
     ``block_cell``: the size of blockMesh's cells in the box (``h`` unless
-    mesh.refinement_levels refines them), whole numbers of which it spans."""
+    mesh.refinement_levels refines them), whole numbers of which it spans; ``expansion``: the
+    far field's growth ratio (``mesh.max_expansion`` unless given)."""
     domain, mesh = scene.domain, scene.mesh
     radius = particles.radius
     reach = stencil_reach(scene, h, radius)
     h = h if block_cell is None else block_cell
+    expansion = mesh.max_expansion if expansion is None else expansion
     # Uniform cells beyond each sphere's surface: the margin, never less than the stencil.
     half_width = radius + np.maximum(mesh.refinement_margin * particles.diameter, reach - radius)
     path_lo, path_hi = (paths[0] - half_width[:, None]).min(axis=0), (paths[1] + half_width[:, None]).max(axis=0)
@@ -326,7 +329,7 @@ def _refined_box(
             anchor = None
         try:
             box_lo[axis], box_hi[axis] = place_refined_box(
-                lo, hi, need_lo, need_hi, h, mesh.max_expansion, max_cell, anchor
+                lo, hi, need_lo, need_hi, h, expansion, max_cell, anchor
             )
         except ValueError as error:
             key = "mesh.refined_box" if given is not None else "domain"
@@ -339,16 +342,19 @@ def _refined_box(
 
 def _block_mesh(
     scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray], levels: int,
+    expansion: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, tuple[AxisGrading, AxisGrading, AxisGrading]]:
     """The uniform box and blockMesh's grading for cells of ``h`` in the box after ``levels``
-    refinements: blockMesh's cells there are 2^levels h, and the far field grows from them."""
+    refinements: blockMesh's cells there are 2^levels h, and the far field grows from them by
+    ``expansion`` at most (``mesh.max_expansion`` unless given)."""
     mesh, block_cell = scene.mesh, 2**levels * h
-    box_lo, box_hi = _refined_box(scene, particles, h, paths, block_cell=block_cell)
+    expansion = mesh.max_expansion if expansion is None else expansion
+    box_lo, box_hi = _refined_box(scene, particles, h, paths, block_cell=block_cell, expansion=expansion)
     max_cell = mesh.max_cell_size * float(particles.diameter.min())
     grading = tuple(
         grade_axis(
             scene.domain.min[axis], scene.domain.max[axis], box_lo[axis], box_hi[axis],
-            block_cell, mesh.max_expansion, max_cell, scene.domain.periodic[axis],
+            block_cell, expansion, max_cell, scene.domain.periodic[axis],
         )
         for axis in range(3)
     )
@@ -357,34 +363,79 @@ def _block_mesh(
 
 def auto_refinement_levels(
     scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray],
-) -> tuple[int, tuple]:
+) -> tuple[int, tuple, float]:
     """``mesh.refinement_levels: auto``: 1 where the uniform box holds the spheres' paths and
     their wakes, in a far field that is there only to hold the walls away; else 0. With the
-    box and blockMesh's grading it gives.
+    box, blockMesh's grading and the far field's growth ratio it gives.
 
     1 needs: a particle that translates (its box is its whole path, so the wake it leaves
     stays in the box; a fixed sphere's wake runs out into the coarse far field), no periodic
     axis (a periodic flow, a channel or an array, is resolved along it everywhere), a start
     that is not ``turbulent`` (written in blockMesh's cell order), a box that leaves a graded
     far field on some axis, and one that can be placed and graded from blockMesh cells of
-    2 h. Measured (docs/accuracy.md, "The far field from 2 h"), against 0: ten Cate's E4 at
-    8 cells per diameter, peak speed and u(t) within 0.04 points for 0.32 of the CPU
-    (34 272 cells against 84 992); E1 at 12, the first 0.5 s, within 0.3 points for 0.24;
-    fixed spheres at 12 cells per diameter, Cd +0.14 points at Re 20, +0.35 at Re 50 and
-    +0.62 at Re 100: why a fixed sphere keeps 0.
+    2 h. Below a Reynolds number of ``COARSE_FAR_FIELD_REYNOLDS`` (``translation_reynolds``)
+    the disturbance decays as D / r, as in Stokes flow, and the far field out to the walls
+    carries part of the drag: there it grows by at most ``STOKES_FAR_FIELD_EXPANSION``,
+    which puts about as many cells across a gap as level 0's 1.2 from h does, and where no
+    such far field fits, 0. Measured (docs/accuracy.md, "The far field from 2 h"), against
+    0: ten Cate's E4 (Re 32) at 6-16 cells per diameter, peak speed and u(t) within 0.07
+    points for 0.31-0.38 of the CPU; E1 (Re 1.5) grown by 1.2 read its peak 0.2-0.37
+    points higher, by 1.1 within 0.1 at 6 and 12; fixed spheres at 12 cells per diameter,
+    Cd +0.14 points at Re 20, +0.35 at Re 50 and +0.62 at Re 100: why a fixed sphere keeps 0.
     """
     fine = _block_mesh(scene, particles, h, paths, 0)
-    if (not translates(scene, particles) or any(scene.domain.periodic)
-            or scene.flow.initial.kind == "turbulent"):
-        return 0, fine
+    expansion = scene.mesh.max_expansion
+    if not translates(scene, particles) or any(scene.domain.periodic) or scene.flow.initial.kind == "turbulent":
+        return 0, fine, expansion
+    if translation_reynolds(scene, particles) < COARSE_FAR_FIELD_REYNOLDS:
+        expansion = min(expansion, STOKES_FAR_FIELD_EXPANSION)
     try:
-        coarse = _block_mesh(scene, particles, h, paths, 1)
+        coarse = _block_mesh(scene, particles, h, paths, 1, expansion)
     except SceneError:
-        return 0, fine
+        return 0, fine, scene.mesh.max_expansion
     box_lo, box_hi, _ = coarse
     if np.allclose(box_lo, scene.domain.min) and np.allclose(box_hi, scene.domain.max):
-        return 0, fine  # uniform wall to wall: nothing outside the box to coarsen
-    return 1, coarse
+        return 0, fine, scene.mesh.max_expansion  # uniform wall to wall: nothing to coarsen
+    return 1, coarse, expansion
+
+
+COARSE_FAR_FIELD_REYNOLDS = 10.0
+"""Below this Reynolds number of a translating sphere, ``mesh.refinement_levels: auto`` grows
+the far field by at most ``STOKES_FAR_FIELD_EXPANSION``: between ten Cate's E1 (1.5, moved by
+1.2) and E4 (32, not); a limit set between two measured cases, not measured between them
+(docs/accuracy.md)."""
+STOKES_FAR_FIELD_EXPANSION = 1.1
+"""The far field's growth from 2 h below ``COARSE_FAR_FIELD_REYNOLDS``: E1's peak speed within
+0.1 points of level 0's at 6 and 12 cells per diameter (1.2: 0.37 and 0.31)."""
+
+
+def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
+    """The Reynolds number a translating sphere is expected to reach, before the run.
+
+    Prescribed motion: its peak surface speed over the run, U D / nu (D the largest
+    diameter). A DEM moving free spheres: the least over them of the terminal Reynolds
+    number in an unbounded fluid, from the Galileo number Ga^2 = |rho_p / rho_f - 1| |g| D^3
+    / nu^2 and Schiller & Naumann's drag (Clift, Grace & Weber 1978, table 5.2):
+    18 Re (1 + 0.15 Re^0.687) = Ga^2 (ten Cate's E1: 1.6, measured 1.5; E4: 32, measured
+    31.9), or their initial speed if larger.
+    """
+    nu = scene.fluid.kinematic_viscosity
+    if not scene.dem.moves_particles:
+        return checks.peak_speed(scene, particles) * float(particles.diameter.max(initial=0.0)) / nu
+    free = particles.free
+    if not free.any():
+        return 0.0
+    diameter, density = particles.diameter[free], particles.density[free]
+    gravity = float(np.linalg.norm(scene.gravity))
+    galileo2 = np.abs(density / scene.fluid.density - 1.0) * gravity * diameter**3 / nu**2
+    low, high = np.zeros_like(galileo2), np.maximum(galileo2 / 18.0, 1e-300)  # Stokes: an upper bound
+    for _ in range(80):  # bisection: 18 Re (1 + 0.15 Re^0.687) rises with Re
+        middle = 0.5 * (low + high)
+        above = 18.0 * middle * (1.0 + 0.15 * middle**0.687) > galileo2
+        high, low = np.where(above, middle, high), np.where(above, low, middle)
+    terminal = 0.5 * (low + high)
+    initial = np.linalg.norm(particles.initial_velocity[free], axis=1) * diameter / nu
+    return float(np.maximum(terminal, initial).min())
 
 
 def _check_mesh_refinement(scene: Scene) -> None:
@@ -540,7 +591,7 @@ def _derive(scene: Scene) -> Derived:
         cells_per_axis = tuple(g.cells for g in grading)
         refined = list(cells_per_axis) if uniform_box else [0, 0, 0]
         _check_mesh_refinement(scene)
-        levels = 0
+        levels, expansion = 0, mesh.max_expansion
     else:
         if particles.count == 0:
             raise SceneError(
@@ -550,8 +601,9 @@ def _derive(scene: Scene) -> Derived:
         uniform_box = True
         h = float(particles.diameter.min()) / mesh.cells_per_diameter
         levels = mesh.refinement_levels
+        expansion = mesh.max_expansion
         if levels == "auto":
-            levels, block = auto_refinement_levels(scene, particles, h, paths)
+            levels, block, expansion = auto_refinement_levels(scene, particles, h, paths)
         else:
             _check_mesh_refinement(scene)
             block = _block_mesh(scene, particles, h, paths, levels)
@@ -646,6 +698,7 @@ def _derive(scene: Scene) -> Derived:
         + MEMORY_PER_MARKER_BYTES * int(markers.sum()),
         grading=grading,  # type: ignore[arg-type]
         refinement_levels=int(levels),
+        far_field_expansion=float(expansion),
         dem_time_step=dem_time_step,
         dem_substeps=dem_substeps,
         viscous_number=viscous_number,
