@@ -376,7 +376,7 @@ def auto_refinement_levels(
     2 h. Below a Reynolds number of ``COARSE_FAR_FIELD_REYNOLDS`` (``translation_reynolds``)
     the disturbance decays as D / r, as in Stokes flow, and the far field out to the walls
     carries part of the drag: there it grows by at most ``STOKES_FAR_FIELD_EXPANSION``,
-    which puts about as many cells across a gap as level 0's 1.2 from h does, and where no
+    which puts nearly as many cells across a gap as level 0's 1.2 from h does, and where no
     such far field fits, 0. Measured (docs/accuracy.md, "The far field from 2 h"), against
     0: ten Cate's E4 (Re 32) at 6-16 cells per diameter, peak speed and u(t) within 0.07
     points for 0.31-0.38 of the CPU; E1 (Re 1.5) grown by 1.2 read its peak 0.2-0.37
@@ -415,7 +415,7 @@ def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
     Prescribed motion: its peak surface speed over the run, U D / nu (D the largest
     diameter). A DEM moving free spheres: the least over them of the terminal Reynolds
     number in an unbounded fluid, from the Galileo number Ga^2 = |rho_p / rho_f - 1| |g| D^3
-    / nu^2 and Schiller & Naumann's drag (Clift, Grace & Weber 1978, table 5.2):
+    / nu^2 and Schiller & Naumann's drag (1933; Cd = 24 / Re (1 + 0.15 Re^0.687)):
     18 Re (1 + 0.15 Re^0.687) = Ga^2 (ten Cate's E1: 1.6, measured 1.5; E4: 32, measured
     31.9), or their initial speed if larger.
     """
