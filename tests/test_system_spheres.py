@@ -121,6 +121,22 @@ def test_sphere_crossing_a_processor_boundary_feels_the_serial_force(tmp_path):
     assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
 
 
+def test_sphere_crossing_ranks_on_a_refined_mesh_feels_the_serial_force(tmp_path):
+    # The same on moving-sphere's own mesh (mesh.refinement_levels auto: 1, hanging faces on
+    # the uniform box's sides): the simple split then falls near the middle of the box, so of
+    # the path, and the path is 30 mm, longer than the sphere's reach (its radius, the stencil
+    # and the margin), so the sphere starts on one rank and is handed to the other. Reference:
+    # the serial run, to 1e-8 relative.
+    moving = ["run.end_time=0.3", "particles.spheres.0.position=[-0.015, 0, 0]",
+              "particles.defaults.motion.velocity=[0.1, 0, 0]", *TIGHT]
+    serial, _, run_dir = run(tmp_path, "moving-sphere", *moving, label="np1")
+    assert (run_dir / "logs" / "refineHexMesh.log").is_file()  # the refined mesh
+    parallel, log, _ = run(tmp_path, "moving-sphere", *moving, n_procs=2, label="np2")
+    assert re.search(r"forcing of 1 sphere\(s\) handed", log)
+    scale = np.abs(serial["force"]).max()
+    assert np.abs(parallel["force"] - serial["force"]).max() < 1e-8 * scale
+
+
 def _last_field(run_dir, name):
     times = [p for p in (run_dir / "case").iterdir() if p.is_dir() and re.fullmatch(r"[0-9.e+-]+", p.name)]
     latest = max((p for p in times if float(p.name) > 0), key=lambda p: float(p.name))
