@@ -59,7 +59,7 @@ OLD = [
     "solver.velocity.relative_tolerance=0",
     "solver.velocity.final_relative_tolerance=0",
     "solver.velocity.max_iterations=50",
-    # the mesh: no key then, one level of refineHexMesh now where a sphere translates (auto)
+    # the mesh: no key then, one level of refineHexMesh now where every sphere translates (auto)
     "mesh.refinement_levels=0",
 ]
 # solver.n_correctors is still auto, but since issue 10 auto gives 1 where two

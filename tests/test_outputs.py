@@ -15,7 +15,7 @@ from workflow.exchange import HydroForces, ParticleStates
 from workflow import metrics
 from workflow.scene import ParticleArrays
 from workflow.outputs import (
-    UNITS, ParticleHistory, ParticleSeries, rebuild_history, write_summary, written_rows,
+    UNITS, ParticleHistory, ParticleSeries, write_summary, written_rows,
 )
 
 
@@ -139,7 +139,7 @@ def test_a_history_damaged_after_its_checkpoint_is_rebuilt_from_the_checkpoint(t
         damage_chunk(path, name, 5)  # rows 0-255 of the scalars, 4-7 of the vectors
     with h5py.File(path, "r") as h5, pytest.raises(OSError):
         h5["particles/position"][:]  # the damage is real: the chunk no longer decompresses
-    assert rebuild_history(path, tail, make_scene(), PARTICLES) == 6
+    assert ParticleHistory.rebuild(path, tail, make_scene(), PARTICLES) == 6
     with h5py.File(path, "r") as h5:
         assert written_rows(h5) == 6
         for name, rows in written.items():
@@ -157,7 +157,7 @@ def test_a_history_damaged_before_its_checkpoint_is_refused_in_one_line_and_kept
     damage_chunk(path, "particles/velocity", 1)  # rows 0-3: before the tail, never rewritten
     before = path.read_bytes()
     with pytest.raises(ValueError) as error:
-        rebuild_history(path, tail, make_scene(), PARTICLES)
+        ParticleHistory.rebuild(path, tail, make_scene(), PARTICLES)
     assert len(str(error.value).splitlines()) == 1
     assert str(error.value).startswith("particles.h5: its rows up to the checkpoint cannot be read (")
     assert path.read_bytes() == before and not list(tmp_path.glob(".*rebuilt"))

@@ -693,3 +693,13 @@ def test_a_slow_sphere_grows_its_far_field_by_at_most_1_1():
     neutral = load_scene("tencate-e4", ["particles.defaults.density=960"])
     assert translation_reynolds(neutral, derive(neutral).particles) == 0.0
     assert derive(neutral).refinement_levels == 0
+
+
+def test_a_fixed_sphere_beside_a_moving_one_keeps_the_fine_far_field():
+    """auto gives 1 only when every particle translates: a fixed sphere would shed its wake into
+    the coarse cells (fixed spheres: Cd +0.14 to +0.62 points with 1, docs/accuracy.md)."""
+    mixed = load_scene("moving-sphere", [
+        "particles.spheres=[{position: [0.0, 0.0, 0.0]}, {position: [0.0, 0.0, 0.0125], motion: {kind: fixed}}]"])
+    derived = derive(mixed)
+    assert derived.particles.count == 2 and derived.n_outer_correctors == 2  # one translates
+    assert derived.refinement_levels == 0

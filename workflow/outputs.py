@@ -40,7 +40,6 @@ __all__ = [
     "HISTORY_TAIL",
     "ParticleHistory",
     "chunk_shape",
-    "rebuild_history",
     "written_rows",
     "ParticleSeries",
     "software_versions",
@@ -83,9 +82,9 @@ CHUNK_ROWS = 4
 """Rows per chunk and per growth block of ``particles.h5`` (fewer for very many spheres)."""
 _CHUNK_BYTES = 1 << 16  # a vector chunk: 64 KiB
 _BAND_BYTES = 4 << 20  # one band of rows across every sphere, per vector dataset: at most 4 MiB
-_COPY_BYTES = 64 << 20  # rows copied at a time when particles.h5 is rebuilt (rebuild_history)
+_COPY_BYTES = 64 << 20  # rows copied at a time when particles.h5 is rebuilt (ParticleHistory.rebuild)
 HISTORY_TAIL = "particles-tail.npz"
-"""A checkpoint's copy of the rows of ``particles.h5`` a kill mid-write can damage (``save_tail``)."""
+"""A checkpoint's copy of the rows of ``particles.h5`` a kill mid-write can damage (``ParticleHistory.save_tail``)."""
 _OPENFOAM_BASHRC = Path("/usr/share/openfoam/etc/bashrc")
 
 
@@ -211,7 +210,7 @@ class ParticleHistory:
         Those chunks are rewritten (and, compressed, moved) by the appends after a checkpoint,
         so a coupler killed in the middle of one can leave them unreadable, rows before the
         checkpoint included; the chunks before them are never written again
-        (``rebuild_history``). O(one band of chunks): at most 256 rows of the scalar datasets and
+        (``rebuild``). O(one band of chunks): at most 256 rows of the scalar datasets and
         ``chunk_rows`` rows of the per-sphere ones.
         """
         rows = self.steps_written
@@ -221,6 +220,46 @@ class ParticleHistory:
             arrays[_tail_key(name)] = dataset[rows // chunk * chunk:rows]
         with open(path, "wb") as f:
             np.savez(f, **arrays)
+
+    @classmethod
+    def rebuild(cls, path: Path, tail: Path, scene: Scene, particles: ParticleArrays) -> int:
+        """Write ``particles.h5`` at ``path`` afresh with the rows a checkpoint needs; their number.
+
+        The rows before each dataset's last open chunk (``save_tail``) are copied
+        from the file, in blocks of ``_COPY_BYTES``; the rest come from the checkpoint's ``tail``.
+        The new file replaces the old only once it is complete. ``ValueError`` (one line) if the
+        old file's rows cannot be read.
+        """
+        path = Path(path)
+        rebuilt = path.with_name(f".{path.name}.rebuilt")
+        with np.load(tail, allow_pickle=False) as saved:
+            last = {name: saved[_tail_key(name)] for name in _PER_STEP}
+            rows = int(saved["rows"])
+        try:
+            with h5py.File(path, "r") as old, cls(rebuilt, scene, particles) as new:
+                if old["particles/id"].shape[0] != new.count:
+                    raise ValueError(f"{old['particles/id'].shape[0]} spheres; the scene has {new.count}")
+                for name in ("software", "description"):
+                    if name in old.attrs:
+                        new._file.attrs[name] = old.attrs[name]
+                for name, dataset in zip(_PER_STEP, new._datasets):
+                    start = rows - len(last[name])
+                    source = old[name]
+                    if source.shape[0] < start:
+                        raise ValueError(f"{name} holds {source.shape[0]} rows; the checkpoint needs {start}")
+                    dataset.resize(rows, axis=0)
+                    block = max(1, _COPY_BYTES // max(1, dataset.dtype.itemsize * int(np.prod(dataset.shape[1:]))))
+                    for first in range(0, start, block):
+                        dataset[first:min(start, first + block)] = source[first:min(start, first + block)]
+                    dataset[start:rows] = last[name]
+                new.steps_written = new._capacity = rows
+                new._file.attrs["rows"] = rows
+        except (OSError, RuntimeError, KeyError, ValueError) as error:
+            rebuilt.unlink(missing_ok=True)
+            reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise ValueError(f"{path.name}: its rows up to the checkpoint cannot be read ({reason})") from None
+        os.replace(rebuilt, path)
+        return rows
 
     def _create(self, name: str, shape: tuple, maxshape: tuple, dtype: type, chunks: tuple) -> None:
         fill = -1 if dtype is np.int64 else np.nan  # rows allocated, not yet written
@@ -281,46 +320,6 @@ class ParticleHistory:
 
 def _tail_key(name: str) -> str:
     return name.replace("/", ".")
-
-
-def rebuild_history(path: Path, tail: Path, scene: Scene, particles: ParticleArrays) -> int:
-    """Write ``particles.h5`` at ``path`` afresh with the rows a checkpoint needs; their number.
-
-    The rows before each dataset's last open chunk (``ParticleHistory.save_tail``) are copied
-    from the file, in blocks of ``_COPY_BYTES``; the rest come from the checkpoint's ``tail``.
-    The new file replaces the old only once it is complete. ``ValueError`` (one line) if the
-    old file's rows cannot be read.
-    """
-    path = Path(path)
-    rebuilt = path.with_name(f".{path.name}.rebuilt")
-    with np.load(tail, allow_pickle=False) as saved:
-        last = {name: saved[_tail_key(name)] for name in _PER_STEP}
-        rows = int(saved["rows"])
-    try:
-        with h5py.File(path, "r") as old, ParticleHistory(rebuilt, scene, particles) as new:
-            if old["particles/id"].shape[0] != new.count:
-                raise ValueError(f"{old['particles/id'].shape[0]} spheres; the scene has {new.count}")
-            for name in ("software", "description"):
-                if name in old.attrs:
-                    new._file.attrs[name] = old.attrs[name]
-            for name, dataset in zip(_PER_STEP, new._datasets):
-                start = rows - len(last[name])
-                source = old[name]
-                if source.shape[0] < start:
-                    raise ValueError(f"{name} holds {source.shape[0]} rows; the checkpoint needs {start}")
-                dataset.resize(rows, axis=0)
-                block = max(1, _COPY_BYTES // max(1, dataset.dtype.itemsize * int(np.prod(dataset.shape[1:]))))
-                for first in range(0, start, block):
-                    dataset[first:min(start, first + block)] = source[first:min(start, first + block)]
-                dataset[start:rows] = last[name]
-            new.steps_written = new._capacity = rows
-            new._file.attrs["rows"] = rows
-    except (OSError, RuntimeError, KeyError, ValueError) as error:
-        rebuilt.unlink(missing_ok=True)
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ValueError(f"{path.name}: its rows up to the checkpoint cannot be read ({reason})") from None
-    os.replace(rebuilt, path)
-    return rows
 
 
 def chunk_shape(count: int, rows: int = CHUNK_ROWS) -> tuple[int, int]:

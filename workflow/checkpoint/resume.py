@@ -25,7 +25,7 @@ from typing import Any
 from workflow import rundir
 from workflow.errors import SceneError
 from workflow.exchange import ParticleStates
-from workflow.outputs import HISTORY_TAIL, rebuild_history
+from workflow.outputs import HISTORY_TAIL, ParticleHistory
 from workflow.prelaunch import show_path
 
 from . import state as coupler_state
@@ -139,7 +139,7 @@ def prepare(run_dir: Path, overrides: list[str] | tuple[str, ...], n_procs: int)
     store.discard_after(run_dir, checkpoint.step)
     if (checkpoint.path / HISTORY_TAIL).is_file():  # checkpoints before it: the file is cut back as it is
         try:
-            rebuild_history(run_dir / "particles.h5", checkpoint.path / HISTORY_TAIL, scene, derived.particles)
+            ParticleHistory.rebuild(run_dir / "particles.h5", checkpoint.path / HISTORY_TAIL, scene, derived.particles)
         except ValueError as error:
             raise SceneError(
                 f"--resume: got {shown}, whose {error}; accepted: a run directory whose particles.h5 "

@@ -172,17 +172,17 @@ def auto_outer_correctors(scene: Scene, particles: ParticleArrays) -> int:
     Cate's E4 peak speed reads 0.6 points lower (docs/accuracy.md, "Solver
     settings").
     """
-    return 2 if translates(scene, particles) else 1
+    return 2 if translating(scene, particles).any() else 1
 
 
-def translates(scene: Scene, particles: ParticleArrays) -> bool:
-    """Whether some particle's markers move through the mesh: a free sphere the DEM moves, or a
-    prescribed motion other than fixed or spinning in place."""
+def translating(scene: Scene, particles: ParticleArrays) -> np.ndarray:
+    """Per particle, whether its markers move through the mesh: a free sphere the DEM moves, or
+    a prescribed motion other than fixed or spinning in place."""
     if scene.dem.moves_particles:
-        return not particles.fixed.all()
-    return not all(
-        m.kind == "fixed" or (m.kind == "constant" and not any(m.velocity)) for m in particles.motions
-    )
+        return ~np.asarray(particles.fixed, dtype=bool)
+    moving = np.array([not (m.kind == "fixed" or (m.kind == "constant" and not any(m.velocity)))
+                       for m in particles.motions], dtype=bool)
+    return moving[particles.motion] if len(moving) else np.zeros(particles.count, dtype=bool)
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,19 +268,18 @@ def _check_whole_cells(length: float, h: float, what: str, where: str) -> None:
 
 def _refined_box(
     scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray],
-    block_cell: float | None = None, expansion: float | None = None,
+    block_cell: float, expansion: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The uniform box: the given mesh.refined_box (checked to cover every stencil), or
     one covering every sphere's path plus mesh.refinement_margin diameters (never less
     than the stencil); uniform from wall to wall when the DEM moves a free sphere.
     ``block_cell``: the size of blockMesh's cells in the box (``h`` unless
     mesh.refinement_levels refines them), whole numbers of which it spans; ``expansion``: the
-    far field's growth ratio (``mesh.max_expansion`` unless given)."""
+    far field's growth ratio."""
     domain, mesh = scene.domain, scene.mesh
     radius = particles.radius
     reach = stencil_reach(scene, h, radius)
-    h = h if block_cell is None else block_cell
-    expansion = mesh.max_expansion if expansion is None else expansion
+    h = block_cell  # from here on: what the box is placed and graded in
     # Uniform cells beyond each sphere's surface: the margin, never less than the stencil.
     half_width = radius + np.maximum(mesh.refinement_margin * particles.diameter, reach - radius)
     path_lo, path_hi = (paths[0] - half_width[:, None]).min(axis=0), (paths[1] + half_width[:, None]).max(axis=0)
@@ -340,15 +339,14 @@ def _refined_box(
     return box_lo, box_hi
 
 
-def _block_mesh(
+def _graded_block(
     scene: Scene, particles: ParticleArrays, h: float, paths: tuple[np.ndarray, np.ndarray], levels: int,
-    expansion: float | None = None,
+    expansion: float,
 ) -> tuple[np.ndarray, np.ndarray, tuple[AxisGrading, AxisGrading, AxisGrading]]:
     """The uniform box and blockMesh's grading for cells of ``h`` in the box after ``levels``
     refinements: blockMesh's cells there are 2^levels h, and the far field grows from them by
-    ``expansion`` at most (``mesh.max_expansion`` unless given)."""
+    ``expansion`` at most."""
     mesh, block_cell = scene.mesh, 2**levels * h
-    expansion = mesh.max_expansion if expansion is None else expansion
     box_lo, box_hi = _refined_box(scene, particles, h, paths, block_cell=block_cell, expansion=expansion)
     max_cell = mesh.max_cell_size * float(particles.diameter.min())
     grading = tuple(
@@ -368,7 +366,7 @@ def auto_refinement_levels(
     their wakes, in a far field that is there only to hold the walls away; else 0. With the
     box, blockMesh's grading and the far field's growth ratio it gives.
 
-    1 needs: a particle that translates (its box is its whole path, so the wake it leaves
+    1 needs: every particle translating (its box is its whole path, so the wake it leaves
     stays in the box; a fixed sphere's wake runs out into the coarse far field), no periodic
     axis (a periodic flow, a channel or an array, is resolved along it everywhere), a start
     that is not ``turbulent`` (written in blockMesh's cell order), a box that leaves a graded
@@ -383,20 +381,21 @@ def auto_refinement_levels(
     points higher, by 1.1 within 0.1 at 6 and 12; fixed spheres at 12 cells per diameter,
     Cd +0.14 points at Re 20, +0.35 at Re 50 and +0.62 at Re 100: why a fixed sphere keeps 0.
     """
-    fine = _block_mesh(scene, particles, h, paths, 0)
     expansion = scene.mesh.max_expansion
-    if not translates(scene, particles) or any(scene.domain.periodic) or scene.flow.initial.kind == "turbulent":
-        return 0, fine, expansion
-    if translation_reynolds(scene, particles) < COARSE_FAR_FIELD_REYNOLDS:
-        expansion = min(expansion, STOKES_FAR_FIELD_EXPANSION)
-    try:
-        coarse = _block_mesh(scene, particles, h, paths, 1, expansion)
-    except SceneError:
-        return 0, fine, scene.mesh.max_expansion
-    box_lo, box_hi, _ = coarse
-    if np.allclose(box_lo, scene.domain.min) and np.allclose(box_hi, scene.domain.max):
-        return 0, fine, scene.mesh.max_expansion  # uniform wall to wall: nothing to coarsen
-    return 1, coarse, expansion
+    if (translating(scene, particles).all() and not any(scene.domain.periodic)
+            and scene.flow.initial.kind != "turbulent"):
+        coarse_expansion = expansion
+        if translation_reynolds(scene, particles) < COARSE_FAR_FIELD_REYNOLDS:
+            coarse_expansion = min(expansion, STOKES_FAR_FIELD_EXPANSION)
+        try:
+            coarse = _graded_block(scene, particles, h, paths, 1, coarse_expansion)
+        except SceneError:  # no such far field fits
+            coarse = None
+        # a box uniform wall to wall leaves nothing to coarsen
+        if coarse is not None and not (np.allclose(coarse[0], scene.domain.min)
+                                       and np.allclose(coarse[1], scene.domain.max)):
+            return 1, coarse, coarse_expansion
+    return 0, _graded_block(scene, particles, h, paths, 0, expansion), expansion
 
 
 COARSE_FAR_FIELD_REYNOLDS = 10.0
@@ -606,7 +605,7 @@ def _derive(scene: Scene) -> Derived:
             levels, block, expansion = auto_refinement_levels(scene, particles, h, paths)
         else:
             _check_mesh_refinement(scene)
-            block = _block_mesh(scene, particles, h, paths, levels)
+            block = _graded_block(scene, particles, h, paths, levels, expansion)
         box_lo, box_hi, grading = block
         cells_per_axis = tuple(g.cells for g in grading)
         refined = [g.uniform.cells * 2**levels for g in grading]

@@ -143,7 +143,7 @@ class MeshSpec(_Model):
         "auto",
         description="auto, 0 or 1 (with mesh.cells_per_diameter): times OpenFOAM's refineHexMesh "
                     "halves the uniform box's cells after blockMesh, the cells outside graded from 2 h "
-                    "(auto: 1 where a particle translates and no axis is periodic, the far field grown by at "
+                    "(auto: 1 where every particle translates and no axis is periodic, the far field grown by at "
                     "most 1.1 below a Reynolds number of 10; else 0)",
     )
 
