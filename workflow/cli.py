@@ -145,7 +145,7 @@ def scenes() -> None:
 
 
 from workflow.scene.flow import boundary_kinds, driving_gradient  # noqa: E402
-from workflow.scene.wall_units import wall_units  # noqa: E402
+from workflow.scene.wall_units import DNS_LIMITS, LES_LIMITS, wall_units  # noqa: E402
 
 
 def _describe(scene: Scene, derived: Derived) -> list[str]:
@@ -162,7 +162,8 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"scene               {scene.name}",
         f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)"
         if derived.particles.count else
-        f"velocity scale      {derived.velocity_scale:.6g} m/s  (1.5 x the bulk velocity the drive gives)",
+        f"velocity scale      {derived.velocity_scale:.6g} m/s  (1.5 x the bulk velocity the drive gives, or the "
+        f"turbulent start if faster, plus the start's perturbations)",
         f"cell size h         {derived.cell_size:.6g} m  ("
         + (f"{scene.mesh.cells_per_diameter} per diameter)" if scene.mesh.cells_per_diameter is not None
            else "the smallest cell of mesh.cells)"),
@@ -183,8 +184,10 @@ def _describe(scene: Scene, derived: Derived) -> list[str]:
         f"translates)",
         f"estimated memory    {prelaunch.format_bytes(derived.estimated_memory_bytes)}  (pimpleFoam's peak "
         f"resident memory, serial)",
-        f"estimated cost      {derived.estimated_cost_s:.3g} s of CPU time  (pimpleFoam alone, "
-        f"rough: ~1 us per cell, step, outer corrector and pressure corrector + 1, serial)",
+        f"estimated cost      {derived.estimated_total_cost_s:.3g} s of CPU time  (pimpleFoam"
+        + (f" {derived.estimated_cost_s:.3g} s and the DEM {derived.estimated_dem_cost_s:.3g} s"
+           if derived.dem_substeps is not None else " alone")
+        + ", rough: ~1 us per cell, step, outer corrector and pressure corrector + 1, serial)",
     ] + _flow(scene, derived) + (_spheres(scene, derived) if derived.particles.count else [
         "spheres             none  (a flow without particles)"]) + (
         [f"DEM time step       {derived.dem_time_step:.6g} s  ({derived.dem_substeps} per fluid "
@@ -219,13 +222,24 @@ def _flow(scene: Scene, derived: Derived) -> list[str]:
             f"{units.re_tau:.4g}: dx+ {units.dx_plus:.3g}, d{axes[units.span_axis]}+ {units.span_plus:.3g}, "
             f"d{axes[units.wall_axis]}+ {units.wall_plus:.3g} at the wall to {units.core_plus:.3g}"
         )
-        missing = units.unresolved()
-        if turbulence == "laminar" and missing:
-            lines.append(
-                "DNS resolution      not resolved as a DNS: " + ", ".join(missing)
-                + " (docs/scene-schema.md; use solver.turbulence: les or more mesh.cells)"
-            )
+        lines += _resolution_warnings(scene, derived)
     return lines
+
+
+def _resolution_warnings(scene: Scene, derived: Derived) -> list[str]:
+    """What a turbulent channel's grid misses, as a DNS or as a wall-resolved LES (empty if nothing)."""
+    units = wall_units(scene, derived)
+    if units is None:
+        return []
+    laminar = scene.solver.turbulence == "laminar"
+    missing = units.unresolved(DNS_LIMITS if laminar else LES_LIMITS)
+    if not missing:
+        return []
+    if laminar:
+        return ["DNS resolution      not resolved as a DNS: " + ", ".join(missing)
+                + " (docs/scene-schema.md; use solver.turbulence: les or more mesh.cells)"]
+    return ["LES resolution      too coarse for a wall-resolved LES: " + ", ".join(missing)
+            + " (docs/scene-schema.md; more mesh.cells)"]
 
 
 def _contact(derived: Derived) -> str:
@@ -331,7 +345,7 @@ def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwr
         (out / "scene.yaml").write_text(resolved.to_yaml(), encoding="utf-8")
         write_case(resolved, derived, out / "case", library, n_procs)
         job = out / "job.slurm"
-        job.write_text(render_job_script(resolved.name, out, n_procs, launcher, derived.estimated_cost_s),
+        job.write_text(render_job_script(resolved.name, out, n_procs, launcher, derived.estimated_total_cost_s),
                        encoding="utf-8")
         job.chmod(0o755)
     finally:
@@ -399,6 +413,8 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
             rundir.check(run_dir, "run", overwrite)
             prelaunch.check_sockets("--out", resolved, run_dir)
         _cost_guard(derived, max_cpu_hours, n_procs)
+        for line in _resolution_warnings(resolved, derived):
+            click.echo("entrain: warning: " + " ".join(line.split()), err=True)
         with _bad_input():
             # the lock before --overwrite empties anything: a directory in use is refused whole
             lock = runlock.acquire(run_dir, "--out") if run_dir.is_dir() else None

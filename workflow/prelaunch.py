@@ -253,12 +253,12 @@ def estimate(derived: Derived, n_procs: int = 1) -> Estimate:
     """The estimate in ``workflow.scene.derived.derive``'s numbers: ``estimated_memory_bytes``
     (pimpleFoam's peak resident memory, serial) plus the fixed part of it once more for
     every further MPI rank (each rank loads its own libraries and dictionaries), and
-    ``estimated_cost_s``."""
+    ``estimated_total_cost_s`` (pimpleFoam's and the DEM's CPU)."""
     from .scene.derived import MEMORY_OVERHEAD_BYTES
 
     ranks = (max(1, int(n_procs)) - 1) * MEMORY_OVERHEAD_BYTES
     return Estimate(int(derived.cells), float(derived.estimated_memory_bytes) + ranks,
-                    float(derived.estimated_cost_s))
+                    float(derived.estimated_total_cost_s))
 
 
 def memory_per_rank(derived: Derived, n_procs: int) -> float:

@@ -101,14 +101,17 @@ def cells_mesh(scene: Scene, particles: ParticleArrays) -> CellsMesh:
 
 def flow_speed_scale(scene: Scene, particles: ParticleArrays) -> float:
     """The flow's own velocity scale (m/s) for the time step, 0 without a drive:
-    1.5 times the bulk velocity the drive gives (the laminar peak over the mean), plus the
-    turbulent start's perturbations; in a box with no wall, the Stokes slip that balances the
+    1.5 times the bulk velocity the drive gives (the laminar peak over the mean), or the
+    turbulent start's if faster, plus the start's perturbations; in a box with no wall, the Stokes slip that balances the
     drive on the spheres (G V / (N 3 pi nu D); an upper bound, the drag only rises above Stokes')."""
     drive = scene.flow.drive
     if drive is None:
         return 0.0
     bulk = bulk_velocity_estimate(scene)
-    amplitude = scene.flow.initial.amplitude if scene.flow.initial.kind == "turbulent" else 0.0
+    initial = scene.flow.initial
+    amplitude = initial.amplitude if initial.kind == "turbulent" else 0.0
+    if bulk is not None and initial.kind == "turbulent" and initial.bulk_velocity is not None:
+        bulk = max(bulk, float(initial.bulk_velocity))  # a faster start sets the first steps
     if bulk is not None:
         return bulk * (1.5 + amplitude)
     if particles.count == 0:

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 __all__ = [
     "path_bounds",
     "peak_speed",
+    "motion_peak_speeds",
     "check_velocities",
     "check_speed",
     "check_inside",
@@ -65,7 +66,7 @@ def path_bounds(particles: ParticleArrays, end_time: float) -> tuple[np.ndarray,
     return low, high
 
 
-def _motion_peak_speeds(scene: Scene, particles: ParticleArrays) -> np.ndarray:
+def motion_peak_speeds(scene: Scene, particles: ParticleArrays) -> np.ndarray:
     """Each prescribed motion's peak surface speed over ``[0, run.end_time]``, at its largest sphere, m/s."""
     largest = np.zeros(len(particles.motions))
     np.maximum.at(largest, particles.motion, particles.radius)
@@ -78,7 +79,7 @@ def peak_speed(scene: Scene, particles: ParticleArrays) -> float:
     largest initial speed."""
     if scene.dem.moves_particles:
         return float(np.linalg.norm(particles.initial_velocity, axis=1).max(initial=0.0))
-    speeds = _motion_peak_speeds(scene, particles)
+    speeds = motion_peak_speeds(scene, particles)
     return float(speeds.max()) if len(speeds) else 0.0
 
 
@@ -102,7 +103,7 @@ def check_velocities(scene: Scene, particles: ParticleArrays) -> None:
 def check_speed(scene: Scene, particles: ParticleArrays) -> None:
     if scene.dem.moves_particles:
         return  # the initial velocity is bounded component by component
-    speeds = _motion_peak_speeds(scene, particles)
+    speeds = motion_peak_speeds(scene, particles)
     if len(speeds) and speeds.max() > MAX_SPEED:
         fastest = int(np.argmax(speeds))
         i = int(np.argmax(particles.motion == fastest))

@@ -17,12 +17,17 @@ from .arrays import ParticleArrays
 if TYPE_CHECKING:
     from .models import Scene
 
-__all__ = ["STEPS_PER_CONTACT", "MAX_DEM_STEPS", "impact_speed_bound", "dem_step_limit", "dem_steps"]
+__all__ = ["STEPS_PER_CONTACT", "MAX_DEM_STEPS", "MAX_CONTACT_OVERLAP", "impact_speed_bound", "dem_step_limit",
+           "dem_steps", "check_contact_softness"]
 
 STEPS_PER_CONTACT = 20
 """A DEM step resolves a contact with at least this many steps (REFERENCE.md section 8)."""
 MAX_DEM_STEPS = 10**10
 """DEM steps in one run."""
+MAX_CONTACT_OVERLAP = 0.5
+"""A linear contact lets two spheres that meet at the scene's speed overlap by at most this
+fraction of the smaller radius (beyond it the DEM's spheres pass half through each other while
+the fluid sees them whole: the contact time is wrong, not the grains)."""
 
 
 def impact_speed_bound(scene: Scene, particles: ParticleArrays) -> float:
@@ -133,3 +138,31 @@ def dem_steps(scene: Scene, particles: ParticleArrays, fluid_step: float, steps:
             f"(a longer DEM step, or a shorter run.end_time)"
         )
     return fluid_step / substeps, substeps
+
+
+def check_contact_softness(scene: Scene, particles: ParticleArrays, speed: float) -> None:
+    """A linear contact stiff enough for the grains it holds, at the scene's ``speed``, m/s.
+
+    Two spheres meeting head-on at a relative speed v on a linear spring of contact
+    time t_c overlap at most v t_c / pi (the undamped half-period; damping lowers it:
+    REFERENCE.md section 8's k_n). ``speed`` is the larger of the scene's velocity
+    scale and the terminal settling speed of its free spheres (workflow/scene/derived.py);
+    refused when that overlap passes ``MAX_CONTACT_OVERLAP`` of the smallest radius of
+    the material's spheres. ten Cate's E4 (0.02 s at 0.12 m/s): 0.10 of the radius.
+    """
+    if not scene.dem.moves_particles or speed <= 0.0:
+        return
+    for index in particles.used_materials():
+        material, name = particles.materials[index], particles.material_names[index]
+        if material.model != "linear":
+            continue
+        radius = float(particles.radius[particles.material == index].min())
+        overlap = speed * material.contact_time / math.pi
+        if overlap > MAX_CONTACT_OVERLAP * radius:
+            longest = MAX_CONTACT_OVERLAP * radius * math.pi / speed
+            raise SceneError(
+                f"particles.materials.{name}.contact_time: got {material.contact_time:.6g} s, which lets two "
+                f"spheres meeting at {speed:.3g} m/s overlap by {overlap / radius:.3g} of their radius "
+                f"{radius:.6g} m; accepted: at most {longest:.3g} s (an overlap v t_c / pi of at most "
+                f"{MAX_CONTACT_OVERLAP:g} of the radius)"
+            )

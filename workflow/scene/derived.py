@@ -19,7 +19,7 @@ from ..errors import SceneError
 from ..mesh import AxisGrading, grade_axis, place_refined_box
 from . import checks
 from .arrays import ParticleArrays
-from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, dem_steps
+from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, check_contact_softness, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
 from .sources import build_particles
 from .cells import cells_mesh, flow_speed_scale
@@ -86,6 +86,14 @@ MEMORY_OVERHEAD_BYTES = 100e6
 # on a quieter machine); rounded up to 2 us per marker per outer corrector. With one
 # sphere it is 0.1 % of a step's cost, with thousands it matters.
 COST_PER_MARKER_STEP_S = 2e-6
+# The DEM's CPU time: COST_PER_DEM_STEP_S + COST_PER_SPHERE_DEM_STEP_S x spheres per DEM step.
+# YADE 2023.02a here: one sphere 3.5 us a step inside a coupled run (tencate-e4 with 10^5
+# substeps a fluid step: 3e5 DEM steps in the summary's dem 1.06 s), 5.8 us alone (O.run of
+# 20 000 steps); 100 spheres 19 us; without contacts 0.66 us per sphere at 1000 and 1.0 at 6355
+# (benchmarks/results/yade_exchange.md, "DEM step"). Rounded up to 6 us + 2 us per sphere for
+# contacts, which were not measured: counted, not calibrated like the fluid's.
+COST_PER_DEM_STEP_S = 6e-6
+COST_PER_SPHERE_DEM_STEP_S = 2e-6
 # Markers' memory in the library (position, weights, stencil of 64 cells:
 # about 1 kB each), per rank that holds them.
 MEMORY_PER_MARKER_BYTES = 1024.0
@@ -118,6 +126,10 @@ MAX_COURANT = 100.0  # with a given run.time_step: the particle would cross 100 
 # at most 1.2 a step (4 steps from 0.5).
 ADAPTIVE_FIRST_STEP = 0.5
 MAX_VISCOUS_NUMBER = 1e6  # nu dt / h^2: "auto" gives 12 pressure correctors there
+# Without run.time_step the scene's speed sets the step (run.cfl h / speed); a speed that
+# crosses less than this fraction of a cell in the whole run is as good as zero and sets none
+# (a run at 1e-300 m/s was one step long).
+MIN_CELLS_CROSSED = 0.01
 
 
 # At most this viscous number, with two or more outer correctors, one PISO
@@ -217,6 +229,8 @@ class Derived:
     max_time_step: float | None = None  # s; None with a fixed step
     markers: int = 0  # every sphere's markers
     estimated_step_cost_s: float = 0.0  # CPU s of one fluid step (all outer correctors)
+    # CPU s of the DEM: its steps x (COST_PER_DEM_STEP_S + spheres x COST_PER_SPHERE_DEM_STEP_S); 0 without one
+    estimated_dem_cost_s: float = 0.0
     estimated_output_bytes: float = 0.0  # particles.h5 at output_every, uncompressed
     output_every: int = 1  # run.output_every resolved ("auto": auto_output_every)
     vtp_every: int = 1  # run.vtp_every resolved ("auto": auto_vtp_every)
@@ -227,6 +241,11 @@ class Derived:
     @property
     def end_time(self) -> float:
         return self.steps * self.time_step
+
+    @property
+    def estimated_total_cost_s(self) -> float:
+        """CPU s of the run's programs: pimpleFoam's estimate and the DEM's (what the cost guard judges)."""
+        return self.estimated_cost_s + self.estimated_dem_cost_s
 
     @property
     def refined_cells_per_axis(self) -> tuple[int, int, int]:
@@ -408,22 +427,15 @@ STOKES_FAR_FIELD_EXPANSION = 1.1
 0.1 points of level 0's at 6 and 12 cells per diameter (1.2: 0.37 and 0.31)."""
 
 
-def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
-    """The Reynolds number a translating sphere is expected to reach, before the run.
+def terminal_speeds(scene: Scene, particles: ParticleArrays) -> np.ndarray:
+    """Each free sphere's terminal settling speed in an unbounded fluid, m/s (order of ``particles.free``).
 
-    Prescribed motion: its peak surface speed over the run, U D / nu (D the largest
-    diameter). A DEM moving free spheres: the least over them of the terminal Reynolds
-    number in an unbounded fluid, from the Galileo number Ga^2 = |rho_p / rho_f - 1| |g| D^3
-    / nu^2 and Schiller & Naumann's drag (1933; Cd = 24 / Re (1 + 0.15 Re^0.687)):
-    18 Re (1 + 0.15 Re^0.687) = Ga^2 (ten Cate's E1: 1.6, measured 1.5; E4: 32, measured
-    31.9), or their initial speed if larger.
+    From the Galileo number Ga^2 = |rho_p / rho_f - 1| |g| D^3 / nu^2 and Schiller &
+    Naumann's drag (1933; Cd = 24 / Re (1 + 0.15 Re^0.687)): 18 Re (1 + 0.15 Re^0.687) =
+    Ga^2, solved by bisection (ten Cate's E1: Re 1.6, measured 1.5; E4: 32, measured 31.9).
     """
     nu = scene.fluid.kinematic_viscosity
-    if not scene.dem.moves_particles:
-        return checks.peak_speed(scene, particles) * float(particles.diameter.max(initial=0.0)) / nu
     free = particles.free
-    if not free.any():
-        return 0.0
     diameter, density = particles.diameter[free], particles.density[free]
     gravity = float(np.linalg.norm(scene.gravity))
     galileo2 = np.abs(density / scene.fluid.density - 1.0) * gravity * diameter**3 / nu**2
@@ -432,9 +444,25 @@ def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
         middle = 0.5 * (low + high)
         above = 18.0 * middle * (1.0 + 0.15 * middle**0.687) > galileo2
         high, low = np.where(above, middle, high), np.where(above, low, middle)
-    terminal = 0.5 * (low + high)
-    initial = np.linalg.norm(particles.initial_velocity[free], axis=1) * diameter / nu
-    return float(np.maximum(terminal, initial).min())
+    return 0.5 * (low + high) * nu / np.where(diameter > 0, diameter, 1.0)
+
+
+def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
+    """The Reynolds number a translating sphere is expected to reach, before the run.
+
+    Prescribed motion: its peak surface speed over the run, U D / nu (D the largest
+    diameter). A DEM moving free spheres: the least over them of the terminal Reynolds
+    number (:func:`terminal_speeds`), or their initial speed if larger.
+    """
+    nu = scene.fluid.kinematic_viscosity
+    if not scene.dem.moves_particles:
+        return checks.peak_speed(scene, particles) * float(particles.diameter.max(initial=0.0)) / nu
+    free = particles.free
+    if not free.any():
+        return 0.0
+    diameter = particles.diameter[free]
+    speed = np.maximum(terminal_speeds(scene, particles), np.linalg.norm(particles.initial_velocity[free], axis=1))
+    return float((speed * diameter / nu).min())
 
 
 def _check_mesh_refinement(scene: Scene) -> None:
@@ -583,6 +611,8 @@ def _derive(scene: Scene) -> Derived:
     inflow = scene.flow.inflow_velocity or 0.0
     velocity_scale = max(inflow, checks.peak_speed(scene, particles), flow_speed_scale(scene, particles))
     _check_time_step(scene, velocity_scale)
+    if scene.dem.moves_particles and particles.free.any():
+        check_contact_softness(scene, particles, max(velocity_scale, float(terminal_speeds(scene, particles).max())))
 
     if mesh.cells is not None:  # a mesh given by its cell counts (workflow/scene/cells.py)
         given = cells_mesh(scene, particles)
@@ -624,6 +654,8 @@ def _derive(scene: Scene) -> Derived:
         first_guess = run.cfl * flow_cell / velocity_scale  # velocity_scale > 0: checked by Scene
         if run.adaptive_time_step:
             first_guess *= ADAPTIVE_FIRST_STEP
+    if run.time_step is None and velocity_scale * run.end_time < MIN_CELLS_CROSSED * flow_cell:
+        _refuse_slow_scale(scene, particles, inflow, velocity_scale, flow_cell)
     steps_wanted = run.end_time / first_guess  # bounded: end_time <= 1e6 s, the step >= 1e-16 s
     if steps_wanted > MAX_STEPS:
         raise SceneError(
@@ -678,6 +710,8 @@ def _derive(scene: Scene) -> Derived:
         vtp_every = auto_vtp_every(steps, output_every)
     step_cost = (cells * (int(n_correctors) + 1) * COST_PER_CELL_STEP_S
                  + int(markers.sum()) * COST_PER_MARKER_STEP_S) * n_outer
+    dem_cost = 0.0 if dem_substeps is None else float(dem_substeps) * steps * (
+        COST_PER_DEM_STEP_S + COST_PER_SPHERE_DEM_STEP_S * particles.count)
     return Derived(
         particles=particles,
         velocity_scale=velocity_scale,
@@ -707,9 +741,29 @@ def _derive(scene: Scene) -> Derived:
         max_time_step=max_time_step,
         markers=int(markers.sum()),
         estimated_step_cost_s=step_cost,
+        estimated_dem_cost_s=dem_cost,
         estimated_output_bytes=output_bytes(particles.count, steps, output_every),
         output_every=output_every,
         vtp_every=vtp_every,
+    )
+
+
+def _refuse_slow_scale(scene: Scene, particles: ParticleArrays, inflow: float, velocity_scale: float,
+                       cell: float) -> None:
+    """The speed that sets the time step moves less than ``MIN_CELLS_CROSSED`` of a cell in the
+    whole run: as good as zero, it sets no step (1e-300 m/s made the run one step), named by its key."""
+    if velocity_scale == inflow:
+        key, value = "flow.inflow_velocity", f"{inflow:.6g} m/s"
+    elif velocity_scale == checks.peak_speed(scene, particles) and particles.motions:
+        fastest = int(np.argmax(checks.motion_peak_speeds(scene, particles)))
+        key = particles.key(int(np.argmax(particles.motion == fastest)), "motion")
+        value = f"a peak speed of {velocity_scale:.6g} m/s"
+    else:
+        key, value = "flow.drive", f"a flow of {velocity_scale:.6g} m/s"
+    raise SceneError(
+        f"{key}: got {value}, which crosses {velocity_scale * scene.run.end_time / cell:.3g} of a cell "
+        f"({cell:.3g} m) by run.end_time {scene.run.end_time:.6g} s, too slow to set the CFL time step; "
+        f"accepted: a speed that crosses at least {MIN_CELLS_CROSSED:g} of a cell, or a given run.time_step"
     )
 
 

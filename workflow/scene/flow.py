@@ -372,6 +372,30 @@ def check_flow(scene: Scene) -> None:
                 "flow.initial.bulk_velocity: got null; accepted: a bulk velocity, m/s, when "
                 "flow.drive gives none"
             )
+        fastest = fastest_held_bulk_velocity(scene)
+        if initial.bulk_velocity is not None and fastest is not None and initial.bulk_velocity > fastest:
+            raise SceneError(
+                f"flow.initial.bulk_velocity: got {_fmt(initial.bulk_velocity)} m/s; accepted: at most "
+                f"{fastest:.3g} m/s, the fastest flow flow.drive holds (the larger of its laminar bulk "
+                f"velocity and twice its turbulent estimate {bulk_velocity_estimate(scene):.3g} m/s; a "
+                f"faster start only decays, at a time step chosen for the drive's flow)"
+            )
+
+
+def fastest_held_bulk_velocity(scene: Scene) -> float | None:
+    """The fastest bulk velocity the drive holds, m/s: the larger of its laminar value (u_tau^2 d /
+    (3 nu): Poiseuille's over the depth d, the most a driving gradient can give) and twice the
+    turbulent estimate (:func:`bulk_velocity_estimate`; a bulk drive: twice its velocity); None
+    without an estimate."""
+    estimate = bulk_velocity_estimate(scene)
+    if estimate is None:
+        return None
+    drive, d = scene.flow.drive, depth(scene)
+    laminar = 0.0
+    if drive is not None and drive.kind != "bulk_velocity" and d is not None:
+        u_tau = friction_velocity_estimate(scene)
+        laminar = u_tau * u_tau * d / (3.0 * scene.fluid.kinematic_viscosity) if u_tau is not None else 0.0
+    return max(laminar, 2.0 * estimate)
 
 
 def fluid_moments(scene: Scene) -> bool:

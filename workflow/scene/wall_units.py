@@ -9,7 +9,11 @@ resolve the smallest eddies: on a second-order finite-volume grid about
 dx+ <= 12, dz+ (spanwise) <= 7 and a first cell of at most 2 at the wall (the
 target study ran 6.25 in all directions, REFERENCE.md section 1; Moin &
 Mahesh 1998, Annu. Rev. Fluid Mech. 30, for spectral grids about 10 and 5).
-Below Re_tau = 100 a channel stays laminar and nothing is said.
+Below Re_tau = 100 a channel stays laminar and nothing is said. A wall-resolved
+LES (``solver.turbulence: les``; the wall is resolved, no wall model) is coarser but
+has limits too: about dx+ <= 100, dz+ <= 40 and a first cell of at most 2 at the
+wall (Piomelli & Chasnov 1996; Georgiadis, Rizzetta & Fureby 2010, AIAA J. 48,
+give 50-150, 15-40 and < 1-2); beyond them `entrain check` says so.
 """
 
 from __future__ import annotations
@@ -23,10 +27,11 @@ if TYPE_CHECKING:
     from .derived import Derived
     from .models import Scene
 
-__all__ = ["WallUnits", "wall_units", "DNS_LIMITS", "TURBULENT_RE_TAU"]
+__all__ = ["WallUnits", "wall_units", "DNS_LIMITS", "LES_LIMITS", "TURBULENT_RE_TAU"]
 
 # (streamwise, spanwise, first cell at the wall) of a resolved DNS, in wall units
 DNS_LIMITS = (12.0, 7.0, 2.0)
+LES_LIMITS = (100.0, 40.0, 2.0)  # the same, of a wall-resolved LES
 TURBULENT_RE_TAU = 100.0  # below it a channel relaminarises (Re_tau ~ 60-80 is the lowest sustained)
 _AXES = "xyz"
 
@@ -42,11 +47,11 @@ class WallUnits:
     wall_plus: float  # the first cell at the wall, along the wall-normal axis
     core_plus: float  # the largest cell along the wall-normal axis
 
-    def unresolved(self) -> list[str]:
-        """What a DNS on this grid misses (empty: resolved, or not turbulent)."""
+    def unresolved(self, limits: tuple[float, float, float] = DNS_LIMITS) -> list[str]:
+        """What a DNS (``limits``: a wall-resolved LES's, ``LES_LIMITS``) on this grid misses
+        (empty: resolved, or not turbulent)."""
         if self.re_tau < TURBULENT_RE_TAU:
             return []
-        limits = DNS_LIMITS
         named = ((f"dx+ {self.dx_plus:.3g}", self.dx_plus, limits[0]),
                  (f"d{_AXES[self.span_axis]}+ {self.span_plus:.3g}", self.span_plus, limits[1]),
                  (f"first cell d{_AXES[self.wall_axis]}+ {self.wall_plus:.3g}", self.wall_plus, limits[2]))
