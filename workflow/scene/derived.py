@@ -22,6 +22,7 @@ from .arrays import ParticleArrays
 from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, check_contact_softness, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
 from .sources import build_particles
+from .swept import check_paths_clear
 from .cells import cells_mesh, flow_speed_scale
 from .flow import fluid_moments
 
@@ -608,6 +609,7 @@ def _derive(scene: Scene) -> Derived:
     paths = checks.path_bounds(particles, run.end_time)
     checks.check_inside(scene, particles, *paths)
     checks.check_overlap(scene, particles)
+    check_paths_clear(scene, particles)
     inflow = scene.flow.inflow_velocity or 0.0
     velocity_scale = max(inflow, checks.peak_speed(scene, particles), flow_speed_scale(scene, particles))
     _check_time_step(scene, velocity_scale)

@@ -372,14 +372,88 @@ def check_flow(scene: Scene) -> None:
                 "flow.initial.bulk_velocity: got null; accepted: a bulk velocity, m/s, when "
                 "flow.drive gives none"
             )
-        fastest = fastest_held_bulk_velocity(scene)
-        if initial.bulk_velocity is not None and fastest is not None and initial.bulk_velocity > fastest:
+        _check_turbulent_start(scene)
+    elif initial.kind == "map":
+        check_map_source(scene)
+
+
+def _check_turbulent_start(scene: Scene) -> None:
+    """A given start's bulk velocity no faster than the drive holds."""
+    initial, fastest = scene.flow.initial, fastest_held_bulk_velocity(scene)
+    if initial.bulk_velocity is not None and fastest is not None and initial.bulk_velocity > fastest:
+        raise SceneError(
+            f"flow.initial.bulk_velocity: got {_fmt(initial.bulk_velocity)} m/s; accepted: at most "
+            f"{fastest:.3g} m/s, the fastest flow flow.drive holds (the larger of its laminar bulk "
+            f"velocity and twice its turbulent estimate {bulk_velocity_estimate(scene):.3g} m/s; a "
+            f"faster start only decays, at a time step chosen for the drive's flow)"
+        )
+
+
+_FOAM_HEADER_BYTES = 4096
+
+
+def _time_directory(case: Path, time: float) -> Path | None:
+    for entry in case.iterdir():
+        try:
+            value = float(entry.name)
+        except ValueError:
+            continue
+        if abs(value - time) <= 1e-9 * max(1.0, abs(time)):
+            return entry
+    return None
+
+
+def check_map_source(scene: Scene) -> None:
+    """``flow.initial: map`` from a run of this geometry, whose U at the mapped time is an OpenFOAM field.
+
+    ``mapFieldsPar -consistent`` needs the same domain and the same patches (the boundary
+    kinds), so the source run's ``scene.yaml`` must have this scene's ``domain`` and
+    ``boundaries`` and, with them, its inlet (``flow.inflow_velocity`` given or not); its
+    ``U`` must start with a FoamFile header of a volVectorField (a file of random bytes would
+    fail in mapFieldsPar, after the launch). Read through workflow/safe_read.py.
+    """
+    from ..safe_read import open_regular, read_text  # workflow.safe_read imports nothing of the scene
+    from .reader import MAX_YAML_BYTES, _parse_yaml
+
+    initial = scene.flow.initial
+    key = "flow.initial.run"
+    source = Path(initial.run)
+    text = read_text(source / "scene.yaml", key, MAX_YAML_BYTES, "an entrain run's scene.yaml")
+    saved = _parse_yaml(text, f"{key} {_fmt(str(source / 'scene.yaml'))}")
+    if not isinstance(saved, dict) or not isinstance(saved.get("domain"), dict):
+        raise SceneError(f"{key}: got {_fmt(str(source))}, whose scene.yaml has no domain; accepted: the "
+                         f"directory of an earlier entrain run (its resolved scene.yaml)")
+    mine = scene.model_dump(mode="json")
+    for name in ("min", "max", "periodic"):
+        here, there = mine["domain"][name], saved["domain"].get(name)
+        same = isinstance(there, list) and len(there) == 3 and all(
+            (a == b) if isinstance(a, bool) else isinstance(b, (int, float)) and not isinstance(b, bool)
+            and abs(a - b) <= 1e-9 * max(1.0, abs(a)) for a, b in zip(here, there))
+        if not same:
             raise SceneError(
-                f"flow.initial.bulk_velocity: got {_fmt(initial.bulk_velocity)} m/s; accepted: at most "
-                f"{fastest:.3g} m/s, the fastest flow flow.drive holds (the larger of its laminar bulk "
-                f"velocity and twice its turbulent estimate {bulk_velocity_estimate(scene):.3g} m/s; a "
-                f"faster start only decays, at a time step chosen for the drive's flow)"
+                f"{key}: got a run whose domain.{name} is {_fmt(there)}; accepted: a run of this "
+                f"geometry (domain.{name} {_fmt(here)}: mapFieldsPar -consistent maps between the same "
+                f"domain and patches)"
             )
+    theirs = saved.get("boundaries")
+    inlet_here = mine["flow"]["inflow_velocity"] is not None
+    flow = saved.get("flow")
+    inlet_there = isinstance(flow, dict) and flow.get("inflow_velocity") is not None
+    if theirs != mine["boundaries"] or inlet_here != inlet_there:
+        raise SceneError(
+            f"{key}: got a run whose boundaries are {_fmt(theirs)}"
+            + (f" with an inlet {inlet_there}" if inlet_here != inlet_there else "")
+            + f"; accepted: a run with this scene's boundaries ({_fmt(mine['boundaries'])}: the same patches)"
+        )
+    directory = _time_directory(source / "case", initial.source_time)
+    field = (directory or source / "case" / "missing") / "U"
+    with open_regular(field, key, 1 << 40, "an OpenFOAM field file U") as handle:
+        head = handle.read(_FOAM_HEADER_BYTES)
+    if b"FoamFile" not in head or b"volVectorField" not in head:
+        raise SceneError(
+            f"{key}: got {_fmt(str(field))}, which does not start with a FoamFile header of a "
+            f"volVectorField; accepted: a run whose U at the mapped time OpenFOAM wrote"
+        )
 
 
 def fastest_held_bulk_velocity(scene: Scene) -> float | None:

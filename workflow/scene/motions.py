@@ -106,13 +106,19 @@ class SineMotion(_Motion):
         omega = 2 * math.pi * self.frequency
         return np.asarray(origin, dtype=float) + np.array(self.amplitude) * math.sin(omega * t)
 
-    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
+    def sine_range(self, end_time: float) -> tuple[float, float]:
+        """The least and largest sin(2 pi f t) over ``[0, end_time]``: the path is the segment
+        from ``amplitude`` times the one to ``amplitude`` times the other."""
         # In closed form, whatever the number of periods: sin over [0, phase]
         # reaches 1 once phase passes pi/2 and -1 once it passes 3 pi/2; before
         # that its extremes are its ends, 0 and sin(phase).
         phase = 2 * math.pi * self.frequency * end_time
         high = 1.0 if phase >= 0.5 * math.pi else math.sin(phase)
         low = -1.0 if phase >= 1.5 * math.pi else min(0.0, math.sin(phase))
+        return low, high
+
+    def path_bounds(self, origin: Sequence[float], end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        low, high = self.sine_range(end_time)
         amplitude = np.array(self.amplitude)
         reach = np.array([amplitude * low, amplitude * high])
         centre = np.asarray(origin, dtype=float)
