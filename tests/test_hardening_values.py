@@ -268,3 +268,45 @@ def test_a_map_from_a_directory_without_a_scene_is_refused(tmp_path):
     (run / "scene.yaml").write_text(yaml.safe_dump([1, 2]))
     with pytest.raises(SceneError, match="whose scene.yaml has no domain"):
         _mapped(run)
+
+
+# ---------------------------------------------------------------- the sweep's and the split's own files
+
+
+@pytest.mark.parametrize("content, problem", [
+    (b"[" * 200_000 + b"]" * 200_000, "JSON nested 200000 deep"), (b"[1, 2]", "top level is list"),
+    (b'{"scene": "fixed-sphere-re20", "set": [], "params": [1]}', None)])
+def test_a_damaged_sweep_json_is_one_line(tmp_path, content, problem):
+    from test_sweep import StandInRuns
+
+    from workflow.sweep import Sweep, parse_param
+
+    out = tmp_path / "sweep"
+    Sweep("fixed-sphere-re20", [parse_param("mesh.cells_per_diameter=6")], [], out).run(
+        run_one=StandInRuns(), say=lambda _: None)
+    (out / "sweep.json").write_bytes(content)
+    sweep = Sweep("fixed-sphere-re20", [parse_param("mesh.cells_per_diameter=6")], [], out)
+    with pytest.raises(SceneError) as caught:
+        sweep.validate()
+        sweep.run(run_one=StandInRuns(), say=lambda _: None)
+    message = str(caught.value)
+    assert message.startswith("--out: got ") and len(message.splitlines()) == 1
+    assert problem is None or problem in message
+
+
+def test_the_solver_clock_reads_only_the_end_of_a_huge_log(tmp_path):
+    from workflow.timesplit import solver_clock_s
+
+    log = tmp_path / "pimpleFoam.log"
+    with open(log, "wb") as f:
+        f.truncate(8 << 30)  # 8 GiB, sparse: reading it whole would take the time and memory
+        f.seek(8 << 30)
+        f.write(b"ExecutionTime = 10.5 s  ClockTime = 12 s\n\nEnd\n")
+    started = time.monotonic()
+    assert solver_clock_s(log) == 12.0
+    assert time.monotonic() - started < 1.0
+    fifo = tmp_path / "fifo.log"
+    import os
+
+    os.mkfifo(fifo)
+    assert solver_clock_s(fifo) is None  # at once, without a writer

@@ -47,12 +47,16 @@ from . import prelaunch, processes, rundir
 from .case import stale_files
 from .scene.derived import derive
 from .errors import ProgramFailed, SceneError
+from .safe_read import read_json
 from .metrics import result_columns, results_for
 from .run_record import RunRecord
 from .timesplit import columns
 from .scene import Scene, load_scene
 
 __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS", "MAX_POINTS"]
+
+SWEEP_STAMP_BYTES = 1 << 20
+"""sweep.json of at most 1 MiB (a sweep of a few hundred combinations takes a few kB)."""
 
 MAX_POINTS = 1000
 """The most combinations one sweep runs: each is a whole coupled run (minutes to hours)."""
@@ -230,11 +234,7 @@ class Sweep:
                 f"--out: got {prelaunch.show_path(out)}, which is not empty and holds no sweep.json; "
                 f"accepted: a new or empty directory, or an entrain sweep directory to resume"
             )
-        try:
-            previous = json.loads(stamp.read_text())
-        except (OSError, ValueError) as error:
-            raise SceneError(f"--out: got {prelaunch.show_path(out)}, whose sweep.json cannot be read "
-                             f"({error}); accepted: an entrain sweep directory to resume, or a new one") from None
+        previous = read_json(stamp, "--out", SWEEP_STAMP_BYTES, "an entrain sweep directory's sweep.json")
         if not isinstance(previous, dict) or previous.get("scene") != self.scene_source \
                 or previous.get("set") != self.fixed:
             scene, fixed = (previous.get("scene"), previous.get("set")) if isinstance(previous, dict) else (None, None)
@@ -268,7 +268,11 @@ class Sweep:
         identity = self._identity()
         stamp = self.out / "sweep.json"
         if stamp.is_file():  # resuming: the union of the parameters seen so far
-            known = json.loads(stamp.read_text()).get("params", {})
+            known = read_json(stamp, "--out", SWEEP_STAMP_BYTES, "an entrain sweep directory's sweep.json").get(
+                "params", {})
+            if not isinstance(known, dict) or not all(isinstance(v, list) for v in known.values()):
+                raise SceneError(f"--out: got {prelaunch.show_path(self.out)}, whose sweep.json has params "
+                                 f"{type(known).__name__}; accepted: an entrain sweep directory to resume")
             for key, values in identity["params"].items():
                 known[key] = list(dict.fromkeys([*known.get(key, []), *values]))
             identity["params"] = known

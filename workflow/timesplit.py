@@ -19,14 +19,16 @@ figure covers and why the parts add up.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
+import os
 import re
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+
+from .safe_read import UnreadableFile, open_regular, read_json
 
 __all__ = [
     "PHASES", "LIBRARY_TIMES", "Clock", "library_times", "profiling_file", "solve_times",
@@ -44,6 +46,7 @@ LIBRARY_TIMES = "entrainIBM-times.json"
 _IBM_PARTS = ("markers", "forcing", "forces")
 _PRESSURE, _VELOCITY = "fvMatrix::solve.p", "fvMatrix::solve.U"
 _CLOCK_TIME = re.compile(rb"ClockTime = (\d+(?:\.\d*)?) s")
+_LOG_TAIL_BYTES = 1 << 16  # a solver step logs a few hundred bytes: its last ClockTime is in the last 64 kB
 
 
 class Clock:
@@ -104,8 +107,8 @@ def library_times(case_dir: Path) -> dict | None:
     its final step) or not the library's (a figure missing or not a number ≥ 0).
     """
     try:
-        raw = json.loads((Path(case_dir) / LIBRARY_TIMES).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        raw = read_json(Path(case_dir) / LIBRARY_TIMES, LIBRARY_TIMES, 1 << 20, "the library's time figures")
+    except UnreadableFile:
         return None
     if not isinstance(raw, dict):
         return None
@@ -165,9 +168,12 @@ def solve_times(path: Path) -> dict | None:
 
 def solver_clock_s(log_path: Path) -> float | None:
     """The last ``ClockTime = N s`` in the solver's log (OpenFOAM prints whole seconds), or None."""
-    try:
-        text = Path(log_path).read_bytes()
-    except OSError:
+    try:  # the last line that says it is near the end: read the log's last 64 kB only, whatever its size
+        with open_regular(log_path, "log", 1 << 50, "a solver log") as log_file:
+            size = os.fstat(log_file.fileno()).st_size
+            log_file.seek(max(0, size - _LOG_TAIL_BYTES))
+            text = log_file.read(_LOG_TAIL_BYTES)
+    except UnreadableFile:
         return None
     found = _CLOCK_TIME.findall(text)
     return float(found[-1]) if found else None
