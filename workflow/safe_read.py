@@ -23,10 +23,13 @@ and numpy only at import; h5py is imported where an HDF5 file is opened.
 from __future__ import annotations
 
 import io
+import itertools
 import json
+import math
 import os
 import stat
 import zipfile
+import zlib
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, BinaryIO
@@ -46,6 +49,8 @@ __all__ = [
     "json_depth",
     "open_hdf5",
     "h5_dataset",
+    "h5_read",
+    "MAX_CHUNKS_READ",
     "load_npz",
     "is_regular",
 ]
@@ -54,6 +59,9 @@ JSON_DEPTH = 32
 """The deepest nesting of a JSON file entrain reads (its own are at most 4 deep)."""
 
 _SHOWN = 120
+
+MAX_CHUNKS_READ = 1 << 16
+"""The most HDF5 chunks one :func:`h5_read` touches (entrain's particles.h5 needs a few per row)."""
 
 
 class UnreadableFile(SceneError):
@@ -245,6 +253,20 @@ def h5_dataset(
     """
     import h5py
 
+    parts = [part for part in name.split("/") if part]
+    for depth in range(1, len(parts) + 1):
+        # every link on the way a hard one: a soft link may loop, an external one names another
+        # file (a FIFO: HDF5 would block opening it), and entrain writes neither
+        step = "/".join(parts[:depth])
+        try:
+            link = history.get(step, getlink=True)
+        except (KeyError, RuntimeError, OSError, ValueError, TypeError) as error:
+            raise _refuse(key, path, f"whose {step} cannot be opened ({_first_line(error)})", what) from None
+        if link is None:
+            break
+        if not isinstance(link, h5py.HardLink):
+            kind = "an external" if isinstance(link, h5py.ExternalLink) else "a soft"
+            raise _refuse(key, path, f"whose {step} cannot be opened ({kind} link)", f"{what} (hard links only)")
     try:
         found = history.get(name)
     except (KeyError, RuntimeError, OSError, ValueError) as error:
@@ -252,6 +274,9 @@ def h5_dataset(
     if not isinstance(found, h5py.Dataset):
         problem = "has no dataset " + name if found is None else f"whose {name} is not a dataset"
         raise _refuse(key, path, problem, what)
+    if found.is_virtual or found.id.get_create_plist().get_external_count():
+        # its data would come from other files, by name
+        raise _refuse(key, path, f"whose {name} keeps its data in other files", f"{what} (data in the file itself)")
     dims = (ndim,) if isinstance(ndim, int) else tuple(ndim)
     shape = found.shape
     if shape is None or len(shape) not in dims or (trailing and tuple(shape[len(shape) - len(trailing):]) != trailing):
@@ -263,6 +288,77 @@ def h5_dataset(
         raise _refuse(key, path, f"whose {name} declares {declared} bytes",
                       f"{what} ({name} of at most {_size_text(max_bytes)})")
     return found
+
+
+_DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3  # HDF5's filter ids; entrain writes gzip after shuffle
+_FILTER_SLACK = 16  # bytes a chunk may inflate past its size (fletcher32 before deflate adds 4)
+
+
+def h5_read(
+    dataset: Any, key: str, path: str | os.PathLike[str], what: str, rows: int | slice = slice(None), *,
+    max_bytes: int,
+) -> np.ndarray:
+    """``dataset[rows]`` (one index or a slice of the first axis) of a dataset from :func:`h5_dataset`.
+
+    HDF5's gzip filter inflates a chunk for as long as its stream goes on,
+    whatever the chunk's declared size: a file of kilobytes whose 48-byte
+    chunk inflates to gigabytes. So before HDF5 reads, every stored chunk the
+    selection touches is inflated here with the chunk's size as the bound,
+    and the selection and the chunks it touches (at most ``MAX_CHUNKS_READ``,
+    ``max_bytes`` inflated in all) are judged first. Filters other than
+    gzip, shuffle and fletcher32 are refused.
+    """
+    shape = dataset.shape
+    start, stop, _ = (slice(rows, rows + 1) if isinstance(rows, int) else rows).indices(shape[0] if shape else 0)
+    itemsize = dataset.dtype.itemsize
+    selected = max(stop - start, 0) * math.prod(shape[1:]) * itemsize
+    if selected > max_bytes:
+        raise _refuse(key, path, f"whose {dataset.name} would read {selected} bytes",
+                      f"{what} (at most {_size_text(max_bytes)} read from {dataset.name})")
+    if dataset.chunks is not None and stop > start:
+        _judge_chunks(dataset, key, path, what, start, stop, max_bytes)
+    try:
+        return np.asarray(dataset[rows])
+    except (OSError, ValueError, TypeError, RuntimeError) as error:
+        raise _refuse(key, path, f"whose {dataset.name} cannot be read ({_first_line(error)})", what) from None
+
+
+def _judge_chunks(dataset: Any, key: str, path: str | os.PathLike[str], what: str, start: int, stop: int,
+                  max_bytes: int) -> None:
+    plist = dataset.id.get_create_plist()
+    filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
+    unknown = [code for code in filters if code not in (_DEFLATE, _SHUFFLE, _FLETCHER32)]
+    if unknown:
+        raise _refuse(key, path, f"whose {dataset.name} is compressed by HDF5 filter {unknown[0]}",
+                      f"{what} (gzip, shuffle or fletcher32 only)")
+    chunks, shape = dataset.chunks, dataset.shape
+    spans = [range(start // chunks[0], (stop - 1) // chunks[0] + 1)]
+    spans += [range(-(-extent // size)) for extent, size in zip(shape[1:], chunks[1:])]
+    count = math.prod(len(span) for span in spans)
+    chunk_bytes = math.prod(chunks) * dataset.dtype.itemsize
+    if count > MAX_CHUNKS_READ or count * chunk_bytes > max_bytes:
+        raise _refuse(key, path, f"whose {dataset.name} is cut in chunks of {chunks} ({count} to read)",
+                      f"{what} (at most {MAX_CHUNKS_READ} chunks, {_size_text(max_bytes)} inflated, for one read)")
+    if _DEFLATE not in filters:
+        return
+    skipped = 1 << filters.index(_DEFLATE)  # a chunk's filter mask bit: deflate not applied to it
+    store = dataset.id
+    for index in itertools.product(*spans):
+        offset = tuple(i * size for i, size in zip(index, chunks))
+        try:
+            if store.get_chunk_info_by_coord(offset).byte_offset is None:
+                continue  # not written: HDF5 gives the fill value, nothing to inflate
+            mask, raw = store.read_direct_chunk(offset)
+            if mask & skipped:
+                continue
+            inflater = zlib.decompressobj()
+            inflated = len(inflater.decompress(raw, chunk_bytes + _FILTER_SLACK + 1))
+        except (OSError, ValueError, RuntimeError, zlib.error) as error:
+            raise _refuse(key, path, f"whose {dataset.name} has a chunk that cannot be read ({_first_line(error)})",
+                          what) from None
+        if inflated > chunk_bytes + _FILTER_SLACK or inflater.unconsumed_tail:
+            raise _refuse(key, path, f"whose {dataset.name} has a chunk at {offset} that inflates past its "
+                          f"{chunk_bytes} bytes", f"{what} (chunks that inflate to their declared size)")
 
 
 def _dims(dims: tuple[int, ...], trailing: tuple[int, ...]) -> str:
