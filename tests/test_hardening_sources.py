@@ -111,3 +111,25 @@ def test_a_dataset_behind_a_soft_or_external_link_or_stored_elsewhere_is_refused
     assert {"soft-loop": "whose time cannot be opened (a soft link)",
             "external-fifo": "whose time cannot be opened (an external link)",
             "external-storage": "whose time keeps its data in other files"}[link] in text
+
+
+# --------------------------------------------------------------------------- --set list index
+
+
+@pytest.mark.parametrize("index", ["١", "²", "߁", "0" * 5000, "1" * 10, "x"])
+def test_a_set_list_index_that_is_not_ascii_digits_is_refused_in_one_line(index):
+    # str.isdigit() takes '١' (read as 1) and '²' (then int() raised a ValueError: a traceback)
+    from workflow.scene import load_scene
+
+    with pytest.raises(SceneError) as error:
+        load_scene("fixed-sphere-re20", [f"particles.spheres.{index}.diameter=0.01"])
+    text = one_line(error)
+    assert text.startswith("--set particles.spheres.") and ": got index " in text
+    assert "accepted: a list index of ASCII digits 0-9 (at most 9 of them) after particles.spheres" in text
+
+
+def test_a_set_list_index_of_ascii_digits_still_reaches_the_entry():
+    from workflow.scene import load_scene
+
+    scene = load_scene("fixed-sphere-re20", ["particles.spheres.0.diameter=0.011"])
+    assert scene.particles.spheres[0].diameter == 0.011

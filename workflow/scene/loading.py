@@ -10,6 +10,7 @@ the overrides, validates the data into a :class:`Scene`
 from __future__ import annotations
 
 import os
+import re
 import stat
 import types
 import typing
@@ -29,6 +30,8 @@ from .reader import MAX_YAML_BYTES, _check_data, _parse_yaml
 
 _SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 MAX_OVERRIDES = 1000  # --set options in one command
+_LIST_INDEX = re.compile(r"[0-9]{1,9}")
+"""A list index in a ``--set`` key: ASCII digits only (``str.isdigit`` takes ``١`` and ``²``)."""
 
 
 # --------------------------------------------------------------------------- errors
@@ -229,14 +232,15 @@ def _source_text(source: str | Path) -> tuple[str, str, Path]:
 def _walk(keys: Sequence[str]) -> tuple[int, list[type[BaseModel]]]:
     """How many leading parts of a dotted key name the schema, and the models reached.
 
-    A part after a list field (``particles.spheres``) is an index, one after a
-    table (``particles.materials``) a name; the models of the entries follow.
+    A part after a list field (``particles.spheres``) is an index (ASCII
+    digits, ``_LIST_INDEX``), one after a table (``particles.materials``) a
+    name; the models of the entries follow.
     """
     models: list[type[BaseModel]] = [Scene]
     container: str | None = None
     for index, key in enumerate(keys):
         if container is not None:
-            if container == "list" and not key.isdigit():
+            if container == "list" and not _LIST_INDEX.fullmatch(key):
                 return index, models
             container = None
             continue
@@ -253,6 +257,18 @@ def _walk(keys: Sequence[str]) -> tuple[int, list[type[BaseModel]]]:
             return index + 1, []
         models = nested
     return len(keys), models
+
+
+def _items_of(keys: Sequence[str]) -> str | None:
+    """``"list"`` or ``"table"`` if the dotted key ``keys`` names a list or table field of models."""
+    if not keys:
+        return None
+    matched, models = _walk(keys[:-1])
+    if matched != len(keys) - 1:
+        return None
+    holders = [m for m in models if keys[-1] in m.model_fields]
+    found = _items(holders[0].model_fields[keys[-1]].annotation) if holders else None
+    return found[0] if found else None
 
 
 def _is_schema_key(keys: Sequence[str]) -> bool:
@@ -285,6 +301,12 @@ def _apply_override(raw: dict[str, Any], override: str) -> None:
             f"--set {_key_text(key)}: got a key of the one-particle form; accepted: "
             f"{_key_text(replacement_key(keys))} (the particle block became particles: "
             f"{{defaults, materials, spheres}}; docs/scene-schema.md)"
+        )
+    matched, _ = _walk(keys)
+    if 0 < matched < len(keys) and all(keys) and _items_of(keys[:matched]) == "list":
+        raise SceneError(
+            f"--set {_key_text(key)}: got index {_fmt(keys[matched])}; accepted: a list index of "
+            f"ASCII digits 0-9 (at most 9 of them) after {_key_text('.'.join(keys[:matched]))}"
         )
     if not all(keys) or not _is_schema_key(keys):
         raise SceneError(
