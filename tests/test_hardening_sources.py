@@ -133,3 +133,18 @@ def test_a_set_list_index_of_ascii_digits_still_reaches_the_entry():
 
     scene = load_scene("fixed-sphere-re20", ["particles.spheres.0.diameter=0.011"])
     assert scene.particles.spheres[0].diameter == 0.011
+
+
+# --------------------------------------------------------------------------- lattice counts
+
+
+@pytest.mark.parametrize("counts", [[2**64, 1, 1], [2**63, 2, 1], [1, 1, 10**29], [0, 1, 1], [200_001, 1, 1]])
+def test_lattice_counts_past_int64_or_the_sphere_cap_are_refused_by_the_schema(counts):
+    # 2**64 reached np.asarray(counts, dtype=np.int64): an OverflowError traceback
+    from workflow.scene import load_scene
+
+    box = "{min: [0.01, 0.01, 0.01], max: [0.02, 0.02, 0.02]}"
+    with pytest.raises(SceneError) as error:
+        load_scene("fixed-sphere-re20", [f"particles.spheres=[{{lattice: {{box: {box}, counts: {counts}}}}}]"])
+    assert one_line(error).startswith("particles.spheres[0].lattice.counts: got [")
+    assert "accepted: null, or spheres per axis [nx, ny, nz], each 1 to 200000" in str(error.value)

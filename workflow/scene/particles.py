@@ -56,6 +56,8 @@ MAX_SPHERES = 200_000
 """Spheres in one scene: 30 times the reference study's bed (6355), far below what
 the checks (O(N) memory) or the wire can hold."""
 
+_AxisCount = Annotated[Count, Field(ge=1, le=MAX_SPHERES)]  # within int64 before numpy sees it
+
 _NAME = r"^[A-Za-z][A-Za-z0-9_-]{0,63}$"
 _NAME_TEXT = "a name of letters, digits, '_' and '-', starting with a letter, at most 64 characters"
 _DIAMETER = "a diameter > 0, m, from 1e-6 to 1000"
@@ -150,8 +152,8 @@ class Lattice(_Model):
         None, description="null, or a centre-to-centre spacing > 0 (one number or [sx, sy, sz]), m, "
                           "at least the diameter: as many spheres as fit, centred in the box"
     )
-    counts: tuple[Count, Count, Count] | None = Field(
-        None, description="null, or spheres per axis [nx, ny, nz], each >= 1: the box split evenly"
+    counts: tuple[_AxisCount, _AxisCount, _AxisCount] | None = Field(
+        None, description=f"null, or spheres per axis [nx, ny, nz], each 1 to {MAX_SPHERES}: the box split evenly"
     )
     jitter: Number = Field(
         0.0, ge=0, le=1,
