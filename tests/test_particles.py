@@ -193,8 +193,9 @@ def test_particles_h5_of_an_earlier_run_at_the_nearest_written_time(tmp_path):
     last = validate_scene(scene_data([{"file": "particles.h5"}]), tmp_path).derived.particles
     np.testing.assert_allclose(last.position, p.position + [0.0, 0.0, 0.003])
     (tmp_path / "bad.h5").write_bytes(b"not hdf5")
-    assert refused(scene_data([{"file": "bad.h5"}]), tmp_path).startswith(
-        "particles.spheres[0].file: got 'bad.h5'; accepted: a particles.h5 written by entrain")
+    message = refused(scene_data([{"file": "bad.h5"}]), tmp_path)
+    assert message.startswith("particles.spheres[0].file: got '") and "bad.h5', which HDF5 cannot open" in message
+    assert "; accepted: a particles.h5 written by entrain" in message
 
 
 # --------------------------------------------------------------------------- lattice

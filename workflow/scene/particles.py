@@ -132,7 +132,13 @@ class FileSpheres(_Properties):
             path = (Path(base) if base is not None else Path.cwd()) / path
         if path.suffix.lower() not in (".csv", ".h5", ".hdf5"):
             raise _Refused("a file ending in .csv, .h5 or .hdf5")
-        return str(path.resolve())
+        # The folder is resolved, the name kept as given: its suffix picks the reader, so a
+        # link bed.csv -> data.h5 is read as CSV (workflow/scene/sphere_files.py), not as HDF5.
+        try:
+            folder = path.parent.resolve()
+        except (OSError, RuntimeError):  # a symlink loop in the folder (RuntimeError before 3.13)
+            raise _Refused("the path of a .csv or .h5 file whose folder can be resolved (no symlink loop)") from None
+        return str(folder / path.name)
 
     @model_validator(mode="after")
     def _time_for_h5(self) -> FileSpheres:
