@@ -544,3 +544,75 @@ def test_a_truncated_or_foreign_particles_h5_is_refused(history, cut):
     assert "which HDF5 cannot open" in text or "cannot be read" in text or "cannot be opened" in text
     (history.parent / "text.h5").write_text("x,y,z\n0.01,0.01,0.01\n")
     assert "which HDF5 cannot open" in refused(history.parent, "text.h5")
+
+
+# --------------------------------------------------------------------------- entrain check, end to end
+
+_CHECK = """
+import json, sys, time
+from workflow.cli import cli
+import h5py, workflow.scene.sphere_files  # imported before the clock starts, as the CLI's first scene does
+open("/proc/self/clear_refs", "w").write("5")  # the peak resident size counted from here (VmHWM)
+started = time.process_time()
+try:
+    cli(["check", sys.argv[1]])
+except SystemExit as exit:
+    code = exit.code
+peak = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+json.dump({"code": code, "cpu_s": time.process_time() - started, "peak_mib": peak / 1024}, open(sys.argv[2], "w"))
+"""
+
+
+def _hostile(tmp_path: Path, kind: str) -> str:
+    if kind == "fifo.csv":
+        os.mkfifo(tmp_path / kind)
+    elif kind == "zero.h5":
+        (tmp_path / kind).symlink_to("/dev/zero")
+    elif kind == "rows.csv":
+        (tmp_path / kind).write_bytes(b"x,y,z\n" + b"0,0,0\n" * (10 << 20))
+    elif kind == "line.csv":
+        (tmp_path / kind).write_bytes(b"x,y,z\n" + b"," * (60 << 20))
+    elif kind == "bomb.h5":
+        write_history(tmp_path / kind)
+        damage(tmp_path / kind, lambda f: f["particles/position"].id.write_direct_chunk(
+            (0, 0, 0), zlib.compress(b"\0" * (400 << 20), 9), 0))
+    elif kind == "huge.h5":
+        write_history(tmp_path / kind)
+        damage(tmp_path / kind, lambda f: (f.__delitem__("time"), f.create_dataset("time", shape=(10**11,), dtype="f8",
+                                                                                   chunks=(1024,))))
+    elif kind == "fifo.h5":
+        os.mkfifo(tmp_path / kind)
+    return kind
+
+
+@pytest.mark.parametrize("kind", ["fifo.csv", "fifo.h5", "zero.h5", "rows.csv", "line.csv", "bomb.h5", "huge.h5"])
+def test_entrain_check_on_a_hostile_sphere_file_answers_in_one_line_within_2_s_and_bounded_memory(tmp_path, kind):
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+
+    from workflow.scene import load_scene
+
+    name = _hostile(tmp_path, kind)
+    data = yaml.safe_load(load_scene("fixed-sphere-re20").to_yaml())
+    data["particles"]["spheres"] = [{"file": name, "diameter": 0.01, "density": 2000.0}]
+    (tmp_path / "scene.yaml").write_text(yaml.safe_dump(data))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, "-c", _CHECK, str(tmp_path / "scene.yaml"), str(tmp_path / "m.json")],
+                          capture_output=True, text=True, timeout=60, env=env)
+    measured = json.loads((tmp_path / "m.json").read_text())
+    lines = done.stderr.strip().splitlines()
+    assert measured["code"] == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith("entrain: error: particles.spheres[0].file: got "), lines[0]
+    assert measured["cpu_s"] < 2.0, measured  # a bound on runaway work, not a benchmark
+    assert measured["peak_mib"] < 400, measured  # 3 times a 60 MiB CSV's text at most
+
+
+def test_a_particles_h5_past_the_csv_cap_is_read_since_only_its_row_is(tmp_path):
+    # the 64 MiB cap of a CSV (read whole) refused a long run's history, of which one row is read
+    write_history(tmp_path / "particles.h5")
+    damage(tmp_path / "particles.h5", lambda f: f.create_dataset("padding", data=np.ones(70 << 17)))  # 70 MiB
+    assert (tmp_path / "particles.h5").stat().st_size > 70 << 20
+    assert load(tmp_path, "particles.h5").position[:, 2] == pytest.approx([0.013, 0.013])

@@ -1,21 +1,23 @@
 """The sphere files a scene names in ``particles.spheres[i].file``: a CSV, or a ``particles.h5`` of a run.
 
 Both are read through workflow/safe_read.py (opened only if a regular file,
-judged on the open descriptor without blocking, at most ``MAX_FILE_BYTES``),
-and judged before the work:
+judged on the open descriptor without blocking, bounded in size), and
+judged before the work:
 
-- a CSV: UTF-8 text without control characters; its lines counted and
-  measured before the csv module splits one (at most ``MAX_CSV_LINES`` of at
-  most ``MAX_LINE_CHARS``), so a file of 64 MiB of rows is refused at once and
-  no row builds a list of millions of fields; LF, CRLF and CR line ends alike;
-  numbers plain ASCII decimal or scientific (no ``1_0``, ``inf``, ``nan``, hex
-  or ``١``), spaces and tabs around them allowed; ``fixed`` one of
-  true/false/yes/no/1/0 in any case. Parsed in blocks of rows, into numpy.
-- a ``particles.h5``: every dataset it reads judged against docs/outputs.md
-  (kind, dimensions, trailing shape, the same rows as ``time`` and the same
-  spheres as ``particles/id``, declared size) before a byte is read, the
-  ``rows`` attribute an integer in [1, len(time)], and only the one row
-  needed read (every gzip chunk it touches inflated with its size as bound,
+- a CSV (at most ``MAX_FILE_BYTES``, read whole): UTF-8 text without
+  control characters; its lines counted and measured before the csv module
+  splits one (at most ``MAX_CSV_LINES`` of at most ``MAX_LINE_CHARS``), so a
+  file of 64 MiB of rows is refused at once and no row builds a list of
+  millions of fields; LF, CRLF and CR line ends alike; numbers plain ASCII
+  decimal or scientific (no ``1_0``, ``inf``, ``nan``, hex or ``١``), spaces
+  and tabs around them allowed; ``fixed`` one of true/false/yes/no/1/0 in any
+  ASCII case. Parsed in blocks of rows, into numpy.
+- a ``particles.h5`` (at most ``MAX_H5_BYTES``, never read whole): every
+  dataset it reads judged against docs/outputs.md (kind, dimensions,
+  trailing shape, the same rows as ``time`` and the same spheres as
+  ``particles/id``, declared size) before a byte is read, the ``rows``
+  attribute an integer in [1, len(time)], and only the one row needed read
+  (every gzip chunk it touches inflated with its size as bound,
   ``safe_read.h5_read``).
 
 Every value is then checked finite and in range. A refusal is one
@@ -29,7 +31,6 @@ import gc
 import re
 from contextlib import contextmanager
 from dataclasses import dataclass
-from itertools import islice
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -47,19 +48,23 @@ __all__ = [
     "read_h5_spheres",
     "CSV_COLUMNS",
     "MAX_FILE_BYTES",
+    "MAX_H5_BYTES",
     "MAX_CSV_LINES",
     "MAX_LINE_CHARS",
     "MAX_H5_ROWS",
 ]
 
 MAX_FILE_BYTES = 64 << 20
-"""A sphere file (CSV or HDF5) of at most 64 MiB: 200 000 spheres take about 12 MB of CSV."""
+"""A sphere CSV of at most 64 MiB, read whole: 200 000 spheres of ten columns take about 12 MB."""
+MAX_H5_BYTES = 16 << 30
+"""A particles.h5 source of at most 16 GiB: never read whole (its layout, its constants, ``time`` and one
+row are), so a long run's history can seed the next; what is read is bounded by the declared sizes."""
 MAX_CSV_LINES = 2 * MAX_SPHERES + 1
 """Lines of a sphere CSV, blank ones included: the header, at most MAX_SPHERES rows, as many blank lines."""
 MAX_LINE_CHARS = 4096
 """The longest line of a sphere CSV (its end not counted): ten numbers and a 64-character name need about 400."""
 MAX_H5_ROWS = 10_000_000
-"""Rows (``time``) of a particles.h5 source: 80 MB of times, a million more than 64 MiB of file holds."""
+"""Rows (``time``) of a particles.h5 source: 80 MB of times read to find the row nearest a time."""
 _READ_BYTES = 128 << 20  # inflated by one read of a particles.h5 (a row of 200 000 spheres: 4.8 MB)
 _BLOCK_ROWS = 16384  # CSV rows split by the csv module before they become numpy columns
 
@@ -324,7 +329,7 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
     are read (older files lack some of the others).
     """
     file = _cut(path.name, 60)
-    with open_hdf5(path, key, MAX_FILE_BYTES, _H5_WHAT) as history:
+    with open_hdf5(path, key, MAX_H5_BYTES, _H5_WHAT) as history:
         def dataset(name: str, ndim: int, kinds: str, values: int, trailing: tuple[int, ...] = ()):
             # declared at most `values` items of at most 16 bytes (float128 is the widest float)
             return h5_dataset(history, name, key, path, _H5_WHAT, ndim=ndim, dtype=kinds, trailing=trailing,
