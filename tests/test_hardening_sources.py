@@ -616,3 +616,12 @@ def test_a_particles_h5_past_the_csv_cap_is_read_since_only_its_row_is(tmp_path)
     damage(tmp_path / "particles.h5", lambda f: f.create_dataset("padding", data=np.ones(70 << 17)))  # 70 MiB
     assert (tmp_path / "particles.h5").stat().st_size > 70 << 20
     assert load(tmp_path, "particles.h5").position[:, 2] == pytest.approx([0.013, 0.013])
+
+
+@pytest.mark.parametrize("end", ["\r", "\r\n", "\n"], ids=["CR", "CRLF", "LF"])
+def test_the_line_of_a_control_character_or_bad_utf8_counts_cr_line_ends_too(tmp_path, end):
+    # safe_read.read_text counted LF only: a CR-only file's every refusal said line 1
+    (tmp_path / "bed.csv").write_bytes(end.join(["x,y,z", "0.01,0.01,0.01", "0.03,0.03,0.03\x1b"]).encode())
+    assert "which holds the control character 0x1b on line 3" in refused(tmp_path, "bed.csv")
+    (tmp_path / "bad.csv").write_bytes(end.join(["x,y,z", "0.01,0.01,0.01", "0.03,\xff,0.03"]).encode("latin-1"))
+    assert "which is not UTF-8 text (line 3)" in refused(tmp_path, "bad.csv")

@@ -155,14 +155,18 @@ def read_text(path: str | os.PathLike[str], key: str, limit: int, what: str = "a
     for code in _CONTROL:
         at = data.find(bytes((code,)))
         if at >= 0:
-            line = data.count(b"\n", 0, at) + 1
-            raise _refuse(key, path, f"which holds the control character 0x{code:02x} on line {line}",
+            raise _refuse(key, path, f"which holds the control character 0x{code:02x} on line {_line(data, at)}",
                           f"{what}, UTF-8 text")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
-        line = data.count(b"\n", 0, error.start) + 1
-        raise _refuse(key, path, f"which is not UTF-8 text (line {line})", f"{what}, UTF-8 text") from None
+        raise _refuse(key, path, f"which is not UTF-8 text (line {_line(data, error.start)})",
+                      f"{what}, UTF-8 text") from None
+
+
+def _line(data: bytes, at: int) -> int:
+    """The line of byte ``at``, lines ended by LF, CRLF or CR alike."""
+    return data.count(b"\n", 0, at) + data.count(b"\r", 0, at) - data.count(b"\r\n", 0, at) + 1
 
 
 def json_depth(data: bytes) -> int:
