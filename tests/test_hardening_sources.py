@@ -625,3 +625,5 @@ def test_the_line_of_a_control_character_or_bad_utf8_counts_cr_line_ends_too(tmp
     assert "which holds the control character 0x1b on line 3" in refused(tmp_path, "bed.csv")
     (tmp_path / "bad.csv").write_bytes(end.join(["x,y,z", "0.01,0.01,0.01", "0.03,\xff,0.03"]).encode("latin-1"))
     assert "which is not UTF-8 text (line 3)" in refused(tmp_path, "bad.csv")
+    (tmp_path / "sep.csv").write_bytes(end.join(["x,y,z", "0.01,0.01,0.01", "0.03,0.03,0.03\u2028"]).encode())
+    assert "which holds the character U+2028 on line 3" in refused(tmp_path, "sep.csv")

@@ -129,7 +129,7 @@ def _lines(key: str, path: Path, text: str) -> list[str]:
     for separator in _SEPARATORS:
         at = text.find(separator)
         if at >= 0:
-            line = text.count("\n", 0, at) + 1
+            line = text.count("\n", 0, at) + text.count("\r", 0, at) - text.count("\r\n", 0, at) + 1
             raise SceneError(
                 f"{key}: got {shown(path)}, which holds the character U+{ord(separator):04X} on line {line}; "
                 f"accepted: a sphere CSV file, lines ended by LF, CRLF or CR"
