@@ -487,8 +487,11 @@ def test_non_finite_or_out_of_range_values_of_a_particles_h5_are_refused(history
     (lambda f: (f.__delitem__("particles/radius"), f.create_group("particles/radius")),
      "whose particles/radius is not a dataset"),
     (lambda f: replace(f, "time", np.float64(0.1)), "whose time has the shape ()"),
+    (lambda f: (f.attrs.__delitem__("rows"), replace(f, "time", np.zeros(0)),
+                replace(f, "particles/position", np.zeros((0, 2, 3))), replace(f, "particles/velocity", np.zeros((0, 2, 3)))),
+     "whose time has no rows; accepted: a particles.h5 written by entrain (docs/outputs.md), at least one row"),
 ], ids=["no-radius", "no-time", "no-id", "position-2d", "position-rows", "velocity-count", "radius-count",
-        "density-2d", "radius-bytes", "time-int", "no-spheres", "radius-group", "time-scalar"])
+        "density-2d", "radius-bytes", "time-int", "no-spheres", "radius-group", "time-scalar", "no-rows"])
 def test_a_particles_h5_of_another_layout_is_refused_before_it_is_read(history, change, problem):
     damage(history, change)
     text = refused(history.parent, history.name, "yade")

@@ -297,6 +297,8 @@ def _rows_written(key: str, path: Path, history, count: int) -> int:
     """The ``rows`` attribute (absent: every row of ``time``), an integer in [1, count]."""
     import h5py
 
+    if count == 0:
+        raise SceneError(f"{key}: got {shown(path)}, whose time has no rows; accepted: {_H5_WHAT}, at least one row")
     try:
         if not h5py.h5a.exists(history.id, b"rows"):
             value = count
