@@ -91,6 +91,20 @@ def test_a_read_touching_too_many_chunks_or_bytes_is_refused_before_it_starts(tm
         assert "cut in chunks of (1000, 10, 3)" in one_line(error)
 
 
+def test_judging_the_chunks_of_a_long_time_column_costs_in_proportion_to_them(tmp_path):
+    # get_chunk_info_by_coord walks every chunk per call: 15 625 chunks took 10 s, 39 062 took 40 s
+    path = tmp_path / "long.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("time", data=np.arange(1.0, 4_000_001.0), chunks=(256,), maxshape=(None,),
+                         compression="gzip", shuffle=True)
+    with open_hdf5(path, KEY, 1 << 30) as history:
+        dataset = h5_dataset(history, "time", KEY, path, "x", ndim=1, max_bytes=1 << 26)
+        started = time.process_time()
+        values = h5_read(dataset, KEY, path, "x", slice(0, 4_000_000), max_bytes=1 << 26)
+        assert time.process_time() - started < 2.0  # measured 0.5 s; a bound on runaway work
+    assert values[-1] == 4_000_000.0
+
+
 @pytest.mark.parametrize("link", ["soft-loop", "external-fifo", "external-storage"])
 def test_a_dataset_behind_a_soft_or_external_link_or_stored_elsewhere_is_refused_without_opening_it(tmp_path, link):
     fifo = tmp_path / "pipe"

@@ -60,8 +60,9 @@ JSON_DEPTH = 32
 
 _SHOWN = 120
 
-MAX_CHUNKS_READ = 1 << 16
-"""The most HDF5 chunks one :func:`h5_read` touches (entrain's particles.h5 needs a few per row)."""
+MAX_CHUNKS_READ = 1 << 14
+"""The most HDF5 chunks one :func:`h5_read` touches: entrain's particles.h5 needs at most 4 for a row
+and one per 256 rows of ``time`` (each chunk judged costs about 16 us, HDF5's read of it 30)."""
 
 
 class UnreadableFile(SceneError):
@@ -349,16 +350,17 @@ def _judge_chunks(dataset: Any, key: str, path: str | os.PathLike[str], what: st
     store = dataset.id
     for index in itertools.product(*spans):
         offset = tuple(i * size for i, size in zip(index, chunks))
-        try:
-            if store.get_chunk_info_by_coord(offset).byte_offset is None:
-                continue  # not written: HDF5 gives the fill value, nothing to inflate
+        try:  # (get_chunk_info_by_coord would say whether it is stored, but walks every chunk per call)
             mask, raw = store.read_direct_chunk(offset)
-            if mask & skipped:
-                continue
-            inflater = zlib.decompressobj()
+        except (OSError, ValueError, RuntimeError):
+            continue  # not stored (HDF5 gives the fill value), or unreadable (HDF5's own read then says so)
+        if mask & skipped:
+            continue
+        inflater = zlib.decompressobj()
+        try:
             inflated = len(inflater.decompress(raw, chunk_bytes + _FILTER_SLACK + 1))
-        except (OSError, ValueError, RuntimeError, zlib.error) as error:
-            raise _refuse(key, path, f"whose {dataset.name} has a chunk that cannot be read ({_first_line(error)})",
+        except zlib.error as error:
+            raise _refuse(key, path, f"whose {dataset.name} has a chunk that is not gzip ({_first_line(error)})",
                           what) from None
         if inflated > chunk_bytes + _FILTER_SLACK or inflater.unconsumed_tail:
             raise _refuse(key, path, f"whose {dataset.name} has a chunk at {offset} that inflates past its "
