@@ -63,8 +63,9 @@ MAX_CSV_LINES = 2 * MAX_SPHERES + 1
 """Lines of a sphere CSV, blank ones included: the header, at most MAX_SPHERES rows, as many blank lines."""
 MAX_LINE_CHARS = 4096
 """The longest line of a sphere CSV (its end not counted): ten numbers and a 64-character name need about 400."""
-MAX_H5_ROWS = 10_000_000
-"""Rows (``time``) of a particles.h5 source: 80 MB of times read to find the row nearest a time."""
+MAX_H5_ROWS = 4_000_000
+"""Rows (``time``) of a particles.h5 source: 32 MB of times read to find the row nearest a time, in
+16 000 of the writer's chunks (safe_read.MAX_CHUNKS_READ), about 0.6 s."""
 _READ_BYTES = 128 << 20  # inflated by one read of a particles.h5 (a row of 200 000 spheres: 4.8 MB)
 _BLOCK_ROWS = 16384  # CSV rows split by the csv module before they become numpy columns
 
