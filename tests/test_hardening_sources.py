@@ -517,6 +517,7 @@ def test_a_particles_h5_of_another_layout_is_refused_before_it_is_read(history, 
     ("particles/position", (3, 10**11 // 3, 3), (1, 1024, 3), "whose particles/position declares"),
     ("particles/position", (3, 10**6, 3), (1, 1024, 3), "whose particles/position declares 72000000 bytes"),
     ("particles/radius", (10**11,), (1024,), "whose particles/radius declares 800000000000 bytes"),
+    ("time", (4_000_001,), (1024,), "whose time has 4000001 rows; accepted: a particles.h5 written by entrain"),
 ])
 def test_a_particles_h5_declaring_10_11_rows_without_data_is_refused_before_allocation(history, name, shape, chunks,
                                                                                        problem):

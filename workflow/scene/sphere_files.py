@@ -32,7 +32,7 @@ import re
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -323,6 +323,40 @@ def _rows_written(key: str, path: Path, history, count: int) -> int:
     return rows
 
 
+def _layout(key: str, path: Path, history) -> tuple[Any, int, dict[str, Any]]:
+    """The datasets a source reads, judged against docs/outputs.md before a byte of them is read:
+    ``time``, its written rows, and the per-sphere datasets by name (``radius`` ... ``velocity``)."""
+
+    def dataset(name: str, ndim: int, kinds: str, values: int, trailing: tuple[int, ...] = ()):
+        # declared at most `values` items of at most 16 bytes (float128 is the widest float)
+        return h5_dataset(history, name, key, path, _H5_WHAT, ndim=ndim, dtype=kinds, trailing=trailing,
+                          max_bytes=values * 16)
+
+    times = dataset("time", 1, "f", MAX_H5_ROWS)
+    count = int(times.shape[0])
+    if count > MAX_H5_ROWS:
+        raise SceneError(f"{key}: got {shown(path)}, whose time has {count} rows; accepted: {_H5_WHAT}, at most "
+                         f"{MAX_H5_ROWS} rows")
+    rows = _rows_written(key, path, history, count)
+    spheres = int(dataset("particles/id", 1, "iu", MAX_SPHERES).shape[0])
+    if not 1 <= spheres <= MAX_SPHERES:
+        raise SceneError(
+            f"{key}: got {spheres} spheres in {shown(path)}; accepted: {_H5_WHAT} with 1 to {MAX_SPHERES} spheres"
+        )
+    found = {name: dataset(f"particles/{name}", 1, kinds, spheres)
+             for name, kinds in (("radius", "f"), ("density", "f"), ("fixed", "biu"))}
+    found.update({name: dataset(f"particles/{name}", 3, "f", count * spheres * 3, (3,))
+                  for name in ("position", "velocity")})
+    for name, each in found.items():
+        expected = (spheres,) if each.ndim == 1 else (count, spheres, 3)
+        if each.shape != expected:
+            raise SceneError(
+                f"{key}: got {shown(path)}, whose particles/{name} has the shape {each.shape}; accepted: "
+                f"{_H5_WHAT}, particles/{name} of shape {expected} (time's rows, particles/id's spheres)"
+            )
+    return times, rows, found
+
+
 def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: bool) -> SphereBatch:
     """The spheres of an entrain ``particles.h5`` at the written row nearest ``time`` (None: the last).
 
@@ -333,34 +367,10 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
     """
     file = _cut(path.name, 60)
     with open_hdf5(path, key, MAX_H5_BYTES, _H5_WHAT) as history:
-        def dataset(name: str, ndim: int, kinds: str, values: int, trailing: tuple[int, ...] = ()):
-            # declared at most `values` items of at most 16 bytes (float128 is the widest float)
-            return h5_dataset(history, name, key, path, _H5_WHAT, ndim=ndim, dtype=kinds, trailing=trailing,
-                              max_bytes=values * 16)
+        times_set, rows, found = _layout(key, path, history)
 
-        times_set = h5_dataset(history, "time", key, path, _H5_WHAT, ndim=1, max_bytes=MAX_H5_ROWS * 16)
-        count = int(times_set.shape[0])
-        rows = _rows_written(key, path, history, count)
-        ids = dataset("particles/id", 1, "iu", MAX_SPHERES)
-        spheres = int(ids.shape[0])
-        if not 1 <= spheres <= MAX_SPHERES:
-            raise SceneError(
-                f"{key}: got {spheres} spheres in {shown(path)}; accepted: {_H5_WHAT} with 1 to {MAX_SPHERES} spheres"
-            )
-        constants = {name: dataset(f"particles/{name}", 1, kinds, spheres)
-                     for name, kinds in (("radius", "f"), ("density", "f"), ("fixed", "biu"))}
-        vectors = {name: dataset(f"particles/{name}", 3, "f", count * spheres * 3, (3,))
-                   for name in ("position", "velocity")}
-        for name, found in {**constants, **vectors}.items():
-            expected = (spheres,) if found.ndim == 1 else (count, spheres, 3)
-            if found.shape != expected:
-                raise SceneError(
-                    f"{key}: got {shown(path)}, whose particles/{name} has the shape {found.shape}; accepted: "
-                    f"{_H5_WHAT}, particles/{name} of shape {expected} (time's rows, particles/id's spheres)"
-                )
-
-        def read(found, selection=slice(None)) -> np.ndarray:
-            return h5_read(found, key, path, _H5_WHAT, selection, max_bytes=_READ_BYTES)
+        def read(dataset, selection=slice(None)) -> np.ndarray:
+            return h5_read(dataset, key, path, _H5_WHAT, selection, max_bytes=_READ_BYTES)
 
         times = np.asarray(read(times_set, slice(0, rows)), dtype=float)
         if not np.isfinite(times).all() or (np.diff(times) <= 0).any():
@@ -369,11 +379,11 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
                 f"rows; accepted: {_H5_WHAT}"
             )
         row = rows - 1 if time is None else int(np.argmin(np.abs(times - time)))
-        batch = SphereBatch(position=np.asarray(read(vectors["position"], row), dtype=float))
+        batch = SphereBatch(position=np.asarray(read(found["position"], row), dtype=float))
         with np.errstate(over="ignore"):  # a radius past 1e308 doubles to inf, refused below
-            batch.diameter = 2.0 * np.asarray(read(constants["radius"]), dtype=float)
-        batch.density = np.asarray(read(constants["density"]), dtype=float)
-        fixed = read(constants["fixed"])
+            batch.diameter = 2.0 * np.asarray(read(found["radius"]), dtype=float)
+        batch.density = np.asarray(read(found["density"]), dtype=float)
+        fixed = read(found["fixed"])
         if fixed.dtype.kind != "b" and not np.isin(fixed, (0, 1)).all():
             raise SceneError(
                 f"{key}: got {shown(path)}, whose particles/fixed holds values other than 0 and 1; accepted: "
@@ -381,8 +391,11 @@ def read_h5_spheres(key: str, path: Path, time: float | None, with_velocity: boo
             )
         batch.fixed = fixed.astype(bool)
         if with_velocity:
-            batch.initial_velocity = np.asarray(read(vectors["velocity"], row), dtype=float)
-    where = lambda sphere: f"for sphere index {sphere} of {file} (row {row})"  # noqa: E731
+            batch.initial_velocity = np.asarray(read(found["velocity"], row), dtype=float)
+
+    def where(sphere: int) -> str:
+        return f"for sphere index {sphere} of {file} (row {row})"
+
     for axis, name in enumerate("xyz"):
         _check_range(key, name, batch.position[:, axis], where)
     _check_range(key, "diameter", batch.diameter, where)
