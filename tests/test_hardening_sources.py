@@ -645,3 +645,15 @@ def test_the_line_of_a_control_character_or_bad_utf8_counts_cr_line_ends_too(tmp
     assert "which is not UTF-8 text (line 3)" in refused(tmp_path, "bad.csv")
     (tmp_path / "sep.csv").write_bytes(end.join(["x,y,z", "0.01,0.01,0.01", "0.03,0.03,0.03\u2028"]).encode())
     assert "which holds the character U+2028 on line 3" in refused(tmp_path, "sep.csv")
+
+
+@pytest.mark.parametrize("name", ["\x1b[2J.csv", "a\nb.csv", "bed\x85.csv", "bed\u2028.h5", "\x7f.csv"])
+def test_a_sphere_file_name_with_control_characters_is_refused_before_it_reaches_a_message(tmp_path, name):
+    # a YAML "\e[2J.csv" reached the terminal raw in "... on line 3 of <name>"
+    from workflow.scene import validate_scene
+
+    with pytest.raises(SceneError) as error:
+        validate_scene(scene_data([{"file": name}]), tmp_path)
+    text = one_line(error)
+    assert text.startswith("particles.spheres[0].file: got ") and "no control characters" in text
+    assert not any(c in text for c in "\x1b\n\x85\u2028\x7f")

@@ -18,6 +18,7 @@ into arrays by workflow/scene/sources.py; these models only hold the text.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Union
@@ -55,6 +56,8 @@ __all__ = [
 MAX_SPHERES = 200_000
 """Spheres in one scene: 30 times the reference study's bed (6355), far below what
 the checks (O(N) memory) or the wire can hold."""
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 
 _AxisCount = Annotated[Count, Field(ge=1, le=MAX_SPHERES)]  # within int64 before numpy sees it
 
@@ -124,8 +127,8 @@ class FileSpheres(_Properties):
     @field_validator("file")
     @classmethod
     def _resolved(cls, file: str, info: ValidationInfo) -> str:
-        if not file or len(file) > 4096 or "\x00" in file:
-            raise _Refused("the path of a .csv or .h5 file, at most 4096 characters")
+        if not file or len(file) > 4096 or _CONTROL.search(file):  # a name is printed in messages
+            raise _Refused("the path of a .csv or .h5 file, at most 4096 characters, no control characters")
         path = Path(file)
         if not path.is_absolute():
             base = (info.context or {}).get("base_dir")
