@@ -18,6 +18,7 @@ into arrays by workflow/scene/sources.py; these models only hold the text.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Union
@@ -55,6 +56,10 @@ __all__ = [
 MAX_SPHERES = 200_000
 """Spheres in one scene: 30 times the reference study's bed (6355), far below what
 the checks (O(N) memory) or the wire can hold."""
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+_AxisCount = Annotated[Count, Field(ge=1, le=MAX_SPHERES)]  # within int64 before numpy sees it
 
 _NAME = r"^[A-Za-z][A-Za-z0-9_-]{0,63}$"
 _NAME_TEXT = "a name of letters, digits, '_' and '-', starting with a letter, at most 64 characters"
@@ -122,15 +127,21 @@ class FileSpheres(_Properties):
     @field_validator("file")
     @classmethod
     def _resolved(cls, file: str, info: ValidationInfo) -> str:
-        if not file or len(file) > 4096 or "\x00" in file:
-            raise _Refused("the path of a .csv or .h5 file, at most 4096 characters")
+        if not file or len(file) > 4096 or _CONTROL.search(file):  # a name is printed in messages
+            raise _Refused("the path of a .csv or .h5 file, at most 4096 characters, no control characters")
         path = Path(file)
         if not path.is_absolute():
             base = (info.context or {}).get("base_dir")
             path = (Path(base) if base is not None else Path.cwd()) / path
         if path.suffix.lower() not in (".csv", ".h5", ".hdf5"):
             raise _Refused("a file ending in .csv, .h5 or .hdf5")
-        return str(path.resolve())
+        # The folder is resolved, the name kept as given: its suffix picks the reader, so a
+        # link bed.csv -> data.h5 is read as CSV (workflow/scene/sphere_files.py), not as HDF5.
+        try:
+            folder = path.parent.resolve()
+        except (OSError, RuntimeError):  # a symlink loop in the folder (RuntimeError before 3.13)
+            raise _Refused("the path of a .csv or .h5 file whose folder can be resolved (no symlink loop)") from None
+        return str(folder / path.name)
 
     @model_validator(mode="after")
     def _time_for_h5(self) -> FileSpheres:
@@ -150,8 +161,8 @@ class Lattice(_Model):
         None, description="null, or a centre-to-centre spacing > 0 (one number or [sx, sy, sz]), m, "
                           "at least the diameter: as many spheres as fit, centred in the box"
     )
-    counts: tuple[Count, Count, Count] | None = Field(
-        None, description="null, or spheres per axis [nx, ny, nz], each >= 1: the box split evenly"
+    counts: tuple[_AxisCount, _AxisCount, _AxisCount] | None = Field(
+        None, description=f"null, or spheres per axis [nx, ny, nz], each 1 to {MAX_SPHERES}: the box split evenly"
     )
     jitter: Number = Field(
         0.0, ge=0, le=1,
