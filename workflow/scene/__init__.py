@@ -18,9 +18,12 @@ SI units throughout. The modules, each needing only those above it:
 - ``arrays``: ParticleArrays, the spheres as a struct of arrays;
 - ``neighbours``, ``generators``: close pairs by a cell list; lattice and
   random arrangements;
+- ``sphere_files``: a sphere file (CSV, particles.h5) read through
+  ``workflow/safe_read.py``, its layout judged before the work;
 - ``sources``: the spheres of every source (inline, CSV, particles.h5,
   generators) into one ParticleArrays;
 - ``checks``: the vectorised checks on the spheres;
+- ``swept``: no prescribed path through a fixed sphere;
 - ``dem_step``: the contact law's DEM step limit and the substeps;
 - ``derived``: :func:`derive`, every number that follows from a scene;
 - ``reader``: the strict YAML reader (core schema; no anchors, aliases or
