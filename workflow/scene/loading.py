@@ -21,6 +21,7 @@ from typing import Annotated, Any, Union
 from pydantic import BaseModel, ValidationError
 
 from ..errors import SceneError
+from ..safe_read import open_regular
 from .derived import derive
 from .messages import HERE, _cut, _fmt, _key_text
 from .models import _MOTION_KINDS, Scene, _Refused
@@ -219,7 +220,8 @@ def _source_text(source: str | Path) -> tuple[str, str, Path]:
     if status.st_size > MAX_YAML_BYTES:
         raise too_big
     try:
-        with path.open("rb") as stream:
+        # judged again on the open descriptor (it may have become a FIFO since the stat)
+        with open_regular(path, "scene", MAX_YAML_BYTES, "a scene YAML file") as stream:
             data = stream.read(MAX_YAML_BYTES + 1)
         if len(data) > MAX_YAML_BYTES:
             raise too_big
