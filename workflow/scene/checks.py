@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import SceneError
 from .arrays import DEM_MOVED, ParticleArrays
 from .base import _AXES, MAX_SPEED
-from .neighbours import close_pairs
+from .neighbours import first_overlaps
 
 if TYPE_CHECKING:
     from .models import Box, Scene
@@ -151,27 +151,26 @@ def check_inside(scene: Scene, particles: ParticleArrays, low: np.ndarray, high:
             )
 
 
-def check_overlap(scene: Scene, particles: ParticleArrays) -> None:
-    """No two spheres closer than the sum of their radii (touching is allowed)."""
+def check_overlap(scene: Scene, particles: ParticleArrays, tolerance: float = OVERLAP_TOLERANCE) -> None:
+    """No two spheres closer than the sum of their radii (touching, to ``tolerance`` of it, is allowed).
+
+    The search (workflow/scene/neighbours.py) costs O(spheres) whatever the spread of sizes and stops
+    at the first chunk of candidate pairs holding an overlap: the refusal names that chunk's worst
+    pair, and how many more it holds (a lower bound on the overlapping pairs, not their count)."""
     if particles.count < 2:
         return
     domain = scene.domain
     low = np.asarray(domain.min, dtype=float)
     period = np.where(domain.periodic, np.asarray(domain.max) - low, 0.0)
-    # Below every centre, periodic axes' centres within the period (checked by check_inside).
-    corner = np.minimum(low, particles.position.min(axis=0))
-    corner = np.where(domain.periodic, low, corner)
-    i, j, distance = close_pairs(particles.position, float(particles.diameter.max()), corner, period)
-    gap = distance - (particles.radius[i] + particles.radius[j])
-    bad = gap < -OVERLAP_TOLERANCE * (particles.radius[i] + particles.radius[j])
-    if bad.any():
-        worst = int(np.argmin(np.where(bad, gap, np.inf)))
-        a, b = int(i[worst]), int(j[worst])
-        more = int(bad.sum()) - 1
+    i, j, gap = first_overlaps(particles.position, particles.radius, low, period, tolerance)
+    if len(i):
+        worst = int(np.argmin(gap))
+        a, b = sorted((int(i[worst]), int(j[worst])))
+        more = len(i) - 1
         raise SceneError(
             f"{particles.name(a)} and {particles.name(b)}: got spheres that overlap, gap {gap[worst]:.6g} m "
             f"(centres {_vec(particles.position[a])} and {_vec(particles.position[b])})"
-            + (f", and {more} more overlapping pairs" if more else "")
+            + (f", and at least {more} more overlapping pairs" if more else "")
             + "; accepted: spheres apart (a gap >= 0 between every two)"
         )
 
