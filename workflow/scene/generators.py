@@ -1,8 +1,8 @@
 """Seeded arrangements of spheres: a (jittered) lattice, and random non-overlapping spheres.
 
 Pure functions, numbers in and arrays out, vectorised (numpy; the random
-arrangement checks its candidates in batches against a cell list,
-workflow/scene/neighbours.py). Each raises ``ValueError`` with the
+arrangement checks its candidates in batches against cell lists by size
+class, workflow/scene/neighbours.py). Each raises ``ValueError`` with the
 "accepted" text; workflow/scene/sources.py puts the key in front.
 """
 
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .neighbours import separation
+from .neighbours import CellList, pair_distance, size_classes
 
 __all__ = ["lattice_centres", "random_spheres", "RANDOM_ROUNDS", "RANDOM_BATCH", "RANDOM_STALL_ROUNDS", "solid_fraction"]
 
@@ -21,7 +21,12 @@ RANDOM_ROUNDS = 250
 RANDOM_BATCH = 4096
 """Candidates drawn per round at least (as many as the spheres still wanted, if more)."""
 RANDOM_STALL_ROUNDS = 40
-"""Rounds in a row that place no sphere, after which the arrangement is given up."""
+"""Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
+RANDOM_REACH = (
+    "random sequential addition jams near 0.38 in bulk; in practice it places about 0.33 in a periodic box "
+    "and 0.31 in a closed one of 15 diameters (less in a smaller box)"
+)
+"""What the refusal says the arrangement reaches (measured: docs/notes-22/overlap.md)."""
 
 
 def lattice_centres(
@@ -101,73 +106,68 @@ def _diameters_for(
     return np.sort(drawn)[::-1]
 
 
-class _Occupancy:
-    """A dense grid of cells of side ``d_min / sqrt(3)``: no two non-overlapping centres
-    share a cell, so each cell holds at most one sphere's index (-1: none).
+class _Placed:
+    """The spheres placed so far, in cell lists by size class (workflow/scene/neighbours.py).
 
-    The grid is padded by ``reach`` cells on every side; along a periodic axis
-    the padding holds the images of the spheres near the opposite face, so the
-    cells around any point are one gather at fixed flat offsets.
+    A class's spheres come in rounds; each round's are one more list, and the
+    last two lists of a class are merged while the last is at least half the
+    other (so a class has O(log n) lists, each sphere rebuilt O(log n) times).
+    A list's cells are its class's largest diameter wide: a candidate of that
+    class or a smaller one is within reach of a listed sphere only in the 27
+    cells around it.
     """
 
-    def __init__(self, low: np.ndarray, length: np.ndarray, periodic: np.ndarray, smallest: float, largest: float):
-        self.low, self.periodic = low, periodic
-        side = smallest / math.sqrt(3.0) * (1 - 1e-9)
-        whole = np.maximum(1, np.floor(length / side)).astype(np.int64)
-        self.shape = np.where(periodic, whole, np.ceil(length / side).astype(np.int64))
-        self.shape = np.maximum(self.shape, 1)
-        # along a periodic axis whole cells: the side shrinks a little to fit them
-        self.sides = np.where(periodic, length / self.shape, side)
-        self.reach = int(math.ceil(largest / float(self.sides.min())))
-        self.padded = self.shape + 2 * self.reach
-        self.strides = np.array([self.padded[1] * self.padded[2], self.padded[2], 1], dtype=np.int64)
-        # int32 throughout: at most MAX_OCCUPANCY_CELLS cells and MAX_SPHERES spheres
-        self.cells = np.full(int(np.prod(self.padded)), -1, dtype=np.int32)
-        span = np.arange(-self.reach, self.reach + 1)
-        offsets = np.array(np.meshgrid(span, span, span, indexing="ij")).reshape(3, -1).T
-        # cells whose nearest points are a largest diameter apart or more cannot hold a neighbour
-        gap = np.maximum(np.abs(offsets) - 1, 0) * self.sides
-        offsets = offsets[np.linalg.norm(gap, axis=1) < largest]
-        self.flat_offsets = (offsets @ self.strides).astype(np.int32)
-        images = np.array(np.meshgrid(*[[-1, 0, 1] if p else [0] for p in periodic], indexing="ij")).reshape(3, -1).T
-        self.images = images * self.shape
+    def __init__(self, low: np.ndarray, period: np.ndarray):
+        self.low, self.period = low, period
+        self.lists: list[tuple[CellList, np.ndarray, float]] = []  # (cells, diameters, cell width)
+        self.centres: list[np.ndarray] = []
+        self.diameters: list[np.ndarray] = []
 
-    @staticmethod
-    def size(length: np.ndarray, smallest: float, largest: float) -> float:
-        side = smallest / math.sqrt(3.0)
-        pad = 2 * math.ceil(largest / side) + 1
-        return float(np.prod(np.ceil(length / side) + pad))
+    def clashes(self, points: np.ndarray, size: np.ndarray) -> np.ndarray:
+        """Which candidates (centres ``points``, diameters ``size``) overlap a placed sphere."""
+        clash = np.zeros(len(points), dtype=bool)
+        for cells, diameters, _ in self.lists:
+            todo = np.flatnonzero(~clash)
+            asked = points[todo]
+            for q, j in cells.near(asked):
+                gap = pair_distance(asked, q, j, self.period, cells.points) - 0.5 * (size[todo[q]] + diameters[j])
+                clash[todo[q[gap < 0]]] = True
+        return clash
 
-    def _cell(self, points: np.ndarray) -> np.ndarray:
-        cell = np.floor((points - self.low) / self.sides).astype(np.int64)
-        return np.where(self.periodic, np.mod(cell, self.shape), np.clip(cell, 0, self.shape - 1))
+    def add(self, points: np.ndarray, size: np.ndarray, width: float) -> None:
+        self.centres.append(points)
+        self.diameters.append(size)
+        self.lists.append((CellList(points, width, self.low, self.period), size, width))
+        while len(self.lists) > 1 and self.lists[-2][2] == width and (
+            2 * len(self.lists[-1][1]) >= len(self.lists[-2][1])
+            or len(self.lists[-1][1]) + len(self.lists[-2][1]) <= _REBUILT_AT_ONCE
+        ):
+            self._merge_last()
 
-    def own(self, points: np.ndarray) -> np.ndarray:
-        """The flat index of each point's own cell."""
-        return ((self._cell(points) + self.reach) @ self.strides).astype(np.int32)
+    def close_class(self) -> None:
+        """Merge the lists of the class just placed into one (queried by every smaller class)."""
+        while len(self.lists) > 1 and self.lists[-2][2] == self.lists[-1][2]:
+            self._merge_last()
 
-    def neighbours(self, points: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
-        """(M, K) indices of the spheres in the cells around each point (-1: none)."""
-        cells = self.cells if cells is None else cells
-        return cells[self.own(points)[:, None] + self.flat_offsets[None, :]]
-
-    def put(self, points: np.ndarray, index: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
-        """Write ``index`` into the cell of each point (and its periodic images); a later
-        point of the same cell overwrites an earlier one. Returns the flat cells written."""
-        cells = self.cells if cells is None else cells
-        cell = self._cell(points) + self.reach
-        written = []
-        for image in self.images:  # 1, 3, 9 or 27 of them: the periodic copies in the padding
-            shifted = cell + image
-            inside = np.all((shifted >= 0) & (shifted < self.padded), axis=1)
-            flat = shifted[inside] @ self.strides
-            cells[flat] = index[inside]
-            written.append(flat)
-        return np.concatenate(written)
+    def _merge_last(self) -> None:
+        (a, da, width), (b, db, _) = self.lists[-2], self.lists[-1]
+        merged = np.concatenate((a.points, b.points))
+        self.lists[-2:] = [(CellList(merged, width, self.low, self.period), np.concatenate((da, db)), width)]
 
 
-MAX_OCCUPANCY_CELLS = 1 << 24
-"""Cells of the occupancy grid at most (128 MiB); a sparser arrangement is refused."""
+_RATE_ROUNDS = 8
+"""Rounds over which the rate of free candidates is measured, to give up early."""
+_REBUILT_AT_ONCE = 1 << 16
+"""Spheres of a class below which its lists are rebuilt as one every round (a few ms)."""
+
+
+def _apart(points: np.ndarray, size: np.ndarray, width: float, low: np.ndarray, period: np.ndarray) -> np.ndarray:
+    """Which of a round's candidates to keep: of two that overlap, the later goes."""
+    later = np.zeros(len(points), dtype=bool)
+    for a, b in CellList(points, width, low, period).pairs():
+        overlap = pair_distance(points, a, b, period) < 0.5 * (size[a] + size[b])
+        later[np.maximum(a, b)[overlap]] = True
+    return ~later
 
 
 def random_spheres(
@@ -177,87 +177,72 @@ def random_spheres(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Centres and diameters of non-overlapping spheres in the box ``[low, high]``.
 
-    Random sequential addition, in rounds: each round draws a batch of
-    candidates for the spheres still wanted (largest first), drops those that
-    overlap a placed sphere (looked up on an occupancy grid, no loop over
+    Random sequential addition, largest first, class by class (diameters by
+    powers of 2, workflow/scene/neighbours.py): each round draws a batch of
+    candidates for the class's spheres still wanted, drops those that overlap
+    a placed sphere (looked up in the placed spheres' cell lists, no loop over
     spheres) or an earlier candidate of the batch, and places at most one
     candidate per sphere wanted. Along a ``periodic`` axis a sphere may
     straddle the box's faces (the box is then the whole periodic length).
-    Reproducible by ``seed``. Raises ValueError when the spheres wanted cannot
-    be placed within ``RANDOM_ROUNDS`` rounds (too dense for random addition).
+    Reproducible by ``seed``. Time and memory O(spheres) whatever the spread
+    of diameters: at most ``RANDOM_ROUNDS`` x max(spheres, ``RANDOM_BATCH``)
+    candidates in all. Raises ValueError when the spheres wanted cannot be
+    placed so (too dense for random addition), or a class places nothing in
+    ``RANDOM_STALL_ROUNDS`` rounds in a row.
     """
     rng = np.random.default_rng(seed)
     length = high - low
     volume = float(np.prod(length))
     diameters = _diameters_for(rng, volume, fraction, count, diameter, diameter_range, max_spheres)
     wanted = len(diameters)
-    if np.any(~periodic & (length < diameters[0])):
+    if np.any(length < diameters[0]):
         raise ValueError(f"a box at least one largest diameter ({diameters[0]:.6g} m) long on every axis")
-    if _Occupancy.size(length, float(diameters.min()), float(diameters.max())) > MAX_OCCUPANCY_CELLS:
-        raise ValueError(
-            f"a box of at most {MAX_OCCUPANCY_CELLS} cells of the smallest diameter / sqrt(3) "
-            f"(a smaller box or larger spheres)"
-        )
-    grid = _Occupancy(low, length, periodic, float(diameters.min()), float(diameters.max()))
     period = np.where(periodic, length, 0.0)
-    placed_at = np.empty((0, 3))
-    placed_d = np.empty(0)
-    pending = diameters  # largest first
-    tries = stalled = 0
-    # the batch's own grid, allocated once and cleared cell by cell after each round
-    # (a round writes at most 27 cells per candidate, far fewer than the grid holds)
-    scratch = np.full_like(grid.cells, -1)
-    for _ in range(RANDOM_ROUNDS):
-        if not len(pending) or stalled >= RANDOM_STALL_ROUNDS:
+    placed = _Placed(low, period)
+    budget = RANDOM_ROUNDS * max(wanted, RANDOM_BATCH)
+    tries = 0
+    missing = 0
+    for members in size_classes(diameters):
+        pending = diameters[members]  # largest first
+        width = float(pending[0])
+        stalled = 0
+        recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
+        while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
+            batch = min(max(len(pending), RANDOM_BATCH), budget - tries)
+            owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
+            size = pending[owner]
+            radius = 0.5 * size[:, None]
+            span_lo = np.where(periodic, low, low + radius)
+            span_hi = np.where(periodic, high, high - radius)
+            candidates = rng.uniform(0.0, 1.0, (batch, 3)) * (span_hi - span_lo) + span_lo
+            tries += batch
+            free = np.flatnonzero(~placed.clashes(candidates, size))
+            free = free[_apart(candidates[free], size[free], width, low, period)]
+            _, first = np.unique(owner[free], return_index=True)
+            chosen = free[first]
+            if len(chosen):
+                placed.add(candidates[chosen], size[chosen], width)
+            taken = np.zeros(len(pending), dtype=bool)
+            taken[owner[chosen]] = True
+            pending = pending[~taken]
+            stalled = 0 if len(chosen) else stalled + 1
+            recent.append((batch, len(free)))
+            drawn, found = (sum(r) for r in zip(*recent[-_RATE_ROUNDS:]))
+            if len(recent) >= _RATE_ROUNDS and len(pending) * drawn > (found + 1) * (budget - tries):
+                break  # even at the recent rounds' rate of free candidates (it only falls as spheres
+                # are added) the tries left cannot place the rest: refused now, not after all of them
+        placed.close_class()
+        missing += len(pending)
+        if missing:
             break
-        batch = max(len(pending), RANDOM_BATCH)
-        owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
-        size = pending[owner]
-        radius = 0.5 * size[:, None]
-        span_lo = np.where(periodic, low, low + radius)
-        span_hi = np.where(periodic, high, high - radius)
-        candidates = rng.uniform(0.0, 1.0, (batch, 3)) * (span_hi - span_lo) + span_lo
-        tries += batch
-        # against the placed spheres
-        near = grid.neighbours(candidates)
-        has = near >= 0
-        rows, slots = np.nonzero(has)
-        others = near[rows, slots]
-        gap = np.linalg.norm(separation(candidates[rows], placed_at[others], period), axis=1) \
-            - 0.5 * (size[rows] + placed_d[others])
-        clash = np.zeros(batch, dtype=bool)
-        clash[rows[gap < 0]] = True
-        free = np.flatnonzero(~clash)
-        # among the batch, on a scratch grid: a candidate whose cell another took
-        # overlaps it (a cell is smaller than any sphere); of two in nearby cells
-        # that overlap, the later goes. Then one candidate per sphere wanted.
-        written = grid.put(candidates[free], free, scratch)
-        free = free[scratch[grid.own(candidates[free])] == free]
-        near = grid.neighbours(candidates[free], scratch)
-        scratch[written] = -1
-        rows, slots = np.nonzero((near >= 0) & (near < free[:, None]))
-        others = near[rows, slots]
-        gap = np.linalg.norm(separation(candidates[free[rows]], candidates[others], period), axis=1) \
-            - 0.5 * (size[free[rows]] + size[others])
-        later = np.zeros(len(free), dtype=bool)
-        later[rows[gap < 0]] = True
-        free = free[~later]
-        _, first = np.unique(owner[free], return_index=True)
-        chosen = free[first]
-        grid.put(candidates[chosen], np.arange(len(placed_d), len(placed_d) + len(chosen)))
-        placed_at = np.vstack((placed_at, candidates[chosen]))
-        placed_d = np.concatenate((placed_d, size[chosen]))
-        taken = np.zeros(len(pending), dtype=bool)
-        taken[owner[chosen]] = True
-        pending = pending[~taken]
-        stalled = 0 if len(chosen) else stalled + 1
-    if len(pending):
+    placed_d = np.concatenate(placed.diameters) if placed.diameters else np.empty(0)
+    if missing or len(placed_d) < wanted:
         reached = float(np.sum(np.pi / 6.0 * placed_d**3)) / volume
         raise ValueError(
             f"an arrangement random addition can reach: placed {len(placed_d)} of {wanted} spheres "
-            f"(solid fraction {reached:.3g}) in {tries} tries; random sequential addition jams near "
-            f"0.38 (less in a small box or beside walls): ask for fewer spheres or use a lattice"
+            f"(solid fraction {reached:.3g}) in {tries} tries; {RANDOM_REACH}: ask for fewer spheres or use a lattice"
         )
+    placed_at = np.concatenate(placed.centres)
     order = rng.permutation(len(placed_d))  # ids not sorted by size
     return placed_at[order], placed_d[order]
 

@@ -28,7 +28,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["CHUNK", "CellList", "candidate_pairs", "close_pairs", "first_overlaps", "separation", "size_classes"]
+__all__ = [
+    "CHUNK", "CellList", "candidate_pairs", "close_pairs", "first_overlaps", "pair_distance", "separation",
+    "size_classes",
+]
 
 CHUNK = 1 << 19
 """Candidate pairs judged at a time (each a few tens of bytes of work arrays: ~20 MiB)."""
@@ -49,11 +52,15 @@ def separation(a: np.ndarray, b: np.ndarray, period: np.ndarray) -> np.ndarray:
     return delta
 
 
-def _distance(points: np.ndarray, i: np.ndarray, j: np.ndarray, period: np.ndarray) -> np.ndarray:
-    """|x_j - x_i| by minimum image, one axis at a time (work arrays of len(i), not len(i) x 3)."""
+def pair_distance(
+    points: np.ndarray, i: np.ndarray, j: np.ndarray, period: np.ndarray, others: np.ndarray | None = None
+) -> np.ndarray:
+    """|x_j - x_i| by minimum image, ``x_i`` of ``points`` and ``x_j`` of ``others`` (default: ``points``),
+    one axis at a time (work arrays of len(i), not len(i) x 3)."""
+    others = points if others is None else others
     total = np.zeros(len(i))
     for axis in range(3):
-        delta = points[j, axis] - points[i, axis]
+        delta = others[j, axis] - points[i, axis]
         if period[axis] > 0:
             delta -= period[axis] * np.round(delta / period[axis])
         total += delta * delta
@@ -249,7 +256,7 @@ def first_overlaps(
     period = np.zeros(3) if period is None else np.asarray(period, dtype=float)
     for i, j in candidate_pairs(points, radius * max(1.0, 1.0 - tolerance), low, period):
         contact = radius[i] + radius[j]
-        gap = _distance(points, i, j, period) - contact
+        gap = pair_distance(points, i, j, period) - contact
         bad = gap < -tolerance * contact
         if bad.any():
             return i[bad], j[bad], gap[bad]
@@ -271,7 +278,7 @@ def close_pairs(
     found_i, found_j, found_d = [_EMPTY], [_EMPTY], [np.empty(0)]
     if cutoff > 0 and len(points) >= 2:
         for i, j in candidate_pairs(points, np.full(len(points), 0.5 * float(cutoff)), low, period):
-            distance = _distance(points, i, j, period)
+            distance = pair_distance(points, i, j, period)
             close = distance < cutoff
             found_i.append(np.minimum(i[close], j[close]))
             found_j.append(np.maximum(i[close], j[close]))
