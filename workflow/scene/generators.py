@@ -44,6 +44,11 @@ def lattice_centres(
     leaves the box.
     """
     length = high - low
+    if counts is not None:  # judged as Python integers before any array is made from them
+        counts = [int(c) for c in counts]
+        if min(counts) < 1 or math.prod(counts) > max_spheres:
+            raise ValueError(f"counts >= 1 whose product is at most {max_spheres} (the spheres of a scene)")
+        counts = np.array(counts, dtype=np.int64)
     if spacing is not None:
         if np.any(spacing < diameter):
             raise ValueError(f"a spacing of at least the diameter {diameter:.6g} m on every axis")
@@ -61,7 +66,7 @@ def lattice_centres(
                 f"{int(length[axis] // diameter)} spheres)"
             )
         first = low + 0.5 * pitch
-    total = int(np.prod(counts.astype(float)))
+    total = math.prod(int(c) for c in counts)
     if total > max_spheres:
         raise ValueError(f"a lattice of at most {max_spheres} spheres (this one has {total})")
     grids = np.meshgrid(*[first[a] + pitch[a] * np.arange(counts[a]) for a in range(3)], indexing="ij")

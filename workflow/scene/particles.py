@@ -18,6 +18,7 @@ into arrays by workflow/scene/sources.py; these models only hold the text.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Union
@@ -170,8 +171,12 @@ class Lattice(_Model):
         spacing = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,) * 3
         if self.spacing is not None and min(spacing) <= 0:
             raise SceneError(f"{HERE}.spacing: got {_fmt(self.spacing)}; accepted: spacings > 0, m")
-        if self.counts is not None and min(self.counts) < 1:
-            raise SceneError(f"{HERE}.counts: got {_fmt(self.counts)}; accepted: integers >= 1")
+        if self.counts is not None and (min(self.counts) < 1 or math.prod(self.counts) > MAX_SPHERES):
+            # judged as Python integers: a count past int64 never reaches an array
+            raise SceneError(
+                f"{HERE}.counts: got {_fmt(self.counts)}; accepted: integers >= 1 whose product is at most "
+                f"{MAX_SPHERES} (the spheres of a scene)"
+            )
         return self
 
 
