@@ -23,8 +23,8 @@ RANDOM_BATCH = 4096
 RANDOM_STALL_ROUNDS = 40
 """Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
 RANDOM_REACH = (
-    "random sequential addition jams near 0.38 in bulk; in practice it places about 0.33 in a periodic box "
-    "and 0.31 in a closed one of 15 diameters (less in a smaller box)"
+    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.31 in a closed box 15 "
+    "diameters wide and 0.34 in a periodic one (0.28 and 0.31 with a decade of diameters), less in a smaller box"
 )
 """What the refusal says the arrangement reaches (measured: docs/notes-22/overlap.md)."""
 
