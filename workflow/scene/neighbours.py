@@ -33,8 +33,8 @@ __all__ = [
     "size_classes",
 ]
 
-CHUNK = 1 << 19
-"""Candidate pairs judged at a time (each a few tens of bytes of work arrays: ~20 MiB)."""
+CHUNK = 1 << 18
+"""Candidate pairs judged at a time (about 80 bytes of work arrays each: ~20 MiB)."""
 
 _OFFSETS = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T
 _FORWARD = _OFFSETS[[tuple(o) > (0, 0, 0) for o in _OFFSETS]]  # 13: one of each pair o, -o

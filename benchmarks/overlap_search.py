@@ -1,0 +1,129 @@
+"""The overlap search and the random source at scale: CPU time and peak memory (issue 22).
+
+    .venv/bin/python benchmarks/overlap_search.py [--sizes 1000 10000 100000 200000] [--no-reach]
+
+1. ``check_overlap`` (workflow/scene/checks.py, the search of
+   workflow/scene/neighbours.py) on N spheres at spreads d_max / d_min of 1,
+   10 and 40 (a cubic lattice of pitch d_max, diameters log-uniform in the
+   range: no two overlap, every size class populated), on one 20 mm sphere
+   among N - 1 of 0.5 mm (a lattice of pitch 0.6 mm), and on N identical
+   spheres (every pair overlapping: refused at the first chunk);
+2. the random source (``random_spheres``): the largest solid fraction it
+   reaches, on a grid of 0.01, for three seeds, monodisperse and with a decade
+   of diameters, in a closed and a periodic box 15 (largest) diameters wide.
+
+CPU s of this process (``time.process_time``), the peak by ``tracemalloc`` in a
+second run (it slows Python). Writes ``benchmarks/results/overlap_search.md``
+(quoted in docs/notes-22/overlap.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from workflow.errors import SceneError
+from workflow.scene.checks import check_overlap
+from workflow.scene.generators import random_spheres
+
+RESULTS = Path(__file__).parent / "results" / "overlap_search.md"
+
+
+def stand_in(position: np.ndarray, diameter: np.ndarray):
+    """The scene and spheres check_overlap reads."""
+    particles = SimpleNamespace(count=len(position), position=position, radius=0.5 * diameter, name=str)
+    high = float(position.max()) + float(diameter.max())
+    return SimpleNamespace(domain=SimpleNamespace(min=(-1.0,) * 3, max=(high,) * 3, periodic=(False,) * 3)), particles
+
+
+def lattice(count: int, pitch: float) -> np.ndarray:
+    side = int(np.ceil(count ** (1 / 3)))
+    return np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)[:count] * pitch
+
+
+def sphere_set(kind: str, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    if kind == "identical":
+        return np.full((count, 3), 0.5), np.full(count, 0.01)
+    if kind == "one big":
+        small = lattice(count - 1, 0.0006) + 0.011
+        return np.vstack([small, [[0.0, 0.0, 0.0]]]), np.append(np.full(count - 1, 0.0005), 0.02)
+    spread = float(kind.split()[1])
+    return lattice(count, 1.0), 10.0 ** rng.uniform(-np.log10(spread), 0.0, count)
+
+
+def measure(position: np.ndarray, diameter: np.ndarray) -> tuple[float, float, str]:
+    def run() -> str:
+        try:
+            check_overlap(*stand_in(position, diameter))
+        except SceneError:
+            return "refused"
+        return "accepted"
+
+    started = time.process_time()
+    verdict = run()
+    elapsed = time.process_time() - started
+    tracemalloc.start()
+    try:
+        run()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return elapsed, peak / 2**20, verdict
+
+
+def reach(periodic: bool, spread: bool, seed: int) -> float:
+    """The largest solid fraction on a grid of 0.01 the random source places (monotone in practice)."""
+    box = np.full(3, 0.15 if spread else 0.09)
+    reached = 0.0
+    for fraction in np.arange(0.25, 0.385, 0.01):
+        try:
+            random_spheres(np.zeros(3), box, np.full(3, periodic), float(fraction), None,
+                           None if spread else 0.006, (0.001, 0.01) if spread else None, seed, 200_000)
+        except ValueError:
+            break
+        reached = float(fraction)
+    return reached
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000, 200_000])
+    parser.add_argument("--no-reach", action="store_true", help="skip the random source's sweep")
+    options = parser.parse_args(argv)
+    rng = np.random.default_rng(1)
+    lines = [
+        "# Overlap search and random source (benchmarks/overlap_search.py)", "",
+        "check_overlap: CPU s (time.process_time) and peak MiB (tracemalloc, a second run).", "",
+        "| spheres | set | verdict | CPU s | peak MiB | bytes per sphere |", "|---:|---|---|---:|---:|---:|",
+    ]
+    for count in options.sizes:
+        for kind in ("spread 1", "spread 10", "spread 40", "one big", "identical"):
+            position, diameter = sphere_set(kind, count, rng)
+            elapsed, peak, verdict = measure(position, diameter)
+            row = f"| {count} | {kind} | {verdict} | {elapsed:.3f} | {peak:.1f} | {peak * 2**20 / count:.0f} |"
+            print(row, flush=True)
+            lines.append(row)
+    if not options.no_reach:
+        lines += ["", "random source: the largest solid fraction placed (grid 0.01, from 0.25), box 15 largest "
+                  "diameters wide (6 mm in 0.09 m; 1 to 10 mm in 0.15 m).", "",
+                  "| diameters | box | seed 0 | seed 1 | seed 2 | CPU s (sweep) |", "|---|---|---:|---:|---:|---:|"]
+        for spread in (False, True):
+            for periodic in (False, True):
+                started = time.process_time()
+                reached = [reach(periodic, spread, seed) for seed in range(3)]
+                row = (f"| {'1 to 10 mm' if spread else '6 mm'} | {'periodic' if periodic else 'closed'} | "
+                       + " | ".join(f"{r:.2f}" for r in reached) + f" | {time.process_time() - started:.1f} |")
+                print(row, flush=True)
+                lines.append(row)
+    RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"wrote {RESULTS}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
