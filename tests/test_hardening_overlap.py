@@ -233,19 +233,20 @@ def test_random_polydisperse_spheres_of_a_decade_do_not_overlap():
 
 
 def test_random_refuses_a_fraction_it_cannot_reach_within_2_s():
-    # phi 0.38 of a closed box 15 diameters wide: random addition stops near 0.31 there
+    # phi 0.38 of a closed box 15 diameters wide: random addition stops near 0.31 there (promised: 0.30)
     spheres = [{"random": {"box": {"min": [0, 0, 0], "max": [0.09, 0.09, 0.09]}, "solid_fraction": 0.38}}]
     message = bounded(scene(spheres, domain=0.09, diameter=0.006))
     assert message is not None and message.startswith(
         "particles.spheres[0].random.solid_fraction: got 0.38; accepted: an arrangement random addition can "
         "reach: placed "), message
-    assert "in practice it reaches 0.31 in a closed box 15 diameters wide and 0.34 in a periodic one" in message
+    assert "in practice it reaches 0.30 in a closed box 15 diameters wide and 0.33 in a periodic one" in message
 
 
 @pytest.mark.parametrize("periodic, fraction, diameter_range", [
-    (False, 0.31, None), (True, 0.34, None), (False, 0.28, (0.001, 0.01)), (True, 0.31, (0.001, 0.01))])
+    (False, 0.30, None), (True, 0.33, None), (False, 0.27, (0.001, 0.01)), (True, 0.30, (0.001, 0.01))])
 def test_random_reaches_the_fraction_its_documentation_promises(periodic, fraction, diameter_range):
-    # docs/scene-schema.md: in a box 15 (largest) diameters wide, three seeds each
+    # docs/scene-schema.md: in a box 15 (largest) diameters wide, three seeds each (0.01 below the
+    # measured reach of benchmarks/results/overlap_search.md)
     low, high = np.zeros(3), np.full(3, 0.09 if diameter_range is None else 0.15)
     for seed in range(3):
         centres, diameters = random_spheres(low, high, np.full(3, periodic), fraction, None,

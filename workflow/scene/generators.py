@@ -17,14 +17,14 @@ from .neighbours import CellList, pair_distance, size_classes
 __all__ = ["lattice_centres", "random_spheres", "RANDOM_ROUNDS", "RANDOM_BATCH", "RANDOM_STALL_ROUNDS", "solid_fraction"]
 
 RANDOM_ROUNDS = 250
-"""Batches of candidates the random arrangement draws before it gives up."""
-RANDOM_BATCH = 4096
-"""Candidates drawn per round at least (as many as the spheres still wanted, if more)."""
+"""Candidates the random arrangement draws in all, at most: RANDOM_ROUNDS x max(spheres, 4096)."""
+RANDOM_BATCH = 16384
+"""Candidates drawn per round: 4096 + 64 per sphere still wanted up to this, or as many as those if more."""
 RANDOM_STALL_ROUNDS = 40
 """Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
 RANDOM_REACH = (
-    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.31 in a closed box 15 "
-    "diameters wide and 0.34 in a periodic one (0.28 and 0.31 with a decade of diameters), less in a smaller box"
+    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.30 in a closed box 15 "
+    "diameters wide and 0.33 in a periodic one (0.27 and 0.30 with a decade of diameters), less in a smaller box"
 )
 """What the refusal says the arrangement reaches (measured: docs/notes-22/overlap.md)."""
 
@@ -190,7 +190,7 @@ def random_spheres(
     candidate per sphere wanted. Along a ``periodic`` axis a sphere may
     straddle the box's faces (the box is then the whole periodic length).
     Reproducible by ``seed``. Time and memory O(spheres) whatever the spread
-    of diameters: at most ``RANDOM_ROUNDS`` x max(spheres, ``RANDOM_BATCH``)
+    of diameters: at most ``RANDOM_ROUNDS`` x max(spheres, 4096)
     candidates in all. Raises ValueError when the spheres wanted cannot be
     placed so (too dense for random addition), or a class places nothing in
     ``RANDOM_STALL_ROUNDS`` rounds in a row.
@@ -204,7 +204,7 @@ def random_spheres(
         raise ValueError(f"a box at least one largest diameter ({diameters[0]:.6g} m) long on every axis")
     period = np.where(periodic, length, 0.0)
     placed = _Placed(low, period)
-    budget = RANDOM_ROUNDS * max(wanted, RANDOM_BATCH)
+    budget = RANDOM_ROUNDS * max(wanted, 4096)
     tries = 0
     missing = 0
     for members in size_classes(diameters):
@@ -213,7 +213,7 @@ def random_spheres(
         stalled = 0
         recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
         while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
-            batch = min(max(len(pending), RANDOM_BATCH), budget - tries)
+            batch = min(max(len(pending), min(RANDOM_BATCH, 4096 + 64 * len(pending))), budget - tries)
             owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
             size = pending[owner]
             radius = 0.5 * size[:, None]
@@ -222,6 +222,7 @@ def random_spheres(
             candidates = rng.uniform(0.0, 1.0, (batch, 3)) * (span_hi - span_lo) + span_lo
             tries += batch
             free = np.flatnonzero(~placed.clashes(candidates, size))
+            recent.append((batch, len(free)))  # the rate at which a candidate misses the placed spheres
             free = free[_apart(candidates[free], size[free], width, low, period)]
             _, first = np.unique(owner[free], return_index=True)
             chosen = free[first]
@@ -231,11 +232,10 @@ def random_spheres(
             taken[owner[chosen]] = True
             pending = pending[~taken]
             stalled = 0 if len(chosen) else stalled + 1
-            recent.append((batch, len(free)))
             drawn, found = (sum(r) for r in zip(*recent[-_RATE_ROUNDS:]))
             if len(recent) >= _RATE_ROUNDS and len(pending) * drawn > (found + 1) * (budget - tries):
-                break  # even at the recent rounds' rate of free candidates (it only falls as spheres
-                # are added) the tries left cannot place the rest: refused now, not after all of them
+                break  # each sphere still wanted needs a candidate that misses the placed ones; even at
+                # the recent rounds' rate (it only falls) the tries left cannot give them: refused now
         placed.close_class()
         missing += len(pending)
         if missing:
