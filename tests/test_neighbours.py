@@ -35,3 +35,30 @@ def test_overlapping_spheres_in_a_layer_on_the_floor_are_refused():
     }
     with pytest.raises(SceneError, match="got spheres that overlap"):
         validate_scene(data)
+
+
+def _brute_close(points: np.ndarray, cutoff: float, period: np.ndarray) -> set[tuple[int, int]]:
+    delta = points[None, :, :] - points[:, None, :]
+    delta = np.where(period > 0, delta - period * np.round(delta / np.where(period > 0, period, 1.0)), delta)
+    distance = np.linalg.norm(delta, axis=2)
+    return {(int(a), int(b)) for a, b in zip(*np.nonzero(distance < cutoff)) if a < b}
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_pairs_of_a_tight_cluster_in_a_huge_box_are_found_by_ranked_cells(periodic):
+    # 1 um cells across 2 km on three axes: 8e27 cells, past an int64 key; the cells are keyed
+    # by their rank along each axis (issue 22: memory O(points) whatever the box)
+    from workflow.scene.neighbours import CellList, first_overlaps
+
+    rng = np.random.default_rng(5)
+    cluster = 1e-5 * rng.random((300, 3))
+    corners = np.array([[1999.0, 0.0, 0.0], [0.0, 1999.0, 0.0], [0.0, 0.0, 1999.0], [1999.0, 1999.0, 1999.999999]])
+    points = np.vstack([cluster, corners])
+    period = np.full(3, 2000.0) if periodic else np.zeros(3)
+    assert not CellList(points, 1e-6, np.zeros(3), period).linear
+    i, j, _ = close_pairs(points, 1e-6, np.zeros(3), period)
+    expected = _brute_close(points, 1e-6, period)
+    assert len(expected) > 50 and set(zip(i.tolist(), j.tolist())) == expected
+    radius = np.full(len(points), 2e-7)
+    found, _, _ = first_overlaps(points, radius, np.zeros(3), period)
+    assert bool(len(found)) == bool(_brute_close(points, 4e-7, period))
