@@ -122,7 +122,8 @@ def test_twenty_thousand_identical_rows_are_refused_at_the_first_overlap_in_boun
     centres = np.full((20_000, 3), 0.1)
     message = bounded(scene([{"file": csv_file(tmp_path, centres, np.full(20_000, 0.0005))}]))
     assert message is not None and " got spheres that overlap, gap -0.0005 m " in message, message
-    assert message.startswith("particles.spheres[0] (file sphere 0; id 0) and particles.spheres[0] (file sphere 1; "), message
+    first_pair = "particles.spheres[0] (file sphere 0; id 0) and particles.spheres[0] (file sphere 1; "
+    assert message.startswith(first_pair), message
     assert ", and at least " in message and " more overlapping pairs; accepted: spheres apart" in message
 
 
@@ -280,7 +281,8 @@ def test_lattice_counts_past_int64_or_max_spheres_are_refused_in_one_line(counts
 def test_lattice_counts_past_int64_at_the_command_line_exit_2_with_one_line(tmp_path):
     path = tmp_path / "scene.yaml"
     path.write_text(yaml.safe_dump(scene([{"lattice": {"box": BOX, "counts": [1, 1, 1]}}], diameter=0.006)))
-    result = CliRunner().invoke(cli, ["check", str(path), "--set", f"particles.spheres.0.lattice.counts=[{2**63}, 1, 1]"])
+    counts = f"particles.spheres.0.lattice.counts=[{2**63}, 1, 1]"
+    result = CliRunner().invoke(cli, ["check", str(path), "--set", counts])
     assert result.exit_code == 2, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "particles.spheres[0].lattice.counts: got [9223372036854775808, 1, 1]" in lines[0]
