@@ -18,6 +18,7 @@ into arrays by workflow/scene/sources.py; these models only hold the text.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -181,8 +182,12 @@ class Lattice(_Model):
         spacing = self.spacing if isinstance(self.spacing, tuple) else (self.spacing,) * 3
         if self.spacing is not None and min(spacing) <= 0:
             raise SceneError(f"{HERE}.spacing: got {_fmt(self.spacing)}; accepted: spacings > 0, m")
-        if self.counts is not None and min(self.counts) < 1:
-            raise SceneError(f"{HERE}.counts: got {_fmt(self.counts)}; accepted: integers >= 1")
+        if self.counts is not None and (min(self.counts) < 1 or math.prod(self.counts) > MAX_SPHERES):
+            # judged as Python integers: a count past int64 never reaches an array
+            raise SceneError(
+                f"{HERE}.counts: got {_fmt(self.counts)}; accepted: integers >= 1 whose product is at most "
+                f"{MAX_SPHERES} (the spheres of a scene)"
+            )
         return self
 
 
@@ -197,7 +202,9 @@ class RandomArrangement(_Model):
     solid_fraction: Number | None = Field(
         None, gt=0, le=0.38,
         description="null, or a target solid fraction 0 < phi <= 0.38 of the box (random sequential "
-                    "addition jams at 0.383, less beside walls: denser beds want a lattice or a file)",
+                    "addition jams at 0.383 in bulk; in practice it reaches 0.30 in a closed box 15 diameters "
+                    "wide, 0.33 in a periodic one, less with a wide spread of diameters or in a smaller box: "
+                    "denser beds want a lattice or a file)",
     )
     count: Count | None = Field(None, ge=1, le=MAX_SPHERES, description=f"null or a count 1..{MAX_SPHERES}")
     seed: Count = Field(0, ge=0, le=2**32 - 1, description=_SEED)
