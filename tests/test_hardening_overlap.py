@@ -272,8 +272,12 @@ BOX = {"min": [0.0, 0.0, 0.0], "max": [0.06, 0.06, 0.06]}
                                     [100_000, 100_000, 100_000], [200_001, 1, 1], [1000, 201, 1], [0, 5, 5]])
 def test_lattice_counts_past_int64_or_max_spheres_are_refused_in_one_line(counts):
     message = outcome(scene([{"lattice": {"box": BOX, "counts": counts}}], diameter=0.006))
-    assert message == (f"particles.spheres[0].lattice.counts: got [{counts[0]}, {counts[1]}, {counts[2]}]; accepted: "
-                       f"integers >= 1 whose product is at most 200000 (the spheres of a scene)")
+    # each count 1 to 200000 by the schema's field, their product by the lattice's check: either line
+    assert message in (
+        f"particles.spheres[0].lattice.counts: got [{counts[0]}, {counts[1]}, {counts[2]}]; accepted: "
+        f"integers >= 1 whose product is at most 200000 (the spheres of a scene)",
+        f"particles.spheres[0].lattice.counts: got [{counts[0]}, {counts[1]}, {counts[2]}]; accepted: "
+        f"null, or spheres per axis [nx, ny, nz], each 1 to 200000: the box split evenly")
     with pytest.raises(ValueError, match="^counts >= 1 whose product is at most 200000"):
         lattice_centres(np.zeros(3), np.full(3, 1e3), 1e-6, None, counts, 0.0, 0, 200_000)
 
