@@ -125,12 +125,15 @@ def open_regular(path: str | os.PathLike[str], key: str, limit: int, what: str =
 def read_bytes(path: str | os.PathLike[str], key: str, limit: int, what: str = "a file") -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes (:func:`open_regular`)."""
     with open_regular(path, key, limit, what) as handle:
+        # read(n) allocates n bytes before it reads: ask for the judged size (and one byte to
+        # tell a file that grew), not for the limit
+        size = os.fstat(handle.fileno()).st_size
         try:
-            data = handle.read(limit + 1)
+            data = handle.read(size + 1)
         except OSError as error:
             raise _refuse(key, path, f"which cannot be read ({error.strerror or error})", f"{what}, readable") from None
-    if len(data) > limit:
-        raise _refuse(key, path, "a file that grew past its limit while read", f"{what} of at most {_size_text(limit)}")
+    if len(data) > size:
+        raise _refuse(key, path, "a file that grew while it was read", f"{what} of at most {_size_text(limit)}, unchanging")
     return data
 
 
