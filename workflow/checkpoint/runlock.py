@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import stat
 from pathlib import Path
 
 from workflow.errors import SceneError
@@ -29,12 +30,26 @@ LOCK_NAME = ".entrain-lock"
 class RunLock:
     """A held lock; ``release()`` (or the ``with`` block, or process exit) lets it go."""
 
-    def __init__(self, path: Path, fd: int) -> None:
+    def __init__(self, path: Path, fd: int, created: bool = False) -> None:
         self.path = path
         self._fd: int | None = fd
+        self.created = created
+        """Whether ``acquire`` made the file (it did not exist)."""
 
-    def release(self) -> None:
+    def announce(self) -> None:
+        """Write this process's pid into the lock file (what a refused second run names)."""
         if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def release(self, undo: bool = False) -> None:
+        """Let the lock go; ``undo``: remove the file too if ``acquire`` made it (a refused resume)."""
+        if self._fd is not None:
+            if undo and self.created:
+                try:
+                    os.unlink(self.path)
+                except OSError:
+                    pass
             os.close(self._fd)
             self._fd = None
 
@@ -57,16 +72,33 @@ def _holder(fd: int) -> str:
     return f" (pid {text})" if text.isdigit() else ""
 
 
-def acquire(run_dir: Path, key: str = "--out") -> RunLock:
-    """Lock ``run_dir`` (which must exist) or raise SceneError naming ``key`` (one line)."""
+def acquire(run_dir: Path, key: str = "--out", announce: bool = True) -> RunLock:
+    """Lock ``run_dir`` (which must exist) or raise SceneError naming ``key`` (one line).
+
+    ``announce``: write the pid at once (``RunLock.announce``)."""
     path = Path(run_dir) / LOCK_NAME
+    flags = os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
+    created = False
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        try:
+            fd = os.open(path, flags)
+        except FileNotFoundError:
+            fd = os.open(path, flags | os.O_CREAT | os.O_EXCL, 0o644)
+            created = True
     except OSError as error:
         raise SceneError(
             f"{key}: got {show_path(run_dir)}; accepted: a run directory whose lock file "
             f"{LOCK_NAME} can be opened ({error.strerror})"
         ) from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "not a regular file"
+        raise SceneError(
+            f"{key}: got {show_path(run_dir)}, whose lock file {LOCK_NAME} is {kind}; accepted: a run "
+            f"directory whose {LOCK_NAME} is a regular file (remove it)"
+        )
+    os.set_blocking(fd, True)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as error:
@@ -81,6 +113,7 @@ def acquire(run_dir: Path, key: str = "--out") -> RunLock:
             f"{key}: got {show_path(run_dir)}; accepted: a run directory that can be locked "
             f"({error.strerror})"
         ) from None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-    return RunLock(path, fd)
+    lock = RunLock(path, fd, created)
+    if announce:
+        lock.announce()
+    return lock
