@@ -30,9 +30,12 @@ from workflow.errors import SceneError
 # ------------------------------------------------------------------ the store
 
 
+_CORE = {name: b"{}" for name in store.CORE_FILES}
+
+
 def _make(root, step, files=None):
     partial = store.begin(root, step)
-    for name, content in (files or {"coupler.json": b"{}", "fluid/0.1/U": bytes(range(256)) * 8}).items():
+    for name, content in (files or {**_CORE, "fluid/0.1/U": bytes(range(256)) * 8}).items():
         (partial / name).parent.mkdir(parents=True, exist_ok=True)
         (partial / name).write_bytes(content)
     return store.seal(partial, step, step * 0.1, 0.1)
@@ -45,7 +48,7 @@ def test_a_sealed_checkpoint_lists_every_file_with_size_and_sha256(tmp_path):
     manifest = json.loads((sealed.path / "manifest.json").read_text())
     assert (manifest["step"], manifest["time"], manifest["dt"]) == (7, 7 * 0.1, 0.1)
     entries = {e["path"]: e for e in manifest["files"]}
-    assert set(entries) == {"coupler.json", "fluid/0.1/U"}
+    assert set(entries) == {*store.CORE_FILES, "fluid/0.1/U"}
     assert entries["fluid/0.1/U"]["bytes"] == 2048
     import hashlib
 
@@ -96,8 +99,12 @@ def test_rotation_keeps_the_newest_and_removes_partials(tmp_path):
     removed = store.rotate(tmp_path, keep=2)
     assert [p.name for p in store.checkpoints(tmp_path)] == ["step-00000006", "step-00000008"]
     assert {p.name for p in removed} == {"step-00000002", "step-00000004", ".partial-10"}
-    store.discard_after(tmp_path, 6)
+    store.set_aside_after(tmp_path, 6)  # a resume from step 6: step 8 set aside, kept
     assert [p.name for p in store.checkpoints(tmp_path)] == ["step-00000006"]
+    assert (tmp_path / "checkpoints" / ".skipped-step-00000008").is_dir()
+    _make(tmp_path, 8)  # the resumed run seals step 8: the one set aside goes at the rotation
+    store.rotate(tmp_path, keep=2)
+    assert not (tmp_path / "checkpoints" / ".skipped-step-00000008").exists()
 
 
 def test_a_manifest_of_another_step_is_refused(tmp_path):

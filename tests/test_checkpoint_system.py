@@ -57,6 +57,13 @@ def assert_same_history(got: Path, expected: Path) -> None:
             assert difference <= ROUND_OFF * scale, f"{name}: {difference} against {scale}"
 
 
+def as_killed(run_dir: Path) -> None:
+    """A completed run's summary.json made to say ``running``, as a coupler killed by SIGKILL leaves
+    it: a completed run is resumed only with a later end time (nothing of it is changed otherwise)."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    (run_dir / "summary.json").write_text(json.dumps(dict(summary, status="running")))
+
+
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory) -> Path:
     """The small settling sphere (YADE) over 16 steps in one go."""
@@ -84,6 +91,9 @@ def test_prescribed_motion_resumed_equals_the_run_in_one_go(tmp_path, options):
     assert [p.name for p in found[:2]] == ["step-00000003", "step-00000006"]
     for later in found[1:]:
         shutil.rmtree(later)
+    completed = entrain("run", "--resume", str(run_dir))  # completed, its end time not extended
+    assert completed.returncode == 2 and "and the run completed at 0.1 s" in completed.stderr
+    as_killed(run_dir)
     np_options = options if options[:1] == ("--np",) else ()
     if not options:
         # a longer run would widen the prescribed path's uniform box: refused, nothing touched
@@ -230,6 +240,7 @@ def test_an_les_channel_resumed_ends_with_the_uninterrupted_fields(tmp_path, del
     shutil.copytree(run_dir / "case" / "0.2", tmp_path / "straight")
     for later in store.checkpoints(run_dir)[1:]:
         shutil.rmtree(later)
+    as_killed(run_dir)
     resumed = entrain("run", "--resume", str(run_dir), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming channel-les from step-00000005" in resumed.stdout
@@ -267,6 +278,7 @@ def test_running_means_of_a_moving_sphere_resume_to_the_uninterrupted_ones(tmp_p
     assert all(v is not None for v in expected.values()), [k for k, v in expected.items() if v is None]
     for later in store.checkpoints(run_dir)[1:]:
         shutil.rmtree(later)
+    as_killed(run_dir)
     resumed = entrain("run", "--resume", str(run_dir), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     got = last_means()

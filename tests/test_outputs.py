@@ -15,7 +15,7 @@ from workflow.exchange import HydroForces, ParticleStates
 from workflow import metrics
 from workflow.scene import ParticleArrays
 from workflow.outputs import (
-    UNITS, ParticleHistory, ParticleSeries, write_summary, written_rows,
+    UNITS, ParticleHistory, ParticleSeries, load_tail, write_summary, written_rows,
 )
 
 
@@ -115,7 +115,8 @@ def _history_killed_after_its_checkpoint(tmp_path, checkpoint_row=6, rows=10):
     written = {name: history._file[name][:checkpoint_row] for name in (
         "time", "step", "particles/position", "particles/hydro_force", "particles/slip_rms")}
     history.close()
-    return path, tail, written
+    # the tail as a resume reads it, judged (outputs.load_tail)
+    return path, load_tail(tail, checkpoint_row, PARTICLES.count, checkpoint_row, 0.01 * checkpoint_row), written
 
 
 def damage_chunk(path, name, row):

@@ -375,21 +375,31 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
                 raise _BadInput(f"{name}: got {given!r} with --resume; accepted: --resume RUN_DIR alone "
                                 f"(the scene is RUN_DIR/scene.yaml; --set, --np, --quiet may be given)")
         run_dir = resume_dir
+        from .checkpoint import resume as resuming
+
+        # Nothing of the run changes until the checkpoint has verified whole and every check
+        # passed (resume.prepare only reads); a refusal leaves the directory as it was.
         with _bad_input():
             prelaunch.check_path_limits("--resume", run_dir)
-            lock = runlock.acquire(run_dir, "--resume") if run_dir.is_dir() else None
+            resuming.check_run_dir(run_dir)  # before the lock: a foreign directory gets no lock file
+            lock = runlock.acquire(run_dir, "--resume", announce=False)
+        prepared = None
         try:
-            from .checkpoint import resume as resuming
-
             with _bad_input():
-                resolved, derived, resume = resuming.prepare(run_dir, overrides, n_procs)
+                resolved, derived, prepared = resuming.prepare(run_dir, overrides, n_procs)
                 prelaunch.check_sockets("--resume", resolved, run_dir)
+            _cost_guard(derived, max_cpu_hours, n_procs)
+            prepared.commit()
+            lock.announce()
         except BaseException:
-            if lock is not None:
-                lock.release()
+            if prepared is not None:
+                prepared.abandon()
+            lock.release(undo=True)
             raise
+        resume = prepared
         for reason in resume.skipped:
-            click.echo(f"entrain: skipped checkpoint {reason}", err=True)
+            click.echo(f"entrain: skipped checkpoint {reason} (set aside in checkpoints/.skipped-"
+                       f"{reason.split(':', 1)[0]}/)", err=True)
         click.echo(f"resuming {resolved.name} from {resume.checkpoint.path.name} (t = {resume.checkpoint.time!r} s)")
     else:
         resolved, derived = _scene(scene if scene is not None else DEFAULT_RUN_SCENE, overrides)

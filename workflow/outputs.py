@@ -29,6 +29,7 @@ import h5py
 import numpy as np
 
 from workflow.exchange import HydroForces, ParticleStates
+from workflow.errors import SceneError
 
 if TYPE_CHECKING:
     from workflow.scene import ParticleArrays, Scene
@@ -39,6 +40,7 @@ __all__ = [
     "UNITS",
     "HISTORY_TAIL",
     "ParticleHistory",
+    "load_tail",
     "chunk_shape",
     "written_rows",
     "ParticleSeries",
@@ -83,6 +85,9 @@ CHUNK_ROWS = 4
 _CHUNK_BYTES = 1 << 16  # a vector chunk: 64 KiB
 _BAND_BYTES = 4 << 20  # one band of rows across every sphere, per vector dataset: at most 4 MiB
 _COPY_BYTES = 64 << 20  # rows copied at a time when particles.h5 is rebuilt (ParticleHistory.rebuild)
+_HISTORY_MAX_BYTES = 1 << 40
+"""particles.h5 as a resume reads it: HDF5 reads only the rows asked for, of datasets whose layout
+and declared size were judged first (``safe_read.h5_dataset``); the bound is against a device."""
 HISTORY_TAIL = "particles-tail.npz"
 """A checkpoint's copy of the rows of ``particles.h5`` a kill mid-write can damage (``ParticleHistory.save_tail``)."""
 _OPENFOAM_BASHRC = Path("/usr/share/openfoam/etc/bashrc")
@@ -222,43 +227,59 @@ class ParticleHistory:
             np.savez(f, **arrays)
 
     @classmethod
-    def rebuild(cls, path: Path, tail: Path, scene: Scene, particles: ParticleArrays) -> int:
+    def rebuild(cls, path: Path, tail: Mapping[str, np.ndarray], scene: Scene, particles: ParticleArrays,
+                into: Path | None = None) -> int:
         """Write ``particles.h5`` at ``path`` afresh with the rows a checkpoint needs; their number.
 
         The rows before each dataset's last open chunk (``save_tail``) are copied
-        from the file, in blocks of ``_COPY_BYTES``; the rest come from the checkpoint's ``tail``.
-        The new file replaces the old only once it is complete. ``ValueError`` (one line) if the
-        old file's rows cannot be read.
+        from the file, in blocks of ``_COPY_BYTES``; the rest come from the checkpoint's ``tail``
+        (``load_tail``). The old file is opened through ``safe_read`` (a regular file of at most
+        the rows' size and some), each dataset's layout judged before it is read. The new file is
+        written at ``into`` (default: beside ``path``, then renamed over it once complete; with
+        ``into`` given, ``path`` is left as it is). ``ValueError`` (one line) if the old file's
+        rows cannot be read; nothing is left at ``into`` then.
         """
+        from workflow.safe_read import UnreadableFile, h5_dataset, open_hdf5, shown
+
         path = Path(path)
-        rebuilt = path.with_name(f".{path.name}.rebuilt")
-        with np.load(tail, allow_pickle=False) as saved:
-            last = {name: saved[_tail_key(name)] for name in _PER_STEP}
-            rows = int(saved["rows"])
+        rebuilt = Path(into) if into is not None else path.with_name(f".{path.name}.rebuilt")
+        rows = int(tail["rows"])
+        count = int(particles.count)
+        limit = _HISTORY_MAX_BYTES
         try:
-            with h5py.File(path, "r") as old, cls(rebuilt, scene, particles) as new:
-                if old["particles/id"].shape[0] != new.count:
-                    raise ValueError(f"{old['particles/id'].shape[0]} spheres; the scene has {new.count}")
+            with open_hdf5(path, path.name, limit, "the run's particles.h5") as old, \
+                    cls(rebuilt, scene, particles) as new:
+                ids = h5_dataset(old, "particles/id", path.name, path, "particles.h5", ndim=1, dtype="iu",
+                                 max_bytes=8 * max(count, 1))
+                if ids.shape[0] != new.count:
+                    raise ValueError(f"{ids.shape[0]} spheres; the scene has {new.count}")
                 for name in ("software", "description"):
                     if name in old.attrs:
-                        new._file.attrs[name] = old.attrs[name]
+                        new._file.attrs[name] = str(old.attrs[name])[:65536]
                 for name, dataset in zip(_PER_STEP, new._datasets):
-                    start = rows - len(last[name])
-                    source = old[name]
+                    start = rows - len(tail[_tail_key(name)])
+                    width = dataset.shape[1:]
+                    source = h5_dataset(old, name, path.name, path, "particles.h5", ndim=1 + len(width),
+                                        dtype="iu" if name == "step" else "f", trailing=width, max_bytes=limit)
                     if source.shape[0] < start:
                         raise ValueError(f"{name} holds {source.shape[0]} rows; the checkpoint needs {start}")
                     dataset.resize(rows, axis=0)
-                    block = max(1, _COPY_BYTES // max(1, dataset.dtype.itemsize * int(np.prod(dataset.shape[1:]))))
+                    block = max(1, _COPY_BYTES // max(1, dataset.dtype.itemsize * int(np.prod(width))))
                     for first in range(0, start, block):
                         dataset[first:min(start, first + block)] = source[first:min(start, first + block)]
-                    dataset[start:rows] = last[name]
+                    dataset[start:rows] = tail[_tail_key(name)]
                 new.steps_written = new._capacity = rows
                 new._file.attrs["rows"] = rows
-        except (OSError, RuntimeError, KeyError, ValueError) as error:
+        except UnreadableFile as error:
+            rebuilt.unlink(missing_ok=True)
+            text, prefix = str(error), f"{path.name}: got {shown(path)}, "
+            raise ValueError(f"{path.name}: {text[len(prefix):] if text.startswith(prefix) else text}") from None
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as error:
             rebuilt.unlink(missing_ok=True)
             reason = str(error).splitlines()[0] if str(error) else type(error).__name__
             raise ValueError(f"{path.name}: its rows up to the checkpoint cannot be read ({reason})") from None
-        os.replace(rebuilt, path)
+        if into is None:
+            os.replace(rebuilt, path)
         return rows
 
     def _create(self, name: str, shape: tuple, maxshape: tuple, dtype: type, chunks: tuple) -> None:
@@ -320,6 +341,46 @@ class ParticleHistory:
 
 def _tail_key(name: str) -> str:
     return name.replace("/", ".")
+
+
+_TAIL_MAX_ROWS = 256
+"""The most rows of a tail: the scalar datasets' chunk (``chunk_rows`` * 64 rows)."""
+
+
+def load_tail(path: Path, rows: int, count: int, step: int, time: float) -> dict[str, np.ndarray]:
+    """A checkpoint's ``particles-tail.npz`` (``ParticleHistory.save_tail``), judged: ``rows`` (as
+    coupler.json says) and, per dataset, its last rows (at most 256, at most ``rows``) of the
+    dataset's kind and of ``count`` spheres; the steps and times increasing, up to the
+    checkpoint's ``step`` and ``time``. ``SceneError`` naming the file and the array otherwise."""
+    from workflow.safe_read import load_npz
+
+    names = ["rows", *(_tail_key(n) for n in _PER_STEP)]
+    per_row = 8 * (4 + count * (3 * len(_VECTORS) + 1))
+    limit = _TAIL_MAX_ROWS * per_row + (1 << 16)
+    arrays = load_npz(path, HISTORY_TAIL, limit, names, "a checkpoint's particles-tail.npz", max_bytes=2 * limit)
+
+    def refuse(name: str, got: str, accepted: str) -> SceneError:
+        return SceneError(f"{HISTORY_TAIL} {name}: got {got}; accepted: {accepted}")
+
+    saved = arrays["rows"]
+    if saved.shape != () or saved.dtype.kind not in "iu" or int(saved) != rows:
+        raise refuse("rows", f"{saved.dtype} {saved.shape}" if saved.shape != () else repr(saved.item()),
+                     f"the integer {rows}, coupler.json's rows")
+    for name in _PER_STEP:
+        key = _tail_key(name)
+        value = arrays[key]
+        width = () if "/" not in name else ((count,) if name == "particles/slip_rms" else (count, 3))
+        kind = "iu" if name == "step" else "f"
+        if (value.ndim != 1 + len(width) or value.shape[1:] != width or value.dtype.kind not in kind
+                or value.shape[0] > min(rows, _TAIL_MAX_ROWS)):
+            raise refuse(key, f"{value.dtype} {value.shape}",
+                         f"at most {min(rows, _TAIL_MAX_ROWS)} rows of {'integers' if kind == 'iu' else 'floats'}"
+                         + (f" of the shape {width}" if width else ""))
+    times, steps = arrays["time"], arrays["step"]
+    if len(times) != len(steps) or not np.isfinite(times).all() or (np.diff(times) <= 0).any() \
+            or (np.diff(steps) <= 0).any() or (len(times) and (times[-1] > time or steps[-1] > step or steps[0] < 1)):
+        raise refuse("time", "rows not increasing up to the checkpoint's", f"steps up to {step}, times up to {time!r} s")
+    return arrays
 
 
 def chunk_shape(count: int, rows: int = CHUNK_ROWS) -> tuple[int, int]:
