@@ -280,13 +280,14 @@ def test_a_damaged_real_checkpoint_is_refused_in_one_line_or_resumed_from_one_th
 
 
 @pytest.mark.system
-@settings(max_examples=4, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=max(4, settings.default.max_examples // 20), suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(data=st.data())
 def test_entrain_run_resume_on_a_damaged_real_run_exits_2_untouched_or_resumes_from_a_sound_checkpoint(
     real_runs, scratch, data
 ):
     """The real command: refused (exit 2, one line, the tree unchanged, no program started), or
-    run to completion from a checkpoint that was not damaged unsealed."""
+    run to completion from a checkpoint that was not damaged unsealed. A twentieth of the
+    profile's examples (at least 4): each is a real run of up to 3 s."""
     base, overrides = real_runs["moving"]
     run = _copy(base, scratch)
     try:

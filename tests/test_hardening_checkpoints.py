@@ -1,11 +1,12 @@
 """Issue 22, checkpoints and ``entrain run --resume``: a checkpoint is verified whole before
 anything is launched, and a refused resume leaves the run directory byte for byte as it was.
 
-Each class of damage has its named test. The run directories are real ones made without
-OpenFOAM: a small moving-sphere run written by hand (``_made_run``: the checkpoint's files as
-writer.py makes them, the IBM library's state in its binary layout), so that the refusals are
-judged in-process in milliseconds; tests/test_fuzz_checkpoints.py damages checkpoints of real
-runs (``-m system``).
+Each class of damage has its named test. The run directory is a real one made without
+OpenFOAM (tests/fakes/checkpoint_runs.py ``made_run``: moving-sphere through the coupler with
+the fake fluid, its checkpoints dressed as pimpleFoam's, the IBM library's state in its binary
+layout), so that the refusals are judged in-process in milliseconds; a refused resume is judged
+by hashing the whole tree before and after. tests/test_fuzz_checkpoints.py damages checkpoints
+of real runs as well (``-m system``).
 """
 
 from __future__ import annotations
@@ -153,7 +154,8 @@ def test_a_stray_file_in_a_checkpoint_is_refused_even_when_resealed(run):
     ("time", float("nan"), "coupler.json time: got nan; accepted: a finite number >= 0"),
     ("dt", 0, "coupler.json dt: got 0; accepted: a finite number > 0"),
     ("courant", [1], "coupler.json courant: got [1]; accepted: a finite number >= 0"),
-    ("n_procs", 0, "coupler.json n_procs: got 0; accepted: an integer of at least 1"),
+    ("n_procs", 0, "coupler.json n_procs: got 0; accepted: an integer from 1 to 65536"),
+    ("n_procs", 10**12, "coupler.json n_procs: got 1000000000000; accepted: an integer from 1 to 65536"),
     ("vtp", {"a": 1}, "coupler.json vtp: got a dict; accepted: a list of at most 6"),
     ("vtp", [[0.0, "../../summary.json"]], "coupler.json vtp.0: got [0.0, '../../summary.json']"),
     ("output_every", 0.5, "coupler.json output_every: got 0.5; accepted: an integer of at least 1"),
@@ -218,8 +220,9 @@ def test_a_truncated_or_malformed_states_npz_is_refused_in_one_line_even_when_re
 @pytest.mark.parametrize("damage, reason", [
     ("truncate", "particles-tail.npz: got "),
     ("rows", "particles-tail.npz rows: got 5; accepted: the integer 6"),
-    ("shape", "particles-tail.npz particles.position: got float64 (2, 1, 2); accepted: at most 6 rows of floats of the shape (1, 3)"),
+    ("shape", "particles-tail.npz particles.position: got float64 (2, 1, 2); accepted: at most 4 rows of floats of the shape (1, 3)"),
     ("too-many", "particles-tail.npz time: got float64 (300,)"),
+    ("sphere-rows", "particles-tail.npz particles.velocity: got float64 (5, 1, 3); accepted: at most 4 rows"),
     ("missing", "particles-tail.npz: got "),
 ])
 def test_a_truncated_or_malformed_history_tail_is_refused_even_when_resealed(run, damage, reason):
@@ -232,6 +235,8 @@ def test_a_truncated_or_malformed_history_tail_is_refused_even_when_resealed(run
         _states(path, **{"particles.position": np.zeros((2, 1, 2))})
     elif damage == "too-many":
         _states(path, time=np.arange(300.0))
+    elif damage == "sphere-rows":
+        _states(path, **{"particles.velocity": np.zeros((5, 1, 3))})
     else:
         with np.load(path) as saved:
             arrays = {n: saved[n] for n in saved.files if n != "particles.velocity"}
@@ -455,3 +460,24 @@ def test_a_resume_sets_aside_the_newer_checkpoints_that_did_not_verify_and_chang
     with h5py.File(run / "particles.h5") as h5:
         assert h5.attrs["rows"] == 3 and list(h5["step"][:]) == [1, 2, 3]
     assert (run / runlock.LOCK_NAME).read_text().strip() == str(os.getpid())
+
+
+def test_a_checkpoint_set_aside_by_a_resume_is_removed_only_once_the_resumed_run_seals_past_it(run):
+    """Newer checkpoints that did not verify were deleted by the resume at once; now they are set
+    aside (a user may want to look at them) and go only when a checkpoint of the resumed run at
+    or past their step is sealed (store.rotate, after each seal)."""
+    os.truncate(run / "checkpoints" / NEWEST / "states.npz", 10)
+    _, _, resume = resuming.prepare(run, [], 1)
+    resume.commit()
+    aside = run / "checkpoints" / f".skipped-{NEWEST}"
+    assert aside.is_dir() and [p.name for p in store.checkpoints(run)] == [OLDER]
+    sealed = store.begin(run, 5)
+    (sealed / "coupler.json").write_text("{}")
+    store.seal(sealed, 5, 0.0625, 0.0125)
+    store.rotate(run, keep=3)
+    assert aside.is_dir()  # step 5 < 6: still kept
+    sealed = store.begin(run, 6)
+    (sealed / "coupler.json").write_text("{}")
+    store.seal(sealed, 6, 0.075, 0.0125)
+    store.rotate(run, keep=3)
+    assert not aside.exists()

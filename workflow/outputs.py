@@ -343,8 +343,9 @@ def _tail_key(name: str) -> str:
     return name.replace("/", ".")
 
 
-_TAIL_MAX_ROWS = 256
-"""The most rows of a tail: the scalar datasets' chunk (``chunk_rows`` * 64 rows)."""
+_TAIL_MAX_ROWS = 64 * CHUNK_ROWS
+"""The most rows of a tail: the scalar datasets' chunk (``chunk_rows`` * 64 rows); of the
+per-sphere datasets, ``CHUNK_ROWS`` (their chunk)."""
 
 
 def load_tail(path: Path, rows: int, count: int, step: int, time: float) -> dict[str, np.ndarray]:
@@ -355,8 +356,7 @@ def load_tail(path: Path, rows: int, count: int, step: int, time: float) -> dict
     from workflow.safe_read import load_npz
 
     names = ["rows", *(_tail_key(n) for n in _PER_STEP)]
-    per_row = 8 * (4 + count * (3 * len(_VECTORS) + 1))
-    limit = _TAIL_MAX_ROWS * per_row + (1 << 16)
+    limit = 8 * (4 * _TAIL_MAX_ROWS + CHUNK_ROWS * count * (3 * len(_VECTORS) + 1)) + (1 << 16)
     arrays = load_npz(path, HISTORY_TAIL, limit, names, "a checkpoint's particles-tail.npz", max_bytes=2 * limit)
 
     def refuse(name: str, got: str, accepted: str) -> SceneError:
@@ -371,10 +371,11 @@ def load_tail(path: Path, rows: int, count: int, step: int, time: float) -> dict
         value = arrays[key]
         width = () if "/" not in name else ((count,) if name == "particles/slip_rms" else (count, 3))
         kind = "iu" if name == "step" else "f"
+        most = min(rows, CHUNK_ROWS if width else _TAIL_MAX_ROWS)
         if (value.ndim != 1 + len(width) or value.shape[1:] != width or value.dtype.kind not in kind
-                or value.shape[0] > min(rows, _TAIL_MAX_ROWS)):
+                or value.shape[0] > most):
             raise refuse(key, f"{value.dtype} {value.shape}",
-                         f"at most {min(rows, _TAIL_MAX_ROWS)} rows of {'integers' if kind == 'iu' else 'floats'}"
+                         f"at most {most} rows of {'integers' if kind == 'iu' else 'floats'}"
                          + (f" of the shape {width}" if width else ""))
     times, steps = arrays["time"], arrays["step"]
     if len(times) != len(steps) or not np.isfinite(times).all() or (np.diff(times) <= 0).any() \

@@ -34,6 +34,8 @@ STATES_FILE = "states.npz"
 _FIELDS = ("id", "flags", "radius", "position", "velocity", "angular_velocity")
 COUPLER_MAX_BYTES = 64 << 20
 """coupler.json: ~100 bytes a .vtp file listed; 64 MiB is half a million of them."""
+MAX_RANKS = 1 << 16
+"""The most MPI ranks a checkpoint may name (its fluid folders are judged one per rank)."""
 _VTP_FILE = re.compile(r"particles/particles_\d{8,}\.vtp")
 
 
@@ -95,10 +97,11 @@ def _number(raw: dict, key: str, path: Path, *, positive: bool = False, optional
     return float(value)
 
 
-def _count(raw: dict, key: str, path: Path, least: int) -> int:
+def _count(raw: dict, key: str, path: Path, least: int, most: int | None = None) -> int:
     value = raw[key]
-    if type(value) is not int or value < least:
-        raise _refuse(path, key, value, f"an integer of at least {least}")
+    if type(value) is not int or value < least or (most is not None and value > most):
+        raise _refuse(path, key, value, f"an integer of at least {least}" if most is None
+                      else f"an integer from {least} to {most}")
     return value
 
 
@@ -137,7 +140,7 @@ def state_from(raw: dict, path: Path) -> CouplerState:
         courant=_number(raw, "courant", path), speed=_number(raw, "speed", path), rows=rows,
         vtp=[[float(t), f] for t, f in vtp], output_every=_count(raw, "output_every", path, 1),
         vtp_every=_count(raw, "vtp_every", path, 1), dt_min=dt_min, dt_max=dt_max,
-        n_procs=_count(raw, "n_procs", path, 1), fluid=raw["fluid"], particle_participant=raw["particle_participant"],
+        n_procs=_count(raw, "n_procs", path, 1, MAX_RANKS), fluid=raw["fluid"], particle_participant=raw["particle_participant"],
     )
 
 
