@@ -11,10 +11,21 @@ of real runs as well (``-m system``).
 
 from __future__ import annotations
 
+import json
+import os
 import resource
+import shutil
+import time
 
+import h5py
+import numpy as np
 import pytest
+from fakes.checkpoint_runs import copy_run, made_run, reseal, tree_hash
+from fakes.cli import one_error_line
 
+from workflow.checkpoint import resume as resuming
+from workflow.checkpoint import runlock, store
+from workflow.cli import cli
 from workflow.safe_read import read_bytes
 
 
@@ -30,17 +41,6 @@ def test_read_bytes_with_a_large_limit_allocates_only_the_files_size(tmp_path):
 
 # ------------------------------------------------------------------ a run with checkpoints, made by hand
 
-import json
-import os
-import time
-
-import numpy as np
-from fakes.checkpoint_runs import copy_run, made_run, reseal, tree_hash
-from fakes.cli import one_error_line
-
-from workflow.checkpoint import resume as resuming
-from workflow.checkpoint import runlock, store
-from workflow.cli import cli
 
 NEWEST, OLDER = "step-00000006", "step-00000003"
 
@@ -89,7 +89,7 @@ def test_a_manifest_that_lists_no_files_does_not_verify_and_the_previous_checkpo
     # and with its files gone too (a directory holding only the manifest): the same
     for path in sorted((run / "checkpoints" / NEWEST).iterdir()):
         if path.name != "manifest.json":
-            __import__("shutil").rmtree(path) if path.is_dir() else path.unlink()
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
     assert _skipped(run) == (OLDER, skipped)
 
 
@@ -455,8 +455,6 @@ def test_a_resume_sets_aside_the_newer_checkpoints_that_did_not_verify_and_chang
     assert [call[1] for call in fake_coupler.calls] == [run]
     assert not newest.exists() and (run / "checkpoints" / f".skipped-{NEWEST}" / "states.npz").is_file()
     assert not (run / resuming.REBUILT).exists()
-    import h5py
-
     with h5py.File(run / "particles.h5") as h5:
         assert h5.attrs["rows"] == 3 and list(h5["step"][:]) == [1, 2, 3]
     assert (run / runlock.LOCK_NAME).read_text().strip() == str(os.getpid())
@@ -481,3 +479,30 @@ def test_a_checkpoint_set_aside_by_a_resume_is_removed_only_once_the_resumed_run
     store.seal(sealed, 6, 0.075, 0.0125)
     store.rotate(run, keep=3)
     assert not aside.exists()
+
+
+def test_a_yade_checkpoint_without_yades_saved_scene_or_with_another_file_there_is_refused(tmp_path):
+    """The DEM's part of the expected set: YADE's scene (a boost archive) when the DEM is YADE,
+    nothing in dem/ otherwise (the real YADE runs: tests/test_fuzz_checkpoints.py, -m system)."""
+    from workflow.checkpoint import contents
+    from workflow.checkpoint.state import CouplerState
+    from workflow.errors import SceneError
+
+    state = CouplerState(step=3, time=0.0015, dt=0.0005, courant=0.1, speed=0.0, rows=3)
+    fluid = {"fluid/0.0015/uniform/time", "fluid/0.0015/uniform/entrainIBM.state", "fluid/0.0015/U",
+             "fluid/0.0015/p", "fluid/0.0015/phi", *store.CORE_FILES}
+    assert contents._layout({*fluid, contents.YADE_SCENE}, state, "yade", contents.OPENFOAM) == "0.0015"
+    with pytest.raises(SceneError, match="dem/yade-scene.yade is missing"):
+        contents._layout(fluid, state, "yade", contents.OPENFOAM)
+    with pytest.raises(SceneError, match="dem/yade-scene.yade is not a file of a prescribed checkpoint"):
+        contents._layout({*fluid, contents.YADE_SCENE}, state, "prescribed", contents.OPENFOAM)
+    (tmp_path / "dem").mkdir()
+    (tmp_path / contents.YADE_SCENE).write_bytes(b"\x16" + b"\0" * 7 + b"not an archive")
+    with pytest.raises(SceneError, match="is not a boost archive"):
+        contents._dem(tmp_path, "yade")
+    (tmp_path / contents.YADE_SCENE).write_bytes(b"\x16" + b"\0" * 7 + b"serialization::archive\x12\0")
+    contents._dem(tmp_path, "yade")
+    decomposed = CouplerState(step=3, time=0.0015, dt=0.0005, courant=0.1, speed=0.0, rows=3, n_procs=2)
+    one_rank = {f"fluid/processor0/{name[6:]}" for name in fluid if name.startswith("fluid/")}
+    with pytest.raises(SceneError, match="fluid/processor1/ holds 0 time directories"):
+        contents._layout({*one_rank, *store.CORE_FILES}, decomposed, "prescribed", contents.OPENFOAM)
