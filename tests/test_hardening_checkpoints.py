@@ -506,3 +506,12 @@ def test_a_yade_checkpoint_without_yades_saved_scene_or_with_another_file_there_
     one_rank = {f"fluid/processor0/{name[6:]}" for name in fluid if name.startswith("fluid/")}
     with pytest.raises(SceneError, match="fluid/processor1/ holds 0 time directories"):
         contents._layout({*one_rank, *store.CORE_FILES}, decomposed, "prescribed", contents.OPENFOAM)
+
+
+def test_a_run_whose_many_checkpoints_all_fail_is_refused_in_one_line_naming_the_first_three(runner, run, fake_coupler):
+    """keep = 100 damaged checkpoints would have put 100 reasons on the one line."""
+    for step in range(10, 16):
+        shutil.copytree(run / "checkpoints" / NEWEST, run / "checkpoints" / store.step_name(step))
+    _both_damaged(run)
+    message = _refused_resume(runner, run)
+    assert message.count("step-000000") == 3 and "; and 5 more)" in message, message

@@ -202,7 +202,8 @@ def prepare(
     check_run_dir(run_dir)
     verified, skipped = usable(run_dir, fluid)
     if verified is None:
-        why = f" ({'; '.join(skipped)})" if skipped else ""
+        named = skipped[:3] + ([f"and {len(skipped) - 3} more"] if len(skipped) > 3 else [])
+        why = f" ({'; '.join(named)})" if skipped else ""
         raise SceneError(
             f"--resume: got {shown}, which holds no complete checkpoint{why}; accepted: a run directory "
             f"with one (run.checkpoint, or a run stopped by SIGINT/SIGTERM)"
