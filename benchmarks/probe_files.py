@@ -21,9 +21,9 @@ with a wall-time limit; its own peak resident memory and CPU come from
   wrong type at each key);
 - ``resume``: ``entrain run --resume RUN`` of a copy of a real small
   checkpointed run (the same scene, checkpoints at steps 3 and 6, the later one
-  removed so that a resume has steps to run; and the YADE settling sphere,
-  checkpoints at 4 and 8) with one file of its newest checkpoint, of the run,
-  or its lock damaged. The whole tree is hashed before and after (names,
+  removed so that a resume has steps to run, its summary marked interrupted as
+  a SIGTERM leaves it; and the YADE settling sphere, checkpoints at 4 and 8)
+  with one file of its newest checkpoint, of the run, or its lock damaged. The whole tree is hashed before and after (names,
   kinds, sizes, SHA-256 of regular files, link targets; FIFOs never opened).
 
 Each outcome is one of:
@@ -202,6 +202,7 @@ def build_bases(scratch: Path) -> dict[str, Path]:
     checkpoints = sorted((resumable / "checkpoints").glob("step-*"))
     for later in checkpoints[1:]:
         shutil.rmtree(later)  # the resume runs steps 4 to 8
+    _mark(resumable, "interrupted")  # as a SIGTERM leaves it: a completed run is not resumed
     bases["resume"] = resumable
     settling = scratch / "base-settling"
     argv = ["run", str(SETTLING), "--out", str(settling), "--quiet", "--set", "run.end_time=0.006",
@@ -213,8 +214,15 @@ def build_bases(scratch: Path) -> dict[str, Path]:
         raise SystemExit(f"base run settling-sphere failed: {done.stderr[-500:]}")
     for later in sorted((settling / "checkpoints").glob("step-*"))[1:]:
         shutil.rmtree(later)
+    _mark(settling, "interrupted")
     bases["resume-yade"] = settling
     return bases
+
+
+def _mark(run: Path, status: str) -> None:
+    summary = json.loads((run / "summary.json").read_text())
+    summary["status"] = status
+    (run / "summary.json").write_text(json.dumps(summary))
 
 
 # --------------------------------------------------------------------------- sphere sources
@@ -414,7 +422,7 @@ def _damage_cases(kind: str, base_name: str, targets: dict[str, list[str]], quic
         found.append({"kind": kind, "base": base_name, "name": f"{base_name}:manifest-lists-no-files",
                       "target": None, "damage": _empty_manifest})
         found.append({"kind": kind, "base": base_name, "name": f"{base_name}:completed-not-extended",
-                      "target": None, "damage": lambda root: None, "completed": True})
+                      "target": None, "damage": lambda root: _mark(root, "completed")})
     return found
 
 
