@@ -50,7 +50,8 @@ def test_the_job_script_starts_a_run_then_resumes_it_once_a_checkpoint_exists(tm
     assert unsealed.stdout == first.stdout
     (run_dir / "checkpoints" / "step-00000100").mkdir()
     again = subprocess.run(["bash", str(out / "job.slurm")], env=env, capture_output=True, text=True, check=True)
-    assert again.stdout == f"mpirun -np {{np}}|run --resume {run_dir} --np 8\n"
+    # the resume judges its cost like the start (entrain run --resume runs the cost guard)
+    assert again.stdout == f"mpirun -np {{np}}|run --resume {run_dir} --np 8 --max-cpu-hours 216\n"
 
 
 @pytest.mark.parametrize("launcher", ["", "mpirun -np {n}", "mpirun -np {np} pimpleFoam", "srun '", "a {0}"])

@@ -109,7 +109,7 @@ has_checkpoint() {{  # a sealed checkpoint (entrain run --resume takes the newes
 # --signal=B:TERM sends SIGTERM to this shell's process, which exec makes entrain itself:
 # it checkpoints at the next step boundary and stops every program (status interrupted)
 if has_checkpoint; then
-    exec "$ENTRAIN" run --resume "$RUN" --np "$NP"
+    exec "$ENTRAIN" run --resume "$RUN" --np "$NP" --max-cpu-hours {cpu_hours}
 else
     # --overwrite empties only a directory entrain made (a start killed before its first checkpoint)
     exec "$ENTRAIN" run "$SCENE" --out "$RUN" --np "$NP" --overwrite --max-cpu-hours {cpu_hours}
