@@ -64,8 +64,8 @@ def test_a_directory_that_is_not_a_run_is_refused_in_one_line_naming_what_is_mis
     with pytest.raises(SceneError) as error:
         RunRecord.open(run_dir, require=("case",))
     assert str(error.value) == (f"RUN_DIR: got {str(run_dir)!r}, which has no summary.json, case/ with "
-                                f"system/controlDict; accepted: an entrain run directory (with scene.yaml, "
-                                f"summary.json, case/ with system/controlDict)")
+                                f"system/controlDict and constant/polyMesh; accepted: an entrain run directory "
+                                f"(with scene.yaml, summary.json, case/ with system/controlDict and constant/polyMesh)")
     result = CliRunner().invoke(cli, ["compare", str(run_dir)])
     assert result.exit_code == 2 and "which has no summary.json; accepted: an entrain run directory" in result.output
 

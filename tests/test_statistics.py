@@ -267,14 +267,21 @@ def test_the_default_window_leaves_out_the_initial_fields():
 
 def _bare_run(tmp_path):
     """A run directory (scene.yaml, summary.json) with a case whose fields were written at 0 and
-    0.5 s (no mesh needed to refuse)."""
+    0.5 s (a stand-in mesh: nothing reads it before these refusals)."""
     from workflow.scene import load_scene
+
+    from workflow.outputs import ParticleHistory
 
     run_dir = tmp_path / "run"
     (run_dir / "case" / "system").mkdir(parents=True)
-    (run_dir / "scene.yaml").write_text(load_scene("fixed-sphere-re20").to_yaml())
+    scene = load_scene("fixed-sphere-re20")
+    (run_dir / "scene.yaml").write_text(scene.to_yaml())
+    with ParticleHistory(run_dir / "particles.h5", scene, scene.derived.particles):
+        pass
     (run_dir / "summary.json").write_text(json.dumps({"status": "completed"}))
     (run_dir / "case" / "system" / "controlDict").write_text("FoamFile {}\n")
+    (run_dir / "case" / "constant" / "polyMesh").mkdir(parents=True)
+    (run_dir / "case" / "constant" / "polyMesh" / "owner").write_text("FoamFile {}\n")
     for time in ("0", "0.5"):
         _write_field(run_dir / "case" / time / "U", np.zeros((2, 3)), False, "volVectorField")
     return run_dir
@@ -308,7 +315,8 @@ def test_entrain_stats_refuses_a_directory_without_a_case(runner, tmp_path):
     (run_dir / "summary.json").unlink()
     result = runner.invoke(cli, ["stats", str(run_dir)])
     assert result.exit_code == 2 and result.stderr.count("\n") == 1
-    assert f"RUN_DIR: got {str(run_dir)!r}, which has no summary.json, case/ with system/controlDict; " \
+    assert f"RUN_DIR: got {str(run_dir)!r}, which has no summary.json, case/ with system/controlDict and " \
+           f"constant/polyMesh; " \
            f"accepted: an entrain run directory" in result.stderr
 
 

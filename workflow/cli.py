@@ -497,11 +497,13 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
         for run_dir in run_dirs:
             prelaunch.check_path_limits("RUN_DIR", run_dir)
         prelaunch.check_path_limits("--plot", plot_path)
+        if plot_path.exists() and plot_path.is_dir():
+            raise _BadInput(f"--plot: got {str(plot_path)!r}; accepted: a file path (this is a directory)")
+        if plot_path.exists() and not plot_path.is_file():  # savefig would block on a FIFO
+            raise _BadInput(f"--plot: got {str(plot_path)!r}, which is not a regular file; accepted: a file path")
         records = comparing.load_runs(run_dirs, reference, spheres)
-    if plot_path.exists() and plot_path.is_dir():
-        raise _BadInput(f"--plot: got {str(plot_path)!r}; accepted: a file path (this is a directory)")
-    click.echo(comparing.format_table(comparing.table(records)))
-    comparing.plot(records, plot_path)
+        click.echo(comparing.format_table(comparing.table(records)))
+        comparing.plot(records, plot_path)
     click.echo(f"wrote {plot_path}")
 
 
@@ -530,15 +532,19 @@ def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau
     try:
         prelaunch.check_path_limits("RUN_DIR", run_dir)
         record = RunRecord.open(run_dir, require=("case",))
+        statistics.stats_files.check_stats_dir(record.stats_dir)
         chosen = statistics.parse_window(window)
         friction = _positive("--u-tau", u_tau) if u_tau is not None else None
         inside = record.phase(phase) if phase is not None else None
+        record.check_consistent()
         found = statistics.compute_statistics(record, chosen, phase=inside, axis=axis, u_tau=friction,
                                               progress=progress_bar("reading fields", quiet))
     except (SceneError, ValueError, FileNotFoundError) as error:
         raise _BadInput(str(error)) from None
     except ProgramFailed as error:  # postProcess (the cell centres and volumes) failed: its log tail
         raise _RunFailed(str(error)) from None
+    for name, why in found.scalars.get("skipped", {}).items():
+        click.echo(f"entrain: skipped {name}: {why}", err=True)
     body = statistics.write_run_statistics(record, found)
     click.echo(_stats_lines(body, phase, axis))
     click.echo("wrote " + ", ".join(str(run_dir / path) for path in body["files"].values() if path))
@@ -553,6 +559,8 @@ def report(run_dir: Path, reference: str, quiet: bool) -> None:
     """RUN_DIR/stats/report.md: the run's statistics beside a reference study's, with the figures.
 
     Reads RUN_DIR/stats/stats.json; without it runs `entrain stats RUN_DIR` (its defaults) first."""
+    import os
+
     from . import statistics
     from .reference_data import load_study
     from .run_record import RunRecord
@@ -563,15 +571,20 @@ def report(run_dir: Path, reference: str, quiet: bool) -> None:
         load_study(reference)
         prelaunch.check_path_limits("RUN_DIR", run_dir)
         record = RunRecord.open(run_dir, require=("case",))
-        if not (record.stats_dir / statistics.stats_files.STATS_JSON).is_file():
+        statistics.stats_files.check_stats_dir(record.stats_dir)
+        record.check_consistent()
+        if not os.path.lexists(record.stats_dir / statistics.stats_files.STATS_JSON):
             click.echo(f"no {record.stats_dir / 'stats.json'}: computing the statistics first (entrain stats)")
             found = statistics.compute_statistics(record, progress=progress_bar("reading fields", quiet))
+            for name, why in found.scalars.get("skipped", {}).items():
+                click.echo(f"entrain: skipped {name}: {why}", err=True)
             statistics.write_run_statistics(record, found)
+        written = write_report(run_dir, reference, record)
     except (SceneError, ValueError, FileNotFoundError) as error:
         raise _BadInput(str(error)) from None
     except ProgramFailed as error:
         raise _RunFailed(str(error)) from None
-    click.echo(f"wrote {write_report(run_dir, reference)}")
+    click.echo(f"wrote {written}")
 
 
 def _number(value: Any) -> str:

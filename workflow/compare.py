@@ -2,7 +2,9 @@
 
 Each run directory is read through ``workflow.run_record.RunRecord``: it
 must hold ``scene.yaml`` and ``summary.json``, and ``particles.h5`` for its
-metrics (what ``entrain run`` writes). The reference is each run's
+metrics (what ``entrain run`` writes), each judged and checked as the record
+reads it (``RunRecord.open``, ``check_consistent``): a damaged or foreign
+record is one line, exit 2, before the table. The reference is each run's
 own scene reference unless ``reference`` names a built-in scene, whose
 reference block is then used for every run; ``spheres`` (an id, ids, or all)
 replaces the reference's ``spheres`` for every run, and the curve plotted is
@@ -44,6 +46,8 @@ class ComparedRun:
         if judged.reference is not None and run.has_particles:
             try:
                 self.results = results_for(judged, run)
+            except SceneError:  # a record that cannot be read (particles.h5): the one-line refusal
+                raise
             except (ValueError, KeyError, OSError) as error:
                 self.results = {"error_text": str(error)}
 
@@ -107,6 +111,7 @@ def load_runs(
     records = []
     for run_dir in map(Path, run_dirs):
         run = RunRecord.open(run_dir)
+        run.check_consistent()
         _check_spheres(run_dir, run.scene, chosen)
         records.append(ComparedRun(run, reference_scene, chosen))
     if reference_scene is None and not any(r.judged.reference for r in records):

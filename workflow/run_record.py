@@ -8,7 +8,9 @@ lazily, once, when first asked for:
 
 - ``scene``: ``scene.yaml`` loaded, with its derived numbers (``scene.derived``);
 - ``summary``: ``summary.json`` ({} before the run wrote it), ``status``, ``phases``,
-  ``phase(name)`` (a statistics window of ``summary.json``'s phases);
+  ``phase(name)`` (a statistics window of ``summary.json``'s phases); ``open`` reads it strictly
+  (``workflow.run_layout.read_summary``: a regular JSON object of the documented layout), the
+  lenient ``RunRecord(path).summary`` of a run still writing gives {} for one it cannot read;
 - ``particles``: the written rows of ``particles.h5`` as arrays (:func:`read_particles`:
   the History the metrics use); ``has_particles``;
 - ``case_dir``, ``written_times`` (the case's written times holding ``U``),
@@ -16,6 +18,14 @@ lazily, once, when first asked for:
   ``fields()`` (:class:`workflow.statistics.CaseFields`), ``viscosity``, ``lowest_point(axis)``;
 - ``checkpoints`` (the ``checkpoints/step-*`` directories), ``latest_checkpoint()``;
 - ``logs`` (program name -> log file), ``stats_dir``, ``name``.
+
+``check_consistent()`` refuses a ``scene.yaml`` that is not the run's: the
+scene's name, cells and spheres against ``summary.json``'s, its text against
+``particles.h5``'s ``scene`` attribute, the mesh's cells against the scene's.
+
+Every file is read through ``workflow.safe_read`` (judged on its open
+descriptor, bounded, its layout checked before an array is made from it): a
+FIFO, a link to ``/dev/zero``, a truncated or foreign file is one line naming it.
 
 A run written by a coupler that is still going (or was killed) is readable:
 ``summary`` is what was last written, ``particles`` its written rows.
@@ -25,7 +35,7 @@ directory) and are not read here.
 
 from __future__ import annotations
 
-import json
+import os
 from collections.abc import Iterable
 from functools import cached_property
 from pathlib import Path
@@ -33,7 +43,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import safe_read
 from .errors import SceneError
+from .run_layout import read_summary
 
 if TYPE_CHECKING:
     from workflow.checkpoint.store import Checkpoint
@@ -49,31 +61,96 @@ _WHAT = {
     "scene.yaml": "scene.yaml",
     "summary.json": "summary.json",
     "particles.h5": "particles.h5",
-    "case": "case/ with system/controlDict",
+    "case": "case/ with system/controlDict and constant/polyMesh",
 }
 
 
-def read_particles(path: Path | str) -> dict[str, np.ndarray]:
+PARTICLES_LIMIT = 1 << 40
+"""The largest ``particles.h5`` opened (1 TiB; what is read of it is bounded by memory: below)."""
+
+_PER_ROW = {"time": "f", "step": "iu", "time_step": "f"}
+_SPHERES = {"id": "iu", "radius": "f", "density": "f", "fixed": "biu"}
+_PER_SPHERE = ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque", "probe_velocity")
+
+
+def _read_budget() -> int:
+    """Bytes of ``particles.h5`` a reader may hold: half the machine's memory (8 GiB when unknown)."""
+    from .prelaunch import machine_memory_bytes
+
+    memory = machine_memory_bytes()
+    return memory // 2 if memory else 8 << 30
+
+
+def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str, np.ndarray]:
     """The written rows of ``particles.h5`` (``workflow.outputs.written_rows``) as arrays:
     ``time``, ``step``, ``time_step`` (when written), ``id``, ``radius``, ``density``, ``fixed``,
     and per row and sphere ``position``, ``velocity``, ``angular_velocity``, ``hydro_force``,
-    ``hydro_torque``, ``probe_velocity`` (when written)."""
-    import h5py
+    ``hydro_torque``, ``probe_velocity`` (when written).
 
-    from .outputs import written_rows
+    The file is judged first (``safe_read.open_hdf5``: a regular file HDF5 opens) and its
+    layout checked against docs/outputs.md before an array is read: every dataset of its
+    kind and shape (nt; np; nt, np, 3), the ``rows`` attribute an integer from 0 to nt,
+    the rows read within half the machine's memory, the written times finite and the
+    ids distinct; with ``scene_text`` (the run's scene.yaml) the file's ``scene``
+    attribute must be that text. UnreadableFile (one line) otherwise.
+    """
+    key, what = "particles.h5", "a particles.h5 that entrain run wrote (docs/outputs.md)"
 
-    with h5py.File(path, "r") as history:
-        rows = written_rows(history)
-        per_row = {name: history[name][:rows] for name in ("time", "step", "time_step") if name in history}
-        spheres = {name: history[f"particles/{name}"][:] for name in ("id", "radius", "density", "fixed")
-                   if f"particles/{name}" in history}
-        per_sphere = {
-            name: history[f"particles/{name}"][:rows]
-            for name in ("position", "velocity", "angular_velocity", "hydro_force", "hydro_torque",
-                         "probe_velocity")
-            if f"particles/{name}" in history
-        }
-    return per_row | spheres | per_sphere
+    def refuse(problem: str, accepted: str = what) -> safe_read.UnreadableFile:
+        return safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, {problem}; accepted: {accepted}")
+
+    budget = _read_budget()
+    with safe_read.open_hdf5(path, key, PARTICLES_LIMIT, what) as history:
+        if scene_text is not None:
+            written = history.attrs.get("scene")
+            if isinstance(written, bytes):
+                written = written.decode("utf-8", "replace")
+            if not isinstance(written, str) or written.strip() != scene_text.strip():
+                raise refuse("written by another scene than the run's scene.yaml (its scene attribute differs)",
+                             "the particles.h5 of the run whose scene.yaml is beside it")
+        found = {name: safe_read.h5_dataset(history, name, key, path, what, ndim=1, dtype=kind, max_bytes=budget)
+                 for name, kind in _PER_ROW.items() if name == "time" or name in history}
+        nt = found["time"].shape[0]
+        rows = history.attrs.get("rows", nt)
+        if isinstance(rows, np.ndarray) and rows.shape in ((), (1,)):
+            rows = rows.reshape(()).item()
+        if isinstance(rows, (bool, np.bool_)) or not isinstance(rows, (int, np.integer)) or not 0 <= rows <= nt:
+            raise refuse(f"whose rows attribute is {rows!r}" if np.ndim(rows) == 0 else "whose rows attribute is not "
+                         "a number", f"{what}: rows an integer from 0 to the {nt} rows of time")
+        rows = int(rows)
+        spheres = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=1, dtype=kind,
+                                              max_bytes=budget)
+                   for name, kind in _SPHERES.items() if name in ("id", "radius") or f"particles/{name}" in history}
+        count = spheres["id"].shape[0]
+        per_sphere = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=3,
+                                                 max_bytes=budget, trailing=(count, 3))
+                      for name in _PER_SPHERE if f"particles/{name}" in history}
+        for name, dataset in [*found.items(), *per_sphere.items()]:
+            if dataset.shape[0] != nt:
+                raise refuse(f"whose {name} has {dataset.shape[0]} rows and time {nt}", f"{what}: one row of each a step")
+        for name, dataset in spheres.items():
+            if dataset.shape[0] != count:
+                raise refuse(f"whose particles/{name} holds {dataset.shape[0]} spheres and particles/id {count}")
+        wanted = (rows * sum(d.dtype.itemsize for d in found.values())
+                  + sum(int(np.prod(d.shape)) * d.dtype.itemsize for d in spheres.values())
+                  + rows * sum(count * 3 * d.dtype.itemsize for d in per_sphere.values()))
+        if wanted > budget:
+            raise refuse(f"whose {rows} rows of {count} spheres take {wanted} bytes",
+                         f"{what} whose rows fit in {budget} bytes (half the machine's memory)")
+        try:
+            arrays = {name: dataset[:rows] for name, dataset in [*found.items(), *per_sphere.items()]}
+            arrays |= {name: dataset[:] for name, dataset in spheres.items()}
+        except (OSError, ValueError, RuntimeError) as error:
+            raise refuse(f"whose data cannot be read ({str(error).splitlines()[0][:80] if str(error) else error})")
+    if not np.isfinite(arrays["time"]).all():
+        raise refuse("whose written rows hold a time that is not finite", f"{what}: rows up to the rows attribute")
+    if np.unique(arrays["id"]).size != count:
+        raise refuse("whose particles/id repeats an id", f"{what}: one id a sphere")
+    if not (np.isfinite(arrays["radius"]) & (arrays["radius"] > 0)).all():
+        raise refuse("whose particles/radius holds a radius that is not finite and > 0")
+    if "fixed" in arrays:
+        arrays["fixed"] = arrays["fixed"].astype(bool)
+    return arrays
 
 
 class RunRecord:
@@ -103,13 +180,16 @@ class RunRecord:
         if missing:
             raise SceneError(f"{key}: got {str(path)!r}, which has no {', '.join(_WHAT[m] for m in missing)}; "
                              f"accepted: an entrain run directory (with {', '.join(_WHAT[w] for w in wanted)})")
+        record.__dict__["summary"] = read_summary(record.path / "summary.json")
         return record
 
     def holds(self, part: str) -> bool:
-        """Whether the run has ``part``: a file name of the run directory, or ``case``."""
+        """Whether the run has ``part``: a file name of the run directory (present: what is there is
+        judged when it is read), or ``case`` (a controlDict and the mesh, ``constant/polyMesh/owner``)."""
         if part == "case":
-            return (self.case_dir / "system" / "controlDict").is_file()
-        return (self.path / part).is_file()
+            return all(os.path.lexists(self.case_dir / name) for name in ("system/controlDict",
+                                                                          "constant/polyMesh/owner"))
+        return os.path.lexists(self.path / part)
 
     # ---- the scene and the summary ----------------------------------------------------
     @cached_property
@@ -121,12 +201,35 @@ class RunRecord:
 
     @cached_property
     def summary(self) -> dict:
-        """``summary.json``; {} when absent or unreadable (a run not yet finished its first write)."""
+        """``summary.json``; {} when absent or unreadable (a run not yet finished its first write;
+        ``RunRecord.open`` reads it strictly, refusing one it cannot read)."""
         try:
-            found = json.loads((self.path / "summary.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            return read_summary(self.path / "summary.json")
+        except SceneError:
             return {}
-        return found if isinstance(found, dict) else {}
+
+    @cached_property
+    def scene_text(self) -> str:
+        """``scene.yaml``'s text (judged: a regular UTF-8 file of at most 16 MiB)."""
+        return safe_read.read_text(self.path / "scene.yaml", "scene.yaml", 16 << 20, "a run's scene.yaml")
+
+    def check_consistent(self) -> None:
+        """SceneError (one line) when ``scene.yaml`` is not this run's: its name, cells or spheres
+        differ from what ``summary.json`` records, or a run of spheres that took steps lacks ``particles.h5`` (``particles.h5``'s scene attribute is checked when
+        it is read, the mesh's cells when the cell geometry is)."""
+        scene, summary = self.scene, self.summary
+        derived = scene.derived
+        if derived.particles.count and summary.get("steps", 1) and not self.has_particles:
+            raise SceneError(f"RUN_DIR: got {safe_read.shown(self.path)}, a run of {derived.particles.count} spheres "
+                             f"that took steps, with no particles.h5; accepted: a run directory as entrain run "
+                             f"writes it (docs/outputs.md)")
+        mine = {"scene": scene.name, "cells": int(derived.cells), "particles": int(derived.particles.count)}
+        for name, value in mine.items():
+            recorded = summary.get(name)
+            if recorded is not None and recorded != value:
+                raise SceneError(
+                    f"scene.yaml: got {safe_read.shown(self.path / 'scene.yaml')}, whose {name} is {value!r} while "
+                    f"summary.json records {recorded!r}; accepted: the scene.yaml of the run (not another run's)")
 
     @property
     def status(self) -> str | None:
@@ -167,10 +270,11 @@ class RunRecord:
     def sweep_point(self) -> list[str] | None:
         """A sweep's run: its overrides (``sweep-point.json``); None elsewhere or unreadable."""
         try:
-            found = json.loads((self.path / "sweep-point.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            found = safe_read.read_json(self.path / "sweep-point.json", "sweep-point.json", 1 << 20,
+                                        "a sweep run's sweep-point.json", kind=list)
+        except SceneError:
             return None
-        return found if isinstance(found, list) else None
+        return found if all(isinstance(item, str) for item in found) else None
 
     # ---- particles.h5 -------------------------------------------------------------------
     @property
@@ -179,19 +283,38 @@ class RunRecord:
 
     @property
     def has_particles(self) -> bool:
-        return self.particles_file.is_file()
+        """Whether ``particles.h5`` is there (whatever it is: reading it judges it)."""
+        return os.path.lexists(self.particles_file)
 
     @cached_property
     def particles(self) -> dict[str, np.ndarray]:
-        """The written rows of ``particles.h5`` (:func:`read_particles`); FileNotFoundError without it."""
+        """The written rows of ``particles.h5`` (:func:`read_particles`, its scene attribute checked
+        against scene.yaml); FileNotFoundError without it, UnreadableFile for one not the run's."""
         if not self.has_particles:
             raise FileNotFoundError(f"{self.particles_file}: missing (a run with spheres writes it)")
-        return read_particles(self.particles_file)
+        particles = read_particles(self.particles_file, self.scene_text if self.holds("scene.yaml") else None)
+        expected = self.summary.get("particles")
+        if expected is not None and particles["id"].size != expected:
+            raise safe_read.UnreadableFile(
+                f"particles.h5: got {safe_read.shown(self.particles_file)}, which holds {particles['id'].size} "
+                f"spheres while summary.json records {expected}; accepted: the particles.h5 of this run")
+        return particles
 
     # ---- the OpenFOAM case --------------------------------------------------------------
     @property
     def case_dir(self) -> Path:
         return self.path / "case"
+
+    @cached_property
+    def incomplete_times(self) -> list[str]:
+        """The case's time directories (relative to the run) that hold no ``U``: not averaged, named."""
+        from .statistics.foam_fields import incomplete_times
+
+        found = [f"case/{name}" for name in incomplete_times(self.case_dir)]
+        processors = sorted(self.case_dir.glob("processor*")) if self.case_dir.is_dir() else []
+        for processor in processors:
+            found += [f"case/{processor.name}/{name}" for name in incomplete_times(processor)]
+        return found
 
     @cached_property
     def written_times(self) -> dict[str, float]:
@@ -205,7 +328,13 @@ class RunRecord:
         if "_geometry" not in self.__dict__:
             from .statistics.foam_fields import cell_geometry
 
-            self.__dict__["_geometry"] = cell_geometry(self.case_dir, self.stats_dir / "mesh", self.path / "logs")
+            geometry = cell_geometry(self.case_dir, self.stats_dir / "mesh", self.path / "logs")
+            expected = self.summary.get("cells")
+            if expected is not None and geometry.cells != expected:
+                raise SceneError(
+                    f"case: got {safe_read.shown(self.case_dir / 'constant' / 'polyMesh')}, a mesh of {geometry.cells} "
+                    f"cells while summary.json records {expected}; accepted: the mesh of this run")
+            self.__dict__["_geometry"] = geometry
         return self.__dict__["_geometry"]
 
     def fields(self) -> CaseFields:

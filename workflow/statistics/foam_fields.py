@@ -5,11 +5,21 @@ A case holds its fields reconstructed (``case/<time>/U``) or decomposed
 :class:`CaseFields` reads either, the decomposed one rank by rank and placed by
 the rank's ``constant/polyMesh/cellProcAddressing`` (the whole mesh's cell id
 of each of its cells, written by ``decomposePar``), so ``reconstructPar`` is
-never needed. foamlib's ``FoamFieldFile`` parses ASCII and binary files alike
+never needed. foamlib's parser reads ASCII and binary files alike
 (checked against fields and addressing that pimpleFoam and decomposePar wrote
 with ``writeFormat binary``: ``tests/test_statistics_system.py``), and a
 ``uniform`` internal field is broadcast to every cell; a field written
 compressed (``U.gz``, writeCompression on) is read as well.
+
+Every file is judged before foamlib sees a byte of it (:func:`read_foam`:
+``workflow.safe_read``, a regular file opened without blocking, its size, and a
+``.gz`` file's inflated size, bounded by what the mesh's cells need), and what
+it holds is checked: a field of the mesh's cell count, finite, of the kind
+asked for. A FIFO, a link to ``/dev/zero``, a truncated or corrupt file is one
+line naming it (never a byte of its content). A time directory holding an
+entry named ``U`` counts as written whatever the entry is, so a ``U`` that
+cannot be read is refused, not skipped; time directory names are OpenFOAM's
+(ASCII digits, ``.``, an exponent), two names of one time are refused.
 
 The cell centres and volumes come from OpenFOAM itself: :func:`cell_geometry`
 runs ``postProcess -funcs '(writeCellCentres writeCellVolumes)'`` once per case
@@ -22,45 +32,125 @@ assumed (graded, decomposed, or not from blockMesh at all).
 from __future__ import annotations
 
 import math
+import os
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from foamlib import FoamFieldFile, FoamFile
+from foamlib import FoamFile
 
-__all__ = ["CaseFields", "CellGeometry", "case_viscosity", "cell_geometry", "lowest_point", "written_times"]
+from workflow import safe_read
+
+__all__ = ["CaseFields", "CellGeometry", "case_viscosity", "cell_geometry", "incomplete_times", "lowest_point",
+           "read_foam", "written_times"]
 
 _PROCESSOR = re.compile(r"^processor(\d+)$")
+_TIME_NAME = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$", re.ASCII)
 _GEOMETRY_FIELDS = ("C", "V")
 _POSTPROCESS_TIMEOUT_S = 3600.0
+_HEADER_BYTES = 16 << 20
+"""Room for a field file's header and boundaryField (nonuniform patch values included)."""
+_BYTES_PER_VALUE = 64
+"""The most an ASCII value takes at 17 digits, separators included (binary: 8)."""
+_UNKNOWN_SIZE = 4 << 30
+"""The bound of a mesh file whose size the cells do not give (points, the scratch case's V)."""
 
 
 def _time_value(name: str) -> float | None:
-    try:
-        value = float(name)
-    except ValueError:
+    if not _TIME_NAME.match(name):
         return None
+    value = float(name)
     return value if math.isfinite(value) else None
 
 
 def _field_path(directory: Path, name: str) -> Path | None:
-    """``directory/name``, or ``name.gz`` (controlDict writeCompression on); None if neither."""
+    """``directory/name``, or ``name.gz`` (controlDict writeCompression on), whatever it is (a FIFO is
+    judged, and refused, when read); None if neither is there."""
     for path in (directory / name, directory / f"{name}.gz"):
-        if path.is_file():
+        if os.path.lexists(path):
             return path
     return None
 
 
 def written_times(directory: Path, field: str = "U") -> dict[str, float]:
-    """The time directories of ``directory`` that hold ``field``: name -> time, in time order."""
-    found = {}
+    """The time directories of ``directory`` that hold ``field``: name -> time, in time order.
+
+    UnreadableFile (one line) for two directories of one time (``0.1`` and ``0.10``)."""
+    found: dict[str, float] = {}
     if directory.is_dir():
         for entry in directory.iterdir():
             value = _time_value(entry.name)
             if value is not None and _field_path(entry, field) is not None:
                 found[entry.name] = value
-    return dict(sorted(found.items(), key=lambda item: item[1]))
+    ordered = sorted(found.items(), key=lambda item: item[1])
+    for (name, value), (other, later) in zip(ordered, ordered[1:]):
+        if value == later:
+            raise safe_read.UnreadableFile(
+                f"case: got {safe_read.shown(directory / name)} and {other!r}, two time directories of t = {value:g} s; "
+                f"accepted: one time directory a written time")
+    return dict(ordered)
+
+
+def incomplete_times(directory: Path, field: str = "U") -> list[str]:
+    """The time directories of ``directory`` that do not hold ``field`` (a write cut short): not
+    averaged, and named by ``entrain stats``."""
+    if not directory.is_dir():
+        return []
+    found = [(value, entry.name) for entry in directory.iterdir()
+             if (value := _time_value(entry.name)) is not None and entry.is_dir() and _field_path(entry, field) is None]
+    return [name for _, name in sorted(found)]
+
+
+def _limit(values: int | None) -> int:
+    return _UNKNOWN_SIZE if values is None else _HEADER_BYTES + _BYTES_PER_VALUE * values
+
+
+def read_foam(path: Path, key: str, limit: int, what: str) -> Any:
+    """An OpenFOAM file parsed (foamlib's parser), judged first: a regular file of at most ``limit``
+    bytes (a ``.gz`` one inflating to at most that), that parses. UnreadableFile (one line) otherwise."""
+    from foamlib._files._parsing import ParsedFile
+
+    data = safe_read.read_bytes(path, key, limit, what)
+    if Path(path).suffix == ".gz":
+        inflate = zlib.decompressobj(wbits=31)
+        try:
+            data = inflate.decompress(data, limit + 1)
+        except zlib.error:
+            raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which is not gzip; accepted: "
+                                           f"{what}") from None
+        if len(data) > limit or not inflate.eof:
+            problem = "which inflates past its bound" if len(data) > limit else "which is a truncated gzip file"
+            raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, {problem}; accepted: {what} "
+                                           f"of at most {limit} bytes inflated")
+    try:
+        return ParsedFile(data)
+    except Exception as error:  # foamlib's parse errors carry the file's bytes: never shown
+        raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which does not parse as an OpenFOAM "
+                                       f"file ({type(error).__name__}); accepted: {what}") from None
+
+
+def _entry(parsed: Any, keywords: tuple[str, ...], key: str, path: Path, what: str) -> Any:
+    try:
+        return parsed[keywords]
+    except Exception:  # a missing keyword, or a file foamlib parses lazily and fails on here
+        name = " ".join(keywords) or "its data"
+        raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which has no {name}; accepted: "
+                                       f"{what}") from None
+
+
+def _numbers(value: Any, key: str, path: Path, what: str, dtype: type = float) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError, OverflowError):
+        raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which holds no numbers; accepted: "
+                                       f"{what}") from None
+    if dtype is float and not np.isfinite(array).all():
+        raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which holds a value that is not "
+                                       f"finite; accepted: {what} of finite values")
+    return array
 
 
 @dataclass(frozen=True)
@@ -76,14 +166,22 @@ class CellGeometry:
 
 
 def _internal_field(path: Path, cells: int | None, components: int) -> np.ndarray:
-    values = np.asarray(FoamFieldFile(path).internal_field, dtype=float)
+    """The internal field of the field file ``path`` ((cells, components), or (cells,) for a scalar)."""
+    kind = "a vector" if components == 3 else "a scalar"
+    what = f"{kind} field file of {'the mesh' if cells is None else cells} cells (OpenFOAM's, ASCII or binary)"
+    key = Path(path).name.removesuffix(".gz")
+    parsed = read_foam(path, key, _limit(None if cells is None else cells * components), what)
+    values = _numbers(_entry(parsed, ("internalField",), key, path, what), key, path, what)
     shape = (cells, components) if components > 1 else (cells,)
-    if values.ndim == 0 or (components > 1 and values.ndim == 1):  # uniform
+    if values.ndim == 0 or (components > 1 and values.shape == (components,)):  # uniform
         if cells is None:
-            raise ValueError(f"{path}: a uniform field, and no cell count to spread it over")
+            raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, a uniform field; accepted: {what}, "
+                                           "one value a cell")
         return np.broadcast_to(values, shape).copy()
-    if cells is not None and values.shape != shape:
-        raise ValueError(f"{path}: got {values.shape[0]} values; expected {cells} (the mesh's cells)")
+    layout = values.shape[1:] == shape[1:] and values.ndim == len(shape)
+    if not layout or (cells is not None and values.shape != shape):
+        got = f"{values.shape[0]} values" if layout else f"values of the shape {values.shape}"
+        raise safe_read.UnreadableFile(f"{key}: got {safe_read.shown(path)}, which holds {got}; accepted: {what}")
     return values
 
 
@@ -119,9 +217,16 @@ class CaseFields:
             maps = []
             for processor in self.processors:
                 path = processor / "constant" / "polyMesh" / "cellProcAddressing"
-                if not path.is_file():
+                if not os.path.lexists(path):
                     raise FileNotFoundError(f"{path}: missing (decomposePar writes it)")
-                maps.append(np.asarray(FoamFile(path)[None], dtype=np.int64))
+                what = f"decomposePar's cellProcAddressing (cell ids of a mesh of {self.cells} cells)"
+                parsed = read_foam(path, "cellProcAddressing", _limit(self.cells), what)
+                ids = _numbers(_entry(parsed, (), "cellProcAddressing", path, what), "cellProcAddressing", path,
+                               what, dtype=np.int64)
+                if ids.ndim != 1:
+                    raise safe_read.UnreadableFile(f"cellProcAddressing: got {safe_read.shown(path)}, which holds "
+                                                   f"values of the shape {ids.shape}; accepted: {what}")
+                maps.append(ids)
             every = np.concatenate(maps) if maps else np.empty(0, dtype=np.int64)
             if every.size != self.cells or not np.array_equal(np.sort(every), np.arange(self.cells)):
                 raise ValueError(
@@ -149,14 +254,26 @@ class CaseFields:
 
 
 def case_viscosity(case_dir: Path) -> float:
-    """nu, m²/s, from ``case_dir/constant/transportProperties``."""
-    nu = FoamFile(Path(case_dir) / "constant" / "transportProperties")["nu"]
-    return float(getattr(nu, "value", nu))
+    """nu, m²/s, from ``case_dir/constant/transportProperties`` (a finite number > 0, or one line)."""
+    path = Path(case_dir) / "constant" / "transportProperties"
+    what = "transportProperties with nu, a number > 0 (m2/s)"
+    nu = _entry(read_foam(path, "transportProperties", 1 << 20, what), ("nu",), "transportProperties", path, what)
+    value = _numbers(getattr(nu, "value", nu), "transportProperties", path, what)
+    if value.ndim != 0 or not value > 0:
+        raise safe_read.UnreadableFile(f"transportProperties: got {safe_read.shown(path)}, whose nu is not a "
+                                       f"number > 0; accepted: {what}")
+    return float(value)
 
 
 def lowest_point(case_dir: Path, axis: str) -> float:
     """The lowest mesh point of ``case_dir/constant/polyMesh`` along ``axis`` (x, y or z), m."""
-    points = np.asarray(FoamFile(Path(case_dir) / "constant" / "polyMesh" / "points")[None], dtype=float)
+    path = Path(case_dir) / "constant" / "polyMesh" / "points"
+    what = "the mesh's points (OpenFOAM's, a list of finite 3-vectors)"
+    points = _numbers(_entry(read_foam(path, "points", _UNKNOWN_SIZE, what), (), "points", path, what),
+                      "points", path, what)
+    if points.ndim != 2 or points.shape[1] != 3 or not points.shape[0]:
+        raise safe_read.UnreadableFile(f"points: got {safe_read.shown(path)}, which holds values of the shape "
+                                       f"{points.shape}; accepted: {what}")
     return float(points[:, "xyz".index(axis)].min())
 
 
@@ -204,6 +321,13 @@ def cell_geometry(case_dir: Path, work_dir: Path, log_dir: Path) -> CellGeometry
         raise FileNotFoundError(f"{mesh_dir}: no mesh (blockMesh writes it)")
     work_dir = Path(work_dir)
     stored = [work_dir / "0" / name for name in _GEOMETRY_FIELDS]
+    for path, kind in ((work_dir, "dir"), (work_dir / "0", "dir"), *((p, "file") for p in stored)):
+        # postProcess would block on a FIFO there, or write through a link
+        wrong = path.exists() and not (path.is_dir() if kind == "dir" else path.is_file())
+        if path.is_symlink() or wrong:
+            raise safe_read.UnreadableFile(
+                f"stats: got {safe_read.shown(path)}, which is {'a link' if path.is_symlink() else 'not a ' + kind}; "
+                f"accepted: stats/mesh/ as entrain stats leaves it (remove it to have it made again)")
     mesh_time = max(p.stat().st_mtime for p in mesh_dir.iterdir() if p.is_file())
     if not all(p.is_file() and p.stat().st_mtime >= mesh_time for p in stored):
         from workflow import processes

@@ -11,15 +11,27 @@ study's, and the figures linked. Lengths are given in sphere diameters D
 A number of ours that the run does not give reads ``n/a`` with the reason
 stats.json records (``why``); a key ``entrain stats`` did not compute at all
 reads ``not computed``.
+
+``stats.json`` is read through ``workflow.run_layout.read_stats`` (a regular
+JSON object, bounded, of the layout ``entrain stats`` writes) and must be of
+the run's scene; ``report.md`` is written atomically (a temporary file, then
+a rename), so a FIFO or a link left at its name is replaced, never written
+through.
 """
 
 from __future__ import annotations
 
-import json
+import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workflow.reference_data import load_study
+from workflow.run_layout import read_stats
+from workflow.safe_read import UnreadableFile, shown
+
+if TYPE_CHECKING:
+    from workflow.run_record import RunRecord
 
 __all__ = ["REPORT", "render_report", "write_report"]
 
@@ -169,18 +181,27 @@ def render_report(body: dict, study: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(run_dir: Path, reference: str) -> Path:
+def write_report(run_dir: Path, reference: str, record: RunRecord | None = None) -> Path:
     """``RUN/stats/report.md`` from ``RUN/stats/stats.json`` against study ``reference``.
 
     ValueError (one line) for a study not shipped (``--reference``);
-    FileNotFoundError when ``entrain stats`` has not been run.
+    FileNotFoundError when ``entrain stats`` has not been run; UnreadableFile
+    (one line) for a stats.json that is not what ``entrain stats`` writes, or,
+    given the run's ``record``, one of another scene than the run's.
     """
     study = load_study(reference)
     source = Path(run_dir) / "stats" / "stats.json"
-    if not source.is_file():
+    if not os.path.lexists(source):
         raise FileNotFoundError(f"RUN_DIR: got {str(run_dir)!r}, which has no stats/stats.json; accepted: a run "
                                 f"`entrain stats RUN_DIR` has been run on")
-    body = json.loads(source.read_text(encoding="utf-8"))
+    body = read_stats(source)
+    if record is not None and body["scene"] != record.scene.name:
+        raise UnreadableFile(f"stats.json: got {shown(source)}, the statistics of scene {body['scene']!r} while the "
+                             f"run's scene.yaml is {record.scene.name!r}; accepted: the run's own (run `entrain stats "
+                             f"RUN_DIR` again)")
     path = source.parent / REPORT
-    path.write_text(render_report(body, study), encoding="utf-8")
+    temporary = source.parent / f".{REPORT}.tmp"
+    temporary.unlink(missing_ok=True)
+    temporary.write_text(render_report(body, study), encoding="utf-8")
+    os.replace(temporary, path)
     return path

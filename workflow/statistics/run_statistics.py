@@ -269,6 +269,8 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
         "scales": _scales(record, why),
         "reference": _channel_reference(record, wall, why),
         "why": why,
+        "skipped": {name: "a time directory without U (a write cut short): not averaged"
+                    for name in (record.incomplete_times if record.holds("case") else [])},
     }
     for key in ("wall", "cells", "layers", "cells_per_layer", "bulk_velocity", "surface_velocity", "reference"):
         if scalars[key] is None and key not in why:

@@ -9,16 +9,24 @@
 - ``profiles.csv`` (:func:`.run_profiles.write_profiles_csv`), ``profiles.png``
   (wall units, where a u_tau is known), ``fluid.png`` (SI), and the
   figures the sections bring (``figures``: name -> a drawing function).
+
+:func:`check_stats_dir` is called before anything is computed: ``stats/``
+must be a directory (or absent), and none of the names written there a FIFO,
+a device, a directory or a link (a figure or a CSV is written in place, and
+would block on a FIFO or write through a link).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from workflow.safe_read import UnreadableFile, shown
 
 from .figures import plot_fluid_profiles
 from .plots import plot_profiles
@@ -28,10 +36,29 @@ from .run_statistics import RunStatistics
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
 
-__all__ = ["write_run_statistics", "STATS_H5", "STATS_JSON"]
+__all__ = ["check_stats_dir", "write_run_statistics", "STATS_H5", "STATS_JSON", "WRITTEN"]
 
 STATS_H5 = "stats.h5"
 STATS_JSON = "stats.json"
+WRITTEN = (STATS_JSON, STATS_H5, f"{STATS_JSON}.tmp", "stats.h5.tmp", "profiles.csv", "fluid.png", "profiles.png",
+           "concentration_flux.png", "forces.png", "report.md", ".report.md.tmp", "mesh")
+"""The names ``entrain stats`` and ``entrain report`` write in ``stats/`` (``mesh`` a directory)."""
+
+
+def check_stats_dir(stats_dir: Path) -> None:
+    """UnreadableFile (one line) unless ``stats_dir`` is absent or a directory (not a link) in which
+    each name of ``WRITTEN`` is absent or of its kind (a regular file; ``mesh`` a directory)."""
+    stats_dir = Path(stats_dir)
+    accepted = "stats/ as entrain stats writes it: a directory of regular files (or none)"
+    for path in (stats_dir, *(stats_dir / name for name in WRITTEN)):
+        if not os.path.lexists(path):
+            if path == stats_dir:
+                return
+            continue
+        directory = path == stats_dir or path.name == "mesh"
+        if path.is_symlink() or not (path.is_dir() if directory else path.is_file()):
+            kind = "a link" if path.is_symlink() else ("not a directory" if directory else "not a regular file")
+            raise UnreadableFile(f"stats: got {shown(path)}, which is {kind}; accepted: {accepted}")
 
 
 def _write_h5(path: Path, record: RunRecord, stats: RunStatistics) -> Path:
