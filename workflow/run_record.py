@@ -112,11 +112,12 @@ def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str,
                  for name, kind in _PER_ROW.items() if name == "time" or name in history}
         nt = found["time"].shape[0]
         rows = history.attrs.get("rows", nt)
-        if isinstance(rows, np.ndarray) and rows.shape in ((), (1,)):
-            rows = rows.reshape(()).item()
-        if isinstance(rows, (bool, np.bool_)) or not isinstance(rows, (int, np.integer)) or not 0 <= rows <= nt:
-            raise refuse(f"whose rows attribute is {rows!r}" if np.ndim(rows) == 0 else "whose rows attribute is not "
-                         "a number", f"{what}: rows an integer from 0 to the {nt} rows of time")
+        if isinstance(rows, np.ndarray) and rows.size == 1:
+            rows = rows.reshape(())
+        rows = rows.item() if isinstance(rows, np.generic | np.ndarray) and np.ndim(rows) == 0 else rows
+        if isinstance(rows, bool) or not isinstance(rows, int) or not 0 <= rows <= nt:
+            shown_rows = repr(rows) if isinstance(rows, (int, float)) else f"of the type {type(rows).__name__}"
+            raise refuse(f"whose rows attribute is {shown_rows}", f"{what}: rows an integer from 0 to the {nt} rows of time")
         rows = int(rows)
         spheres = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=1, dtype=kind,
                                               max_bytes=budget)

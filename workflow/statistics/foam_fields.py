@@ -313,8 +313,9 @@ def cell_geometry(case_dir: Path, work_dir: Path, log_dir: Path) -> CellGeometry
 
     ``work_dir`` becomes a scratch case linking ``case_dir/constant/polyMesh``;
     OpenFOAM's output goes to ``log_dir/postProcess.log``. Raises
-    ``FileNotFoundError`` when the case has no whole mesh, ``ProgramFailed``
-    when postProcess fails.
+    ``FileNotFoundError`` when the case has no whole mesh, UnreadableFile (one
+    line) for a mesh file that is not a regular file, a scratch case that is
+    not what this function leaves, or a mesh postProcess fails on.
     """
     mesh_dir = Path(case_dir) / "constant" / "polyMesh"
     if not (mesh_dir / "owner").is_file():
@@ -328,16 +329,27 @@ def cell_geometry(case_dir: Path, work_dir: Path, log_dir: Path) -> CellGeometry
             raise safe_read.UnreadableFile(
                 f"stats: got {safe_read.shown(path)}, which is {'a link' if path.is_symlink() else 'not a ' + kind}; "
                 f"accepted: stats/mesh/ as entrain stats leaves it (remove it to have it made again)")
+    for path in mesh_dir.iterdir():  # postProcess would wait forever on a FIFO, read /dev/zero to its end
+        if not (path.is_file() or (path.is_dir() and not path.is_symlink())):
+            raise safe_read.UnreadableFile(f"case: got {safe_read.shown(path)}, which is not a regular file; "
+                                           f"accepted: the mesh blockMesh writes (regular files)")
     mesh_time = max(p.stat().st_mtime for p in mesh_dir.iterdir() if p.is_file())
     if not all(p.is_file() and p.stat().st_mtime >= mesh_time for p in stored):
         from workflow import processes
+        from workflow.errors import ProgramFailed
         from workflow.paths import openfoam_env
 
         _scratch_case(mesh_dir, work_dir)
-        processes.run_to_completion(
-            "postProcess", ["postProcess", "-funcs", "(writeCellCentres writeCellVolumes)", "-time", "0"],
-            work_dir, Path(log_dir), openfoam_env(), _POSTPROCESS_TIMEOUT_S,
-        )
+        try:
+            processes.run_to_completion(
+                "postProcess", ["postProcess", "-funcs", "(writeCellCentres writeCellVolumes)", "-time", "0"],
+                work_dir, Path(log_dir), openfoam_env(), _POSTPROCESS_TIMEOUT_S,
+            )
+        except ProgramFailed as error:  # a mesh OpenFOAM cannot read: the run's record, refused
+            said = "".join(c if c.isprintable() else "?" for c in " ".join(str(error).split()))[:200]
+            raise safe_read.UnreadableFile(
+                f"case: got {safe_read.shown(mesh_dir)}, a mesh postProcess cannot read ({said}); accepted: the "
+                f"mesh blockMesh wrote (logs/postProcess.log has postProcess's output)") from None
     volumes = _internal_field(stored[1], None, 1)
     centres = _internal_field(stored[0], volumes.size, 3)
     return CellGeometry(centres=centres, volumes=volumes)
