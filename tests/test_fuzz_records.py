@@ -10,8 +10,8 @@ controlDict, ...) and a command; the command, in-process under a 20 s
 SIGALRM, must exit 0 with the run's stats.json or exit 2 with one line that
 shows no byte of a file (``run_corpus.judged``): never a traceback, never a
 hang. The CI budget is the ``ci`` profile's 60 examples on the synthetic run
-(tests/conftest.py); the corpus of real runs (``-m system``) takes 25;
-``HYPOTHESIS_PROFILE=long`` is the benchmark.
+(tests/conftest.py); the corpus of real runs (``-m system``) takes 25
+(``REAL_EXAMPLES``); ``HYPOTHESIS_PROFILE=long`` (``benchmarks/fuzz.py``) is the benchmark.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from workflow.cli import cli
 pytestmark = pytest.mark.fuzz
 
 HANG_S = 20.0
+REAL_EXAMPLES = 25 if settings.default.max_examples <= 60 else settings.default.max_examples // 10
+"""Examples on the real runs: 25 at the CI budget (about 1 s each), a tenth of the long one's."""
 _COUNTER = itertools.count()
 
 DAMAGE = st.lists(st.tuples(st.sampled_from(TARGETS), st.sampled_from(HOW)), min_size=1, max_size=3)
@@ -83,7 +85,7 @@ def real_corpus(tmp_path_factory):
 
 
 @pytest.mark.system
-@settings(max_examples=min(settings.default.max_examples, 25))
+@settings(max_examples=REAL_EXAMPLES)
 @given(damages=DAMAGE, command=COMMAND)
 def test_a_damaged_real_run_gives_its_statistics_or_one_line(real_corpus, tmp_path_factory, damages, command):
     work = tmp_path_factory.getbasetemp() / "records-real-work"
