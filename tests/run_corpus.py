@@ -226,7 +226,8 @@ def _nan(path: Path, other: Path) -> None:
 
 DAMAGES: dict[str, Callable[[Path, Path], None]] = {
     "truncate": _truncate, "empty": _empty, "fifo": _fifo, "dev_zero": _dev_zero, "junk": _junk,
-    "nested_json": _nested, "json_list": _json_list, "wrong_types": _wrong_types, "removed": _removed, "directory": _directory, "link_loop": _link_loop, "nan": _nan,
+    "nested_json": _nested, "json_list": _json_list, "wrong_types": _wrong_types, "removed": _removed,
+    "directory": _directory, "link_loop": _link_loop, "nan": _nan,
 }
 HOW = (*DAMAGES, "another_runs")
 """Every damage: those of :data:`DAMAGES`, and ``another_runs`` (the other run's file in its place)."""

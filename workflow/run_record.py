@@ -101,48 +101,53 @@ def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str,
 
     budget = _read_budget()
     with safe_read.open_hdf5(path, key, PARTICLES_LIMIT, what) as history:
-        if scene_text is not None:
-            written = history.attrs.get("scene")
-            if isinstance(written, bytes):
-                written = written.decode("utf-8", "replace")
-            if not isinstance(written, str) or written.strip() != scene_text.strip():
-                raise refuse("written by another scene than the run's scene.yaml (its scene attribute differs)",
-                             "the particles.h5 of the run whose scene.yaml is beside it")
-        found = {name: safe_read.h5_dataset(history, name, key, path, what, ndim=1, dtype=kind, max_bytes=budget)
-                 for name, kind in _PER_ROW.items() if name == "time" or name in history}
-        nt = found["time"].shape[0]
-        rows = history.attrs.get("rows", nt)
-        if isinstance(rows, np.ndarray) and rows.size == 1:
-            rows = rows.reshape(())
-        rows = rows.item() if isinstance(rows, np.generic | np.ndarray) and np.ndim(rows) == 0 else rows
-        if isinstance(rows, bool) or not isinstance(rows, int) or not 0 <= rows <= nt:
-            shown_rows = repr(rows) if isinstance(rows, (int, float)) else f"of the type {type(rows).__name__}"
-            raise refuse(f"whose rows attribute is {shown_rows}", f"{what}: rows an integer from 0 to the {nt} rows of time")
-        rows = int(rows)
-        spheres = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=1, dtype=kind,
-                                              max_bytes=budget)
-                   for name, kind in _SPHERES.items() if name in ("id", "radius") or f"particles/{name}" in history}
-        count = spheres["id"].shape[0]
-        per_sphere = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=3,
-                                                 max_bytes=budget, trailing=(count, 3))
-                      for name in _PER_SPHERE if f"particles/{name}" in history}
-        for name, dataset in [*found.items(), *per_sphere.items()]:
-            if dataset.shape[0] != nt:
-                raise refuse(f"whose {name} has {dataset.shape[0]} rows and time {nt}", f"{what}: one row of each a step")
-        for name, dataset in spheres.items():
-            if dataset.shape[0] != count:
-                raise refuse(f"whose particles/{name} holds {dataset.shape[0]} spheres and particles/id {count}")
-        wanted = (rows * sum(d.dtype.itemsize for d in found.values())
-                  + sum(int(np.prod(d.shape)) * d.dtype.itemsize for d in spheres.values())
-                  + rows * sum(count * 3 * d.dtype.itemsize for d in per_sphere.values()))
-        if wanted > budget:
-            raise refuse(f"whose {rows} rows of {count} spheres take {wanted} bytes",
-                         f"{what} whose rows fit in {budget} bytes (half the machine's memory)")
         try:
-            arrays = {name: dataset[:rows] for name, dataset in [*found.items(), *per_sphere.items()]}
-            arrays |= {name: dataset[:] for name, dataset in spheres.items()}
-        except (OSError, ValueError, RuntimeError) as error:
-            raise refuse(f"whose data cannot be read ({str(error).splitlines()[0][:80] if str(error) else error})")
+            if scene_text is not None:
+                written = history.attrs.get("scene")
+                if isinstance(written, bytes):
+                    written = written.decode("utf-8", "replace")
+                if not isinstance(written, str) or written.strip() != scene_text.strip():
+                    raise refuse("written by another scene than the run's scene.yaml (its scene attribute differs)",
+                                 "the particles.h5 of the run whose scene.yaml is beside it")
+            found = {name: safe_read.h5_dataset(history, name, key, path, what, ndim=1, dtype=kind, max_bytes=budget)
+                     for name, kind in _PER_ROW.items() if name == "time" or name in history}
+            nt = found["time"].shape[0]
+            rows = history.attrs.get("rows", nt)
+            if isinstance(rows, np.ndarray) and rows.size == 1:
+                rows = rows.reshape(())
+            rows = rows.item() if isinstance(rows, np.generic | np.ndarray) and np.ndim(rows) == 0 else rows
+            if isinstance(rows, bool) or not isinstance(rows, int) or not 0 <= rows <= nt:
+                shown_rows = repr(rows) if isinstance(rows, (int, float)) else f"of the type {type(rows).__name__}"
+                raise refuse(f"whose rows attribute is {shown_rows}",
+                             f"{what}: rows an integer from 0 to the {nt} rows of time")
+            rows = int(rows)
+            spheres = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=1, dtype=kind,
+                                                  max_bytes=budget)
+                       for name, kind in _SPHERES.items() if name in ("id", "radius") or f"particles/{name}" in history}
+            count = spheres["id"].shape[0]
+            per_sphere = {name: safe_read.h5_dataset(history, f"particles/{name}", key, path, what, ndim=3,
+                                                     max_bytes=budget, trailing=(count, 3))
+                          for name in _PER_SPHERE if f"particles/{name}" in history}
+            for name, dataset in [*found.items(), *per_sphere.items()]:
+                if dataset.shape[0] != nt:
+                    raise refuse(f"whose {name} has {dataset.shape[0]} rows and time {nt}",
+                                 f"{what}: one row of each a step")
+            for name, dataset in spheres.items():
+                if dataset.shape[0] != count:
+                    raise refuse(f"whose particles/{name} holds {dataset.shape[0]} spheres and particles/id {count}")
+            wanted = (rows * sum(d.dtype.itemsize for d in found.values())
+                      + sum(int(np.prod(d.shape)) * d.dtype.itemsize for d in spheres.values())
+                      + rows * sum(count * 3 * d.dtype.itemsize for d in per_sphere.values()))
+            if wanted > budget:
+                raise refuse(f"whose {rows} rows of {count} spheres take {wanted} bytes",
+                             f"{what} whose rows fit in {budget} bytes (half the machine's memory)")
+            try:
+                arrays = {name: dataset[:rows] for name, dataset in [*found.items(), *per_sphere.items()]}
+                arrays |= {name: dataset[:] for name, dataset in spheres.items()}
+            except (OSError, ValueError, RuntimeError) as error:
+                raise refuse(f"whose data cannot be read ({str(error).splitlines()[0][:80] if str(error) else error})")
+        except (OSError, RuntimeError, KeyError, TypeError) as error:  # HDF5's own errors on a damaged file
+            raise refuse(f"whose contents cannot be read ({type(error).__name__})") from None
     if not np.isfinite(arrays["time"]).all():
         raise refuse("whose written rows hold a time that is not finite", f"{what}: rows up to the rows attribute")
     if np.unique(arrays["id"]).size != count:
@@ -216,7 +221,8 @@ class RunRecord:
 
     def check_consistent(self) -> None:
         """SceneError (one line) when ``scene.yaml`` is not this run's: its name, cells or spheres
-        differ from what ``summary.json`` records, or a run of spheres that took steps lacks ``particles.h5`` (``particles.h5``'s scene attribute is checked when
+        differ from what ``summary.json`` records, or a run of spheres that took steps lacks
+        ``particles.h5`` (``particles.h5``'s scene attribute is checked when
         it is read, the mesh's cells when the cell geometry is)."""
         scene, summary = self.scene, self.summary
         derived = scene.derived

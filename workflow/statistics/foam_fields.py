@@ -89,7 +89,8 @@ def written_times(directory: Path, field: str = "U") -> dict[str, float]:
     for (name, value), (other, later) in zip(ordered, ordered[1:]):
         if value == later:
             raise safe_read.UnreadableFile(
-                f"case: got {safe_read.shown(directory / name)} and {other!r}, two time directories of t = {value:g} s; "
+                f"case: got {safe_read.shown(directory / name)} and {other!r}, two time directories of "
+                f"t = {value:g} s; "
                 f"accepted: one time directory a written time")
     return dict(ordered)
 
