@@ -138,14 +138,15 @@ def real_runs(base: Path) -> dict[str, Path]:
 # ---- damage -----------------------------------------------------------------------------------
 
 def _replace(path: Path) -> None:
-    if path.is_symlink() or path.is_file():
-        path.unlink()
-    elif path.is_dir():
+    """Whatever is at ``path`` removed (a FIFO, a link, a file, a directory): never opened."""
+    if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
+    elif os.path.lexists(path):
+        path.unlink()
 
 
 def _truncate(path: Path, other: Path) -> None:
-    if path.is_file():
+    if path.is_file() and not path.is_symlink():
         size = path.stat().st_size
         with open(path, "r+b") as handle:
             handle.truncate(size // 2)
@@ -183,10 +184,12 @@ def _json_list(path: Path, other: Path) -> None:
 
 def _wrong_types(path: Path, other: Path) -> None:
     """Every value of a JSON object's top level (and one level down) swapped for another type."""
-    try:
-        body = json.loads(path.read_text())
-    except (OSError, ValueError):
-        body = None
+    body = None
+    if path.is_file() and not path.is_symlink():  # never read a FIFO an earlier damage left
+        try:
+            body = json.loads(path.read_text())
+        except (OSError, ValueError, RecursionError):
+            pass
     if not isinstance(body, dict):
         _json_list(path, other)
         return
@@ -216,7 +219,7 @@ def _link_loop(path: Path, other: Path) -> None:
 
 def _nan(path: Path, other: Path) -> None:
     """A field's first value turned into nan (an OpenFOAM file stays parseable)."""
-    if not path.is_file():
+    if not path.is_file() or path.is_symlink():
         return
     text = path.read_bytes()
     at = text.find(b"(\n(")
