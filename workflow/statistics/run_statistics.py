@@ -7,7 +7,8 @@
   dotted path, ``bed.k_s``); every key documented in ``docs/outputs.md`` is
   present, and one that does not apply to the run (no no-slip wall under the
   profile, no fluid field written in the window, no spheres) is null, with
-  the reason under ``why`` (``why["u_tau.wall_shear"]``);
+  the reason under ``why`` (``why["u_tau.wall_shear"]``); ``skipped`` names what
+  was not read (a time directory without ``U``) and why;
 - ``sections``: the arrays of ``stats/stats.h5`` (profiles, PDFs, events), each
   with its units;
 - ``profiles``, ``wall``: the fluid profiles (SI) and in wall units, for the figures.
