@@ -14,7 +14,7 @@
 
 CPU s of this process (``time.process_time``), the peak by ``tracemalloc`` in a
 second run (it slows Python). Writes ``benchmarks/results/overlap_search.md``
-(quoted in docs/notes-22/overlap.md).
+(quoted in docs/reliability.md).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Issue 22, work out of proportion to the answer: the overlap search and the sphere generators.
 
-Classes (docs/notes-22/overlap.md), each with its named regression tests:
+Classes (docs/reliability.md, "Files handed in and read back"), each with its named regression tests:
 
 1. every pair overlapping: 20 000 identical rows allocated 3 GiB before the
    first overlap was reported (200 000: 298 GiB); now the search stops at the

@@ -1,6 +1,6 @@
 """Run directories read back by ``entrain stats``, ``report`` and ``compare``: each class of damage refused.
 
-Issue 22's classes (docs/notes-22/records.md): JSON records nested deep, junk,
+Issue 22's classes (docs/reliability.md, "Files handed in and read back"): JSON records nested deep, junk,
 of the wrong kind or types; ``stats`` a file; ``particles.h5`` truncated, not
 HDF5, a FIFO or a link to ``/dev/zero``, of another scene; a field file that
 is a FIFO, a link to ``/dev/zero``, corrupt, a gzip bomb; a directory that is

@@ -48,7 +48,9 @@ def _or_null(check: _Check) -> _Check:
 
 _NUMBER, _COUNT = _or_null(_is_number), _or_null(_is_count)
 _TEXT = _or_null(lambda value: isinstance(value, str))
-_SAYS = {_NUMBER: "a finite number or null", _COUNT: "an integer >= 0 or null", _TEXT: "a string or null"}
+_NUMBER_OR_TEXT = _or_null(lambda value: _is_number(value) or isinstance(value, str))
+_SAYS = {_NUMBER: "a finite number or null", _COUNT: "an integer >= 0 or null", _TEXT: "a string or null",
+         _NUMBER_OR_TEXT: "a finite number, a string (why there is none) or null"}
 
 
 def _refuse(key: str, path: str | os.PathLike[str], where: str, value: Any, accepted: str) -> UnreadableFile:
@@ -90,7 +92,8 @@ _SUMMARY = {
     "drive.friction_velocity_expected": _NUMBER,
     "results.quantity": _TEXT, "results.value": _NUMBER, "results.reference": _NUMBER,
     "results.relative_error": _NUMBER, "results.curve.l2_relative_error": _NUMBER, "results.metric": _TEXT,
-    "results.error": _NUMBER,
+    # the metric's value, or why the run gives none (a run that covers none of a curve's times)
+    "results.error": _NUMBER_OR_TEXT,
 }
 _PHASES = ("spin_up", "released", "run")
 

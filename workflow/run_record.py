@@ -81,7 +81,7 @@ def _read_budget() -> int:
     return memory // 2 if memory else 8 << 30
 
 
-def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str, np.ndarray]:
+def read_particles(path: Path | str, scene_text: str | tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """The written rows of ``particles.h5`` (``workflow.outputs.written_rows``) as arrays:
     ``time``, ``step``, ``time_step`` (when written), ``id``, ``radius``, ``density``, ``fixed``,
     and per row and sphere ``position``, ``velocity``, ``angular_velocity``, ``hydro_force``,
@@ -91,8 +91,8 @@ def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str,
     layout checked against docs/outputs.md before an array is read: every dataset of its
     kind and shape (nt; np; nt, np, 3), the ``rows`` attribute an integer from 0 to nt,
     the rows read within half the machine's memory, the written times finite and the
-    ids distinct; with ``scene_text`` (the run's scene.yaml) the file's ``scene``
-    attribute must be that text. UnreadableFile (one line) otherwise.
+    ids distinct; with ``scene_text`` (the run's scene.yaml, or several forms of it) the
+    file's ``scene`` attribute must be that text (one of them). UnreadableFile (one line) otherwise.
     """
     key, what = "particles.h5", "a particles.h5 that entrain run wrote (docs/outputs.md)"
 
@@ -106,7 +106,8 @@ def read_particles(path: Path | str, scene_text: str | None = None) -> dict[str,
                 written = history.attrs.get("scene")
                 if isinstance(written, bytes):
                     written = written.decode("utf-8", "replace")
-                if not isinstance(written, str) or written.strip() != scene_text.strip():
+                texts = (scene_text,) if isinstance(scene_text, str) else scene_text
+                if not isinstance(written, str) or written.strip() not in {t.strip() for t in texts}:
                     raise refuse("written by another scene than the run's scene.yaml (its scene attribute differs)",
                                  "the particles.h5 of the run whose scene.yaml is beside it")
             found = {name: safe_read.h5_dataset(history, name, key, path, what, ndim=1, dtype=kind, max_bytes=budget)
@@ -299,7 +300,11 @@ class RunRecord:
         against scene.yaml); FileNotFoundError without it, UnreadableFile for one not the run's."""
         if not self.has_particles:
             raise FileNotFoundError(f"{self.particles_file}: missing (a run with spheres writes it)")
-        particles = read_particles(self.particles_file, self.scene_text if self.holds("scene.yaml") else None)
+        # the attribute is the scene as the coupler resolved it: scene.yaml's text, which the
+        # coupler writes from the same scene, or that text loaded and resolved again (a scene.yaml
+        # written by hand, or by an earlier entrain whose resolved form was laid out otherwise)
+        texts = (self.scene_text, self.scene.to_yaml()) if self.holds("scene.yaml") else None
+        particles = read_particles(self.particles_file, texts)
         expected = self.summary.get("particles")
         if expected is not None and particles["id"].size != expected:
             raise safe_read.UnreadableFile(

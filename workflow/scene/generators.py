@@ -26,7 +26,7 @@ RANDOM_REACH = (
     "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.30 in a closed box 15 "
     "diameters wide and 0.33 in a periodic one (0.27 and 0.30 with a decade of diameters), less in a smaller box"
 )
-"""What the refusal says the arrangement reaches (measured: docs/notes-22/overlap.md)."""
+"""What the refusal says the arrangement reaches (measured: benchmarks/results/overlap_search.md)."""
 
 
 def lattice_centres(
