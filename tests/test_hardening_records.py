@@ -23,6 +23,7 @@ import pytest
 from run_corpus import JUNK, synthetic_run, time_limit, write_field
 
 from workflow.cli import cli
+from workflow.errors import SceneError
 from workflow.run_record import RunRecord
 
 ONE_SECOND_BUDGET = 10.0
@@ -367,3 +368,14 @@ def test_a_mesh_file_that_is_not_a_regular_file_is_refused_before_postprocess(ru
     os.mkfifo(path) if kind == "fifo" else path.symlink_to("/dev/zero")
     _refused(_stats(runner, run_dir), f"case: got {str(path)!r}, which is not a regular file")
     assert not (run_dir / "logs" / "postProcess.log").exists()
+
+
+def test_a_summary_whose_results_error_says_why_there_is_none_is_read():
+    # the coupler writes a string there when the metric cannot be computed (a run that covers
+    # none of a curve's measured times: tests/test_stats_every_scene.py's short tencate-e4)
+    from workflow.run_layout import check_summary
+
+    body = {"status": "completed", "results": {"error": "curve_l2_error: the run covers none of the measured times"}}
+    assert check_summary(body, "summary.json") is body
+    with pytest.raises(SceneError, match="results.error is"):
+        check_summary({"status": "completed", "results": {"error": [1]}}, "summary.json")
