@@ -49,6 +49,7 @@ import numpy as np
 from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
 from . import flowcase
+from .safe_read import read_bytes
 from .initial_field import initial_velocity
 from .scene.flow import boundary_kinds, fluid_moments
 
@@ -432,6 +433,7 @@ def _write(path: Path, entries: Mapping[str, Any]) -> None:
     path.write_text(_INDENTED_BLANK.sub("", text), encoding="ascii")
 
 
+_NUMERICS_FILE_BYTES = 16 << 20  # blockMeshDict of a graded mesh is the largest: kilobytes
 NUMERICS_FILES = ("system/blockMeshDict", "system/fvSchemes", "system/fvSolution", "constant/fvOptions")
 """The case files that hold the mesh and the numerics (``stale_files`` compares them)."""
 
@@ -454,7 +456,9 @@ def stale_files(case_dir: Path, scene: Scene, derived: Derived) -> list[str]:
                 continue
             fresh = Path(scratch) / relative
             _write(fresh, files[relative])
-            if fresh.read_bytes() != stored.read_bytes():
+            # a kept run's file, judged before it is read (a case dictionary is kilobytes)
+            kept = read_bytes(stored, str(stored), _NUMERICS_FILE_BYTES, "a case dictionary entrain wrote")
+            if fresh.read_bytes() != kept:
                 stale.append(relative)
     return stale
 
