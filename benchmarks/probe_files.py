@@ -158,6 +158,9 @@ def _json_damages(path_keys: list[str]) -> dict:
 # --------------------------------------------------------------------------- the tree
 
 
+_WHOLE_HASH_BYTES = 1 << 30  # larger files (only the probe's own sparse damage) are hashed by their ends
+
+
 def tree_digest(root: Path) -> str:
     """Names, kinds, sizes, SHA-256 of regular files and link targets under ``root``; FIFOs never opened."""
     digest = hashlib.sha256()
@@ -172,6 +175,11 @@ def tree_digest(root: Path) -> str:
             elif stat.S_ISREG(info.st_mode):
                 digest.update(b"F%d" % info.st_size)
                 with open(path, "rb") as f:
+                    if info.st_size > _WHOLE_HASH_BYTES:  # the sparse 64 GiB damage: its ends and its size
+                        digest.update(f.read(1 << 20))
+                        f.seek(info.st_size - (1 << 20))
+                        digest.update(f.read(1 << 20))
+                        continue
                     while chunk := f.read(1 << 20):
                         digest.update(chunk)
             else:
