@@ -53,6 +53,7 @@ __all__ = [
     "MAX_CHUNKS_READ",
     "load_npz",
     "is_regular",
+    "line_number",
 ]
 
 JSON_DEPTH = 32
@@ -159,18 +160,20 @@ def read_text(path: str | os.PathLike[str], key: str, limit: int, what: str = "a
     for code in _CONTROL:
         at = data.find(bytes((code,)))
         if at >= 0:
-            raise _refuse(key, path, f"which holds the control character 0x{code:02x} on line {_line(data, at)}",
+            line = line_number(data, at)
+            raise _refuse(key, path, f"which holds the control character 0x{code:02x} on line {line}",
                           f"{what}, UTF-8 text")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
-        raise _refuse(key, path, f"which is not UTF-8 text (line {_line(data, error.start)})",
+        raise _refuse(key, path, f"which is not UTF-8 text (line {line_number(data, error.start)})",
                       f"{what}, UTF-8 text") from None
 
 
-def _line(data: bytes, at: int) -> int:
-    """The line of byte ``at``, lines ended by LF, CRLF or CR alike."""
-    return data.count(b"\n", 0, at) + data.count(b"\r", 0, at) - data.count(b"\r\n", 0, at) + 1
+def line_number(data: bytes | str, at: int) -> int:
+    """The line of character ``at`` of a text (bytes or str), lines ended by LF, CRLF or CR alike."""
+    lf, cr, crlf = ("\n", "\r", "\r\n") if isinstance(data, str) else (b"\n", b"\r", b"\r\n")
+    return data.count(lf, 0, at) + data.count(cr, 0, at) - data.count(crlf, 0, at) + 1
 
 
 def json_depth(data: bytes) -> int:

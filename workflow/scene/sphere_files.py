@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from ..errors import SceneError
-from ..safe_read import h5_dataset, h5_read, open_hdf5, read_text, shown
+from ..safe_read import h5_dataset, h5_read, line_number, open_hdf5, read_text, shown
 from .base import MAX_COORDINATE, MAX_SPEED
 from .messages import _cut, _fmt
 from .particles import MAX_SPHERES
@@ -121,7 +121,7 @@ _SEPARATORS = ("\x85", "\u2028", "\u2029")  # str.splitlines breaks lines there,
 def _lines(key: str, path: Path, text: str) -> list[str]:
     """The lines of a CSV's text, ends kept, for the csv module: counted in C (at most MAX_CSV_LINES) and
     measured (each at most MAX_LINE_CHARS) before the csv module splits one into fields."""
-    count = text.count("\n") + text.count("\r") - text.count("\r\n") + (not text.endswith(("\n", "\r")))
+    count = line_number(text, len(text)) - (text.endswith(("\n", "\r")))
     if count > MAX_CSV_LINES:
         raise SceneError(
             f"{key}: got {shown(path)}, a CSV of {count} lines; accepted: at most {MAX_SPHERES} rows "
@@ -130,7 +130,7 @@ def _lines(key: str, path: Path, text: str) -> list[str]:
     for separator in _SEPARATORS:
         at = text.find(separator)
         if at >= 0:
-            line = text.count("\n", 0, at) + text.count("\r", 0, at) - text.count("\r\n", 0, at) + 1
+            line = line_number(text, at)
             raise SceneError(
                 f"{key}: got {shown(path)}, which holds the character U+{ord(separator):04X} on line {line}; "
                 f"accepted: a sphere CSV file, lines ended by LF, CRLF or CR"
