@@ -1,6 +1,6 @@
 """The overlap search and the random source at scale: CPU time and peak memory (issue 22).
 
-    .venv/bin/python benchmarks/overlap_search.py [--sizes 1000 10000 100000 200000] [--no-reach]
+    .venv/bin/python benchmarks/overlap_search.py [--sizes 1000 10000 100000 200000] [--no-reach] [--no-cost]
 
 1. ``check_overlap`` (workflow/scene/checks.py, the search of
    workflow/scene/neighbours.py) on N spheres at spreads d_max / d_min of 1,
@@ -10,7 +10,10 @@
    spheres (every pair overlapping: refused at the first chunk);
 2. the random source (``random_spheres``): the largest solid fraction it
    reaches, on a grid of 0.01, for three seeds, monodisperse and with a decade
-   of diameters, in a closed and a periodic box 15 (largest) diameters wide.
+   of diameters, in a closed and a periodic box 15 (largest) diameters wide;
+3. the random source's cost at φ 0.3 (``--random-sizes``, default 2 000,
+   20 000 and 200 000 spheres of 1 mm in a periodic cube): what `entrain
+   check` spends placing them.
 
 CPU s of this process (``time.process_time``), the peak by ``tracemalloc`` in a
 second run (it slows Python). Writes ``benchmarks/results/overlap_search.md``
@@ -94,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000, 200_000])
     parser.add_argument("--no-reach", action="store_true", help="skip the random source's sweep")
+    parser.add_argument("--no-cost", action="store_true", help="skip the random source's cost rows")
+    parser.add_argument("--random-sizes", type=int, nargs="+", default=[2000, 20_000, 200_000])
     options = parser.parse_args(argv)
     rng = np.random.default_rng(1)
     lines = [
@@ -120,6 +125,19 @@ def main(argv: list[str] | None = None) -> int:
                        + " | ".join(f"{r:.2f}" for r in reached) + f" | {time.process_time() - started:.1f} |")
                 print(row, flush=True)
                 lines.append(row)
+    if not options.no_cost:
+        # what entrain check spends on a dense random source: linear in the spheres, past 2 s above ~20 000
+        lines += ["", "random source cost: 1 mm spheres at solid fraction 0.3 in a periodic cube (seed 0).", "",
+                  "| spheres | CPU s | CPU us per sphere |", "|---:|---:|---:|"]
+        for count in options.random_sizes:
+            side = (count * np.pi / 6 * 1e-9 / 0.3) ** (1 / 3)
+            started = time.process_time()
+            _, placed = random_spheres(np.zeros(3), np.full(3, side), np.ones(3, bool), 0.3, None, 0.001, None,
+                                       0, 10**6)
+            elapsed = time.process_time() - started
+            row = f"| {len(placed)} | {elapsed:.2f} | {elapsed / len(placed) * 1e6:.0f} |"
+            print(row, flush=True)
+            lines.append(row)
     RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {RESULTS}")
     return 0

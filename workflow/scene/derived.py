@@ -88,11 +88,11 @@ MEMORY_OVERHEAD_BYTES = 100e6
 # sphere it is 0.1 % of a step's cost, with thousands it matters.
 COST_PER_MARKER_STEP_S = 2e-6
 # The DEM's CPU time: COST_PER_DEM_STEP_S + COST_PER_SPHERE_DEM_STEP_S x spheres per DEM step.
-# YADE 2023.02a here: one sphere 3.5 us a step inside a coupled run (tencate-e4 with 10^5
-# substeps a fluid step: 3e5 DEM steps in the summary's dem 1.06 s), 5.8 us alone (O.run of
-# 20 000 steps); 100 spheres 19 us; without contacts 0.66 us per sphere at 1000 and 1.0 at 6355
-# (benchmarks/results/yade_exchange.md, "DEM step"). Rounded up to 6 us + 2 us per sphere for
-# contacts, which were not measured: counted, not calibrated like the fluid's.
+# YADE 2023.02a here: one sphere 3.5 us a step inside a coupled run (`entrain run tencate-e4
+# --set particles.materials.nylon.contact_time=1e-6 --set run.end_time=0.015`: 3 fluid steps of
+# 10^5 substeps, 3e5 DEM steps in its summary's time_split dem_s of 1.06 s); without contacts 0.66
+# us per sphere at 1000 and 1.0 at 6355 (benchmarks/results/yade_exchange.md, "DEM step"). Rounded
+# up to 6 us + 2 us per sphere for contacts, which were not measured: counted, not calibrated.
 COST_PER_DEM_STEP_S = 6e-6
 COST_PER_SPHERE_DEM_STEP_S = 2e-6
 # Markers' memory in the library (position, weights, stencil of 64 cells:
