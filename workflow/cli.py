@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -585,7 +586,6 @@ def report(run_dir: Path, reference: str, quiet: bool) -> None:
     """RUN_DIR/stats/report.md: the run's statistics beside a reference study's, with the figures.
 
     Reads RUN_DIR/stats/stats.json; without it runs `entrain stats RUN_DIR` (its defaults) first."""
-    import os
 
     from . import statistics
     from .reference_data import load_study

@@ -30,6 +30,7 @@ import numpy as np
 
 from workflow.exchange import HydroForces, ParticleStates
 from workflow.errors import SceneError
+from workflow.safe_read import UnreadableFile, h5_dataset, load_npz, open_hdf5, shown
 
 if TYPE_CHECKING:
     from workflow.scene import ParticleArrays, Scene
@@ -239,8 +240,6 @@ class ParticleHistory:
         ``into`` given, ``path`` is left as it is). ``ValueError`` (one line) if the old file's
         rows cannot be read; nothing is left at ``into`` then.
         """
-        from workflow.safe_read import UnreadableFile, h5_dataset, open_hdf5, shown
-
         path = Path(path)
         rebuilt = Path(into) if into is not None else path.with_name(f".{path.name}.rebuilt")
         rows = int(tail["rows"])
@@ -353,8 +352,6 @@ def load_tail(path: Path, rows: int, count: int, step: int, time: float) -> dict
     coupler.json says) and, per dataset, its last rows (at most 256, at most ``rows``) of the
     dataset's kind and of ``count`` spheres; the steps and times increasing, up to the
     checkpoint's ``step`` and ``time``. ``SceneError`` naming the file and the array otherwise."""
-    from workflow.safe_read import load_npz
-
     names = ["rows", *(_tail_key(n) for n in _PER_STEP)]
     limit = 8 * (4 * _TAIL_MAX_ROWS + CHUNK_ROWS * count * (3 * len(_VECTORS) + 1)) + (1 << 16)
     arrays = load_npz(path, HISTORY_TAIL, limit, names, "a checkpoint's particles-tail.npz", max_bytes=2 * limit)

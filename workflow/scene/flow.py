@@ -20,8 +20,10 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
 from ..errors import SceneError
+from ..safe_read import open_regular, read_text
 from .base import MAX_SPEED, Count, Number, _Model, _Refused
 from .messages import _fmt
+from .reader import MAX_YAML_BYTES, _parse_yaml
 
 if TYPE_CHECKING:
     from .models import Scene
@@ -412,9 +414,6 @@ def check_map_source(scene: Scene) -> None:
     ``U`` must start with a FoamFile header of a volVectorField (a file of random bytes would
     fail in mapFieldsPar, after the launch). Read through workflow/safe_read.py.
     """
-    from ..safe_read import open_regular, read_text  # workflow.safe_read imports nothing of the scene
-    from .reader import MAX_YAML_BYTES, _parse_yaml
-
     initial = scene.flow.initial
     key = "flow.initial.run"
     source = Path(initial.run)
