@@ -69,6 +69,16 @@ def test_each_bed_scene_reads_its_committed_bed(name, bed):
     assert scene.domain.max[2] - scene.domain.min[2] == DEPTH
 
 
+def test_the_fixed_bed_reference_is_the_study_ratio_on_this_bed():
+    scene, _ = _loaded("fixed-bed-channel")
+    contents = read_bed("bed", BEDS / "ji2013-mini.h5")
+    crest = float((contents.position[:, 2] + contents.diameter / 2).max() - scene.domain.min[2])
+    # reference: Ji et al. (2013) Table I, y_b = 0.84 k (REFERENCE.md section 1), k this bed's crest; the scene
+    # writes the value to 4 digits (a remade bed moves the crest: the value was once left behind)
+    assert scene.reference.value == pytest.approx(0.84 * crest, rel=5e-4)
+    assert f"{crest * 1e3:.3f} mm" in scene.reference.source
+
+
 def test_the_full_bed_is_the_study_size():
     contents = read_bed("bed", BEDS / "ji2013.h5")
     # reference: 6355 spheres in 6 d x 4 d (60 D x 40 D), 2-3 layers (REFERENCE.md section 1); within 0.5 %

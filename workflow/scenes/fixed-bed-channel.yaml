@@ -54,5 +54,5 @@ run:
 reference:
   name: Ji et al. (2013) Table I, y_b = 0.84 k
   quantity: bed.y_b
-  value: 2.634e-3
-  source: "Ji, Munjiza, Avital, Ma & Williams (2013), Phys. Fluids 25, 056601, Table I: y_b = 0.84 k (k: this bed's crest, 3.135 mm)"
+  value: 2.559e-3
+  source: "Ji, Munjiza, Avital, Ma & Williams (2013), Phys. Fluids 25, 056601, Table I: y_b = 0.84 k (k: this bed's crest, 3.047 mm)"
