@@ -31,7 +31,7 @@ def _scene(**extra):
         "domain": {"min": [0, 0, 0], "max": [1, 0.5, D_DEPTH], "periodic": [True, True, False]},
         "boundaries": {"zmin": "wall", "zmax": "slip"},
         "flow": {"drive": {"kind": "pressure_gradient", "gradient": U_TAU**2 / (D_DEPTH - Y_B)}},
-        "particles": {"defaults": {"diameter": 0.1, "density": 2650}, "spheres": [{"position": [0.5, 0.25, 0.1],
+        "particles": {"defaults": {"diameter": 0.1, "density": 2650}, "spheres": [{"position": [0.5, 0.25, 0.25],
                                                                                   "fixed": True}]},
         "mesh": {"cells_per_diameter": 6}, "run": {"end_time": 1.0, "time_step": 0.1}, **extra,
     })
@@ -64,6 +64,7 @@ def test_the_bed_of_a_synthetic_open_channel_gives_the_studys_table_numbers():
     assert bed["y_b"] == pytest.approx(Y_B, rel=1e-5) and bed["k_s"] == pytest.approx(K_S, rel=1e-5)
     assert bed["u_tau"] == pytest.approx(U_TAU, rel=1e-5) and bed["u_tau_from"] == "total_stress"
     assert bed["fit_range"][0] == pytest.approx(0.305)  # the first clear layer above the crests
+    assert bed["fit_from"] == "bed"  # the sphere's top, 0.3, the lower of the two crests (0.305 the profile's)
     assert bed["fit_range"][1] == pytest.approx(0.305 + 0.5 * (1 - 0.305))
     assert bed["k_s_plus"] == pytest.approx(K_S * U_TAU / NU, rel=1e-5)
     assert bed["h"] == pytest.approx(D_DEPTH - Y_B, rel=1e-5)
@@ -115,10 +116,10 @@ def test_the_shields_number_is_recovered_on_the_fitted_bed_beside_the_scenes():
     assert found["theta"] == pytest.approx(0.0015445, rel=1e-4)
     assert found["theta_drive"] == pytest.approx(U_TAU**2 / weight, rel=2e-5)
     assert found["bed_level"] == pytest.approx(Y_B, rel=1e-5)
-    # The scene's: the sphere at z 0.1 m tops at k = 0.15 m, y_b = 0.84 k = 0.126 m, u_tau^2 = G d:
-    # G (1 - 0.126) / 1.61865 = 0.0018047 (by hand).
-    assert found["theta_scene"] == pytest.approx(gradient * (D_DEPTH - 0.126) / weight, rel=1e-12)
-    assert found["bed_level_scene"] == pytest.approx(0.126, rel=1e-12)
+    # The scene's: the sphere at z 0.25 m tops at k = 0.3 m (the profile's solid layers' top), y_b = 0.84 k =
+    # 0.252 m, u_tau^2 = G d: G (1 - 0.252) / 1.61865 (by hand).
+    assert found["theta_scene"] == pytest.approx(gradient * (D_DEPTH - 0.252) / weight, rel=1e-12)
+    assert found["bed_level_scene"] == pytest.approx(0.252, rel=1e-12)
     assert found["ratio"] == pytest.approx(found["theta"] / found["critical"], rel=1e-12)
     assert found["phi_formulas_at"] == "recovered"
     assert found["phi_formulas"] == transport_band(found["theta"])
@@ -132,3 +133,37 @@ def test_the_shields_number_is_recovered_on_the_fitted_bed_beside_the_scenes():
     assert unfitted["theta_drive"] is None and why["shields.theta_drive"] == "no fluid profile"
     assert shields_statistics(SimpleNamespace(scene=_scene(flow={}), summary={}), None, None, why) is None
     assert why["shields"].startswith("the scene sets no Shields number")
+
+
+def test_the_fit_starts_where_it_is_told_and_the_ratios_take_the_scenes_crest():
+    # A thin bed-load layer over the bed (fluid fraction 0.995 up to 0.5): the automatic crest is its
+    # top; --fit-from 0.35 (the study's released fit started at k = 0.35 d) starts the fit lower.
+    profiles = _profiles()
+    z = profiles.height
+    saltating = FluidProfiles(**{**profiles.__dict__,
+                                 "fluid_fraction": np.where(z < 0.3, 0.6, np.where(z < 0.5, 0.995, 1.0))})
+    def on(z):  # the scene with its one sphere's centre at height z
+        return _scene(particles={"defaults": {"diameter": 0.1, "density": 2650},
+                                 "spheres": [{"position": [0.5, 0.25, z], "fixed": True}]})
+
+    record = SimpleNamespace(scene=on(0.25), summary={"drive": {"gradient_applied": U_TAU**2 / (D_DEPTH - Y_B)}})
+    # The bed's crest as made (the sphere's top, 0.3) bounds the start; the profile's crest alone is 0.505
+    auto = bed_statistics(record, saltating, {})
+    assert auto["fit_from"] == "bed" and auto["fit_range"][0] == pytest.approx(0.305)
+    unbounded = SimpleNamespace(scene=on(0.9), summary=record.summary)
+    above = bed_statistics(unbounded, saltating, {})
+    assert above["fit_from"] == "crest" and above["fit_range"][0] == pytest.approx(0.505)
+    given = bed_statistics(record, saltating, {}, fit_from=0.35)
+    assert given["fit_from"] == "given" and given["fit_range"][0] == pytest.approx(0.355)  # the first layer at or above
+    # reference: the planted log law (y_b 0.252, k_s 0.2421); the fit recovers it from either start, 1e-5
+    for bed in (auto, given):
+        assert bed["y_b"] == pytest.approx(Y_B, rel=1e-5) and bed["k_s"] == pytest.approx(K_S, rel=1e-5)
+    # k: the scene's crest, the sphere's top at 0.25 + 0.05 m; the ratios exact
+    assert given["k"] == pytest.approx(0.3, rel=1e-12)
+    assert given["y_b_over_k"] == pytest.approx(given["y_b"] / 0.3, rel=1e-12)
+    assert given["k_s_over_k"] == pytest.approx(given["k_s"] / 0.3, rel=1e-12)
+    with pytest.raises(ValueError, match=r"^--fit-from: got 1.0; accepted: a height above the bottom face below"):
+        bed_statistics(record, saltating, {}, fit_from=1.0)
+    why = {}
+    assert bed_statistics(record, saltating, why, fit_from=0.999) is None
+    assert why["bed"].startswith("fewer than three layers from --fit-from")

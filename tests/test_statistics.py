@@ -295,6 +295,12 @@ def _bare_run(tmp_path):
     (["--u-tau", "0"], "--u-tau: got '0'; accepted: a number > 0"),
     (["--force-spheres", "resting"], "--force-spheres: got 'resting'; accepted: moving (the study's: free spheres "
                                      "faster than 0.1 u_tau at that row), free or all"),
+    (["--min-rest", "-1"], "--min-rest: got '-1'; accepted: a number >= 0 (s)"),
+    (["--min-rest", "nan"], "--min-rest: got 'nan'; accepted: a number >= 0 (s)"),
+    (["--min-displacement", "half"], "--min-displacement: got 'half'; accepted: a number >= 0 (sphere diameters)"),
+    (["--min-displacement", "1e9"], "--min-displacement: got '1e9'; accepted: 0 to 100 sphere diameters"),
+    (["--fit-from", "0"], "--fit-from: got '0'; accepted: a height > 0, m above the bottom face"),
+    (["--fit-from", "inf"], "--fit-from: got 'inf'; accepted: a number >= 0 (m above the bottom face)"),
 ])
 def test_entrain_stats_refuses_bad_flags_in_one_line_before_running_anything(runner, tmp_path, args, message):
     from workflow.cli import cli

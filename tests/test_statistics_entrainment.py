@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from workflow.statistics.entrainment import (
-    entrainment_events, entrainment_statistics, event_clusters, lookback_mean, quadrant,
+    entrainment_events, entrainment_statistics, episode_reach, event_clusters, lookback_mean, quadrant,
 )
 from workflow.statistics.particle_scene import ParticleScene
 
@@ -49,9 +49,11 @@ def resting_bed(rows=300, spheres=24, seed=2, noise=0.2):
 
 
 def plant(history, sphere, row, sweep_rows=8):
-    """Sphere ``sphere`` moves from ``row`` on (0.5 u_tau along x), after a strong sweep at its probe
-    (u' = +1 u_tau, w' = -1 u_tau) over the ``sweep_rows`` rows up to and including ``row``."""
+    """Sphere ``sphere`` moves from ``row`` on (0.5 u_tau along x, its centre carried with it: 0.025 D a
+    row, past 0.5 D 20 rows on), after a strong sweep at its probe (u' = +1 u_tau, w' = -1 u_tau) over
+    the ``sweep_rows`` rows up to and including ``row``."""
     history["velocity"][row:, sphere, 0] = 0.5 * U_TAU
+    history["position"][row:, sphere, 0] += 0.5 * U_TAU * DT * np.arange(1, history["time"].size - row + 1)
     z = history["position"][0, sphere, 2] + 0.65 * D
     history["probe_velocity"][row - sweep_rows + 1: row + 1, sphere] = mean_flow(z) + np.array([1, 0, -1]) * U_TAU
 
@@ -144,7 +146,7 @@ def test_a_minimum_rest_ignores_a_sphere_flickering_about_the_threshold():
     assert np.flatnonzero(long_rest[:, 0]).tolist() == [5]
 
 
-def loop_reference(history, threshold, lookback, min_rest):
+def loop_reference(history, threshold, lookback, min_rest, min_displacement=0.0, period=(0.2, 0.1, 0.0)):
     """A plain loop over spheres and rows of the module doc's definitions (the oracle)."""
     time, v, p = history["time"], history["velocity"], history["probe_velocity"]
     rows, spheres = time.size, v.shape[1]
@@ -168,7 +170,13 @@ def loop_reference(history, threshold, lookback, min_rest):
             q = int(quadrant(np.array(sum(w[m] * u[m] for m in inside) / sum(w[m] for m in inside)),
                              np.array(sum(w[m] * ww[m] for m in inside) / sum(w[m] for m in inside))))
             candidates.append(q)
-            if moving[n]:
+            reach, m = 0.0, n
+            while m < rows and moving[m]:
+                step = [history["position"][m, i, c] - history["position"][n - 1, i, c] for c in range(3)]
+                step = [d - L * round(d / L) if L > 0 else d for d, L in zip(step, period)]
+                reach = max(reach, math.sqrt(sum(d * d for d in step)))
+                m += 1
+            if moving[n] and reach >= min_displacement * D * (1 - 1e-12):
                 events.append((n, i, q))
     return sorted(events), candidates
 
@@ -178,10 +186,13 @@ def test_the_vectorised_counts_match_a_loop_over_spheres_and_rows():
     history = resting_bed(rows=60, spheres=8, seed=4, noise=1.0)
     # Random motion: each sphere moves at random rows (speeds about the threshold).
     history["velocity"][..., 0] = rng.uniform(0.0, 0.2 * U_TAU, (60, 8))
-    for min_rest in (0.0, 2.5 * DT):
+    # Centres carried by the velocities (0 to 0.01 D a row) and wandering across (up to 0.004 D a row).
+    history["position"][..., 0] += np.cumsum(history["velocity"][..., 0] * DT, axis=0)
+    history["position"][..., 1] += np.cumsum(rng.uniform(-4e-5, 4e-5, (60, 8)), axis=0)
+    for min_rest, min_displacement in ((0.0, 0.0), (2.5 * DT, 0.0), (0.0, 0.012), (2.5 * DT, 0.012)):
         stats = entrainment_statistics(history, numbers(), mean_fluid_velocity=mean_flow, min_rest=min_rest,
-                                       lookback=3 * DT)
-        events, candidates = loop_reference(history, 0.1 * U_TAU, 3 * DT, min_rest)
+                                       min_displacement=min_displacement, lookback=3 * DT)
+        events, candidates = loop_reference(history, 0.1 * U_TAU, 3 * DT, min_rest, min_displacement)
         assert len(events) > 5
         assert list(zip(stats.events.row.tolist(), stats.events.column.tolist(),
                         stats.events.quadrant_before.tolist())) == events
@@ -191,6 +202,31 @@ def test_the_vectorised_counts_match_a_loop_over_spheres_and_rows():
         p4 = (event_q == 4).sum() / (candidates == 4).sum()
         assert stats.event_probability_given_quadrant[3] == pytest.approx(p4, rel=1e-12)
         assert stats.fraction_preceded_by_sweep == pytest.approx((event_q == 4).mean(), rel=1e-12)
+
+
+def test_rocking_in_a_pocket_is_no_entrainment_and_leaving_it_is():
+    history = resting_bed(rows=200, spheres=2, noise=0.0)
+    # Sphere 0 rocks: its speed crosses the threshold every other row, its centre stays within 0.01 D.
+    history["velocity"][1::2, 0, 0] = 0.3 * U_TAU
+    history["position"][1::2, 0, 0] += 0.01 * D
+    plant(history, 1, 100)  # sphere 1 leaves: 0.025 D a row from row 100 on
+    stats = entrainment_statistics(history, numbers(), mean_fluid_velocity=mean_flow)
+    # reference: the module doc's rule (an event's motion reaches 0.5 D from the rest); exact
+    assert list(zip(stats.events.column.tolist(), stats.events.row.tolist())) == [(1, 100)]
+    assert stats.events.reach[0] == pytest.approx(100 * 0.5 * U_TAU * DT, rel=1e-12)  # the farthest, row 199
+    assert stats.scalars()["entrainment_min_displacement"] == pytest.approx(0.5 * D, rel=1e-15)
+    every = entrainment_statistics(history, numbers(), mean_fluid_velocity=mean_flow, min_displacement=0.0)
+    assert every.events.count == 100 + 1  # the rocking sphere's every transition (rows 1, 3, .., 199), sphere 1's
+
+
+def test_the_reach_takes_the_minimum_image_across_a_periodic_face():
+    moving = np.array([[False], [True], [True], [False]])
+    position = np.zeros((4, 1, 3))
+    position[:, 0, 0] = [0.199, 0.001, 0.004, 0.004]  # across x = 0.2 m: 2 mm, then 5 mm from the rest
+    reach = episode_reach(moving, position, np.array([0.2, 0.1, 0.0]))
+    assert reach[:, 0] == pytest.approx([0.0, 0.005, 0.0, 0.0], abs=1e-15)
+    unwrapped = episode_reach(moving, position)
+    assert unwrapped[1, 0] == pytest.approx(0.198, rel=1e-12)
 
 
 def test_without_a_friction_velocity_it_is_refused_in_one_line():

@@ -665,16 +665,25 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
               help="The spheres the force statistics, the lift PDF and P(F_L > G) count: moving (the study's: "
                    "free spheres faster than 0.1 u_tau at that instant; free without a friction velocity), "
                    "free, or all.")
+@click.option("--min-rest", "min_rest", type=str, default="0", show_default=True, metavar="S",
+              help="An entrainment event follows a rest of at least this long (s).")
+@click.option("--min-displacement", "min_displacement", type=str, default="0.5", show_default=True, metavar="D",
+              help="An entrainment event's motion takes the sphere's centre at least this many diameters from "
+                   "its rest (0: every rest-to-motion transition, the study's literal rule).")
+@click.option("--fit-from", "fit_from", type=str, default=None, metavar="M",
+              help="The bed's log-law fit starts at this height above the bottom face, m [default: the crest, "
+                   "the first clear-fluid layer above every layer holding solid].")
 @click.option("--quiet", is_flag=True, help="No progress bar on the terminal.")
 def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None,
-          force_spheres: str, quiet: bool) -> None:
+          force_spheres: str, min_rest: str, min_displacement: str, fit_from: str | None, quiet: bool) -> None:
     """The run's statistics over a window into RUN_DIR/stats/: stats.json, stats.h5, profiles, figures."""
     from . import statistics
     from .run_record import RunRecord
     from .statistics.progress import progress_bar
 
     try:
-        statistics.force_sphere_set(force_spheres, "--force-spheres")  # refused before the run is read
+        choices = statistics.StatisticsChoices(force_spheres, min_rest, min_displacement,
+                                               fit_from).checked()  # refused before the run is read
         prelaunch.check_path_limits("RUN_DIR", run_dir)
         record = RunRecord.open(run_dir, require=("case",))
         statistics.stats_files.check_stats_dir(record.stats_dir)
@@ -684,7 +693,7 @@ def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau
         record.check_consistent()
         found = statistics.compute_statistics(record, chosen, phase=inside, axis=axis, u_tau=friction,
                                               progress=progress_bar("reading fields", quiet),
-                                              force_spheres=force_spheres)
+                                              choices=choices)
     except (SceneError, ValueError, FileNotFoundError) as error:
         raise _BadInput(str(error)) from None
     except ProgramFailed as error:  # postProcess (the cell centres and volumes) failed: its log tail

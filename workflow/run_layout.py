@@ -142,7 +142,9 @@ _STATS = {
                                              "total_stress_at_bed", "wall_shear_monitor")},
     "u_tau.used_from": _TEXT,
     **{f"scales.{name}": _NUMBER for name in ("diameter", "depth", "density_ratio", "submerged_weight")},
-    **{f"bed.{name}": _NUMBER for name in ("y_b", "k_s", "k_s_plus", "h", "bulk_velocity_plus", "re_h_plus")},
+    **{f"bed.{name}": _NUMBER for name in ("y_b", "k_s", "k_s_plus", "h", "bulk_velocity_plus", "re_h_plus", "k",
+                                           "y_b_over_k", "k_s_over_k")},
+    "bed.fit_from": _TEXT,
     **{f"shields.{name}": _NUMBER for name in ("theta", "theta_drive", "theta_scene", "critical", "d_star", "ratio",
                                                "excess", "ratio_scene")},
     "shields.phi_formulas_at": _TEXT, "force_spheres": _TEXT, "force_spheres_requested": _TEXT,
@@ -151,6 +153,7 @@ _STATS = {
                                   "phi", "lift_band_mean", "lift_band_std", "lift_exceeds_weight_probability",
                                   "lift_band_free_mean", "lift_band_free_std", "lift_exceeds_weight_probability_free",
                                   "drag_mean_peak", "entrainment_probability", "entrainment_events",
+                                  "entrainment_min_rest", "entrainment_min_displacement",
                                   "fraction_preceded_by_sweep", "sweep_correlation")},
     "cells": _COUNT, "layers": _COUNT,
 }

@@ -35,6 +35,9 @@ function taking the particle history and a :class:`ParticleScene`:
 - :mod:`.entrainment`: events, clusters, the probe's quadrant before them (``entrainment_statistics``);
 - :mod:`.viscous_bedload`: laminar bed load, the clear-fluid height, the Shields number (6 Re_b / Ga²)(D / h_f)²,
   the flow rates and the flux in time (``viscous_bedload_statistics``).
+
+:mod:`.choices` holds what a user picks for a run's statistics (``entrain stats``' options: the
+force set, the entrainment criteria, the bed fit's lower end), checked in one place.
 """
 
 from .bed import BedFit, BedStatistics, fit_bed, fit_log_law, log_law, log_law_bulk_velocity
@@ -52,6 +55,7 @@ from .quadrants import (
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
 from .running_means import RunningMeanProfiles, fluid_moments, profiles_of_running_means, running_mean_profiles
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_profiles_csv
+from .choices import StatisticsChoices
 from .run_statistics import RunStatistics, StatsSection, compute_statistics, scalar_value, statistics_scalar
 from .stats_files import write_run_statistics
 from .wall_units import (
@@ -114,6 +118,7 @@ __all__ = [
     "channel_quadrant_reference",
     "channel_reference",
     "compare_with_reference",
+    "StatisticsChoices",
     "compute_statistics",
     "drive_friction_velocity",
     "entrainment_statistics",

@@ -6,10 +6,19 @@ Definitions (the reference study's where it gives one, Ji et al. 2013; ours, sai
   threshold, 0.1 u_tau by default (the study's).
 - **Entrainment event**: a sphere at rest at row n − 1 and moving at row n,
   after a rest of at least ``min_rest`` (the time its rest rows stand for,
-  :mod:`.particle_history`; default 0: every rest-to-motion transition; a
-  longer one ignores a sphere flickering about the threshold). A rest begun
-  before the window is counted from the window's first row; the window's
-  first row cannot hold an event (no row before it).
+  :mod:`.particle_history`; default 0: every rest-to-motion transition, the
+  study's), whose motion from row n on (the episode: the rows until it rests
+  again) takes its centre at least ``min_displacement`` D from where it
+  rested at row n − 1 (its ``reach``; default ``MIN_DISPLACEMENT`` = 0.5 D,
+  ours: a grain leaving its pocket over the neighbour it pivots on travels
+  about D (π/2 − α), 0.52 D at a pivot angle α of 60°; 0 counts every
+  transition, the study's literal rule). On a real bed (``ji2013-mini``,
+  ``docs/statistics-particles.md``) grains rock at their contacts across
+  0.1 u_tau thousands of times without leaving their pockets: 3146
+  transitions, 72 of them reaching 0.5 D. Distances take the minimum image
+  along periodic axes. A rest begun before the window is counted from the
+  window's first row; the window's first row cannot hold an event (no row
+  before it).
 - **Clusters**: two events are linked when they lie within ``cluster_time``
   of each other and their spheres' centres (each at its own event) within
   ``cluster_distance`` (default 2 D; minimum image along periodic axes); the
@@ -59,12 +68,15 @@ from .particle_scene import ParticleScene
 from .slots import slot_edges
 
 __all__ = [
-    "MOVING_THRESHOLD", "EntrainmentEvents", "EntrainmentStatistics", "MeanVelocity", "entrainment_events",
-    "entrainment_statistics", "event_clusters", "lookback_mean", "moving_spheres", "quadrant",
+    "MIN_DISPLACEMENT", "MOVING_THRESHOLD", "EntrainmentEvents", "EntrainmentStatistics", "MeanVelocity",
+    "entrainment_events", "entrainment_statistics", "episode_reach", "event_clusters", "lookback_mean",
+    "moving_spheres", "quadrant",
 ]
 
 MOVING_THRESHOLD = 0.1
 """A sphere moves when its speed exceeds this many u_tau (Ji et al. 2013: "speed above 0.1 u_tau")."""
+MIN_DISPLACEMENT = 0.5
+"""An entrainment event's motion reaches at least this many D from its rest (ours: the module doc)."""
 
 MeanVelocity = Callable[[np.ndarray], np.ndarray] | tuple[np.ndarray, np.ndarray]
 """The mean fluid velocity against height: a callable (heights (...) -> (..., 3) m/s), or the
@@ -125,6 +137,30 @@ def entrainment_events(
     slack = 1e-9 * max(float(elapsed[-1]), 1e-300)
     candidate[1:] = ~moving[:-1] & (rest[1:] >= min_rest - slack)
     return candidate, candidate & moving, rest
+
+
+def episode_reach(moving: np.ndarray, position: np.ndarray, period: np.ndarray | None = None) -> np.ndarray:
+    """(rows, spheres): at a row n where a sphere starts moving (moving at n, at rest at n − 1), the
+    largest distance (m) its centre reaches from its position at row n − 1 over the episode (rows n
+    onwards while it moves); 0 elsewhere. ``position`` (rows, spheres, 3) m; minimum image along the
+    axes where ``period`` (3,) is > 0. Vectorised over the moving rows (no loop over spheres or events)."""
+    moving = np.asarray(moving, dtype=bool)
+    rows, spheres = moving.shape
+    reach = np.zeros(rows * spheres)
+    if rows < 2:
+        return reach.reshape(rows, spheres)
+    index = np.arange(rows)[:, None]
+    anchor = np.maximum.accumulate(np.where(moving, -1, index), axis=0)  # the last rest row at or before n
+    row, column = np.nonzero(moving & (anchor >= 0))
+    start = anchor[row, column]
+    step = np.asarray(position, dtype=float)[row, column] - np.asarray(position, dtype=float)[start, column]
+    if period is not None:
+        period = np.asarray(period, dtype=float)
+        wrap = period > 0
+        step[:, wrap] -= period[wrap] * np.round(step[:, wrap] / period[wrap])
+    # One episode, one key: its rest row; the reach is filed under the episode's first moving row.
+    np.maximum.at(reach, (start + 1) * spheres + column, np.linalg.norm(step, axis=1))
+    return reach.reshape(rows, spheres)
 
 
 def _linked_pairs(
@@ -198,7 +234,8 @@ def event_clusters(
 @dataclass(frozen=True)
 class EntrainmentEvents:
     """One entry per event: ``row`` (the history's row), ``time`` (s), ``column`` (the sphere's
-    column in the history) and ``id``, ``position`` (E, 3) m, ``rest_duration`` (s), ``u_fluctuation``
+    column in the history) and ``id``, ``position`` (E, 3) m, ``rest_duration`` (s), ``reach`` (m: the
+    farthest the centre got from its rest in the episode, :func:`episode_reach`), ``u_fluctuation``
     and ``w_fluctuation`` at the event row (m/s), ``quadrant_at_event``, ``quadrant_before``,
     ``cluster`` (label)."""
 
@@ -208,6 +245,7 @@ class EntrainmentEvents:
     id: np.ndarray
     position: np.ndarray
     rest_duration: np.ndarray
+    reach: np.ndarray
     u_fluctuation: np.ndarray
     w_fluctuation: np.ndarray
     quadrant_at_event: np.ndarray
@@ -242,6 +280,7 @@ class EntrainmentStatistics:
     event_probability_given_quadrant: np.ndarray
     sweep_correlation: float
     min_rest: float
+    min_displacement: float
     lookback: float
     cluster_time: float
     cluster_distance: float
@@ -253,7 +292,8 @@ class EntrainmentStatistics:
         """The scalars for ``stats.json`` (None where not finite): ``entrainment_probability``,
         ``entrainment_rate`` (1/s), ``entrainment_events``, ``entrainment_clusters``,
         ``largest_cluster``, ``fraction_preceded_by_sweep``, ``sweep_correlation``,
-        ``event_probability``, ``moving_fraction`` (its time mean), ``moving_threshold`` (m/s)."""
+        ``event_probability``, ``moving_fraction`` (its time mean), ``moving_threshold`` (m/s),
+        ``entrainment_min_rest`` (s) and ``entrainment_min_displacement`` (m): an event's criteria."""
         return {
             "entrainment_probability": finite_or_none(self.entrainment_probability),
             "entrainment_rate": finite_or_none(self.entrainment_rate),
@@ -265,6 +305,8 @@ class EntrainmentStatistics:
             "event_probability": finite_or_none(self.event_probability),
             "moving_fraction": finite_or_none(self.moving_fraction.mean()) if self.moving_fraction.size else None,
             "moving_threshold": float(self.threshold),
+            "entrainment_min_rest": float(self.min_rest),
+            "entrainment_min_displacement": float(self.min_displacement),
         }
 
 
@@ -305,6 +347,7 @@ def entrainment_statistics(
     u_tau: float | None = None,
     threshold: float = MOVING_THRESHOLD,
     min_rest: float = 0.0,
+    min_displacement: float = MIN_DISPLACEMENT,
     lookback: float | None = None,
     cluster_time: float | None = None,
     cluster_distance: float = 2.0,
@@ -314,6 +357,7 @@ def entrainment_statistics(
     ``velocity``, ``probe_velocity``, ``fixed``; :func:`.read_particle_history`) over ``window``.
 
     ``u_tau`` m/s (default ``scene.u_tau``); ``threshold`` in u_tau (0.1); ``min_rest`` s (0);
+    ``min_displacement`` in D (``MIN_DISPLACEMENT``, 0.5; 0: every rest-to-motion transition);
     ``lookback`` and ``cluster_time`` s (default 0.5 and 1 D/u_tau); ``cluster_distance`` in D (2);
     ``mean_fluid_velocity`` the fluid's mean against height (None: the probes' own mean);
     ``spheres`` ``free`` (default: only they can be entrained) or ``all``. ValueError in one line
@@ -340,6 +384,9 @@ def entrainment_statistics(
     speed_threshold = threshold * u_tau
     moving = moving_spheres(velocity, u_tau, threshold)
     candidate, event, rest = entrainment_events(moving, rows.weight, min_rest)
+    period = np.where(scene.periodic, scene.lengths, 0.0)
+    reach = episode_reach(moving, position, period)
+    event &= reach >= min_displacement * diameter * (1 - 1e-12)
 
     probe_height = position[:, :, axis] + 2.0 * radius[None, :] * scene.probe_offset[axis]
     if mean_fluid_velocity is None:
@@ -355,12 +402,12 @@ def entrainment_statistics(
     order = np.lexsort((at_column, at_row))
     at_row, at_column = at_row[order], at_column[order]
     event_position = position[at_row, at_column]
-    period = np.where(scene.periodic, scene.lengths, 0.0)
     cluster = event_clusters(rows.time[at_row], event_position, at_column, cluster_time,
                              cluster_distance * diameter, period)
     events = EntrainmentEvents(
         row=rows.rows[at_row], time=rows.time[at_row], column=columns[at_column], id=ids[at_column],
         position=event_position, rest_duration=rest[at_row, at_column],
+        reach=reach[at_row, at_column],
         u_fluctuation=u_prime[at_row, at_column], w_fluctuation=w_prime[at_row, at_column],
         quadrant_at_event=q_now[at_row, at_column], quadrant_before=q_before[at_row, at_column],
         cluster=cluster,
@@ -387,7 +434,7 @@ def entrainment_statistics(
         event_probability=event_probability,
         event_probability_given_quadrant=given,
         sweep_correlation=_ratio(float(given[3]), event_probability) if np.isfinite(given[3]) else float("nan"),
-        min_rest=float(min_rest), lookback=float(lookback), cluster_time=float(cluster_time),
+        min_rest=float(min_rest), min_displacement=float(min_displacement * diameter), lookback=float(lookback), cluster_time=float(cluster_time),
         cluster_distance=float(cluster_distance * diameter),
         start=rows.start, end=rows.end, rows=int(rows.rows.size),
     )

@@ -6,7 +6,8 @@
 (``docs/statistics-particles.md``, their defaults: slots and force bins of
 0.1 D, the lift band 0.25 to 0.35 of the depth, the moving spheres for the
 forces (free ones faster than 0.1 u_tau at that row: ``--force-spheres``),
-the free spheres for entrainment) on ``particles.h5`` as the run's record reads it, over the
+the free spheres for entrainment, an event a rest-to-motion transition
+reaching 0.5 D from the rest: ``--min-rest``, ``--min-displacement``) on ``particles.h5`` as the run's record reads it, over the
 window's rows (a phase: start < t <= end; an open window: every row). It
 returns the scalars (the results' own ``scalars()``, flat: ``q_s``, ``phi``,
 ``lift_exceeds_weight_probability``, ``entrainment_probability``, ...; with
@@ -29,6 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .choices import StatisticsChoices
 from .entrainment import entrainment_statistics
 from .figures import plot_series
 from .forces import force_statistics
@@ -51,15 +53,15 @@ FORCE_KEYS = ("force_unit", "force_spheres", "force_spheres_requested", "force_m
               "lift_band_free_samples", "drag_mean_peak", "drag_mean_peak_height", "lift_band_range")
 ENTRAINMENT_KEYS = ("entrainment_probability", "entrainment_rate", "entrainment_events", "entrainment_clusters",
                     "largest_cluster", "fraction_preceded_by_sweep", "sweep_correlation", "event_probability",
-                    "moving_fraction", "moving_threshold")
+                    "moving_fraction", "moving_threshold", "entrainment_min_rest", "entrainment_min_displacement")
 """stats.json's particle keys: the results' own ``scalars()`` (``docs/statistics-particles.md``), and the band."""
 
 
 def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | None, channel_u_tau: bool,
-                        profiles: FluidProfiles | None, why: dict, force_spheres: str = "moving",
+                        profiles: FluidProfiles | None, why: dict, choices: StatisticsChoices = StatisticsChoices(),
                         ) -> tuple[dict, list[StatsSection], dict[str, Callable[[Path], Path]]]:
-    """(scalars, stats.h5 sections, figures) of the particle phase; see the module doc. ``force_spheres``:
-    the set the force statistics count (``forces.FORCE_SPHERE_SETS``)."""
+    """(scalars, stats.h5 sections, figures) of the particle phase; see the module doc. ``choices``:
+    the set the force statistics count and the entrainment criteria (:mod:`.choices`)."""
     from .run_statistics import StatsSection
 
     scene = record.scene
@@ -75,7 +77,7 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
     # The moving set needs the friction velocity entrainment uses: a channel's, or one given.
     known = u_tau is not None and channel_u_tau
     forces = force_statistics(history, replace(numbers, u_tau=u_tau if known else None), chosen,
-                              spheres=force_spheres)
+                              spheres=choices.force_spheres)
     band = forces.band
     scalars: dict = {
         "particle_window": {"start_time": transport.start, "end_time": transport.end, "rows": transport.rows},
@@ -138,7 +140,8 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
         scalars.update(dict.fromkeys(ENTRAINMENT_KEYS))
         return scalars, sections, figures
     mean_fluid = (profiles.height, profiles.mean_velocity) if profiles is not None else None
-    found = entrainment_statistics(history, numbers, chosen, mean_fluid_velocity=mean_fluid, u_tau=u_tau)
+    found = entrainment_statistics(history, numbers, chosen, mean_fluid_velocity=mean_fluid, u_tau=u_tau,
+                                   min_rest=choices.min_rest, min_displacement=choices.min_displacement)
     events = found.events
     scalars.update(found.scalars())
     if events.count == 0:
@@ -152,17 +155,20 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
         "entrainment",
         {"time": found.time, "moving_fraction": found.moving_fraction, "cluster_sizes": found.cluster_sizes,
          "event_time": events.time, "event_id": events.id, "event_position": events.position,
-         "event_rest_duration": events.rest_duration, "event_u_fluctuation": events.u_fluctuation,
+         "event_rest_duration": events.rest_duration, "event_reach": events.reach,
+         "event_u_fluctuation": events.u_fluctuation,
          "event_w_fluctuation": events.w_fluctuation, "event_quadrant_at_event": events.quadrant_at_event,
          "event_quadrant_before": events.quadrant_before, "event_cluster": events.cluster},
         {"time": "s", "moving_fraction": "1", "cluster_sizes": "1", "event_time": "s", "event_id": "1",
-         "event_position": "m", "event_rest_duration": "s", "event_u_fluctuation": "m/s",
+         "event_position": "m", "event_rest_duration": "s", "event_reach": "m", "event_u_fluctuation": "m/s",
          "event_w_fluctuation": "m/s", "event_quadrant_at_event": "1", "event_quadrant_before": "1",
          "event_cluster": "1"},
         {"threshold": found.threshold, "u_tau": found.u_tau, "spheres": found.spheres,
+         "min_rest": found.min_rest, "min_displacement": found.min_displacement,
          "description": "the share of spheres moving per row; entrainment events (rest to motion above "
-                        "threshold u_tau), the probe's fluctuation and quadrant (1 to 4; 0 not sampled) at "
-                        "and before each, its cluster"}))
+                        "threshold, after min_rest s at rest, reaching min_displacement m from the rest), "
+                        "the probe's fluctuation and quadrant (1 to 4; 0 not sampled) at and before each, "
+                        "its reach and cluster"}))
     return scalars, sections, figures
 
 

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .forces import force_sphere_set
+from .choices import StatisticsChoices
 from .profiles import FluidProfiles, axis_index
 from .run_bed import bed_statistics
 from .run_shields import shields_statistics
@@ -225,22 +225,22 @@ def _profile_section(profiles: FluidProfiles, wall: WallProfiles | None) -> Stat
 
 def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), phase: TimeWindow | None = None,
                        axis: str = "z", u_tau: float | None = None, progress: Progress | None = None,
-                       force_spheres: str = "moving") -> RunStatistics:
-    """The run's statistics over ``window`` (inside ``phase``); see the module doc. ``force_spheres``:
-    the set the force statistics count (``moving``, the study's; ``free``; ``all``).
+                       choices: StatisticsChoices = StatisticsChoices()) -> RunStatistics:
+    """The run's statistics over ``window`` (inside ``phase``); see the module doc. ``choices``: the
+    force statistics' sphere set, the entrainment criteria, the bed fit's lower end (:mod:`.choices`).
 
     ValueError (one line) for a bad axis or sphere set, or a window naming no
     written time when one was asked for (an open window over a run without
     fields gives the particle statistics alone).
     """
     axis_index(axis, "--axis")
-    force_sphere_set(force_spheres, "--force-spheres")
+    choices = choices.checked()
     why: dict[str, str] = {}
     if not window.is_open or phase is not None:
         profiles = run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
     else:
         profiles = _fluid(record, window, phase, axis, progress, why)
-    bed = bed_statistics(record, profiles, why)
+    bed = bed_statistics(record, profiles, why, fit_from=choices.fit_from)
     speeds = _u_tau(record, profiles, u_tau, bed, why)
     used = speeds["used"]
     wall = in_wall_units(profiles, used) if profiles is not None and used is not None else None
@@ -288,7 +288,7 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
     sections = [_profile_section(profiles, wall)] if profiles is not None else []
     channel = _is_channel(record) or u_tau is not None
     particles, particle_sections, figures = particle_statistics(record, _rows_window(window, phase), used,
-                                                                channel, profiles, why, force_spheres)
+                                                                channel, profiles, why, choices)
     scalars.update(particles)
     sections += particle_sections
     scalars = _plain(scalars)
