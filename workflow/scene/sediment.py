@@ -55,11 +55,7 @@ class SceneShields:
     diameter: float  # D, m
     density_ratio: float  # s
     g: float  # |gravity|, m/s2
-
-    @property
-    def laminar(self) -> bool:
-        """The stress is plane Poiseuille's over the clear fluid (a laminar flow rate over a bed)."""
-        return self.u_tau_from.startswith("plane Poiseuille")
+    laminar: bool = False  # the stress is plane Poiseuille's over the clear fluid (a laminar flow rate over a bed)
 
     @property
     def ratio(self) -> float:
@@ -93,8 +89,9 @@ def scene_shields(scene: Scene, particles: ParticleArrays) -> SceneShields | Non
     nu = float(scene.fluid.kinematic_viscosity)
     height = float(scene.domain.max[axis] - scene.domain.min[axis])
     clear = height - crest
-    if (drive is not None and drive.kind == "bulk_velocity" and scene.solver.turbulence == "laminar"
-            and clear > 0 and drive.velocity * height / nu < LAMINAR_FLOW_RATE_REYNOLDS):
+    laminar = (drive is not None and drive.kind == "bulk_velocity" and scene.solver.turbulence == "laminar"
+               and clear > 0 and drive.velocity * height / nu < LAMINAR_FLOW_RATE_REYNOLDS)
+    if laminar:
         # A laminar flow rate over a bed (the viscous bed load of REFERENCE.md section 6): plane
         # Poiseuille over the clear fluid h_f above the crest, the whole flow rate q = U_b H through
         # it, stress 6 mu q / h_f^2 under a no-slip lid (3 mu q / h_f^2 under a slip one), on the bed
@@ -112,4 +109,5 @@ def scene_shields(scene: Scene, particles: ParticleArrays) -> SceneShields | Non
         theta=theta, critical=critical_shields_number(d_star), d_star=d_star, u_tau=u_tau,
         u_tau_from=u_tau_from,
         crest=crest, bed_level=bed_level, depth=float(d), diameter=diameter, density_ratio=density_ratio, g=g,
+        laminar=laminar,
     )
