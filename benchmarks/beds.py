@@ -10,6 +10,13 @@ Rows (docs/beds.md quotes them):
   friction, 0.58-0.61 at 0.4-0.5, 0.55 at >= 1; Silbert 2010).
 
     .venv/bin/python benchmarks/beds.py [--quick]     # --quick: 300 and 1000 only, one friction
+    .venv/bin/python benchmarks/beds.py --choices     # the two constants' tables below, alone
+
+- choices (``--choices``; benchmarks/results/beds_choices.md): the water-working
+  fraction on the study's bed (6355 rained, 0.5 D and 0.6 D: the share removed,
+  the crest and roughness), and the deposition's local damping on the thick
+  bed at friction 0.4 (0.1, the default ``workflow.bed.deposit.DAMPING``, 0.2 and
+  0.5: the bulk fraction it leaves).
 
 Writes benchmarks/results/beds.json and beds.md. Each bed runs YADE on one core
 (``OMP_NUM_THREADS=1``); the machine's other core is left alone.
@@ -30,7 +37,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from workflow.bed import make_bed  # noqa: E402
+from workflow.bed import deposit, make_bed  # noqa: E402
 from workflow.scene import load_scene  # noqa: E402
 
 D = 1e-3
@@ -67,10 +74,54 @@ def _make(path: Path) -> dict:
     return report
 
 
+def _choices() -> int:
+    """The water-working and damping tables (module doc)."""
+    rows = {"water_working": [], "damping": []}
+    default = deposit.DAMPING
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch)
+        for fraction in (0.5, 0.6):
+            report = _make(_scene(folder, STUDY_CELL, 10.0, count=STUDY_SPHERES, seed=1, water_working=fraction))
+            rows["water_working"].append({"water_working": fraction, **report})
+            print(f"water-working {fraction} D: removed {report['removed']}", flush=True)
+        try:
+            for damping in (0.1, 0.2, 0.5):
+                deposit.DAMPING = damping  # the module constant deposition_input reads
+                report = _make(_scene(folder, (10.0, 10.0), 20.0, height=8.0, friction=0.4, seed=1))
+                rows["damping"].append({"damping": damping, **report})
+                print(f"damping {damping}: bulk {report['bulk_fraction']:.3f}", flush=True)
+        finally:
+            deposit.DAMPING = default
+    out = ROOT / "benchmarks" / "results"
+    (out / "beds_choices.json").write_text(json.dumps(rows, indent=1, sort_keys=True))
+    lines = [
+        "# Beds: the water-working fraction and the deposition damping (benchmarks/beds.py --choices)", "",
+        "`.venv/bin/python benchmarks/beds.py --choices`; YADE on one core.", "",
+        f"The study's bed ({STUDY_SPHERES} rained in 60 D x 40 D, friction 0.4, seed 1):", "",
+        "| water-working (D) | removed | share removed | kept | crest (D) | roughness (D) | mean surface (D) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows["water_working"]:
+        lines.append(f"| {r['water_working']} | {r['removed']} | {r['removed'] / STUDY_SPHERES:.1%} | "
+                     f"{r['spheres']} | {r['crest_over_d']:.2f} | {r['roughness_over_d']:.3f} | "
+                     f"{r['mean_surface_over_d']:.2f} |")
+    lines += ["", "Thick beds (10 D x 10 D, 8 D high, friction 0.4, seed 1):", "",
+              "| local damping | bulk fraction | spheres | DEM steps | wall time (s) |", "|---|---|---|---|---|"]
+    for r in rows["damping"]:
+        bulk = "none" if r["bulk_fraction"] is None else f"{r['bulk_fraction']:.3f}"
+        lines.append(f"| {r['damping']} | {bulk} | {r['spheres']} | {r['steps']} | {r['wall_s']:.1f} |")
+    (out / "beds_choices.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--choices", action="store_true")
     args = parser.parse_args()
+    if args.choices:
+        return _choices()
     sizes = (300, 1000) if args.quick else (300, 1000, STUDY_SPHERES)
     frictions = (0.4,) if args.quick else (0.0, 0.4, 1.0)
     rows = {"cost": [], "packing": []}

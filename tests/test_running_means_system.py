@@ -86,3 +86,20 @@ def test_a_moving_sphere_s_fluid_moments_are_the_means_of_every_step_s_fluid_vel
                                rtol=0, atol=1e-12)
     means = running_mean_profiles(case, run / "stats-work", u_tau=0.01, nu=1e-6, fold=False)
     assert means.fluid_moments and means.solid_change > 0.5
+    # The profiles from the running means (entrain stats --means running) are the snapshots' double
+    # averages over the same steps (every step written here): the layer means, the total covariance and
+    # its dispersive part, the fluid fraction, to round-off (reference: the identities of
+    # workflow/statistics/running_means.py's doc; 1e-9 of the scale)
+    from workflow.run_record import RunRecord
+    from workflow.statistics import parse_window, running_fluid_profiles
+
+    record = RunRecord.open(run, require=("case",))
+    running = running_fluid_profiles(record)
+    snapshots = run_fluid_profiles(record, parse_window("0.0351:"))
+    assert len(snapshots.times) == 6 and running.means == "running" and running.averaging_start == 0.035
+    np.testing.assert_allclose(running.mean_velocity, snapshots.mean_velocity, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(running.covariance, snapshots.covariance, rtol=0, atol=1e-9 * scale**2)
+    np.testing.assert_allclose(running.dispersive_covariance, snapshots.dispersive_covariance, rtol=0,
+                               atol=1e-9 * scale**2)
+    assert np.abs(snapshots.dispersive_covariance).max() > 1e-3 * scale**2  # the sphere makes a form stress
+    np.testing.assert_allclose(running.fluid_fraction, snapshots.fluid_fraction, rtol=0, atol=1e-12)

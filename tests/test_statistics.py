@@ -301,6 +301,8 @@ def _bare_run(tmp_path):
     (["--min-displacement", "1e9"], "--min-displacement: got '1e9'; accepted: 0 to 100 sphere diameters"),
     (["--fit-from", "0"], "--fit-from: got '0'; accepted: a height > 0, m above the bottom face"),
     (["--fit-from", "inf"], "--fit-from: got 'inf'; accepted: a number >= 0 (m above the bottom face)"),
+    (["--means", "mean"], "--means: got 'mean'; accepted: snapshots (the written fields of the window) or running"),
+    (["--means", "running", "--window", "0:1"], "--means: got 'running' with a --window or --phase; accepted:"),
 ])
 def test_entrain_stats_refuses_bad_flags_in_one_line_before_running_anything(runner, tmp_path, args, message):
     from workflow.cli import cli

@@ -673,17 +673,21 @@ def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | No
 @click.option("--fit-from", "fit_from", type=str, default=None, metavar="M",
               help="The bed's log-law fit starts at this height above the bottom face, m [default: the crest, "
                    "the first clear-fluid layer above every layer holding solid].")
+@click.option("--means", "means", default="snapshots", show_default=True, metavar="snapshots|running",
+              help="The fluid profiles from the written fields of the window, or from OpenFOAM's running means "
+                   "(every step since run.average_from; the whole averaging window only).")
 @click.option("--quiet", is_flag=True, help="No progress bar on the terminal.")
 def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau: str | None,
-          force_spheres: str, min_rest: str, min_displacement: str, fit_from: str | None, quiet: bool) -> None:
+          force_spheres: str, min_rest: str, min_displacement: str, fit_from: str | None, means: str,
+          quiet: bool) -> None:
     """The run's statistics over a window into RUN_DIR/stats/: stats.json, stats.h5, profiles, figures."""
     from . import statistics
     from .run_record import RunRecord
     from .statistics.progress import progress_bar
 
     try:
-        choices = statistics.StatisticsChoices(force_spheres, min_rest, min_displacement,
-                                               fit_from).checked()  # refused before the run is read
+        choices = statistics.StatisticsChoices(force_spheres, min_rest, min_displacement, fit_from,
+                                               means).checked()  # refused before the run is read
         prelaunch.check_path_limits("RUN_DIR", run_dir)
         record = RunRecord.open(run_dir, require=("case",))
         statistics.stats_files.check_stats_dir(record.stats_dir)
@@ -752,7 +756,8 @@ def _stats_lines(body: dict, phase: str | None, axis: str) -> str:
     lines = []
     if body["layers"] is not None:
         lines.append(
-            f"window: {'phase ' + phase + ', ' if phase else ''}{window['snapshots']} snapshots, t = "
+            f"window: {'phase ' + phase + ', ' if phase else ''}"
+            f"{'running means' if window.get('means') == 'running' else str(window['snapshots']) + ' snapshots'}, t = "
             f"{_number(window['start_time'])} to {_number(window['end_time'])} s; {body['layers']} layers of "
             f"{body['cells_per_layer']['min']} to {body['cells_per_layer']['max']} cells across {axis}")
     else:
@@ -764,7 +769,9 @@ def _stats_lines(body: dict, phase: str | None, axis: str) -> str:
         f"U_b+ {_number(body['bulk_velocity_plus'])} (15.69: Lee & Moser 2015, Re_tau 182)")
     if body.get("bed"):
         bed = body["bed"]
-        lines.append(f"bed: y_b {_number(bed['y_b'])} m, k_s {_number(bed['k_s'])} m, k_s+ {_number(bed['k_s_plus'])}")
+        lines.append(f"bed: y_b {_number(bed['y_b'])} m, k_s {_number(bed['k_s'])} m, k_s+ {_number(bed['k_s_plus'])}"
+                     + (f"; y_b/k {_number(bed['y_b_over_k'])}, k_s/k {_number(bed['k_s_over_k'])} "
+                        f"(k {_number(bed['k'])} m; Table I: 0.84, 0.807)" if bed.get("k") else ""))
     if body.get("shields"):
         shields = body["shields"]
         lines.append(

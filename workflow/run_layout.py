@@ -137,7 +137,7 @@ def read_summary(path: str | os.PathLike[str]) -> dict:
 _STATS_REQUIRED = ("run", "scene", "window", "u_tau", "scales", "why", "files")
 _STATS = {
     "run": _TEXT, "scene": _TEXT, "axis": _TEXT, "streamwise": _TEXT,
-    "window.phase": _TEXT, "window.start_time": _NUMBER, "window.end_time": _NUMBER, "window.snapshots": _COUNT,
+    "window.phase": _TEXT, "window.means": _TEXT, "window.start_time": _NUMBER, "window.end_time": _NUMBER, "window.snapshots": _COUNT,
     **{f"u_tau.{name}": _NUMBER for name in ("used", "given", "wall_shear", "total_stress", "driving_force",
                                              "total_stress_at_bed", "wall_shear_monitor")},
     "u_tau.used_from": _TEXT,

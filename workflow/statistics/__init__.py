@@ -53,7 +53,13 @@ from .quadrants import (
     quadrant_profiles,
 )
 from .reference import BULK_VELOCITY_PLUS, ChannelReference, channel_reference, compare_with_reference
-from .running_means import RunningMeanProfiles, fluid_moments, profiles_of_running_means, running_mean_profiles
+from .running_means import (
+    RunningMeanProfiles,
+    fluid_moments,
+    profiles_of_running_means,
+    running_fluid_profiles,
+    running_mean_profiles,
+)
 from .run_profiles import TimeWindow, parse_window, phase_window, run_fluid_profiles, select_times, write_profiles_csv
 from .choices import StatisticsChoices
 from .run_statistics import RunStatistics, StatsSection, compute_statistics, scalar_value, statistics_scalar
@@ -141,6 +147,7 @@ __all__ = [
     "quadrant_profiles",
     "read_particle_history",
     "run_fluid_profiles",
+    "running_fluid_profiles",
     "running_mean_profiles",
     "scalar_value",
     "select_times",

@@ -10,9 +10,13 @@ that names it in a refusal:
   (``--min-displacement``, in D, default 0.5): what makes a rest-to-motion
   transition an entrainment event (:mod:`.entrainment`);
 - ``fit_from`` (``--fit-from``, m above the bottom face, default None): the
-  lower end of the bed's log-law fit and stress line; None takes the crest of
-  the profile (:mod:`.run_bed`). The study fitted its released bed from a
-  height it chose (k = 0.35 d, Table II).
+  lower end of the bed's log-law fit and stress line; None takes the crest
+  (:mod:`.run_bed`). The study fitted its released bed from a height it chose
+  (k = 0.35 d, Table II);
+- ``means`` (``--means``): the fluid profiles from the written ``snapshots``
+  (default: any window or phase) or from OpenFOAM's ``running`` means, every
+  step since ``run.average_from`` (:func:`.running_means.running_fluid_profiles`:
+  far more samples; the whole averaging window only).
 """
 
 from __future__ import annotations
@@ -23,7 +27,10 @@ from dataclasses import dataclass, replace
 from .entrainment import MIN_DISPLACEMENT
 from .forces import force_sphere_set
 
-__all__ = ["StatisticsChoices"]
+__all__ = ["MEANS", "StatisticsChoices"]
+
+MEANS = ("snapshots", "running")
+"""Where the fluid profiles come from (the module doc)."""
 
 
 def _at_least_zero(value: float, key: str, unit: str) -> float:
@@ -44,6 +51,7 @@ class StatisticsChoices:
     min_rest: float = 0.0
     min_displacement: float = MIN_DISPLACEMENT
     fit_from: float | None = None
+    means: str = "snapshots"
 
     def checked(self) -> StatisticsChoices:
         """The choices as numbers (text from the command line read as such) if every one is accepted;
@@ -58,4 +66,7 @@ class StatisticsChoices:
             low = _at_least_zero(self.fit_from, "--fit-from", "m above the bottom face")
             if low == 0:
                 raise ValueError(f"--fit-from: got {self.fit_from!r}; accepted: a height > 0, m above the bottom face")
+        if self.means not in MEANS:
+            raise ValueError(f"--means: got {self.means!r}; accepted: snapshots (the written fields of the window) "
+                             f"or running (OpenFOAM's running means since run.average_from)")
         return replace(self, min_rest=rest, min_displacement=displacement, fit_from=low)

@@ -121,6 +121,8 @@ class FluidProfiles:
     bulk_velocity: float
     phase: str | None = None
     dispersive_covariance: np.ndarray | None = None
+    means: str = "snapshots"  # or "running": OpenFOAM's running means over [averaging_start, times[-1]]
+    averaging_start: float | None = None  # s, the running means' start (run.average_from)
 
     @property
     def wall_distance(self) -> np.ndarray:

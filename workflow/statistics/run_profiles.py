@@ -154,6 +154,7 @@ PROFILE_COLUMNS = (
     ("reynolds_shear_stress", "m2/s2"), ("viscous_shear_stress", "m2/s2"), ("total_shear_stress", "m2/s2"),
     ("y_plus", "1"), ("u_plus", "1"), ("rms_streamwise_plus", "1"), ("rms_normal_plus", "1"),
     ("rms_spanwise_plus", "1"), ("uv_plus", "1"), ("total_shear_stress_plus", "1"),
+    ("dispersive_shear_stress", "m2/s2"),
 )
 """The columns of ``stats/profiles.csv`` and their units (docs/outputs.md)."""
 
@@ -168,6 +169,7 @@ def write_profiles_csv(path: Path, profiles: FluidProfiles, wall: WallProfiles |
         profiles.viscous_shear_stress, profiles.total_shear_stress,
         *( [wall.y_plus, wall.u_plus, *wall.rms_plus.T, wall.uv_plus, wall.total_stress_plus]
            if wall is not None else [blank] * 7 ),
+        profiles.dispersive_shear_stress,
     ]
     used = f"{wall.u_tau:.9g} m/s ({source})" if wall is not None else "none (no wall units)"
     path = Path(path)
@@ -175,8 +177,10 @@ def write_profiles_csv(path: Path, profiles: FluidProfiles, wall: WallProfiles |
         handle.write(f"# entrain stats: plane ({', '.join(a for a in AXES if a != profiles.axis)}) and time "
                      f"average, fluid-weighted ((1 - alphaSolid) V), wall-normal axis {profiles.axis}, "
                      f"streamwise {profiles.streamwise}\n")
-        handle.write(f"# window: {len(profiles.times)} snapshots from t = {min(profiles.times):.9g} to "
-                     f"{max(profiles.times):.9g} s; nu = {profiles.nu:.9g} m2/s; wall at "
+        window = (f"running means from t = {profiles.averaging_start:.9g} to {max(profiles.times):.9g} s"
+                  if profiles.means == "running" else
+                  f"{len(profiles.times)} snapshots from t = {min(profiles.times):.9g} to {max(profiles.times):.9g} s")
+        handle.write(f"# window: {window}; nu = {profiles.nu:.9g} m2/s; wall at "
                      f"{profiles.axis} = {profiles.wall:.9g} m; u_tau = {used}\n")
         handle.write("# units: " + ", ".join(f"{name} {unit}" for name, unit in PROFILE_COLUMNS) + "\n")
         writer = csv.writer(handle)

@@ -50,6 +50,7 @@ from .run_shields import shields_statistics
 from .run_particles import particle_statistics
 from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
+from .running_means import running_fluid_profiles
 from .wall_units import WallProfiles, drive_friction_velocity, friction_velocity, in_wall_units
 
 if TYPE_CHECKING:
@@ -206,16 +207,21 @@ def _profile_section(profiles: FluidProfiles, wall: WallProfiles | None) -> Stat
         "mean_velocity": profiles.mean_velocity, "rms_velocity": profiles.rms_velocity,
         "covariance": profiles.covariance, "reynolds_shear_stress": profiles.reynolds_shear_stress,
         "viscous_shear_stress": profiles.viscous_shear_stress, "total_shear_stress": profiles.total_shear_stress,
+        "dispersive_shear_stress": profiles.dispersive_shear_stress,
+        "turbulent_shear_stress": profiles.turbulent_shear_stress,
     }
     units = {"height": "m", "wall_distance": "m", "cells": "1", "fluid_fraction": "1", "mean_velocity": "m/s",
              "rms_velocity": "m/s", "covariance": "m2/s2", "reynolds_shear_stress": "m2/s2",
-             "viscous_shear_stress": "m2/s2", "total_shear_stress": "m2/s2"}
+             "viscous_shear_stress": "m2/s2", "total_shear_stress": "m2/s2", "dispersive_shear_stress": "m2/s2",
+             "turbulent_shear_stress": "m2/s2"}
     if wall is not None:
         arrays |= {"y_plus": wall.y_plus, "u_plus": wall.u_plus, "rms_plus": wall.rms_plus,
                    "uv_plus": wall.uv_plus, "total_shear_stress_plus": wall.total_stress_plus}
         units |= {name: "1" for name in ("y_plus", "u_plus", "rms_plus", "uv_plus", "total_shear_stress_plus")}
     attrs = {"axis": profiles.axis, "streamwise": profiles.streamwise, "wall": profiles.wall, "nu": profiles.nu,
              "times": np.asarray(profiles.times, dtype=float), "snapshots": len(profiles.times),
+             "means": profiles.means,
+             "averaging_start": profiles.averaging_start if profiles.averaging_start is not None else float("nan"),
              "u_tau": wall.u_tau if wall is not None else float("nan"),
              "description": "plane- and time-averaged fluid profiles, fluid-weighted ((1 - alphaSolid) V), "
                             "one row per layer, lowest first; vectors x, y, z; rms_plus streamwise, "
@@ -236,7 +242,12 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
     axis_index(axis, "--axis")
     choices = choices.checked()
     why: dict[str, str] = {}
-    if not window.is_open or phase is not None:
+    if choices.means == "running":
+        if not window.is_open or phase is not None:
+            raise ValueError("--means: got 'running' with a --window or --phase; accepted: running (the whole "
+                             "averaging window, run.average_from to the last written time) alone, or snapshots")
+        profiles = running_fluid_profiles(record, axis=axis)
+    elif not window.is_open or phase is not None:
         profiles = run_fluid_profiles(record, window, axis=axis, phase=phase, progress=progress)
     else:
         profiles = _fluid(record, window, phase, axis, progress, why)
@@ -247,15 +258,21 @@ def compute_statistics(record: RunRecord, window: TimeWindow = TimeWindow(), pha
     if profiles is not None and wall is None:
         why["wall_units"] = "no friction velocity"
     chosen = phase.phase if phase is not None else None
+    running = choices.means == "running"
+    if running:
+        why["window.snapshots"] = ("the running means: every step from run.average_from to the last written "
+                                   "time holding them")
     scalars: dict = {
         "run": record.name,
         "scene": record.scene.name,
         "window": {
             "phase": chosen,
-            "start_time": min(profiles.times) if profiles is not None else window.start,
+            "start_time": (profiles.averaging_start if running else min(profiles.times)) if profiles is not None
+            else window.start,
             "end_time": max(profiles.times) if profiles is not None else window.end,
-            "snapshots": len(profiles.times) if profiles is not None else 0,
+            "snapshots": None if running else len(profiles.times) if profiles is not None else 0,
             "times": list(profiles.times) if profiles is not None else [],
+            "means": choices.means,
         },
         "axis": axis,
         "streamwise": profiles.streamwise if profiles is not None else "x",

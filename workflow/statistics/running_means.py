@@ -45,14 +45,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .foam_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
-from .profiles import height_layers
+from .profiles import AXES, FluidProfiles, axis_index, height_layers
 from .wall_units import WallProfiles
 
-__all__ = ["RunningMeanProfiles", "fluid_moments", "profiles_of_running_means", "running_mean_profiles"]
+if TYPE_CHECKING:
+    from workflow.run_record import RunRecord
+
+__all__ = ["RunningMeanProfiles", "fluid_moments", "profiles_of_running_means", "running_fluid_profiles",
+           "running_mean_profiles"]
 
 # symmTensor components of UPrime2Mean
 _XX, _XY, _XZ, _YY, _YZ, _ZZ = range(6)
@@ -169,3 +174,73 @@ def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: floa
         change = float(np.max(np.abs(alpha - alpha_mean))) if alpha is not None else None
     return RunningMeanProfiles(wall=wall, time=fields.times[name], halves_difference=halves,
                                fluid_fraction=fluid, solid_change=change, fluid_moments=moments)
+
+
+def _symmetric(values: np.ndarray) -> np.ndarray:
+    """(n, 6) symmTensor components (xx, xy, xz, yy, yz, zz) as (n, 3, 3)."""
+    full = np.empty((values.shape[0], 3, 3))
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        full[:, i, j] = full[:, j, i] = values[:, k]
+    return full
+
+
+def running_fluid_profiles(record: RunRecord, axis: str = "z", streamwise: str = "x") -> FluidProfiles:
+    """The run's fluid profiles from OpenFOAM's running means at the last written time holding them
+    (``entrain stats --means running``): the same double averages as the snapshots' (module doc), over
+    every step from ``run.average_from`` on. Per layer, fluid-weighted by (1 − alphaSolidMean) V: the
+    mean velocity, the covariance about it (the plane mean of each cell's covariance about its time mean,
+    the turbulent part, plus the plane covariance of the cells' time means, the dispersive part), and
+    nu d<U>/dy. FileNotFoundError (one line) where no written time holds the means."""
+    normal = axis_index(axis, "--axis")
+    if axis_index(streamwise, "streamwise") == normal:
+        raise ValueError(f"--axis: got {axis!r}; accepted: an axis other than the streamwise {streamwise!r}")
+    geometry = record.cell_geometry()
+    fields = record.fields()
+    for name in reversed(list(fields.times)):
+        mean = fields.read(name, "UMean", 3)
+        prime2 = fields.read(name, "UPrime2Mean", 6)
+        if mean is not None and prime2 is not None:
+            break
+    else:
+        raise FileNotFoundError(f"--means: got 'running'; accepted: a run whose written times hold UMean and "
+                                f"UPrime2Mean (run.average_from); {record.case_dir} has none")
+    alpha = fields.read(name, "alphaSolid", 1)
+    alpha_mean = fields.read(name, "alphaSolidMean", 1)
+    if alpha_mean is None and alpha is not None and np.any(alpha > 0):
+        raise ValueError(f"--means: got 'running'; accepted: running means with alphaSolidMean beside UMean "
+                         f"(solid cells at {name} of {record.case_dir} and none)")
+    fluid_u = fields.read(name, "fluidUMean", 3) if alpha_mean is not None else None
+    fluid_uu = fields.read(name, "fluidUUMean", 6) if fluid_u is not None else None
+    if fluid_uu is not None:
+        mean, prime2 = fluid_moments(fluid_u, fluid_uu, alpha_mean)
+    layer, height = height_layers(geometry.centres[:, normal])
+    layers = height.size
+    weight = _fluid_volume(geometry, alpha_mean)
+    layer_weight = np.bincount(layer, weights=weight, minlength=layers)
+
+    def plane(values: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.bincount(layer, weights=weight * values, minlength=layers) / layer_weight
+
+    layer_mean = np.stack([plane(mean[:, i]) for i in range(3)], axis=1)
+    spatial = mean - layer_mean[layer]  # each cell's time mean about its layer's
+    turbulent, dispersive = _symmetric(prime2), np.zeros((layers, 3, 3))
+    covariance = np.zeros((layers, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            dispersive[:, i, j] = dispersive[:, j, i] = plane(spatial[:, i] * spatial[:, j])
+            covariance[:, i, j] = covariance[:, j, i] = plane(turbulent[:, i, j]) + dispersive[:, i, j]
+    stream = layer_mean[:, AXES.index(streamwise)]
+    gradient = (np.gradient(stream, height, edge_order=2) if layers >= 3 else
+                np.gradient(stream, height) if layers == 2 else np.full(layers, np.nan))
+    nu = record.viscosity
+    layer_volume = np.bincount(layer, weights=geometry.volumes, minlength=layers)
+    bulk = float(np.nansum(layer_weight * stream) / layer_weight.sum()) if layer_weight.sum() > 0 else float("nan")
+    start = record.scene.run.average_from
+    return FluidProfiles(
+        axis=axis, streamwise=streamwise, wall=float(record.lowest_point(axis)), nu=float(nu),
+        times=(float(fields.times[name]),), height=height, cells_per_layer=np.bincount(layer, minlength=layers),
+        fluid_fraction=layer_weight / layer_volume, mean_velocity=layer_mean, covariance=covariance,
+        viscous_shear_stress=nu * gradient, bulk_velocity=bulk, dispersive_covariance=dispersive,
+        means="running", averaging_start=float(start) if start is not None else None,
+    )
