@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 from fakes.cli import one_error_line, stand_in_coupler
+from scipy.optimize import brentq
 
 from workflow.cli import cli
 from workflow.scene.derived import derive
@@ -64,6 +65,46 @@ def test_check_prints_the_derived_numbers(runner):
     assert "steps               400" in out
     assert "estimated cost" in out and "rough" in out
     assert "reference           drag_coefficient 2.715  (Clift, Grace & Weber (1978)" in out
+
+
+def _check_lines(runner, *args: str) -> dict[str, str]:
+    """``entrain check``'s output, each line's text after its 20-character label, by label."""
+    result = runner.invoke(cli, ["check", *args])
+    assert result.exit_code == 0, result.stderr
+    return {line[:20].strip(): line[20:] for line in result.stdout.splitlines()}
+
+
+def test_check_of_a_settling_sphere_prints_the_terminal_speed_it_is_sized_by(runner):
+    """ten Cate's E4 starts at rest: no velocity scale, so Re and the Courant number at the
+    terminal speed estimate (what mesh.refinement_levels auto and the contact check use)."""
+    lines = _check_lines(runner, "tencate-e4")
+    # Independent oracle: Ga^2 = (rho_p / rho_f - 1) g D^3 / nu^2 of E4 (ten Cate et al. 2002:
+    # D 15 mm, 1120 and 960 kg/m3, nu 6.04167e-5 m2/s) and Schiller & Naumann's drag,
+    # 18 Re (1 + 0.15 Re^0.687) = Ga^2, solved by Brent's method
+    nu, diameter = 6.04167e-5, 0.015
+    galileo2 = (1120.0 / 960.0 - 1.0) * 9.81 * diameter**3 / nu**2
+    reynolds = brentq(lambda re: 18.0 * re * (1.0 + 0.15 * re**0.687) - galileo2, 1e-9, galileo2)
+    speed = reynolds * nu / diameter
+    printed = float(lines["Reynolds number"].split()[0])
+    assert printed == pytest.approx(reynolds, rel=1e-5)  # the same estimate, to the 6 digits printed
+    assert printed == pytest.approx(31.9, rel=0.01)  # ten Cate et al. (2002) measured Re 31.9: within 1 %
+    assert f"(terminal speed {speed:.6g} m/s of the fastest free sphere" in lines["Reynolds number"]
+    assert lines["Reynolds number"].endswith("the spheres start at rest)")
+    # the scene's 5 ms step on h = D / 8: Courant number u dt / h = 0.344 at that speed
+    courant = speed * 0.005 / (diameter / 8)
+    assert courant > 0.3
+    assert lines["time step"] == f"0.005 s  (Courant number {courant:.3g} at the terminal speed {speed:.3g} m/s)"
+
+
+def test_check_of_a_prescribed_scene_prints_its_velocity_scale_as_before(runner):
+    """Unchanged for prescribed motion (the output of 60662b6), and for a DEM under a faster flow."""
+    lines = _check_lines(runner, "fixed-sphere-re20")
+    assert lines["Reynolds number"] == "20  (velocity scale 0.1 m/s)"
+    assert lines["time step"] == ("0.00375 s  (Courant number 0.45); adaptive: the first, then up to 0.015 s "
+                                  "at a largest cell Courant number of 0.9")
+    lines = _check_lines(runner, "bedload-laminar-a1")
+    assert lines["Reynolds number"] == "0.0301003  (velocity scale 0.00787605 m/s)"
+    assert lines["time step"] == "0.00158672 s  (Courant number 0.1)"
 
 
 def test_bare_entrain_shows_the_help_and_exits_2(runner):

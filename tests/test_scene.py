@@ -676,6 +676,31 @@ def test_the_terminal_reynolds_number_estimated_before_the_run(name, measured):
     assert measured <= estimate <= 1.1 * measured, estimate
 
 
+@pytest.mark.parametrize("name, overrides, speed, source", [
+    # ten Cate's E4 from rest: no velocity scale, the terminal speed (Re 32.0 at D 15 mm, nu 6.04e-5)
+    ("tencate-e4", [], 0.128967, "terminal_speed"),
+    # started downward faster than it settles: the initial speed is the velocity scale
+    ("tencate-e4", ["particles.spheres.0.initial_velocity=[0, 0, -0.2]"], 0.2, "velocity_scale"),
+    # started slower: still the terminal speed
+    ("tencate-e4", ["particles.spheres.0.initial_velocity=[0, 0, -0.05]"], 0.128967, "terminal_speed"),
+    # a DEM under a flow faster than its spheres settle (laminar bed load A1: 1.5 U_b 7.9 mm/s, 2.3 settling)
+    ("bedload-laminar-a1", [], 0.00787605, "velocity_scale"),
+    # prescribed motion: never a settling speed
+    ("fixed-sphere-re20", [], 0.1, "velocity_scale"),
+])
+def test_the_speed_estimate_is_the_faster_of_the_velocity_scale_and_the_settling_speed(name, overrides, speed,
+                                                                                     source):
+    """Derived.speed_estimate: what Re and the Courant number are at (``entrain check`` prints them).
+    References: the velocity scale of each scene (docs/scene-schema.md) and the terminal speed
+    of Schiller & Naumann's drag at E4's Galileo number, both to the 6 digits shown."""
+    derived = derive(load_scene(name, overrides))
+    assert derived.speed_from == source
+    assert derived.speed_estimate == pytest.approx(speed, rel=1e-5)
+    assert derived.reynolds == pytest.approx(speed * float(derived.particles.diameter.max())
+                                             / load_scene(name).fluid.kinematic_viscosity, rel=1e-5)
+    assert derived.courant == pytest.approx(speed * derived.time_step / derived.cell_size, rel=1e-5)
+
+
 def test_a_slow_sphere_grows_its_far_field_by_at_most_1_1():
     """Below COARSE_FAR_FIELD_REYNOLDS (10) the far field from 2 h grows by at most
     STOKES_FAR_FIELD_EXPANSION (1.1), and where that does not fit, level 0: moving-sphere at

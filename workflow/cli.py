@@ -174,8 +174,7 @@ def _describe(scene: Scene, derived: Derived, n_procs: int | None = None) -> lis
            if derived.uniform_box else "refined box         none  (no spheres: no uniform cells needed)")
     return [
         f"scene               {scene.name}",
-        f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)"
-        if derived.particles.count else
+        _reynolds(derived) if derived.particles.count else
         f"velocity scale      {derived.velocity_scale:.6g} m/s  (1.5 x the bulk velocity the drive gives, or the "
         f"turbulent start if faster, plus the start's perturbations)",
         f"cell size h         {derived.cell_size:.6g} m  ("
@@ -187,7 +186,9 @@ def _describe(scene: Scene, derived: Derived, n_procs: int | None = None) -> lis
            if derived.refinement_levels else ""),
         f"cells               {derived.cells}",
         box,
-        f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g})"
+        f"time step           {derived.time_step:.6g} s  (Courant number {derived.courant:.3g}"
+        + (f" at the terminal speed {derived.speed_estimate:.3g} m/s)" if derived.speed_from == "terminal_speed"
+           else ")")
         + (f"; adaptive: the first, then up to {derived.max_time_step:.6g} s at a largest cell "
            f"Courant number of {scene.run.cfl:g}" if derived.adaptive else ""),
         f"steps               {derived.steps}  (end time {derived.end_time:.6g} s"
@@ -212,6 +213,17 @@ def _describe(scene: Scene, derived: Derived, n_procs: int | None = None) -> lis
          f"({scene.reference.source})"]
         if scene.reference is not None else []
     )
+
+
+def _reynolds(derived: Derived) -> str:
+    """Re at the speed the run is sized by: the velocity scale, or a settling sphere's terminal speed."""
+    if derived.speed_from == "terminal_speed":
+        known = ("the spheres start at rest" if derived.velocity_scale == 0.0
+                 else f"above the velocity scale {derived.velocity_scale:.6g} m/s")
+        return (f"Reynolds number     {derived.reynolds:.6g}  (terminal speed {derived.speed_estimate:.6g} m/s of "
+                f"the fastest free sphere, estimated from its Galileo number with Schiller & Naumann's drag; "
+                f"{known})")
+    return f"Reynolds number     {derived.reynolds:.6g}  (velocity scale {derived.velocity_scale:.6g} m/s)"
 
 
 def _flow(scene: Scene, derived: Derived) -> list[str]:

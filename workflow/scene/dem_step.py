@@ -158,7 +158,7 @@ def check_contact_softness(scene: Scene, particles: ParticleArrays, speed: float
     Two spheres meeting head-on at a relative speed v on a linear spring of contact
     time t_c overlap at most v t_c / pi (the undamped half-period; damping lowers it:
     REFERENCE.md section 8's k_n). ``speed`` is the larger of the scene's velocity
-    scale and the terminal settling speed of its free spheres (workflow/scene/derived.py);
+    scale and the terminal settling speed of its free spheres (``Derived.speed_estimate``);
     refused when that overlap passes ``MAX_CONTACT_OVERLAP`` of the smallest radius of
     the material's spheres. ten Cate's E4 (0.02 s at 0.12 m/s): 0.10 of the radius.
     """

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -32,7 +32,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Derived",
+    "SpeedSource",
     "derive",
+    "settling_speed",
     "stencil_reach",
     "COST_PER_CELL_STEP_S",
     "MEMORY_PER_CELL_BYTES",
@@ -56,6 +58,11 @@ __all__ = [
 ]
 
 _AXES = "xyz"
+
+SpeedSource = Literal["velocity_scale", "terminal_speed"]
+"""What ``Derived.speed_estimate`` is: the velocity scale (inflow, prescribed motion, the
+flow's drive, a DEM's initial speeds), or the free spheres' terminal settling speed
+estimated from their Galileo number (:func:`settling_speed`) where that is faster."""
 
 
 # pimpleFoam's CPU time per cell, serial, on this machine kind, for one unit of
@@ -205,8 +212,8 @@ class Derived:
     """Derived numbers of one scene (SI units)."""
 
     particles: ParticleArrays  # every sphere, as arrays (workflow/scene/arrays.py)
-    velocity_scale: float  # m/s: max(inflow, peak surface speed of the particles)
-    reynolds: float  # velocity_scale D / nu, D the largest diameter
+    velocity_scale: float  # m/s: max(inflow, peak surface speed of the particles, the flow's): the CFL step's
+    reynolds: float  # speed_estimate D / nu, D the largest diameter
     cell_size: float  # h = D_min / cells_per_diameter, m (the smallest sphere's diameter)
     refined_box: tuple[np.ndarray, np.ndarray]  # (min, max), nodes at min + i h
     cells_per_axis: tuple[int, int, int]
@@ -215,7 +222,7 @@ class Derived:
     markers_per_particle: int  # of the largest sphere
     time_step: float  # s
     steps: int
-    courant: float  # velocity_scale time_step / h
+    courant: float  # speed_estimate time_step / h
     estimated_cost_s: float  # CPU s of pimpleFoam: steps x outer x (cells x (PISO + 1) x 1 us + markers x 2 us)
     estimated_memory_bytes: float  # pimpleFoam's peak resident memory, serial
     grading: tuple[AxisGrading, AxisGrading, AxisGrading]  # blockMesh's (before refineHexMesh)
@@ -242,6 +249,10 @@ class Derived:
     uniform_box: bool = True
     # the Shields number the scene sets (a channel with spheres: workflow/scene/sediment.py), else None
     shields: SceneShields | None = None
+    # m/s: the fastest speed known before the run, max(velocity_scale, settling_speed), and which
+    # of the two it is: what reynolds and courant are at, the contact check's impact speed
+    speed_estimate: float = 0.0
+    speed_from: SpeedSource = "velocity_scale"
 
     @property
     def end_time(self) -> float:
@@ -452,6 +463,19 @@ def terminal_speeds(scene: Scene, particles: ParticleArrays) -> np.ndarray:
     return 0.5 * (low + high) * nu / np.where(diameter > 0, diameter, 1.0)
 
 
+def settling_speed(scene: Scene, particles: ParticleArrays) -> float:
+    """The fastest terminal settling speed of the spheres a DEM moves (:func:`terminal_speeds`),
+    m/s; 0 with prescribed motion or no free sphere.
+
+    What a settling sphere's run is sized by before it starts: a DEM scene released from
+    rest has no velocity scale (its spheres start at rest), and ``mesh.refinement_levels:
+    auto`` and the contact check go by this speed (ten Cate's E4: 0.129 m/s, measured 0.122).
+    """
+    if not scene.dem.moves_particles or not particles.free.any():
+        return 0.0
+    return float(terminal_speeds(scene, particles).max())
+
+
 def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
     """The Reynolds number a translating sphere is expected to reach, before the run.
 
@@ -617,8 +641,11 @@ def _derive(scene: Scene) -> Derived:
     inflow = scene.flow.inflow_velocity or 0.0
     velocity_scale = max(inflow, checks.peak_speed(scene, particles), flow_speed_scale(scene, particles))
     _check_time_step(scene, velocity_scale)
+    settling = settling_speed(scene, particles)
+    speed_from: SpeedSource = "terminal_speed" if settling > velocity_scale else "velocity_scale"
+    speed_estimate = max(velocity_scale, settling)
     if scene.dem.moves_particles and particles.free.any():
-        check_contact_softness(scene, particles, max(velocity_scale, float(terminal_speeds(scene, particles).max())))
+        check_contact_softness(scene, particles, speed_estimate)
 
     if mesh.cells is not None:  # a mesh given by its cell counts (workflow/scene/cells.py)
         given = cells_mesh(scene, particles)
@@ -721,7 +748,7 @@ def _derive(scene: Scene) -> Derived:
     return Derived(
         particles=particles,
         velocity_scale=velocity_scale,
-        reynolds=velocity_scale * float(particles.diameter.max(initial=0.0)) / scene.fluid.kinematic_viscosity,
+        reynolds=speed_estimate * float(particles.diameter.max(initial=0.0)) / scene.fluid.kinematic_viscosity,
         cell_size=h,
         refined_box=(box_lo, box_hi),
         cells_per_axis=cells_per_axis,  # type: ignore[arg-type]
@@ -731,7 +758,7 @@ def _derive(scene: Scene) -> Derived:
         markers_per_particle=int(markers.max(initial=0)),
         time_step=time_step,
         steps=steps,
-        courant=courant,
+        courant=speed_estimate * time_step / flow_cell,
         estimated_cost_s=steps * step_cost,
         estimated_memory_bytes=MEMORY_OVERHEAD_BYTES + (MEMORY_PER_CELL_BYTES + _means_bytes(scene)) * cells
         + MEMORY_PER_MARKER_BYTES * int(markers.sum()),
@@ -752,6 +779,8 @@ def _derive(scene: Scene) -> Derived:
         output_every=output_every,
         vtp_every=vtp_every,
         shields=scene_shields(scene, particles),
+        speed_estimate=speed_estimate,
+        speed_from=speed_from,
     )
 
 
