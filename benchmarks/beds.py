@@ -65,9 +65,13 @@ def _scene(folder: Path, cell: tuple[float, float], depth: float, **bed) -> Path
 
 
 def _make(path: Path) -> dict:
+    """The bed's report, or ``{"refused": the one-line reason}`` where entrain bed refuses it (kept in the table)."""
     scene = load_scene(path, derive_numbers=False)
     started = time.monotonic()
-    contents, _ = make_bed(scene, 0)
+    try:
+        contents, _ = make_bed(scene, 0)
+    except ValueError as error:  # SceneError too: water-working that erodes, a settled overlap above tolerance
+        return {"refused": str(error), "wall_s": time.monotonic() - started}
     report = dict(contents.report)
     report.update({"wall_s": time.monotonic() - started, "steps": contents.settle["steps"],
                    "settled": contents.settle["settled"]})
@@ -80,16 +84,16 @@ def _choices() -> int:
     default = deposit.DAMPING
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        for fraction in (0.5, 0.6):
+        for fraction in (0.5,):  # 0.6 D: the cost table's 6355 row
             report = _make(_scene(folder, STUDY_CELL, 10.0, count=STUDY_SPHERES, seed=1, water_working=fraction))
             rows["water_working"].append({"water_working": fraction, **report})
-            print(f"water-working {fraction} D: removed {report['removed']}", flush=True)
+            print(f"water-working {fraction} D: {report.get('refused') or report['removed']}", flush=True)
         try:
             for damping in (0.1, 0.2, 0.5):
                 deposit.DAMPING = damping  # the module constant deposition_input reads
                 report = _make(_scene(folder, (10.0, 10.0), 20.0, height=8.0, friction=0.4, seed=1))
                 rows["damping"].append({"damping": damping, **report})
-                print(f"damping {damping}: bulk {report['bulk_fraction']:.3f}", flush=True)
+                print(f"damping {damping}: {report.get('refused') or report['bulk_fraction']}", flush=True)
         finally:
             deposit.DAMPING = default
     out = ROOT / "benchmarks" / "results"
@@ -102,12 +106,18 @@ def _choices() -> int:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows["water_working"]:
+        if "refused" in r:
+            lines.append(f"| {r['water_working']} | refused: {r['refused']} | | | | | |")
+            continue
         lines.append(f"| {r['water_working']} | {r['removed']} | {r['removed'] / STUDY_SPHERES:.1%} | "
                      f"{r['spheres']} | {r['crest_over_d']:.2f} | {r['roughness_over_d']:.3f} | "
                      f"{r['mean_surface_over_d']:.2f} |")
     lines += ["", "Thick beds (10 D x 10 D, 8 D high, friction 0.4, seed 1):", "",
               "| local damping | bulk fraction | spheres | DEM steps | wall time (s) |", "|---|---|---|---|---|"]
     for r in rows["damping"]:
+        if "refused" in r:
+            lines.append(f"| {r['damping']} | refused: {r['refused']} | | | |")
+            continue
         bulk = "none" if r["bulk_fraction"] is None else f"{r['bulk_fraction']:.3f}"
         lines.append(f"| {r['damping']} | {bulk} | {r['spheres']} | {r['steps']} | {r['wall_s']:.1f} |")
     (out / "beds_choices.md").write_text("\n".join(lines) + "\n")
@@ -132,12 +142,12 @@ def main() -> int:
             cell = (STUDY_CELL[0] * scale, STUDY_CELL[1] * scale)
             report = _make(_scene(folder, cell, 10.0, count=count, seed=1))
             rows["cost"].append({"rained": count, "cell_d": [round(c, 2) for c in cell], **report})
-            print(f"{count} spheres: {report['wall_s']:.1f} s, {report['steps']} steps, kept {report['spheres']}",
+            print(f"{count} spheres: {report['wall_s']:.1f} s, {report.get('refused') or report['spheres']}",
                   flush=True)
         for friction in frictions:
             report = _make(_scene(folder, (10.0, 10.0), 20.0, height=8.0, friction=friction, seed=1))
             rows["packing"].append({"friction": friction, "expected": EXPECTED[friction], **report})
-            print(f"friction {friction}: bulk {report['bulk_fraction']:.3f}", flush=True)
+            print(f"friction {friction}: {report.get('refused') or report['bulk_fraction']}", flush=True)
     out = ROOT / "benchmarks" / "results"
     suffix = "_quick" if args.quick else ""
     (out / f"beds{suffix}.json").write_text(json.dumps(rows, indent=1, sort_keys=True))
@@ -149,12 +159,19 @@ def main() -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows["cost"]:
+        if "refused" in r:
+            lines.append(f"| {r['rained']} | {r['cell_d'][0]} x {r['cell_d'][1]} | refused: {r['refused']} "
+                         f"| | | | | | | | |")
+            continue
         lines.append(f"| {r['rained']} | {r['cell_d'][0]} x {r['cell_d'][1]} | {r['spheres']} | {r['fixed']} | "
                      f"{r['wall_s']:.1f} | {r['steps']} | {r['settled']} | {r['mean_surface_over_d']:.2f} | "
                      f"{r['crest_over_d']:.2f} | {r['roughness_over_d']:.3f} | {r['removed']} |")
     lines += ["", "| deposition friction | bulk fraction | expected (random dense packing) | spheres | wall time (s) |",
               "|---|---|---|---|---|"]
     for r in rows["packing"]:
+        if "refused" in r:
+            lines.append(f"| {r['friction']} | refused: {r['refused']} | {r['expected']} | | |")
+            continue
         bulk = "none" if r["bulk_fraction"] is None else f"{r['bulk_fraction']:.3f}"
         lines.append(f"| {r['friction']} | {bulk} | {r['expected']} | {r['spheres']} | {r['wall_s']:.1f} |")
     (out / f"beds{suffix}.md").write_text("\n".join(lines) + "\n")

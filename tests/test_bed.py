@@ -305,6 +305,27 @@ def test_a_deposition_whose_spheres_overlap_is_refused():
     _check_settled(0, frame, position[1:], np.full(2, D))  # apart: accepted
 
 
+def test_a_tall_bed_deposits_with_a_shorter_contact_and_a_study_bed_does_not():
+    from workflow.bed.deposit import CONTACT_TIME_TG, Rain, deposition_input, expected_height
+
+    def rain_of(count, side=10):  # count spheres of D over a side x side D cell
+        position = np.zeros((count, 3))
+        return Rain(position=position, diameter=np.full(count, D), low=np.zeros(3),
+                    high=np.array([side * D, side * D, 30 * D]), axis=2)
+
+    gravity = np.array([0.0, 0.0, -9.81])
+    tg = math.sqrt(D / 9.81)
+    # 100 D^2 at 0.6: 3 D needs 3 x 60 / (pi / 6) = 343.8 spheres, 8 D 916.7 (by hand)
+    assert expected_height(rain_of(344)) == pytest.approx(344 * math.pi / 6 / 60, rel=1e-12)
+    study = deposition_input(rain_of(344), gravity, 2650.0, 0.4)["materials"][0]["contact_time"]
+    assert study == pytest.approx(CONTACT_TIME_TG * tg, rel=1e-12)  # T_g / 20, unchanged up to 4 D
+    tall = rain_of(917)
+    contact = deposition_input(tall, gravity, 2650.0, 0.4)["materials"][0]["contact_time"]
+    # reference: the module doc's rule, t_c = T_g / 20 sqrt(4 D / H); exact
+    assert contact == pytest.approx(CONTACT_TIME_TG * tg * math.sqrt(4.0 / expected_height(tall)), rel=1e-12)
+    assert contact < 0.72 * CONTACT_TIME_TG * tg  # H = 8 D: sqrt(1/2)
+
+
 @pytest.mark.system
 def test_a_polydisperse_bed_keeps_its_diameters_in_the_range_and_settles_apart(runner, tmp_path):
     """Real YADE: diameters uniform in D (1 +- 0.2), a 6 D x 6 D cell, 2 D thick."""

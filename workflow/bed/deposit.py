@@ -13,9 +13,18 @@ T_g = sqrt(D/g), restitution ``RESTITUTION`` and the bed's deposition
 friction, ``DEM_STEPS_PER_CONTACT`` steps per contact: the deposition needs
 its contacts stable, not resolved (REFERENCE.md section 8's 20 steps are for
 the collisions a run measures), and its cost is the steps. A sphere under n
-layers then overlaps its support by about n g t_c² / (π² D) = n x 2.5e-4 D,
-the settled overlaps a scene accepts from a bed (``workflow/scene/checks.py``,
-``SETTLED_OVERLAP_TOLERANCE``, 1 % of the radius sum) with a margin. YADE's
+layers then overlaps its support by about n g t_c² / (π² D) = n x 2.5e-4 D on
+the mean, and force chains carry up to about 6 times the mean contact force:
+a bed 8 D high at friction 0.4 settled with overlaps of 1.05-1.5 % of the
+radius sum at damping 0.1-0.5 (benchmarks/beds.py --choices, before this
+rule), past what a scene accepts from a bed (``workflow/scene/checks.py``,
+``SETTLED_OVERLAP_TOLERANCE``, 1 %). So the contact time shortens for a bed
+taller than ``STIFF_ABOVE_D`` (its expected height H, the spheres' volume
+over the cell's area at a solid fraction of 0.6): t_c = ``CONTACT_TIME_TG``
+T_g sqrt(``STIFF_ABOVE_D`` D / H), which holds the overlap under the weight
+at its 4 D value (about 1e-3 D on the mean, 0.6 % in the chains) whatever the
+height, at sqrt(H / 4 D) times the steps; a bed up to 4 D high (the study's
+are 3 D) keeps T_g/20. YADE's
 local damping ``DAMPING`` speeds the settling; more of it stops the grains
 where they land and loosens the packing (at friction 0.4, a thick bed's bulk
 fraction is 0.587 at damping 0.1, 0.577 at 0.2, 0.557 at 0.5; 0.64 and 0.56
@@ -42,11 +51,15 @@ from ..paths import YADE_MODULE_DIR, YADE_PYTHON, repo_root
 from ..safe_read import load_npz
 from ..scene.generators import random_spheres
 
-__all__ = ["Rain", "Settled", "rain", "settle", "deposition_input", "RAIN_FRACTION"]
+__all__ = ["Rain", "Settled", "rain", "settle", "deposition_input", "expected_height", "RAIN_FRACTION"]
 
 RAIN_FRACTION = 0.25
 """The solid fraction of the rained column (random addition places it at once: it jams at 0.38)."""
 CONTACT_TIME_TG = 0.05
+STIFF_ABOVE_D = 4.0
+"""A bed expected taller than this many D deposits with a shorter contact (the module doc)."""
+SETTLED_FRACTION = 0.6
+"""The solid fraction the expected height of a bed is reckoned at (a random dense packing's)."""
 RESTITUTION = 0.3
 DEM_STEPS_PER_CONTACT = 10
 DAMPING = 0.1
@@ -111,12 +124,21 @@ def rain(low: np.ndarray, high: np.ndarray, axis: int, count: int, diameter: flo
     return Rain(position=centres, diameter=np.asarray(diameters, dtype=float), low=wall, high=high_column, axis=axis)
 
 
+def expected_height(fallen: Rain) -> float:
+    """The height the rained spheres settle to, in mean diameters: their volume over the cell's area at
+    ``SETTLED_FRACTION``."""
+    diameter = float(fallen.diameter.mean())
+    area = float(np.prod(np.delete(fallen.high - fallen.low, fallen.axis)))
+    volume = float(np.sum(np.pi / 6.0 * fallen.diameter**3))
+    return volume / (SETTLED_FRACTION * area) / diameter
+
+
 def deposition_input(fallen: Rain, gravity: np.ndarray, density: float, friction: float) -> dict:
     """The input of ``yade_scripts/entrain_bed.py`` (format ``entrain-bed-input`` 1)."""
     diameter = float(fallen.diameter.mean())
     g = float(np.linalg.norm(gravity))
     gravity_time = math.sqrt(diameter / g)
-    contact_time = CONTACT_TIME_TG * gravity_time
+    contact_time = CONTACT_TIME_TG * gravity_time * math.sqrt(min(1.0, STIFF_ABOVE_D / expected_height(fallen)))
     dt = contact_time / DEM_STEPS_PER_CONTACT
     axis, count = fallen.axis, len(fallen.diameter)
     pad = 2.0 * float(fallen.diameter.max())

@@ -11,8 +11,8 @@
 # Box: 6 D x 6 D periodic (Biegert 11.3 D x 11.3 D), 15 D high. The bed (beds/bedload-laminar.h5,
 # `entrain bed bedload-laminar-a1`, shared with -a2): 36 fixed spheres in a hexagonal layer at random
 # heights (each lowest point 0 to 1 D above the wall) and 250 spheres rained onto it at friction 0.15,
-# settled: bulk fraction 0.602, the solid fraction below 0.05 from 7.75 D, so h_f = 7.25 D at rest,
-# 0.2 D above the experiment's 7.05 (mobilising dilates the bed; the measured h_f is the result).
+# settled: bulk fraction 0.595, the solid fraction below 0.05 from 7.95 D, so h_f = 7.05 D at rest,
+# the experiment's (mobilising dilates the bed, by a fraction of D; the measured h_f is the result).
 # Contact: linear, contact time 0.2 ms (0.05 D^2/nu, under the particle response time s D^2/(18 nu) =
 # 0.12 D^2/nu), DEM step 10 us as derive() sizes it (t_c/20; 159 a fluid step). Friction 0.15 (Biegert's
 # kinetic; YADE's Coulomb law has one coefficient, so no static 0.8). Restitution 0.3: no lubrication
