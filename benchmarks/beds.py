@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import resource
 import sys
 import tempfile
 import time
@@ -67,15 +68,21 @@ def _scene(folder: Path, cell: tuple[float, float], depth: float, **bed) -> Path
 def _make(path: Path) -> dict:
     """The bed's report, or ``{"refused": the one-line reason}`` where entrain bed refuses it (kept in the table)."""
     scene = load_scene(path, derive_numbers=False)
-    started = time.monotonic()
+    started, cpu = time.monotonic(), _cpu()
     try:
         contents, _ = make_bed(scene, 0)
     except ValueError as error:  # SceneError too: water-working that erodes, a settled overlap above tolerance
-        return {"refused": str(error), "wall_s": time.monotonic() - started}
+        return {"refused": str(error), "wall_s": time.monotonic() - started, "cpu_s": _cpu() - cpu}
     report = dict(contents.report)
-    report.update({"wall_s": time.monotonic() - started, "steps": contents.settle["steps"],
+    report.update({"wall_s": time.monotonic() - started, "cpu_s": _cpu() - cpu, "steps": contents.settle["steps"],
                    "settled": contents.settle["settled"]})
     return report
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (YADE): the cost whatever shares the machine."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _choices() -> int:
@@ -154,17 +161,17 @@ def main() -> int:
     lines = [
         "# Beds: cost and packing (benchmarks/beds.py)", "",
         f"`.venv/bin/python benchmarks/beds.py{' --quick' if args.quick else ''}`; YADE on one core.", "",
-        "| rained | cell (D) | kept | fixed | wall time (s) | DEM steps | settled | mean surface (D) | crest (D) "
-        "| roughness (D) | removed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| rained | cell (D) | kept | fixed | CPU time (s) | wall time (s) | DEM steps | settled | mean surface (D) "
+        "| crest (D) | roughness (D) | removed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows["cost"]:
         if "refused" in r:
             lines.append(f"| {r['rained']} | {r['cell_d'][0]} x {r['cell_d'][1]} | refused: {r['refused']} "
-                         f"| | | | | | | | |")
+                         f"| | | | | | | | | |")
             continue
         lines.append(f"| {r['rained']} | {r['cell_d'][0]} x {r['cell_d'][1]} | {r['spheres']} | {r['fixed']} | "
-                     f"{r['wall_s']:.1f} | {r['steps']} | {r['settled']} | {r['mean_surface_over_d']:.2f} | "
+                     f"{r['cpu_s']:.1f} | {r['wall_s']:.1f} | {r['steps']} | {r['settled']} | {r['mean_surface_over_d']:.2f} | "
                      f"{r['crest_over_d']:.2f} | {r['roughness_over_d']:.3f} | {r['removed']} |")
     lines += ["", "| deposition friction | bulk fraction | expected (random dense packing) | spheres | wall time (s) |",
               "|---|---|---|---|---|"]

@@ -27,8 +27,8 @@ height, at sqrt(H / 4 D) times the steps; a bed up to 4 D high (the study's
 are 3 D) keeps T_g/20. YADE's
 local damping ``DAMPING`` speeds the settling; more of it stops the grains
 where they land and loosens the packing (at friction 0.4, a thick bed's bulk
-fraction is 0.587 at damping 0.1, 0.577 at 0.2, 0.557 at 0.5; 0.64 and 0.56
-at friction 0 and 1: docs/beds.md). Settled means the unbalanced force below
+fraction is 0.581 at damping 0.1, 0.574 at 0.2, 0.561 at 0.5; 0.641 and 0.567
+at friction 0 and 1: benchmarks/beds.py, docs/beds.md). Settled means the unbalanced force below
 ``UNBALANCED_FORCE`` and every sphere slower than ``MAX_SPEED_FRACTION``
 sqrt(g D), checked every ``CHECK_EVERY`` steps, at most ``MAX_SETTLE_TG`` T_g
 of deposition; once the unbalanced force is below its bound, every velocity

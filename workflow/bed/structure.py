@@ -17,8 +17,8 @@ others periodic over ``low``..``high``.
   once, and the surface is made again, until none protrudes so far. Below a
   threshold of about 0.55 D the rule erodes a random bed layer by layer (each
   removal exposes neighbours that then protrude): measured on a 6355-sphere
-  bed, 0.5 D removes 37 % of it, 0.6 D 3 %; more than ``MAX_REMOVED_FRACTION``
-  is refused.
+  bed, 0.6 D removes 3 % of it and 0.5 D more than ``MAX_REMOVED_FRACTION``
+  within 14 rounds, which is refused (benchmarks/beds.py --choices).
 """
 
 from __future__ import annotations
