@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from workflow.scene.generators import random_spheres, solid_fraction
+from workflow.scene.live_cells import LiveCells
 from workflow.scene.occupancy import OccupancyGrid, first_come
 
 CHECK_BOUND_S = 2.0  # issue 22: `entrain check` answers within 2 s whatever the sphere source
@@ -96,3 +97,70 @@ def test_twenty_thousand_random_spheres_at_phi_0_3_cost_well_under_2_s():
                                         0, 10**6)
     elapsed = time.process_time() - started
     assert len(diameters) == 20_000 and elapsed < CHECK_BOUND_S / 2, elapsed
+
+
+# The live cells (workflow/scene/live_cells.py): candidates drawn only where a centre can still go.
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True), (True, False, True)])
+def test_the_live_mask_never_marks_a_free_point_dead(periodic):
+    # spheres of 0.1 at phi ~0.25 and a few of 0.25 (a larger class) in a small box; 200 000 points judged
+    # by brute force: every point in a dead cell is closer than (d + 0.1) / 2 to some centre, or within 0.05
+    # of a closed face (no centre of diameter >= 0.1 can go there)
+    low, high = np.array([0.0, -0.3, 0.2]), np.array([1.0, 0.5, 1.1])
+    length = high - low
+    period = np.where(periodic, length, 0.0)
+    big, big_d = random_spheres(low, high, np.array(periodic), None, 6, 0.25, None, 3, 10**5)
+    small, small_d = random_spheres(low, high, np.array(periodic), 0.25, None, 0.1, None, 4, 10**5)
+    keep = (oracle_gaps(small, small_d, big, big_d, period) >= 0).all(axis=1)  # a valid two-class set
+    small, small_d = small[keep], small_d[keep]
+    live = LiveCells(low, length, period, 0.1)
+    live.cover(big, 0.25)
+    live.cover(small, 0.1)
+    points = low + np.random.default_rng(5).uniform(0, 1, (200_000, 3)) * length
+    dead = live.dead_at(points)
+    near = np.zeros(len(points), dtype=bool)
+    for first in range(0, len(points), 20_000):
+        chunk = points[first:first + 20_000]
+        size = np.full(len(chunk), 0.1)
+        near[first:first + 20_000] = (oracle_gaps(chunk, size, small, small_d, period) < 0).any(axis=1) | (
+            oracle_gaps(chunk, size, big, big_d, period) < 0).any(axis=1)
+    closed = ~np.array(periodic)
+    walled = np.any(((points - low < 0.05) | (high - points < 0.05)) & closed, axis=1)
+    assert not np.any(dead & ~near & ~walled)  # exact: a dead cell holds no free point
+    # and the mask is worth its bytes: most excluded points are in dead cells (measured 0.73 to 0.86)
+    assert dead.sum() > 0.5 * near.sum(), (dead.sum(), near.sum())
+
+
+def test_live_cells_are_drawn_uniformly_and_only_where_live():
+    # one sphere of 0.2 in a periodic unit cube: cells of 0.025; the live ones drawn alike (chi-square over the
+    # 40 cells along x of the draws, 39 degrees of freedom: below 80 at p < 1e-4), none in a dead cell
+    live = LiveCells(np.zeros(3), np.ones(3), np.ones(3), 0.1)
+    live.cover(np.array([[0.5, 0.5, 0.5]]), 0.2)
+    live.list_live()
+    assert len(live.listed) == int(np.sum(live.dead == 0)) < len(live.dead)
+    points = live.draw(np.random.default_rng(1), 400_000)
+    assert len(points) == 400_000 and not live.dead_at(points).any()
+    # points per slab of x against the live volume of the slab
+    slab = np.floor(points[:, 0] / 0.025).astype(int)
+    live_per_slab = np.sum(live.dead.reshape(40, 40, 40) == 0, axis=(1, 2))
+    expected = 400_000 * live_per_slab / live_per_slab.sum()
+    chi2 = np.sum((np.bincount(slab, minlength=40) - expected) ** 2 / expected)
+    assert chi2 < 80, chi2
+
+
+@pytest.mark.parametrize("periodic, fraction", [(True, 0.32), (False, 0.29)])
+def test_a_dense_random_source_drawn_in_the_live_cells_never_overlaps(monkeypatch, periodic, fraction):
+    # 2 to 3 thousand spheres near the dense end: the draws move into the live cells (counted), the spheres
+    # are apart by the O(N^2) oracle, inside the box, and the same seed gives them bit for bit
+    listed = []
+    real = LiveCells.list_live
+    monkeypatch.setattr(LiveCells, "list_live", lambda self: listed.append(1) or real(self))
+    low, high = np.zeros(3), np.full(3, 0.013)
+    centres, diameters = random_spheres(low, high, np.full(3, periodic), fraction, None, 0.001, None, 2, 10**5)
+    assert listed and len(diameters) == round(fraction * 0.013**3 / (np.pi / 6 * 1e-9))
+    gaps = oracle_gaps(centres, diameters, centres, diameters, np.full(3, 0.013 if periodic else 0.0))
+    assert gaps[np.triu_indices(len(diameters), 1)].min() >= 0.0
+    margin = 0.0 if periodic else 0.0005
+    assert np.all((centres >= low + margin) & (centres <= high - margin))
+    again, _ = random_spheres(low, high, np.full(3, periodic), fraction, None, 0.001, None, 2, 10**5)
+    np.testing.assert_array_equal(centres, again)

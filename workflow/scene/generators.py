@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from .live_cells import LiveCells
 from .neighbours import CellList, pair_distance, size_classes
 from .occupancy import OccupancyGrid, first_come
 
@@ -158,6 +159,15 @@ class _Placed:
                 clash[todo[q[gap < 0]]] = True
         return clash
 
+    def live_cells(self, smallest: float) -> LiveCells:
+        """The live-cell mask of the class being placed (``smallest``: its smallest diameter still wanted),
+        with the cells every sphere placed so far covers marked dead."""
+        live = LiveCells(self.low, self.length, self.period, smallest)
+        for cells, diameters, _ in self.lists:  # the larger classes, each by its smallest diameter
+            live.cover(cells.points, float(diameters.min()))
+        live.cover(self.grid.placed()[0], smallest)
+        return live
+
     def add(self, points: np.ndarray, size: np.ndarray, width: float) -> None:
         self.centres.append(points)
         self.diameters.append(size)
@@ -231,28 +241,51 @@ def random_spheres(
         width = float(pending[0])
         placed.open_class(pending)
         stalled = 0
+        live = None
         recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
         while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
-            batch = min(max(len(pending), min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending))), budget - tries)
-            owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
-            size = pending[owner]
-            candidates = rng.random((batch, 3))
-            for axis in range(3):  # uniform over the box; inside the walls along a closed axis
-                column = candidates[:, axis]
-                if periodic[axis]:
-                    column *= length[axis]
-                    column += low[axis]
-                else:
-                    column *= length[axis] - size
-                    column += low[axis] + 0.5 * size
+            batch = min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending), budget - tries)
+            if live is None and placed.grid is not None and placed.grid.count \
+                    and LiveCells.affordable(length, float(pending[-1]), len(pending) + placed.grid.count):
+                live = placed.live_cells(float(pending[-1]))  # from the second round: the grid holds spheres
+            if live is not None and live.listed is not None:
+                candidates = live.draw(rng, batch)  # uniform over the live cells
+                if not len(candidates):
+                    break  # no point of the box is free
+                batch = len(candidates)
+                owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
+                size = pending[owner]
+                clash = np.zeros(batch, dtype=bool)
+                for axis in np.flatnonzero(~periodic):  # inside the walls along a closed axis
+                    column = candidates[:, axis]
+                    clash |= (column < low[axis] + 0.5 * size) | (column > high[axis] - 0.5 * size)
+            else:
+                owner = np.arange(batch) % len(pending)
+                size = pending[owner]
+                candidates = rng.random((batch, 3))
+                for axis in range(3):  # uniform over the box; inside the walls along a closed axis
+                    column = candidates[:, axis]
+                    if periodic[axis]:
+                        column *= length[axis]
+                        column += low[axis]
+                    else:
+                        column *= length[axis] - size
+                        column += low[axis] + 0.5 * size
+                clash = live.dead_at(candidates) if live is not None else np.zeros(batch, dtype=bool)
+                if live is not None and 4 * np.count_nonzero(clash) > 3 * batch:
+                    live.list_live()  # three in four drawn where no centre can go: draw in the live cells
             tries += batch
-            free = np.flatnonzero(~placed.clashes(candidates, size))
+            judged = np.flatnonzero(~clash)
+            clash[judged] = placed.clashes(candidates[judged], size[judged])
+            free = np.flatnonzero(~clash)
             recent.append((batch, len(free)))  # the rate at which a candidate misses the placed spheres
             _, first = np.unique(owner[free], return_index=True)  # the first free candidate of each sphere
             chosen = np.sort(free[first])
             chosen = chosen[first_come(candidates[chosen], size[chosen], width, low, period)]
             if len(chosen):
                 placed.add(candidates[chosen], size[chosen], width)
+                if live is not None:
+                    live.cover(candidates[chosen], live.smallest)
             taken = np.zeros(len(pending), dtype=bool)
             taken[owner[chosen]] = True
             pending = pending[~taken]

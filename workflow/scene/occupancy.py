@@ -12,11 +12,15 @@ own class it looks them up here:
   padded with the stencil's reach (empty beyond a wall, the periodic images
   along a periodic axis), so that a neighbour cell is the candidate's cell
   plus a fixed flat offset;
-- a candidate is judged against the cells of a fixed stencil (those whose
-  nearest point is closer than the class's largest diameter, 117 for one
-  diameter), nearest first, and dropped at the first centre it overlaps:
-  one gather of the grid per cell and survivor, no sort and no search;
-- a centre is written into its cell and its images as it is placed.
+- a candidate is judged against its own cell, then the cells of a fixed
+  stencil for the octant of its cell it lies in (those whose nearest point
+  is closer than the class's largest diameter to that octant: 91 for one
+  diameter, where the whole cell's would be 117; the other octants' are its
+  mirror images), nearest first, a block of 1, 1, 2, 4, ... cells at a time,
+  and dropped at the first centre it overlaps: one gather of the grid per
+  cell and survivor, no sort and no search; an empty grid judges nothing;
+- a centre is written into its cell, and into its images when it lies near
+  the face of a periodic axis, as it is placed.
 
 Memory: the grid's cells, about 2.7 / phi per sphere of the class
 (9 at phi 0.3); ``affordable`` says when that stays O(spheres).
@@ -53,11 +57,17 @@ class OccupancyGrid:
                  capacity: int):
         self.low, self.period = np.asarray(low, float), np.asarray(period, float)
         self.cells, self.side = _cells(length, smallest)
-        self.stencil = _stencil(self.side, largest)  # (S, 3) cell offsets, nearest first
+        self.stencil = _stencil(self.side, largest)  # (S, 3) cell offsets from the low octant, nearest first
         self.pad = np.max(np.abs(self.stencil), axis=0)
         shape = self.cells + 2 * self.pad
         self.strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-        self.steps = self.stencil @ self.strides  # each offset as a step in the flat padded grid
+        # per octant of the cell (bits x, y, z: the upper half), the stencil mirrored, each offset a step in
+        # the flat padded grid, in blocks (a few gathers per numpy call; most candidates still go early)
+        self.blocks = []
+        for octant in range(8):
+            mirror = np.array([-1 if octant & bit else 1 for bit in (4, 2, 1)])
+            steps = (self.stencil[1:] * mirror) @ self.strides
+            self.blocks.append([steps[None, a:b] for a, b in _blocks(len(steps))])
         self.table = np.full(int(np.prod(shape)), -1, dtype=np.int32)
         self.centres = np.empty((3, capacity))  # axis by axis: contiguous gathers
         self.diameters = np.empty(capacity)
@@ -71,30 +81,38 @@ class OccupancyGrid:
         reach = np.ceil(largest / side) + 1
         return float(np.prod(cells + 2 * reach)) <= _CELLS_PER_SPHERE * spheres + (1 << 20)
 
-    def _flat(self, points: np.ndarray) -> np.ndarray:
-        """The flat padded index of the cell of each of ``points`` (inside the box)."""
-        index = np.floor((points - self.low) / self.side).astype(np.int64)
-        index = np.clip(index, 0, self.cells - 1) + self.pad
-        return index @ self.strides
-
     def clashes(self, points: np.ndarray, size: np.ndarray) -> np.ndarray:
         """Which candidates (centres ``points``, diameters ``size``) overlap a sphere of the grid."""
-        alive = np.arange(len(points))
-        at = self._flat(points)
+        if not self.count:
+            return np.zeros(len(points), dtype=bool)
+        scaled = (points - self.low) / self.side
+        index = np.floor(scaled).astype(np.int64)
+        np.clip(index, 0, self.cells - 1, out=index)
+        octant = (scaled - index >= 0.5) @ np.array([4, 2, 1])
+        at = (index + self.pad) @ self.strides
         axes = [np.ascontiguousarray(points[:, a]) for a in range(3)]
         inverse = np.where(self.period > 0, 1.0 / np.where(self.period > 0, self.period, 1.0), 0.0)
-        single = self.single and np.all(size == self.diameters[0]) if self.count else False
-        if self.count:  # a centre in the candidate's own cell is closer than the cell's diagonal
-            free = self.table[at] < 0
-            alive, at = alive[free], at[free]
-        for step in self.steps[1:]:  # nearest cells first: most candidates go in the first few
+        single = self.single and bool(np.all(size == self.diameters[0]))
+        alive = np.flatnonzero(self.table[at] < 0)  # a centre in its own cell is closer than the cell's diagonal
+        octant = octant[alive]
+        free = [self._walk(group, at[group], self.blocks[which], axes, size, inverse, single)
+                for which in range(8) for group in [alive[octant == which]]]
+        clash = np.ones(len(points), dtype=bool)
+        clash[np.concatenate(free)] = False
+        return clash
+
+    def _walk(self, alive: np.ndarray, at: np.ndarray, blocks: list[np.ndarray], axes: list[np.ndarray],
+              size: np.ndarray, inverse: np.ndarray, single: bool) -> np.ndarray:
+        """The candidates ``alive`` (in the cells ``at``) that overlap no centre in the cells ``blocks`` steps
+        away, judged block by block and dropped at the first overlap."""
+        for steps in blocks:
             if not len(alive):
                 break
-            held = self.table[at + step]
-            r = np.flatnonzero(held >= 0)
+            held = self.table[at[:, None] + steps]
+            r, c = np.nonzero(held >= 0)
             if not len(r):
                 continue
-            j, k = held[r], alive[r]
+            j, k = held[r, c], alive[r]
             total = np.zeros(len(r))
             for axis in range(3):  # by minimum image
                 delta = self.centres[axis][j] - axes[axis][k]
@@ -109,9 +127,7 @@ class OccupancyGrid:
                 keep = np.ones(len(alive), dtype=bool)
                 keep[r[hit]] = False
                 alive, at = alive[keep], at[keep]
-        clash = np.ones(len(points), dtype=bool)
-        clash[alive] = False
-        return clash
+        return alive
 
     def add(self, points: np.ndarray, size: np.ndarray) -> None:
         """Place spheres that overlap none of the grid nor each other."""
@@ -121,18 +137,32 @@ class OccupancyGrid:
         self.count += count
         ids = np.arange(first, first + count, dtype=np.int32)
         index = np.clip(np.floor((points - self.low) / self.side).astype(np.int64), 0, self.cells - 1)
-        images = []  # the shifts, in whole periods, that land in the padded grid along each axis
+        index += self.pad
+        flat = index @ self.strides
+        self.table[flat] = ids
+        images = []  # per axis, the shifts in whole periods that land in the padded grid, and whose
         for axis in range(3):
             wraps = int(math.ceil(self.pad[axis] / self.cells[axis])) if self.period[axis] > 0 else 0
-            images.append(range(-wraps, wraps + 1))
-        for shift in product(*images):
-            cell = index + np.array(shift) * self.cells
-            inside = np.all((cell >= -self.pad) & (cell < self.cells + self.pad), axis=1)
-            self.table[(cell[inside] + self.pad) @ self.strides] = ids[inside]
+            moved = [(shift, index[:, axis] + shift * self.cells[axis]) for shift in range(-wraps, wraps + 1) if shift]
+            span = self.cells[axis] + 2 * self.pad[axis]
+            images.append([(0, None)] + [(shift, (cell >= 0) & (cell < span)) for shift, cell in moved])
+        for shifts in product(*images):
+            which = [inside for _, inside in shifts if inside is not None]
+            if not which:
+                continue  # the cell itself, written above
+            near = np.flatnonzero(np.logical_and.reduce(which))
+            step = sum(shift * self.cells[axis] * self.strides[axis] for axis, (shift, _) in enumerate(shifts))
+            self.table[flat[near] + step] = ids[near]
 
     def placed(self) -> tuple[np.ndarray, np.ndarray]:
         """Centres (N x 3) and diameters of the spheres placed."""
         return self.centres[:, :self.count].T.copy(), self.diameters[:self.count].copy()
+
+
+def _blocks(count: int) -> list[tuple[int, int]]:
+    """The stencil's steps ``0..count`` in blocks of 1, 1, 2, 4, 8, ... (nearest first)."""
+    edges = [0] + [1 << k for k in range(count.bit_length()) if 1 << k < count] + [count]
+    return list(zip(edges[:-1], edges[1:]))
 
 
 def _cells(length: np.ndarray, smallest: float, judged: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -145,12 +175,14 @@ def _cells(length: np.ndarray, smallest: float, judged: bool = True) -> tuple[np
 
 
 def _stencil(side: np.ndarray, largest: float) -> np.ndarray:
-    """Cell offsets whose nearest point lies closer than ``largest`` to some point of the cell, nearest first."""
+    """Cell offsets whose nearest point lies closer than ``largest`` (by a margin of 1e-9) to some point of the
+    low octant of the cell (``[0, side / 2]`` on each axis), nearest first; another octant's: these mirrored."""
     reach = np.ceil(largest / side).astype(np.int64) + 1
     offsets = np.array(list(product(*[range(-r, r + 1) for r in reach])), dtype=np.int64)
-    gap = np.maximum(np.abs(offsets) - 1, 0) * side  # per axis, between the nearest faces
+    gap = np.where(offsets >= 1, offsets - 0.5, np.maximum(-offsets - 1, 0)) * side  # per axis, nearest faces
     nearest = np.sum(gap * gap, axis=1)
-    offsets, nearest = offsets[nearest < largest * largest], nearest[nearest < largest * largest]
+    within = nearest < (largest * (1 + 1e-9)) ** 2
+    offsets, nearest = offsets[within], nearest[within]
     order = np.lexsort((np.sum(offsets * offsets, axis=1), nearest))
     return offsets[order]
 
