@@ -236,17 +236,17 @@ def test_random_polydisperse_spheres_of_a_decade_do_not_overlap():
 
 
 def test_random_refuses_a_fraction_it_cannot_reach_within_2_s():
-    # phi 0.38 of a closed box 15 diameters wide: random addition stops near 0.31 there (promised: 0.30)
+    # phi 0.38 of a closed box 15 diameters wide: random addition stops near 0.33 there (promised: 0.32)
     spheres = [{"random": {"box": {"min": [0, 0, 0], "max": [0.09, 0.09, 0.09]}, "solid_fraction": 0.38}}]
     message = bounded(scene(spheres, domain=0.09, diameter=0.006))
     assert message is not None and message.startswith(
         "particles.spheres[0].random.solid_fraction: got 0.38; accepted: an arrangement random addition can "
         "reach: placed "), message
-    assert "in practice it reaches 0.30 in a closed box 15 diameters wide and 0.33 in a periodic one" in message
+    assert "in practice it reaches 0.32 in a closed box 15 diameters wide and 0.34 in a periodic one" in message
 
 
 @pytest.mark.parametrize("periodic, fraction, diameter_range", [
-    (False, 0.30, None), (True, 0.33, None), (False, 0.28, (0.001, 0.01)), (True, 0.30, (0.001, 0.01))])
+    (False, 0.32, None), (True, 0.34, None), (False, 0.28, (0.001, 0.01)), (True, 0.30, (0.001, 0.01))])
 def test_random_reaches_the_fraction_its_documentation_promises(periodic, fraction, diameter_range):
     # docs/scene-schema.md: in a box 15 (largest) diameters wide, three seeds each (0.01 below the
     # measured reach of benchmarks/results/overlap_search.md)

@@ -3,7 +3,9 @@
 Pure functions, numbers in and arrays out, vectorised (numpy; the random
 arrangement checks its candidates in batches against the class being placed
 in a dense occupancy grid, workflow/scene/occupancy.py, and against cell
-lists of the larger classes, workflow/scene/neighbours.py). Each raises
+lists of the larger classes, workflow/scene/neighbours.py, and draws them,
+once most land where no centre can go, only in the live cells of
+workflow/scene/live_cells.py). Each raises
 ``ValueError`` with the "accepted" text; workflow/scene/sources.py puts the
 key in front.
 """
@@ -26,15 +28,14 @@ __all__ = [
 RANDOM_ROUNDS = 250
 """Candidates the random arrangement draws in all, at most: RANDOM_ROUNDS x max(spheres, 4096)."""
 RANDOM_BATCH = 65536
-"""Candidates drawn per round: 4096 + RANDOM_PER_PENDING per sphere still wanted up to this, or one per
-sphere still wanted if more."""
+"""Candidates drawn per round, at most: 4096 + RANDOM_PER_PENDING per sphere still wanted, up to this."""
 RANDOM_PER_PENDING = 64
 """Candidates drawn per round for each sphere still wanted, beyond the first 4096 (up to RANDOM_BATCH)."""
 RANDOM_STALL_ROUNDS = 40
 """Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
 RANDOM_REACH = (
-    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.30 in a closed box 15 "
-    "diameters wide and 0.33 in a periodic one (0.28 and 0.30 with a decade of diameters), less in a smaller box"
+    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.32 in a closed box 15 "
+    "diameters wide and 0.34 in a periodic one (0.28 and 0.30 with a decade of diameters), less in a smaller box"
 )
 """What the refusal says the arrangement reaches (measured: benchmarks/results/overlap_search.md)."""
 
@@ -212,9 +213,13 @@ def random_spheres(
 
     Random sequential addition, largest first, class by class (diameters by
     powers of 2, workflow/scene/neighbours.py): each round draws a batch of
-    candidates for the class's spheres still wanted, drops those that overlap
-    a placed sphere (looked up in the class's occupancy grid and the larger
-    classes' cell lists, no loop over spheres), takes the first free
+    candidates for the class's spheres still wanted (uniform over the box; once
+    three in four land in cells where no centre of the class can go, uniform
+    over the live cells, which hold every free point: the same distribution
+    of the spheres placed, workflow/scene/live_cells.py), drops those in a
+    dead cell or that overlap a placed sphere (looked up in the class's
+    occupancy grid and the larger classes' cell lists, no loop over spheres),
+    takes the first free
     candidate of each sphere wanted, and keeps those that overlap no earlier
     one kept (sequential addition within the round, ``first_come``). Along a ``periodic`` axis a sphere may
     straddle the box's faces (the box is then the whole periodic length).

@@ -25,11 +25,12 @@ no centre can go are not drawn, or are dropped before they are judged.
   uniformly in them (a listed cell, then a point inside it), the list cut to
   the cells still live when half its draws land in dead ones.
 
-Measured (CELLS_PER_DIAMETER 3 to 8, SUBCELLS 1 to 4; benchmarks/results/
-overlap_search.md): a quarter diameter leaves 17 % of the box live at phi 0.3
-(the free part: 0.25 %), six times fewer candidates at the end, for about 120
-marks a sphere; finer cuts the candidates further but the marks grow as the
-cube of the cells per diameter and cost more than they save.
+Chosen by measurement (3 to 8 cells per diameter, 1 to 4 sub-cells; 20 000
+and 200 000 spheres at phi 0.3): a quarter diameter with 4 sub-cells leaves
+17 % of the box live at the end (the free part: 0.25 %; 27 % with 2 sub-cells,
+51 % with 1), six times fewer candidates there, for about 120 marks a sphere;
+finer cuts the candidates further (6 %, 3.5 % at 6, 8) but the marks grow as
+the cube of the cells per diameter and cost more than they save; 3 is slower.
 
 Memory: a byte a cell (about 110 a sphere at phi 0.3) and four a listed cell,
 at most ``MAX_CELLS_PER_SPHERE`` cells a sphere of the class (``affordable``).

@@ -212,8 +212,8 @@ class RandomArrangement(_Model):
     solid_fraction: Number | None = Field(
         None, gt=0, le=0.38,
         description="null, or a target solid fraction 0 < phi <= 0.38 of the box (random sequential "
-                    "addition jams at 0.383 in bulk; in practice it reaches 0.30 in a closed box 15 diameters "
-                    "wide, 0.33 in a periodic one, less with a wide spread of diameters or in a smaller box: "
+                    "addition jams at 0.383 in bulk; in practice it reaches 0.32 in a closed box 15 diameters "
+                    "wide, 0.34 in a periodic one, less with a wide spread of diameters or in a smaller box: "
                     "denser beds want a lattice or a file)",
     )
     count: Count | None = Field(None, ge=1, le=MAX_SPHERES, description=f"null or a count 1..{MAX_SPHERES}")
