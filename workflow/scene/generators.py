@@ -3,7 +3,9 @@
 Pure functions, numbers in and arrays out, vectorised (numpy; the random
 arrangement checks its candidates in batches against the class being placed
 in a dense occupancy grid, workflow/scene/occupancy.py, and against cell
-lists of the larger classes, workflow/scene/neighbours.py). Each raises
+lists of the larger classes, workflow/scene/neighbours.py, and draws them,
+once most land where no centre can go, only in the live cells of
+workflow/scene/live_cells.py). Each raises
 ``ValueError`` with the "accepted" text; workflow/scene/sources.py puts the
 key in front.
 """
@@ -14,6 +16,7 @@ import math
 
 import numpy as np
 
+from .live_cells import LiveCells
 from .neighbours import CellList, pair_distance, size_classes
 from .occupancy import OccupancyGrid, first_come
 
@@ -25,15 +28,14 @@ __all__ = [
 RANDOM_ROUNDS = 250
 """Candidates the random arrangement draws in all, at most: RANDOM_ROUNDS x max(spheres, 4096)."""
 RANDOM_BATCH = 65536
-"""Candidates drawn per round: 4096 + RANDOM_PER_PENDING per sphere still wanted up to this, or one per
-sphere still wanted if more."""
+"""Candidates drawn per round, at most: 4096 + RANDOM_PER_PENDING per sphere still wanted, up to this."""
 RANDOM_PER_PENDING = 64
 """Candidates drawn per round for each sphere still wanted, beyond the first 4096 (up to RANDOM_BATCH)."""
 RANDOM_STALL_ROUNDS = 40
 """Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
 RANDOM_REACH = (
-    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.30 in a closed box 15 "
-    "diameters wide and 0.33 in a periodic one (0.28 and 0.30 with a decade of diameters), less in a smaller box"
+    "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.32 in a closed box 15 "
+    "diameters wide and 0.34 in a periodic one (0.28 and 0.30 with a decade of diameters), less in a smaller box"
 )
 """What the refusal says the arrangement reaches (measured: benchmarks/results/overlap_search.md)."""
 
@@ -158,6 +160,15 @@ class _Placed:
                 clash[todo[q[gap < 0]]] = True
         return clash
 
+    def live_cells(self, smallest: float) -> LiveCells:
+        """The live-cell mask of the class being placed (``smallest``: its smallest diameter still wanted),
+        with the cells every sphere placed so far covers marked dead."""
+        live = LiveCells(self.low, self.length, self.period, smallest)
+        for cells, diameters, _ in self.lists:  # the larger classes, each by its smallest diameter
+            live.cover(cells.points, float(diameters.min()))
+        live.cover(self.grid.placed()[0], smallest)
+        return live
+
     def add(self, points: np.ndarray, size: np.ndarray, width: float) -> None:
         self.centres.append(points)
         self.diameters.append(size)
@@ -202,9 +213,13 @@ def random_spheres(
 
     Random sequential addition, largest first, class by class (diameters by
     powers of 2, workflow/scene/neighbours.py): each round draws a batch of
-    candidates for the class's spheres still wanted, drops those that overlap
-    a placed sphere (looked up in the class's occupancy grid and the larger
-    classes' cell lists, no loop over spheres), takes the first free
+    candidates for the class's spheres still wanted (uniform over the box; once
+    three in four land in cells where no centre of the class can go, uniform
+    over the live cells, which hold every free point: the same distribution
+    of the spheres placed, workflow/scene/live_cells.py), drops those in a
+    dead cell or that overlap a placed sphere (looked up in the class's
+    occupancy grid and the larger classes' cell lists, no loop over spheres),
+    takes the first free
     candidate of each sphere wanted, and keeps those that overlap no earlier
     one kept (sequential addition within the round, ``first_come``). Along a ``periodic`` axis a sphere may
     straddle the box's faces (the box is then the whole periodic length).
@@ -231,28 +246,51 @@ def random_spheres(
         width = float(pending[0])
         placed.open_class(pending)
         stalled = 0
+        live = None
         recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
         while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
-            batch = min(max(len(pending), min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending))), budget - tries)
-            owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
-            size = pending[owner]
-            candidates = rng.random((batch, 3))
-            for axis in range(3):  # uniform over the box; inside the walls along a closed axis
-                column = candidates[:, axis]
-                if periodic[axis]:
-                    column *= length[axis]
-                    column += low[axis]
-                else:
-                    column *= length[axis] - size
-                    column += low[axis] + 0.5 * size
+            batch = min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending), budget - tries)
+            if live is None and placed.grid is not None and placed.grid.count \
+                    and LiveCells.affordable(length, float(pending[-1]), len(pending) + placed.grid.count):
+                live = placed.live_cells(float(pending[-1]))  # from the second round: the grid holds spheres
+            if live is not None and live.listed is not None:
+                candidates = live.draw(rng, batch)  # uniform over the live cells
+                if not len(candidates):
+                    break  # no point of the box is free
+                batch = len(candidates)
+                owner = np.arange(batch) % len(pending)  # which sphere wanted each candidate stands for
+                size = pending[owner]
+                clash = np.zeros(batch, dtype=bool)
+                for axis in np.flatnonzero(~periodic):  # inside the walls along a closed axis
+                    column = candidates[:, axis]
+                    clash |= (column < low[axis] + 0.5 * size) | (column > high[axis] - 0.5 * size)
+            else:
+                owner = np.arange(batch) % len(pending)
+                size = pending[owner]
+                candidates = rng.random((batch, 3))
+                for axis in range(3):  # uniform over the box; inside the walls along a closed axis
+                    column = candidates[:, axis]
+                    if periodic[axis]:
+                        column *= length[axis]
+                        column += low[axis]
+                    else:
+                        column *= length[axis] - size
+                        column += low[axis] + 0.5 * size
+                clash = live.dead_at(candidates) if live is not None else np.zeros(batch, dtype=bool)
+                if live is not None and 4 * np.count_nonzero(clash) > 3 * batch:
+                    live.list_live()  # three in four drawn where no centre can go: draw in the live cells
             tries += batch
-            free = np.flatnonzero(~placed.clashes(candidates, size))
+            judged = np.flatnonzero(~clash)
+            clash[judged] = placed.clashes(candidates[judged], size[judged])
+            free = np.flatnonzero(~clash)
             recent.append((batch, len(free)))  # the rate at which a candidate misses the placed spheres
             _, first = np.unique(owner[free], return_index=True)  # the first free candidate of each sphere
             chosen = np.sort(free[first])
             chosen = chosen[first_come(candidates[chosen], size[chosen], width, low, period)]
             if len(chosen):
                 placed.add(candidates[chosen], size[chosen], width)
+                if live is not None:
+                    live.cover(candidates[chosen], live.smallest)
             taken = np.zeros(len(pending), dtype=bool)
             taken[owner[chosen]] = True
             pending = pending[~taken]
