@@ -87,8 +87,11 @@ def test_every_particle_statistic_is_finite_on_a_real_run(tmp_path):
     assert np.isfinite(band.pdf_density).all()
 
     released = [p for p in summary["phases"] if p["name"] == "released"][0]
-    entrainment = entrainment_statistics(history, numbers)
+    # Every rest-to-motion transition (min_displacement 0): released for 5 steps, the spheres fall about
+    # g t^2 / 2 = 3e-5 m, 0.003 D, far short of the default's 0.5 D reach
+    entrainment = entrainment_statistics(history, numbers, min_displacement=0.0)
     assert entrainment.events.count == 2  # each free sphere once, after the release
+    assert entrainment_statistics(history, numbers).events.count == 0  # neither left its place by 0.5 D
     assert (entrainment.events.time > released["start"]).all()
     assert entrainment.entrainment_probability == 1.0 and entrainment.sphere_count == 2
     assert (entrainment.events.quadrant_before > 0).all() and (entrainment.events.quadrant_at_event > 0).all()
