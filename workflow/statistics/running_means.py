@@ -143,27 +143,38 @@ def _fluid_volume(geometry: CellGeometry, solid_fraction: np.ndarray | None) -> 
     return np.clip(1.0 - np.asarray(solid_fraction, dtype=float), 0.0, 1.0) * geometry.volumes
 
 
-def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: float, fold: bool) -> RunningMeanProfiles:
-    """The profiles of the last written time holding ``UMean`` and ``UPrime2Mean`` of ``case_dir``."""
-    geometry = cell_geometry(case_dir, work_dir, work_dir)
-    fields = CaseFields(case_dir, geometry.cells)
+def _last_means(fields: CaseFields) -> tuple[str, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
+                                              bool] | None:
+    """The last written time holding ``UMean`` and ``UPrime2Mean``: (its name, each cell's mean and covariance,
+    the fluid-weighted ones of :func:`fluid_moments` where the library's fluidUMean and fluidUUMean are
+    there, ``alphaSolid``, ``alphaSolidMean``, whether the moments were used); None where no time holds them."""
     for name in reversed(list(fields.times)):
         mean = fields.read(name, "UMean", 3)
         prime2 = fields.read(name, "UPrime2Mean", 6)
         if mean is not None and prime2 is not None:
             break
     else:
-        raise FileNotFoundError(f"{case_dir}: no written time holds UMean and UPrime2Mean (run.average_from)")
+        return None
     alpha = fields.read(name, "alphaSolid", 1)
     alpha_mean = fields.read(name, "alphaSolidMean", 1)
+    fluid_u = fields.read(name, "fluidUMean", 3) if alpha_mean is not None else None
+    fluid_uu = fields.read(name, "fluidUUMean", 6) if fluid_u is not None else None
+    if fluid_uu is not None:
+        mean, prime2 = fluid_moments(fluid_u, fluid_uu, alpha_mean)
+    return name, mean, prime2, alpha, alpha_mean, fluid_uu is not None
+
+
+def running_mean_profiles(case_dir: Path, work_dir: Path, u_tau: float, nu: float, fold: bool) -> RunningMeanProfiles:
+    """The profiles of the last written time holding ``UMean`` and ``UPrime2Mean`` of ``case_dir``."""
+    geometry = cell_geometry(case_dir, work_dir, work_dir)
+    fields = CaseFields(case_dir, geometry.cells)
+    found = _last_means(fields)
+    if found is None:
+        raise FileNotFoundError(f"{case_dir}: no written time holds UMean and UPrime2Mean (run.average_from)")
+    name, mean, prime2, alpha, alpha_mean, moments = found
     if alpha_mean is None and alpha is not None and np.any(alpha > 0):
         raise ValueError(f"{case_dir}: solid cells at {name} and no alphaSolidMean beside UMean "
                          f"(run.average_from with spheres writes it)")
-    fluid_u = fields.read(name, "fluidUMean", 3) if alpha_mean is not None else None
-    fluid_uu = fields.read(name, "fluidUUMean", 6) if fluid_u is not None else None
-    moments = fluid_uu is not None
-    if moments:
-        mean, prime2 = fluid_moments(fluid_u, fluid_uu, alpha_mean)
     wall, halves = profiles_of_running_means(geometry, mean, prime2, u_tau, nu, fold,
                                              wall=lowest_point(case_dir, "z"), solid_fraction=alpha_mean)
     fluid, change = None, None
@@ -196,23 +207,14 @@ def running_fluid_profiles(record: RunRecord, axis: str = "z", streamwise: str =
         raise ValueError(f"--axis: got {axis!r}; accepted: an axis other than the streamwise {streamwise!r}")
     geometry = record.cell_geometry()
     fields = record.fields()
-    for name in reversed(list(fields.times)):
-        mean = fields.read(name, "UMean", 3)
-        prime2 = fields.read(name, "UPrime2Mean", 6)
-        if mean is not None and prime2 is not None:
-            break
-    else:
+    found = _last_means(fields)
+    if found is None:
         raise FileNotFoundError(f"--means: got 'running'; accepted: a run whose written times hold UMean and "
                                 f"UPrime2Mean (run.average_from); {record.case_dir} has none")
-    alpha = fields.read(name, "alphaSolid", 1)
-    alpha_mean = fields.read(name, "alphaSolidMean", 1)
+    name, mean, prime2, alpha, alpha_mean, _ = found
     if alpha_mean is None and alpha is not None and np.any(alpha > 0):
         raise ValueError(f"--means: got 'running'; accepted: running means with alphaSolidMean beside UMean "
                          f"(solid cells at {name} of {record.case_dir} and none)")
-    fluid_u = fields.read(name, "fluidUMean", 3) if alpha_mean is not None else None
-    fluid_uu = fields.read(name, "fluidUUMean", 6) if fluid_u is not None else None
-    if fluid_uu is not None:
-        mean, prime2 = fluid_moments(fluid_u, fluid_uu, alpha_mean)
     layer, height = height_layers(geometry.centres[:, normal])
     layers = height.size
     weight = _fluid_volume(geometry, alpha_mean)
