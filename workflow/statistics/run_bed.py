@@ -91,7 +91,8 @@ def _ranges(profiles: FluidProfiles, top: float, fit_from: float | None = None,
 def bed_statistics(record: RunRecord, profiles: FluidProfiles | None, why: dict,
                    fit_from: float | None = None) -> dict | None:
     """``stats.json``'s ``bed``: the fit and the numbers of the study's Table I; None (why) where none.
-    ``fit_from`` (m above the bottom face): the fit's lower end (None: the profile's crest); ValueError
+    ``fit_from`` (m above the bottom face): the fit's lower end (None: the lower of the profile's crest
+    and the bed's as made, the scene's highest sphere top); ValueError
     in one line naming ``--fit-from`` at or above the depth."""
     from workflow.scene.flow import depth
 
