@@ -75,7 +75,7 @@ def main() -> int:
     window = found["window"]
     print(f"{args.run}: window {window.get('means')} {window['start_time']:.4g} to {window['end_time']:.4g} s; "
           f"k {found['k'] * 1e3:.4g} mm, u_tau {found['u_tau']:.4g} m/s (total stress at y_b; drive's "
-          f"{found['u_tau_drive']:.4g}), fit over {found['fit_range'][0] * 1e3:.4g} to "
+          f"{found['u_tau_drive'] if found['u_tau_drive'] is None else round(found['u_tau_drive'], 5)}), fit over {found['fit_range'][0] * 1e3:.4g} to "
           f"{found['fit_range'][1] * 1e3:.4g} mm")
     print("| quantity | this run | Ji et al. (2013) |\n|---|---|---|")
     for key, study in STUDY.items():
