@@ -8,7 +8,7 @@ its text, REFERENCE.md section 1): y_b / k and k_s / k with their standard uncer
 (k the bed's crest as made), k_s+, h / k, U_b / u_tau, U_c / u_tau (the surface speed),
 Re_h+, the peak rms streamwise velocity over u_tau, the heights (y / d) of the Reynolds-stress
 and total-stress peaks above the crest, and the dispersive stress's share of the Reynolds stress
-at its largest, and just above the crest. u_tau is the fit's (the total stress at y_b), as the
+just above the crest (elsewhere a ratio of small numbers near the lid). u_tau is the fit's (the total stress at y_b), as the
 study's.
 """
 
@@ -57,9 +57,7 @@ def table(run: Path) -> dict:
         "re_h_plus": bed["re_h_plus"],
         "peak_rms_streamwise_plus": float(np.nanmax(np.where(above, rms_x, np.nan))) / u_tau,
         "reynolds_stress_peak_over_d": peak_reynolds / depth, "total_stress_peak_over_d": peak_total / depth,
-        "dispersive_share_max_above_crest": float(np.nanmax(np.where(above, share, np.nan))),
         "dispersive_share_at_crest": float(share[crest_layer]),
-        "dispersive_share_below_crest_max": float(np.nanmax(np.where(~above & (y > 0.5 * k), share, np.nan))),
         "u_tau": u_tau, "u_tau_drive": bed["u_tau_drive"], "k": k, "fit_range": bed["fit_range"],
         "window": body["window"],
     }
@@ -82,8 +80,7 @@ def main() -> int:
         error = found.get(f"{key}_error")
         shown = f"{found[key]:.3g}" + (f" ± {error:.2g}" if error is not None else "")
         print(f"| {key} | {shown} | {study:g} |")
-    for key in ("dispersive_share_at_crest", "dispersive_share_max_above_crest", "dispersive_share_below_crest_max"):
-        print(f"| {key} | {found[key]:.3g} | |")
+    print(f"| dispersive_share_at_crest | {found['dispersive_share_at_crest']:.3g} | |")
     if args.json:
         args.json.write_text(json.dumps(found, indent=1, sort_keys=True))
     return 0
