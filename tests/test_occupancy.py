@@ -164,3 +164,54 @@ def test_a_dense_random_source_drawn_in_the_live_cells_never_overlaps(monkeypatc
     assert np.all((centres >= low + margin) & (centres <= high - margin))
     again, _ = random_spheres(low, high, np.full(3, periodic), fraction, None, 0.001, None, 2, 10**5)
     np.testing.assert_array_equal(centres, again)
+
+
+# The compiled loops (workflow/scene/_placing.c): the same answers as the definitions, and bad buffers refused.
+
+@pytest.mark.parametrize("period", [(0.0, 0.0, 0.0), (0.3, 0.45, 0.7), (0.3, 0.0, 0.25)])
+def test_first_come_matches_sequential_addition_where_a_period_holds_few_cells(period):
+    # width 0.2: a period of 0.25 or 0.3 is one cell, 0.45 two, 0.7 three (each neighbour cell judged once)
+    rng = np.random.default_rng(11)
+    period = np.array(period)
+    box = np.where(period > 0, period, 0.8)
+    points = rng.uniform(0, 1, (600, 3)) * box
+    size = rng.uniform(0.05, 0.2, 600)
+    kept = first_come(points, size, 0.2, np.zeros(3), period)
+    gaps = oracle_gaps(points, size, points, size, period)
+    oracle = np.ones(600, dtype=bool)
+    for i in range(600):  # the definition, one candidate at a time
+        oracle[i] = not np.any((gaps[i, :i] < 0) & oracle[:i])
+    np.testing.assert_array_equal(kept, oracle)
+
+
+def test_the_compiled_loops_refuse_buffers_of_the_wrong_kind_or_length():
+    from workflow.scene import _placing
+    keep = np.empty(4, dtype=np.uint8)
+    with pytest.raises(ValueError, match="points"):
+        _placing.first_come(np.zeros((4, 3), dtype=np.float32), np.ones(4), 1.0, np.zeros(3), np.zeros(3), keep)
+    with pytest.raises(ValueError, match="keep_out"):
+        _placing.first_come(np.zeros((4, 3)), np.ones(4), 1.0, np.zeros(3), np.zeros(3), np.empty(3, np.uint8))
+    with pytest.raises(ValueError, match="width"):
+        _placing.first_come(np.zeros((4, 3)), np.ones(4), float("nan"), np.zeros(3), np.zeros(3), keep)
+    with pytest.raises(ValueError, match="far from the box"):
+        _placing.first_come(np.full((4, 3), 1e300), np.ones(4), 1.0, np.zeros(3), np.zeros(3), keep)
+    dead = np.zeros(27, dtype=np.uint8)
+    cells, period = np.full(3, 3, dtype=np.int64), np.zeros(3)
+    offsets, starts = np.zeros((1, 3), dtype=np.int64), np.array([0, 1], dtype=np.int64)
+    with pytest.raises(ValueError, match="cells"):
+        _placing.cover_marks(np.zeros(26, np.uint8), cells, period, np.zeros((1, 3), np.int64),
+                             np.zeros(1, np.int64), offsets, starts)
+    with pytest.raises(ValueError, match="sphere 0"):
+        _placing.cover_marks(dead, cells, period, np.full((1, 3), 3, np.int64), np.zeros(1, np.int64),
+                             offsets, starts)
+    with pytest.raises(ValueError, match="starts"):
+        _placing.cover_marks(dead, cells, period, np.zeros((1, 3), np.int64), np.zeros(1, np.int64),
+                             offsets, np.array([0, 2], dtype=np.int64))
+    grid = OccupancyGrid(np.zeros(3), np.ones(3), np.zeros(3), 0.1, 0.1, 10)
+    grid.add(np.array([[0.5, 0.5, 0.5]]), np.array([0.1]))
+    far = np.array([len(grid.table) - 1], dtype=np.int64)  # a stencil reaching past the table's end
+    with pytest.raises(ValueError, match="out of range"):
+        _placing.occupancy_free(grid.table, grid.centres, grid.centres.shape[1], grid.diameters, far,
+                                np.zeros(1, np.int64), grid.steps, np.zeros((1, 3)), np.full(1, 0.1),
+                                np.zeros(3), np.zeros(3), True, 1.0, np.empty(1, np.uint8))
+    assert not dead.any()

@@ -18,8 +18,9 @@ no centre can go are not drawn, or are dropped before they are judged.
 - A placed sphere marks a fixed stencil of cell offsets, precomputed for the
   sub-cell (one of ``SUBCELLS``^3 of its cell) that holds its centre: the
   cells whose farthest corner lies within the radius wherever in that
-  sub-cell the centre is. Vectorised over the spheres (a flat step per offset
-  away from the faces; wrapped along a periodic axis, cut along a closed one).
+  sub-cell the centre is: a compiled loop over the spheres and their
+  stencil's offsets (``cover_marks`` in workflow/scene/_placing.c), wrapped
+  along a periodic axis, cut along a closed one.
 - ``dead_at`` drops candidates drawn uniformly over the box that lie in dead
   cells; once most do, ``list_live`` lists the live cells and ``draw`` draws
   uniformly in them (a listed cell, then a point inside it), the list cut to
@@ -42,6 +43,8 @@ from itertools import product
 
 import numpy as np
 
+from ._placing import cover_marks
+
 __all__ = ["LiveCells", "CELLS_PER_DIAMETER", "SUBCELLS", "MAX_CELLS_PER_SPHERE"]
 
 CELLS_PER_DIAMETER = 4
@@ -53,8 +56,6 @@ MAX_CELLS_PER_SPHERE = 1024
 """Cells of the mask per sphere of the class above which it is not used (beyond a fixed 2^20)."""
 _FINE_REACH = 8
 """Radius in cells up to which a ball has a stencil per sub-cell (64 stencils of about 120 offsets at 4)."""
-_CHUNK = 1 << 20
-"""Marks (sphere x stencil offset) made at a time."""
 _SAFE = 1.0 - 1e-9
 """A cell counts as covered when its farthest corner lies within this fraction of the radius (rounding)."""
 
@@ -74,7 +75,7 @@ class LiveCells:
         self.strides = np.array([self.cells[1] * self.cells[2], self.cells[2], 1], dtype=np.int64)
         self.dead = np.zeros(int(np.prod(self.cells)), dtype=np.uint8)
         self.listed: np.ndarray | None = None  # the cells listed live, once drawn from (``list_live``)
-        self._own = _stencils(self.side, self.smallest)  # the ball of a sphere of the class's smallest diameter
+        self._own = _flat(_stencils(self.side, self.smallest))  # the ball of a sphere of the class's smallest diameter
         self._mark_walls()
 
     @staticmethod
@@ -89,28 +90,14 @@ class LiveCells:
         if not len(points):
             return
         radius = 0.5 * (float(diameter) + self.smallest)
-        stencils = self._own if float(diameter) == self.smallest else _stencils(self.side, radius)
+        offsets, starts = self._own if float(diameter) == self.smallest else _flat(_stencils(self.side, radius))
         scaled = (np.asarray(points, float) - self.low) / self.side
         index = np.clip(np.floor(scaled), 0, self.cells - 1).astype(np.int64)
-        parts = round(len(stencils) ** (1 / 3))
+        parts = round((len(starts) - 1) ** (1 / 3))
         sub = np.clip(((scaled - index) * parts).astype(np.int64), 0, parts - 1)
         which = (sub[:, 0] * parts + sub[:, 1]) * parts + sub[:, 2]
-        order = np.argsort(which, kind="stable")
-        bounds = np.searchsorted(which[order], np.arange(len(stencils) + 1))
-        for s, offsets in enumerate(stencils):
-            here = index[order[bounds[s]:bounds[s + 1]]]
-            if not len(here) or not len(offsets):
-                continue
-            reach = np.max(np.abs(offsets), axis=0)
-            inner = np.all((here >= reach) & (here < self.cells - reach), axis=1)
-            steps = offsets @ self.strides
-            per = max(1, _CHUNK // len(steps))
-            flat = here[inner] @ self.strides
-            for first in range(0, len(flat), per):  # away from the faces: a flat step per offset
-                self.dead[(flat[first:first + per, None] + steps[None, :]).ravel()] = 1
-            edge = here[~inner]
-            for first in range(0, len(edge), per):  # near a face: wrapped (periodic) or cut (closed)
-                self._mark_near_faces(edge[first:first + per], offsets)
+        # each sphere's stencil marked, wrapped along a periodic axis, cut along a closed one (_placing.c)
+        cover_marks(self.dead, self.cells, self.period, index, which, offsets, starts)
 
     def dead_at(self, points: np.ndarray) -> np.ndarray:
         """Whether each of ``points`` (in the box) lies in a dead cell: no centre of the class can go there."""
@@ -143,18 +130,6 @@ class LiveCells:
         index += self.low
         return index
 
-    def _mark_near_faces(self, here: np.ndarray, offsets: np.ndarray) -> None:
-        flat = np.zeros((len(here), len(offsets)), dtype=np.int64)
-        keep = np.ones(flat.shape, dtype=bool)
-        for axis in range(3):
-            column = here[:, axis, None] + offsets[None, :, axis]
-            if self.period[axis] > 0:
-                column %= self.cells[axis]
-            else:
-                keep &= (column >= 0) & (column < self.cells[axis])
-            flat += column * self.strides[axis]
-        self.dead[flat[keep]] = 1
-
     def _mark_walls(self) -> None:
         """Cells wholly within ``smallest / 2`` of a closed face: no centre of the class lies there."""
         view = self.dead.reshape(tuple(self.cells))
@@ -183,6 +158,12 @@ def _stencils(side: np.ndarray, radius: float) -> list[np.ndarray]:
         far = np.maximum(np.abs(offsets + 1 - start), np.abs(offsets - start - 1.0 / parts)) * side
         result.append(offsets[np.sum(far * far, axis=1) <= (radius * _SAFE) ** 2])
     return result
+
+
+def _flat(stencils: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The stencils as one (M, 3) array of offsets and the start of each (len(stencils) + 1)."""
+    starts = np.concatenate(([0], np.cumsum([len(offsets) for offsets in stencils]))).astype(np.int64)
+    return np.ascontiguousarray(np.concatenate(stencils), dtype=np.int64), starts
 
 
 def _live_list(dead: np.ndarray) -> np.ndarray:

@@ -16,9 +16,11 @@ own class it looks them up here:
   stencil for the octant of its cell it lies in (those whose nearest point
   is closer than the class's largest diameter to that octant: 91 for one
   diameter, where the whole cell's would be 117; the other octants' are its
-  mirror images), nearest first, a block of 1, 1, 2, 4, ... cells at a time,
-  and dropped at the first centre it overlaps: one gather of the grid per
-  cell and survivor, no sort and no search; an empty grid judges nothing;
+  mirror images), nearest first, and dropped at the first centre it
+  overlaps: a compiled loop per candidate (``occupancy_free`` in
+  workflow/scene/_placing.c; as numpy passes, a block of cells at a time, it
+  was half the source's time at 200 000 spheres), no sort and no search; an
+  empty grid judges nothing;
 - a centre is written into its cell, and into its images when it lies near
   the face of a periodic axis, as it is placed.
 
@@ -33,7 +35,7 @@ from itertools import product
 
 import numpy as np
 
-from .neighbours import CellList, pair_distance
+from ._placing import first_come as _first_come, occupancy_free
 
 __all__ = ["OccupancyGrid", "first_come"]
 
@@ -41,8 +43,6 @@ _CELLS_PER_SPHERE = 64
 """Grid cells per sphere of the class above which the grid is not used (beyond a fixed 2^20)."""
 _MARGIN = 1.0 + 1e-12
 """Squared distance over squared contact below which two spheres count as overlapping."""
-_SMALL = 256
-"""Candidates below which first_come compares every pair (fewer calls than a cell list)."""
 
 
 class OccupancyGrid:
@@ -62,12 +62,10 @@ class OccupancyGrid:
         shape = self.cells + 2 * self.pad
         self.strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
         # per octant of the cell (bits x, y, z: the upper half), the stencil mirrored, each offset a step in
-        # the flat padded grid, in blocks (a few gathers per numpy call; most candidates still go early)
-        self.blocks = []
-        for octant in range(8):
-            mirror = np.array([-1 if octant & bit else 1 for bit in (4, 2, 1)])
-            steps = (self.stencil[1:] * mirror) @ self.strides
-            self.blocks.append([steps[None, a:b] for a, b in _blocks(len(steps))])
+        # the flat padded grid (walked nearest first, in _placing.c: most candidates go at the first cells)
+        mirrors = np.array([[-1 if octant & bit else 1 for bit in (4, 2, 1)] for octant in range(8)])
+        self.steps = np.ascontiguousarray(
+            [(self.stencil[1:] * mirror) @ self.strides for mirror in mirrors], dtype=np.int64)
         self.table = np.full(int(np.prod(shape)), -1, dtype=np.int32)
         self.centres = np.empty((3, capacity))  # axis by axis: contiguous gathers
         self.diameters = np.empty(capacity)
@@ -88,46 +86,23 @@ class OccupancyGrid:
         scaled = (points - self.low) / self.side
         index = np.floor(scaled).astype(np.int64)
         np.clip(index, 0, self.cells - 1, out=index)
-        octant = (scaled - index >= 0.5) @ np.array([4, 2, 1])
+        octant = (scaled - index >= 0.5) @ np.array([4, 2, 1], dtype=np.int64)
         at = (index + self.pad) @ self.strides
-        axes = [np.ascontiguousarray(points[:, a]) for a in range(3)]
         inverse = np.where(self.period > 0, 1.0 / np.where(self.period > 0, self.period, 1.0), 0.0)
         single = self.single and bool(np.all(size == self.diameters[0]))
-        alive = np.flatnonzero(self.table[at] < 0)  # a centre in its own cell is closer than the cell's diagonal
-        octant = octant[alive]
-        free = [self._walk(group, at[group], self.blocks[which], axes, size, inverse, single)
-                for which in range(8) for group in [alive[octant == which]]]
-        clash = np.ones(len(points), dtype=bool)
-        clash[np.concatenate(free)] = False
-        return clash
-
-    def _walk(self, alive: np.ndarray, at: np.ndarray, blocks: list[np.ndarray], axes: list[np.ndarray],
-              size: np.ndarray, inverse: np.ndarray, single: bool) -> np.ndarray:
-        """The candidates ``alive`` (in the cells ``at``) that overlap no centre in the cells ``blocks`` steps
-        away, judged block by block and dropped at the first overlap."""
-        for steps in blocks:
-            if not len(alive):
-                break
-            held = self.table[at[:, None] + steps]
-            r, c = np.nonzero(held >= 0)
-            if not len(r):
-                continue
-            j, k = held[r, c], alive[r]
-            total = np.zeros(len(r))
-            for axis in range(3):  # by minimum image
-                delta = self.centres[axis][j] - axes[axis][k]
-                if inverse[axis]:
-                    delta -= self.period[axis] * np.round(delta * inverse[axis])
-                total += delta * delta
-            # closer than the sum of the radii, by a margin (1e-12 of it) that keeps every pair accepted
-            # apart by a gap >= 0 however the gap is rounded
-            contact = self.diameters[0] if single else 0.5 * (size[k] + self.diameters[j])
-            hit = total < contact * contact * _MARGIN
-            if hit.any():
-                keep = np.ones(len(alive), dtype=bool)
-                keep[r[hit]] = False
-                alive, at = alive[keep], at[keep]
-        return alive
+        # each candidate against its own cell, then its octant's stencil nearest first, dropped at the first
+        # centre it overlaps: closer than the sum of the radii, by a margin (1e-12 of it) that keeps every
+        # pair accepted apart by a gap >= 0 however the gap is rounded; in the order of their cells (the
+        # walks of neighbours share the cache: a quarter to a third faster at 200 000 spheres)
+        order = np.argsort(at)
+        judged = np.empty(len(points), dtype=np.uint8)
+        occupancy_free(self.table, self.centres, self.centres.shape[1], self.diameters, at[order],
+                       octant[order], self.steps, np.ascontiguousarray(points[order], dtype=float),
+                       np.ascontiguousarray(size[order], dtype=float), self.period, inverse, single, _MARGIN,
+                       judged)
+        free = np.empty(len(points), dtype=np.uint8)
+        free[order] = judged
+        return free == 0
 
     def add(self, points: np.ndarray, size: np.ndarray) -> None:
         """Place spheres that overlap none of the grid nor each other."""
@@ -159,12 +134,6 @@ class OccupancyGrid:
         return self.centres[:, :self.count].T.copy(), self.diameters[:self.count].copy()
 
 
-def _blocks(count: int) -> list[tuple[int, int]]:
-    """The stencil's steps ``0..count`` in blocks of 1, 1, 2, 4, 8, ... (nearest first)."""
-    edges = [0] + [1 << k for k in range(count.bit_length()) if 1 << k < count] + [count]
-    return list(zip(edges[:-1], edges[1:]))
-
-
 def _cells(length: np.ndarray, smallest: float, judged: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Cells per axis and their width: strictly below ``smallest / sqrt(3)``, the box cut evenly."""
     per_axis = np.floor(np.asarray(length, float) * math.sqrt(3.0) / smallest * (1 + 1e-9)) + 1
@@ -191,35 +160,16 @@ def first_come(points: np.ndarray, size: np.ndarray, width: float, low: np.ndarr
     """Which candidates to keep, in their order: each kept unless it overlaps an earlier one that is kept.
 
     Random sequential addition within the round (a candidate that overlaps
-    only dropped ones is kept), decided for all at once: a candidate with no
-    undecided or kept earlier neighbour is kept, one with a kept earlier
-    neighbour dropped, until none is left undecided (each pass decides at
-    least the first undecided one). ``width``: at least every candidate's
-    diameter.
+    only dropped ones is kept): a compiled loop over the candidates in order,
+    each judged against the kept ones hashed by cells at least ``width`` wide
+    (at least every candidate's diameter), closer than the sum of the radii
+    by minimum image (``first_come`` in workflow/scene/_placing.c).
     """
-    count = len(points)
-    if count < 2:
-        return np.ones(count, dtype=bool)
-    if count <= _SMALL:
-        a, b = np.triu_indices(count, 1)
-        chunks = [(a, b)]
-    else:
-        chunks = CellList(points, width, low, period).pairs()
-    earlier, later = [], []
-    for a, b in chunks:
-        overlap = pair_distance(points, a, b, period) < 0.5 * (size[a] + size[b])
-        earlier.append(np.minimum(a, b)[overlap])
-        later.append(np.maximum(a, b)[overlap])
-    if not earlier or not sum(len(e) for e in earlier):
-        return np.ones(count, dtype=bool)
-    earlier, later = np.concatenate(earlier), np.concatenate(later)
-    undecided, kept, dropped = 0, 1, 2
-    state = np.zeros(count, dtype=np.int8)
-    while np.any(state == undecided):
-        blocked = np.zeros(count, dtype=bool)
-        blocked[later[state[earlier] != dropped]] = True
-        state[(state == undecided) & ~blocked] = kept
-        beaten = np.zeros(count, dtype=bool)
-        beaten[later[state[earlier] == kept]] = True
-        state[(state == undecided) & beaten] = dropped
-    return state == kept
+    points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+    size = np.ascontiguousarray(size, dtype=float)
+    if len(size) != len(points):
+        raise ValueError("first_come: a diameter per candidate")
+    keep = np.empty(len(points), dtype=np.uint8)
+    _first_come(points, size, float(width), np.ascontiguousarray(low, dtype=float),
+                np.ascontiguousarray(period, dtype=float), keep)
+    return keep.astype(bool)
