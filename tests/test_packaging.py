@@ -42,11 +42,12 @@ def _tracked(root: Path) -> list[str]:
 
 
 def _module_names(files: list[str]) -> list[str]:
-    """The dotted name of every module of ``PACKAGES`` among ``files`` (paths in the repository)."""
+    """The dotted name of every module of ``PACKAGES`` among ``files`` (paths in the repository): each ``.py``,
+    and each C source (an extension module, setup.py)."""
     names = []
     for name in files:
         parts = Path(name).with_suffix("").parts
-        if parts[0] in PACKAGES and name.endswith(".py") and parts[-1] != "__main__":
+        if parts[0] in PACKAGES and name.endswith((".py", ".c")) and parts[-1] != "__main__":
             names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     return names
 
