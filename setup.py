@@ -1,10 +1,10 @@
-"""The one compiled module (workflow/scene/_placing.c: the random source's inner loops); the rest of the
+"""The one compiled module (workflow/_placing.c: the random source's inner loops); the rest of the
 package is described in pyproject.toml."""
 
 from setuptools import Extension, setup
 
 setup(ext_modules=[Extension(
-    "workflow.scene._placing", ["workflow/scene/_placing.c"],
+    "workflow._placing", ["workflow/_placing.c"],
     # numpy's arithmetic operation for operation: no fused multiply-add (the same spheres bit for bit)
     extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
 )])

@@ -25,7 +25,7 @@ step="Debian packages"
 PACKAGES=(openfoam libopenfoam yade python3-yade liggghts libliggghts-dev libssl-dev
           flex g++ make openmpi-bin python3-venv bzip2)
 PY="${PYTHON:-python3}"
-# the random source's compiled loops (workflow/scene/_placing.c) need the Python headers of the
+# the random source's compiled loops (workflow/_placing.c) need the Python headers of the
 # interpreter the environment is made from: Debian's come in python3-dev
 if ! "$PY" -c 'import os, sys, sysconfig; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' 2>/dev/null; then
     PACKAGES+=(python3-dev)
@@ -131,9 +131,9 @@ if [ ! -x "$ROOT/.venv/bin/python" ]; then
     say "creating .venv with $PY"
     "$PY" -m venv "$ROOT/.venv" || fail "$PY -m venv failed (install python3-venv)."
 fi
-want=$(cat "$ROOT/pyproject.toml" "$ROOT/setup.py" "$ROOT/workflow/scene/_placing.c" | sha256sum | cut -c1-16)
+want=$(cat "$ROOT/pyproject.toml" "$ROOT/setup.py" "$ROOT/workflow/_placing.c" | sha256sum | cut -c1-16)
 if [ "$(cat "$STAMPS/venv" 2>/dev/null)" != "$want" ] \
-        || ! "$ROOT/.venv/bin/python" -c "import workflow.scene._placing" 2>/dev/null; then
+        || ! "$ROOT/.venv/bin/python" -c "import workflow._placing" 2>/dev/null; then
     say "installing entrain and its test extras into .venv"
     if ! { "$ROOT/.venv/bin/python" -m pip install -q --upgrade pip \
            && "$ROOT/.venv/bin/python" -m pip install -q -e "$ROOT[test]"; } > "$BUILD/pip.log" 2>&1; then

@@ -166,7 +166,7 @@ def test_a_dense_random_source_drawn_in_the_live_cells_never_overlaps(monkeypatc
     np.testing.assert_array_equal(centres, again)
 
 
-# The compiled loops (workflow/scene/_placing.c): the same answers as the definitions, and bad buffers refused.
+# The compiled loops (workflow/_placing.c): the same answers as the definitions, and bad buffers refused.
 
 @pytest.mark.parametrize("period", [(0.0, 0.0, 0.0), (0.3, 0.45, 0.7), (0.3, 0.0, 0.25)])
 def test_first_come_matches_sequential_addition_where_a_period_holds_few_cells(period):
@@ -185,7 +185,7 @@ def test_first_come_matches_sequential_addition_where_a_period_holds_few_cells(p
 
 
 def test_the_compiled_loops_refuse_buffers_of_the_wrong_kind_or_length():
-    from workflow.scene import _placing
+    from workflow import _placing
     keep = np.empty(4, dtype=np.uint8)
     with pytest.raises(ValueError, match="points"):
         _placing.first_come(np.zeros((4, 3), dtype=np.float32), np.ones(4), 1.0, np.zeros(3), np.zeros(3), keep)

@@ -19,7 +19,7 @@ no centre can go are not drawn, or are dropped before they are judged.
   sub-cell (one of ``SUBCELLS``^3 of its cell) that holds its centre: the
   cells whose farthest corner lies within the radius wherever in that
   sub-cell the centre is: a compiled loop over the spheres and their
-  stencil's offsets (``cover_marks`` in workflow/scene/_placing.c), wrapped
+  stencil's offsets (``cover_marks`` in workflow/_placing.c), wrapped
   along a periodic axis, cut along a closed one.
 - ``dead_at`` drops candidates drawn uniformly over the box that lie in dead
   cells; once most do, ``list_live`` lists the live cells and ``draw`` draws
@@ -43,7 +43,7 @@ from itertools import product
 
 import numpy as np
 
-from ._placing import cover_marks
+from .._placing import cover_marks
 
 __all__ = ["LiveCells", "CELLS_PER_DIAMETER", "SUBCELLS", "MAX_CELLS_PER_SPHERE"]
 

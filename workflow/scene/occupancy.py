@@ -18,7 +18,7 @@ own class it looks them up here:
   diameter, where the whole cell's would be 117; the other octants' are its
   mirror images), nearest first, and dropped at the first centre it
   overlaps: a compiled loop per candidate (``occupancy_free`` in
-  workflow/scene/_placing.c; as numpy passes, a block of cells at a time, it
+  workflow/_placing.c; as numpy passes, a block of cells at a time, it
   was half the source's time at 200 000 spheres), no sort and no search; an
   empty grid judges nothing;
 - a centre is written into its cell, and into its images when it lies near
@@ -35,7 +35,7 @@ from itertools import product
 
 import numpy as np
 
-from ._placing import first_come as _first_come, occupancy_free
+from .._placing import first_come as _first_come, occupancy_free
 
 __all__ = ["OccupancyGrid", "first_come"]
 
@@ -163,7 +163,7 @@ def first_come(points: np.ndarray, size: np.ndarray, width: float, low: np.ndarr
     only dropped ones is kept): a compiled loop over the candidates in order,
     each judged against the kept ones hashed by cells at least ``width`` wide
     (at least every candidate's diameter), closer than the sum of the radii
-    by minimum image (``first_come`` in workflow/scene/_placing.c).
+    by minimum image (``first_come`` in workflow/_placing.c).
     """
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
     size = np.ascontiguousarray(size, dtype=float)

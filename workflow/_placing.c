@@ -387,7 +387,7 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_placing",
-                                    "Compiled loops of the random source (workflow/scene/_placing.c).", -1,
+                                    "Compiled loops of the random source (workflow/_placing.c).", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__placing(void) { return PyModule_Create(&module); }
