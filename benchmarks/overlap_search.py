@@ -19,9 +19,11 @@
    workflow/scene/live_cells.py), and its peak memory; beside it, in the same
    run, the same code with the live cells off (uniform draws) and the code of
    git revision ``--against`` (default: none; its generators, occupancy,
-   neighbours and live-cells modules loaded from ``git show``), each the
-   fastest of two runs (the machine is shared: compare within a row); and a
-   decade of diameters (1 to 10 mm) at φ 0.3 in a periodic 0.15 m cube.
+   neighbours and live-cells modules loaded from ``git show``: a revision
+   before the compiled loops of workflow/_placing.c), each the fastest of
+   two runs (the machine is shared: compare within a row); and a decade of
+   diameters (1 to 10 mm) at φ 0.3 in a periodic 0.15 m cube, and at 0.29
+   in a 0.4587 m one (about 193 000 spheres), beside ``--against``'s.
 
 CPU s of this process (``time.process_time``), the peak by ``tracemalloc`` in a
 second run (it slows Python). Writes ``benchmarks/results/overlap_search.md``
@@ -166,28 +168,36 @@ def random_cost(sizes: list[int], against: str | None) -> list[str]:
                 row += f" {old:.2f} | {elapsed / old:.2f} |"
             print(row, flush=True)
             lines.append(row)
-        lines += ["", "a decade of diameters (1 to 10 mm) at solid fraction 0.3 in a periodic 0.15 m cube (seed 0).",
-                  "",
-                  "| verdict | spheres | CPU s | peak MiB |", "|---|---:|---:|---:|"]
-        arguments = (np.zeros(3), np.full(3, 0.15), np.ones(3, bool), 0.3, None, None, (0.001, 0.01), 0, 200_000)
+        lines += ["", "a decade of diameters (1 to 10 mm) in a periodic cube (seed 0): 0.15 m at solid fraction 0.3, "
+                  "0.4587 m at 0.29 (about 193 000 spheres); CPU s the fastest of two runs"
+                  + (f", beside the code of {against}" if against else "") + ".", "",
+                  "| cube, m | solid fraction | verdict | spheres | CPU s | peak MiB |"
+                  + (f" {against}, CPU s | ratio to {against} |" if against else ""),
+                  "|---:|---:|---|---:|---:|---:|" + ("---:|---:|" if against else "")]
+        for side, fraction in ((0.15, 0.3), (0.4587, 0.29)):
+            arguments = (np.zeros(3), np.full(3, side), np.ones(3, bool), fraction, None, None, (0.001, 0.01), 0,
+                         200_000)
 
-        def decade() -> str:
+            def decade(place=random_spheres) -> str:
+                try:
+                    return f"placed | {len(place(*arguments)[1])}"
+                except ValueError as refusal:
+                    return f"refused ({str(refusal).split(':')[1].split('(')[0].strip()}) |"
+
+            verdict = decade()
+            elapsed = fastest(decade)
+            tracemalloc.start()
             try:
-                return f"placed | {len(random_spheres(*arguments)[1])}"
-            except ValueError as refusal:
-                return f"refused ({str(refusal).split(':')[1].split('(')[0].strip()}) |"
-
-        started = time.process_time()
-        verdict = decade()
-        elapsed = time.process_time() - started
-        tracemalloc.start()
-        try:
-            decade()
-            peak = tracemalloc.get_traced_memory()[1]
-        finally:
-            tracemalloc.stop()
-        lines.append(f"| {verdict} | {elapsed:.2f} | {peak / 2**20:.1f} |")
-        print(lines[-1], flush=True)
+                decade()
+                peak = tracemalloc.get_traced_memory()[1]
+            finally:
+                tracemalloc.stop()
+            row = f"| {side} | {fraction} | {verdict} | {elapsed:.2f} | {peak / 2**20:.1f} |"
+            if before is not None:
+                old = fastest(lambda: decade(before))
+                row += f" {old:.2f} | {elapsed / old:.2f} |"
+            lines.append(row)
+            print(row, flush=True)
         return lines
 
 

@@ -215,8 +215,10 @@ def test_a_random_source_spanning_a_decade_at_phi_0_3_answers_within_2_s_in_boun
     spheres = [{"random": {"box": {"min": [0, 0, 0], "max": [0.1, 0.1, 0.1]}, "solid_fraction": 0.3,
                            "diameter_range": [0.001, 0.01], "seed": 1}}]
     message = bounded(scene(spheres, domain=0.1))  # once more than 20 s and 1.3 GB
-    assert message is None or message.startswith("particles.spheres[0].random.solid_fraction: got 0.3; "
-                                                  "accepted: an arrangement random addition can reach"), message
+    # placed (since the classes of sqrt 2: then the mesh of the 1 mm spheres is refused) or refused as too dense
+    assert message is None or message.startswith("domain: got x from 0 to 0.1 m; accepted: room for the refined") \
+        or message.startswith("particles.spheres[0].random.solid_fraction: got 0.3; "
+                              "accepted: an arrangement random addition can reach"), message
     for periodic in (False, True):
         started = time.process_time()
         try:

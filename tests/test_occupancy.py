@@ -14,6 +14,8 @@ import pytest
 
 from workflow.scene.generators import random_spheres, solid_fraction
 from workflow.scene.live_cells import LiveCells
+from workflow.scene import cell_hash
+from workflow.scene.cell_hash import CellHash
 from workflow.scene.occupancy import OccupancyGrid, first_come
 
 CHECK_BOUND_S = 2.0  # issue 22: `entrain check` answers within 2 s whatever the sphere source
@@ -184,17 +186,54 @@ def test_first_come_matches_sequential_addition_where_a_period_holds_few_cells(p
     np.testing.assert_array_equal(kept, oracle)
 
 
+@pytest.mark.parametrize("dense", [True, False])
+@pytest.mark.parametrize("period", [(0.0, 0.0, 0.0), (0.3, 0.45, 0.7), (1.0, 0.0, 1.0)])
+def test_the_cell_hash_finds_exactly_the_candidates_that_overlap_a_held_sphere(monkeypatch, dense, period):
+    # a class of 0.1 to 0.2 held, candidates of 0.02 to 0.2 (a smaller class's and its own), judged against
+    # the O(N^2) oracle; the table dense (a slot a cell) or hashed, periods of 1 to 10 cells
+    monkeypatch.setattr(cell_hash, "_DENSE_PER_SPHERE", 8 if dense else 0)
+    monkeypatch.setattr(cell_hash, "_DENSE_ALWAYS", 1 << 16 if dense else 0)
+    rng = np.random.default_rng(5)
+    period = np.array(period)
+    low, length = np.array([0.0, -0.5, 1.0]), np.where(period > 0, period, 1.0)
+    held = CellHash(low, length, period, 0.2, 300)
+    assert (held.geometry[15] > 0) == dense
+    points = low + rng.uniform(0, 1, (300, 3)) * length
+    size = rng.uniform(0.1, 0.2, 300)
+    kept = held.add(points, size, only_free=True)
+    gaps = oracle_gaps(points, size, points, size, period)
+    oracle = np.ones(300, dtype=bool)
+    for i in range(300):  # sequential addition, one at a time
+        oracle[i] = not np.any((gaps[i, :i] < 0) & oracle[:i])
+    np.testing.assert_array_equal(kept, oracle)
+    centres, diameters = held.placed()
+    np.testing.assert_array_equal(centres, points[kept])
+    asked = low + rng.uniform(0, 1, (3000, 3)) * length
+    asked_size = rng.uniform(0.02, 0.2, 3000)
+    truth = (oracle_gaps(asked, asked_size, centres, diameters, period) < 0).any(axis=1)
+    np.testing.assert_array_equal(held.clashes(asked, asked_size).astype(bool), truth)
+
+
 def test_the_compiled_loops_refuse_buffers_of_the_wrong_kind_or_length():
     from workflow import _placing
-    keep = np.empty(4, dtype=np.uint8)
+    held = CellHash(np.zeros(3), np.ones(3), np.zeros(3), 0.1, 4)
+    arrays = held._arrays()
+    clash = np.zeros(2, dtype=np.uint8)
     with pytest.raises(ValueError, match="points"):
-        _placing.first_come(np.zeros((4, 3), dtype=np.float32), np.ones(4), 1.0, np.zeros(3), np.zeros(3), keep)
-    with pytest.raises(ValueError, match="keep_out"):
-        _placing.first_come(np.zeros((4, 3)), np.ones(4), 1.0, np.zeros(3), np.zeros(3), np.empty(3, np.uint8))
-    with pytest.raises(ValueError, match="width"):
-        _placing.first_come(np.zeros((4, 3)), np.ones(4), float("nan"), np.zeros(3), np.zeros(3), keep)
+        _placing.hash_clashes(*arrays, np.zeros((2, 3), dtype=np.float32), np.full(2, 0.1), clash)
+    with pytest.raises(ValueError, match="clash"):
+        _placing.hash_clashes(*arrays, np.zeros((2, 3)), np.full(2, 0.1), np.zeros(1, dtype=np.uint8))
+    with pytest.raises(ValueError, match="diameter"):  # larger than the table's cells reach
+        _placing.hash_clashes(*arrays, np.zeros((2, 3)), np.full(2, 0.3), clash)
     with pytest.raises(ValueError, match="far from the box"):
-        _placing.first_come(np.full((4, 3), 1e300), np.ones(4), 1.0, np.zeros(3), np.zeros(3), keep)
+        _placing.hash_clashes(*arrays, np.full((2, 3), 1e300), np.full(2, 0.1), clash)
+    with pytest.raises(ValueError, match="geometry"):
+        _placing.hash_clashes(*arrays[:4], arrays[4][:-1], arrays[5], np.zeros((2, 3)), np.full(2, 0.1), clash)
+    with pytest.raises(ValueError, match="capacity"):
+        held.add(np.random.default_rng(0).uniform(0, 1, (5, 3)), np.full(5, 0.01))
+    with pytest.raises(ValueError, match="outside the cells"):  # a dense table covers the box only
+        held.add(np.array([[2.0, 0.5, 0.5]]), np.array([0.1]))
+    assert held.count == 0 and np.all(held.slot_first == -1)  # nothing stored by a refused call
     dead = np.zeros(27, dtype=np.uint8)
     cells, period = np.full(3, 3, dtype=np.int64), np.zeros(3)
     offsets, starts = np.zeros((1, 3), dtype=np.int64), np.array([0, 1], dtype=np.int64)

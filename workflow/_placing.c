@@ -234,143 +234,288 @@ fail:
     return NULL;
 }
 
-/* first_come(points, size, width, low, period, keep_out) -> None
- *
- * Random sequential addition within a round: keep_out[i] = 1 unless candidate i (centre points[3i..],
- * diameter size[i] <= width) overlaps an earlier kept one: |x_i - x_j| < (size[i] + size[j]) / 2 by
- * minimum image (delta -= period round(delta / period) along an axis whose period is > 0). The kept are
- * hashed by cells at least `width` wide (whole divisions of a period), so a candidate is judged against the
- * kept in the 27 cells around its own (fewer where a period holds under 3 cells). */
+/* A hash of cells holding spheres (workflow/scene/cell_hash.py owns its arrays; these two functions read and
+ * extend them): cells of side[axis] from low, wrapped into divisions[axis] cells along a periodic axis
+ * (divisions 0: a closed axis, cells without end); slot_cell (H x 3) and slot_first (H, -1 empty) an open-
+ * addressed table of the cells holding a sphere, H a power of 2; next[j] the next sphere of j's cell (-1
+ * last); spheres (capacity x 4: centre and diameter, one cache line). A sphere of diameter d overlaps a stored one j when
+ * |x - x_j|^2 < ((d + d_j) / 2)^2 margin by minimum image (delta -= period nearbyint(delta inverse) along a
+ * periodic axis); a candidate is judged against the spheres of the cells within its reach
+ * (d + largest) / 2 along each axis (cells of largest / k: about 2 k + 1 a side, each once). */
 typedef struct {
-    int64_t cell[3];
-    Py_ssize_t first; /* the first kept candidate of the cell, -1 for an empty slot */
-} slot_t;
+    int64_t *slot_cell, *slot_first, *next;
+    double *spheres;
+    Py_ssize_t slots, capacity;
+    double low[3], side[3], period[3], inverse[3];
+    int64_t divisions[3];
+    double margin;
+    double largest;
+    int64_t cells[3]; /* dense: cells per axis (slot = the cell's flat index, x slowest); 0: hashed */
+    int dense;
+} cell_hash_t;
 
-static Py_ssize_t slot_of(slot_t *slots, Py_ssize_t mask, const int64_t *cell) {
-    uint64_t h = (uint64_t)cell[0] * 0x9E3779B97F4A7C15ull ^ (uint64_t)cell[1] * 0xC2B2AE3D27D4EB4Full
+static void cell_of(const cell_hash_t *h, const double *x, int64_t *cell) {
+    for (int axis = 0; axis < 3; ++axis) {
+        int64_t c = (int64_t)floor((x[axis] - h->low[axis]) / h->side[axis]);
+        if (h->divisions[axis]) {
+            c %= h->divisions[axis];
+            if (c < 0) c += h->divisions[axis];
+        }
+        cell[axis] = c;
+    }
+}
+
+/* The slot of a cell: its flat index in a dense table (-1 outside it), or its place in the hashed one. */
+static Py_ssize_t hash_slot(const cell_hash_t *h, const int64_t *cell) {
+    if (h->dense) {
+        Py_ssize_t flat = 0;
+        for (int axis = 0; axis < 3; ++axis) {
+            if (cell[axis] < 0 || cell[axis] >= h->cells[axis]) return -1;
+            flat = flat * h->cells[axis] + cell[axis];
+        }
+        return flat;
+    }
+    uint64_t k = (uint64_t)cell[0] * 0x9E3779B97F4A7C15ull ^ (uint64_t)cell[1] * 0xC2B2AE3D27D4EB4Full
                  ^ (uint64_t)cell[2] * 0x165667B19E3779F9ull;
-    Py_ssize_t at = (Py_ssize_t)((h ^ (h >> 29)) & (uint64_t)mask);
-    while (slots[at].first >= 0 && memcmp(slots[at].cell, cell, sizeof slots[at].cell) != 0)
-        at = (at + 1) & mask;
+    Py_ssize_t at = (Py_ssize_t)((k ^ (k >> 29)) & (uint64_t)(h->slots - 1));
+    while (h->slot_first[at] >= 0 && memcmp(h->slot_cell + 3 * at, cell, 3 * sizeof(int64_t)) != 0)
+        at = (at + 1) & (h->slots - 1);
     return at;
 }
 
-static PyObject *first_come(PyObject *self, PyObject *args) {
-    PyObject *objects[5];
-    double width;
-    if (!PyArg_ParseTuple(args, "OOdOOO", &objects[0], &objects[1], &width, &objects[2], &objects[3],
-                          &objects[4]))
+#define SPAN_MAX 16 /* cells per axis a candidate's reach may span (2 k + 2 at k cells a diameter) */
+
+/* Whether a sphere at x of diameter d (at most the largest stored) overlaps a stored one: the cells within
+ * its reach (d + largest) / 2 of x along each axis, each once. */
+static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
+    int64_t around[3][SPAN_MAX];
+    int counts[3];
+    const double reach = 0.5 * (d + h->largest) * (1.0 + 1e-9);
+    for (int axis = 0; axis < 3; ++axis) {
+        const double at = (x[axis] - h->low[axis]) / h->side[axis];
+        const int64_t lo = (int64_t)floor(at - reach / h->side[axis]);
+        const int64_t hi = (int64_t)floor(at + reach / h->side[axis]);
+        const int64_t own = (int64_t)floor(at), wrap = h->divisions[axis];
+        const int all = wrap && hi - lo + 1 >= wrap; /* the reach spans the period: every cell once */
+        const int64_t first = all ? own - (wrap - 1) / 2 : lo, last = all ? first + wrap - 1 : hi;
+        /* nearest first: the own cell, then outwards, the nearer side of the candidate first */
+        const int upper = at - (double)own >= 0.5;
+        counts[axis] = 0;
+        for (int64_t step = 0; counts[axis] < SPAN_MAX; ++step) {
+            const int64_t near = upper ? own + step : own - step, far = upper ? own - step : own + step;
+            const int in_near = near >= first && near <= last, in_far = step && far >= first && far <= last;
+            if (!in_near && !in_far) break;
+            for (int side = 0; side < 2 && counts[axis] < SPAN_MAX; ++side) {
+                if (!(side ? in_far : in_near)) continue;
+                int64_t v = side ? far : near;
+                if (wrap) {
+                    v %= wrap;
+                    if (v < 0) v += wrap;
+                }
+                around[axis][counts[axis]++] = v;
+            }
+        }
+    }
+    /* the cells by the sum of their ranks along the axes: nearest first, so an overlap is found early */
+    for (int rank = 0; rank <= counts[0] + counts[1] + counts[2] - 3; ++rank)
+        for (int a = 0; a < counts[0] && a <= rank; ++a)
+            for (int b = 0; b < counts[1] && a + b <= rank; ++b) {
+                const int c = rank - a - b;
+                if (c >= counts[2]) continue;
+                const int64_t cell[3] = {around[0][a], around[1][b], around[2][c]};
+                const Py_ssize_t slot = hash_slot(h, cell);
+                for (int64_t j = slot < 0 ? -1 : h->slot_first[slot]; j >= 0; j = h->next[j]) {
+                    double total = 0.0;
+                    for (int axis = 0; axis < 3; ++axis) {
+                        double delta = h->spheres[4 * j + axis] - x[axis];
+                        if (h->inverse[axis] != 0.0) delta -= h->period[axis] * nearbyint(delta * h->inverse[axis]);
+                        total += delta * delta;
+                    }
+                    const double contact = 0.5 * (d + h->spheres[4 * j + 3]);
+                    if (total < contact * contact * h->margin) return 1;
+                }
+            }
+    return 0;
+}
+
+/* Parse (slot_cell, slot_first, next, spheres, geometry, margin) into h; geometry: 19 doubles
+ * low[3], side[3], period[3], inverse[3], divisions[3], cells[3] (all 0: hashed; else a dense table of
+ * cells[0] cells[1] cells[2] slots, the cells from low on, none below it), largest (the largest diameter
+ * stored or queried; the side at least largest / 4). */
+static int hash_take(PyObject **objects, buffer_t *b, double margin, cell_hash_t *h) {
+    Py_ssize_t cells = take(objects[0], &b[0], "lq", 8, 1, "slot_cell");
+    if (cells < 0) return -1;
+    Py_ssize_t firsts = take(objects[1], &b[1], "lq", 8, 1, "slot_first");
+    if (firsts < 0) return -1;
+    Py_ssize_t nexts = take(objects[2], &b[2], "lq", 8, 1, "next");
+    if (nexts < 0) return -1;
+    Py_ssize_t stored = take(objects[3], &b[3], "d", 8, 1, "spheres");
+    if (stored < 0) return -1;
+    Py_ssize_t numbers = take(objects[4], &b[4], "d", 8, 0, "geometry");
+    if (numbers < 0) return -1;
+    const double *g = b[4].view.buf;
+    h->dense = numbers == 19 && g[15] > 0;
+    double dense_slots = 1.0;
+    for (int axis = 0; axis < 3 && numbers == 19; ++axis) {
+        if (!(g[15 + axis] >= 0) || g[15 + axis] > 1e9 || g[15 + axis] != floor(g[15 + axis])
+            || (g[15 + axis] > 0) != h->dense) {
+            PyErr_SetString(PyExc_ValueError, "cell hash: whole cells per axis, all 0 or all positive");
+            return -1;
+        }
+        h->cells[axis] = (int64_t)g[15 + axis];
+        dense_slots *= g[15 + axis];
+    }
+    if (numbers != 19 || stored != 4 * nexts
+        || (h->dense ? dense_slots != (double)firsts
+                     : (firsts < 1 || (firsts & (firsts - 1)) != 0 || cells != 3 * firsts))) {
+        PyErr_SetString(PyExc_ValueError, "cell hash: slot_first (H, a power of 2, with slot_cell H x 3; or "
+                                          "the dense cells), next (C), spheres (C x 4), "
+                                          "geometry (19) expected");
+        return -1;
+    }
+    h->slot_cell = b[0].view.buf;
+    h->slot_first = b[1].view.buf;
+    h->next = b[2].view.buf;
+    h->spheres = b[3].view.buf;
+    h->slots = firsts;
+    h->capacity = nexts;
+    h->margin = margin;
+    for (int axis = 0; axis < 3; ++axis) {
+        h->low[axis] = g[axis];
+        h->side[axis] = g[3 + axis];
+        h->period[axis] = g[6 + axis];
+        h->inverse[axis] = g[9 + axis];
+        const double divisions = g[12 + axis];
+        if (!(h->side[axis] > 0) || !isfinite(h->side[axis]) || !isfinite(h->low[axis]) || !(divisions >= 0)
+            || divisions > 1e9 || divisions != floor(divisions)) {
+            PyErr_SetString(PyExc_ValueError, "cell hash: a positive finite side and whole divisions per axis");
+            return -1;
+        }
+        h->divisions[axis] = (int64_t)divisions;
+    }
+    h->largest = g[18];
+    for (int axis = 0; axis < 3; ++axis)
+        if (!(h->largest > 0) || !(h->side[axis] * 4.0 * (1.0 + 1e-6) >= h->largest)) {
+            PyErr_SetString(PyExc_ValueError, "cell hash: a largest diameter > 0 and at most 4 cells wide");
+            return -1;
+        }
+    return 0;
+}
+
+static int hash_points_usable(const cell_hash_t *h, const double *points, const double *size, Py_ssize_t n) {
+    for (Py_ssize_t k = 0; k < n; ++k) {
+        if (!(size[k] >= 0) || size[k] > h->largest) {
+            PyErr_Format(PyExc_ValueError, "sphere %zd: a diameter from 0 to the table's largest", k);
+            return 0;
+        }
+        for (int axis = 0; axis < 3; ++axis) {
+            const double x = points[3 * k + axis];
+            if (!isfinite(x) || fabs(x - h->low[axis]) > 1e15 * h->side[axis]) {
+                PyErr_Format(PyExc_ValueError, "sphere %zd: a centre not finite or far from the box", k);
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+/* hash_clashes(slot_cell, slot_first, next, spheres, geometry, margin, points, size, clash)
+ * -> None: clash[k] = 1 where candidate k overlaps a stored sphere (those already 1 are not judged). */
+static PyObject *hash_clashes(PyObject *self, PyObject *args) {
+    PyObject *objects[9];
+    double margin;
+    if (!PyArg_ParseTuple(args, "OOOOOdOOO", &objects[0], &objects[1], &objects[2], &objects[3], &objects[4],
+                          &margin, &objects[6], &objects[7], &objects[8]))
         return NULL;
-    buffer_t b[5] = {{0}};
-    slot_t *slots = NULL;
-    Py_ssize_t *next = NULL;
-    Py_ssize_t coordinates = take(objects[0], &b[0], "d", 8, 0, "points");
+    buffer_t b[9] = {{0}};
+    cell_hash_t h;
+    if (hash_take(objects, b, margin, &h) < 0) goto fail;
+    Py_ssize_t coordinates = take(objects[6], &b[6], "d", 8, 0, "points");
     if (coordinates < 0) goto fail;
-    Py_ssize_t n = take(objects[1], &b[1], "d", 8, 0, "size");
+    Py_ssize_t n = take(objects[7], &b[7], "d", 8, 0, "size");
     if (n < 0) goto fail;
-    Py_ssize_t lows = take(objects[2], &b[2], "d", 8, 0, "low");
-    if (lows < 0) goto fail;
-    Py_ssize_t periods = take(objects[3], &b[3], "d", 8, 0, "period");
-    if (periods < 0) goto fail;
-    Py_ssize_t outputs = take(objects[4], &b[4], "B?", 1, 1, "keep_out");
-    if (outputs < 0) goto fail;
+    Py_ssize_t flags = take(objects[8], &b[8], "B?", 1, 1, "clash");
+    if (flags < 0) goto fail;
     NEED(coordinates, 3 * n, "points");
-    NEED(lows, 3, "low");
-    NEED(periods, 3, "period");
-    NEED(outputs, n, "keep_out");
-    if (!(width > 0) || !isfinite(width)) {
-        PyErr_SetString(PyExc_ValueError, "width: a positive finite number");
+    NEED(flags, n, "clash");
+    {
+        const double *points = b[6].view.buf, *size = b[7].view.buf;
+        uint8_t *clash = b[8].view.buf;
+        if (!hash_points_usable(&h, points, size, n)) goto fail;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t k = 0; k < n; ++k)
+            if (!clash[k]) clash[k] = (uint8_t)hash_overlaps(&h, points + 3 * k, size[k]);
+        Py_END_ALLOW_THREADS
+    }
+    release(b, 9);
+    Py_RETURN_NONE;
+fail:
+    release(b, 9);
+    return NULL;
+}
+
+/* hash_insert(slot_cell, slot_first, next, spheres, geometry, margin, count, points, size,
+ * only_free, kept) -> the new count: the spheres stored from index count on, in order; with only_free,
+ * each only if it overlaps no sphere stored before it (those of this call included: random sequential
+ * addition within a round), kept[k] saying which. Refused (ValueError, nothing stored) past capacity or
+ * with half the slots taken. */
+static PyObject *hash_insert(PyObject *self, PyObject *args) {
+    PyObject *objects[9];
+    double margin;
+    Py_ssize_t count;
+    int only_free;
+    if (!PyArg_ParseTuple(args, "OOOOOdnOOpO", &objects[0], &objects[1], &objects[2], &objects[3],
+                          &objects[4], &margin, &count, &objects[6], &objects[7], &only_free, &objects[8]))
+        return NULL;
+    buffer_t b[9] = {{0}};
+    cell_hash_t h;
+    if (hash_take(objects, b, margin, &h) < 0) goto fail;
+    Py_ssize_t coordinates = take(objects[6], &b[6], "d", 8, 0, "points");
+    if (coordinates < 0) goto fail;
+    Py_ssize_t n = take(objects[7], &b[7], "d", 8, 0, "size");
+    if (n < 0) goto fail;
+    Py_ssize_t flags = take(objects[8], &b[8], "B?", 1, 1, "kept");
+    if (flags < 0) goto fail;
+    NEED(coordinates, 3 * n, "points");
+    NEED(flags, n, "kept");
+    if (count < 0 || count + n > h.capacity || (!h.dense && 2 * (count + n) > h.slots)) {
+        PyErr_Format(PyExc_ValueError, "cell hash: %zd spheres stored and %zd more exceed its capacity %zd "
+                     "(or half its %zd slots)", count, n, h.capacity, h.slots);
         goto fail;
     }
     {
-        const double *points = b[0].view.buf, *size = b[1].view.buf, *low = b[2].view.buf;
-        const double *period = b[3].view.buf;
-        uint8_t *keep = b[4].view.buf;
-        int64_t divisions[3];
-        double side[3];
-        for (int axis = 0; axis < 3; ++axis) {
-            divisions[axis] = 0; /* 0: a closed axis, cells a little over `width` (rounding) without end */
-            side[axis] = width * (1.0 + 1e-9);
-            if (period[axis] > 0) {
-                double whole = floor(period[axis] / side[axis]);
-                divisions[axis] = whole < 1 ? 1 : (whole > 1e6 ? 1000000 : (int64_t)whole);
-                side[axis] = period[axis] / (double)divisions[axis];
+        const double *points = b[6].view.buf, *size = b[7].view.buf;
+        uint8_t *kept = b[8].view.buf;
+        if (!hash_points_usable(&h, points, size, n)) goto fail;
+        for (Py_ssize_t k = 0; k < n && h.dense; ++k) {
+            int64_t cell[3];
+            cell_of(&h, points + 3 * k, cell);
+            if (hash_slot(&h, cell) < 0) {
+                PyErr_Format(PyExc_ValueError, "sphere %zd: a centre outside the cells of the table", k);
+                goto fail;
             }
-        }
-        for (Py_ssize_t i = 0; i < n; ++i)
-            for (int axis = 0; axis < 3; ++axis)
-                if (!isfinite(points[3 * i + axis]) || fabs(points[3 * i + axis] - low[axis]) > 1e15 * side[axis]) {
-                    PyErr_Format(PyExc_ValueError, "candidate %zd: a centre not finite or far from the box", i);
-                    goto fail;
-                }
-        Py_ssize_t capacity = 16;
-        while (capacity < 2 * n) capacity <<= 1;
-        slots = PyMem_Malloc(sizeof(slot_t) * (size_t)capacity);
-        next = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(n > 0 ? n : 1));
-        if (!slots || !next) {
-            PyErr_NoMemory();
-            goto fail;
         }
         Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t s = 0; s < capacity; ++s) slots[s].first = -1;
-        const Py_ssize_t mask = capacity - 1;
-        for (Py_ssize_t i = 0; i < n; ++i) {
-            const double *x = points + 3 * i;
-            int64_t own[3], around[3][3];
-            int counts[3];
-            for (int axis = 0; axis < 3; ++axis) {
-                int64_t c = (int64_t)floor((x[axis] - low[axis]) / side[axis]);
-                counts[axis] = 0;
-                if (divisions[axis]) {
-                    c %= divisions[axis];
-                    if (c < 0) c += divisions[axis];
-                }
-                own[axis] = c;
-                for (int d = -1; d <= 1; ++d) { /* the cells around, each once */
-                    int64_t v = c + d;
-                    if (divisions[axis]) {
-                        v %= divisions[axis];
-                        if (v < 0) v += divisions[axis];
-                    }
-                    int seen = 0;
-                    for (int e = 0; e < counts[axis]; ++e) seen |= around[axis][e] == v;
-                    if (!seen) around[axis][counts[axis]++] = v;
-                }
-            }
-            int overlaps = 0;
-            for (int a = 0; a < counts[0] && !overlaps; ++a)
-                for (int c = 0; c < counts[1] && !overlaps; ++c)
-                    for (int e = 0; e < counts[2] && !overlaps; ++e) {
-                        const int64_t cell[3] = {around[0][a], around[1][c], around[2][e]};
-                        for (Py_ssize_t j = slots[slot_of(slots, mask, cell)].first; j >= 0 && !overlaps;
-                             j = next[j]) {
-                            double total = 0.0;
-                            for (int axis = 0; axis < 3; ++axis) {
-                                double delta = points[3 * j + axis] - x[axis];
-                                if (period[axis] > 0) delta -= period[axis] * nearbyint(delta / period[axis]);
-                                total += delta * delta;
-                            }
-                            overlaps = sqrt(total) < 0.5 * (size[i] + size[j]);
-                        }
-                    }
-            keep[i] = !overlaps;
-            if (!overlaps) {
-                Py_ssize_t at = slot_of(slots, mask, own);
-                if (slots[at].first < 0) memcpy(slots[at].cell, own, sizeof own);
-                next[i] = slots[at].first;
-                slots[at].first = i;
-            }
+        for (Py_ssize_t k = 0; k < n; ++k) {
+            const double *x = points + 3 * k;
+            kept[k] = !(only_free && hash_overlaps(&h, x, size[k]));
+            if (!kept[k]) continue;
+            int64_t cell[3];
+            cell_of(&h, x, cell);
+            const Py_ssize_t at = hash_slot(&h, cell);
+            if (!h.dense && h.slot_first[at] < 0) memcpy(h.slot_cell + 3 * at, cell, sizeof cell);
+            memcpy(h.spheres + 4 * count, x, 3 * sizeof(double));
+            h.spheres[4 * count + 3] = size[k];
+            h.next[count] = h.slot_first[at];
+            h.slot_first[at] = count;
+            ++count;
         }
         Py_END_ALLOW_THREADS
     }
-    PyMem_Free(slots);
-    PyMem_Free(next);
-    release(b, 5);
-    Py_RETURN_NONE;
+    release(b, 9);
+    return PyLong_FromSsize_t(count);
 fail:
-    PyMem_Free(slots);
-    PyMem_Free(next);
-    release(b, 5);
+    release(b, 9);
     return NULL;
 }
 
@@ -380,9 +525,12 @@ static PyMethodDef methods[] = {
      "single, margin, free_out): which candidates overlap no centre of the occupancy grid (1) or do (0)."},
     {"cover_marks", cover_marks, METH_VARARGS,
      "cover_marks(dead, cells, period, index, which, offsets, starts): mark each sphere's stencil of cells."},
-    {"first_come", first_come, METH_VARARGS,
-     "first_come(points, size, width, low, period, keep_out): keep each candidate unless it overlaps an earlier "
-     "kept one."},
+    {"hash_clashes", hash_clashes, METH_VARARGS,
+     "hash_clashes(slot_cell, slot_first, next, spheres, geometry, margin, points, size, clash): "
+     "mark the candidates that overlap a sphere of the cell hash."},
+    {"hash_insert", hash_insert, METH_VARARGS,
+     "hash_insert(slot_cell, slot_first, next, spheres, geometry, margin, count, points, size, "
+     "only_free, kept) -> count: store spheres in the cell hash (with only_free, those that overlap none)."},
     {NULL, NULL, 0, NULL},
 };
 

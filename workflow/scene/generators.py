@@ -1,9 +1,8 @@
 """Seeded arrangements of spheres: a (jittered) lattice, and random non-overlapping spheres.
 
 Pure functions, numbers in and arrays out, vectorised (numpy; the random
-arrangement checks its candidates in batches against the class being placed
-in a dense occupancy grid, workflow/scene/occupancy.py, and against cell
-lists of the larger classes, workflow/scene/neighbours.py, and draws them,
+arrangement checks its candidates in batches against one cell hash per size
+class placed, workflow/scene/cell_hash.py, a compiled loop, and draws them,
 once most land where no centre can go, only in the live cells of
 workflow/scene/live_cells.py). Each raises
 ``ValueError`` with the "accepted" text; workflow/scene/sources.py puts the
@@ -17,7 +16,8 @@ import math
 import numpy as np
 
 from .live_cells import LiveCells
-from .neighbours import CellList, pair_distance, size_classes
+from .cell_hash import CellHash
+from .neighbours import size_classes
 from .occupancy import OccupancyGrid, first_come
 
 __all__ = [
@@ -123,85 +123,91 @@ def _diameters_for(
 
 
 class _Placed:
-    """The spheres placed so far: the class being placed, and one cell list per class placed before.
-
-    The class being placed is held in a dense occupancy grid (workflow/scene/
-    occupancy.py) when that grid is O(its spheres) in cells; otherwise (a few
-    spheres in a large box, where nearly every candidate is free) its
-    spheres come in rounds, each round's one more cell list, the last two
-    lists merged while the last is at least half the other (so O(log n)
-    lists, each sphere rebuilt O(log n) times). A list's cells are its
-    class's largest diameter wide: a candidate of that class or a smaller
-    one is within reach of a listed sphere only in the 27 cells around it.
-    """
+    """The spheres placed so far: one cell hash per size class placed (workflow/scene/cell_hash.py), and the
+    class being placed in a dense occupancy grid (workflow/scene/occupancy.py) when that grid is O(its
+    spheres) in cells (a few spheres in a large box: in its cell hash). The grid's walk is the faster for
+    the class being placed (a cell holds at most one centre: 1.4 against 2.6 CPU s at 200 000 spheres, in
+    one run), the hash for the classes placed before (a smaller candidate searches only the cells within
+    its reach). A candidate is judged against every class; a candidate of a later class is smaller."""
 
     def __init__(self, low: np.ndarray, length: np.ndarray, period: np.ndarray):
         self.low, self.length, self.period = low, length, period
-        self.lists: list[tuple[CellList, np.ndarray, float]] = []  # (cells, diameters, cell width)
+        self.classes: list[CellHash] = []
         self.grid: OccupancyGrid | None = None
+        self.largest = 0.0  # of the class being placed
         self.centres: list[np.ndarray] = []
         self.diameters: list[np.ndarray] = []
 
     def open_class(self, pending: np.ndarray) -> None:
         """Begin a class (``pending``: its diameters, largest first)."""
+        self.close_class()
         largest, smallest = float(pending[0]), float(pending[-1])
-        self.grid = None
+        self.largest = largest
         if OccupancyGrid.affordable(self.length, smallest, largest, len(pending)):
             self.grid = OccupancyGrid(self.low, self.length, self.period, smallest, largest, len(pending))
+        else:
+            self.classes.append(CellHash(self.low, self.length, self.period, largest, len(pending)))
+
+    def close_class(self) -> None:
+        """The class in the grid, if any, into a cell hash (queried by every smaller class)."""
+        if self.grid is not None:
+            centres, diameters = self.grid.placed()
+            held = CellHash(self.low, self.length, self.period, self.largest, max(len(diameters), 1))
+            held.add(centres, diameters)
+            self.classes.append(held)
+            self.grid = None
+
+    @property
+    def count(self) -> int:
+        """Spheres of the class being placed so far."""
+        return self.grid.count if self.grid is not None else self.classes[-1].count
 
     def clashes(self, points: np.ndarray, size: np.ndarray) -> np.ndarray:
         """Which candidates (centres ``points``, diameters ``size``) overlap a placed sphere."""
         clash = self.grid.clashes(points, size) if self.grid is not None else np.zeros(len(points), dtype=bool)
-        for cells, diameters, _ in self.lists:
-            todo = np.flatnonzero(~clash)
-            asked = points[todo]
-            for q, j in cells.near(asked):
-                gap = pair_distance(asked, q, j, self.period, cells.points) - 0.5 * (size[todo[q]] + diameters[j])
-                clash[todo[q[gap < 0]]] = True
+        todo = np.flatnonzero(~clash)
+        if not len(todo) or not self.classes:
+            return clash
+        order = todo[self.classes[-1].cell_order(points[todo])]  # neighbours one after another share the cache
+        asked, asked_size = np.ascontiguousarray(points[order]), np.ascontiguousarray(size[order])
+        found = np.zeros(len(order), dtype=np.uint8)
+        for held in reversed(self.classes):  # the latest first: most candidates hit it
+            held.clashes(asked, asked_size, found)
+        clash[order] = found.astype(bool)
         return clash
 
     def live_cells(self, smallest: float) -> LiveCells:
         """The live-cell mask of the class being placed (``smallest``: its smallest diameter still wanted),
         with the cells every sphere placed so far covers marked dead."""
         live = LiveCells(self.low, self.length, self.period, smallest)
-        for cells, diameters, _ in self.lists:  # the larger classes, each by its smallest diameter
-            live.cover(cells.points, float(diameters.min()))
-        live.cover(self.grid.placed()[0], smallest)
+        current = self.classes[-1] if self.grid is None else None
+        for held in self.classes:  # the larger classes, each by its smallest diameter
+            if held is not current:
+                centres, diameters = held.placed()
+                if len(diameters):
+                    live.cover(centres, float(diameters.min()))
+        live.cover(self.grid.placed()[0] if current is None else current.placed()[0], smallest)
         return live
 
-    def add(self, points: np.ndarray, size: np.ndarray, width: float) -> None:
-        self.centres.append(points)
-        self.diameters.append(size)
+    def add(self, points: np.ndarray, size: np.ndarray) -> np.ndarray:
+        """Place the candidates, in order, each unless it overlaps one placed before it (they overlap none
+        placed before this call): random sequential addition within the round. Returns which were placed."""
         if self.grid is not None:
-            self.grid.add(points, size)
-            return
-        self.lists.append((CellList(points, width, self.low, self.period), size, width))
-        while len(self.lists) > 1 and self.lists[-2][2] == width and (
-            2 * len(self.lists[-1][1]) >= len(self.lists[-2][1])
-            or len(self.lists[-1][1]) + len(self.lists[-2][1]) <= _REBUILT_AT_ONCE
-        ):
-            self._merge_last()
-
-    def close_class(self, width: float) -> None:
-        """The class just placed into one cell list (queried by every smaller class)."""
-        if self.grid is not None:
-            centres, diameters = self.grid.placed()
-            if len(diameters):
-                self.lists.append((CellList(centres, width, self.low, self.period), diameters, width))
-            self.grid = None
-        while len(self.lists) > 1 and self.lists[-2][2] == self.lists[-1][2]:
-            self._merge_last()
-
-    def _merge_last(self) -> None:
-        (a, da, width), (b, db, _) = self.lists[-2], self.lists[-1]
-        merged = np.concatenate((a.points, b.points))
-        self.lists[-2:] = [(CellList(merged, width, self.low, self.period), np.concatenate((da, db)), width)]
+            kept = first_come(points, size, self.largest, self.low, self.period)
+            self.grid.add(points[kept], size[kept])
+        else:
+            kept = self.classes[-1].add(points, size, only_free=True)
+        self.centres.append(points[kept])
+        self.diameters.append(size[kept])
+        return kept
 
 
+CLASS_RATIO = math.sqrt(2.0)
+"""Largest over smallest diameter of a size class, at most: the occupancy grid's stencil and the live cells
+are for the class's extremes, and lose their edge as they spread (a decade of diameters at 200 000
+spheres: 2.7 to 2.9 CPU s in classes of sqrt 2, 3.2 to 3.8 in classes of 2, in one run)."""
 _RATE_ROUNDS = 8
 """Rounds over which the rate of free candidates is measured, to give up early."""
-_REBUILT_AT_ONCE = 1 << 16
-"""Spheres of a class below which its lists are rebuilt as one every round (a few ms)."""
 
 
 def random_spheres(
@@ -217,11 +223,10 @@ def random_spheres(
     three in four land in cells where no centre of the class can go, uniform
     over the live cells, which hold every free point: the same distribution
     of the spheres placed, workflow/scene/live_cells.py), drops those in a
-    dead cell or that overlap a placed sphere (looked up in the class's
-    occupancy grid and the larger classes' cell lists, no loop over spheres),
-    takes the first free
-    candidate of each sphere wanted, and keeps those that overlap no earlier
-    one kept (sequential addition within the round, ``first_come``). Along a ``periodic`` axis a sphere may
+    dead cell or that overlap a placed sphere (looked up in each class's cell
+    hash, a compiled loop), takes the first free candidate of each sphere
+    wanted, and places those that overlap no earlier one placed (sequential
+    addition within the round, in the class's hash as they come). Along a ``periodic`` axis a sphere may
     straddle the box's faces (the box is then the whole periodic length).
     Reproducible by ``seed``. Time and memory O(spheres) whatever the spread
     of diameters: at most ``RANDOM_ROUNDS`` x max(spheres, 4096)
@@ -241,18 +246,17 @@ def random_spheres(
     budget = RANDOM_ROUNDS * max(wanted, 4096)
     tries = 0
     missing = 0
-    for members in size_classes(diameters):
+    for members in size_classes(diameters, CLASS_RATIO):
         pending = diameters[members]  # largest first
-        width = float(pending[0])
         placed.open_class(pending)
         stalled = 0
         live = None
         recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
         while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
             batch = min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending), budget - tries)
-            if live is None and placed.grid is not None and placed.grid.count \
-                    and LiveCells.affordable(length, float(pending[-1]), len(pending) + placed.grid.count):
-                live = placed.live_cells(float(pending[-1]))  # from the second round: the grid holds spheres
+            if live is None and placed.count \
+                    and LiveCells.affordable(length, float(pending[-1]), len(pending) + placed.count):
+                live = placed.live_cells(float(pending[-1]))  # from the second round: the class holds spheres
             if live is not None and live.listed is not None:
                 candidates = live.draw(rng, batch)  # uniform over the live cells
                 if not len(candidates):
@@ -286,9 +290,8 @@ def random_spheres(
             recent.append((batch, len(free)))  # the rate at which a candidate misses the placed spheres
             _, first = np.unique(owner[free], return_index=True)  # the first free candidate of each sphere
             chosen = np.sort(free[first])
-            chosen = chosen[first_come(candidates[chosen], size[chosen], width, low, period)]
+            chosen = chosen[placed.add(candidates[chosen], size[chosen])]
             if len(chosen):
-                placed.add(candidates[chosen], size[chosen], width)
                 if live is not None:
                     live.cover(candidates[chosen], live.smallest)
             taken = np.zeros(len(pending), dtype=bool)
@@ -299,7 +302,6 @@ def random_spheres(
             if len(recent) >= _RATE_ROUNDS and len(pending) * drawn > (found + 1) * (budget - tries):
                 break  # each sphere still wanted needs a candidate that misses the placed ones; even at
                 # the recent rounds' rate (it only falls) the tries left cannot give them: refused now
-        placed.close_class(width)
         missing += len(pending)
         if missing:
             break

@@ -211,10 +211,11 @@ class CellList:
             yield from _runs(query, start, stop, self.order)
 
 
-def size_classes(reach: np.ndarray) -> list[np.ndarray]:
-    """Indices of ``reach`` (> 0) by class, largest first: class L holds (r_max / 2^(L+1), r_max / 2^L]."""
+def size_classes(reach: np.ndarray, ratio: float = 2.0) -> list[np.ndarray]:
+    """Indices of ``reach`` (> 0) by class, largest first: class L holds (r_max / q^(L+1), r_max / q^L],
+    q = ``ratio``."""
     with np.errstate(divide="ignore", over="ignore"):
-        level = np.floor(np.log2(float(reach.max()) / reach))
+        level = np.floor(np.log2(float(reach.max()) / reach) / np.log2(ratio))
     level = np.clip(np.nan_to_num(level, nan=0.0, posinf=4096.0), 0, 4096).astype(np.int64)
     order = np.argsort(-reach, kind="stable")  # classes contiguous and by decreasing reach, whatever log2 rounds
     level = np.maximum.accumulate(level[order])

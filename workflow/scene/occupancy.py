@@ -1,4 +1,4 @@
-"""A dense occupancy grid of one size class of spheres, and first-come thinning of a round's candidates.
+"""A dense occupancy grid of the size class being placed, and first-come thinning of a round's candidates.
 
 The random arrangement (workflow/scene/generators.py) judges tens of
 candidates per sphere it places near phi 0.3 (random sequential addition:
@@ -35,7 +35,8 @@ from itertools import product
 
 import numpy as np
 
-from .._placing import first_come as _first_come, occupancy_free
+from .._placing import occupancy_free
+from .cell_hash import CellHash
 
 __all__ = ["OccupancyGrid", "first_come"]
 
@@ -160,16 +161,16 @@ def first_come(points: np.ndarray, size: np.ndarray, width: float, low: np.ndarr
     """Which candidates to keep, in their order: each kept unless it overlaps an earlier one that is kept.
 
     Random sequential addition within the round (a candidate that overlaps
-    only dropped ones is kept): a compiled loop over the candidates in order,
-    each judged against the kept ones hashed by cells at least ``width`` wide
-    (at least every candidate's diameter), closer than the sum of the radii
-    by minimum image (``first_come`` in workflow/_placing.c).
+    only dropped ones is kept): the candidates added in order to an empty
+    cell hash of cells ``width`` wide (at least every candidate's diameter;
+    workflow/scene/cell_hash.py), each only if it overlaps none held.
     """
     points = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
-    size = np.ascontiguousarray(size, dtype=float)
     if len(size) != len(points):
         raise ValueError("first_come: a diameter per candidate")
-    keep = np.empty(len(points), dtype=np.uint8)
-    _first_come(points, size, float(width), np.ascontiguousarray(low, dtype=float),
-                np.ascontiguousarray(period, dtype=float), keep)
-    return keep.astype(bool)
+    period = np.asarray(period, dtype=float)
+    if not len(points):
+        return np.zeros(0, dtype=bool)
+    start = np.where(period > 0, low, np.minimum(low, points.min(axis=0)))  # the cells cover every candidate
+    length = np.where(period > 0, period, points.max(axis=0) - start)
+    return CellHash(start, length, period, width, len(points)).add(points, size, only_free=True)
