@@ -35,7 +35,7 @@ RANDOM_STALL_ROUNDS = 40
 """Rounds in a row that place no sphere of a size class, after which the arrangement is given up."""
 RANDOM_REACH = (
     "random sequential addition jams near 0.38 in bulk; in practice it reaches 0.32 in a closed box 15 "
-    "diameters wide and 0.34 in a periodic one (0.28 and 0.30 with a decade of diameters), less in a smaller box"
+    "diameters wide and 0.34 in a periodic one (0.37 with a decade of diameters), less in a smaller box"
 )
 """What the refusal says the arrangement reaches (measured: benchmarks/results/overlap_search.md)."""
 
@@ -217,8 +217,8 @@ def random_spheres(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Centres and diameters of non-overlapping spheres in the box ``[low, high]``.
 
-    Random sequential addition, largest first, class by class (diameters by
-    powers of 2, workflow/scene/neighbours.py): each round draws a batch of
+    Random sequential addition, largest first, class by class (diameters in
+    classes of ``CLASS_RATIO``, workflow/scene/neighbours.py): each round draws a batch of
     candidates for the class's spheres still wanted (uniform over the box; once
     three in four land in cells where no centre of the class can go, uniform
     over the live cells, which hold every free point: the same distribution
