@@ -519,6 +519,154 @@ fail:
     return NULL;
 }
 
+/* hash_pairs(slot_cell, slot_first, next, spheres, geometry, stored_ids, stored_tolerance, count, points,
+ *            size, ids, tolerance, scale, insert, max_pairs, out_i, out_j, out_gap) -> (pairs, count)
+ *
+ * The overlap check's search: for each sphere k (centre points[3k..], diameter size[k], global id ids[k],
+ * tolerance tolerance[k]), every stored sphere j closer than the pair's allowance, gap =
+ * |x_k - x_j| - (d_k + d_j) / 2 < -min(tol_k, tol_j) (d_k + d_j) / 2 (minimum image by delta -= period
+ * nearbyint(delta / period), as numpy's pair_distance), written as (ids[k], stored_ids[j], gap) until
+ * max_pairs are found (then the search stops); with `insert`, k is stored after it is judged (a class's
+ * own pairs, each once). `scale` (>= 1) widens the reach for a negative tolerance (a clearance): the
+ * table's largest is then scale times the largest diameter. Returns the pairs found and the new count. */
+static PyObject *hash_pairs(PyObject *self, PyObject *args) {
+    PyObject *objects[16];
+    Py_ssize_t count, max_pairs;
+    double scale;
+    int insert;
+    if (!PyArg_ParseTuple(args, "OOOOOOOnOOOOdpnOOO", &objects[0], &objects[1], &objects[2], &objects[3],
+                          &objects[4], &objects[5], &objects[6], &count, &objects[7], &objects[8], &objects[9],
+                          &objects[10], &scale, &insert, &max_pairs, &objects[11], &objects[12], &objects[13]))
+        return NULL;
+    buffer_t b[14] = {{0}};
+    cell_hash_t h;
+    if (hash_take(objects, b, 1.0, &h) < 0) goto fail;
+    Py_ssize_t stored_ids = take(objects[5], &b[5], "lq", 8, 1, "stored_ids");
+    if (stored_ids < 0) goto fail;
+    Py_ssize_t stored_tol = take(objects[6], &b[6], "d", 8, 1, "stored_tolerance");
+    if (stored_tol < 0) goto fail;
+    Py_ssize_t coordinates = take(objects[7], &b[7], "d", 8, 0, "points");
+    if (coordinates < 0) goto fail;
+    Py_ssize_t n = take(objects[8], &b[8], "d", 8, 0, "size");
+    if (n < 0) goto fail;
+    Py_ssize_t given_ids = take(objects[9], &b[9], "lq", 8, 0, "ids");
+    if (given_ids < 0) goto fail;
+    Py_ssize_t given_tol = take(objects[10], &b[10], "d", 8, 0, "tolerance");
+    if (given_tol < 0) goto fail;
+    Py_ssize_t out_i = take(objects[11], &b[11], "lq", 8, 1, "out_i");
+    if (out_i < 0) goto fail;
+    Py_ssize_t out_j = take(objects[12], &b[12], "lq", 8, 1, "out_j");
+    if (out_j < 0) goto fail;
+    Py_ssize_t out_gap = take(objects[13], &b[13], "d", 8, 1, "out_gap");
+    if (out_gap < 0) goto fail;
+    NEED(stored_ids, h.capacity, "stored_ids");
+    NEED(stored_tol, h.capacity, "stored_tolerance");
+    NEED(coordinates, 3 * n, "points");
+    NEED(given_ids, n, "ids");
+    NEED(given_tol, n, "tolerance");
+    NEED(out_i, max_pairs, "out_i");
+    NEED(out_j, max_pairs, "out_j");
+    NEED(out_gap, max_pairs, "out_gap");
+    if (!(scale >= 1.0) || !isfinite(scale) || max_pairs < 1 || count < 0 || count > h.capacity
+        || (insert && (count + n > h.capacity || (!h.dense && 2 * (count + n) > h.slots)))) {
+        PyErr_SetString(PyExc_ValueError, "hash_pairs: scale >= 1, max_pairs >= 1 and the spheres within capacity");
+        goto fail;
+    }
+    {
+        const double *points = b[7].view.buf, *size = b[8].view.buf, *tolerance = b[10].view.buf;
+        const int64_t *ids = b[9].view.buf;
+        int64_t *held_ids = b[5].view.buf, *pair_i = b[11].view.buf, *pair_j = b[12].view.buf;
+        double *held_tol = b[6].view.buf, *pair_gap = b[13].view.buf;
+        double *scaled = PyMem_Malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+        if (!scaled) {
+            PyErr_NoMemory();
+            goto fail;
+        }
+        for (Py_ssize_t k = 0; k < n; ++k) scaled[k] = size[k] * scale;
+        if (!hash_points_usable(&h, points, scaled, n)) {
+            PyMem_Free(scaled);
+            goto fail;
+        }
+        for (Py_ssize_t k = 0; k < n && h.dense && insert; ++k) {
+            int64_t cell[3];
+            cell_of(&h, points + 3 * k, cell);
+            if (hash_slot(&h, cell) < 0) {
+                PyMem_Free(scaled);
+                PyErr_Format(PyExc_ValueError, "sphere %zd: a centre outside the cells of the table", k);
+                goto fail;
+            }
+        }
+        Py_ssize_t found = 0;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t k = 0; k < n && found < max_pairs; ++k) {
+            const double *x = points + 3 * k;
+            int64_t around[3][SPAN_MAX];
+            int counts[3];
+            const double reach = 0.5 * (scaled[k] + h.largest) * (1.0 + 1e-9);
+            for (int axis = 0; axis < 3; ++axis) {
+                const double at = (x[axis] - h.low[axis]) / h.side[axis];
+                const int64_t lo = (int64_t)floor(at - reach / h.side[axis]);
+                const int64_t hi = (int64_t)floor(at + reach / h.side[axis]);
+                const int64_t wrap = h.divisions[axis];
+                counts[axis] = 0;
+                const int all = wrap && hi - lo + 1 >= wrap;
+                for (int64_t c = all ? 0 : lo; c <= (all ? wrap - 1 : hi) && counts[axis] < SPAN_MAX; ++c) {
+                    int64_t v = c;
+                    if (wrap && !all) {
+                        v %= wrap;
+                        if (v < 0) v += wrap;
+                    }
+                    around[axis][counts[axis]++] = v;
+                }
+            }
+            for (int a = 0; a < counts[0] && found < max_pairs; ++a)
+                for (int bb = 0; bb < counts[1] && found < max_pairs; ++bb)
+                    for (int c = 0; c < counts[2] && found < max_pairs; ++c) {
+                        const int64_t cell[3] = {around[0][a], around[1][bb], around[2][c]};
+                        const Py_ssize_t slot = hash_slot(&h, cell);
+                        for (int64_t j = slot < 0 ? -1 : h.slot_first[slot]; j >= 0 && found < max_pairs;
+                             j = h.next[j]) {
+                            double total = 0.0;
+                            for (int axis = 0; axis < 3; ++axis) {
+                                double delta = h.spheres[4 * j + axis] - x[axis];
+                                if (h.period[axis] > 0) delta -= h.period[axis] * nearbyint(delta / h.period[axis]);
+                                total += delta * delta;
+                            }
+                            const double contact = 0.5 * (size[k] + h.spheres[4 * j + 3]);
+                            const double gap = sqrt(total) - contact;
+                            const double allowed = tolerance[k] < held_tol[j] ? tolerance[k] : held_tol[j];
+                            if (gap < -allowed * contact) {
+                                pair_i[found] = ids[k];
+                                pair_j[found] = held_ids[j];
+                                pair_gap[found] = gap;
+                                ++found;
+                            }
+                        }
+                    }
+            if (insert) {
+                int64_t cell[3];
+                cell_of(&h, x, cell);
+                const Py_ssize_t at = hash_slot(&h, cell);
+                if (!h.dense && h.slot_first[at] < 0) memcpy(h.slot_cell + 3 * at, cell, sizeof cell);
+                memcpy(h.spheres + 4 * count, x, 3 * sizeof(double));
+                h.spheres[4 * count + 3] = size[k];
+                held_ids[count] = ids[k];
+                held_tol[count] = tolerance[k];
+                h.next[count] = h.slot_first[at];
+                h.slot_first[at] = count;
+                ++count;
+            }
+        }
+        Py_END_ALLOW_THREADS
+        PyMem_Free(scaled);
+        release(b, 14);
+        return Py_BuildValue("nn", found, count);
+    }
+fail:
+    release(b, 14);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"occupancy_free", occupancy_free, METH_VARARGS,
      "occupancy_free(table, centres, capacity, diameters, at, octant, steps, points, size, period, inverse, "
@@ -531,6 +679,10 @@ static PyMethodDef methods[] = {
     {"hash_insert", hash_insert, METH_VARARGS,
      "hash_insert(slot_cell, slot_first, next, spheres, geometry, margin, count, points, size, "
      "only_free, kept) -> count: store spheres in the cell hash (with only_free, those that overlap none)."},
+    {"hash_pairs", hash_pairs, METH_VARARGS,
+     "hash_pairs(slot_cell, slot_first, next, spheres, geometry, stored_ids, stored_tolerance, count, points, "
+     "size, ids, tolerance, scale, insert, max_pairs, out_i, out_j, out_gap) -> (pairs, count): the stored "
+     "spheres each overlaps, beyond the pair's tolerance."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._placing import hash_clashes, hash_insert
+from .._placing import hash_clashes, hash_insert, hash_pairs
 
 __all__ = ["CellHash", "MARGIN"]
 
@@ -74,6 +74,8 @@ class CellHash:
         self.next = np.full(max(int(capacity), 1), -1, dtype=np.int64)
         self.spheres = np.empty((len(self.next), 4))  # centre and diameter: one cache line a sphere
         self.count = 0
+        self.ids = np.empty(0, dtype=np.int64)  # for ``pairs``: each held sphere's id and tolerance
+        self.tolerance = np.empty(0)
 
     def _arrays(self) -> tuple:
         return self.slot_cell, self.slot_first, self.next, self.spheres, self.geometry, MARGIN
@@ -102,6 +104,25 @@ class CellHash:
         self.count = hash_insert(*self._arrays(), self.count, points, np.ascontiguousarray(size, dtype=float),
                                  only_free, kept)
         return kept.astype(bool)
+
+    def pairs(self, points: np.ndarray, size: np.ndarray, ids: np.ndarray, tolerance: np.ndarray, scale: float,
+              insert: bool, max_pairs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The held spheres each of ``points`` (diameters ``size``, ids, tolerances) overlaps beyond the pair's
+        tolerance (the smaller of the two): ``(id, held id, gap)``, at most ``max_pairs`` (the search stops
+        there); with ``insert``, each is held after it is judged. ``scale``: the table's largest over the
+        largest diameter held (>= 1, the reach of a clearance)."""
+        if not len(self.ids):
+            self.ids = np.full(len(self.next), -1, dtype=np.int64)
+            self.tolerance = np.zeros(len(self.next))
+        out_i, out_j = np.empty(max_pairs, dtype=np.int64), np.empty(max_pairs, dtype=np.int64)
+        out_gap = np.empty(max_pairs)
+        arrays = self._arrays()[:5]
+        found, self.count = hash_pairs(
+            *arrays, self.ids, self.tolerance, self.count, np.ascontiguousarray(points, dtype=float).reshape(-1, 3),
+            np.ascontiguousarray(size, dtype=float), np.ascontiguousarray(ids, dtype=np.int64),
+            np.ascontiguousarray(tolerance, dtype=float), float(scale), bool(insert), int(max_pairs),
+            out_i, out_j, out_gap)
+        return out_i[:found], out_j[:found], out_gap[:found]
 
     def placed(self) -> tuple[np.ndarray, np.ndarray]:
         """Centres (N x 3) and diameters of the spheres held, in the order they came."""

@@ -1,7 +1,10 @@
 """Pairs of spheres closer than their reach: cell lists by size class, in numpy, periodic axes by minimum image.
 
-The search behind the overlap check (``first_overlaps``), the entrainment
-clusters (``close_pairs``) and the random arrangement (``CellList``):
+The search behind the entrainment clusters (``close_pairs``); the overlap
+check (``first_overlaps``) takes the same size classes into the compiled cell
+hashes of workflow/scene/cell_hash.py (each class's spheres held as they are
+judged: no list of candidate pairs), and falls back to these lists only for
+centres beyond the hash's index range:
 
 - spheres are sorted into size classes by powers of 2 of their reach (as in
   hierarchical grids): class L holds reaches in (r_max / 2^(L+1), r_max / 2^L];
@@ -28,11 +31,16 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from .cell_hash import CellHash
+
 __all__ = [
     "CHUNK", "CellList", "candidate_pairs", "close_pairs", "first_overlaps", "pair_distance", "separation",
     "size_classes",
 ]
 
+FIRST_PAIRS = 1 << 12
+"""Overlapping pairs the overlap search reports at most (it stops there: a set where every pair overlaps
+costs this many, not N^2)."""
 CHUNK = 1 << 18
 """Candidate pairs judged at a time (about 80 bytes of work arrays each: ~20 MiB)."""
 
@@ -248,22 +256,53 @@ def first_overlaps(
     points: np.ndarray, radius: np.ndarray, low: np.ndarray, period: np.ndarray | None = None,
     tolerance: float | np.ndarray = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The overlapping pairs ``(i, j, gap)`` of the first chunk of candidates that holds any (empty
-    arrays: no two spheres overlap). Spheres overlap when their gap, ``distance - (r_i + r_j)``, is
-    below ``-tolerance * (r_i + r_j)`` (touching is not overlapping; a negative ``tolerance`` asks
-    for a clearance); ``tolerance`` one number, or one per sphere (a pair takes the smaller of its
-    two). The search stops at that chunk: its cost follows the spheres, not the pairs."""
+    """The overlapping pairs ``(i, j, gap)`` found in the first size class that holds any (empty arrays: no
+    two spheres overlap), at most ``FIRST_PAIRS``. Spheres overlap when their gap, ``distance - (r_i +
+    r_j)``, is below ``-tolerance * (r_i + r_j)`` (touching is not overlapping; a negative ``tolerance`` asks
+    for a clearance); ``tolerance`` one number, or one per sphere (a pair takes the smaller of its two).
+
+    Class by class, largest first (``size_classes``), each class's spheres held in a cell hash
+    (workflow/scene/cell_hash.py) as they are judged, against the class's earlier ones and every larger
+    class: a compiled loop, O(spheres) whatever the spread, stopping at the class that holds an overlap
+    (or at ``FIRST_PAIRS`` pairs). Non-finite points pair with nothing; a set with a centre too far from
+    the others for the cells' integer index (beyond 10^12 of its largest diameters) is searched by the
+    numpy cell lists instead (``candidate_pairs``)."""
     points = np.asarray(points, dtype=float)
     radius = np.asarray(radius, dtype=float)
     period = np.zeros(3) if period is None else np.asarray(period, dtype=float)
-    per_sphere = np.ndim(tolerance) > 0
-    tolerance = np.asarray(tolerance, dtype=float)
+    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=float), radius.shape)
     lowest = float(tolerance.min()) if tolerance.size else 0.0
-    for i, j in candidate_pairs(points, radius * max(1.0, 1.0 - lowest), low, period):
+    scale = max(1.0, 1.0 - lowest)
+    usable = np.flatnonzero(np.all(np.isfinite(points), axis=1) & (radius > 0))
+    if len(usable) < 2:
+        return _EMPTY, _EMPTY, np.empty(0)
+    held = points[usable]
+    start = np.where(period > 0, np.asarray(low, dtype=float), held.min(axis=0))
+    length = np.where(period > 0, period, held.max(axis=0) - start)
+    largest = 2.0 * float(radius[usable].max()) * scale
+    if np.any(np.abs(held - start) > 1e12 * largest):
+        return _first_overlaps_by_cell_lists(points, radius, low, period, tolerance, scale)
+    classes: list[CellHash] = []
+    for members in size_classes(radius[usable]):
+        ids = usable[members]
+        size = 2.0 * radius[ids]
+        own = CellHash(start, length, period, float(size.max()) * scale, len(ids))
+        found = [other.pairs(points[ids], size, ids, tolerance[ids], scale, False, FIRST_PAIRS) for other in classes]
+        found.append(own.pairs(points[ids], size, ids, tolerance[ids], scale, True, FIRST_PAIRS))
+        i, j, gap = (np.concatenate(part)[:FIRST_PAIRS] for part in zip(*found))
+        if len(i):
+            return np.minimum(i, j), np.maximum(i, j), gap  # each pair as (lower id, higher id)
+        classes.append(own)
+    return _EMPTY, _EMPTY, np.empty(0)
+
+
+def _first_overlaps_by_cell_lists(points: np.ndarray, radius: np.ndarray, low: np.ndarray, period: np.ndarray,
+                                  tolerance: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``first_overlaps`` by the numpy cell lists, for centres beyond the cell hash's index range."""
+    for i, j in candidate_pairs(points, radius * scale, low, period):
         contact = radius[i] + radius[j]
         gap = pair_distance(points, i, j, period) - contact
-        allowed = np.minimum(tolerance[i], tolerance[j]) if per_sphere else tolerance
-        bad = gap < -allowed * contact
+        bad = gap < -np.minimum(tolerance[i], tolerance[j]) * contact
         if bad.any():
             return i[bad], j[bad], gap[bad]
     return _EMPTY, _EMPTY, np.empty(0)
