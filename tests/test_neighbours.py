@@ -12,7 +12,7 @@ import pytest
 
 from workflow.errors import SceneError
 from workflow.scene import validate_scene
-from workflow.scene.neighbours import close_pairs
+from workflow.scene.neighbours import close_pairs, first_overlaps
 
 
 @pytest.mark.parametrize("period", [None, np.array([0.2, 0.0, 0.0])])
@@ -62,3 +62,11 @@ def test_pairs_of_a_tight_cluster_in_a_huge_box_are_found_by_ranked_cells(period
     radius = np.full(len(points), 2e-7)
     found, _, _ = first_overlaps(points, radius, np.zeros(3), period)
     assert bool(len(found)) == bool(_brute_close(points, 4e-7, period))
+
+
+def test_first_overlaps_of_centres_beyond_the_cell_hash_range_falls_back_to_the_cell_lists():
+    # a centre 1e300 m away: no integer cell index for the hash; the numpy lists still find the pair at 0
+    points = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [1e300, 0.0, 0.0]])
+    i, j, gap = first_overlaps(points, np.full(3, 0.5), np.zeros(3))
+    assert (i.tolist(), j.tolist()) == ([0], [1]) and gap[0] == pytest.approx(-0.5)
+    assert not len(first_overlaps(points[[0, 2]], np.full(2, 0.5), np.zeros(3))[0])

@@ -55,7 +55,8 @@ class CellHash:
         low, length, period = (np.asarray(v, dtype=float) for v in (low, length, period))
         per = CELLS_PER_DIAMETER if cells_per_diameter is None else int(cells_per_diameter)
         side = np.full(3, float(largest) * _WIDER / per)
-        divisions = np.where(period > 0, np.maximum(np.floor(period / side), 1.0), 0.0)
+        # whole cells to a period, at most 2^29 (wider cells than that only hold more spheres each)
+        divisions = np.where(period > 0, np.clip(np.floor(period / side), 1.0, float(1 << 29)), 0.0)
         side = np.where(period > 0, period / np.where(period > 0, divisions, 1.0), side)
         inverse = np.where(period > 0, 1.0 / np.where(period > 0, period, 1.0), 0.0)
         cells = np.where(period > 0, divisions, np.floor(length / side) + 1)  # a centre at the far face too
