@@ -47,7 +47,14 @@ def require_library() -> Path:
     """:func:`library_path`, or ``FileNotFoundError`` saying how to build it."""
     path = library_path()
     if not path.is_file():
-        raise FileNotFoundError(f"IBM library not found at {path}: run `make setup`")
+        if os.environ.get("ENTRAIN_LIBRARY"):
+            how = "ENTRAIN_LIBRARY names no file: point it at a built libentrainIBM.so"
+        elif (repo_root() / "Makefile").is_file():
+            how = "run `make setup` in the checkout"
+        else:  # an installed wheel: no build/ beside it
+            how = ("an installed entrain has no build/: set ENTRAIN_LIBRARY to the libentrainIBM.so a checkout's "
+                   "`make setup` built")
+        raise FileNotFoundError(f"IBM library not found at {path}: {how}")
     return path
 
 
