@@ -285,12 +285,14 @@ static Py_ssize_t hash_slot(const cell_hash_t *h, const int64_t *cell) {
 
 #define SPAN_MAX 16 /* cells per axis a candidate's reach may span (2 k + 2 at k cells a diameter) */
 
-/* Whether a sphere at x of diameter d (at most the largest stored) overlaps a stored one: the cells within
- * its reach (d + largest) / 2 of x along each axis, each once. */
-static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
+/* Call visit(context, j) for each stored sphere j of the cells within `reach` of x along each axis, each
+ * cell once, nearest first (the own cell, then outwards, the nearer side of x first; the cells by the sum
+ * of their ranks along the axes), until a call returns non-zero; returns that value, or 0. */
+typedef int (*visit_t)(void *context, const cell_hash_t *h, int64_t j);
+
+static int each_near(const cell_hash_t *h, const double *x, double reach, visit_t visit, void *context) {
     int64_t around[3][SPAN_MAX];
     int counts[3];
-    const double reach = 0.5 * (d + h->largest) * (1.0 + 1e-9);
     for (int axis = 0; axis < 3; ++axis) {
         const double at = (x[axis] - h->low[axis]) / h->side[axis];
         const int64_t lo = (int64_t)floor(at - reach / h->side[axis]);
@@ -298,7 +300,6 @@ static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
         const int64_t own = (int64_t)floor(at), wrap = h->divisions[axis];
         const int all = wrap && hi - lo + 1 >= wrap; /* the reach spans the period: every cell once */
         const int64_t first = all ? own - (wrap - 1) / 2 : lo, last = all ? first + wrap - 1 : hi;
-        /* nearest first: the own cell, then outwards, the nearer side of the candidate first */
         const int upper = at - (double)own >= 0.5;
         counts[axis] = 0;
         for (int64_t step = 0; counts[axis] < SPAN_MAX; ++step) {
@@ -316,7 +317,6 @@ static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
             }
         }
     }
-    /* the cells by the sum of their ranks along the axes: nearest first, so an overlap is found early */
     for (int rank = 0; rank <= counts[0] + counts[1] + counts[2] - 3; ++rank)
         for (int a = 0; a < counts[0] && a <= rank; ++a)
             for (int b = 0; b < counts[1] && a + b <= rank; ++b) {
@@ -325,17 +325,54 @@ static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
                 const int64_t cell[3] = {around[0][a], around[1][b], around[2][c]};
                 const Py_ssize_t slot = hash_slot(h, cell);
                 for (int64_t j = slot < 0 ? -1 : h->slot_first[slot]; j >= 0; j = h->next[j]) {
-                    double total = 0.0;
-                    for (int axis = 0; axis < 3; ++axis) {
-                        double delta = h->spheres[4 * j + axis] - x[axis];
-                        if (h->inverse[axis] != 0.0) delta -= h->period[axis] * nearbyint(delta * h->inverse[axis]);
-                        total += delta * delta;
-                    }
-                    const double contact = 0.5 * (d + h->spheres[4 * j + 3]);
-                    if (total < contact * contact * h->margin) return 1;
+                    const int stop = visit(context, h, j);
+                    if (stop) return stop;
                 }
             }
     return 0;
+}
+
+/* |x - x_j|^2 by minimum image: delta -= period nearbyint(delta / period) (`by_division`, numpy's
+ * pair_distance) or nearbyint(delta inverse) (the occupancy grid's), the axes summed in order. */
+static double squared_distance(const cell_hash_t *h, int64_t j, const double *x, int by_division) {
+    double total = 0.0;
+    for (int axis = 0; axis < 3; ++axis) {
+        double delta = h->spheres[4 * j + axis] - x[axis];
+        if (h->period[axis] > 0)
+            delta -= h->period[axis] * nearbyint(by_division ? delta / h->period[axis] : delta * h->inverse[axis]);
+        total += delta * delta;
+    }
+    return total;
+}
+
+/* Store sphere `index` (centre x, diameter d) in its cell (the caller judged the capacity and the cell). */
+static void hash_store(cell_hash_t *h, Py_ssize_t index, const double *x, double d) {
+    int64_t cell[3];
+    cell_of(h, x, cell);
+    const Py_ssize_t at = hash_slot(h, cell);
+    if (!h->dense && h->slot_first[at] < 0) memcpy(h->slot_cell + 3 * at, cell, sizeof cell);
+    memcpy(h->spheres + 4 * index, x, 3 * sizeof(double));
+    h->spheres[4 * index + 3] = d;
+    h->next[index] = h->slot_first[at];
+    h->slot_first[at] = index;
+}
+
+typedef struct {
+    const double *x;
+    double d;
+} overlap_query_t;
+
+static int overlaps_one(void *context, const cell_hash_t *h, int64_t j) {
+    const overlap_query_t *q = context;
+    const double contact = 0.5 * (q->d + h->spheres[4 * j + 3]);
+    return squared_distance(h, j, q->x, 0) < contact * contact * h->margin;
+}
+
+/* Whether a sphere at x of diameter d (at most the largest stored) overlaps a stored one: the cells within
+ * its reach (d + largest) / 2, nearest first, stopping at the first overlap. */
+static int hash_overlaps(const cell_hash_t *h, const double *x, double d) {
+    overlap_query_t query = {x, d};
+    return each_near(h, x, 0.5 * (d + h->largest) * (1.0 + 1e-9), overlaps_one, &query);
 }
 
 /* Parse (slot_cell, slot_first, next, spheres, geometry, margin) into h; geometry: 19 doubles
@@ -500,15 +537,7 @@ static PyObject *hash_insert(PyObject *self, PyObject *args) {
             const double *x = points + 3 * k;
             kept[k] = !(only_free && hash_overlaps(&h, x, size[k]));
             if (!kept[k]) continue;
-            int64_t cell[3];
-            cell_of(&h, x, cell);
-            const Py_ssize_t at = hash_slot(&h, cell);
-            if (!h.dense && h.slot_first[at] < 0) memcpy(h.slot_cell + 3 * at, cell, sizeof cell);
-            memcpy(h.spheres + 4 * count, x, 3 * sizeof(double));
-            h.spheres[4 * count + 3] = size[k];
-            h.next[count] = h.slot_first[at];
-            h.slot_first[at] = count;
-            ++count;
+            hash_store(&h, count++, x, size[k]);
         }
         Py_END_ALLOW_THREADS
     }
@@ -517,6 +546,31 @@ static PyObject *hash_insert(PyObject *self, PyObject *args) {
 fail:
     release(b, 9);
     return NULL;
+}
+
+typedef struct {
+    const double *x;
+    double d, tolerance;
+    int64_t id;
+    const int64_t *held_ids;
+    const double *held_tol;
+    int64_t *pair_i, *pair_j;
+    double *pair_gap;
+    Py_ssize_t *found, max_pairs;
+} pair_query_t;
+
+static int pairs_one(void *context, const cell_hash_t *h, int64_t j) {
+    pair_query_t *q = context;
+    const double contact = 0.5 * (q->d + h->spheres[4 * j + 3]);
+    const double gap = sqrt(squared_distance(h, j, q->x, 1)) - contact;
+    const double allowed = q->tolerance < q->held_tol[j] ? q->tolerance : q->held_tol[j];
+    if (gap < -allowed * contact) {
+        q->pair_i[*q->found] = q->id;
+        q->pair_j[*q->found] = q->held_ids[j];
+        q->pair_gap[*q->found] = gap;
+        ++*q->found;
+    }
+    return *q->found >= q->max_pairs;
 }
 
 /* hash_pairs(slot_cell, slot_first, next, spheres, geometry, stored_ids, stored_tolerance, count, points,
@@ -600,61 +654,13 @@ static PyObject *hash_pairs(PyObject *self, PyObject *args) {
         Py_BEGIN_ALLOW_THREADS
         for (Py_ssize_t k = 0; k < n && found < max_pairs; ++k) {
             const double *x = points + 3 * k;
-            int64_t around[3][SPAN_MAX];
-            int counts[3];
-            const double reach = 0.5 * (scaled[k] + h.largest) * (1.0 + 1e-9);
-            for (int axis = 0; axis < 3; ++axis) {
-                const double at = (x[axis] - h.low[axis]) / h.side[axis];
-                const int64_t lo = (int64_t)floor(at - reach / h.side[axis]);
-                const int64_t hi = (int64_t)floor(at + reach / h.side[axis]);
-                const int64_t wrap = h.divisions[axis];
-                counts[axis] = 0;
-                const int all = wrap && hi - lo + 1 >= wrap;
-                for (int64_t c = all ? 0 : lo; c <= (all ? wrap - 1 : hi) && counts[axis] < SPAN_MAX; ++c) {
-                    int64_t v = c;
-                    if (wrap && !all) {
-                        v %= wrap;
-                        if (v < 0) v += wrap;
-                    }
-                    around[axis][counts[axis]++] = v;
-                }
-            }
-            for (int a = 0; a < counts[0] && found < max_pairs; ++a)
-                for (int bb = 0; bb < counts[1] && found < max_pairs; ++bb)
-                    for (int c = 0; c < counts[2] && found < max_pairs; ++c) {
-                        const int64_t cell[3] = {around[0][a], around[1][bb], around[2][c]};
-                        const Py_ssize_t slot = hash_slot(&h, cell);
-                        for (int64_t j = slot < 0 ? -1 : h.slot_first[slot]; j >= 0 && found < max_pairs;
-                             j = h.next[j]) {
-                            double total = 0.0;
-                            for (int axis = 0; axis < 3; ++axis) {
-                                double delta = h.spheres[4 * j + axis] - x[axis];
-                                if (h.period[axis] > 0) delta -= h.period[axis] * nearbyint(delta / h.period[axis]);
-                                total += delta * delta;
-                            }
-                            const double contact = 0.5 * (size[k] + h.spheres[4 * j + 3]);
-                            const double gap = sqrt(total) - contact;
-                            const double allowed = tolerance[k] < held_tol[j] ? tolerance[k] : held_tol[j];
-                            if (gap < -allowed * contact) {
-                                pair_i[found] = ids[k];
-                                pair_j[found] = held_ids[j];
-                                pair_gap[found] = gap;
-                                ++found;
-                            }
-                        }
-                    }
+            pair_query_t query = {x, size[k], tolerance[k], ids[k], held_ids, held_tol, pair_i, pair_j, pair_gap,
+                                  &found, max_pairs};
+            each_near(&h, x, 0.5 * (scaled[k] + h.largest) * (1.0 + 1e-9), pairs_one, &query);
             if (insert) {
-                int64_t cell[3];
-                cell_of(&h, x, cell);
-                const Py_ssize_t at = hash_slot(&h, cell);
-                if (!h.dense && h.slot_first[at] < 0) memcpy(h.slot_cell + 3 * at, cell, sizeof cell);
-                memcpy(h.spheres + 4 * count, x, 3 * sizeof(double));
-                h.spheres[4 * count + 3] = size[k];
                 held_ids[count] = ids[k];
                 held_tol[count] = tolerance[k];
-                h.next[count] = h.slot_first[at];
-                h.slot_first[at] = count;
-                ++count;
+                hash_store(&h, count++, x, size[k]);
             }
         }
         Py_END_ALLOW_THREADS
