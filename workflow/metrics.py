@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_record import RunRecord, read_particles
+from .run_record import History, RunRecord, read_history
 from .timesplit import columns
 
 if TYPE_CHECKING:
@@ -72,10 +72,6 @@ __all__ = [
 AVERAGED_FRACTION = 0.1
 """Share of the last steps over which a run's forces are averaged."""
 
-History = Mapping[str, np.ndarray]
-"""Arrays as in particles.h5: ``time`` [nt], ``velocity`` and ``hydro_force`` [nt, np, 3], ``radius`` [np]."""
-
-
 def averaging_window(steps: int) -> slice:
     """The rows of the last 10 % of ``steps`` recorded steps (at least one)."""
     if steps < 1:
@@ -92,15 +88,6 @@ def _window_mean(values: np.ndarray, history: History, window: slice) -> np.ndar
     if spacing.size and (spacing > 0).all() and not np.allclose(spacing, spacing[0], rtol=1e-12, atol=0):
         return np.average(values, axis=0, weights=spacing)
     return values.mean(axis=0)
-
-
-def read_history(source: Path | str | History) -> History:
-    """The arrays of ``particles.h5`` (its written rows) the metrics use; a mapping is returned as is.
-
-    Read by the run record's one reader (``workflow.run_record.read_particles``)."""
-    if isinstance(source, Mapping):
-        return source
-    return read_particles(source)
 
 
 def sphere_columns(history: History, spheres: int | str | list[int] | None, quantity: str) -> np.ndarray:

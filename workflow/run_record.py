@@ -35,8 +35,10 @@ directory) and are not read here.
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -50,9 +52,12 @@ from .run_layout import read_summary
 if TYPE_CHECKING:
     from workflow.checkpoint.store import Checkpoint
     from workflow.scene import Scene
-    from workflow.statistics import CaseFields, CellGeometry, TimeWindow
+    from workflow.statistics import CaseFields, CellGeometry
 
-__all__ = ["RUN_FILES", "RunRecord", "read_particles"]
+__all__ = ["RUN_FILES", "History", "RunRecord", "TimeWindow", "read_history", "read_particles"]
+
+History = Mapping[str, np.ndarray]
+"""Arrays as in particles.h5: ``time`` [nt], ``velocity`` and ``hydro_force`` [nt, np, 3], ``radius`` [np]."""
 
 RUN_FILES = ("scene.yaml", "summary.json")
 """What makes a directory a run: ``entrain run`` writes both (docs/outputs.md)."""
@@ -160,6 +165,44 @@ def read_particles(path: Path | str, scene_text: str | tuple[str, ...] | None = 
     return arrays
 
 
+def read_history(source: Path | str | History) -> History:
+    """The arrays of ``particles.h5`` (its written rows) the metrics and statistics use (:func:`read_particles`);
+    a mapping is returned as is."""
+    if isinstance(source, Mapping):
+        return source
+    return read_particles(source)
+
+
+@dataclass(frozen=True)
+class TimeWindow:
+    """[start, end] in simulated seconds (None: open on that side); (start, end] with
+    ``start_exclusive`` (a phase's window); ``phase``: the phase's name, if it is one."""
+
+    start: float | None = None
+    end: float | None = None
+    start_exclusive: bool = False
+    phase: str | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self.start is None and self.end is None
+
+    def select(self, times: dict[str, float]) -> dict[str, float]:
+        """The written times inside the window; with neither bound, all but the earliest
+        (the initial fields) when there are two or more."""
+        if self.is_open:
+            return dict(list(times.items())[1:]) if len(times) > 1 else dict(times)
+        slack = 1e-9 * max((abs(t) for t in times.values()), default=1.0)
+        if self.start is None:
+            low_ok = lambda t: True  # noqa: E731
+        elif self.start_exclusive:
+            low_ok = lambda t: t > self.start + slack  # noqa: E731
+        else:
+            low_ok = lambda t: t >= self.start - slack  # noqa: E731
+        high = math.inf if self.end is None else self.end + slack
+        return {name: t for name, t in times.items() if low_ok(t) and t <= high}
+
+
 class RunRecord:
     """One run directory (module doc). ``RunRecord(path)`` reads without checking; ``open`` checks."""
 
@@ -256,8 +299,6 @@ class RunRecord:
         (docs/outputs.md, "Phases and statistics windows"); the initial fields at
         t = 0 belong to none here, as they are not the flow of any phase.
         """
-        from .statistics.run_profiles import TimeWindow
-
         try:
             found = {str(p["name"]): (float(p["start"]), float(p["end"])) for p in self.phases}
         except (TypeError, KeyError, ValueError):

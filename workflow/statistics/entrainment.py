@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import History
+from ..run_record import History
 from ..scene.neighbours import close_pairs
 from .particle_history import HistoryWindow, WindowLike, finite_or_none, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import History
+from ..run_record import History
 from .entrainment import MOVING_THRESHOLD, moving_spheres
 from .particle_history import WindowLike, finite_or_none, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene

@@ -1,6 +1,6 @@
 """The particle history the particle-phase statistics read, and the rows of a time window.
 
-:func:`read_particle_history` is :func:`workflow.metrics.read_history` (the
+:func:`read_particle_history` is :func:`workflow.run_record.read_history` (the
 written rows of ``particles.h5``, ``probe_velocity``, ``fixed``, ``density`` and
 ``step`` among them). A mapping of arrays is accepted wherever a
 history is, so synthetic data go through the same functions as a run.
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import History, read_history
+from ..run_record import History, read_history
 from .run_profiles import TimeWindow
 
 __all__ = ["HistoryWindow", "SPHERE_SETS", "WindowLike", "finite_or_none", "history_window", "read_particle_history",
@@ -39,7 +39,7 @@ WindowLike = TimeWindow | tuple[float | None, float | None] | None
 
 def read_particle_history(source: Path | str | History) -> History:
     """The arrays of ``particles.h5`` (its written rows) for the particle statistics: the
-    metrics' :func:`workflow.metrics.read_history` (one reader of the file); a mapping as is."""
+    metrics' :func:`workflow.run_record.read_history` (one reader of the file); a mapping as is."""
     return read_history(source)
 
 

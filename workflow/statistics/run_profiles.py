@@ -18,12 +18,13 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..run_record import TimeWindow
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, axis_index
 from .wall_units import WallProfiles
 
@@ -32,36 +33,6 @@ if TYPE_CHECKING:
 
 __all__ = ["PROFILE_COLUMNS", "TimeWindow", "parse_window", "phase_window", "select_times", "run_fluid_profiles",
            "write_profiles_csv"]
-
-
-@dataclass(frozen=True)
-class TimeWindow:
-    """[start, end] in simulated seconds (None: open on that side); (start, end] with
-    ``start_exclusive`` (a phase's window); ``phase``: the phase's name, if it is one."""
-
-    start: float | None = None
-    end: float | None = None
-    start_exclusive: bool = False
-    phase: str | None = None
-
-    @property
-    def is_open(self) -> bool:
-        return self.start is None and self.end is None
-
-    def select(self, times: dict[str, float]) -> dict[str, float]:
-        """The written times inside the window; with neither bound, all but the earliest
-        (the initial fields) when there are two or more."""
-        if self.is_open:
-            return dict(list(times.items())[1:]) if len(times) > 1 else dict(times)
-        slack = 1e-9 * max((abs(t) for t in times.values()), default=1.0)
-        if self.start is None:
-            low_ok = lambda t: True  # noqa: E731
-        elif self.start_exclusive:
-            low_ok = lambda t: t > self.start + slack  # noqa: E731
-        else:
-            low_ok = lambda t: t >= self.start - slack  # noqa: E731
-        high = math.inf if self.end is None else self.end + slack
-        return {name: t for name, t in times.items() if low_ok(t) and t <= high}
 
 
 def select_times(times: dict[str, float], window: TimeWindow, phase: TimeWindow | None = None) -> dict[str, float]:

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import History
+from ..run_record import History
 from .particle_history import WindowLike, history_window, require, sphere_columns_of
 from .particle_scene import ParticleScene
 
