@@ -37,12 +37,11 @@ from .forces import force_statistics
 from .particle_scene import ParticleScene
 from .profiles import FluidProfiles
 from .run_profiles import TimeWindow
+from .sections import StatsSection
 from .transport import transport_statistics
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
-
-    from .run_statistics import StatsSection
 
 __all__ = ["ENTRAINMENT_KEYS", "FORCE_KEYS", "TRANSPORT_KEYS", "particle_statistics"]
 
@@ -62,8 +61,6 @@ def particle_statistics(record: RunRecord, window: TimeWindow, u_tau: float | No
                         ) -> tuple[dict, list[StatsSection], dict[str, Callable[[Path], Path]]]:
     """(scalars, stats.h5 sections, figures) of the particle phase; see the module doc. ``choices``:
     the set the force statistics count and the entrainment criteria (:mod:`.choices`)."""
-    from .run_statistics import StatsSection
-
     scene = record.scene
     if not scene.derived.particles.count or not record.has_particles:
         reason = "the run has no spheres" if not scene.derived.particles.count else "the run has no particles.h5"

@@ -48,6 +48,7 @@ from .profiles import FluidProfiles, axis_index
 from .run_bed import bed_statistics
 from .run_shields import shields_statistics
 from .run_particles import particle_statistics
+from .sections import StatsSection
 from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
 from .running_means import running_fluid_profiles
@@ -59,16 +60,6 @@ if TYPE_CHECKING:
 __all__ = ["RunStatistics", "StatsSection", "compute_statistics", "scalar_value", "statistics_scalar"]
 
 Progress = Callable[[Iterable[str]], Iterable[str]]
-
-
-@dataclass(frozen=True)
-class StatsSection:
-    """One group of ``stats.h5``: arrays by name, each one's unit, and the group's attributes."""
-
-    name: str
-    arrays: dict[str, np.ndarray]
-    units: dict[str, str]
-    attrs: dict = field(default_factory=dict)
 
 
 @dataclass
