@@ -23,8 +23,8 @@ from workflow.errors import CouplingError
 from workflow.exchange import ParticleStates
 from workflow.outputs import HISTORY_TAIL
 
-from . import state as coupler_state
-from . import store
+from .state import CouplerState, save as save_state
+from .store import CHECKPOINTS, Checkpoint, begin, rotate, seal
 from .foam_times import copy_step
 
 __all__ = ["CheckpointWriter", "DEM"]
@@ -43,7 +43,7 @@ class CheckpointWriter:
         self.fluid, self.particles = fluid, particles
         self._pending: tuple[int, float, float, Path] | None = None
         self._seconds = 0.0
-        self.last: store.Checkpoint | None = None
+        self.last: Checkpoint | None = None
         self.errors: list[str] = []
         """Checkpoints that could not be made (disk full, a missing write): the run goes on."""
 
@@ -53,14 +53,14 @@ class CheckpointWriter:
         return None if self._pending is None else self._pending[0]
 
     def start(
-        self, state: coupler_state.CouplerState, next_states: ParticleStates, history: object | None = None,
+        self, state: CouplerState, next_states: ParticleStates, history: object | None = None,
     ) -> None:
         """Build ``.partial-<n>/`` at the end of step n; ``history``: the run's ``ParticleHistory``."""
         started = time.perf_counter()
-        partial = self.run_dir / store.CHECKPOINTS / f".partial-{state.step}"
+        partial = self.run_dir / CHECKPOINTS / f".partial-{state.step}"
         try:
-            partial = store.begin(self.run_dir, state.step)
-            coupler_state.save(partial, state, next_states)
+            partial = begin(self.run_dir, state.step)
+            save_state(partial, state, next_states)
             (partial / "scene.yaml").write_text(self.scene.to_yaml(), encoding="utf-8")
             if history is not None:
                 history.save_tail(partial / HISTORY_TAIL)
@@ -74,7 +74,7 @@ class CheckpointWriter:
         self._pending = (state.step, state.time, state.dt, partial)
         self._seconds = time.perf_counter() - started
 
-    def complete(self) -> store.Checkpoint | None:
+    def complete(self) -> Checkpoint | None:
         """Seal the pending checkpoint (the fluid has written its step); None if there is none."""
         if self._pending is None:
             return None
@@ -85,8 +85,8 @@ class CheckpointWriter:
             case_dir = getattr(self.fluid, "case_dir", None)
             if case_dir is not None and Path(case_dir).is_dir():
                 copy_step(Path(case_dir), step, partial)
-            sealed = store.seal(partial, step, time_s, dt)
-            store.rotate(self.run_dir, self.keep)
+            sealed = seal(partial, step, time_s, dt)
+            rotate(self.run_dir, self.keep)
         except (OSError, ValueError) as error:
             self._failed(step, partial, error)
             return None

@@ -17,7 +17,10 @@ import numpy as np
 
 from ..errors import SceneError
 from ..mesh import AxisGrading, grade_axis, place_refined_box
-from . import checks
+from .checks import (
+    check_dem_client, check_in_uniform_box, check_inside, check_overlap, check_reference_spheres, check_release,
+    check_speed, check_velocities, motion_peak_speeds, path_bounds, peak_speed,
+)
 from .arrays import ParticleArrays
 from .dem_step import MAX_DEM_STEPS, STEPS_PER_CONTACT, check_contact_softness, dem_steps
 from .dem_step import dem_step_limit as _dem_step_limit
@@ -322,7 +325,7 @@ def _refined_box(
 
     given = mesh.refined_box
     if given is not None:
-        checks.check_in_uniform_box(scene, particles, paths[0], paths[1], reach, given)
+        check_in_uniform_box(scene, particles, paths[0], paths[1], reach, given)
     # A sphere the DEM moves may go anywhere: unless told otherwise, the mesh
     # is uniform from wall to wall (fixed spheres alone: their extent and margin).
     uniform_everywhere = scene.dem.moves_particles and bool(particles.free.any()) and given is None
@@ -339,7 +342,7 @@ def _refined_box(
             continue
         # A stencil may cross a wall: the library drops the lattice points
         # beyond it (no fluid there), provided the uniform box reaches that
-        # wall (checks.check_in_uniform_box clips the stencils there too).
+        # wall (check_in_uniform_box clips the stencils there too).
         if uniform_everywhere:
             _check_whole_cells(
                 hi - lo, h, f"a {name} length",
@@ -485,7 +488,7 @@ def translation_reynolds(scene: Scene, particles: ParticleArrays) -> float:
     """
     nu = scene.fluid.kinematic_viscosity
     if not scene.dem.moves_particles:
-        return checks.peak_speed(scene, particles) * float(particles.diameter.max(initial=0.0)) / nu
+        return peak_speed(scene, particles) * float(particles.diameter.max(initial=0.0)) / nu
     free = particles.free
     if not free.any():
         return 0.0
@@ -629,17 +632,17 @@ def derive(scene: Scene) -> Derived:
 def _derive(scene: Scene) -> Derived:
     mesh, run = scene.mesh, scene.run
     particles = build_particles(scene)
-    checks.check_velocities(scene, particles)
-    checks.check_dem_client(scene, particles)
-    checks.check_reference_spheres(scene, particles)
-    checks.check_release(scene, particles)
-    checks.check_speed(scene, particles)
-    paths = checks.path_bounds(particles, run.end_time)
-    checks.check_inside(scene, particles, *paths)
-    checks.check_overlap(scene, particles)
+    check_velocities(scene, particles)
+    check_dem_client(scene, particles)
+    check_reference_spheres(scene, particles)
+    check_release(scene, particles)
+    check_speed(scene, particles)
+    paths = path_bounds(particles, run.end_time)
+    check_inside(scene, particles, *paths)
+    check_overlap(scene, particles)
     check_paths_clear(scene, particles)
     inflow = scene.flow.inflow_velocity or 0.0
-    velocity_scale = max(inflow, checks.peak_speed(scene, particles), flow_speed_scale(scene, particles))
+    velocity_scale = max(inflow, peak_speed(scene, particles), flow_speed_scale(scene, particles))
     _check_time_step(scene, velocity_scale)
     settling = settling_speed(scene, particles)
     speed_from: SpeedSource = "terminal_speed" if settling > velocity_scale else "velocity_scale"
@@ -790,8 +793,8 @@ def _refuse_slow_scale(scene: Scene, particles: ParticleArrays, inflow: float, v
     whole run: as good as zero, it sets no step (1e-300 m/s made the run one step), named by its key."""
     if velocity_scale == inflow:
         key, value = "flow.inflow_velocity", f"{inflow:.6g} m/s"
-    elif velocity_scale == checks.peak_speed(scene, particles) and particles.motions:
-        fastest = int(np.argmax(checks.motion_peak_speeds(scene, particles)))
+    elif velocity_scale == peak_speed(scene, particles) and particles.motions:
+        fastest = int(np.argmax(motion_peak_speeds(scene, particles)))
         key = particles.key(int(np.argmax(particles.motion == fastest)), "motion")
         value = f"a peak speed of {velocity_scale:.6g} m/s"
     else:
