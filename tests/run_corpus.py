@@ -247,7 +247,7 @@ JSON_TARGETS = ("summary.json", "stats/stats.json")
 def resolve(run_dir: Path, target: str) -> Path:
     """``target`` of :data:`TARGETS` inside ``run_dir`` (``LAST`` the last written time's name)."""
     if "LAST" in target:
-        from workflow.statistics.foam_fields import written_times
+        from workflow.case_fields import written_times
 
         times = list(written_times(run_dir / "case"))
         target = target.replace("LAST", times[-1] if times else "0")

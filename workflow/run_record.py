@@ -361,7 +361,7 @@ class RunRecord:
     @cached_property
     def incomplete_times(self) -> list[str]:
         """The case's time directories (relative to the run) that hold no ``U``: not averaged, named."""
-        from .statistics.foam_fields import incomplete_times
+        from .case_fields import incomplete_times  # noqa: PLC0415 - foamlib: only where a case is read
 
         found = [f"case/{name}" for name in incomplete_times(self.case_dir)]
         processors = sorted(self.case_dir.glob("processor*")) if self.case_dir.is_dir() else []
@@ -372,14 +372,14 @@ class RunRecord:
     @cached_property
     def written_times(self) -> dict[str, float]:
         """The case's written times holding ``U`` (reconstructed or decomposed): name -> time, in order."""
-        from .statistics.foam_fields import CaseFields
+        from .case_fields import CaseFields  # noqa: PLC0415 - foamlib: only where a case is read
 
         return CaseFields(self.case_dir, 0).times
 
     def cell_geometry(self) -> CellGeometry:
         """The mesh's cell centres and volumes (OpenFOAM's, once: ``stats/mesh/``, ``logs/postProcess.log``)."""
         if "_geometry" not in self.__dict__:
-            from .statistics.foam_fields import cell_geometry
+            from .case_fields import cell_geometry  # noqa: PLC0415 - foamlib: only where a case is read
 
             geometry = cell_geometry(self.case_dir, self.stats_dir / "mesh", self.path / "logs")
             expected = self.summary.get("cells")
@@ -392,20 +392,20 @@ class RunRecord:
 
     def fields(self) -> CaseFields:
         """The case's cell fields in the whole mesh's order (:class:`workflow.statistics.CaseFields`)."""
-        from .statistics.foam_fields import CaseFields
+        from .case_fields import CaseFields  # noqa: PLC0415 - foamlib: only where a case is read
 
         return CaseFields(self.case_dir, self.cell_geometry().cells)
 
     @cached_property
     def viscosity(self) -> float:
         """nu, m²/s, from ``case/constant/transportProperties``."""
-        from .statistics.foam_fields import case_viscosity
+        from .case_fields import case_viscosity  # noqa: PLC0415 - foamlib: only where a case is read
 
         return case_viscosity(self.case_dir)
 
     def lowest_point(self, axis: str) -> float:
         """The mesh's lowest point along ``axis`` (the wall of the profiles), m."""
-        from .statistics.foam_fields import lowest_point
+        from .case_fields import lowest_point  # noqa: PLC0415 - foamlib: only where a case is read
 
         return lowest_point(self.case_dir, axis)
 

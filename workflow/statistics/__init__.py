@@ -4,8 +4,9 @@ Begun with the fluid profiles averaged over the homogeneous plane and over
 time (issue 12); the bed, particle, force and entrainment statistics follow
 (issue 13). Modules:
 
-- :mod:`.foam_fields`: a case's cell fields at its written times (reconstructed
-  or decomposed, ASCII or binary) and its cell centres and volumes;
+- :mod:`workflow.case_fields` (beside the run record, which reads a case through it): a case's cell
+  fields at its written times (reconstructed or decomposed, ASCII or binary) and its cell centres and
+  volumes;
 - :mod:`.profiles`: the plane- and time-averaged, fluid-weighted profiles;
 - :mod:`.wall_units`: u_tau estimates (wall shear, total stress, the drive's) and wall units;
 - :mod:`.bed`: the rough-wall log-law fit of the bed level y_b and roughness k_s;
@@ -41,7 +42,7 @@ force set, the entrainment criteria, the bed fit's lower end), checked in one pl
 """
 
 from .bed import BedFit, BedStatistics, fit_bed, fit_log_law, log_law, log_law_bulk_velocity
-from .foam_fields import CaseFields, CellGeometry, cell_geometry, written_times
+from ..case_fields import CaseFields, CellGeometry, cell_geometry, written_times
 from .plots import plot_profiles
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, height_layers, plane_time_average
 from .quadrants import (

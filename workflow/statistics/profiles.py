@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .foam_fields import CellGeometry
+from ..case_fields import CellGeometry
 
 __all__ = ["AXES", "FluidProfiles", "ProfileAccumulator", "height_layers", "plane_time_average"]
 

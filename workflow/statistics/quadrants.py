@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..reference_data import load_columns
-from .foam_fields import CellGeometry
+from ..case_fields import CellGeometry
 from .profiles import FluidProfiles, axis_index, fluid_weighted, height_layers
 
 __all__ = ["QUADRANTS", "QuadrantAccumulator", "QuadrantProfiles", "QuadrantReference", "channel_quadrant_reference",

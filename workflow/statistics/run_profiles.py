@@ -2,7 +2,7 @@
 
 :func:`run_fluid_profiles` reads ``RUN/case`` through the run's record
 (``workflow.run_record.RunRecord``: reconstructed or decomposed, ASCII or
-binary, :mod:`.foam_fields`) at the written times inside a window, with nu
+binary, :mod:`workflow.case_fields`) at the written times inside a window, with nu
 from ``case/constant/transportProperties`` and the wall at the mesh's lowest
 point along the wall-normal axis (``case/constant/polyMesh/points``);
 :func:`write_profiles_csv` writes ``RUN/stats/profiles.csv``, one row per

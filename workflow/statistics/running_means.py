@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .foam_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
+from ..case_fields import CaseFields, CellGeometry, cell_geometry, lowest_point
 from .profiles import AXES, FluidProfiles, axis_index, height_layers
 from .wall_units import WallProfiles
 
