@@ -7,6 +7,7 @@ SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
 LDLIBS := -lcrypto -pthread
 SOURCES := testMain.C testRestartState.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C testProbe.C \
+    testFormulas.C \
     testOwnership.C testSphereSet.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
     $(SRC)/core/UniformLattice.C $(SRC)/core/KernelStencil.C $(SRC)/core/ParticleForcing.C \
