@@ -1,8 +1,9 @@
 """Seeded arrangements of spheres: a (jittered) lattice, and random non-overlapping spheres.
 
 Pure functions, numbers in and arrays out, vectorised (numpy; the random
-arrangement checks its candidates in batches against one cell hash per size
-class placed, workflow/scene/cell_hash.py, a compiled loop, and draws them,
+arrangement checks its candidates in batches against the class being placed
+in its occupancy grid, workflow/scene/occupancy.py, and one cell hash per
+class placed before, workflow/scene/cell_hash.py, compiled loops, and draws them,
 once most land where no centre can go, only in the live cells of
 workflow/scene/live_cells.py). Each raises
 ``ValueError`` with the "accepted" text; workflow/scene/sources.py puts the
@@ -126,9 +127,9 @@ class _Placed:
     """The spheres placed so far: one cell hash per size class placed (workflow/scene/cell_hash.py), and the
     class being placed in a dense occupancy grid (workflow/scene/occupancy.py) when that grid is O(its
     spheres) in cells (a few spheres in a large box: in its cell hash). The grid's walk is the faster for
-    the class being placed (a cell holds at most one centre: 1.4 against 2.6 CPU s at 200 000 spheres, in
-    one run), the hash for the classes placed before (a smaller candidate searches only the cells within
-    its reach). A candidate is judged against every class; a candidate of a later class is smaller."""
+    the class being placed (a cell holds at most one centre; measured while choosing, about 1.6 times the
+    hash's speed at 200 000 spheres), the hash for the classes placed before (a smaller candidate searches
+    only the cells within its reach). A candidate is judged against every class; a candidate of a later class is smaller."""
 
     def __init__(self, low: np.ndarray, length: np.ndarray, period: np.ndarray):
         self.low, self.length, self.period = low, length, period
