@@ -232,7 +232,8 @@ class YadeParticipant(ParticleParticipant):
             "--socket", str(self.run_dir / SOCKET_NAME),
             "--yade-modules", YADE_MODULE_DIR,
             "--checkpoint-dir", str(self.run_dir / "checkpoints"),
-            *(() if self._resume is None else ("--resume", str(self._resume[0]), "--resume-step", str(self._resume[1]))),
+            *(() if self._resume is None else ("--resume", str(self._resume[0]), "--resume-step", str(self._resume[1]),
+                                               "--resume-time", repr(self._resume[2]))),
         ]
 
     def environment(self, token: str) -> dict[str, str]:

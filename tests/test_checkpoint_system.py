@@ -290,3 +290,22 @@ def test_running_means_of_a_moving_sphere_resume_to_the_uninterrupted_ones(tmp_p
     got = last_means()
     for name, value in expected.items():
         np.testing.assert_allclose(got[name], value, rtol=0, atol=ROUND_OFF * np.abs(value).max(), err_msg=name)
+
+
+def test_a_yade_run_resumed_after_its_release_equals_the_run_in_one_go(tmp_path):
+    """The settling sphere held until 1 ms (2 steps), checkpointed at step 4 (after the release) and resumed to
+    step 16: YADE answers the resume with the coupler's t(4) and the loaded, moving sphere (a client that took
+    its holding from the input answered with the input's sphere at rest, then released it again)."""
+    release = "run.release_time=0.001"
+    whole = entrain(*settling(tmp_path / "whole", YADE_END, release))
+    assert whole.returncode == 0, whole.stderr
+    run_dir = tmp_path / "run"
+    short = entrain(*settling(run_dir, "run.end_time=0.0025", "run.checkpoint.every=4", release))  # 5 steps
+    assert short.returncode == 0, short.stderr
+    resumed = entrain("run", "--resume", str(run_dir), "--set", YADE_END, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    yade_log = (run_dir / "logs" / "yade.log").read_text()
+    assert "resumed after step 4" in yade_log and "released" not in yade_log.split("resumed after step 4")[1]
+    with h5py.File(run_dir / "particles.h5") as h:
+        assert np.abs(h["particles/velocity"][5]).max() > 0  # moving after the resume (a falling sphere)
+    assert_same_history(run_dir / "particles.h5", tmp_path / "whole" / "particles.h5")

@@ -282,13 +282,23 @@ class DemScene:
         self.O.save(str(partial))
         os.replace(partial, path)
 
-    def restore(self, path: Path, step: int) -> None:
-        """Continue from a scene ``save`` wrote after fluid step ``step``: ``O.load``, then the
-        per-step path's bound methods again (they belong to the scene loaded over)."""
+    def restore(self, path: Path, step: int, time: float | None = None) -> None:
+        """Continue from a scene ``save`` wrote after fluid step ``step`` at the coupler's ``time``: ``O.load``,
+        the coupler's clock (YADE's, summed over the substeps, may differ by round-off: checked to
+        ``CLOCK_TOLERANCE`` DEM steps), whether the held spheres were released before (from the loaded
+        bodies, not the input), then the per-step path's bound methods again (they belong to the scene
+        loaded over)."""
         O, w = self.O, self._w
         O.load(str(path))
         self.dt = float(O.dt)
         self.step = int(step)
+        self.fluid_time = float(O.time) if time is None else float(time)
+        if abs(float(O.time) - self.fluid_time) > CLOCK_TOLERANCE * self.dt:
+            raise ClientError(f"the scene saved after step {step} is at t = {float(O.time)!r} s, not the coupler's "
+                              f"t({step}) = {self.fluid_time!r} s")
+        # held until run.release_time: still held only if the loaded bodies are still blocked (a loop over
+        # the held spheres, once)
+        self.holding = self.holding and any(O.bodies[k].state.blockedDOFs for k in self._held_bodies)
         self._read_states = w.Subdomain().getStateValuesFromIds
         self._set_force, self._set_torque = O.forces.setPermF, O.forces.setPermT
 

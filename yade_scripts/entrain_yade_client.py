@@ -158,7 +158,8 @@ def exchange(link: Link, dem: DemScene, progress_every: int, checkpoints: Path |
     """``STATES(0)`` (resumed: ``STATES(n)`` of the loaded scene), then FORCES → advance → STATES
     until ``STOP``; the steps taken. A ``FORCES(n)`` with ``WRITE`` makes it save the scene at
     t(n) as ``checkpoints/.dem-<n>.yade`` before ``STATES(n)`` goes out."""
-    link.send(encode_state_records(dem.step, dem.time if dem.step else 0.0, dem.states()))
+    # the coupler's clock: t(n) of the step resumed from (YADE's own sums its substeps, drifting by round-off)
+    link.send(encode_state_records(dem.step, dem.fluid_time if dem.step else 0.0, dem.states()))
     started = time.monotonic()
     while True:
         step = dem.step
@@ -201,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="where a FORCES with WRITE makes it save YADE's scene (.dem-<n>.yade)")
     parser.add_argument("--resume", type=Path, default=None, help="a scene saved at a checkpoint (O.load)")
     parser.add_argument("--resume-step", type=int, default=0, help="the fluid step that scene was saved at")
+    parser.add_argument("--resume-time", type=float, default=None,
+                        help="the coupler's time of that step (the DEM's own clock drifts from it by round-off)")
     args = parser.parse_args(argv)
 
     token = os.environ.get("ENTRAIN_TOKEN", "")
@@ -224,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         log(f"connected to {args.socket}")
         dem = DemScene(spec, args.yade_modules, spheres)
         if args.resume is not None:
-            dem.restore(args.resume, args.resume_step)
+            dem.restore(args.resume, args.resume_step, args.resume_time)
             log(f"resumed after step {dem.step} (t = {dem.time!r} s) from {args.resume}")
         exchange(link, dem, max(1, args.progress_every), args.checkpoint_dir)
         return 0
