@@ -32,10 +32,8 @@ __all__ = ["CellHash", "MARGIN"]
 
 MARGIN = 1.0 + 1e-12
 """Squared distance over squared contact below which two spheres count as overlapping."""
-CELLS_PER_DIAMETER = 1
-"""Cells per largest diameter of the class: a candidate's reach spans about 2 k + 1 cells a side."""
 _DENSE_PER_SPHERE = 8
-"""Cells per sphere of the capacity, over k^3, up to which the table is dense (a slot a cell), beyond
+"""Cells per sphere of the capacity up to which the table is dense (a slot a cell), beyond
 ``_DENSE_ALWAYS``."""
 _DENSE_ALWAYS = 1 << 16
 """Cells up to which the table is dense whatever its spheres (512 KiB)."""
@@ -50,17 +48,15 @@ class CellHash:
     periodic axis; candidates are judged by minimum image).
     """
 
-    def __init__(self, low: np.ndarray, length: np.ndarray, period: np.ndarray, largest: float, capacity: int,
-                 cells_per_diameter: int | None = None):
+    def __init__(self, low: np.ndarray, length: np.ndarray, period: np.ndarray, largest: float, capacity: int):
         low, length, period = (np.asarray(v, dtype=float) for v in (low, length, period))
-        per = CELLS_PER_DIAMETER if cells_per_diameter is None else int(cells_per_diameter)
-        side = np.full(3, float(largest) * _WIDER / per)
+        side = np.full(3, float(largest) * _WIDER)
         # whole cells to a period, at most 2^29 (wider cells than that only hold more spheres each)
         divisions = np.where(period > 0, np.clip(np.floor(period / side), 1.0, float(1 << 29)), 0.0)
         side = np.where(period > 0, period / np.where(period > 0, divisions, 1.0), side)
         inverse = np.where(period > 0, 1.0 / np.where(period > 0, period, 1.0), 0.0)
         cells = np.where(period > 0, divisions, np.floor(length / side) + 1)  # a centre at the far face too
-        dense = float(np.prod(cells)) <= _DENSE_PER_SPHERE * per**3 * max(int(capacity), 1) + _DENSE_ALWAYS
+        dense = float(np.prod(cells)) <= _DENSE_PER_SPHERE * max(int(capacity), 1) + _DENSE_ALWAYS
         self.geometry = np.concatenate([low, side, period, inverse, divisions, cells if dense else np.zeros(3),
                                         [float(largest)]])
         self.largest = float(largest)

@@ -127,8 +127,8 @@ class _Placed:
     """The spheres placed so far: one cell hash per size class placed (workflow/scene/cell_hash.py), and the
     class being placed in a dense occupancy grid (workflow/scene/occupancy.py) when that grid is O(its
     spheres) in cells (a few spheres in a large box: in its cell hash). The grid's walk is the faster for
-    the class being placed (a cell holds at most one centre; measured while choosing, about 1.6 times the
-    hash's speed at 200 000 spheres), the hash for the classes placed before (a smaller candidate searches
+    the class being placed (a cell holds at most one centre; the faster of the two at 200 000 spheres when
+    tried while choosing, not a committed benchmark), the hash for the classes placed before (a smaller candidate searches
     only the cells within its reach). A candidate is judged against every class; a candidate of a later class is smaller."""
 
     def __init__(self, low: np.ndarray, length: np.ndarray, period: np.ndarray):
@@ -205,8 +205,9 @@ class _Placed:
 
 CLASS_RATIO = math.sqrt(2.0)
 """Largest over smallest diameter of a size class, at most: the occupancy grid's stencil and the live cells
-are for the class's extremes, and lose their edge as they spread (a decade of diameters at 200 000
-spheres: 2.7 to 2.9 CPU s in classes of sqrt 2, 3.2 to 3.8 in classes of 2, in one run)."""
+are for the class's extremes, and lose their edge as they spread (a decade of diameters at 193 000
+spheres: 2.36 CPU s in classes of sqrt 2 against 7.21 for d8176d8's classes of 2 and numpy loops,
+benchmarks/overlap_search.py; classes of 2 in the compiled code measured slower while choosing)."""
 _RATE_ROUNDS = 8
 """Rounds over which the rate of free candidates is measured, to give up early."""
 

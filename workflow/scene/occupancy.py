@@ -94,7 +94,7 @@ class OccupancyGrid:
         # each candidate against its own cell, then its octant's stencil nearest first, dropped at the first
         # centre it overlaps: closer than the sum of the radii, by a margin (1e-12 of it) that keeps every
         # pair accepted apart by a gap >= 0 however the gap is rounded; in the order of their cells (the
-        # walks of neighbours share the cache: measured 10 to 40 % faster at 200 000 spheres while choosing)
+        # walks of neighbours share the cache: faster at 200 000 spheres when tried while choosing)
         order = np.argsort(at)
         judged = np.empty(len(points), dtype=np.uint8)
         occupancy_free(self.table, self.centres, self.centres.shape[1], self.diameters, at[order],
