@@ -46,12 +46,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from foamlib import DimensionSet, Dimensioned, FoamFieldFile, FoamFile
 
 from . import flowcase
 from .safe_read import read_bytes
 from .initial_field import initial_velocity
 from .scene.flow import boundary_kinds, fluid_moments
+from .foam_values import dimensioned, dimensions
 
 if TYPE_CHECKING:
     from .scene.derived import Derived
@@ -75,9 +75,9 @@ _FACES = {
     "zmax": (4, 5, 6, 7),
 }
 
-_VELOCITY = DimensionSet(length=1, time=-1)
-_KINEMATIC_PRESSURE = DimensionSet(length=2, time=-2)
-_KINEMATIC_VISCOSITY = DimensionSet(length=2, time=-1)
+_VELOCITY = {"length": 1, "time": -1}  # dimension sets (``dimensions``)
+_KINEMATIC_PRESSURE = {"length": 2, "time": -2}
+_KINEMATIC_VISCOSITY = {"length": 2, "time": -1}
 
 CaseFiles = dict[str, dict[str, Any]]
 
@@ -367,9 +367,9 @@ def _initial_fields(scene: Scene, derived: Derived) -> tuple[dict[str, Any], dic
         else:
             u_patches[patch] = {"type": "noSlip"}
             p_patches[patch] = {"type": "zeroGradient"}
-    u = {"dimensions": _VELOCITY, "internalField": velocity if internal is None else internal,
+    u = {"dimensions": dimensions(_VELOCITY), "internalField": velocity if internal is None else internal,
          "boundaryField": u_patches}
-    p = {"dimensions": _KINEMATIC_PRESSURE, "internalField": 0.0, "boundaryField": p_patches}
+    p = {"dimensions": dimensions(_KINEMATIC_PRESSURE), "internalField": 0.0, "boundaryField": p_patches}
     return u, p
 
 
@@ -406,7 +406,7 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
         "system/controlDict": _control_dict(scene, derived, library),
         "constant/transportProperties": {
             "transportModel": "Newtonian",
-            "nu": Dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
+            "nu": dimensioned(scene.fluid.kinematic_viscosity, _KINEMATIC_VISCOSITY, "nu"),
         },
         "constant/turbulenceProperties": flowcase.turbulence_properties(scene),
         "0/U": u,
@@ -423,6 +423,8 @@ def render_case(scene: Scene, derived: Derived, library: Path, n_procs: int = 1)
 def _write(path: Path, entries: Mapping[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.unlink(missing_ok=True)
+    from foamlib import FoamFieldFile, FoamFile  # deferred: see workflow/foam_values.py
+
     field = path.parent.name == "0"
     with (FoamFieldFile(path) if field else FoamFile(path)) as foam_file:
         for keyword, value in entries.items():

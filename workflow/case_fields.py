@@ -40,7 +40,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from foamlib import FoamFile
 
 from workflow import safe_read
 
@@ -279,6 +278,8 @@ def lowest_point(case_dir: Path, axis: str) -> float:
 
 
 def _write_dictionary(path: Path, entries: dict) -> None:
+    from foamlib import FoamFile  # deferred: see workflow/foam_values.py
+
     path.unlink(missing_ok=True)
     with FoamFile(path) as foam_file:
         for keyword, value in entries.items():

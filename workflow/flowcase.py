@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from foamlib import DimensionSet
+from .foam_values import dimensions
 
 from .scene.flow import boundary_kinds, driving_gradient, fluid_moments
 
@@ -43,8 +43,8 @@ __all__ = ["drive_options", "turbulence_properties", "turbulence_fields", "funct
            "les_schemes", "needs_k", "wall_faces", "MONITOR_PREFIX"]
 
 MONITOR_PREFIX = "wallShear_"
-_KINEMATIC_VISCOSITY = DimensionSet(length=2, time=-1)
-_KINETIC_ENERGY = DimensionSet(length=2, time=-2)
+_KINEMATIC_VISCOSITY = {"length": 2, "time": -1}
+_KINETIC_ENERGY = {"length": 2, "time": -2}
 _K_MODELS = ("kEqn", "dynamicKEqn")
 
 
@@ -109,9 +109,9 @@ def turbulence_fields(scene: Scene, kinds: dict[str, str]) -> dict[str, dict[str
         else:
             nut[patch] = {"type": "calculated", "value": 0.0}
             k[patch] = {"type": "zeroGradient"} if kind != "inlet" else {"type": "fixedValue", "value": 0.0}
-    files = {"0/nut": {"dimensions": _KINEMATIC_VISCOSITY, "internalField": 0.0, "boundaryField": nut}}
+    files = {"0/nut": {"dimensions": dimensions(_KINEMATIC_VISCOSITY), "internalField": 0.0, "boundaryField": nut}}
     if needs_k(scene):
-        files["0/k"] = {"dimensions": _KINETIC_ENERGY, "internalField": 0.0, "boundaryField": k}
+        files["0/k"] = {"dimensions": dimensions(_KINETIC_ENERGY), "internalField": 0.0, "boundaryField": k}
     return files
 
 

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
-import h5py
 import numpy as np
 
 from workflow.exchange import HydroForces, ParticleStates
@@ -33,6 +32,7 @@ from workflow.errors import SceneError
 from workflow.safe_read import UnreadableFile, h5_dataset, load_npz, open_hdf5, shown
 
 if TYPE_CHECKING:
+    import h5py
     from workflow.scene import ParticleArrays, Scene
 
 __all__ = [
@@ -110,6 +110,8 @@ def software_versions() -> dict[str, str]:
         entrain = importlib.metadata.version("entrain")
     except importlib.metadata.PackageNotFoundError:
         entrain = "unknown"
+    import h5py  # deferred: h5py is a tenth of the import time of ``entrain check``, which writes no run
+
     return {
         "entrain": entrain,
         "openfoam": _openfoam_version(),
@@ -146,6 +148,8 @@ class ParticleHistory:
         self.chunk_rows, self.chunk_spheres = chunk_shape(self.count, chunk_rows)
         self._capacity = 0
         band = self.chunk_rows * self.count * 3 * 8  # the bytes of one band of a vector dataset
+        import h5py  # deferred: see software_versions
+
         self._file = h5py.File(
             self.path, "w", rdcc_nbytes=max(1 << 20, 2 * band), rdcc_nslots=10007, rdcc_w0=1.0
         )
@@ -189,6 +193,8 @@ class ParticleHistory:
     def resume(cls, path: Path, rows: int, scene: Scene) -> ParticleHistory:
         """Reopen the ``particles.h5`` of a resumed run, cut to its first ``rows`` rows (those of
         the checkpoint); the ``scene`` attribute becomes ``scene``'s (its end_time may have grown)."""
+        import h5py  # deferred: see software_versions
+
         self = cls.__new__(cls)
         self.path = Path(path)
         self._file = h5py.File(self.path, "r+")

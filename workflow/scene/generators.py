@@ -172,7 +172,10 @@ class _Placed:
         order = todo[self.classes[-1].cell_order(points[todo])]  # neighbours one after another share the cache
         asked, asked_size = np.ascontiguousarray(points[order]), np.ascontiguousarray(size[order])
         found = np.zeros(len(order), dtype=np.uint8)
-        for held in reversed(self.classes):  # the latest first: most candidates hit it
+        reach = float(size.max())
+        # the class whose spheres exclude the most volume from these candidates first: most are dropped there
+        # (a decade of diameters: the largest class holds three quarters of the solid)
+        for held in sorted(self.classes, key=lambda h: -h.count * (h.largest + reach) ** 3):
             held.clashes(asked, asked_size, found)
         clash[order] = found.astype(bool)
         return clash

@@ -285,8 +285,9 @@ def first_overlaps(
     classes: list[CellHash] = []
     for members in size_classes(radius[usable]):
         ids = usable[members]
+        own = CellHash(start, length, period, 2.0 * float(radius[ids].max()) * scale, len(ids))
+        ids = ids[own.cell_order(points[ids])]  # cell by cell: neighbours one after another share the cache
         size = 2.0 * radius[ids]
-        own = CellHash(start, length, period, float(size.max()) * scale, len(ids))
         found = [other.pairs(points[ids], size, ids, tolerance[ids], scale, False, FIRST_PAIRS) for other in classes]
         found.append(own.pairs(points[ids], size, ids, tolerance[ids], scale, True, FIRST_PAIRS))
         i, j, gap = (np.concatenate(part)[:FIRST_PAIRS] for part in zip(*found))
