@@ -1,23 +1,32 @@
 """How long `entrain check` takes on the largest sphere sources (issue 22: within 2 s whatever the source).
 
-    .venv/bin/python benchmarks/check_time.py [--runs 3]
+    .venv/bin/python benchmarks/check_time.py [--runs 5] [--against REV]
 
 Three scenes of about 200 000 spheres (the most a scene holds), written to a scratch directory:
 a `random` source of 1 mm spheres at φ 0.3 in a periodic cube; a `random` source of 1 to 10 mm at
 φ 0.29 in a periodic 0.4587 m cube (about 193 000 spheres); a CSV of 200 000 spheres on a lattice
 of 2 mm pitch, diameters log-uniform over a spread of 40. Their mesh is refused after the spheres
 are built and checked (20 cells a side: too coarse for the IBM), so each run does all of a check's
-sphere work and exits 2. Each scene is checked ``--runs`` times as a whole process; the table gives
-the fastest user + system CPU seconds and wall seconds (``resource.getrusage`` of the children),
-and the peak resident memory. Writes ``benchmarks/results/check_time.md`` (quoted in
-docs/reliability.md).
+sphere work and exits 2. Each scene is checked ``--runs`` times as a whole process (after one run
+not counted); the table gives the median user + system CPU seconds and wall seconds
+(``resource.getrusage`` of the children) and the peak resident memory. The project's modules are
+byte-compiled first (``compileall``: a user's second run; with PYTHONDONTWRITEBYTECODE set, as on
+the development machines, every run would compile the modules changed since).
+
+``--against REV``: the same checks by the code of git revision REV (checked out into a scratch
+worktree, its compiled module built there), run in turn with today's (A B A B ...), and the
+ratio of the medians: on a shared machine whose speed drifts the ratio holds where the seconds
+do not. Writes ``benchmarks/results/check_time.md`` (quoted in docs/reliability.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -66,31 +75,70 @@ def scenes(into: Path) -> dict[str, Path]:
     return found
 
 
-def timed(scene: Path) -> tuple[float, float, float, int]:
-    """(user + system CPU s, wall s, peak RSS MiB, exit code) of one `entrain check`."""
+def timed(command: list[str], scene: Path) -> tuple[float, float, float, int]:
+    """(user + system CPU s, wall s, peak RSS MiB, exit code) of one `entrain check` by ``command``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    done = subprocess.run([ENTRAIN, "check", str(scene)], capture_output=True, text=True, check=False)
+    done = subprocess.run([*command, "check", str(scene)], capture_output=True, text=True, check=False)
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return cpu, wall, after.ru_maxrss / 1024, done.returncode
 
 
+def compiled(tree: Path) -> None:
+    """Byte-compile the project's modules of ``tree`` (whatever PYTHONDONTWRITEBYTECODE says)."""
+    environment = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([sys.executable, "-m", "compileall", "-q", "workflow", "adapters"], cwd=tree, env=environment,
+                   check=True, stdout=subprocess.DEVNULL)
+
+
+def tree_at(revision: str, into: Path) -> list[str]:
+    """The command that runs the CLI of git ``revision``: a worktree of it in ``into``, its extension built."""
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(into), revision], cwd=ROOT, check=True)
+    subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=into, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    compiled(into)
+    return [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(into)!r}); sys.argv[0] = 'entrain'; "
+            "from workflow.cli import main; sys.exit(main())"]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--against", help="a git revision whose `entrain check` is timed in turn with today's")
     options = parser.parse_args(argv)
+    compiled(ROOT)
+    against = f" | {options.against} CPU s | ratio" if options.against else ""
     lines = ["# `entrain check` on the largest sphere sources (benchmarks/check_time.py)", "",
-             f"Fastest of {options.runs} whole-process runs; each exits 2 at the mesh check, after the spheres "
-             "are built and checked. Peak RSS: the largest child so far.", "",
-             "| source | CPU s | wall s | peak MiB | exit |", "|---|---:|---:|---:|---:|"]
+             f"Median of {options.runs} whole-process runs (after one not counted); each exits 2 at the mesh "
+             "check, after the spheres are built and checked. Peak RSS: the largest child so far."
+             + (f" Beside the code of {options.against}, run in turn; ratio: today's median CPU s over "
+                f"{options.against}'s." if options.against else ""), "",
+             f"| source | CPU s | wall s | peak MiB | exit{against} |",
+             "|---|---:|---:|---:|---:|" + ("---:|---:|" if options.against else "")]
     with tempfile.TemporaryDirectory() as scratch:
-        for label, scene in scenes(Path(scratch)).items():
-            runs = [timed(scene) for _ in range(options.runs)]
-            cpu, wall = min(r[0] for r in runs), min(r[1] for r in runs)
-            lines.append(f"| {label} | {cpu:.2f} | {wall:.2f} | {max(r[2] for r in runs):.0f} | {runs[-1][3]} |")
-            print(lines[-1], flush=True)
+        before = tree_at(options.against, Path(scratch) / "tree") if options.against else None
+        try:
+            for label, scene in scenes(Path(scratch)).items():
+                commands = [[ENTRAIN]] + ([before] if before else [])
+                for command in commands:
+                    timed(command, scene)  # not counted: the page cache and the first compile
+                runs: list[list[tuple]] = [[] for _ in commands]
+                for _ in range(options.runs):
+                    for which, command in enumerate(commands):
+                        runs[which].append(timed(command, scene))
+                cpu, wall = (statistics.median(r[k] for r in runs[0]) for k in (0, 1))
+                row = f"| {label} | {cpu:.2f} | {wall:.2f} | {max(r[2] for r in runs[0]):.0f} | {runs[0][-1][3]}"
+                if before:
+                    old = statistics.median(r[0] for r in runs[1])
+                    row += f" | {old:.2f} | {cpu / old:.2f}"
+                lines.append(row + " |")
+                print(lines[-1], flush=True)
+        finally:
+            if before:
+                subprocess.run(["git", "worktree", "remove", "--force", str(Path(scratch) / "tree")], cwd=ROOT,
+                               check=False)
     RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {RESULTS}")
     return 0

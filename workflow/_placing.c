@@ -254,13 +254,18 @@ typedef struct {
     int dense;
 } cell_hash_t;
 
+/* c modulo wrap in [0, wrap) (c itself where wrap is 0); the division only for a cell outside the first
+ * period (an integer division costs more than the rest of a look-up's cell arithmetic). */
+static inline int64_t wrapped(int64_t c, int64_t wrap) {
+    if (!wrap || (c >= 0 && c < wrap)) return c;
+    c %= wrap;
+    return c < 0 ? c + wrap : c;
+}
+
 static void cell_of(const cell_hash_t *h, const double *x, int64_t *cell) {
     for (int axis = 0; axis < 3; ++axis) {
         int64_t c = (int64_t)floor((x[axis] - h->low[axis]) / h->side[axis]);
-        if (h->divisions[axis]) {
-            c %= h->divisions[axis];
-            if (c < 0) c += h->divisions[axis];
-        }
+        c = wrapped(c, h->divisions[axis]);
         cell[axis] = c;
     }
 }
@@ -308,12 +313,7 @@ static int each_near(const cell_hash_t *h, const double *x, double reach, visit_
             if (!in_near && !in_far) break;
             for (int side = 0; side < 2 && counts[axis] < SPAN_MAX; ++side) {
                 if (!(side ? in_far : in_near)) continue;
-                int64_t v = side ? far : near;
-                if (wrap) {
-                    v %= wrap;
-                    if (v < 0) v += wrap;
-                }
-                around[axis][counts[axis]++] = v;
+                around[axis][counts[axis]++] = wrapped(side ? far : near, wrap);
             }
         }
     }

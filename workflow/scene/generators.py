@@ -142,6 +142,8 @@ class _Placed:
     def open_class(self, pending: np.ndarray) -> None:
         """Begin a class (``pending``: its diameters, largest first)."""
         self.close_class()
+        if self.classes:
+            self.classes[-1].compact()  # the class is complete: laid out cell by cell for the smaller ones' look-ups
         largest, smallest = float(pending[0]), float(pending[-1])
         self.largest = largest
         if OccupancyGrid.affordable(self.length, smallest, largest, len(pending)):
@@ -211,6 +213,13 @@ CLASS_RATIO = math.sqrt(2.0)
 are for the class's extremes, and lose their edge as they spread (a decade of diameters at 193 000
 spheres: 2.36 CPU s in classes of sqrt 2 against 7.21 for d8176d8's classes of 2 and numpy loops,
 benchmarks/overlap_search.py; classes of 2 in the compiled code measured slower while choosing)."""
+_LIVE_BELOW = 0.125
+"""The live-cell mask of a class is made once a round finds fewer than this fraction of its candidates free
+(random addition starving), not before: early in a class most candidates are free and the mask's marks cost
+more than the candidates it saves. Measured (whole processes in turn, medians of 5, CPU s against the mask
+from the second round): 0.91 at 200 000 spheres of 1 mm at phi 0.3, 0.89 for a decade of diameters at
+193 000, 0.88 for a decade at phi 0.38 (20 803 spheres), 1.00 for 1 to 2 mm at 0.38; 1/16 measured alike.
+"""
 _RATE_ROUNDS = 8
 """Rounds over which the rate of free candidates is measured, to give up early."""
 
@@ -259,9 +268,9 @@ def random_spheres(
         recent: list[tuple[int, int]] = []  # (candidates, free ones) of each round of this class
         while len(pending) and stalled < RANDOM_STALL_ROUNDS and tries < budget:
             batch = min(RANDOM_BATCH, 4096 + RANDOM_PER_PENDING * len(pending), budget - tries)
-            if live is None and placed.count \
+            if live is None and placed.count and _LIVE_BELOW * recent[-1][0] > recent[-1][1] \
                     and LiveCells.affordable(length, float(pending[-1]), len(pending) + placed.count):
-                live = placed.live_cells(float(pending[-1]))  # from the second round: the class holds spheres
+                live = placed.live_cells(float(pending[-1]))  # once starving (_LIVE_BELOW), the class holding spheres
             if live is not None and live.listed is not None:
                 candidates = live.draw(rng, batch)  # uniform over the live cells
                 if not len(candidates):
