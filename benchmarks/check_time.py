@@ -107,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--against", help="a git revision whose `entrain check` is timed in turn with today's")
+    parser.add_argument("--note", default="", help="a line written under the table (how the machine was)")
     options = parser.parse_args(argv)
     compiled(ROOT)
     against = f" | {options.against} CPU s | ratio" if options.against else ""
@@ -139,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
             if before:
                 subprocess.run(["git", "worktree", "remove", "--force", str(Path(scratch) / "tree")], cwd=ROOT,
                                check=False)
+    if options.note:
+        lines += ["", options.note]
     RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {RESULTS}")
     return 0
