@@ -29,6 +29,11 @@ from workflow.exchange import HydroForces, ParticleStates
 from workflow.scene.flow import source_times
 from workflow.scene.precursor import mapped_source
 from workflow.transport import Transport
+from workflow.paths import openfoam_env, require_library
+from workflow.case import REFINED_SET, write_case, write_resumed_control_dict
+from workflow.checkpoint.foam_times import FLUID, restore_step, time_dict
+from workflow.timesplit import fluid_figures
+from workflow.cluster import LAUNCHER_VARIABLE, launcher_argv
 
 if TYPE_CHECKING:
     from workflow.scene import Derived, Scene
@@ -81,8 +86,6 @@ class OpenFOAMFluid:
         if self.command is not None:
             return self.command
         if self.n_procs > 1:
-            from workflow.cluster import LAUNCHER_VARIABLE, launcher_argv
-
             template = os.environ.get(LAUNCHER_VARIABLE)
             if template:  # a cluster's launcher (the job script of `entrain case` exports it)
                 return launcher_argv(template, self.n_procs)
@@ -96,7 +99,6 @@ class OpenFOAMFluid:
         while it polls for files (docs/wire-format.md, "Liveness"); the token
         is passed here only, never written to a file.
         """
-        from workflow.paths import openfoam_env
 
         return {
             **openfoam_env(),
@@ -107,8 +109,6 @@ class OpenFOAMFluid:
 
     def prepare(self, run_dir: Path) -> None:
         """Write ``run_dir/case`` and mesh it; raises ``ProgramFailed`` if meshing fails."""
-        from workflow.case import REFINED_SET, write_case
-        from workflow.paths import openfoam_env, require_library
 
         self.run_dir = Path(run_dir).resolve()
         write_case(self.scene, self.derived, self.case_dir, require_library(), n_procs=self.n_procs)
@@ -159,9 +159,6 @@ class OpenFOAMFluid:
         With the adaptive step deltaT is the step the library had set for the next step
         (the ``deltaT`` of the checkpoint's ``uniform/time``, written at full precision).
         """
-        from workflow.case import write_resumed_control_dict
-        from workflow.checkpoint.foam_times import FLUID, restore_step, time_dict
-        from workflow.paths import require_library
 
         self.run_dir = Path(run_dir).resolve()
         restore_step(self.case_dir, checkpoint)
@@ -232,7 +229,6 @@ class OpenFOAMFluid:
 
     def time_figures(self, sim_time: float) -> dict:
         """The solves' and the IBM library's seconds the run left in the case (``workflow.timesplit``)."""
-        from workflow.timesplit import fluid_figures
 
         if self.run_dir is None:
             return {}

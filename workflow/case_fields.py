@@ -41,7 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from workflow import safe_read
+from workflow import processes, safe_read
+from workflow.errors import ProgramFailed
+from workflow.paths import openfoam_env
 
 __all__ = ["CaseFields", "CellGeometry", "case_viscosity", "cell_geometry", "incomplete_times", "lowest_point",
            "read_foam", "written_times"]
@@ -111,7 +113,7 @@ def _limit(values: int | None) -> int:
 def read_foam(path: Path, key: str, limit: int, what: str) -> Any:
     """An OpenFOAM file parsed (foamlib's parser), judged first: a regular file of at most ``limit``
     bytes (a ``.gz`` one inflating to at most that), that parses. UnreadableFile (one line) otherwise."""
-    from foamlib._files._parsing import ParsedFile
+    from foamlib._files._parsing import ParsedFile  # deferred: foamlib imports asyncio and rich
 
     data = safe_read.read_bytes(path, key, limit, what)
     if Path(path).suffix == ".gz":
@@ -337,10 +339,6 @@ def cell_geometry(case_dir: Path, work_dir: Path, log_dir: Path) -> CellGeometry
                                            f"accepted: the mesh blockMesh writes (regular files)")
     mesh_time = max(p.stat().st_mtime for p in mesh_dir.iterdir() if p.is_file())
     if not all(p.is_file() and p.stat().st_mtime >= mesh_time for p in stored):
-        from workflow import processes
-        from workflow.errors import ProgramFailed
-        from workflow.paths import openfoam_env
-
         _scratch_case(mesh_dir, work_dir)
         try:
             processes.run_to_completion(

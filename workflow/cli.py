@@ -27,12 +27,23 @@ import numpy as np
 import yaml
 
 from . import phase_costs, prelaunch, rundir, stages
+from .bed import make_bed
+from .bed.report import plot_bed, report_lines
 from .case import decomposition_blocks, write_case
+from .checkpoint import resume as resuming
+from .checkpoint import runlock
+from .cluster import DEFAULT_LAUNCHER, check_launcher, render_job_script
 from .errors import CouplingError, ProgramFailed, SceneError
 from .paths import library_path
 from .phases import describe as describe_phases
-from .scene import Derived, Scene, builtin_scenes, derive, load_scene
-from .scene import checks
+from .processes import exit_code
+from .reference_data import load_study
+from .run_record import RunRecord
+from .scene import Derived, Scene, builtin_scenes, checks, derive, load_scene
+from .scene.bed_file import bed_frame, bed_sources, write_bed
+from .scene.flow import boundary_kinds, driving_gradient
+from .scene.wall_units import DNS_LIMITS, LES_LIMITS, wall_units
+from .timesplit import describe
 
 __all__ = ["main", "cli"]
 
@@ -66,7 +77,6 @@ class _EntrainGroup(click.Group):
             _say_error(error.format_message())
             sys.exit(error.exit_code)
         except click.exceptions.Abort as abort:  # Ctrl-C or SIGTERM: exit 128 + signum (130, 143)
-            from .processes import exit_code
 
             interrupt = abort.__cause__ if isinstance(abort.__cause__, KeyboardInterrupt) else KeyboardInterrupt()
             _say_error(str(interrupt) or "interrupted by SIGINT (Ctrl-C)")
@@ -156,10 +166,6 @@ def scenes() -> None:
     for name, path in builtin_scenes().items():
         scene = load_scene(path)
         click.echo(f"{name:24s} {scene.description}")
-
-
-from workflow.scene.flow import boundary_kinds, driving_gradient  # noqa: E402
-from workflow.scene.wall_units import DNS_LIMITS, LES_LIMITS, wall_units  # noqa: E402
 
 
 def _describe(scene: Scene, derived: Derived, n_procs: int | None = None) -> list[str]:
@@ -378,9 +384,6 @@ def bed(scene: str, out: Path | None, source_index: int | None, overwrite: bool,
         overrides: tuple[str, ...]) -> None:
     """Make the bed of SCENE's bed: source: spheres rained into its periodic cell, settled by YADE,
     water-worked, the lowest fixed; write the bed file and print its report (docs/beds.md)."""
-    from .bed import make_bed  # noqa: PLC0415 - YADE's deposition and matplotlib: only for this command
-    from .bed.report import plot_bed, report_lines  # noqa: PLC0415
-    from .scene.bed_file import bed_sources, write_bed  # noqa: PLC0415
 
     with _bad_input():
         if scene not in builtin_scenes():
@@ -411,8 +414,6 @@ def bed(scene: str, out: Path | None, source_index: int | None, overwrite: bool,
     click.echo("\n".join(report_lines(contents.report, contents.settle, arrays["slice_edges"],
                                        arrays["solid_fraction"], contents.recipe["diameter"])))
     if figure:
-        from .scene.bed_file import bed_frame  # noqa: PLC0415
-
         frame = bed_frame(model, source_index, contents.recipe["diameter"])
         picture = target.with_suffix(".png")
         plot_bed(picture, frame, contents.position, contents.diameter, contents.fixed, arrays["slice_edges"],
@@ -440,8 +441,6 @@ def case(scene: str, out: Path, overrides: tuple[str, ...], n_procs: int, overwr
 
     With --np N > 1 the case gets its decomposeParDict (decomposePar itself runs
     in the job, with blockMesh: docs/cluster.md says why)."""
-    from .checkpoint import runlock
-    from .cluster import DEFAULT_LAUNCHER, check_launcher, render_job_script
 
     resolved, derived = _scene(scene, overrides)
     _check_n_procs(n_procs, derived, resolved)
@@ -497,7 +496,6 @@ DEFAULT_RUN_SCENE = "tencate-e4"
 def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs: int, overwrite: bool,
         max_cpu_hours: float, resume_dir: Path | None, quiet: bool) -> int:
     """Validate SCENE (default: tencate-e4), then run the coupled simulation in --out."""
-    from .checkpoint import runlock
 
     resume = None
     if resume_dir is not None:
@@ -506,7 +504,6 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
                 raise _BadInput(f"{name}: got {given!r} with --resume; accepted: --resume RUN_DIR alone "
                                 f"(the scene is RUN_DIR/scene.yaml; --set, --np, --quiet may be given)")
         run_dir = resume_dir
-        from .checkpoint import resume as resuming
 
         # Nothing of the run changes until the checkpoint has verified whole and every check
         # passed (resume.prepare only reads); a refusal leaves the directory as it was.
@@ -572,9 +569,7 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
     except (ProgramFailed, CouplingError, FileNotFoundError) as error:
         raise _RunFailed(str(error)) from None
     except KeyboardInterrupt as error:  # Ctrl-C, SIGTERM: every program is stopped, summary.json written
-        from .processes import exit_code
 
-        from .run_record import RunRecord
 
         record = run_dir / "summary.json"
         reason = RunRecord(run_dir).summary.get("reason") or str(error) or "interrupted by SIGINT (Ctrl-C)"
@@ -589,7 +584,6 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
     click.echo(yaml.safe_dump(summary, sort_keys=False, default_flow_style=None).rstrip())
     if results:
         click.echo(yaml.safe_dump({"results": results}, sort_keys=False, default_flow_style=None).rstrip())
-    from .timesplit import describe
 
     click.echo(describe(time_split))  # the whole split is in summary.json
     status = summary.get("status") if isinstance(summary, dict) else None
@@ -612,7 +606,7 @@ def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, 
     Every combination is judged before the first runs (its scene, its run
     directory, its estimate against the machine's memory and --max-cpu-hours,
     which applies to each run)."""
-    from .sweep import Sweep, parse_param
+    from .sweep import Sweep, parse_param  # deferred: the sweep imports the coupler and its participants
 
     with _bad_input():
         if scene not in builtin_scenes():
@@ -643,7 +637,7 @@ def sweep(scene: str, params: tuple[str, ...], out: Path, overrides: tuple[str, 
               show_default=True, help="Where to write the plot.")
 def compare(run_dirs: tuple[Path, ...], reference: str | None, spheres: str | None, plot_path: Path) -> None:
     """Several runs side by side against the reference: a table, and a plot of their curves."""
-    from . import compare as comparing
+    from . import compare as comparing  # deferred: the comparison imports the statistics and matplotlib
 
     with _bad_input():
         for run_dir in run_dirs:
@@ -693,9 +687,8 @@ def stats(run_dir: Path, window: str | None, phase: str | None, axis: str, u_tau
           force_spheres: str, min_rest: str, min_displacement: str, fit_from: str | None, means: str,
           quiet: bool) -> None:
     """The run's statistics over a window into RUN_DIR/stats/: stats.json, stats.h5, profiles, figures."""
-    from . import statistics
-    from .run_record import RunRecord
-    from .statistics.progress import progress_bar
+    from . import statistics  # deferred: the statistics package (tens of ms)
+    from .statistics.progress import progress_bar  # deferred: the statistics package (tens of ms)
 
     try:
         choices = statistics.StatisticsChoices(force_spheres, min_rest, min_displacement, fit_from,
@@ -731,11 +724,9 @@ def report(run_dir: Path, reference: str, quiet: bool) -> None:
 
     Reads RUN_DIR/stats/stats.json; without it runs `entrain stats RUN_DIR` (its defaults) first."""
 
-    from . import statistics
-    from .reference_data import load_study
-    from .run_record import RunRecord
-    from .statistics.progress import progress_bar
-    from .statistics.report import write_report
+    from . import statistics  # deferred: the statistics package (tens of ms)
+    from .statistics.progress import progress_bar  # deferred: the statistics package (tens of ms)
+    from .statistics.report import write_report  # deferred: the statistics package (tens of ms)
 
     try:
         load_study(reference)

@@ -23,9 +23,10 @@ import numpy as np
 import yaml
 
 from .errors import SceneError
-from .metrics import result_columns, results_for
+from .metrics import result_columns, results_for, sphere_columns
 from .run_record import RunRecord
 from .scene import Scene, builtin_scenes, load_scene
+from .reference_data import load_curve
 
 __all__ = ["ComparedRun", "load_runs", "parse_spheres", "table", "plot"]
 
@@ -177,7 +178,6 @@ def format_table(rows: Sequence[dict]) -> str:
 
 def _series(record: ComparedRun) -> tuple[np.ndarray, np.ndarray, str]:
     """The run's time series of the reference quantity, the mean over its spheres: (t, y, y label)."""
-    from .metrics import sphere_columns
 
     reference = record.judged.reference
     quantity = reference.quantity
@@ -203,10 +203,10 @@ def _series(record: ComparedRun) -> tuple[np.ndarray, np.ndarray, str]:
 
 def plot(records: Sequence[ComparedRun], path: Path) -> Path:
     """Every run's time series of the reference quantity beside the reference (value or curve)."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     drawn: set[str] = set()
@@ -221,8 +221,6 @@ def plot(records: Sequence[ComparedRun], path: Path) -> Path:
             continue
         drawn.add(reference.name)
         if reference.curve:
-            from .reference_data import load_curve
-
             tr, ur = load_curve(reference.curve)
             ax.plot(tr, -ur, "ko", ms=3, label=reference.name)
         else:

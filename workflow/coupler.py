@@ -64,6 +64,10 @@ from workflow.phases import Release
 from workflow.stability import Unstable, check_forces, check_states
 from workflow.timestep import AdaptiveSteps, FixedSteps, Step, surface_speed
 from workflow.transport import open_transport
+from workflow.scene.derived import derive
+from adapters.openfoam import OpenFOAMFluid
+from adapters.prescribed import PrescribedMotion
+from adapters.yade import YadeParticipant
 
 if TYPE_CHECKING:
     from workflow.checkpoint.resume import Resume
@@ -108,12 +112,8 @@ def run_scene(
     clock.span("startup")
     run_dir = Path(run_dir).resolve()
     if derived is None:
-        from workflow.scene.derived import derive
-
         derived = derive(scene)
     if fluid is None:
-        from adapters.openfoam import OpenFOAMFluid
-
         fluid = OpenFOAMFluid(scene, derived, n_procs)
     if particles is None:
         particles = _particle_participant(scene, derived)
@@ -389,14 +389,10 @@ def _cpu_seconds() -> float:
 def _particle_participant(scene: Scene, derived: Derived) -> ParticleParticipant:
     backend = scene.dem.backend
     if backend == "prescribed":
-        from adapters.prescribed import PrescribedMotion
-
         return PrescribedMotion(
             derived.particles, time_step=float(derived.time_step), release_time=scene.run.release_time
         )
     if backend == "yade":
-        from adapters.yade import YadeParticipant
-
         return YadeParticipant(scene, derived)
     raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed, yade")
 

@@ -48,6 +48,10 @@ import numpy as np
 
 from .run_record import History, RunRecord, read_history
 from .timesplit import columns
+from .scene.models import PARTICLE_QUANTITIES, STATISTICS_QUANTITIES
+from .errors import ProgramFailed
+from .statistics.run_statistics import statistics_scalar
+from workflow.reference_data import load_curve
 
 if TYPE_CHECKING:
     from workflow.scene import Scene
@@ -238,7 +242,6 @@ def results_for(scene: Scene, run: RunRecord | Path | str) -> dict:
     over its default window; ``value`` (and ``error``) are null where the run gives none,
     ``why`` says why.
     """
-    from .scene.models import PARTICLE_QUANTITIES, STATISTICS_QUANTITIES
 
     reference = scene.reference
     quantity = _get(reference, "quantity") if reference is not None else None
@@ -278,8 +281,6 @@ def results_for(scene: Scene, run: RunRecord | Path | str) -> dict:
         else:
             results["time_of_peak"] = float(at[0])
         if curve:
-            from workflow.reference_data import load_curve
-
             t_ref, uz_ref = load_curve(curve)
             time = np.asarray(history["time"])
             uz = np.asarray(history["velocity"])[:, columns[0], 2]
@@ -311,9 +312,6 @@ def results_for(scene: Scene, run: RunRecord | Path | str) -> dict:
 
 
 def _statistics_result(reference: object, quantity: str, record: RunRecord) -> dict:
-    from .errors import ProgramFailed
-    from .statistics.run_statistics import statistics_scalar
-
     try:
         value, why = statistics_scalar(record, quantity)
     except ProgramFailed as error:  # postProcess (the cell centres and volumes): the run is not at fault

@@ -433,7 +433,7 @@ class ParticleSeries:
 
     def write(self, step: int, time: float, states: ParticleStates, forces: HydroForces) -> Path:
         """One ``.vtp`` of the particles at ``step``; the collection is rewritten to list it."""
-        import pyvista  # slow to import; only runs that write output pay for it
+        import pyvista  # deferred: pyvista (slow to import), only for runs that write output
 
         cloud = pyvista.PolyData(np.ascontiguousarray(states.position))
         cloud.point_data["id"] = states.id

@@ -20,8 +20,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from adapters.yade import SOCKET_NAME as YADE_SOCKET_NAME
-from .scene.derived import Derived
+from .scene.derived import Derived, MEMORY_OVERHEAD_BYTES
 from .errors import SceneError
+from .safe_read import shown
 from .transport import SOCKET_NAME as FLUID_SOCKET_NAME
 from .transport import _UNIX_PATH_MAX as UNIX_PATH_MAX  # the transport's own limit: one number
 
@@ -38,7 +39,6 @@ __all__ = [
     "estimate",
     "check_cost",
     "check_max_cpu_hours",
-    "show_path",
     "format_bytes",
     "DEFAULT_MAX_CPU_HOURS",
     "ROOM_INSIDE_RUN_DIR",
@@ -57,17 +57,6 @@ ROOM_INSIDE_RUN_DIR = 128
 (``case/processor15/0.0123456789/uniform/time`` is about 45 bytes)."""
 
 _NAME_MAX, _PATH_MAX = 255, 4096  # Linux's, when pathconf cannot tell
-_SHOWN = 100  # characters of a path shown in a message before it is cut
-
-
-def show_path(path: str | os.PathLike[str]) -> str:
-    """The path as a message shows it: quoted, and cut when very long."""
-    text = os.fspath(path)
-    if len(text) <= _SHOWN:
-        return repr(text)
-    return f"{text[:_SHOWN]!r}... ({len(os.fsencode(text))} bytes)"
-
-
 def _nearest_existing(path: Path) -> Path:
     """The deepest ancestor of ``path`` (or itself) that exists; ``/`` at worst."""
     for candidate in (path, *path.parents):
@@ -93,13 +82,13 @@ def check_path_limits(key: str, path: str | os.PathLike[str], room: int = 0) -> 
     try:
         absolute = Path(os.path.abspath(os.fspath(path)))
     except (ValueError, OSError) as error:  # a NUL byte, or the cwd is gone
-        raise SceneError(f"{key}: got {show_path(os.fspath(path))}; accepted: a path ({error})") from None
+        raise SceneError(f"{key}: got {shown(os.fspath(path))}; accepted: a path ({error})") from None
     name_max = _limit(absolute, "PC_NAME_MAX", _NAME_MAX)
     for part in absolute.parts:
         size = len(os.fsencode(part))
         if size > name_max:
             raise SceneError(
-                f"{key}: got {show_path(path)}; accepted: path components of at most {name_max} "
+                f"{key}: got {shown(path)}; accepted: path components of at most {name_max} "
                 f"bytes (NAME_MAX; one is {size}): use a shorter name"
             )
     path_max = _limit(absolute, "PC_PATH_MAX", _PATH_MAX) - 1  # the NUL
@@ -107,7 +96,7 @@ def check_path_limits(key: str, path: str | os.PathLike[str], room: int = 0) -> 
     if size > path_max:
         room_text = f" plus {room} for the files inside it" if room else ""
         raise SceneError(
-            f"{key}: got {show_path(path)}; accepted: a path of at most {path_max} bytes (PATH_MAX; "
+            f"{key}: got {shown(path)}; accepted: a path of at most {path_max} bytes (PATH_MAX; "
             f"this one is {len(os.fsencode(absolute))}{room_text}): use a shorter one"
         )
 
@@ -121,13 +110,13 @@ def check_creatable(key: str, path: str | os.PathLike[str]) -> None:
     ancestor = _nearest_existing(absolute.parent)
     if not ancestor.is_dir():
         raise SceneError(
-            f"{key}: got {show_path(path)}; accepted: a directory that can be created "
-            f"({show_path(ancestor)} is not a directory): choose another {key}"
+            f"{key}: got {shown(path)}; accepted: a directory that can be created "
+            f"({shown(ancestor)} is not a directory): choose another {key}"
         )
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise SceneError(
-            f"{key}: got {show_path(path)}; accepted: a directory that can be created "
-            f"({show_path(ancestor)} is not writable): choose another {key}"
+            f"{key}: got {shown(path)}; accepted: a directory that can be created "
+            f"({shown(ancestor)} is not writable): choose another {key}"
         )
 
 
@@ -156,8 +145,8 @@ def check_sockets(key: str, scene: Scene, run_dir: str | os.PathLike[str]) -> No
         else:
             how = "a shorter directory, or --set coupling.socket=tcp"
         raise SceneError(
-            f"{key}: got {show_path(run_dir)}; accepted: a run directory whose Unix sockets fit in "
-            f"{UNIX_PATH_MAX} bytes ({whose} {path.name} would be {size} bytes at {show_path(path)}): "
+            f"{key}: got {shown(run_dir)}; accepted: a run directory whose Unix sockets fit in "
+            f"{UNIX_PATH_MAX} bytes ({whose} {path.name} would be {size} bytes at {shown(path)}): "
             f"use {how}"
         )
 
@@ -254,7 +243,6 @@ def estimate(derived: Derived, n_procs: int = 1) -> Estimate:
     (pimpleFoam's peak resident memory, serial) plus the fixed part of it once more for
     every further MPI rank (each rank loads its own libraries and dictionaries), and
     ``estimated_total_cost_s`` (pimpleFoam's and the DEM's CPU)."""
-    from .scene.derived import MEMORY_OVERHEAD_BYTES
 
     ranks = (max(1, int(n_procs)) - 1) * MEMORY_OVERHEAD_BYTES
     return Estimate(int(derived.cells), float(derived.estimated_memory_bytes) + ranks,
@@ -265,7 +253,6 @@ def memory_per_rank(derived: Derived, n_procs: int) -> float:
     """pimpleFoam's estimated peak resident memory on each of ``n_procs`` ranks, bytes: the
     fixed part on every rank, the cells' and markers' part shared out (a rank holds the
     markers of its own spheres)."""
-    from .scene.derived import MEMORY_OVERHEAD_BYTES
 
     ranks = max(1, int(n_procs))
     return MEMORY_OVERHEAD_BYTES + (float(derived.estimated_memory_bytes) - MEMORY_OVERHEAD_BYTES) / ranks

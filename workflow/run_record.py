@@ -5,7 +5,6 @@
 ``case``), refusing anything else with one line that names what is missing
 (a ``SceneError``: exit 2 at the command line). Everything else is read
 lazily, once, when first asked for:
-
 - ``scene``: ``scene.yaml`` loaded, with its derived numbers (``scene.derived``);
 - ``summary``: ``summary.json`` ({} before the run wrote it), ``status``, ``phases``,
   ``phase(name)`` (a statistics window of ``summary.json``'s phases); ``open`` reads it strictly
@@ -48,6 +47,10 @@ import numpy as np
 from . import safe_read
 from .errors import SceneError
 from .run_layout import read_summary
+from .prelaunch import machine_memory_bytes
+from .scene import load_scene
+from .checkpoint import store
+from .case_fields import CaseFields, case_viscosity, cell_geometry, incomplete_times, lowest_point
 
 if TYPE_CHECKING:
     from workflow.checkpoint.store import Checkpoint
@@ -80,7 +83,6 @@ _PER_SPHERE = ("position", "velocity", "angular_velocity", "hydro_force", "hydro
 
 def _read_budget() -> int:
     """Bytes of ``particles.h5`` a reader may hold: half the machine's memory (8 GiB when unknown)."""
-    from .prelaunch import machine_memory_bytes
 
     memory = machine_memory_bytes()
     return memory // 2 if memory else 8 << 30
@@ -245,7 +247,6 @@ class RunRecord:
     @cached_property
     def scene(self) -> Scene:
         """``scene.yaml``, loaded (its derived numbers in ``scene.derived``)."""
-        from .scene import load_scene
 
         return load_scene(str(self.path / "scene.yaml"))
 
@@ -361,7 +362,6 @@ class RunRecord:
     @cached_property
     def incomplete_times(self) -> list[str]:
         """The case's time directories (relative to the run) that hold no ``U``: not averaged, named."""
-        from .case_fields import incomplete_times  # noqa: PLC0415 - foamlib: only where a case is read
 
         found = [f"case/{name}" for name in incomplete_times(self.case_dir)]
         processors = sorted(self.case_dir.glob("processor*")) if self.case_dir.is_dir() else []
@@ -372,15 +372,12 @@ class RunRecord:
     @cached_property
     def written_times(self) -> dict[str, float]:
         """The case's written times holding ``U`` (reconstructed or decomposed): name -> time, in order."""
-        from .case_fields import CaseFields  # noqa: PLC0415 - foamlib: only where a case is read
 
         return CaseFields(self.case_dir, 0).times
 
     def cell_geometry(self) -> CellGeometry:
         """The mesh's cell centres and volumes (OpenFOAM's, once: ``stats/mesh/``, ``logs/postProcess.log``)."""
         if "_geometry" not in self.__dict__:
-            from .case_fields import cell_geometry  # noqa: PLC0415 - foamlib: only where a case is read
-
             geometry = cell_geometry(self.case_dir, self.stats_dir / "mesh", self.path / "logs")
             expected = self.summary.get("cells")
             if expected is not None and geometry.cells != expected:
@@ -392,20 +389,17 @@ class RunRecord:
 
     def fields(self) -> CaseFields:
         """The case's cell fields in the whole mesh's order (:class:`workflow.statistics.CaseFields`)."""
-        from .case_fields import CaseFields  # noqa: PLC0415 - foamlib: only where a case is read
 
         return CaseFields(self.case_dir, self.cell_geometry().cells)
 
     @cached_property
     def viscosity(self) -> float:
         """nu, m²/s, from ``case/constant/transportProperties``."""
-        from .case_fields import case_viscosity  # noqa: PLC0415 - foamlib: only where a case is read
 
         return case_viscosity(self.case_dir)
 
     def lowest_point(self, axis: str) -> float:
         """The mesh's lowest point along ``axis`` (the wall of the profiles), m."""
-        from .case_fields import lowest_point  # noqa: PLC0415 - foamlib: only where a case is read
 
         return lowest_point(self.case_dir, axis)
 
@@ -413,13 +407,11 @@ class RunRecord:
     @property
     def checkpoints(self) -> list[Path]:
         """The ``checkpoints/step-*`` directories, oldest first (not verified)."""
-        from .checkpoint import store
 
         return store.checkpoints(self.path)
 
     def latest_checkpoint(self) -> Checkpoint | None:
         """The newest checkpoint that verifies (``workflow.checkpoint.store.latest``), or None."""
-        from .checkpoint import store
 
         return store.latest(self.path)[0]
 

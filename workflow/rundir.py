@@ -39,7 +39,8 @@ from pathlib import Path
 from typing import Literal
 
 from .errors import SceneError
-from .prelaunch import ROOM_INSIDE_RUN_DIR, check_creatable, check_path_limits, show_path
+from .safe_read import shown
+from .prelaunch import ROOM_INSIDE_RUN_DIR, check_creatable, check_path_limits
 
 __all__ = ["RUN_MARKER", "SWEEP_MARKER", "Kind", "check", "create", "entries", "read_marker", "marker_name"]
 
@@ -80,16 +81,16 @@ def _open_dir(out: Path, key: str) -> int:
     except OSError as error:
         if os.path.islink(out):
             raise SceneError(
-                f"{key}: got {show_path(out)}, a symbolic link (to {show_path(os.readlink(out))}); "
+                f"{key}: got {shown(out)}, a symbolic link (to {shown(os.readlink(out))}); "
                 f"accepted: a real directory (entrain never writes or deletes through a link): "
                 f"give the link's target as {key}, or choose another"
             ) from None
         if error.errno == errno.ENOTDIR:
             raise SceneError(
-                f"{key}: got {show_path(out)}; accepted: a directory path (this is a file)"
+                f"{key}: got {shown(out)}; accepted: a directory path (this is a file)"
             ) from None
         raise SceneError(
-            f"{key}: got {show_path(out)}; accepted: a directory entrain can open ({error.strerror})"
+            f"{key}: got {shown(out)}; accepted: a directory entrain can open ({error.strerror})"
         ) from None
 
 
@@ -134,12 +135,12 @@ def _judge(fd: int, out: Path, kind: Kind, overwrite: bool, key: str) -> bool:
     try:
         names = [name for name in os.listdir(fd) if name != _LOCK_NAME]  # a lock alone: empty
     except OSError as error:
-        raise SceneError(f"{key}: got {show_path(out)}; accepted: a directory entrain can read ({error.strerror})") from None
+        raise SceneError(f"{key}: got {shown(out)}; accepted: a directory entrain can read ({error.strerror})") from None
     if not names:
         return False
     if not overwrite:
         raise SceneError(
-            f"{key}: got {show_path(out)}, which is not empty; accepted: a new or empty directory, "
+            f"{key}: got {shown(out)}, which is not empty; accepted: a new or empty directory, "
             f"or --overwrite (for a directory entrain made)"
         )
     marker = _read_marker_at(fd, marker_name(kind))
@@ -153,7 +154,7 @@ def _judge(fd: int, out: Path, kind: Kind, overwrite: bool, key: str) -> bool:
     else:
         why = f"which holds no {marker_name(kind)} marker (entrain did not make it)"
     raise SceneError(
-        f"{key}: got {show_path(out)}, {why}; accepted with --overwrite: only a directory entrain "
+        f"{key}: got {shown(out)}, {why}; accepted with --overwrite: only a directory entrain "
         f"made and marked: {_go_ahead(key)}"
     )
 
@@ -170,7 +171,7 @@ def entries(out: str | os.PathLike[str], key: str = "--out") -> list[str] | None
     try:
         return os.listdir(fd)
     except OSError as error:
-        raise SceneError(f"{key}: got {show_path(out)}; accepted: a directory entrain can read ({error.strerror})") from None
+        raise SceneError(f"{key}: got {shown(out)}; accepted: a directory entrain can read ({error.strerror})") from None
     finally:
         os.close(fd)
 
@@ -204,7 +205,7 @@ def _empty(fd: int, out: Path, kind: Kind, key: str, keep: tuple[str, ...] = ())
         os.unlink(marker, dir_fd=fd)
     except OSError as error:
         raise SceneError(
-            f"{key}: got {show_path(out)}; accepted: a directory entrain can empty "
+            f"{key}: got {shown(out)}; accepted: a directory entrain can empty "
             f"({error.strerror}: {error.filename!r}): {_go_ahead(key)}"
         ) from None
 
@@ -223,7 +224,7 @@ def create(out: str | os.PathLike[str], kind: Kind = "run", overwrite: bool = Fa
         pass
     except OSError as error:
         raise SceneError(
-            f"{key}: got {show_path(out)}; accepted: a directory that can be created ({error.strerror})"
+            f"{key}: got {shown(out)}; accepted: a directory that can be created ({error.strerror})"
         ) from None
     fd = _open_dir(out, key)
     try:
@@ -235,7 +236,7 @@ def create(out: str | os.PathLike[str], kind: Kind = "run", overwrite: bool = Fa
             f.write(_marker_text(kind))
     except FileExistsError:
         raise SceneError(
-            f"{key}: got {show_path(out)}, which changed while entrain prepared it; accepted: a "
+            f"{key}: got {shown(out)}, which changed while entrain prepared it; accepted: a "
             f"directory nothing else writes into: {_go_ahead(key)}"
         ) from None
     finally:

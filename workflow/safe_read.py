@@ -233,7 +233,7 @@ def open_hdf5(path: str | os.PathLike[str], key: str, limit: int, what: str = "a
     Read datasets through :func:`h5_dataset`, which judges each one's layout
     before a byte of it is read.
     """
-    import h5py
+    import h5py  # deferred: h5py
 
     with open_regular(path, key, limit, what) as handle:
         try:
@@ -262,7 +262,7 @@ def h5_dataset(
     size is at most ``max_bytes`` (a dataset declared with 10^11 rows and no
     data is refused here, before h5py allocates for it).
     """
-    import h5py
+    import h5py  # deferred: h5py
 
     parts = [part for part in name.split("/") if part]
     for depth in range(1, len(parts) + 1):

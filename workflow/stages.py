@@ -28,7 +28,7 @@ from .checkpoint import resume as resuming
 from .checkpoint import store
 from .errors import SceneError
 from .outputs import write_summary
-from .prelaunch import show_path
+from .safe_read import shown
 from .run_layout import read_summary
 from .safe_read import UnreadableFile
 from .scene import load_scene
@@ -133,7 +133,7 @@ def _check_same(scene: Scene, saved: Scene, run_dir: Path) -> None:
     found = resuming.first_difference(now, then)
     if found is not None:
         key, value, was = found
-        raise SceneError(f"{key}: got {value!r}; accepted: {was!r}, the value of {show_path(run_dir / 'scene.yaml')} "
+        raise SceneError(f"{key}: got {value!r}; accepted: {was!r}, the value of {shown(run_dir / 'scene.yaml')} "
                          f"(a resumed run may change run.end_time only)")
 
 
@@ -156,7 +156,7 @@ def prepare_resume(run_dir: Path, overrides: list[str] | tuple[str, ...], n_proc
         if found is not None:
             raise SceneError(
                 f"run.precursor: got a precursor stage whose {found[0]} is {found[1]!r}; accepted: "
-                f"{found[2]!r}, the value of {show_path(precursor_dir / 'scene.yaml')} (the precursor it ran)")
+                f"{found[2]!r}, the value of {shown(precursor_dir / 'scene.yaml')} (the precursor it ran)")
     elif precursor_done:
         precursor_done = False
     try:
@@ -170,7 +170,7 @@ def prepare_resume(run_dir: Path, overrides: list[str] | tuple[str, ...], n_proc
         elif ((_summary(run_dir) or {}).get("status") == "completed"
               and (_summary(run_dir) or {}).get("stage") == "main"):
             raise SceneError(
-                f"--resume: got {show_path(run_dir)}, whose stages both completed and whose main stage "
+                f"--resume: got {shown(run_dir)}, whose stages both completed and whose main stage "
                 f"has no checkpoint; accepted: a staged run with a stage to continue (a completed main "
                 f"stage continues from a checkpoint, with a later run.end_time)")
     except BaseException:
@@ -199,7 +199,7 @@ def run_stages(scene: Scene, run_dir: Path, n_procs: int = 1, resume: StagedResu
     """Run ``scene`` in ``run_dir``: as one run without ``run.precursor``, else its precursor stage,
     then the main stage (module docstring). Returns the summary of RUN (the main stage's, or the
     precursor's outcome when it did not complete)."""
-    from .coupler import run_scene  # heavy (the participants), and only needed here
+    from .coupler import run_scene  # deferred: the coupler imports its participants, only for a run
 
     if scene.run.precursor is None:
         return run_scene(scene, run_dir, n_procs=n_procs, resume=resume, progress=progress)

@@ -47,11 +47,12 @@ from . import prelaunch, processes, rundir
 from .case import stale_files
 from .scene.derived import derive
 from .errors import ProgramFailed, SceneError
-from .safe_read import read_json
+from .safe_read import read_json, shown
 from .metrics import result_columns, results_for
 from .run_record import RunRecord
 from .timesplit import columns
 from .scene import Scene, load_scene
+from .coupler import run_scene
 
 __all__ = ["Param", "Point", "Sweep", "parse_param", "plan", "FINAL_STATUSES", "COLUMNS", "MAX_POINTS"]
 
@@ -231,7 +232,7 @@ class Sweep:
         stamp = out / "sweep.json"
         if "sweep.json" not in names or not stamp.is_file() or stamp.is_symlink():
             raise SceneError(
-                f"--out: got {prelaunch.show_path(out)}, which is not empty and holds no sweep.json; "
+                f"--out: got {shown(out)}, which is not empty and holds no sweep.json; "
                 f"accepted: a new or empty directory, or an entrain sweep directory to resume"
             )
         previous = read_json(stamp, "--out", SWEEP_STAMP_BYTES, "an entrain sweep directory's sweep.json")
@@ -239,7 +240,7 @@ class Sweep:
                 or previous.get("set") != self.fixed:
             scene, fixed = (previous.get("scene"), previous.get("set")) if isinstance(previous, dict) else (None, None)
             raise SceneError(
-                f"--out: got {prelaunch.show_path(out)}, a sweep of {scene!r} with --set "
+                f"--out: got {shown(out)}, a sweep of {scene!r} with --set "
                 f"{fixed}; accepted: the same scene and --set to resume it, or a new directory"
             )
 
@@ -258,8 +259,6 @@ class Sweep:
         if not self.scenes:
             self.validate()
         if run_one is None:
-            from .coupler import run_scene
-
             def run_one(scene: Scene, run_dir: Path) -> dict:
                 return run_scene(scene, run_dir, progress=False)
 
@@ -271,7 +270,7 @@ class Sweep:
             known = read_json(stamp, "--out", SWEEP_STAMP_BYTES, "an entrain sweep directory's sweep.json").get(
                 "params", {})
             if not isinstance(known, dict) or not all(isinstance(v, list) for v in known.values()):
-                raise SceneError(f"--out: got {prelaunch.show_path(self.out)}, whose sweep.json has params "
+                raise SceneError(f"--out: got {shown(self.out)}, whose sweep.json has params "
                                  f"{type(known).__name__}; accepted: an entrain sweep directory to resume")
             for key, values in identity["params"].items():
                 known[key] = list(dict.fromkeys([*known.get(key, []), *values]))
@@ -396,10 +395,10 @@ def _point_label(row: dict, keys: Sequence[str]) -> str:
 def plot_error_vs_cost(rows: Sequence[dict], path: Path, title: str = "", keys: Sequence[str] = ()) -> Path | None:
     """Log-log error (the scene's metric) against CPU seconds, each point named by its
     parameter values (``keys``); runs without an error are listed below the chart."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     plotted = [r for r in rows if _positive(r.get("error")) and _positive(r.get("cpu_s"))]
     others = [r for r in rows if r not in plotted]

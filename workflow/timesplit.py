@@ -159,7 +159,7 @@ def solve_times(path: Path) -> dict | None:
     puts 44 % of pimpleFoam's samples there, 46 % in the linear solvers
     (docs/outputs.md).
     """
-    from foamlib import FoamFile
+    from foamlib import FoamFile  # deferred: foamlib imports asyncio and rich
 
     try:
         triggers = FoamFile(path)["profiling"]

@@ -79,8 +79,8 @@ def deposit(spec: dict, modules: str) -> dict:
     settle = _settle_spec(spec)
     scene = DemScene(spec, modules)
     O = scene.O
-    from yade import config  # noqa: PLC0415 - importable only once DemScene has put YADE's modules on sys.path
-    from yade import utils  # noqa: PLC0415
+    from yade import config  # deferred: importable only inside YADE, once DemScene has put its modules on sys.path
+    from yade import utils  # deferred: importable only inside YADE, once DemScene has put its modules on sys.path
 
     O.engines[-1].damping = settle["damping"]
     steps, unbalanced, speed, settled, quenches = 0, math.inf, math.inf, False, 0

@@ -104,8 +104,9 @@ def _import_yade(modules: str):
     """YADE as a module: no launcher, no servers."""
     sys.path.insert(0, modules)
     try:
-        import yade  # noqa: F401 - registers the classes used below
-        from yade import O, utils, wrapper
+        # deferred: importable only inside YADE, once DemScene has put its modules on sys.path
+        import yade  # noqa: F401 - registers the classes used below (deferred: above)
+        from yade import O, utils, wrapper  # deferred: importable only inside YADE
     except ImportError as error:
         raise ClientError(f"cannot import yade from {modules}: {error}") from None
     if not hasattr(wrapper, "Subdomain") or not hasattr(wrapper.Subdomain, "getStateValuesFromIds"):

@@ -104,10 +104,10 @@ def plot_bed(path: Path, frame: BedFrame, position: np.ndarray, diameter: np.nda
              edges: np.ndarray, fraction: np.ndarray, before: np.ndarray, after: np.ndarray, title: str) -> None:
     """A figure: the solid fraction against height, the protrusions before and after water-working, and the
     bed seen from above (centres coloured by height, fixed ones marked)."""
-    import matplotlib  # noqa: PLC0415 - a heavy import, only when a figure is asked for
+    import matplotlib  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     D = frame.diameter
     a, b = frame.plane_axes

@@ -4,7 +4,6 @@
 file missing or unlisted). ``check`` then judges what they hold, so that a
 checkpoint whose manifest was written over damaged files (or by hand) is
 refused as well, before anything is launched:
-
 - ``scene.yaml`` loads (the checkpoint's own scene: the spheres, the DEM);
 - ``coupler.json`` has every counter of its type and range, of the manifest's
   step, time and dt, and names the participants a resume launches
@@ -40,9 +39,10 @@ from workflow.exchange import ParticleStates
 from workflow.outputs import HISTORY_TAIL, load_tail
 from workflow.safe_read import open_regular
 
-from . import foam_times
+from . import foam_times, store
 from . import state as coupler_state
-from . import store
+from workflow.scene import load_scene
+from workflow.scene.derived import derive
 
 __all__ = ["Verified", "check", "OPENFOAM", "YADE_SCENE", "FOAM_FIELDS"]
 
@@ -70,8 +70,6 @@ class Verified:
 
 def check(checkpoint: store.Checkpoint, fluid: str = OPENFOAM) -> Verified | str:
     """``checkpoint`` judged whole (the module's list), or why it does not count (one line)."""
-    from workflow.scene import load_scene
-    from workflow.scene.derived import derive
 
     path, name = checkpoint.path, checkpoint.path.name
     files = {entry["path"] for entry in checkpoint.manifest["files"]}

@@ -39,12 +39,14 @@ from workflow import rundir
 from workflow.errors import SceneError
 from workflow.exchange import ParticleStates
 from workflow.outputs import ParticleHistory
-from workflow.prelaunch import show_path
-from workflow.safe_read import UnreadableFile, read_json
+from workflow.safe_read import UnreadableFile, read_json, shown
 
-from . import contents
+from . import contents, store
 from . import state as coupler_state
-from . import store
+from workflow.case import render_case
+from workflow.scene.derived import derive
+from workflow.scene import load_scene
+import json
 
 __all__ = ["Resume", "prepare", "check_run_dir", "usable", "first_difference", "REBUILT"]
 
@@ -103,8 +105,6 @@ def _plain(scene: Any) -> dict:
 def _check_same_case(scene: Any, derived: Any, saved_scene: Any, checkpoint: store.Checkpoint) -> None:
     """The longer run must mesh as the run did: a prescribed path over a longer time can widen the
     uniform box (and so the mesh), which the checkpoint's fields do not fit."""
-    from workflow.case import render_case
-    from workflow.scene.derived import derive
 
     library = Path("/libentrainIBM.so")  # the same path for both: only the mesh and options compared
     now = render_case(scene, derived, library)
@@ -120,8 +120,6 @@ def _check_same_case(scene: Any, derived: Any, saved_scene: Any, checkpoint: sto
 
 
 def _plain_case(entries: Any) -> Any:
-    import json
-
     return json.loads(json.dumps(entries, default=lambda v: repr(v)))
 
 
@@ -130,7 +128,7 @@ def check_run_dir(run_dir: Path) -> None:
     run_dir = Path(run_dir)
     if not run_dir.is_dir() or run_dir.is_symlink() or rundir.read_marker(run_dir, "run") is None:
         raise SceneError(
-            f"--resume: got {show_path(run_dir)}; accepted: a run directory entrain made (it holds .entrain-run)"
+            f"--resume: got {shown(run_dir)}; accepted: a run directory entrain made (it holds .entrain-run)"
         )
 
 
@@ -157,7 +155,7 @@ def _completed_end(run_dir: Path) -> float | None:
         summary = read_json(path, "summary.json", _SUMMARY_MAX_BYTES, "the run's summary.json")
     except UnreadableFile as error:
         raise SceneError(
-            f"--resume: got {show_path(run_dir)}, whose summary.json cannot be read ({_after(error, path)}); "
+            f"--resume: got {shown(run_dir)}, whose summary.json cannot be read ({_after(error, path)}); "
             f"accepted: a run directory whose summary.json (the coupler writes it first) says how the run ended"
         ) from None
     if summary.get("status") != "completed":
@@ -165,14 +163,14 @@ def _completed_end(run_dir: Path) -> float | None:
     end = summary.get("sim_time")
     if type(end) not in (int, float) or not math.isfinite(end):
         raise SceneError(
-            f"--resume: got {show_path(run_dir)}, whose summary.json says completed with sim_time {end!r}; "
+            f"--resume: got {shown(run_dir)}, whose summary.json says completed with sim_time {end!r}; "
             f"accepted: a summary.json entrain wrote"
         )
     return float(end)
 
 
 def _after(error: UnreadableFile, path: Path) -> str:
-    text, prefix = str(error), f"summary.json: got {show_path(path)}, "
+    text, prefix = str(error), f"summary.json: got {shown(path)}, "
     return (text[len(prefix):] if text.startswith(prefix) else text).split("; accepted:")[0]
 
 
@@ -184,7 +182,7 @@ def _check_case(run_dir: Path, n_procs: int) -> None:
     for mesh in [case / "system", *meshes]:
         if not mesh.is_dir():
             raise SceneError(
-                f"--resume: got {show_path(run_dir)}, whose {mesh.relative_to(run_dir)} is missing; "
+                f"--resume: got {shown(run_dir)}, whose {mesh.relative_to(run_dir)} is missing; "
                 f"accepted: a run directory with the case the run meshed"
             )
 
@@ -194,18 +192,16 @@ def prepare(
 ) -> tuple[Any, Any, Resume]:
     """The scene, its derived numbers and the ``Resume`` of ``run_dir``; SceneError if it cannot
     resume. Changes nothing in ``run_dir`` but ``REBUILT`` (``Resume.commit`` or ``abandon``)."""
-    from workflow.scene import load_scene
-    from workflow.scene.derived import derive
 
     run_dir = Path(run_dir)
-    shown = show_path(run_dir)
+    given = shown(run_dir)
     check_run_dir(run_dir)
     verified, skipped = usable(run_dir, fluid)
     if verified is None:
         named = skipped[:3] + ([f"and {len(skipped) - 3} more"] if len(skipped) > 3 else [])
         why = f" ({'; '.join(named)})" if skipped else ""
         raise SceneError(
-            f"--resume: got {shown}, which holds no complete checkpoint{why}; accepted: a run directory "
+            f"--resume: got {given}, which holds no complete checkpoint{why}; accepted: a run directory "
             f"with one (run.checkpoint, or a run stopped by SIGINT/SIGTERM)"
         )
     checkpoint, state = verified.checkpoint, verified.state
@@ -246,7 +242,7 @@ def prepare(
         ParticleHistory.rebuild(run_dir / "particles.h5", verified.tail, scene, derived.particles, into=rebuilt)
     except ValueError as error:
         raise SceneError(
-            f"--resume: got {shown}, whose {error}; accepted: a run directory whose particles.h5 "
+            f"--resume: got {given}, whose {error}; accepted: a run directory whose particles.h5 "
             f"holds the rows of {checkpoint.path.name} unharmed"
         ) from None
     resume = Resume(checkpoint, state, verified.next_states, tuple(skipped), run_dir, rebuilt)

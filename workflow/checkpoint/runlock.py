@@ -20,7 +20,7 @@ import stat
 from pathlib import Path
 
 from workflow.errors import SceneError
-from workflow.prelaunch import show_path
+from workflow.safe_read import shown
 
 __all__ = ["LOCK_NAME", "RunLock", "acquire"]
 
@@ -87,7 +87,7 @@ def acquire(run_dir: Path, key: str = "--out", announce: bool = True) -> RunLock
             created = True
     except OSError as error:
         raise SceneError(
-            f"{key}: got {show_path(run_dir)}; accepted: a run directory whose lock file "
+            f"{key}: got {shown(run_dir)}; accepted: a run directory whose lock file "
             f"{LOCK_NAME} can be opened ({error.strerror})"
         ) from None
     mode = os.fstat(fd).st_mode
@@ -95,7 +95,7 @@ def acquire(run_dir: Path, key: str = "--out", announce: bool = True) -> RunLock
         os.close(fd)
         kind = "a FIFO" if stat.S_ISFIFO(mode) else "not a regular file"
         raise SceneError(
-            f"{key}: got {show_path(run_dir)}, whose lock file {LOCK_NAME} is {kind}; accepted: a run "
+            f"{key}: got {shown(run_dir)}, whose lock file {LOCK_NAME} is {kind}; accepted: a run "
             f"directory whose {LOCK_NAME} is a regular file (remove it)"
         )
     os.set_blocking(fd, True)
@@ -106,11 +106,11 @@ def acquire(run_dir: Path, key: str = "--out", announce: bool = True) -> RunLock
         os.close(fd)
         if error.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
             raise SceneError(
-                f"{key}: got {show_path(run_dir)}, which another entrain run is using{holder}; "
+                f"{key}: got {shown(run_dir)}, which another entrain run is using{holder}; "
                 f"accepted: a run directory not in use (wait for it, or stop it first)"
             ) from None
         raise SceneError(
-            f"{key}: got {show_path(run_dir)}; accepted: a run directory that can be locked "
+            f"{key}: got {shown(run_dir)}; accepted: a run directory that can be locked "
             f"({error.strerror})"
         ) from None
     lock = RunLock(path, fd, created)

@@ -173,7 +173,7 @@ class BedContents:
 
 def write_bed(path: Path, bed: BedContents, profile: tuple[np.ndarray, np.ndarray],
               protrusion: tuple[np.ndarray, np.ndarray]) -> None:
-    import h5py
+    import h5py  # deferred: h5py
 
     path = Path(path)
     partial = path.with_name(path.name + ".partial")

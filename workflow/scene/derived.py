@@ -29,6 +29,7 @@ from .swept import check_paths_clear
 from .cells import cells_mesh, flow_speed_scale
 from .flow import fluid_moments
 from .sediment import SceneShields, scene_shields
+from workflow.phases import planned_release
 
 if TYPE_CHECKING:
     from .models import Scene
@@ -811,7 +812,6 @@ def _check_release_step(scene: Scene, time_step: float, steps: int) -> None:
     release = scene.run.release_time
     if release is None or scene.run.adaptive_time_step:
         return
-    from workflow.phases import planned_release
 
     last_held, _ = planned_release(release, time_step, steps)
     if last_held >= steps:

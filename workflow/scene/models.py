@@ -58,6 +58,7 @@ from .particles import MAX_SPHERES, ParticlesSpec, refuse_one_particle_block
 from .flow import Boundaries, Drive, InitialFlow, LESSpec, RestStart, check_flow
 from .cells import check_cells_mesh
 from .precursor import PrecursorSpec, check_precursor
+from ..reference_data import available
 
 if TYPE_CHECKING:
     from .derived import Derived
@@ -470,8 +471,6 @@ class Reference(_Model):
     @classmethod
     def _known_curve(cls, curve: str | None) -> str | None:
         if curve is not None:
-            from ..reference_data import available
-
             if curve not in available():
                 raise _Refused("one of " + ", ".join(sorted(available())))
         return curve

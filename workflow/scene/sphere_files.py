@@ -296,7 +296,7 @@ _H5_WHAT = "a particles.h5 written by entrain (docs/outputs.md)"
 
 def _rows_written(key: str, path: Path, history, count: int) -> int:
     """The ``rows`` attribute (absent: every row of ``time``), an integer in [1, count]."""
-    import h5py
+    import h5py  # deferred: h5py
 
     if count == 0:
         raise SceneError(f"{key}: got {shown(path)}, whose time has no rows; accepted: {_H5_WHAT}, at least one row")

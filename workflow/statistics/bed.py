@@ -105,7 +105,7 @@ def fit_log_law(height: np.ndarray, velocity: np.ndarray, u_tau: float, fit_rang
     below the range (or a range's width below it) and the k_s that makes the
     log law's mean match the points' for that y_b.
     """
-    from scipy.optimize import curve_fit
+    from scipy.optimize import curve_fit  # deferred: scipy.optimize, only for the bed's fit
 
     _checked_constants(kappa, additive)
     if not (math.isfinite(u_tau) and u_tau > 0):

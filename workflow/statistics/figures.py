@@ -22,10 +22,10 @@ __all__ = ["plot_fluid_profiles", "plot_series"]
 
 
 def _pyplot():
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     return plt
 
@@ -80,7 +80,7 @@ def plot_series(panels: Sequence[tuple[str, str, Mapping[str, tuple[np.ndarray, 
 
 
 def _save(figure, path: Path) -> Path:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

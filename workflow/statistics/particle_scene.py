@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from workflow.scene.flow import boundary_kinds, friction_velocity_estimate, wall_normal
 
 if TYPE_CHECKING:
     from workflow.scene import Scene
@@ -91,7 +92,6 @@ class ParticleScene:
         without free ones); u_tau the given one, else the drive's estimate (sqrt(G d), or Dean's
         correlation for a bulk-velocity drive; None without a drive). ValueError in one line for a
         scene without spheres."""
-        from workflow.scene.flow import boundary_kinds, friction_velocity_estimate, wall_normal
 
         particles = scene.derived.particles
         if particles.count == 0:

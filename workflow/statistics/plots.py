@@ -19,10 +19,10 @@ LOG_LAW_B = 5.2
 def plot_profiles(wall: WallProfiles, path: Path, title: str = "",
                   reference: ChannelReference | None = None) -> Path:
     """Write ``path`` (PNG): left U+ (log y+) with the reference and the log law, right u', v', w' +."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (a third of a second), only where a figure is drawn
 
     reference = reference or channel_reference()
     figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))

@@ -24,7 +24,7 @@ def progress_bar(description: str, quiet: bool = False, stream=None) -> Callable
         if not shown:
             yield from items
             return
-        from tqdm import tqdm
+        from tqdm import tqdm  # deferred: tqdm, only where a progress bar is shown
 
         items = list(items)
         yield from tqdm(items, desc=description, unit="time", file=stream, delay=DELAY_S, leave=False,

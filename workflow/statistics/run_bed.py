@@ -5,7 +5,6 @@ elsewhere ``bed`` is null with its reason. The heights are distances from the
 profile's wall (the domain's bottom face: the study's y = 0) and the top the
 drive's depth d (the lid, or the centre plane between two walls). The
 ranges, chosen here (``docs/outputs.md``):
-
 - the start: the lower of the profile's crest (the lowest layer above which
   every layer is clear fluid, fluid fraction at least ``CLEAR_FLUID``:
   ``fit_from`` ``crest``) and the bed's crest as made, k (the highest sphere
@@ -45,6 +44,7 @@ import numpy as np
 
 from .bed import fit_bed, log_law_bulk_velocity
 from .profiles import FluidProfiles
+from workflow.scene.flow import depth
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -94,7 +94,6 @@ def bed_statistics(record: RunRecord, profiles: FluidProfiles | None, why: dict,
     ``fit_from`` (m above the bottom face): the fit's lower end (None: the lower of the profile's crest
     and the bed's as made, the scene's highest sphere top); ValueError
     in one line naming ``--fit-from`` at or above the depth."""
-    from workflow.scene.flow import depth
 
     scene = record.scene
     d = depth(scene)

@@ -27,6 +27,7 @@ import numpy as np
 from ..run_record import TimeWindow
 from .profiles import AXES, FluidProfiles, ProfileAccumulator, axis_index
 from .wall_units import WallProfiles
+from workflow.run_record import RunRecord
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -50,8 +51,6 @@ def phase_window(run: Path | RunRecord, name: str) -> TimeWindow:
 
 
 def _record(run: Path | RunRecord) -> RunRecord:
-    from workflow.run_record import RunRecord
-
     return run if isinstance(run, RunRecord) else RunRecord(run)
 
 

@@ -2,7 +2,6 @@
 
 :func:`compute_statistics` reads the run through its record
 (``workflow.run_record.RunRecord``) and returns a :class:`RunStatistics`:
-
 - ``scalars``: the body of ``stats/stats.json`` (nested; a key is named by its
   dotted path, ``bed.k_s``); every key documented in ``docs/outputs.md`` is
   present, and one that does not apply to the run (no no-slip wall under the
@@ -53,6 +52,7 @@ from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
 from .running_means import running_fluid_profiles
 from .wall_units import WallProfiles, drive_friction_velocity, friction_velocity, in_wall_units
+from workflow.scene.flow import boundary_kinds, depth, driving_gradient
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -93,7 +93,6 @@ def _driving_force(record: RunRecord) -> tuple[float | None, str | None]:
 
     G is ``summary.json``'s ``drive.gradient_applied``, else (a summary without the drive's report)
     the scene's constant gradient."""
-    from workflow.scene.flow import depth, driving_gradient
 
     scene = record.scene
     if scene.flow.drive is None:
@@ -122,8 +121,6 @@ def _fluid(record: RunRecord, window: TimeWindow, phase: TimeWindow | None, axis
 
 def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | None, bed: dict | None,
            why: dict) -> dict:
-    from workflow.scene.flow import boundary_kinds
-
     sources: dict[str, float | None] = {"given": given, "total_stress_at_bed": None, "wall_shear": None,
                                         "total_stress": None}
     if bed is not None:
@@ -169,7 +166,6 @@ def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | Non
 
 def _scales(record: RunRecord, why: dict) -> dict:
     """The run's scales: sphere diameter D, flow depth d, density ratio s, submerged weight G (SI)."""
-    from workflow.scene.flow import depth
 
     scene = record.scene
     particles = scene.derived.particles
@@ -321,7 +317,6 @@ def _rows_window(window: TimeWindow, phase: TimeWindow | None) -> TimeWindow:
 
 def _is_channel(record: RunRecord) -> bool:
     """A drive and a no-slip wall: a channel flow, where u_tau and the channel's statistics mean something."""
-    from workflow.scene.flow import depth
 
     return record.scene.flow.drive is not None and depth(record.scene) is not None
 
@@ -337,7 +332,6 @@ def _null_leaves(tree: object, path: str) -> Iterable[str]:
 def _channel_reference(record: RunRecord, wall: WallProfiles | None, why: dict) -> dict | None:
     """Moser, Kim & Mansour's channel against our wall units, for a channel flow only: a driven flow
     with a no-slip wall (an open channel compared below y/d 0.3, REFERENCE.md section 7)."""
-    from workflow.scene.flow import boundary_kinds, depth
 
     scene = record.scene
     d = depth(scene)

@@ -32,6 +32,7 @@ from .figures import plot_fluid_profiles
 from .plots import plot_profiles
 from .run_profiles import write_profiles_csv
 from .run_statistics import RunStatistics
+from workflow.outputs import software_versions
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -62,9 +63,8 @@ def check_stats_dir(stats_dir: Path) -> None:
 
 
 def _write_h5(path: Path, record: RunRecord, stats: RunStatistics) -> Path:
-    import h5py
+    import h5py  # deferred: h5py
 
-    from workflow.outputs import software_versions
 
     tmp = path.with_suffix(".h5.tmp")
     window = stats.scalars["window"]
