@@ -87,7 +87,7 @@ _INDENTED_BLANK = re.compile(r"^[ \t]+\n", re.MULTILINE)
 def patch_kinds(scene: Scene) -> dict[str, str]:
     """What each boundary face is: ``inlet``, ``outlet``, ``slip``, ``wall`` or ``cyclic``."""
     # boundaries.* (workflow/scene/flow.py); a periodic face is a cyclic patch
-    return {face: "cyclic" if kind == "periodic" else kind for face, kind in boundary_kinds(scene).items()}
+    return {face: "cyclic" if kind == "periodic" else kind for face, kind in scene.derived.boundary_kinds.items()}
 
 
 def _block_mesh(scene: Scene, derived: Derived) -> dict[str, Any]:

@@ -234,7 +234,7 @@ def _reynolds(derived: Derived) -> str:
 
 def _flow(scene: Scene, derived: Derived) -> list[str]:
     """Boundaries, drive, turbulence model and the grid in wall units (channels)."""
-    kinds = boundary_kinds(scene)
+    kinds = derived.boundary_kinds
     lines = ["boundaries          " + ", ".join(f"{face} {kind}" for face, kind in kinds.items())]
     drive = scene.flow.drive
     if drive is not None:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .flowcase import MONITOR_PREFIX, wall_faces
-from .scene.flow import depth, driving_gradient
+from .scene.flow import driving_gradient
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -92,7 +92,7 @@ def drive_report(scene: Scene, run_dir: Path) -> dict | None:
             report["gradient_last"] = float(logged[-1])
         report["bulk_velocity"] = float(drive.velocity)
     report["gradient_applied"] = gradient
-    d = depth(scene)
+    d = scene.derived.depth
     report["friction_velocity_expected"] = (
         math.sqrt(gradient * d) if gradient is not None and d is not None and gradient > 0 else None
     )

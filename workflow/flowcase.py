@@ -49,7 +49,7 @@ _K_MODELS = ("kEqn", "dynamicKEqn")
 
 
 def wall_faces(scene: Scene) -> list[str]:
-    return [face for face, kind in boundary_kinds(scene).items() if kind == "wall"]
+    return [face for face, kind in scene.derived.boundary_kinds.items() if kind == "wall"]
 
 
 def drive_options(scene: Scene) -> dict[str, Any]:

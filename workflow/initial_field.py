@@ -41,15 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scene.flow import (
-    boundary_kinds,
-    bulk_velocity_estimate,
-    dean_friction_velocity,
-    depth,
-    friction_velocity_estimate,
-    wall_distance,
-    wall_normal,
-)
+from .scene.flow import bulk_velocity_estimate, dean_friction_velocity, friction_velocity_estimate, wall_distance
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -71,10 +63,10 @@ def cell_centres(derived: Derived) -> list[np.ndarray]:
 
 def _profile_and_shape(scene: Scene, n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(U/U_b, g, g') along the wall-normal axis at the centres n."""
-    axis, walls = wall_normal(boundary_kinds(scene))  # type: ignore[misc]  # checked by the scene
+    axis, _ = scene.derived.wall_normal  # type: ignore[misc]  # checked by the scene
     lo, hi = scene.domain.min[axis], scene.domain.max[axis]
     gap = hi - lo
-    depth = gap / 2 if len(walls) == 2 else gap
+    depth = float(scene.derived.depth)  # type: ignore[arg-type]
     mean = (8.0 / 7.0) * np.clip(wall_distance(scene, n) / depth, 0.0, 1.0) ** (1.0 / 7.0)
     eta = (n - lo) / gap
     g = np.sin(np.pi * eta) ** 2
@@ -85,7 +77,7 @@ def _profile_and_shape(scene: Scene, n: np.ndarray) -> tuple[np.ndarray, np.ndar
 def perturbation(scene: Scene, derived: Derived) -> np.ndarray:
     """u' at every cell centre, (cells, 3), before scaling: the curl of the seeded potential."""
     spec = scene.flow.initial
-    axis = wall_normal(boundary_kinds(scene))[0]  # type: ignore[index]
+    axis = derived.wall_normal[0]  # type: ignore[index]
     span = 1 if axis == 2 else 2
     centres = cell_centres(derived)
     lengths = np.subtract(scene.domain.max, scene.domain.min)
@@ -142,8 +134,7 @@ _RANDOM_SHARE = 0.25  # the random modes' peak, as a share of the streaks'
 def near_wall_structures(scene: Scene, derived: Derived, bulk: float, u_tau: float) -> np.ndarray:
     """The streaks and the spanwise waviness, (cells, 3), peak streak amplitude x U_b."""
     spec = scene.flow.initial
-    kinds = boundary_kinds(scene)
-    axis, walls = wall_normal(kinds)  # type: ignore[misc]
+    axis, walls = derived.wall_normal  # type: ignore[misc]
     span = 1 if axis == 2 else 2
     centres = cell_centres(derived)
     name = "xyz"[axis]
@@ -199,8 +190,8 @@ def initial_velocity(scene: Scene, derived: Derived) -> np.ndarray | None:
         return None
     bulk = spec.bulk_velocity if spec.bulk_velocity is not None else bulk_velocity_estimate(scene)
     u_tau = friction_velocity_estimate(scene) or dean_friction_velocity(
-        bulk, float(depth(scene)), scene.fluid.kinematic_viscosity)
-    axis = wall_normal(boundary_kinds(scene))[0]  # type: ignore[index]
+        bulk, float(derived.depth), scene.fluid.kinematic_viscosity)  # type: ignore[arg-type]
+    axis = derived.wall_normal[0]  # type: ignore[index]
     mean, _, _ = _profile_and_shape(scene, cell_centres(derived)[axis])
     u = perturbation(scene, derived)
     peak = float(np.abs(u).max())

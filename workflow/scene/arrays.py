@@ -102,6 +102,23 @@ class ParticleArrays:
     def volume(self) -> np.ndarray:
         return np.pi / 6.0 * self.diameter**3
 
+    @property
+    def mobile(self) -> np.ndarray:
+        """The spheres the sediment statistics take: the free ones, or all where none is free."""
+        return self.free if self.free.any() else np.ones(self.count, dtype=bool)
+
+    def reference_diameter(self) -> float:
+        """D of the statistics and the Shields number: the mean diameter of the mobile spheres, m (0 without
+        spheres)."""
+        return float(self.diameter[self.mobile].mean()) if self.count else 0.0
+
+    def reference_density(self) -> float:
+        """The mobile spheres' density, volume-weighted, kg/m3 (0 without spheres)."""
+        if not self.count:
+            return 0.0
+        volume = self.volume()[self.mobile]
+        return float(volume @ self.density[self.mobile] / volume.sum())
+
     def used_materials(self) -> list[int]:
         """Indices of the materials some sphere has."""
         return sorted(set(np.unique(self.material).tolist()))

@@ -10,7 +10,7 @@ be placed is refused at load time; later calls return the same object.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -27,7 +27,7 @@ from .dem_step import dem_step_limit as _dem_step_limit
 from .sources import build_particles
 from .swept import check_paths_clear
 from .cells import cells_mesh, flow_speed_scale
-from .flow import fluid_moments
+from .flow import boundary_kinds, depth, fluid_moments, wall_normal
 from .sediment import SceneShields, scene_shields
 from workflow.phases import planned_release
 
@@ -257,6 +257,15 @@ class Derived:
     # of the two it is: what reynolds and courant are at, the contact check's impact speed
     speed_estimate: float = 0.0
     speed_from: SpeedSource = "velocity_scale"
+    # the channel: every face's kind (wall, slip, inlet, outlet, periodic), the wall-normal axis and its
+    # no-slip faces (None without a channel), the drive's length (half the gap between two walls, the
+    # whole gap under a lid; None without a wall): workflow/scene/flow.py, computed here once
+    boundary_kinds: dict[str, str] = field(default_factory=dict)
+    wall_normal: tuple[int, list[str]] | None = None
+    depth: float | None = None
+    # m: the statistics' sphere diameter D, the mean of the free spheres' (of all, without free ones;
+    # 0 without spheres: ParticleArrays.reference_diameter): the Shields number, the slots, q*
+    reference_diameter: float = 0.0
 
     @property
     def end_time(self) -> float:
@@ -785,6 +794,10 @@ def _derive(scene: Scene) -> Derived:
         shields=scene_shields(scene, particles),
         speed_estimate=speed_estimate,
         speed_from=speed_from,
+        boundary_kinds=boundary_kinds(scene),
+        wall_normal=wall_normal(boundary_kinds(scene)),
+        depth=depth(scene),
+        reference_diameter=particles.reference_diameter(),
     )
 
 

@@ -78,10 +78,8 @@ def scene_shields(scene: Scene, particles: ParticleArrays) -> SceneShields | Non
     if f"{_AXES[axis]}min" not in walls:  # the bed rests on the bottom face
         return None
     g = float(np.linalg.norm(scene.gravity))
-    mobile = particles.free if particles.free.any() else np.ones(particles.count, dtype=bool)
-    volume = particles.volume()[mobile]
-    diameter = float(particles.diameter[mobile].mean())
-    density_ratio = float(volume @ particles.density[mobile] / volume.sum()) / float(scene.fluid.density)
+    diameter = particles.reference_diameter()
+    density_ratio = particles.reference_density() / float(scene.fluid.density)
     crest = float((particles.position[:, axis] + particles.radius).max() - scene.domain.min[axis])
     bed_level = BED_LEVEL_OVER_CREST * crest
     drive = scene.flow.drive

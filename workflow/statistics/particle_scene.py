@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from workflow.scene.flow import boundary_kinds, friction_velocity_estimate, wall_normal
+from workflow.scene.flow import friction_velocity_estimate
 
 if TYPE_CHECKING:
     from workflow.scene import Scene
@@ -96,7 +96,7 @@ class ParticleScene:
         particles = scene.derived.particles
         if particles.count == 0:
             raise ValueError("particles: got none; accepted: a scene with spheres (the particle statistics need some)")
-        normal = wall_normal(boundary_kinds(scene))
+        normal = scene.derived.wall_normal
         gravity = np.asarray(scene.gravity, dtype=float)
         if normal is not None:
             axis = normal[0]
@@ -104,9 +104,6 @@ class ParticleScene:
             axis = int(np.flatnonzero(gravity)[0])
         else:
             axis = 2
-        free = ~np.asarray(particles.fixed, dtype=bool)
-        diameters = np.asarray(particles.diameter, dtype=float)
-        diameter = float(diameters[free].mean() if free.any() else diameters.mean())
         return cls(
             fluid_density=float(scene.fluid.density),
             particle_density=np.asarray(particles.density, dtype=float),
@@ -114,7 +111,7 @@ class ParticleScene:
             domain_min=np.asarray(scene.domain.min, dtype=float),
             domain_max=np.asarray(scene.domain.max, dtype=float),
             periodic=np.asarray(scene.domain.periodic, dtype=bool),
-            diameter=diameter,
+            diameter=scene.derived.reference_diameter,
             u_tau=u_tau if u_tau is not None else friction_velocity_estimate(scene),
             axis=axis,
             streamwise=0 if axis != 0 else 1,

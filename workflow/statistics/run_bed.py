@@ -44,7 +44,6 @@ import numpy as np
 
 from .bed import fit_bed, log_law_bulk_velocity
 from .profiles import FluidProfiles
-from workflow.scene.flow import depth
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -96,7 +95,7 @@ def bed_statistics(record: RunRecord, profiles: FluidProfiles | None, why: dict,
     in one line naming ``--fit-from`` at or above the depth."""
 
     scene = record.scene
-    d = depth(scene)
+    d = scene.derived.depth
     if scene.flow.drive is None or d is None:
         why["bed"] = "not a channel flow (no flow.drive with a no-slip wall): no bed to fit"
         return None

@@ -52,7 +52,7 @@ from .reference import compare_with_reference
 from .run_profiles import TimeWindow, run_fluid_profiles, select_times
 from .running_means import running_fluid_profiles
 from .wall_units import WallProfiles, drive_friction_velocity, friction_velocity, in_wall_units
-from workflow.scene.flow import boundary_kinds, depth, driving_gradient
+from workflow.scene.flow import driving_gradient
 
 if TYPE_CHECKING:
     from workflow.run_record import RunRecord
@@ -97,7 +97,7 @@ def _driving_force(record: RunRecord) -> tuple[float | None, str | None]:
     scene = record.scene
     if scene.flow.drive is None:
         return None, "the scene has no flow.drive"
-    d = depth(scene)
+    d = scene.derived.depth
     if d is None:
         return None, "no no-slip wall: the drive has no depth"
     drive = record.summary.get("drive")
@@ -134,7 +134,7 @@ def _u_tau(record: RunRecord, profiles: FluidProfiles | None, given: float | Non
     else:
         estimates = friction_velocity(profiles)
         lowest = f"{profiles.axis}min"
-        kind = boundary_kinds(record.scene).get(lowest)
+        kind = record.scene.derived.boundary_kinds.get(lowest)
         if kind == "wall":
             sources["wall_shear"] = _positive(estimates.wall_shear)
             if sources["wall_shear"] is None:
@@ -169,15 +169,15 @@ def _scales(record: RunRecord, why: dict) -> dict:
 
     scene = record.scene
     particles = scene.derived.particles
-    d = depth(scene)
+    d = scene.derived.depth
     if d is None:
         why["scales.depth"] = "no no-slip wall: no channel depth"
     if not particles.count:
         for key in ("diameter", "density_ratio", "submerged_weight"):
             why[f"scales.{key}"] = "the run has no spheres"
         return {"diameter": None, "depth": d, "density_ratio": None, "submerged_weight": None}
-    diameter = float(np.mean(particles.diameter))
-    density = float(np.mean(particles.density))
+    diameter = scene.derived.reference_diameter  # the mobile spheres', as the Shields number's and the slots'
+    density = particles.reference_density()
     rho_f = float(scene.fluid.density)
     g = float(np.linalg.norm(scene.gravity))
     weight = (density - rho_f) * g * math.pi / 6 * diameter**3
@@ -318,7 +318,7 @@ def _rows_window(window: TimeWindow, phase: TimeWindow | None) -> TimeWindow:
 def _is_channel(record: RunRecord) -> bool:
     """A drive and a no-slip wall: a channel flow, where u_tau and the channel's statistics mean something."""
 
-    return record.scene.flow.drive is not None and depth(record.scene) is not None
+    return record.scene.flow.drive is not None and record.scene.derived.depth is not None
 
 
 def _null_leaves(tree: object, path: str) -> Iterable[str]:
@@ -334,13 +334,13 @@ def _channel_reference(record: RunRecord, wall: WallProfiles | None, why: dict) 
     with a no-slip wall (an open channel compared below y/d 0.3, REFERENCE.md section 7)."""
 
     scene = record.scene
-    d = depth(scene)
+    d = scene.derived.depth
     if scene.flow.drive is None or d is None:
         why["reference"] = "not a channel flow (no flow.drive with a no-slip wall): the channel reference does not apply"
         return None
     if wall is None:
         return None
-    kinds = boundary_kinds(scene)
+    kinds = scene.derived.boundary_kinds
     lidded = "slip" in (kinds.get("zmax"), kinds.get("ymax"))
     y_plus_max = 0.3 * wall.u_tau * d / record.viscosity if lidded else None
     return compare_with_reference(wall, y_plus_max=y_plus_max)
