@@ -10,13 +10,11 @@ the overrides, validates the data into a :class:`Scene`
 from __future__ import annotations
 
 import os
-import re
 import stat
-import types
 import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Union
+from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
@@ -24,90 +22,30 @@ from ..errors import SceneError
 from ..safe_read import open_regular
 from .derived import derive
 from .messages import HERE, _cut, _fmt, _key_text
+from .keys import items_of, reach
 from .models import _MOTION_KINDS, Scene, _Refused
-from .flow import DRIVE_KINDS, START_KINDS
-from .particles import SOURCE_KINDS, SOURCE_TEXT, replacement_key
+from .particles import SOURCE_TEXT, replacement_key
 from .reader import MAX_YAML_BYTES, _check_data, _parse_yaml
 
 _SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 MAX_OVERRIDES = 1000  # --set options in one command
-_LIST_INDEX = re.compile(r"[0-9]{1,9}")
-"""A list index in a ``--set`` key: ASCII digits only (``str.isdigit`` takes ``١`` and ``²``)."""
 
 
 # --------------------------------------------------------------------------- errors
 
 
-def _unwrap(annotation: Any) -> list[Any]:
-    """The model classes an annotation may hold (through Optional, Union, Annotated)."""
-    origin = typing.get_origin(annotation)
-    if origin is Annotated:
-        return _unwrap(typing.get_args(annotation)[0])
-    if origin in (Union, types.UnionType):
-        return [m for arg in typing.get_args(annotation) for m in _unwrap(arg)]
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    return []
-
-
-def _items(annotation: Any) -> tuple[str, list[Any]] | None:
-    """``("list", models)`` for a tuple/list of models, ``("table", models)`` for a dict of them."""
-    origin = typing.get_origin(annotation)
-    if origin is Annotated:
-        return _items(typing.get_args(annotation)[0])
-    if origin in (Union, types.UnionType):
-        for arg in typing.get_args(annotation):
-            found = _items(arg)
-            if found:
-                return found
-        return None
-    if origin in (tuple, list) and typing.get_args(annotation):
-        models = _unwrap(typing.get_args(annotation)[0])
-        return ("list", models) if models else None
-    if origin is dict:
-        models = _unwrap(typing.get_args(annotation)[1])
-        return ("table", models) if models else None
-    return None
-
-
-_TAGGED = [_MOTION_KINDS, SOURCE_KINDS, DRIVE_KINDS, START_KINDS]  # the discriminated unions: tag -> model
-
-
 def _field_info(loc: Sequence[Any]) -> tuple[list[str | int], Any, type[BaseModel] | None]:
-    """Follow a pydantic error location through the models.
+    """Follow a pydantic error location through the models (workflow/scene/keys.py ``reach``).
 
     Returns the key parts (field names, list indices and table keys; union
-    tags dropped), the FieldInfo of the deepest field reached, and the model
-    that holds it.
+    tags dropped, an unknown field's name kept), the FieldInfo of the deepest
+    field reached (None past an unknown one), and the model that holds it.
     """
-    models: list[type[BaseModel]] = [Scene]
-    keys: list[str | int] = []
-    info, owner = None, None
-    container: str | None = None  # the field just passed holds a list or a table of models
-    for part in loc:
-        if container is not None:
-            keys.append(part)
-            container = None
-            continue
-        if not isinstance(part, str):
-            break  # an index into a list of plain values: the field itself is reported
-        union = next((kinds for kinds in _TAGGED if len(models) > 1 and set(models) <= set(kinds.values())), None)
-        if union is not None and part in union:
-            models = [union[part]]
-            continue
-        holders = [m for m in models if part in m.model_fields]
-        if not holders:
-            keys.append(part)
-            info, owner = None, models[0] if models else None
-            break
-        owner = holders[0]
-        info = owner.model_fields[part]
-        keys.append(part)
-        items = _items(holders[0].model_fields[part].annotation)
-        if items is not None:
-            container, models = items
-        else:
-            models = [m for holder in holders for m in _unwrap(holder.model_fields[part].annotation)]
+    at = reach(loc, tags=True)
+    keys, info, owner = list(at.keys), at.info, at.owner
+    if at.matched < len(loc) and at.container is None and isinstance(loc[at.matched], str):
+        keys.append(loc[at.matched])  # a field the models do not have
+        info, owner = None, at.models[0] if at.models else None
     return keys, info, owner
 
 
@@ -232,33 +170,9 @@ def _source_text(source: str | Path) -> tuple[str, str, Path]:
 
 
 def _walk(keys: Sequence[str]) -> tuple[int, list[type[BaseModel]]]:
-    """How many leading parts of a dotted key name the schema, and the models reached.
-
-    A part after a list field (``particles.spheres``) is an index (ASCII
-    digits, ``_LIST_INDEX``), one after a table (``particles.materials``) a
-    name; the models of the entries follow.
-    """
-    models: list[type[BaseModel]] = [Scene]
-    container: str | None = None
-    for index, key in enumerate(keys):
-        if container is not None:
-            if container == "list" and not _LIST_INDEX.fullmatch(key):
-                return index, models
-            container = None
-            continue
-        holders = [m for m in models if key in m.model_fields]
-        if not holders:
-            return index, models
-        annotation = holders[0].model_fields[key].annotation
-        items = _items(annotation)
-        if items is not None:
-            container, models = items
-            continue
-        nested = [m for holder in holders for m in _unwrap(holder.model_fields[key].annotation)]
-        if index < len(keys) - 1 and not nested:
-            return index + 1, []
-        models = nested
-    return len(keys), models
+    """How many leading parts of a dotted key name the schema, and the models reached (``reach``)."""
+    at = reach(keys)
+    return at.matched, at.models
 
 
 def _items_of(keys: Sequence[str]) -> str | None:
@@ -269,7 +183,7 @@ def _items_of(keys: Sequence[str]) -> str | None:
     if matched != len(keys) - 1:
         return None
     holders = [m for m in models if keys[-1] in m.model_fields]
-    found = _items(holders[0].model_fields[keys[-1]].annotation) if holders else None
+    found = items_of(holders[0].model_fields[keys[-1]].annotation) if holders else None
     return found[0] if found else None
 
 
