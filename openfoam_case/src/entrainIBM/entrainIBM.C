@@ -268,16 +268,13 @@ void Foam::fv::entrainIBM::buildSpheres()
 }
 
 
-void Foam::fv::entrainIBM::receiveStates
-(
-    const label step,
-    std::vector<entrain::wire::ParticleState>& states,
-    scalar& time,
-    bool& final,
-    bool& write
-)
+void Foam::fv::entrainIBM::receiveStates(const label step, entrain::StepProtocol::States& received)
 {
     entrain::PhaseTimes::Scope exchangeTimer(times_, entrain::PhaseTimes::exchange);
+    std::vector<entrain::wire::ParticleState>& states = received.particles;
+    double& time = received.time;
+    bool& final = received.final;
+    bool& write = received.write;
     List<scalar> packed;
     if (Pstream::master())
     {
@@ -332,25 +329,15 @@ void Foam::fv::entrainIBM::receiveStates
 
 void Foam::fv::entrainIBM::beginStep()
 {
-    if (timeIndex_ >= 0 && !forcesSent_)
-    {
-        fail
-        (
-            "step " + std::to_string(step_) + " ended before its forces were "
-            "sent: the PIMPLE dictionary (nCorrectors, momentumPredictor) "
-            "changed during the run or the solver is not pimpleFoam"
-        );
-    }
-    timeIndex_ = mesh_.time().timeIndex();
     if (restart_)
     {
         // A resumed run: the sphere set rebuilt at the saved STATES(n) with
         // its forcing and momenta, before STATES(n+1) moves it on
-        step_ = label(restart_->step);
         previousDt_ = restart_->previousDt;
         std::copy(restart_->previousU.begin(), restart_->previousU.end(), previousU_.begin());
         try
         {
+            protocol_.resumeAfter(restart_->step);
             spheres_->resume(*restart_);
         }
         catch (const std::exception& e)
@@ -359,52 +346,53 @@ void Foam::fv::entrainIBM::beginStep()
         }
         restart_.reset();
         alphaStale_ = true;
-        Info<< "entrainIBM: resumed after step " << step_
+        Info<< "entrainIBM: resumed after step " << label(protocol_.step())
             << " (the start time's uniform/entrainIBM.state)" << endl;
     }
-    ++step_;
-    finalCorrects_ = 0;
-    forcesSent_ = false;
-    firstCorrector_ = true;
+    try
+    {
+        protocol_.begin(mesh_.time().timeIndex());
+    }
+    catch (const std::exception& e)
+    {
+        fail(e.what());
+    }
+    const label step = label(protocol_.step());
 
     // STATES(1) is received here; every later one at the end of the step
     // before (endStep), which in adaptive mode set this step's deltaT from it
-    std::vector<entrain::wire::ParticleState> states;
-    scalar time = 0;
-    if (held_)
+    entrain::StepProtocol::States received;
+    if (protocol_.holding())
     {
-        states.swap(heldStates_);
-        time = heldTime_;
-        finalStep_ = heldFinal_;
-        held_ = false;
+        received = protocol_.take();
     }
     else
     {
-        bool write = false;
-        receiveStates(step_, states, time, finalStep_, write);
-        if (write)
+        receiveStates(step, received);
+        protocol_.setFinal(received.final);
+        if (received.write)
         {
             // Received after the clock moved: Time::writeOnce would write
             // the next step, not this one. The coupler never asks here.
             WarningInFunction
-                << "entrainIBM: WRITE in the first STATES of a run (step " << step_
+                << "entrainIBM: WRITE in the first STATES of a run (step " << step
                 << ") ignored: only STATES received at the end of a step can ask"
                 << endl;
         }
     }
+    std::vector<entrain::wire::ParticleState>& states = received.particles;
     if (adaptive_)
     {
-        const scalar now = mesh_.time().value();
-        const scalar dt = mesh_.time().deltaTValue();
-        if (!(mag(time - now) <= 1e-6*dt))
+        try
         {
-            std::ostringstream os;
-            os.precision(17);
-            os << "time: STATES(" << step_ << ") is for t = " << time
-               << " s; the fluid's step " << step_ << " ends at t = " << now
-               << " s (entrainAdaptiveTimeStep: the coupler's times set the step;"
-                  " controlDict deltaT must be its first step)";
-            fail(os.str());
+            entrain::StepProtocol::checkStatesTime
+            (
+                step, received.time, mesh_.time().value(), mesh_.time().deltaTValue()
+            );
+        }
+        catch (const std::exception& e)
+        {
+            fail(e.what());
         }
     }
     entrain::PhaseTimes::Scope markersTimer(times_, entrain::PhaseTimes::markers);
@@ -414,14 +402,14 @@ void Foam::fv::entrainIBM::beginStep()
     {
         fail
         (
-            "STATES(" + std::to_string(step_) + ") holds "
+            "STATES(" + std::to_string(step) + ") holds "
           + std::to_string(states.size()) + " spheres; the case has no uniform"
             " box (uniformBox no: a flow without spheres)"
         );
     }
     try
     {
-        spheres_->update(states, step_);
+        spheres_->update(states, step);
         spheres_->checkStencils();
     }
     catch (const std::exception& e)
@@ -430,7 +418,7 @@ void Foam::fv::entrainIBM::beginStep()
     }
     if (spheres_->handedOver())
     {
-        Info<< "entrainIBM: step " << step_ << ": forcing of "
+        Info<< "entrainIBM: step " << step << ": forcing of "
             << label(spheres_->handedOver()) << " sphere(s) handed to ranks newly"
                " sharing them" << endl;
     }
@@ -485,14 +473,14 @@ void Foam::fv::entrainIBM::refineForcing(const volVectorField& U)
     // kept forcing and its correction e/dt form an undamped double
     // integrator (the slip oscillates over several steps after a change of
     // the rigid velocity).
-    const bool extrapolate = firstCorrector_ && step_ > 1;
+    const bool extrapolate = protocol_.firstCorrector() && protocol_.step() > 1;
     const scalar r = extrapolate ? dt/previousDt_ : 0;
     spheres_->refineForcing
     (
         u, extrapolate ? previousU_.data() : nullptr, r, dt, forcingIterations_,
         scratch_.data()
     );
-    if (firstCorrector_)
+    if (protocol_.firstCorrector())
     {
         std::copy(u, u + mesh_.nCells(), previousU_.begin());
     }
@@ -530,6 +518,7 @@ Foam::scalar Foam::fv::entrainIBM::checkCourant(scalar dt) const
 
 void Foam::fv::entrainIBM::endStep(const volVectorField& U)
 {
+    const label step = label(protocol_.step());
     const scalar dt = mesh_.time().deltaTValue();
     const entrain::Vec3* u = asVec3(U.primitiveField().cdata());
     // Every step: the coupler's adaptive step follows it (FORCES carries it)
@@ -551,7 +540,7 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
             (
                 entrain::wire::encodeForces
                 (
-                    step_, mesh_.time().value(), forces, courant_
+                    step, mesh_.time().value(), forces, courant_
                 )
             );
         }
@@ -560,13 +549,13 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
             fail(e.what());
         }
     }
-    forcesSent_ = true;
+    protocol_.forcesSent();
     previousDt_ = dt;
     if (fluidMoments_)
     {
         updateFluidMoments(U);
     }
-    if (finalStep_)
+    if (protocol_.finalStep())
     {
         writeTimes();
     }
@@ -577,18 +566,21 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
 
     if (!forces.empty())
     {
-        Info<< "entrainIBM: step " << step_ << " F[0] = "
+        Info<< "entrainIBM: step " << step << " F[0] = "
             << toVector(forces[0].force) << " N, max slip " << maxSlip
             << " m/s" << endl;
     }
 
     // STATES(n+1) now, unless this was the last step: in adaptive mode its
     // time sets the next step before pimpleFoam advances the clock
-    if (!finalStep_)
+    if (!protocol_.finalStep())
     {
-        receiveStates(step_ + 1, heldStates_, heldTime_, heldFinal_, heldWrite_);
-        held_ = true;
-        if (heldWrite_)
+        entrain::StepProtocol::States next;
+        receiveStates(step + 1, next);
+        const bool write = next.write;
+        const scalar nextTime = next.time;
+        protocol_.hold(std::move(next));
+        if (write)
         {
             // Before the clock moves: the end-of-step runTime.write() of
             // step n + 1 writes it (after the turbulence correction)
@@ -596,19 +588,17 @@ void Foam::fv::entrainIBM::endStep(const volVectorField& U)
         }
         if (adaptive_)
         {
-            const scalar now = mesh_.time().value();
-            const scalar next = heldTime_ - now;
-            if (!std::isfinite(next) || !(next > 0))
+            scalar next = 0;
+            try
             {
-                std::ostringstream os;
-                os.precision(17);
-                os << "time: STATES(" << step_ + 1 << ") is for t = " << heldTime_
-                   << " s, which does not follow the fluid's t = " << now
-                   << " s; accepted: a later, finite time";
-                fail(os.str());
+                next = entrain::StepProtocol::nextDeltaT(step + 1, nextTime, mesh_.time().value());
+            }
+            catch (const std::exception& e)
+            {
+                fail(e.what());
             }
             const_cast<Time&>(mesh_.time()).setDeltaT(next, false);
-            Info<< "entrainIBM: step " << step_ << " Courant " << courant_
+            Info<< "entrainIBM: step " << step << " Courant " << courant_
                 << ", next step " << next << " s" << endl;
         }
     }
@@ -631,7 +621,7 @@ void Foam::fv::entrainIBM::writeRestart() const
 {
     // Every rank its own: processorN/<time>/uniform in a decomposed case
     entrain::RestartState state;
-    state.step = step_;
+    state.step = protocol_.step();
     state.previousDt = previousDt_;
     state.time = mesh_.time().value();
     state.previousU = previousU_;
@@ -755,16 +745,6 @@ Foam::fv::entrainIBM::entrainIBM
     adaptive_(false),
     nCorrectors_(1),
     momentumPredictor_(true),
-    timeIndex_(-1),
-    step_(0),
-    finalCorrects_(0),
-    forcesSent_(false),
-    firstCorrector_(false),
-    finalStep_(false),
-    held_(false),
-    heldFinal_(false),
-    heldWrite_(false),
-    heldTime_(0),
     courant_(0),
     previousDt_(0),
     alphaStale_(false),
@@ -834,7 +814,7 @@ Foam::fv::entrainIBM::entrainIBM
 
 void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
 {
-    if (mesh_.time().timeIndex() != timeIndex_)
+    if (protocol_.beginsStep(mesh_.time().timeIndex()))
     {
         beginStep();
     }
@@ -842,7 +822,7 @@ void Foam::fv::entrainIBM::addSup(fvMatrix<vector>& eqn, const label fieldi)
 
     const volVectorField& U = eqn.psi();
     refineForcing(U);
-    firstCorrector_ = false;
+    protocol_.correctorDone();
 
     // Spread into the viewing field itself and add that (m/s^2, which is
     // eqn.dimensions()/dimVolume): no second field of nCells per corrector
@@ -859,8 +839,7 @@ void Foam::fv::entrainIBM::correct(volVectorField& U)
     {
         return;
     }
-    ++finalCorrects_;
-    if (finalCorrects_ == nCorrectors_ + (momentumPredictor_ ? 1 : 0))
+    if (protocol_.finalCorrector(int(nCorrectors_ + (momentumPredictor_ ? 1 : 0))))
     {
         endStep(U);
     }

@@ -102,6 +102,7 @@ SourceFiles
 #include "core/SphereOwnership.H"
 #include "core/SphereReduction.H"
 #include "core/SphereSet.H"
+#include "core/StepProtocol.H"
 #include "core/UniformLattice.H"
 #include "exchange/ExchangeClient.H"
 
@@ -151,22 +152,9 @@ class entrainIBM
         std::unique_ptr<entrain::SphereSet> spheres_;
         std::unique_ptr<entrain::ExchangeClient> exchange_;
 
-        //- Time index of the step in progress (-1 before the first)
-        label timeIndex_;
-        label step_;
-        label finalCorrects_;
-        bool forcesSent_;
-        bool firstCorrector_;
-
-        //- STATES of the step in progress carried FINAL: no next STATES
-        bool finalStep_;
-
-        //- STATES(n+1), received at the end of step n, for beginStep of n+1
-        bool held_;
-        bool heldFinal_;
-        bool heldWrite_;
-        scalar heldTime_;
-        std::vector<entrain::wire::ParticleState> heldStates_;
+        //- The step in progress, its correctors, the STATES held for the
+        //  next one and the protocol's checks (core/StepProtocol.H)
+        entrain::StepProtocol protocol_;
 
         //- The largest cell Courant number of the last step (sent in FORCES)
         scalar courant_;
@@ -213,15 +201,8 @@ class entrainIBM
         void buildSpheres();
         void beginStep();
         //- STATES(step) from the coupler, broadcast to all processors with
-        //  its time and FINAL flag
-        void receiveStates
-        (
-            label step,
-            std::vector<entrain::wire::ParticleState>& states,
-            scalar& time,
-            bool& final,
-            bool& write
-        );
+        //  its time and its FINAL and WRITE flags
+        void receiveStates(label step, entrain::StepProtocol::States& received);
 
         //- <time>/uniform/entrainIBM.state of the time being written
         void writeRestart() const;

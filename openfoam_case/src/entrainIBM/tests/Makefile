@@ -7,11 +7,12 @@ SRC := ..
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra
 LDLIBS := -lcrypto -pthread
 SOURCES := testMain.C testRestartState.C testWire.C testExchange.C testKernel.C testMarkers.C testLattice.C testPhaseTimes.C testProbe.C \
-    testFormulas.C \
+    testFormulas.C testStepProtocol.C \
     testOwnership.C testSphereSet.C \
     $(SRC)/core/DeltaKernel.C $(SRC)/core/SphereMarkers.C \
     $(SRC)/core/UniformLattice.C $(SRC)/core/KernelStencil.C $(SRC)/core/ParticleForcing.C \
     $(SRC)/core/PointProbe.C $(SRC)/core/SphereOwnership.C $(SRC)/core/SphereSet.C $(SRC)/core/RestartState.C \
+    $(SRC)/core/StepProtocol.C \
     $(SRC)/wire/WireFormat.C $(SRC)/exchange/ExchangeClient.C
 DATA ?= $(abspath ../../../../tests/data/wire)
 
