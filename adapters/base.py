@@ -15,12 +15,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from workflow.errors import PeerTimeout, ProgramFailed
 from workflow.exchange import HydroForces, ParticleStates, WireError
 from workflow.processes import Program
 from workflow.transport import Transport
+
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
 
 __all__ = [
     "raise_if_exited",
@@ -48,6 +51,12 @@ class ParticleParticipant(ABC):
 
     def __init__(self) -> None:
         self.wall_s = 0.0
+
+    @classmethod
+    def for_scene(cls, scene: Scene, derived: Derived) -> ParticleParticipant:
+        """The participant of ``scene`` (``dem.backend``'s row of workflow/scene/backends.py names the
+        class; the coupler builds it through this)."""
+        raise NotImplementedError(f"{cls.__name__} builds no participant from a scene")
 
     def prepare(self, run_dir: Path) -> None:
         """Write the participant's inputs under ``run_dir``; nothing by default."""

@@ -25,11 +25,16 @@ runs from its own t = 0 whenever it is released.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from adapters.base import ParticleParticipant
 from workflow.exchange import FLAG_FIXED, HydroForces, ParticleStates, held_over
 from workflow.scene.arrays import DEM_MOVED, ParticleArrays
+
+if TYPE_CHECKING:
+    from workflow.scene import Derived, Scene
 
 __all__ = ["PrescribedMotion", "KINDS"]
 
@@ -49,6 +54,10 @@ class PrescribedMotion(ParticleParticipant):
 
     name = "prescribed"
     staggered = False  # step n imposes the exact motion at t(n)
+
+    @classmethod
+    def for_scene(cls, scene: Scene, derived: Derived) -> PrescribedMotion:
+        return cls(derived.particles, time_step=float(derived.time_step), release_time=scene.run.release_time)
 
     def __init__(self, particles: ParticleArrays, time_step: float, release_time: float | None = None) -> None:
         super().__init__()

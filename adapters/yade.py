@@ -41,6 +41,7 @@ from workflow.errors import CouplingError
 from workflow.exchange import HydroForces, ParticleStates
 from workflow.paths import YADE_MODULE_DIR, YADE_PYTHON, yade_client
 from workflow.scene.arrays import ParticleArrays
+from workflow.scene.backends import BACKENDS
 from workflow.scene.motions import MaterialSpec
 from workflow.transport import SocketTransport
 
@@ -55,7 +56,7 @@ __all__ = [
 INPUT_NAME = "yade_input.json"
 SAVED_NAME = "yade-scene.yade"
 """YADE's saved scene in a checkpoint's dem/ (``O.save``, boost binary: exact)."""
-SOCKET_NAME = "yade.sock"
+SOCKET_NAME = BACKENDS["yade"].socket
 INPUT_FORMAT = ("entrain-yade-input", 3)
 """``format`` and ``version`` of the input; the client refuses any other."""
 
@@ -153,10 +154,10 @@ def render_input(scene: Scene, derived: Derived, spheres: ParticleArrays | None 
         "dem_time_step": float(derived.dem_time_step),
         "substeps": int(derived.dem_substeps),
         # run.adaptive_time_step: each fluid step is t(n) - t(n-1), in substeps equal DEM steps
-        "adaptive_time_step": bool(getattr(derived, "adaptive", False)),
+        "adaptive_time_step": bool(derived.adaptive),
         "max_dem_time_step": (
             float(derived.max_time_step) / int(derived.dem_substeps)
-            if getattr(derived, "max_time_step", None) else None
+            if derived.max_time_step else None
         ),
         "receive_timeout": _CLIENT_TIMEOUT_FACTOR * float(scene.coupling.timeout),
         # run.release_time: the free spheres are held (blocked, at rest) over every fluid
@@ -193,12 +194,16 @@ class YadeParticipant(ParticleParticipant):
 
     name = "yade"
 
+    @classmethod
+    def for_scene(cls, scene: Scene, derived: Derived) -> YadeParticipant:
+        return cls(scene, derived)
+
     def __init__(
         self, scene: Scene, derived: Derived, command: Sequence[str] | None = None,
         spheres: ParticleArrays | None = None,
     ) -> None:
         super().__init__()
-        if getattr(derived, "dem_time_step", None) is None:
+        if derived.dem_time_step is None:
             raise ValueError(
                 f"dem.backend: got {scene.dem.backend!r}; accepted: yade (the DEM step is "
                 f"derived for a DEM backend only)"

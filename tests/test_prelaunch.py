@@ -19,6 +19,7 @@ from fakes.cli import one_error_line
 from workflow import prelaunch
 from workflow.cli import cli
 from workflow.scene.derived import derive
+from workflow.scene.backends import BACKENDS
 from workflow.errors import SceneError
 from workflow.scene import builtin_scenes, load_scene
 from workflow.sweep import Sweep, parse_param
@@ -111,7 +112,7 @@ def test_out_in_a_directory_that_is_not_writable_is_refused_before_launching(run
 
 def test_socket_paths_fit_at_107_bytes_and_not_at_108(tmp_path):
     scene = load_scene("tencate-e4")  # YADE and the Unix-socket fluid
-    longest = max(len(prelaunch.YADE_SOCKET_NAME), len(prelaunch.FLUID_SOCKET_NAME)) + 1
+    longest = max(len(BACKENDS["yade"].socket), len(prelaunch.FLUID_SOCKET_NAME)) + 1
     fits = deep_dir(tmp_path, 107 - longest)
     prelaunch.check_sockets("--out", scene, fits)
     with pytest.raises(SceneError, match="would be 108 bytes"):

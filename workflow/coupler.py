@@ -58,7 +58,6 @@ from workflow.drive_report import drive_report
 from workflow.errors import CouplingError, ProgramFailed
 from workflow.metrics import results_for
 from workflow.run_record import RunRecord
-from workflow.scene.models import CheckpointSpec
 from workflow.outputs import ParticleHistory, ParticleSeries, write_summary
 from workflow.phases import Release
 from workflow.stability import Unstable, check_forces, check_states
@@ -66,8 +65,7 @@ from workflow.timestep import AdaptiveSteps, FixedSteps, Step, surface_speed
 from workflow.transport import open_transport
 from workflow.scene.derived import derive
 from adapters.openfoam import OpenFOAMFluid
-from adapters.prescribed import PrescribedMotion
-from adapters.yade import YadeParticipant
+from workflow.scene.backends import BACKENDS, participant_class
 
 if TYPE_CHECKING:
     from workflow.checkpoint.resume import Resume
@@ -120,7 +118,7 @@ def run_scene(
 
     dt, steps = float(derived.time_step), int(derived.steps)
     h = float(derived.cell_size)
-    adaptive = bool(getattr(derived, "adaptive", False))
+    adaptive = bool(derived.adaptive)
     if adaptive:
         clock_steps = AdaptiveSteps(dt, scene.run.end_time, scene.run.cfl, derived.max_time_step, h)
     else:
@@ -151,7 +149,7 @@ def run_scene(
         summary["resumed_from"] = {"step": resume.state.step, "time": resume.state.time,
                                    "checkpoint": str(resume.checkpoint.path)}
         summary.update(steps=resume.state.step, sim_time=resume.state.time)
-    checkpointing = getattr(scene.run, "checkpoint", None) or CheckpointSpec()  # stand-in scenes have none
+    checkpointing = scene.run.checkpoint
     writer = CheckpointWriter(run_dir, checkpointing.keep, scene, fluid, particles)
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     transport = history = None
@@ -387,14 +385,8 @@ def _cpu_seconds() -> float:
 
 
 def _particle_participant(scene: Scene, derived: Derived) -> ParticleParticipant:
-    backend = scene.dem.backend
-    if backend == "prescribed":
-        return PrescribedMotion(
-            derived.particles, time_step=float(derived.time_step), release_time=scene.run.release_time
-        )
-    if backend == "yade":
-        return YadeParticipant(scene, derived)
-    raise ValueError(f"dem.backend: got {backend!r}; accepted: prescribed, yade")
+    """The participant of ``scene.dem.backend`` (the table of workflow/scene/backends.py)."""
+    return participant_class(BACKENDS[scene.dem.backend]).for_scene(scene, derived)
 
 
 def _results(scene: Scene, run: RunRecord) -> dict:

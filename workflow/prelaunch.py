@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from adapters.yade import SOCKET_NAME as YADE_SOCKET_NAME
+from .scene.backends import BACKENDS
 from .scene.derived import Derived, MEMORY_OVERHEAD_BYTES
 from .errors import SceneError
 from .safe_read import shown
@@ -128,8 +128,9 @@ def socket_paths(scene: Scene, run_dir: str | os.PathLike[str]) -> list[tuple[st
     coupling = scene.coupling
     if coupling.transport == "socket" and coupling.socket == "unix":
         sockets.append(("the fluid's", resolved / FLUID_SOCKET_NAME))
-    if scene.dem.backend == "yade":
-        sockets.append(("YADE's", resolved / YADE_SOCKET_NAME))
+    backend = BACKENDS[scene.dem.backend]
+    if backend.socket is not None:
+        sockets.append((f"{backend.label}'s", resolved / backend.socket))
     return sockets
 
 
@@ -140,8 +141,8 @@ def check_sockets(key: str, scene: Scene, run_dir: str | os.PathLike[str]) -> No
         size = len(os.fsencode(path))
         if size <= UNIX_PATH_MAX:
             continue
-        if whose == "YADE's":
-            how = "a shorter directory (YADE's socket is always a Unix socket)"
+        if whose != "the fluid's":  # a DEM client's socket
+            how = f"a shorter directory ({whose} socket is always a Unix socket)"
         else:
             how = "a shorter directory, or --set coupling.socket=tcp"
         raise SceneError(

@@ -11,6 +11,7 @@ import numpy as np
 
 from adapters.openfoam import OpenFOAMFluid
 from workflow.scene import ConstantMotion, FixedMotion, ParticleArrays
+from workflow.scene.models import CheckpointSpec
 
 FAKE_FLUID = Path(__file__).with_name("fake_fluid.py")
 
@@ -103,7 +104,7 @@ def stand_in_scene(
         gravity=(0.0, 0.0, -9.81),
         coupling=SimpleNamespace(transport=transport, socket=socket, timeout=timeout),
         run=SimpleNamespace(end_time=steps * time_step, output_every=output_every, vtp_every=vtp_every, cfl=cfl,
-                            release_time=release_time),
+                            release_time=release_time, checkpoint=CheckpointSpec()),
         dem=SimpleNamespace(backend="prescribed"),
         reference=reference,
         particle_list=lambda: particles,

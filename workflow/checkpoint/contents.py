@@ -42,13 +42,14 @@ from workflow.safe_read import open_regular
 from . import foam_times, store
 from . import state as coupler_state
 from workflow.scene import load_scene
+from workflow.scene.backends import BACKENDS
 from workflow.scene.derived import derive
 
 __all__ = ["Verified", "check", "OPENFOAM", "YADE_SCENE", "FOAM_FIELDS"]
 
 OPENFOAM = "pimpleFoam"
 """The fluid participant ``entrain run --resume`` launches (adapters/openfoam.py)."""
-YADE_SCENE = "dem/yade-scene.yade"
+YADE_SCENE = BACKENDS["yade"].checkpoint_files[0]
 """YADE's scene saved at the checkpoint (adapters/yade.py ``SAVED_NAME``)."""
 FOAM_FIELDS = ("U", "p", "phi")
 """The fields every time directory of pimpleFoam holds (the others depend on the scene)."""
@@ -131,7 +132,7 @@ def _layout(files: set[str], state: coupler_state.CouplerState, backend: str, fl
         if name in _TOP:
             continue
         if parts[0] == "dem":
-            if name != YADE_SCENE or backend != "yade":
+            if name not in BACKENDS[backend].checkpoint_files:
                 raise SceneError(f"{name} is not a file of a {backend} checkpoint")
             continue
         root = "/".join(parts[:2]) if state.n_procs > 1 else parts[0]
@@ -155,8 +156,9 @@ def _layout(files: set[str], state: coupler_state.CouplerState, backend: str, fl
         raise SceneError(f"the ranks' time directories differ ({', '.join(sorted(names))})")
     if not foam_times.is_time_name(next(iter(names))):
         raise SceneError(f"{roots[0]}/{next(iter(names))} is not a time directory's name")
-    if backend == "yade" and YADE_SCENE not in files:
-        raise SceneError(f"{YADE_SCENE} is missing (a checkpoint of a YADE run has YADE's scene)")
+    for name in BACKENDS[backend].checkpoint_files:
+        if name not in files:
+            raise SceneError(f"{name} is missing (a checkpoint of a {BACKENDS[backend].label} run has it)")
     return names.pop()
 
 

@@ -228,7 +228,7 @@ def prepare(
         )
     derived = derive(scene)
     _check_same_case(scene, derived, verified.scene, checkpoint)
-    if not getattr(derived, "adaptive", False) and abs(derived.time_step - state.dt) > 1e-12 * state.dt:
+    if not derived.adaptive and abs(derived.time_step - state.dt) > 1e-12 * state.dt:
         raise SceneError(
             f"run.end_time: got {scene.run.end_time!r}, which makes the time step {derived.time_step!r} s; "
             f"accepted: a whole number of the run's steps of {state.dt!r} s"

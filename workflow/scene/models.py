@@ -41,6 +41,7 @@ from .base import (
     _TEXT,
     _VECTOR,
 )
+from .backends import BACKENDS
 from .messages import _fmt
 
 ProbeOffset = Annotated[Number, Field(ge=-10, le=10)]  # diameters: the probe samples the sphere's neighbourhood
@@ -187,7 +188,8 @@ _DEM_LATER = ("liggghts",)
 
 
 class DEMSpec(_Model):
-    backend: Literal["prescribed", "yade"] = Field("prescribed", description="prescribed or yade")
+    backend: Literal[tuple(BACKENDS)] = Field(  # type: ignore[valid-type]  # workflow/scene/backends.py
+        "prescribed", description=" or ".join(BACKENDS))
     time_step: Number | None = Field(
         None, ge=1e-12, le=MAX_TIME,
         description="null or a DEM time step > 0, s, from 1e-12 to 1e6, dividing the fluid time step",
@@ -201,13 +203,13 @@ class DEMSpec(_Model):
     @classmethod
     def _not_yet(cls, backend: Any) -> Any:
         if backend in _DEM_LATER:
-            raise _Refused(f"prescribed or yade ({backend} is not available yet)")
+            raise _Refused(f"{' or '.join(BACKENDS)} ({backend} is not available yet)")
         return backend
 
     @property
     def moves_particles(self) -> bool:
         """Whether a DEM code (not the prescribed motion) moves the particles."""
-        return self.backend != "prescribed"
+        return BACKENDS[self.backend].moves_particles
 
 
 class CheckpointSpec(_Model):
