@@ -5,6 +5,7 @@
 ``case``), refusing anything else with one line that names what is missing
 (a ``SceneError``: exit 2 at the command line). Everything else is read
 lazily, once, when first asked for:
+
 - ``scene``: ``scene.yaml`` loaded, with its derived numbers (``scene.derived``);
 - ``summary``: ``summary.json`` ({} before the run wrote it), ``status``, ``phases``,
   ``phase(name)`` (a statistics window of ``summary.json``'s phases); ``open`` reads it strictly

@@ -4,6 +4,7 @@
 file missing or unlisted). ``check`` then judges what they hold, so that a
 checkpoint whose manifest was written over damaged files (or by hand) is
 refused as well, before anything is launched:
+
 - ``scene.yaml`` loads (the checkpoint's own scene: the spheres, the DEM);
 - ``coupler.json`` has every counter of its type and range, of the manifest's
   step, time and dt, and names the participants a resume launches

@@ -5,6 +5,7 @@ elsewhere ``bed`` is null with its reason. The heights are distances from the
 profile's wall (the domain's bottom face: the study's y = 0) and the top the
 drive's depth d (the lid, or the centre plane between two walls). The
 ranges, chosen here (``docs/outputs.md``):
+
 - the start: the lower of the profile's crest (the lowest layer above which
   every layer is clear fluid, fluid fraction at least ``CLEAR_FLUID``:
   ``fit_from`` ``crest``) and the bed's crest as made, k (the highest sphere

@@ -2,6 +2,7 @@
 
 :func:`compute_statistics` reads the run through its record
 (``workflow.run_record.RunRecord``) and returns a :class:`RunStatistics`:
+
 - ``scalars``: the body of ``stats/stats.json`` (nested; a key is named by its
   dotted path, ``bed.k_s``); every key documented in ``docs/outputs.md`` is
   present, and one that does not apply to the run (no no-slip wall under the
