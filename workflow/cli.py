@@ -41,7 +41,7 @@ from .reference_data import load_study
 from .run_record import RunRecord
 from .scene import Derived, Scene, builtin_scenes, checks, derive, load_scene
 from .scene.bed_file import bed_frame, bed_sources, write_bed
-from .scene.flow import boundary_kinds, driving_gradient
+from .scene.flow import driving_gradient
 from .scene.wall_units import DNS_LIMITS, LES_LIMITS, wall_units
 from .timesplit import describe
 
@@ -77,7 +77,6 @@ class _EntrainGroup(click.Group):
             _say_error(error.format_message())
             sys.exit(error.exit_code)
         except click.exceptions.Abort as abort:  # Ctrl-C or SIGTERM: exit 128 + signum (130, 143)
-
             interrupt = abort.__cause__ if isinstance(abort.__cause__, KeyboardInterrupt) else KeyboardInterrupt()
             _say_error(str(interrupt) or "interrupted by SIGINT (Ctrl-C)")
             sys.exit(exit_code(interrupt))
@@ -569,8 +568,6 @@ def run(scene: str | None, out: Path | None, overrides: tuple[str, ...], n_procs
     except (ProgramFailed, CouplingError, FileNotFoundError) as error:
         raise _RunFailed(str(error)) from None
     except KeyboardInterrupt as error:  # Ctrl-C, SIGTERM: every program is stopped, summary.json written
-
-
         record = run_dir / "summary.json"
         reason = RunRecord(run_dir).summary.get("reason") or str(error) or "interrupted by SIGINT (Ctrl-C)"
         stopped = _RunFailed(f"{reason} (see {record})")
