@@ -21,7 +21,6 @@ __all__ = ["BACKENDS", "Backend", "participant_class"]
 class Backend:
     name: str
     label: str  # the program's name in messages
-    description: str  # a few words for messages and docs
     moves_particles: bool  # a DEM code moves the free spheres; else the scene's motions are played
     participant: str  # "module:Class" of its participant (``for_scene(scene, derived)``)
     socket: str | None = None  # the Unix socket its client binds in the run directory
@@ -29,9 +28,8 @@ class Backend:
 
 
 BACKENDS: dict[str, Backend] = {backend.name: backend for backend in (
-    Backend("prescribed", "the prescribed motion", "the scene's motions played, no contact", False,
-            "adapters.prescribed:PrescribedMotion"),
-    Backend("yade", "YADE", "the DEM: contact, friction, gravity", True, "adapters.yade:YadeParticipant",
+    Backend("prescribed", "the prescribed motion", False, "adapters.prescribed:PrescribedMotion"),
+    Backend("yade", "YADE", True, "adapters.yade:YadeParticipant",
             socket="yade.sock", checkpoint_files=("dem/yade-scene.yade",)),
 )}
 """Every backend, by the name ``dem.backend`` takes."""

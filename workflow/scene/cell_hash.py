@@ -121,19 +121,6 @@ class CellHash:
             out_i, out_j, out_gap)
         return out_i[:found], out_j[:found], out_gap[:found]
 
-    def compact(self) -> None:
-        """Hold the same spheres laid out cell by cell (``placed`` then gives them in that order): the
-        spheres of a cell and of its neighbours share cache lines, where spheres held in the order random
-        addition placed them are scattered over the whole array (a look-up then misses the cache at each
-        sphere it reads)."""
-        centres, diameters = self.placed()
-        order = self.cell_order(centres)
-        self.slot_first.fill(-1)
-        self.next.fill(-1)
-        self.count = 0
-        self.add(centres[order], diameters[order])
-
     def placed(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centres (N x 3) and diameters of the spheres held, in the order they came (or, after
-        ``compact``, cell by cell)."""
+        """Centres (N x 3) and diameters of the spheres held, in the order they came."""
         return self.spheres[:self.count, :3].copy(), self.spheres[:self.count, 3].copy()

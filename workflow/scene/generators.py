@@ -142,8 +142,6 @@ class _Placed:
     def open_class(self, pending: np.ndarray) -> None:
         """Begin a class (``pending``: its diameters, largest first)."""
         self.close_class()
-        if self.classes:
-            self.classes[-1].compact()  # the class is complete: laid out cell by cell for the smaller ones' look-ups
         largest, smallest = float(pending[0]), float(pending[-1])
         self.largest = largest
         if OccupancyGrid.affordable(self.length, smallest, largest, len(pending)):
@@ -216,9 +214,10 @@ benchmarks/overlap_search.py; classes of 2 in the compiled code measured slower 
 _LIVE_BELOW = 0.125
 """The live-cell mask of a class is made once a round finds fewer than this fraction of its candidates free
 (random addition starving), not before: early in a class most candidates are free and the mask's marks cost
-more than the candidates it saves. Measured (whole processes in turn, medians of 5, CPU s against the mask
-from the second round): 0.91 at 200 000 spheres of 1 mm at phi 0.3, 0.89 for a decade of diameters at
-193 000, 0.88 for a decade at phi 0.38 (20 803 spheres), 1.00 for 1 to 2 mm at 0.38; 1/16 measured alike.
+more than the candidates it saves. Tried while choosing (whole processes in turn, medians of 5, CPU s against
+the mask from the second round; not a committed benchmark): 0.91 at 200 000 spheres of 1 mm at phi 0.3, 0.89
+for a decade of diameters at 193 000, 0.88 for a decade at phi 0.38 (20 803 spheres), 1.00 for 1 to 2 mm at
+0.38; 1/16 measured alike. The cost it is judged by: benchmarks/overlap_search.py, check_time.py.
 """
 _RATE_ROUNDS = 8
 """Rounds over which the rate of free candidates is measured, to give up early."""

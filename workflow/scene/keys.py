@@ -69,6 +69,11 @@ def items_of(annotation: Any) -> tuple[str, list[type[BaseModel]]] | None:
     return None
 
 
+def _union_of(models: list[type[BaseModel]]) -> dict[str, type[BaseModel]] | None:
+    """The discriminated union (tag -> model) whose members ``models`` are, or None."""
+    return next((kinds for kinds in _TAGGED if len(models) > 1 and set(models) <= set(kinds.values())), None)
+
+
 @dataclass
 class Reached:
     """Where a walk of the schema stopped."""
@@ -95,8 +100,7 @@ def reach(parts: Sequence[Any], tags: bool = False) -> Reached:
             continue
         if not isinstance(part, str):
             return at  # an index into a list of plain values: the field itself
-        union = next((kinds for kinds in _TAGGED if len(at.models) > 1 and set(at.models) <= set(kinds.values())),
-                     None)
+        union = _union_of(at.models)
         if tags and union is not None and part in union:
             at.models = [union[part]]
             continue
@@ -122,7 +126,7 @@ def schema_keys() -> Iterator[tuple[str, str, list[str]]]:
 
 
 def _keys_of(models: list[type[BaseModel]], prefix: str, seen: set) -> Iterator[tuple[str, str, list[str]]]:
-    union = next((kinds for kinds in _TAGGED if len(models) > 1 and set(models) <= set(kinds.values())), None)
+    union = _union_of(models)
     names = list(dict.fromkeys(name for m in models for name in m.model_fields))
     for name in names:
         holders = [m for m in models if name in m.model_fields]
